@@ -1,0 +1,161 @@
+r"""Control-barrier safeguard, Eq. (25)-(35).
+
+The safe set is the ellipse :math:`h(x) = 1 - x^T \omega x > 0` with
+:math:`\omega = \mathrm{diag}(1/e_{ym}^2, 0, 1/e_{\varphi m}^2, 0)` (Eq. 25-26).
+The barrier condition :math:`\dot h \ge -\gamma (h - \varepsilon)` (Eq. 27),
+sampled at :math:`\Delta\tau` with a second-order Taylor step (Eq. 28-29), is
+
+.. math::
+    \dot h + \tfrac{\Delta\tau}{2}\ddot h \ge -\gamma (h - \varepsilon).
+
+With :math:`\omega_e` holding :math:`1/e_{ym}^2` at (1, 2) and
+:math:`1/e_{\varphi m}^2` at (3, 4) (1-based), :math:`\omega \dot x = \omega_e x`
+and :math:`\omega \ddot x = \omega_e \dot x` (Eq. 31-32), so
+:math:`\dot h = -2 x^T\omega_e x` does not depend on :math:`\delta` and
+
+.. math::
+    \ddot h = -2\,\dot x^T\omega\dot x - 2 x^T\omega_e (A_o x + B_o\delta + D_o c_R),
+
+where :math:`\dot x^T\omega\dot x = \dot e_y^2/e_{ym}^2 + \dot e_\varphi^2/e_{\varphi m}^2`
+depends on the state only. The condition is therefore linear in :math:`\delta`:
+
+.. math::
+    b\,\delta \le \hat\Phi,\quad b = x^T\omega_e B_o,\quad
+    \hat\Phi = \frac{\gamma(h-\varepsilon) - 2x^T\omega_e x}{\Delta\tau}
+               - x^T\omega_e A_o x - x^T\omega_e D_o c_R - \dot x^T\omega\dot x   \quad (33)
+
+and :math:`\bar\delta = \hat\Phi / b` (Eq. 34). Eq. (35) supervises the nominal
+command: :math:`\min(\delta^*, \bar\delta)` if :math:`b > 0`,
+:math:`\max(\delta^*, \bar\delta)` if :math:`b < 0`, :math:`\delta^*` if
+:math:`b = 0` — the switch tests :math:`x^T\omega_e B_o`; as printed
+(:math:`x^T\omega B_o`) it would be identically zero. This is the exact solution
+of :math:`\min (\delta-\delta^*)^2` subject to :math:`b\delta \le \hat\Phi`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .errors import check_range, check_shape
+from .vehicle import VehicleParams, continuous_error_model
+
+
+@dataclass(frozen=True)
+class BarrierResult:
+    """Outcome of one supervision step.
+
+    Attributes
+    ----------
+    delta : float
+        Supervised command :math:`\\bar\\delta^*` of Eq. (35), rad.
+    h : float
+        Barrier value :math:`1 - x^T \\omega x`.
+    delta_bar : float
+        Bound :math:`\\bar\\delta` of Eq. (34); ``inf`` when :math:`b = 0` (no bound).
+    sense : int
+        +1 if ``delta_bar`` is an upper bound, -1 a lower bound, 0 none.
+    active : bool
+        True when the bound changed the command (the barrier intervened).
+    """
+
+    delta: float
+    h: float
+    delta_bar: float
+    sense: int
+    active: bool
+
+
+@dataclass(frozen=True)
+class SafetyBarrier:
+    """The safeguard of Section 4.
+
+    Parameters
+    ----------
+    gamma : float
+        Decay rate of Eq. (27), 1/s, > 0.
+    e_ym : float
+        Lateral bound, m, > 0.
+    e_phim : float
+        Heading bound, rad, in (0, pi/2).
+    epsilon : float
+        Slack of Eq. (27), in [0, 1): the barrier treats h = epsilon as its edge.
+    """
+
+    gamma: float
+    e_ym: float
+    e_phim: float
+    epsilon: float = 0.0
+
+    def __post_init__(self) -> None:
+        check_range("gamma", self.gamma, 0.0, None, low_open=True)
+        check_range("e_ym", self.e_ym, 0.0, None, low_open=True)
+        check_range("e_phim", self.e_phim, 0.0, math.pi / 2, low_open=True, high_open=True)
+        check_range("epsilon", self.epsilon, 0.0, 1.0, high_open=True)
+
+    @property
+    def omega(self) -> np.ndarray:
+        """:math:`\\omega` of Eq. (25)."""
+        return np.diag([1.0 / self.e_ym ** 2, 0.0, 1.0 / self.e_phim ** 2, 0.0])
+
+    @property
+    def omega_e(self) -> np.ndarray:
+        """:math:`\\omega_e` of Eq. (31): :math:`\\omega \\dot x = \\omega_e x`."""
+        w = np.zeros((4, 4))
+        w[0, 1] = 1.0 / self.e_ym ** 2
+        w[2, 3] = 1.0 / self.e_phim ** 2
+        return w
+
+    def h(self, x) -> float:
+        """Barrier value :math:`h = 1 - x^T\\omega x`, Eq. (25)-(26)."""
+        x = np.asarray(x, dtype=float)
+        return 1.0 - (x[0] / self.e_ym) ** 2 - (x[2] / self.e_phim) ** 2
+
+    def constraint(self, x, vx: float, c_R: float, vehicle: VehicleParams, dt: float
+                   ) -> tuple[float, float, float]:
+        """Return ``(b, Phi_hat, h)`` of the linear constraint ``b*delta <= Phi_hat``, Eq. (33)."""
+        x = check_shape("x", x, (4,))
+        dt = check_range("dt", dt, 0.0, None, low_open=True)
+        Ao, Bo, Do = continuous_error_model(vehicle, vx)
+        we = self.omega_e
+        h = self.h(x)
+        xwe = x @ we
+        qdot = (x[1] / self.e_ym) ** 2 + (x[3] / self.e_phim) ** 2   # xdot' w xdot
+        phi_hat = ((self.gamma * (h - self.epsilon) - 2.0 * float(xwe @ x)) / dt
+                   - float(xwe @ Ao @ x) - float(xwe @ Do) * c_R - qdot)
+        b = float(xwe @ Bo)
+        return b, float(phi_hat), h
+
+    def supervise(self, delta_star: float, x, vx: float, c_R: float, vehicle: VehicleParams,
+                  dt: float) -> BarrierResult:
+        """Supervise the nominal command ``delta_star``, Eq. (34)-(35).
+
+        Parameters
+        ----------
+        delta_star : float
+            Nominal command (preview or PD), rad.
+        x : (4,) array_like
+            Error state.
+        vx : float
+            Speed, m/s, > 0.
+        c_R : float
+            Current road curvature, 1/m.
+        vehicle : VehicleParams
+        dt : float
+            Sample time of Eq. (28), s.
+        """
+        b, phi_hat, h = self.constraint(x, vx, c_R, vehicle, dt)
+        if b == 0.0:
+            return BarrierResult(delta=float(delta_star), h=h, delta_bar=math.inf, sense=0,
+                                 active=False)
+        delta_bar = phi_hat / b
+        if b > 0.0:
+            delta = min(delta_star, delta_bar)
+            sense = 1
+        else:
+            delta = max(delta_star, delta_bar)
+            sense = -1
+        return BarrierResult(delta=float(delta), h=h, delta_bar=float(delta_bar), sense=sense,
+                             active=bool(delta != delta_star))

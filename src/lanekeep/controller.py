@@ -1,0 +1,401 @@
+r"""The lane-keeping controller: one :meth:`LaneKeepingController.step` per sample.
+
+Pipeline of a step (DESIGN.md, "Data flow"):
+
+1. **Checks** — non-finite inputs are rejected group by group (status 4).
+2. **Lane fusion** — markers to a reference path (Eq. 1-5, :mod:`lanekeep.lane`).
+3. **State estimate** — :math:`e_y = -\hat e_y`, :math:`e_\varphi = -\hat e_\varphi`,
+   :math:`\dot e_y = v_y + v_x e_\varphi`, :math:`\dot e_\varphi = r - v_x c_R`
+   (the kinematics behind Eq. 6). With no usable marker the offsets are
+   dead-reckoned from the same rates (status 2).
+4. **Law** — preview :math:`\delta^* = -K_b x + \sum_j K_{f,j} c_R(k+j)` (Eq. 20,
+   curvature samples) or :math:`-K_b x + K_c c_R + K_{cd}\dot c_R` (Eq. 22, camera
+   polynomial); with preview off the PD law :math:`-K_b x` (Eq. 24). Gains come
+   from a speed-scheduled :class:`~lanekeep.preview.GainTable`.
+5. **Barrier** — :class:`~lanekeep.barrier.SafetyBarrier` supervises
+   :math:`\delta^*` (Eq. 33-35).
+6. **Limits** — saturation at ``delta_max``, then a rate limit ``delta_rate_max``.
+
+Degraded modes (all logged through :attr:`Command.messages`):
+
+* status 1 — one marker side: Eq. (4) with the remembered lane width.
+* status 2 — no usable marker: dead reckoning for ``lost_timeout`` s; after that
+  the feedback is dropped and only the curvature feedforward (if the preview
+  samples are valid) remains, so the host must hand over.
+* status 3 — ``vx < v_min``: the model is singular at standstill; the last
+  command is held and the barrier is off.
+* status 4 — an input was rejected (NaN/inf, or speed above the gain table):
+  speed/yaw-rate/v_y rejected → last command held; markers rejected → that side
+  is treated as lost; preview samples rejected → feedforward falls back to the
+  camera polynomial.
+
+``status`` is the highest code that applies.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, field, replace
+
+import numpy as np
+
+from .barrier import SafetyBarrier
+from .errors import ParameterError, check_int, check_range
+from .lane import FusionParams, LaneFusion, MarkerObservation
+from .preview import DEFAULT_DT, DEFAULT_N, DEFAULT_Q, DEFAULT_R, GainTable, check_weights
+from .vehicle import VehicleParams
+
+STATUS_OK, STATUS_ONE_SIDE, STATUS_LANE_LOST, STATUS_LOW_SPEED, STATUS_REJECTED = range(5)
+PREVIEW_CAMERA, PREVIEW_SAMPLES = 0, 1
+
+
+@dataclass(frozen=True)
+class Tuning:
+    """Tunable parameters (may change between steps).
+
+    Attributes
+    ----------
+    q : tuple of 4 floats
+        Diagonal of Q for (e_y, de_y, e_phi, de_phi), each >= 0.
+    R : float
+        Steering weight, > 0.
+    N : int
+        Preview steps, 0 ... N_max.
+    e_ym, e_phim, gamma, epsilon : float
+        Barrier parameters (see :class:`~lanekeep.barrier.SafetyBarrier`).
+    preview_enabled : bool
+        False gives the PD baseline of Eq. (24).
+    barrier_enabled : bool
+    preview_source : int
+        0: camera polynomial (Eq. 22); 1: curvature samples (Eq. 20).
+    """
+
+    q: tuple[float, float, float, float] = DEFAULT_Q
+    R: float = DEFAULT_R
+    N: int = DEFAULT_N
+    e_ym: float = 0.3
+    e_phim: float = math.radians(15.0)
+    gamma: float = 4.0
+    epsilon: float = 0.0
+    preview_enabled: bool = True
+    barrier_enabled: bool = True
+    preview_source: int = PREVIEW_SAMPLES
+
+    def validate(self, N_max: int) -> "Tuning":
+        """Return self, or raise ParameterError naming the offending parameter."""
+        if len(self.q) != 4:
+            raise ParameterError(f"q must hold 4 weights, got {len(self.q)}")
+        for name, v in zip(("q_ey", "q_dey", "q_ephi", "q_dephi"), self.q):
+            check_range(name, v, 0.0, 1e12)
+        check_weights(np.diag(self.q), self.R)
+        check_int("N", self.N, 0, N_max)
+        SafetyBarrier(self.gamma, self.e_ym, self.e_phim, self.epsilon)
+        check_int("preview_source", self.preview_source, 0, 1)
+        return self
+
+
+@dataclass(frozen=True)
+class Setup:
+    """Fixed parameters (set before initialisation).
+
+    Attributes
+    ----------
+    vehicle : VehicleParams
+    dt : float
+        Controller sample time, s.
+    fusion : FusionParams
+        Camera position, lane offset and width, marker acceptance.
+    delta_max : float
+        Front-wheel angle limit, rad.
+    delta_rate_max : float
+        Front-wheel rate limit, rad/s.
+    v_min, v_max : float
+        Speed range of the gain table, m/s; below ``v_min`` the controller holds.
+    v_step : float
+        Spacing of the gain table's speed grid, m/s.
+    N_max : int
+        Longest preview window (size of the ``c_preview`` input minus one).
+    lost_timeout : float
+        Seconds of dead reckoning after the markers are lost.
+    """
+
+    vehicle: VehicleParams = VehicleParams()
+    dt: float = DEFAULT_DT
+    fusion: FusionParams = FusionParams()
+    delta_max: float = 0.5
+    delta_rate_max: float = 0.5
+    v_min: float = 2.0
+    v_max: float = 45.0
+    v_step: float = 0.5
+    N_max: int = 100
+    lost_timeout: float = 2.0
+
+    def __post_init__(self) -> None:
+        check_range("dt", self.dt, 1e-4, 1.0)
+        check_range("delta_max", self.delta_max, 0.0, math.pi / 2, low_open=True)
+        check_range("delta_rate_max", self.delta_rate_max, 0.0, 100.0, low_open=True)
+        check_range("v_min", self.v_min, 0.1, 100.0)
+        check_range("v_max", self.v_max, self.v_min, 100.0, low_open=True)
+        check_range("v_step", self.v_step, 0.01, self.v_max - self.v_min)
+        check_int("N_max", self.N_max, 0, 1000)
+        check_range("lost_timeout", self.lost_timeout, 0.0, 60.0)
+
+    def speed_grid(self) -> np.ndarray:
+        n = int(math.ceil((self.v_max - self.v_min) / self.v_step - 1e-9))
+        return np.linspace(self.v_min, self.v_min + n * self.v_step, n + 1)
+
+
+@dataclass(frozen=True)
+class Measurement:
+    """Inputs of one step.
+
+    Attributes
+    ----------
+    left, right : MarkerObservation or None
+        Camera markers (None: not reported).
+    c_preview : ndarray or None
+        Curvature samples c_R(k), ..., c_R(k+N) (or longer), 1/m.
+    vx : float
+        Longitudinal speed, m/s.
+    yaw_rate : float
+        rad/s.
+    vy : float
+        Lateral velocity of the c.g. in the body frame, m/s.
+    """
+
+    left: MarkerObservation | None
+    right: MarkerObservation | None
+    c_preview: np.ndarray | None
+    vx: float
+    yaw_rate: float
+    vy: float = 0.0
+
+
+@dataclass(frozen=True)
+class Command:
+    """Output of one step with its parts (all angles front-wheel, rad)."""
+
+    delta: float
+    delta_star: float
+    delta_feedback: float
+    delta_feedforward: float
+    delta_bar: float
+    h: float
+    barrier_active: bool
+    saturated: bool
+    status: int
+    x: np.ndarray
+    messages: tuple[str, ...] = field(default=())
+
+
+class LaneKeepingController:
+    """Safeguard-protected preview lane-keeping controller.
+
+    Parameters
+    ----------
+    setup : Setup
+        Fixed parameters.
+    tuning : Tuning
+        Initial tunable parameters; validated, gains designed at construction.
+
+    Raises
+    ------
+    ParameterError, DesignError
+        If the tuning is out of range or gives no stabilising design.
+    """
+
+    def __init__(self, setup: Setup = Setup(), tuning: Tuning = Tuning()) -> None:
+        self.setup = setup
+        self._tables: dict[tuple, GainTable] = {}
+        self.tuning = tuning
+        self._table = self._gain_table(tuning.validate(setup.N_max))
+        self._barrier = SafetyBarrier(tuning.gamma, tuning.e_ym, tuning.e_phim, tuning.epsilon)
+        self.reset()
+
+    # ------------------------------------------------------------------ tuning
+    def _gain_table(self, tuning: Tuning) -> GainTable:
+        key = (tuple(float(q) for q in tuning.q), float(tuning.R), int(tuning.N))
+        table = self._tables.get(key)
+        if table is None:
+            s = self.setup
+            table = GainTable(s.vehicle, np.diag(key[0]), key[1], key[2], s.dt, s.speed_grid())
+            if len(self._tables) >= 8:          # bounded cache of recent designs
+                self._tables.pop(next(iter(self._tables)))
+            self._tables[key] = table
+        return table
+
+    def retune(self, tuning: Tuning) -> None:
+        """Switch to new tunable parameters; gains are redesigned before the next step.
+
+        On error nothing changes: the controller keeps its last valid tuning.
+        """
+        tuning.validate(self.setup.N_max)
+        table = self._gain_table(tuning)
+        barrier = SafetyBarrier(tuning.gamma, tuning.e_ym, tuning.e_phim, tuning.epsilon)
+        self.tuning, self._table, self._barrier = tuning, table, barrier
+
+    def update(self, **changes) -> None:
+        """:meth:`retune` with some fields of the current tuning replaced."""
+        self.retune(replace(self.tuning, **changes))
+
+    @property
+    def gain_table(self) -> GainTable:
+        return self._table
+
+    # ------------------------------------------------------------------ state
+    def reset(self) -> None:
+        """Forget all memory (estimator, rate limiter, lane width, timers)."""
+        self._fusion = LaneFusion(self.setup.fusion)
+        self._delta_prev = 0.0
+        self._x = np.zeros(4)
+        self._c_last = 0.0
+        self._lost_time = 0.0
+        self._have_estimate = False
+
+    def get_state(self) -> dict:
+        """All internal memory as plain values (for FMU get/serialise state)."""
+        return {"tuning": asdict(self.tuning), "delta_prev": self._delta_prev,
+                "x": self._x.tolist(), "c_last": self._c_last, "lost_time": self._lost_time,
+                "have_estimate": self._have_estimate, "width": self._fusion.width}
+
+    def set_state(self, state: dict) -> None:
+        """Restore what :meth:`get_state` returned (the gain table is redesigned or reused)."""
+        t = dict(state["tuning"])
+        t["q"] = tuple(t["q"])
+        self.retune(Tuning(**t))
+        self._delta_prev = float(state["delta_prev"])
+        self._x = np.array(state["x"], dtype=float)
+        self._c_last = float(state["c_last"])
+        self._lost_time = float(state["lost_time"])
+        self._have_estimate = bool(state["have_estimate"])
+        self._fusion.width = float(state["width"])
+
+    def steering_wheel_angle(self, command: Command) -> float:
+        """Steering-wheel angle kappa_s * delta, rad."""
+        return self.setup.vehicle.steering_ratio * command.delta
+
+    # ------------------------------------------------------------------ step
+    def _hold(self, status: int, messages: list[str]) -> Command:
+        d = self._delta_prev
+        return Command(delta=d, delta_star=d, delta_feedback=0.0, delta_feedforward=0.0,
+                       delta_bar=math.inf, h=self._barrier.h(self._x), barrier_active=False,
+                       saturated=False, status=status, x=self._x.copy(),
+                       messages=tuple(messages))
+
+    def step(self, meas: Measurement) -> Command:
+        """Compute the steering command for one sample.
+
+        Parameters
+        ----------
+        meas : Measurement
+
+        Returns
+        -------
+        Command
+            ``delta`` is always finite and within ``delta_max``.
+        """
+        s, tun = self.setup, self.tuning
+        msgs: list[str] = []
+        status = STATUS_OK
+        vx, r, vy = meas.vx, meas.yaw_rate, meas.vy
+        if not all(math.isfinite(float(v)) for v in (vx, r, vy)):
+            msgs.append(f"rejected vehicle inputs vx={vx!r}, yaw_rate={r!r}, vy={vy!r}: "
+                        "holding the last command")
+            return self._hold(STATUS_REJECTED, msgs)
+        vx, r, vy = float(vx), float(r), float(vy)
+        if vx < s.v_min:
+            return self._hold(STATUS_LOW_SPEED, [f"vx={vx:g} m/s below v_min={s.v_min:g} m/s: "
+                                                 "holding the last command"])
+        if vx > s.v_max:
+            msgs.append(f"vx={vx:g} m/s above v_max={s.v_max:g} m/s of the gain table: "
+                        f"using the design at {s.v_max:g} m/s")
+            status = STATUS_REJECTED
+        Kb, Kf, Kc, Kcd = self._table.at(min(vx, s.v_max))
+
+        left, right = meas.left, meas.right
+        for side, obs in (("left", left), ("right", right)):
+            if obs is not None and not obs.is_finite():
+                msgs.append(f"rejected non-finite {side} marker {obs}: side treated as lost")
+                status = STATUS_REJECTED
+        path = self._fusion.fuse(left, right)
+
+        samples = None
+        if meas.c_preview is not None:
+            cp = np.asarray(meas.c_preview, dtype=float)
+            need = tun.N + 1
+            if cp.size < need:
+                msgs.append(f"c_preview holds {cp.size} samples, N+1={need} needed: ignored")
+                status = STATUS_REJECTED
+            elif not np.all(np.isfinite(cp[:need])):
+                msgs.append("rejected non-finite c_preview samples: feedforward from the camera")
+                status = STATUS_REJECTED
+            else:
+                samples = cp[:need]
+
+        # current curvature for the kinematics and the barrier
+        if tun.preview_source == PREVIEW_SAMPLES and samples is not None:
+            c_now = float(samples[0])
+        elif path is not None:
+            c_now = path.c
+        elif samples is not None:
+            c_now = float(samples[0])
+        else:
+            c_now = self._c_last
+        self._c_last = c_now
+
+        # state estimate
+        x = self._x
+        if path is not None:
+            e_y, e_phi = -path.ey, -path.ephi
+            self._lost_time = 0.0
+            self._have_estimate = True
+            if path.sides == 1:
+                status = max(status, STATUS_ONE_SIDE)
+                msgs.append("one marker side usable: reference from Eq. (4)")
+        else:
+            status = max(status, STATUS_LANE_LOST)
+            dt = s.dt
+            e_phi = x[2] + dt * x[3]           # dead reckoning from the last rates
+            e_y = x[0] + dt * x[1]
+            self._lost_time += dt
+            msgs.append(f"no usable lane marker for {self._lost_time:.2f} s: dead reckoning")
+        de_y = vy + vx * e_phi
+        de_phi = r - vx * c_now
+        x = np.array([e_y, de_y, e_phi, de_phi])
+        self._x = x
+
+        # control law
+        lost_long = path is None and self._lost_time > s.lost_timeout
+        d_fb = 0.0 if lost_long else -float(Kb @ x)
+        d_ff = 0.0
+        if tun.preview_enabled:
+            if samples is not None and (tun.preview_source == PREVIEW_SAMPLES or path is None):
+                d_ff = float(Kf @ samples)                                   # Eq. (20)
+            elif path is not None:
+                d_ff = Kc * path.c + Kcd * path.dc                           # Eq. (22)
+        if lost_long:
+            msgs.append("lane lost beyond lost_timeout: feedback off, feedforward only; "
+                        "hand over")
+        d_star = d_fb + d_ff
+
+        # barrier (Eq. 33-35)
+        h = self._barrier.h(x)
+        d_bar, active, d_sup = math.inf, False, d_star
+        if tun.barrier_enabled and not lost_long:
+            res = self._barrier.supervise(d_star, x, vx, c_now, s.vehicle, s.dt)
+            h, d_bar, active, d_sup = res.h, res.delta_bar, res.active, res.delta
+            if active:
+                msgs.append(f"barrier intervened: h={h:.4f}, delta*={d_star:.5f} -> "
+                            f"{d_sup:.5f} rad")
+
+        # limits
+        d_cmd = min(max(d_sup, -s.delta_max), s.delta_max)
+        step_max = s.delta_rate_max * s.dt
+        d = self._delta_prev + min(max(d_cmd - self._delta_prev, -step_max), step_max)
+        saturated = d != d_sup
+        if saturated:
+            msgs.append(f"steering limited: requested {d_sup:.5f} rad, commanded {d:.5f} rad")
+        self._delta_prev = d
+        return Command(delta=d, delta_star=d_star, delta_feedback=d_fb, delta_feedforward=d_ff,
+                       delta_bar=d_bar, h=h, barrier_active=active, saturated=saturated,
+                       status=status, x=x.copy(), messages=tuple(msgs))

@@ -1,0 +1,82 @@
+"""Error classes and argument checks shared by the library.
+
+Every check names the parameter, the range it must lie in and the value given,
+in the manner of python-control's ``ControlArgument``/``ControlDimension``.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+
+class LanekeepError(Exception):
+    """Base class of the errors raised by lanekeep."""
+
+
+class ParameterError(LanekeepError, ValueError):
+    """A parameter lies outside its allowed range."""
+
+
+class DimensionError(LanekeepError, ValueError):
+    """An array argument has the wrong shape."""
+
+
+class DesignError(LanekeepError, ValueError):
+    """A gain design is impossible (e.g. the pair (A, B) is not stabilisable)."""
+
+
+def check_range(name: str, value: Any, low: float | None = None, high: float | None = None,
+                *, low_open: bool = False, high_open: bool = False) -> float:
+    """Return ``value`` as float, or raise ParameterError naming the allowed range.
+
+    Parameters
+    ----------
+    name : str
+        Parameter name used in the message.
+    value : float
+        Value to check; must be finite.
+    low, high : float or None
+        Bounds; None means unbounded on that side.
+    low_open, high_open : bool
+        Whether the bound itself is excluded.
+    """
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise ParameterError(f"{name} must be a real number, got {value!r}") from None
+    lo_ok = low is None or (v > low if low_open else v >= low)
+    hi_ok = high is None or (v < high if high_open else v <= high)
+    if not math.isfinite(v) or not (lo_ok and hi_ok):
+        lo = "-inf" if low is None else f"{low:g}"
+        hi = "inf" if high is None else f"{high:g}"
+        interval = ("(" if low_open or low is None else "[") + f"{lo}, {hi}" + \
+                   (")" if high_open or high is None else "]")
+        raise ParameterError(f"{name} must lie in {interval}, got {value!r}")
+    return v
+
+
+def check_int(name: str, value: Any, low: int, high: int | None = None) -> int:
+    """Return ``value`` as int, or raise ParameterError naming the allowed range."""
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+        if isinstance(value, (float, np.floating)) and float(value).is_integer():
+            value = int(value)
+        else:
+            raise ParameterError(f"{name} must be an integer, got {value!r}")
+    v = int(value)
+    if v < low or (high is not None and v > high):
+        hi = "inf" if high is None else str(high)
+        raise ParameterError(f"{name} must be an integer in [{low}, {hi}], got {v}")
+    return v
+
+
+def check_shape(name: str, array: Any, shape: tuple[int, ...]) -> np.ndarray:
+    """Return ``array`` as a float ndarray of ``shape``, or raise DimensionError."""
+    a = np.asarray(array, dtype=float)
+    if a.shape != shape:
+        raise DimensionError(f"{name} must have shape {shape}, got shape {a.shape}")
+    if not np.all(np.isfinite(a)):
+        raise ParameterError(f"{name} must be finite, got {a.tolist()}")
+    return a

@@ -1,0 +1,153 @@
+r"""Lane-marker polynomials and fusion, Eq. (1)-(5).
+
+A camera (Mobileye 660 style) reports each marker as the cubic
+
+.. math::
+    y(x) = \tfrac16 \dot{\hat c}_R x^3 + \tfrac12 \hat c_R x^2 + \hat e_\varphi x + \hat e_y
+    \qquad (1)
+
+in the camera frame (x forward, y to the left), with the curvature
+:math:`\hat c(x) = \hat c_R + \dot{\hat c}_R x` (Eq. 2). The offset is moved to the
+c.g., :math:`\hat e_y := \hat e_y - d_s \hat e_\varphi` (Eq. 3). The reference path
+is then a marker shifted to the lane centre plus the desired offset :math:`d_o`
+(Eq. 4, one side) or the quality-weighted blend of both (Eq. 5).
+
+Notes
+-----
+Eq. (5) is printed as :math:`\Omega = \mu\hat\Omega^L + (1-\mu)\hat\Omega^R + d_o`,
+which puts the car on the centre only for :math:`\mu = 1/2`. Here each marker is
+first moved to the centre by half the lane width (measured while both are seen,
+remembered for one-side driving), so the blend weights headings and curvatures
+by quality without pulling the car toward the better-seen marker; with the width
+measured, the blended offset equals the printed form at :math:`\mu = 1/2`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from .errors import check_range
+
+
+@dataclass(frozen=True)
+class MarkerObservation:
+    """One lane marker as the camera reports it (camera frame, Eq. 1).
+
+    Attributes
+    ----------
+    ey : float
+        Lateral offset of the marker at the camera, m (left positive).
+    ephi : float
+        Heading of the marker relative to the vehicle, rad.
+    c : float
+        Curvature at the camera, 1/m.
+    dc : float
+        Curvature rate per metre, 1/m^2.
+    quality : float
+        Detection quality in [0, 1].
+    range : float
+        Longest distance the marker is seen to, m.
+    """
+
+    ey: float
+    ephi: float
+    c: float
+    dc: float
+    quality: float = 1.0
+    range: float = 40.0
+
+    def is_finite(self) -> bool:
+        return all(math.isfinite(v) for v in (self.ey, self.ephi, self.c, self.dc,
+                                              self.quality, self.range))
+
+
+@dataclass(frozen=True)
+class LanePath:
+    """The fused reference path at the c.g. (after Eq. 3 and Eq. 4/5).
+
+    ``ey`` and ``ephi`` are the path's offset and heading seen from the vehicle
+    (so the tracking errors are ``e_y = -ey``, ``e_phi = -ephi``).
+    """
+
+    ey: float
+    ephi: float
+    c: float
+    dc: float
+    sides: int
+    mu: float
+
+
+@dataclass(frozen=True)
+class FusionParams:
+    """Parameters of the lane fusion.
+
+    Attributes
+    ----------
+    d_s : float
+        Camera position ahead of the c.g., m (Eq. 3).
+    d_o : float
+        Desired offset of the c.g. from the lane centre, m, left positive (Eq. 4-5).
+    lane_width : float
+        Lane width assumed until both markers have been seen, m.
+    quality_min : float
+        Quality below which a marker is treated as not detected.
+    range_min : float
+        Range below which a marker is treated as not detected, m.
+    """
+
+    d_s: float = 0.4
+    d_o: float = 0.0
+    lane_width: float = 3.6
+    quality_min: float = 0.3
+    range_min: float = 5.0
+
+    def __post_init__(self) -> None:
+        check_range("d_s", self.d_s, -5.0, 5.0)
+        check_range("d_o", self.d_o, -2.0, 2.0)
+        check_range("lane_width", self.lane_width, 1.0, 10.0)
+        check_range("quality_min", self.quality_min, 0.0, 1.0)
+        check_range("range_min", self.range_min, 0.0, None)
+
+
+class LaneFusion:
+    """Fuses left and right markers into one reference path; remembers the width."""
+
+    def __init__(self, params: FusionParams = FusionParams()) -> None:
+        self.params = params
+        self.width = params.lane_width
+
+    def usable(self, obs: MarkerObservation | None) -> bool:
+        """A marker is used if present, finite, of enough quality and range."""
+        p = self.params
+        return (obs is not None and obs.is_finite() and obs.quality >= p.quality_min
+                and obs.range >= p.range_min)
+
+    def fuse(self, left: MarkerObservation | None, right: MarkerObservation | None
+             ) -> LanePath | None:
+        """Return the reference path, or None when neither marker is usable."""
+        p = self.params
+        use_l, use_r = self.usable(left), self.usable(right)
+        if use_l and use_r:
+            width = left.ey - right.ey
+            if 1.0 <= width <= 10.0:          # a plausible measurement updates the memory
+                self.width = width
+        half = 0.5 * self.width
+
+        def centred(o: MarkerObservation, shift: float) -> tuple[float, float, float, float]:
+            return (o.ey - p.d_s * o.ephi + shift, o.ephi, o.c, o.dc)   # Eq. (3), then offset
+
+        if use_l and use_r:
+            mu = left.quality / (left.quality + right.quality)
+            L, R = centred(left, -half), centred(right, half)
+            ey, ephi, c, dc = (mu * a + (1.0 - mu) * b for a, b in zip(L, R))   # Eq. (5)
+            sides = 2
+        elif use_l:
+            ey, ephi, c, dc = centred(left, -half)                              # Eq. (4)
+            mu, sides = 1.0, 1
+        elif use_r:
+            ey, ephi, c, dc = centred(right, half)
+            mu, sides = 0.0, 1
+        else:
+            return None
+        return LanePath(ey=ey + p.d_o, ephi=ephi, c=c, dc=dc, sides=sides, mu=mu)

@@ -1,0 +1,114 @@
+"""The in-process closed loop: plant, camera and controller at one sample time.
+
+Master algorithm (the same one :mod:`lanekeep.cosim` runs over the FMUs): at
+step k, t_k = k*dt (counted, never accumulated),
+
+1. read the plant at t_k (pose, speed, yaw rate, v_y) and the camera at t_k;
+2. the controller computes delta_k from those;
+3. the plant integrates [t_k, t_k+1] with delta_k held.
+
+So the command reaches the plant in the same step it was computed from: no
+artificial delay beyond the camera's own latency.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+import pandas as pd
+
+from .controller import LaneKeepingController, Measurement, Setup, Tuning
+from .plant import BicyclePlant, Camera, CameraParams, LinearErrorPlant, SpeedProfile
+from .road import Road, straight_then_arc
+
+#: Columns of a closed-loop record, in order.
+COLUMNS = ("time", "s", "curvature", "true_e_y", "true_e_phi", "vx", "yaw_rate", "vy", "X", "Y",
+           "psi", "a_y", "delta", "steering_wheel_angle", "delta_star", "delta_feedback",
+           "delta_feedforward", "delta_bar", "h", "barrier_active", "saturated", "status",
+           "e_y", "de_y", "e_phi", "de_phi")
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """Everything that defines one closed-loop run.
+
+    Attributes
+    ----------
+    road : Road
+    speed : SpeedProfile
+    stop_time : float
+        s.
+    model : int
+        0: linear error plant (Eq. 6); 1: dynamic bicycle.
+    ey0, ephi0 : float
+        Initial errors, m and rad.
+    camera : CameraParams
+    setup : Setup
+    tuning : Tuning
+    lateral_force : float
+        Constant lateral disturbance force on the bicycle plant, N (model 1).
+    """
+
+    road: Road = field(default_factory=straight_then_arc)
+    speed: SpeedProfile = SpeedProfile(20.0)
+    stop_time: float = 20.0
+    model: int = 0
+    ey0: float = 0.0
+    ephi0: float = 0.0
+    camera: CameraParams = CameraParams()
+    setup: Setup = Setup()
+    tuning: Tuning = Tuning()
+    lateral_force: float = 0.0
+
+    def with_tuning(self, **changes) -> "Scenario":
+        return replace(self, tuning=replace(self.tuning, **changes))
+
+    def make_plant(self):
+        dt = self.setup.dt
+        if self.model == 0:
+            return LinearErrorPlant(self.setup.vehicle, self.road, self.speed, dt, self.ey0,
+                                    self.ephi0)
+        if self.model == 1:
+            return BicyclePlant(self.setup.vehicle, self.road, self.speed, dt, self.ey0,
+                                self.ephi0, self.lateral_force)
+        raise ValueError(f"model must be 0 (linear error) or 1 (dynamic bicycle), got "
+                         f"{self.model!r}")
+
+
+def run_closed_loop(controller: LaneKeepingController, plant, camera: Camera, n_steps: int,
+                    progress: bool = False) -> pd.DataFrame:
+    """Run ``n_steps`` of the master algorithm and return the record (see COLUMNS)."""
+    n_prev = controller.setup.N_max + 1
+    rows = np.empty((n_steps + 1, len(COLUMNS)))
+    rng = range(n_steps + 1)
+    if progress:
+        from tqdm import tqdm
+        rng = tqdm(rng, desc="closed loop", unit="step")
+    ratio = controller.setup.vehicle.steering_ratio
+    for k in rng:
+        out = plant.outputs()
+        left, right = camera.measure(plant)
+        meas = Measurement(left, right, plant.curvature_preview(n_prev), out.vx, out.yaw_rate,
+                           out.vy)
+        cmd = controller.step(meas)
+        rows[k] = (k * plant.dt, out.s, out.curvature, out.e_y, out.e_phi, out.vx, out.yaw_rate,
+                   out.vy, out.X, out.Y, out.psi, out.a_y, cmd.delta, ratio * cmd.delta,
+                   cmd.delta_star, cmd.delta_feedback, cmd.delta_feedforward, cmd.delta_bar,
+                   cmd.h, cmd.barrier_active, cmd.saturated, cmd.status, *cmd.x)
+        if k < n_steps:
+            plant.step(cmd.delta)
+    df = pd.DataFrame(rows, columns=list(COLUMNS))
+    for col in ("barrier_active", "saturated"):
+        df[col] = df[col].astype(bool)
+    df["status"] = df["status"].astype(int)
+    return df
+
+
+def simulate(scenario: Scenario, progress: bool = False) -> pd.DataFrame:
+    """One call: build controller, plant and camera from ``scenario`` and run it."""
+    ctrl = LaneKeepingController(scenario.setup, scenario.tuning)
+    plant = scenario.make_plant()
+    camera = Camera(scenario.camera, scenario.setup.dt)
+    n = int(round(scenario.stop_time / scenario.setup.dt))
+    return run_closed_loop(ctrl, plant, camera, n, progress)
