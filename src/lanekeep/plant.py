@@ -22,9 +22,10 @@ polynomials (Eq. 1) with seeded noise, latency and dropout, and
 
 from __future__ import annotations
 
+import copy
 import math
 from collections import deque
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 
 import numpy as np
 from scipy.integrate import solve_ivp
@@ -358,9 +359,13 @@ class Camera:
         return self._buffer[0]
 
     def get_state(self) -> dict:
-        return {"rng": self.rng.bit_generator.state, "buffer": list(self._buffer)}
+        """Generator state and latency buffer, as JSON-compatible values."""
+        buf = [[None if o is None else asdict(o) for o in sides] for sides in self._buffer]
+        return {"rng": copy.deepcopy(self.rng.bit_generator.state), "buffer": buf}
 
     def set_state(self, st: dict) -> None:
-        self.rng.bit_generator.state = st["rng"]
+        self.rng.bit_generator.state = copy.deepcopy(st["rng"])
         self._buffer.clear()
-        self._buffer.extend(st["buffer"])
+        for sides in st["buffer"]:
+            self._buffer.append(tuple(None if o is None else MarkerObservation(**o)
+                                      for o in sides))

@@ -1,0 +1,30 @@
+#!/usr/bin/env python3
+"""Build dist/LaneKeepingController.fmu and dist/BicyclePlant.fmu (thin: calls lanekeep).
+
+Usage: python build_fmu.py [--out DIR]
+"""
+
+import argparse
+import sys
+from pathlib import Path
+
+from lanekeep.fmu_build import BuildError, build_all
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--out", default="dist", help="output folder (default dist)")
+    args = p.parse_args(argv)
+    root = Path(__file__).resolve().parent
+    try:
+        built = build_all(Path(args.out), root)
+    except BuildError as exc:
+        print(f"build_fmu: {exc}", file=sys.stderr)
+        return 1
+    for path in built.values():
+        print(f"built {path}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

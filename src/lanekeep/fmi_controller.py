@@ -1,0 +1,132 @@
+"""FMI binding of :class:`~lanekeep.controller.LaneKeepingController` (no maths here).
+
+Each ``fmi2DoStep(t_k, h)`` samples the inputs set at t_k, runs ``h/dt``
+controller samples with them (normally one) and publishes the command, which the
+master applies over [t_k, t_k + h]. See ``fmu_src/LaneKeepingController/readme.md``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from pythonfmu.enums import Fmi2Status
+
+from .controller import STATUS_OK, Command, LaneKeepingController, Measurement, Setup, Tuning
+from .fmi_slave import SpecSlave
+from .fmi_vars import CONTROLLER_VARIABLES, N_MAX
+from .lane import FusionParams, MarkerObservation
+from .vehicle import VehicleParams
+
+STATUS_TEXT = {0: "ok", 1: "one lane side", 2: "lane lost", 3: "below v_min",
+               4: "input rejected"}
+BOUND_REPORT = 10.0      # |delta_bar| reported at most; "no effective bound"
+
+
+class ControllerSlave(SpecSlave):
+    """The lane-keeping controller as an FMI 2.0 co-simulation slave."""
+
+    VARIABLES = CONTROLLER_VARIABLES
+    description = ("Safeguard-protected preview LQR lane-keeping controller: preview LQR "
+                   "(Eq. 20/22) or PD (Eq. 24), supervised by a control barrier (Eq. 35)")
+    author = "lanekeep"
+    license = "MIT"
+    version = "0.1.0"
+
+    def __init__(self, **kwargs) -> None:
+        super().__init__(**kwargs)
+        self.ctrl: LaneKeepingController | None = None
+        self._last_status = STATUS_OK
+        self._last_active = False
+        self._preview_names = [f"c_preview[{j}]" for j in range(N_MAX + 1)]
+
+    # -------------------------------------------------------------- mapping
+    def tuning(self) -> Tuning:
+        v = self.values
+        return Tuning(q=(v["q_ey"], v["q_dey"], v["q_ephi"], v["q_dephi"]), R=v["R"], N=v["N"],
+                      e_ym=v["e_ym"], e_phim=v["e_phim"], gamma=v["gamma"],
+                      epsilon=v["epsilon"], preview_enabled=v["preview_enabled"],
+                      barrier_enabled=v["barrier_enabled"], preview_source=v["preview_source"])
+
+    def setup(self) -> Setup:
+        v = self.values
+        veh = VehicleParams(m=v["m"], Iz=v["Iz"], lf=v["lf"], lr=v["lr"], Caf=v["Caf"],
+                            Car=v["Car"], steering_ratio=v["steering_ratio"])
+        fusion = FusionParams(d_s=v["d_s"], d_o=v["d_o"], lane_width=v["lane_width"])
+        return Setup(vehicle=veh, dt=v["dt"], fusion=fusion, delta_max=v["delta_max"],
+                     delta_rate_max=v["delta_rate_max"], v_min=v["v_min"], v_max=v["v_max"],
+                     N_max=N_MAX, lost_timeout=v["lost_timeout"])
+
+    def measurement(self) -> Measurement:
+        v = self.values
+
+        def marker(side: str) -> MarkerObservation:
+            return MarkerObservation(v[f"{side}_ey"], v[f"{side}_ephi"], v[f"{side}_c"],
+                                     v[f"{side}_dc"], v[f"{side}_quality"], v[f"{side}_range"])
+
+        c = np.fromiter((v[n] for n in self._preview_names), float, N_MAX + 1)
+        return Measurement(marker("left"), marker("right"), c, v["vx"], v["yaw_rate"], v["vy"])
+
+    def publish(self, cmd: Command) -> None:
+        v = self.values
+        v["delta"] = cmd.delta
+        v["steering_wheel_angle"] = self.ctrl.steering_wheel_angle(cmd)
+        v["delta_star"] = cmd.delta_star
+        v["delta_feedback"] = cmd.delta_feedback
+        v["delta_feedforward"] = cmd.delta_feedforward
+        v["delta_bar"] = min(max(cmd.delta_bar, -BOUND_REPORT), BOUND_REPORT)
+        v["h"] = cmd.h
+        v["barrier_active"] = cmd.barrier_active
+        v["saturated"] = cmd.saturated
+        v["status"] = cmd.status
+        v["e_y"], v["de_y"], v["e_phi"], v["de_phi"] = (float(a) for a in cmd.x)
+
+    # -------------------------------------------------------------- hooks
+    def build_model(self) -> None:
+        self.ctrl = LaneKeepingController(self.setup(), self.tuning())
+        self._last_status, self._last_active = STATUS_OK, False
+        v = self.values
+        for name in ("delta", "steering_wheel_angle", "delta_star", "delta_feedback",
+                     "delta_feedforward", "e_y", "de_y", "e_phi", "de_phi"):
+            v[name] = 0.0
+        v["delta_bar"], v["h"], v["status"] = BOUND_REPORT, 1.0, STATUS_OK
+        v["barrier_active"] = v["saturated"] = False
+
+    def apply_tuning(self) -> None:
+        new = self.tuning()
+        try:
+            self.ctrl.retune(new)
+        except ValueError as exc:
+            old = self.ctrl.tuning
+            v = self.values
+            v["q_ey"], v["q_dey"], v["q_ephi"], v["q_dephi"] = old.q
+            for name in ("R", "N", "e_ym", "e_phim", "gamma", "epsilon", "preview_enabled",
+                         "barrier_enabled", "preview_source"):
+                v[name] = getattr(old, name)
+            self.refuse(f"new tuning refused ({exc}); running on the last valid tuning",
+                        Fmi2Status.warning)
+            return
+        self.note(f"gains redesigned: Q = diag{tuple(new.q)}, R = {new.R:g}, N = {new.N}, "
+                  f"preview {'on' if new.preview_enabled else 'off'}, barrier "
+                  f"{'on' if new.barrier_enabled else 'off'}")
+
+    def model_step(self, n: int) -> None:
+        meas = self.measurement()
+        for _ in range(n):
+            cmd = self.ctrl.step(meas)
+        self.publish(cmd)
+        if cmd.status != self._last_status or (cmd.barrier_active and not self._last_active):
+            text = "; ".join(cmd.messages) or "normal operation"
+            status = Fmi2Status.ok if cmd.status == STATUS_OK else Fmi2Status.warning
+            self.note(f"t = {self.t0 + (self.k + n) * self.model_dt():.3f} s: status "
+                      f"{cmd.status} ({STATUS_TEXT[cmd.status]}): {text}", status)
+        self._last_status, self._last_active = cmd.status, cmd.barrier_active
+
+    def model_state(self) -> dict:
+        return {"ctrl": self.ctrl.get_state(), "last_status": self._last_status,
+                "last_active": self._last_active}
+
+    def restore_model_state(self, state: dict) -> None:
+        self.ctrl.set_state(state["ctrl"])
+        self._last_status = int(state["last_status"])
+        self._last_active = bool(state["last_active"])

@@ -1,0 +1,146 @@
+"""FMI binding of the plants and camera of :mod:`lanekeep.plant` (no maths here).
+
+``fmi2DoStep(t_k, h)`` integrates ``h/dt`` plant samples with the input ``delta``
+held, and publishes the camera, preview and ground truth at t_k + h. The outputs
+at t0 are published in ``fmi2ExitInitializationMode``. See
+``plant_models/BicyclePlant/readme.md``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from pythonfmu.enums import Fmi2Status
+
+from .fmi_slave import SpecSlave
+from .fmi_vars import N_MAX, PLANT_VARIABLES
+from .plant import BicyclePlant, Camera, CameraParams, LinearErrorPlant, SpeedProfile
+from .road import clothoid, straight_then_arc, tabulated
+from .vehicle import VehicleParams
+
+
+def read_table(path, columns: tuple[str, str]) -> tuple[np.ndarray, np.ndarray]:
+    """Read a two-column CSV (a header line is allowed); raise ValueError on bad content."""
+    try:
+        data = np.loadtxt(path, delimiter=",", comments="#", ndmin=2,
+                          skiprows=_header_lines(path))
+    except (OSError, ValueError) as exc:
+        raise ValueError(f"cannot read {columns[0]},{columns[1]} table {path}: {exc}") from None
+    if data.shape[1] != 2 or data.shape[0] < 1 or not np.all(np.isfinite(data)):
+        raise ValueError(f"{path} must hold finite rows '{columns[0]},{columns[1]}', got shape "
+                         f"{data.shape}")
+    return data[:, 0], data[:, 1]
+
+
+def _header_lines(path) -> int:
+    with open(path, encoding="utf-8") as f:
+        first = f.readline()
+    try:
+        [float(x) for x in first.split(",")]
+        return 0
+    except ValueError:
+        return 1
+
+
+class PlantSlave(SpecSlave):
+    """Bicycle plant (model 0 or 1) with road, speed profile and camera."""
+
+    VARIABLES = PLANT_VARIABLES
+    description = ("Vehicle plant for lane keeping: linear error dynamics (Eq. 6) or dynamic "
+                   "bicycle in the global frame, with roads, speed profiles and a camera model")
+    author = "lanekeep"
+    license = "MIT"
+    version = "0.1.0"
+
+    def __init__(self, **kwargs) -> None:
+        super().__init__(**kwargs)
+        self.plant = None
+        self.camera: Camera | None = None
+        self._delta = 0.0
+
+    @classmethod
+    def continuous_outputs(cls) -> bool:
+        return True
+
+    # -------------------------------------------------------------- mapping
+    def road(self):
+        v = self.values
+        L = v["road_length"]
+        if v["road_type"] == 0:
+            return straight_then_arc(v["road_s0"], v["road_radius"], v["road_direction"], L)
+        if v["road_type"] == 1:
+            return clothoid(v["road_s0"], v["clothoid_length"], v["road_radius"],
+                            v["road_direction"], L)
+        if not v["road_table"]:
+            raise ValueError("road_type 2 needs road_table, the name of a CSV (s, curvature)")
+        s, k = read_table(self.resolve(v["road_table"]), ("s", "curvature"))
+        return tabulated(s, k, L)
+
+    def speed(self) -> SpeedProfile:
+        v = self.values
+        if not v["speed_table"]:
+            return SpeedProfile(v["vx0"])
+        t, vx = read_table(self.resolve(v["speed_table"]), ("t", "vx"))
+        return SpeedProfile(v["vx0"], tuple(t), tuple(vx))
+
+    def publish(self) -> None:
+        v = self.values
+        out = self.plant.outputs()
+        left, right = self.camera.measure(self.plant)
+        for side, obs in (("left", left), ("right", right)):
+            if obs is None:
+                v[f"{side}_ey"] = v[f"{side}_ephi"] = v[f"{side}_c"] = v[f"{side}_dc"] = 0.0
+                v[f"{side}_quality"] = 0.0
+                v[f"{side}_range"] = 0.0
+            else:
+                v[f"{side}_ey"], v[f"{side}_ephi"] = obs.ey, obs.ephi
+                v[f"{side}_c"], v[f"{side}_dc"] = obs.c, obs.dc
+                v[f"{side}_quality"], v[f"{side}_range"] = obs.quality, obs.range
+        for j, c in enumerate(self.plant.curvature_preview(N_MAX + 1)):
+            v[f"c_preview[{j}]"] = float(c)
+        v["vx"], v["yaw_rate"], v["vy"] = out.vx, out.yaw_rate, out.vy
+        v["true_e_y"], v["true_e_phi"] = out.e_y, out.e_phi
+        v["X"], v["Y"], v["psi"], v["s"] = out.X, out.Y, out.psi, out.s
+        v["curvature"], v["a_y"] = out.curvature, out.a_y
+
+    # -------------------------------------------------------------- hooks
+    def build_model(self) -> None:
+        v = self.values
+        veh = VehicleParams(m=v["m"], Iz=v["Iz"], lf=v["lf"], lr=v["lr"], Caf=v["Caf"],
+                            Car=v["Car"], steering_ratio=v["steering_ratio"])
+        road, speed, dt = self.road(), self.speed(), v["dt"]
+        if v["model"] == 0:
+            self.plant = LinearErrorPlant(veh, road, speed, dt, v["ey0"], v["ephi0"])
+        else:
+            self.plant = BicyclePlant(veh, road, speed, dt, v["ey0"], v["ephi0"],
+                                      v["lateral_force"])
+        cam = CameraParams(lane_width=v["lane_width"], d_s=v["d_s"], range=v["camera_range"],
+                           noise_ey=v["noise_ey"], noise_ephi=v["noise_ephi"],
+                           noise_c=v["noise_c"], latency=v["latency"], dropout=v["dropout"],
+                           seed=v["seed"])
+        self.camera = Camera(cam, dt)
+        self._delta = 0.0
+        self.publish()
+
+    def model_step(self, n: int) -> None:
+        d = self.values["delta"]
+        if not math.isfinite(d):
+            self.note(f"input delta = {d!r} is not finite: holding the last valid "
+                      f"{self._delta!r} rad", Fmi2Status.warning)
+        else:
+            self._delta = d
+        for i in range(n):
+            self.plant.step(self._delta)
+            if i < n - 1:
+                self.camera.measure(self.plant)     # the camera ticks every plant sample
+        self.publish()
+
+    def model_state(self) -> dict:
+        return {"plant": self.plant.get_state(), "camera": self.camera.get_state(),
+                "delta": self._delta}
+
+    def restore_model_state(self, state: dict) -> None:
+        self.plant.set_state(state["plant"])
+        self.camera.set_state(state["camera"])
+        self._delta = float(state["delta"])

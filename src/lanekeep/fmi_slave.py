@@ -1,0 +1,238 @@
+"""A pythonfmu ``Fmi2Slave`` driven by a :mod:`lanekeep.fmi_vars` table.
+
+What it adds to pythonfmu, in the manner of the Modelica Reference-FMUs:
+
+* every write is checked: a fixed parameter after initialisation, a constant or
+  an output, a value out of [min, max], a non-finite parameter, a wrong type —
+  each is **refused**, the previous value kept, and the reason logged; the flag
+  ``last_set_refused`` (value reference 0) tells the native loader to return
+  ``fmi2Discard`` for that call (pythonfmu itself ignores a setter's result and
+  turns an exception into ``fmi2Fatal``, so nothing here raises);
+* tunable parameters are applied at the next ``fmi2DoStep`` (:meth:`apply_tuning`);
+* communication steps are counted: ``t = t0 + k*dt``, and a step must be a whole
+  number of the model's sample times;
+* ``fmi2GetFMUstate``/``fmi2SerializeFMUstate`` cover all internal state through
+  :meth:`model_state` / :meth:`restore_model_state`, as JSON.
+
+Subclasses define ``VARIABLES``, ``model_dt()``, ``build_model()``,
+``model_step(n)`` and the state hooks.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+from pathlib import Path
+from typing import Any
+
+from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability
+from pythonfmu.enums import Fmi2Initial, Fmi2Status
+from pythonfmu.variables import Boolean, Integer, Real, String
+
+from .fmi_vars import VarSpec
+
+_TYPES = {"Real": Real, "Integer": Integer, "Boolean": Boolean, "String": String}
+_DEFAULT = {"Real": 0.0, "Integer": 0, "Boolean": False, "String": ""}
+
+LOG_CATEGORIES = {
+    "logStatusWarning": "Messages with fmi2Warning status.",
+    "logStatusDiscard": "Messages with fmi2Discard status (refused writes and steps).",
+    "logStatusError": "Messages with fmi2Error status.",
+    "logStatusFatal": "Messages with fmi2Fatal status.",
+    "logAll": "All messages, including status changes of the model.",
+}
+
+
+class SpecSlave(Fmi2Slave):
+    """Base slave: variables from ``VARIABLES``, validated writes, counted steps."""
+
+    VARIABLES: tuple[VarSpec, ...] = ()
+    log_categories = LOG_CATEGORIES
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__(**kwargs)
+        self.specs = {s.name: s for s in self.VARIABLES}
+        self.values: dict[str, Any] = {
+            s.name: (s.start if s.start is not None else _DEFAULT[s.type]) for s in self.VARIABLES}
+        self.values["last_set_refused"] = 0
+        self.mode = "instantiated"
+        self.tuning_dirty = False
+        self.config_error: str | None = None
+        self.k = 0
+        self.t0 = 0.0
+        for spec in self.VARIABLES:
+            self._register(spec)
+
+    # ------------------------------------------------------------ registration
+    def _register(self, spec: VarSpec) -> None:
+        cls = _TYPES[spec.type]
+        kw = dict(causality=Fmi2Causality[spec.causality],
+                  variability=Fmi2Variability[spec.variability(self.continuous_outputs())],
+                  description=spec.description,
+                  getter=lambda n=spec.name: self.values[n],
+                  setter=lambda v, s=spec: self._write(s, v))
+        if spec.initial is not None:
+            kw["initial"] = Fmi2Initial[spec.initial]
+        self.register_variable(cls(spec.name, **kw))
+
+    @classmethod
+    def continuous_outputs(cls) -> bool:
+        """Real outputs are continuous (plant) or discrete (sampled controller)."""
+        return False
+
+    # ------------------------------------------------------------ writes
+    def refuse(self, reason: str, status: Fmi2Status = Fmi2Status.discard) -> None:
+        """Log why a call was refused and raise the ``last_set_refused`` flag."""
+        self.values["last_set_refused"] = 1
+        cat = "logStatusDiscard" if status == Fmi2Status.discard else "logStatusWarning"
+        self.log(f"[{self.instance_name}] {reason}", status, cat)
+
+    def note(self, msg: str, status: Fmi2Status = Fmi2Status.ok) -> None:
+        cat = "logStatusWarning" if status == Fmi2Status.warning else "logAll"
+        self.log(f"[{self.instance_name}] {msg}", status, cat)
+
+    def _write(self, spec: VarSpec, value: Any) -> None:
+        name = spec.name
+        if spec.kind in ("output", "local", "constant"):
+            return self.refuse(f"{name} is {spec.causality}"
+                               f"{' constant' if spec.kind == 'constant' else ''}: it cannot "
+                               "be set")
+        if spec.kind == "parameter" and self.mode == "step":
+            return self.refuse(f"{name} is a fixed parameter: it can only be set before "
+                               "fmi2ExitInitializationMode (now in step mode); kept "
+                               f"{self.values[name]!r}")
+        if spec.type == "Real":
+            value = float(value)
+            if spec.kind != "input":
+                lo = -math.inf if spec.min is None else spec.min
+                hi = math.inf if spec.max is None else spec.max
+                if not (math.isfinite(value) and lo <= value <= hi):
+                    return self.refuse(f"{name} = {value!r} refused: must be finite in "
+                                       f"[{lo:g}, {hi:g}] {spec.unit or ''}; kept "
+                                       f"{self.values[name]!r}".rstrip())
+        elif spec.type == "Integer":
+            value = int(value)
+            if (spec.min is not None and value < spec.min) or (spec.max is not None
+                                                               and value > spec.max):
+                return self.refuse(f"{name} = {value} refused: must be an integer in "
+                                   f"[{spec.min}, {spec.max}]; kept {self.values[name]!r}")
+            if name == "road_direction" and value == 0:
+                return self.refuse("road_direction = 0 refused: must be +1 or -1")
+        elif spec.type == "Boolean":
+            value = bool(value)
+        else:
+            value = str(value)
+            problem = self.check_string(spec, value)
+            if problem:
+                return self.refuse(f"{name} = {value!r} refused: {problem}")
+        self.values[name] = value
+        if spec.kind == "tunable":
+            self.tuning_dirty = True
+
+    def check_string(self, spec: VarSpec, value: str) -> str | None:
+        """A String parameter names a CSV file: relative to resources, no '..'."""
+        if value == "":
+            return None
+        p = Path(value)
+        if ".." in p.parts:
+            return "a path may not contain '..'"
+        full = p if p.is_absolute() else Path(self.resources or ".") / p
+        if not full.is_file():
+            return f"no such file {full}"
+        return None
+
+    def resolve(self, value: str) -> Path:
+        p = Path(value)
+        return p if p.is_absolute() else Path(self.resources or ".") / p
+
+    def set_real(self, vrs, values):
+        self.values["last_set_refused"] = 0
+        super().set_real(vrs, values)
+
+    def set_integer(self, vrs, values):
+        self.values["last_set_refused"] = 0
+        super().set_integer(vrs, values)
+
+    def set_boolean(self, vrs, values):
+        self.values["last_set_refused"] = 0
+        super().set_boolean(vrs, values)
+
+    def set_string(self, vrs, values):
+        self.values["last_set_refused"] = 0
+        super().set_string(vrs, values)
+
+    # ------------------------------------------------------------ life cycle
+    def setup_experiment(self, start_time: float, stop_time=None, tolerance=None) -> None:
+        self.t0 = float(start_time)
+
+    def enter_initialization_mode(self) -> None:
+        self.mode = "init"
+
+    def exit_initialization_mode(self) -> None:
+        self.mode = "step"
+        self.k = 0
+        try:
+            self.build_model()
+            self.tuning_dirty = False
+        except ValueError as exc:
+            self.config_error = f"parameters inconsistent, the model cannot run: {exc}"
+            self.refuse(self.config_error)
+
+    def do_step(self, current_time: float, step_size: float) -> bool:
+        self.values["last_set_refused"] = 0
+        if self.config_error:
+            self.refuse(self.config_error)
+            return False
+        dt = self.model_dt()
+        n = round(step_size / dt)
+        if n < 1 or abs(n * dt - step_size) > 1e-9 * max(1.0, step_size):
+            self.refuse(f"communication step {step_size!r} s refused: must be a whole "
+                        f"multiple of dt = {dt!r} s")
+            return False
+        expected = self.t0 + self.k * dt
+        if abs(current_time - expected) > 1e-6 * max(1.0, abs(expected)):
+            self.note(f"step starts at t = {current_time!r} s, {self.k} steps counted give "
+                      f"{expected!r} s; using the counted time", Fmi2Status.warning)
+        if self.tuning_dirty:
+            self.tuning_dirty = False
+            self.apply_tuning()
+        self.model_step(n)
+        self.k += n
+        return True
+
+    # ------------------------------------------------------------ state
+    def _get_fmu_state(self) -> dict:
+        return {"values": copy.deepcopy(self.values), "mode": self.mode, "k": self.k,
+                "t0": self.t0, "tuning_dirty": self.tuning_dirty,
+                "config_error": self.config_error,
+                "model": self.model_state() if self.mode == "step" and not self.config_error
+                else None}
+
+    def _set_fmu_state(self, state: dict) -> None:
+        self.values = copy.deepcopy(state["values"])
+        if state["model"] is not None:
+            self.build_model()                     # from the restored parameters...
+            self.restore_model_state(state["model"])
+            self.values = copy.deepcopy(state["values"])   # ...and the restored outputs
+        self.mode, self.k, self.t0 = state["mode"], int(state["k"]), float(state["t0"])
+        self.tuning_dirty = bool(state["tuning_dirty"])
+        self.config_error = state["config_error"]
+
+    # ------------------------------------------------------------ hooks
+    def model_dt(self) -> float:
+        return float(self.values["dt"])
+
+    def build_model(self) -> None:              # pragma: no cover - abstract
+        raise NotImplementedError
+
+    def apply_tuning(self) -> None:
+        pass
+
+    def model_step(self, n: int) -> None:       # pragma: no cover - abstract
+        raise NotImplementedError
+
+    def model_state(self) -> dict:              # pragma: no cover - abstract
+        raise NotImplementedError
+
+    def restore_model_state(self, state: dict) -> None:   # pragma: no cover - abstract
+        raise NotImplementedError

@@ -1,0 +1,290 @@
+"""The FMU interface contract (DESIGN.md): every variable of both FMUs, in one table each.
+
+The slave scripts register their variables from these tables and the build writes
+modelDescription.xml from them, so a name, unit, range or description lives in
+exactly one place. Value reference 0 of each FMU is ``last_set_refused``, which
+the native loader (``fmi_loader.c``) reads to turn a refused write into
+``fmi2Discard``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+#: Unit name -> SI base-unit exponents, for <UnitDefinitions>.
+UNITS: dict[str, dict[str, int]] = {
+    "1": {},
+    "m": {"m": 1},
+    "s": {"s": 1},
+    "m/s": {"m": 1, "s": -1},
+    "m/s2": {"m": 1, "s": -2},
+    "rad": {"rad": 1},
+    "rad/s": {"rad": 1, "s": -1},
+    "1/s": {"s": -1},
+    "1/m": {"m": -1},
+    "1/m2": {"m": -2},
+    "s2/m2": {"s": 2, "m": -2},
+    "1/rad2": {"rad": -2},
+    "s2/rad2": {"s": 2, "rad": -2},
+    "kg": {"kg": 1},
+    "kg.m2": {"kg": 1, "m": 2},
+    "N": {"kg": 1, "m": 1, "s": -2},
+    "N/rad": {"kg": 1, "m": 1, "s": -2, "rad": -1},
+}
+
+
+@dataclass(frozen=True)
+class VarSpec:
+    """One FMI 2.0 scalar variable.
+
+    ``kind`` is "parameter" (fixed), "tunable", "input", "output", "local" or
+    "constant"; it determines causality, variability and initial.
+    """
+
+    name: str
+    type: str                     # Real | Integer | Boolean | String
+    kind: str
+    start: float | int | bool | str | None
+    description: str
+    unit: str | None = None
+    min: float | int | None = None
+    max: float | int | None = None
+
+    @property
+    def causality(self) -> str:
+        return {"parameter": "parameter", "tunable": "parameter", "input": "input",
+                "output": "output", "local": "local", "constant": "local"}[self.kind]
+
+    def variability(self, continuous_outputs: bool) -> str:
+        if self.kind == "parameter":
+            return "fixed"
+        if self.kind == "tunable":
+            return "tunable"
+        if self.kind == "constant":
+            return "constant"
+        if self.type != "Real":
+            return "discrete"
+        if self.kind == "output":
+            return "continuous" if continuous_outputs else "discrete"
+        if self.kind == "local":
+            return "discrete"
+        return "continuous"
+
+    @property
+    def initial(self) -> str | None:
+        if self.kind in ("parameter", "tunable", "constant"):
+            return "exact"
+        if self.kind in ("output", "local"):
+            return "calculated"
+        return None               # inputs carry a start, no initial
+
+
+N_MAX = 100
+DEG = math.pi / 180.0
+
+
+def _refused() -> VarSpec:
+    return VarSpec("last_set_refused", "Integer", "local", None,
+                   "1 if the last fmi2Set*/fmi2DoStep call refused a value (reason logged), "
+                   "else 0; the native loader turns it into fmi2Discard/fmi2Warning",
+                   min=0, max=1)
+
+
+def _vehicle(p: str = "") -> list[VarSpec]:
+    return [
+        VarSpec("m", "Real", "parameter", 1800.0, f"{p}vehicle mass", "kg", 100.0, 1e5),
+        VarSpec("Iz", "Real", "parameter", 3270.0, f"{p}yaw moment of inertia", "kg.m2", 10.0, 1e6),
+        VarSpec("lf", "Real", "parameter", 1.20, f"{p}distance c.g. to front axle", "m", 0.1, 10.0),
+        VarSpec("lr", "Real", "parameter", 1.65, f"{p}distance c.g. to rear axle", "m", 0.1, 10.0),
+        VarSpec("Caf", "Real", "parameter", 70000.0,
+                f"{p}cornering stiffness of one front wheel", "N/rad", 1e3, 1e6),
+        VarSpec("Car", "Real", "parameter", 60000.0,
+                f"{p}cornering stiffness of one rear wheel", "N/rad", 1e3, 1e6),
+        VarSpec("steering_ratio", "Real", "parameter", 16.0,
+                f"{p}steering-wheel angle over front-wheel angle", "1", 1.0, 50.0),
+    ]
+
+
+def _markers(kind: str, what: str) -> list[VarSpec]:
+    out = []
+    for side in ("left", "right"):
+        out += [
+            VarSpec(f"{side}_ey", "Real", kind, 1.8 if side == "left" else -1.8,
+                    f"{side} marker lateral offset at the camera, left positive (Eq. 1){what}",
+                    "m", -20.0, 20.0),
+            VarSpec(f"{side}_ephi", "Real", kind, 0.0,
+                    f"{side} marker heading relative to the vehicle (Eq. 1){what}", "rad",
+                    -1.5, 1.5),
+            VarSpec(f"{side}_c", "Real", kind, 0.0,
+                    f"{side} marker curvature at the camera, left positive (Eq. 2){what}", "1/m",
+                    -1.0, 1.0),
+            VarSpec(f"{side}_dc", "Real", kind, 0.0,
+                    f"{side} marker curvature rate per metre (Eq. 2){what}", "1/m2", -1.0, 1.0),
+            VarSpec(f"{side}_quality", "Real", kind, 1.0,
+                    f"{side} marker detection quality, 0 = not detected{what}", "1", 0.0, 1.0),
+            VarSpec(f"{side}_range", "Real", kind, 40.0,
+                    f"{side} marker visible range{what}", "m", 0.0, 300.0),
+        ]
+    return out
+
+
+def _preview(kind: str, what: str) -> list[VarSpec]:
+    return [VarSpec(f"c_preview[{j}]", "Real", kind, 0.0,
+                    f"road curvature {j} controller steps ahead, c_R(k+{j}) (Eq. 12){what}",
+                    "1/m", -1.0, 1.0) for j in range(N_MAX + 1)]
+
+
+def _motion(kind: str, what: str) -> list[VarSpec]:
+    return [
+        VarSpec("vx", "Real", kind, 20.0, f"longitudinal speed{what}", "m/s", 0.0, 100.0),
+        VarSpec("yaw_rate", "Real", kind, 0.0, f"yaw rate, left positive{what}", "rad/s",
+                -10.0, 10.0),
+        VarSpec("vy", "Real", kind, 0.0, f"lateral velocity of the c.g., body frame{what}",
+                "m/s", -50.0, 50.0),
+    ]
+
+
+CONTROLLER_VARIABLES: tuple[VarSpec, ...] = tuple([
+    _refused(),
+    VarSpec("N_max", "Integer", "constant", N_MAX,
+            "longest preview window (build-time constant): c_preview has N_max + 1 entries"),
+    # tunable
+    VarSpec("q_ey", "Real", "tunable", 1.0, "weight of e_y^2 in Q (Eq. 9)", "1/m2", 0.0, 1e6),
+    VarSpec("q_dey", "Real", "tunable", 0.0, "weight of de_y^2 in Q (Eq. 9)", "s2/m2", 0.0, 1e6),
+    VarSpec("q_ephi", "Real", "tunable", 1.0, "weight of e_phi^2 in Q (Eq. 9)", "1/rad2",
+            0.0, 1e6),
+    VarSpec("q_dephi", "Real", "tunable", 0.0, "weight of de_phi^2 in Q (Eq. 9)", "s2/rad2",
+            0.0, 1e6),
+    VarSpec("R", "Real", "tunable", 1000.0, "weight of delta^2 (Eq. 9)", "1/rad2", 1e-6, 1e9),
+    VarSpec("N", "Integer", "tunable", 50, "preview steps (window of N+1 samples, Eq. 12)",
+            min=0, max=N_MAX),
+    VarSpec("e_ym", "Real", "tunable", 0.3, "lateral bound of the safe ellipse (Eq. 25)", "m",
+            0.01, 5.0),
+    VarSpec("e_phim", "Real", "tunable", 15 * DEG, "heading bound of the safe ellipse (Eq. 25)",
+            "rad", 0.001, 1.5),
+    VarSpec("gamma", "Real", "tunable", 4.0, "barrier decay rate gamma (Eq. 27)", "1/s",
+            0.001, 100.0),
+    VarSpec("epsilon", "Real", "tunable", 0.0, "barrier slack epsilon (Eq. 27)", "1", 0.0, 0.99),
+    VarSpec("preview_enabled", "Boolean", "tunable", True,
+            "true: preview law (Eq. 20/22); false: PD baseline (Eq. 24)"),
+    VarSpec("barrier_enabled", "Boolean", "tunable", True,
+            "true: the safety barrier supervises the command (Eq. 35)"),
+    VarSpec("preview_source", "Integer", "tunable", 1,
+            "feedforward source: 0 camera polynomial (Eq. 22), 1 curvature samples (Eq. 20)",
+            min=0, max=1),
+    # fixed
+    *_vehicle(),
+    VarSpec("dt", "Real", "parameter", 0.04,
+            "controller sample time; a communication step must be a whole multiple", "s",
+            0.001, 1.0),
+    VarSpec("d_s", "Real", "parameter", 0.4, "camera position ahead of the c.g. (Eq. 3)", "m",
+            -5.0, 5.0),
+    VarSpec("d_o", "Real", "parameter", 0.0,
+            "desired offset of the c.g. from the lane centre, left positive (Eq. 4-5)", "m",
+            -2.0, 2.0),
+    VarSpec("lane_width", "Real", "parameter", 3.6,
+            "lane width assumed until both markers have been seen", "m", 1.0, 10.0),
+    VarSpec("delta_max", "Real", "parameter", 0.5, "front-wheel angle limit", "rad", 0.001, 1.5),
+    VarSpec("delta_rate_max", "Real", "parameter", 0.5, "front-wheel rate limit", "rad/s",
+            0.001, 100.0),
+    VarSpec("v_min", "Real", "parameter", 2.0,
+            "speed below which the controller holds its last command (status 3)", "m/s",
+            0.1, 100.0),
+    VarSpec("v_max", "Real", "parameter", 45.0, "highest speed of the gain table", "m/s",
+            1.0, 100.0),
+    VarSpec("lost_timeout", "Real", "parameter", 2.0,
+            "dead reckoning time after the markers are lost, then feedforward only", "s",
+            0.0, 60.0),
+    # inputs
+    *_markers("input", ""),
+    *_preview("input", ""),
+    *_motion("input", ""),
+    # outputs
+    VarSpec("delta", "Real", "output", None, "front-wheel steering command, left positive",
+            "rad", -1.5, 1.5),
+    VarSpec("steering_wheel_angle", "Real", "output", None,
+            "steering-wheel angle steering_ratio * delta", "rad"),
+    VarSpec("delta_star", "Real", "output", None,
+            "nominal command before the barrier (preview or PD)", "rad"),
+    VarSpec("delta_feedback", "Real", "output", None, "feedback part -K_b x (Eq. 20)", "rad"),
+    VarSpec("delta_feedforward", "Real", "output", None,
+            "feedforward part on the previewed curvature (Eq. 20/22)", "rad"),
+    VarSpec("delta_bar", "Real", "output", None,
+            "barrier bound (Eq. 34); +-10 rad means no effective bound", "rad", -10.0, 10.0),
+    VarSpec("h", "Real", "output", None, "control barrier function h = 1 - x'wx (Eq. 26)", "1"),
+    VarSpec("barrier_active", "Boolean", "output", None, "true while the barrier changes the command"),
+    VarSpec("saturated", "Boolean", "output", None,
+            "true while the angle or rate limit changes the command"),
+    VarSpec("status", "Integer", "output", None,
+            "0 ok, 1 one lane side, 2 lane lost, 3 below v_min, 4 input rejected "
+            "(the highest that applies)", min=0, max=4),
+    VarSpec("e_y", "Real", "output", None, "estimated lateral error, left of the path positive",
+            "m"),
+    VarSpec("de_y", "Real", "output", None, "estimated lateral error rate", "m/s"),
+    VarSpec("e_phi", "Real", "output", None, "estimated heading error", "rad"),
+    VarSpec("de_phi", "Real", "output", None, "estimated heading error rate", "rad/s"),
+])
+
+PLANT_VARIABLES: tuple[VarSpec, ...] = tuple([
+    _refused(),
+    *_vehicle(),
+    VarSpec("model", "Integer", "parameter", 0,
+            "0: linear error dynamics of Eq. (6), exact ZOH; 1: dynamic bicycle in the "
+            "global frame", min=0, max=1),
+    VarSpec("dt", "Real", "parameter", 0.04,
+            "plant sample time (camera and preview); a communication step must be a whole "
+            "multiple", "s", 0.001, 1.0),
+    VarSpec("vx0", "Real", "parameter", 20.0, "constant speed, or the speed before the table",
+            "m/s", 0.0, 100.0),
+    VarSpec("speed_table", "String", "parameter", "",
+            "CSV (t [s], vx [m/s]) in the FMU resources or an absolute path; empty = constant vx0"),
+    VarSpec("road_type", "Integer", "parameter", 0,
+            "0 straight then arc, 1 straight, clothoid, arc, 2 curvature table", min=0, max=2),
+    VarSpec("road_s0", "Real", "parameter", 100.0, "length of the initial straight", "m",
+            0.0, 1e5),
+    VarSpec("road_radius", "Real", "parameter", 200.0, "radius of the arc", "m", 1.0, 1e6),
+    VarSpec("road_direction", "Integer", "parameter", 1, "+1 left-hand arc, -1 right-hand arc",
+            min=-1, max=1),
+    VarSpec("clothoid_length", "Real", "parameter", 50.0,
+            "length of the linear-curvature transition (road_type 1)", "m", 0.1, 1e4),
+    VarSpec("road_table", "String", "parameter", "",
+            "CSV (s [m], curvature [1/m]) in the FMU resources or an absolute path (road_type 2)"),
+    VarSpec("road_length", "Real", "parameter", 3000.0, "length of the tabulated road geometry",
+            "m", 10.0, 1e5),
+    VarSpec("lane_width", "Real", "parameter", 3.6, "distance between the markers", "m",
+            1.0, 10.0),
+    VarSpec("ey0", "Real", "parameter", 0.0, "initial lateral error", "m", -5.0, 5.0),
+    VarSpec("ephi0", "Real", "parameter", 0.0, "initial heading error", "rad", -1.0, 1.0),
+    VarSpec("lateral_force", "Real", "parameter", 0.0,
+            "constant lateral disturbance force at the c.g. (model 1; wind, bank)", "N",
+            -1e5, 1e5),
+    VarSpec("d_s", "Real", "parameter", 0.4, "camera position ahead of the c.g.", "m",
+            -5.0, 5.0),
+    VarSpec("camera_range", "Real", "parameter", 40.0,
+            "distance over which the marker polynomial is fitted", "m", 5.0, 200.0),
+    VarSpec("noise_ey", "Real", "parameter", 0.0, "std of marker offset noise", "m", 0.0, 1.0),
+    VarSpec("noise_ephi", "Real", "parameter", 0.0, "std of marker heading noise", "rad",
+            0.0, 1.0),
+    VarSpec("noise_c", "Real", "parameter", 0.0, "std of marker curvature noise", "1/m",
+            0.0, 1.0),
+    VarSpec("latency", "Real", "parameter", 0.0, "camera latency (rounded to whole dt)", "s",
+            0.0, 1.0),
+    VarSpec("dropout", "Real", "parameter", 0.0, "probability a marker side is lost in a step",
+            "1", 0.0, 1.0),
+    VarSpec("seed", "Integer", "parameter", 0, "seed of the camera noise and dropout",
+            min=0, max=2147483647),
+    VarSpec("delta", "Real", "input", 0.0, "front-wheel steering angle, left positive", "rad",
+            -1.5, 1.5),
+    *_markers("output", ", as the camera reports it"),
+    *_preview("output", ", from the road map"),
+    *_motion("output", ""),
+    VarSpec("true_e_y", "Real", "output", None, "true lateral error of the c.g.", "m"),
+    VarSpec("true_e_phi", "Real", "output", None, "true heading error", "rad"),
+    VarSpec("X", "Real", "output", None, "global position X of the c.g.", "m"),
+    VarSpec("Y", "Real", "output", None, "global position Y of the c.g.", "m"),
+    VarSpec("psi", "Real", "output", None, "yaw angle", "rad"),
+    VarSpec("s", "Real", "output", None, "distance along the road", "m"),
+    VarSpec("curvature", "Real", "output", None, "road curvature at s", "1/m"),
+    VarSpec("a_y", "Real", "output", None, "lateral acceleration", "m/s2"),
+])

@@ -1,0 +1,248 @@
+"""Build the FMUs: pythonfmu archive, native loader, full modelDescription, same bytes.
+
+:func:`build_fmu` runs pythonfmu's builder on a slave folder (``fmu_src/…`` or
+``plant_models/…``) with the ``lanekeep`` package as project files, then rewrites
+the archive:
+
+* ``binaries/linux64/<id>.so`` becomes lanekeep's loader (``native/fmi_loader.c``,
+  compiled here with the system C compiler against FMPy's FMI 2.0 headers), with
+  pythonfmu's library beside it as ``pythonfmu-export.so``;
+* ``resources/lanekeep_python.cfg`` records the build interpreter (libpython,
+  prefix, site-packages) for native hosts;
+* ``modelDescription.xml`` is written from :mod:`lanekeep.fmi_vars`: unit
+  definitions, units, min/max, descriptions, causality/variability/initial,
+  ModelStructure (outputs without direct feedthrough; InitialUnknowns),
+  DefaultExperiment and LogCategories;
+* ``documentation/index.html`` is the folder's ``readme.md`` rendered;
+* the GUID is a hash of the content, and the zip has sorted entries and fixed
+  timestamps, so the same sources and build environment give the same bytes.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import io
+import shutil
+import site
+import subprocess
+import sys
+import sysconfig
+import tempfile
+import uuid
+import zipfile
+from pathlib import Path
+from xml.etree import ElementTree as ET
+
+from . import __version__
+from .fmi_slave import LOG_CATEGORIES
+from .fmi_vars import UNITS, VarSpec
+
+PACKAGE_DIR = Path(__file__).resolve().parent
+LOADER_SRC = PACKAGE_DIR / "native" / "fmi_loader.c"
+ZIP_DATE = (1980, 1, 1, 0, 0, 0)
+GUID_NAMESPACE = uuid.UUID("6f1c6d2e-2b55-4b7a-9a55-1a2b3c4d5e6f")
+
+
+class BuildError(RuntimeError):
+    """The FMU could not be built (no compiler, pythonfmu failure, ...)."""
+
+
+def fmi_headers() -> Path:
+    """FMPy's bundled FMI 2.0 headers."""
+    import fmpy
+    return Path(fmpy.__file__).parent / "c-code"
+
+
+def compile_loader(out: Path, cc: str = "cc") -> Path:
+    """Compile the native loader into ``out`` (a shared library)."""
+    if shutil.which(cc) is None:
+        raise BuildError(f"no C compiler '{cc}' on PATH: the native loader cannot be built")
+    cmd = [cc, "-std=c11", "-O2", "-Wall", "-Wextra", "-fPIC", "-shared", "-fvisibility=hidden",
+           "-I", str(fmi_headers()), "-o", str(out), str(LOADER_SRC), "-ldl", "-lpthread"]
+    res = subprocess.run(cmd, capture_output=True, text=True)
+    if res.returncode != 0:
+        raise BuildError(f"compiling the loader failed:\n{res.stderr}")
+    return out
+
+
+def python_config() -> str:
+    """The build interpreter, as the loader's configuration file."""
+    libdir = sysconfig.get_config_var("LIBDIR") or ""
+    soname = sysconfig.get_config_var("INSTSONAME") or ""
+    lib = ""
+    if sysconfig.get_config_var("Py_ENABLE_SHARED") and soname:
+        cand = Path(libdir) / soname
+        lib = str(cand) if cand.exists() else ""
+    paths = [p for p in site.getsitepackages() if Path(p).is_dir()]
+    return ("# lanekeep native loader: the Python this FMU runs in when the host is not Python.\n"
+            "# Override with LANEKEEP_LIBPYTHON, LANEKEEP_PYTHONHOME, LANEKEEP_PYTHONPATH.\n"
+            f"libpython={lib}\nhome={sys.base_prefix}\npath={':'.join(paths)}\n")
+
+
+def _fmt(v) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, float):
+        return repr(v)
+    return str(v)
+
+
+def model_description(model_name: str, guid: str, description: str, variables, *,
+                      continuous_outputs: bool, stop_time: float, step_size: float,
+                      author: str = "lanekeep", license: str = "MIT") -> bytes:
+    """modelDescription.xml of a co-simulation FMU from a VarSpec table."""
+    root = ET.Element("fmiModelDescription", {
+        "fmiVersion": "2.0", "modelName": model_name, "guid": guid,
+        "description": description, "author": author, "license": license,
+        "version": __version__, "generationTool": f"lanekeep {__version__} (pythonfmu)",
+        "variableNamingConvention": "structured", "numberOfEventIndicators": "0"})
+    ET.SubElement(root, "CoSimulation", {
+        "modelIdentifier": model_name, "needsExecutionTool": "true",
+        "canHandleVariableCommunicationStepSize": "true", "canInterpolateInputs": "false",
+        "maxOutputDerivativeOrder": "0", "canRunAsynchronuously": "false",
+        "canBeInstantiatedOnlyOncePerProcess": "false",
+        "canNotUseMemoryManagementFunctions": "true", "canGetAndSetFMUstate": "true",
+        "canSerializeFMUstate": "true", "providesDirectionalDerivative": "false"})
+    used = sorted({v.unit for v in variables if v.unit})
+    units = ET.SubElement(root, "UnitDefinitions")
+    for name in used:
+        u = ET.SubElement(units, "Unit", {"name": name})
+        if UNITS[name]:
+            ET.SubElement(u, "BaseUnit", {k: str(e) for k, e in UNITS[name].items()})
+    cats = ET.SubElement(root, "LogCategories")
+    for name, text in LOG_CATEGORIES.items():
+        ET.SubElement(cats, "Category", {"name": name, "description": text})
+    ET.SubElement(root, "DefaultExperiment", {"startTime": "0.0", "stopTime": _fmt(stop_time),
+                                              "stepSize": _fmt(step_size)})
+    mv = ET.SubElement(root, "ModelVariables")
+    outputs, initial_unknowns = [], []
+    for i, v in enumerate(variables):
+        var: VarSpec = v
+        attrs = {"name": var.name, "valueReference": str(i), "description": var.description,
+                 "causality": var.causality,
+                 "variability": var.variability(continuous_outputs)}
+        if var.initial is not None:
+            attrs["initial"] = var.initial
+        sv = ET.SubElement(mv, "ScalarVariable", attrs)
+        t = {}
+        if var.unit:
+            t["unit"] = var.unit
+        if var.type in ("Real", "Integer"):
+            if var.min is not None:
+                t["min"] = _fmt(var.min)
+            if var.max is not None:
+                t["max"] = _fmt(var.max)
+        if var.start is not None and var.initial != "calculated":
+            t["start"] = _fmt(var.start)
+        ET.SubElement(sv, var.type, t)
+        if var.causality == "output":
+            outputs.append(i + 1)
+            if var.initial in ("approx", "calculated"):
+                initial_unknowns.append(i + 1)
+    ms = ET.SubElement(root, "ModelStructure")
+    if outputs:
+        out = ET.SubElement(ms, "Outputs")
+        for idx in outputs:   # co-simulation: outputs change in fmi2DoStep only, no feedthrough
+            ET.SubElement(out, "Unknown", {"index": str(idx), "dependencies": ""})
+    if initial_unknowns:
+        iu = ET.SubElement(ms, "InitialUnknowns")
+        for idx in initial_unknowns:    # computed at exit from initialisation from everything
+            ET.SubElement(iu, "Unknown", {"index": str(idx)})
+    ET.indent(root, space="  ")
+    return b'<?xml version="1.0" encoding="UTF-8"?>\n' + ET.tostring(root, encoding="utf-8") \
+        + b"\n"
+
+
+def render_readme(readme: Path, title: str) -> bytes:
+    """documentation/index.html from the FMU folder's readme.md."""
+    import markdown
+
+    body = markdown.markdown(readme.read_text(encoding="utf-8"),
+                             extensions=["tables", "fenced_code"])
+    return (f"<!DOCTYPE html>\n<html><head><meta charset=\"utf-8\"><title>{title}</title>"
+            "<style>body{font-family:sans-serif;max-width:60em;margin:2em auto}"
+            "table{border-collapse:collapse}td,th{border:1px solid #999;padding:2px 6px}"
+            "code,pre{background:#f4f4f4}</style></head><body>\n"
+            f"{body}\n</body></html>\n").encode("utf-8")
+
+
+def _content_guid(entries: dict[str, bytes]) -> str:
+    h = hashlib.sha256()
+    for name in sorted(entries):
+        if name in ("modelDescription.xml", "resources/lanekeep_python.cfg"):
+            continue          # the description holds the GUID; the cfg is the host's setup
+        h.update(name.encode() + b"\0" + hashlib.sha256(entries[name]).digest())
+    h.update(entries["modelDescription.xml"])
+    return "{" + str(uuid.uuid5(GUID_NAMESPACE, h.hexdigest())) + "}"
+
+
+def write_zip(path: Path, entries: dict[str, bytes]) -> Path:
+    """A zip with sorted entries, fixed dates and modes: same entries, same bytes."""
+    with zipfile.ZipFile(path, "w") as z:
+        for name in sorted(entries):
+            info = zipfile.ZipInfo(name, ZIP_DATE)
+            info.compress_type = zipfile.ZIP_DEFLATED
+            mode = 0o755 if name.startswith("binaries/") else 0o644
+            info.external_attr = (0o100000 | mode) << 16
+            info.create_system = 3
+            z.writestr(info, entries[name])
+    return path
+
+
+def build_fmu(slave_dir: Path, out_dir: Path, slave_class, *, stop_time: float = 20.0,
+              step_size: float = 0.04) -> Path:
+    """Build ``<out_dir>/<name>.fmu`` from the slave script in ``slave_dir``.
+
+    Parameters
+    ----------
+    slave_dir : Path
+        Folder with ``<name>.py`` (the thin slave) and ``readme.md``.
+    out_dir : Path
+        Destination folder (created).
+    slave_class : type
+        The lanekeep slave base the script subclasses (for variables and texts).
+    """
+    from pythonfmu.builder import FmuBuilder
+
+    slave_dir, out_dir = Path(slave_dir).resolve(), Path(out_dir)
+    name = slave_dir.name
+    script = slave_dir / f"{name}.py"
+    if not script.is_file():
+        raise BuildError(f"no slave script {script}")
+    out_dir.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory(prefix="lanekeep_fmu_") as tmp:
+        tmp = Path(tmp)
+        staged = tmp / "lanekeep"
+        shutil.copytree(PACKAGE_DIR, staged,
+                        ignore=shutil.ignore_patterns("__pycache__", "*.pyc", "native"))
+        raw = FmuBuilder.build_FMU(script, dest=tmp / "raw", project_files=[staged])
+        with zipfile.ZipFile(raw) as z:
+            entries = {n: z.read(n) for n in z.namelist() if not n.endswith("/")}
+        so = f"binaries/linux64/{name}.so"
+        if so not in entries:
+            raise BuildError(f"pythonfmu produced no {so}")
+        entries["binaries/linux64/pythonfmu-export.so"] = entries.pop(so)
+        entries[so] = compile_loader(tmp / "loader.so").read_bytes()
+        entries["resources/lanekeep_python.cfg"] = python_config().encode()
+        readme = slave_dir / "readme.md"
+        if readme.is_file():
+            entries["documentation/index.html"] = render_readme(readme, name)
+        md = lambda guid: model_description(   # noqa: E731
+            name, guid, slave_class.description, slave_class.VARIABLES,
+            continuous_outputs=slave_class.continuous_outputs(), stop_time=stop_time,
+            step_size=step_size)
+        entries["modelDescription.xml"] = md("{00000000-0000-0000-0000-000000000000}")
+        entries["modelDescription.xml"] = md(_content_guid(entries))
+        return write_zip(out_dir / f"{name}.fmu", entries)
+
+
+def build_all(out_dir: Path, project_root: Path) -> dict[str, Path]:
+    """Build both FMUs of the project into ``out_dir``."""
+    from .fmi_controller import ControllerSlave
+    from .fmi_plant import PlantSlave
+
+    return {
+        "controller": build_fmu(project_root / "fmu_src" / "LaneKeepingController", out_dir,
+                                ControllerSlave),
+        "plant": build_fmu(project_root / "plant_models" / "BicyclePlant", out_dir, PlantSlave),
+    }
