@@ -4,7 +4,21 @@ Variables, units and ranges: lanekeep.fmi_vars.PLANT_VARIABLES.
 Mapping onto the library: lanekeep.fmi_plant.PlantSlave.
 """
 
-from lanekeep.fmi_plant import PlantSlave
+import os
+import sys
+
+# In a Python host several FMUs share one interpreter: if lanekeep was imported from
+# another FMU's extraction folder (which the host may since have deleted), look in
+# this FMU's bundled copy too.
+if "lanekeep" in sys.modules:
+    sys.modules["lanekeep"].__path__.append(os.path.join(os.path.dirname(__file__), "lanekeep"))
+
+from lanekeep.fmi_plant import PlantSlave  # noqa: E402
+
+# pythonfmu 0.7 releases, at each instantiation, one reference to this module's globals
+# that it does not own; the lanekeep loader gives it back after each fmi2Instantiate, and
+# this reserve keeps the count above zero in between (and covers hosts without the loader).
+_PYTHONFMU_GLOBALS_RESERVE = (globals(),) * 1024
 
 
 class BicyclePlant(PlantSlave):

@@ -39,6 +39,7 @@ static void *impl = NULL;
 static char load_error[CFG_LINE + 256] = "";
 static int own_python = 0;                    /* 1: we loaded libpython ourselves */
 static char cfg_home[CFG_LINE], cfg_path[CFG_LINE], cfg_lib[CFG_LINE];
+static char model_id[256] = "";               /* basename of this library = slave module */
 
 #define DECL(name) static name##TYPE *p_##name = NULL;
 DECL(fmi2GetTypesPlatform) DECL(fmi2GetVersion) DECL(fmi2SetDebugLogging)
@@ -97,6 +98,10 @@ static void load(void)
     snprintf(dir, sizeof dir, "%s", info.dli_fname);
     char *slash = strrchr(dir, '/');
     if (slash) *slash = 0; else snprintf(dir, sizeof dir, ".");
+    const char *base = strrchr(info.dli_fname, '/');
+    snprintf(model_id, sizeof model_id, "%s", base ? base + 1 : info.dli_fname);
+    char *dot = strrchr(model_id, '.');
+    if (dot) *dot = 0;
     if (!join(root, sizeof root, dir, "/../..")) {
         snprintf(load_error, sizeof load_error, "lanekeep loader: FMU path too long");
         return;
@@ -209,6 +214,31 @@ static void restore_env(const char *name, char *saved)
     else unsetenv(name);
 }
 
+/*
+ * pythonfmu 0.7's findClass() calls Py_DECREF on the borrowed result of
+ * PyModule_GetDict(slave module): every instantiation takes one reference from
+ * the module's globals, which are freed after a few instances while the module
+ * still uses them (seen as "module has no attribute <class>" on the second
+ * instance, or a crash). Give that reference back after each instantiation.
+ */
+static void compensate_findclass_decref(void)
+{
+    int (*ensure)(void) = (int (*)(void))dlsym(RTLD_DEFAULT, "PyGILState_Ensure");
+    void (*release)(int) = (void (*)(int))dlsym(RTLD_DEFAULT, "PyGILState_Release");
+    void *(*add_module)(const char *) =
+        (void *(*)(const char *))dlsym(RTLD_DEFAULT, "PyImport_AddModule");
+    void *(*get_dict)(void *) = (void *(*)(void *))dlsym(RTLD_DEFAULT, "PyModule_GetDict");
+    void (*incref)(void *) = (void (*)(void *))dlsym(RTLD_DEFAULT, "Py_IncRef");
+    if (!ensure || !release || !add_module || !get_dict || !incref || !model_id[0]) return;
+    int g = ensure();
+    void *mod = add_module(model_id);                 /* borrowed */
+    if (mod) {
+        void *dict = get_dict(mod);                   /* borrowed */
+        if (dict) incref(dict);
+    }
+    release(g);
+}
+
 FMI2_Export fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType,
                                           fmi2String guid, fmi2String resourceLocation,
                                           const fmi2CallbackFunctions *functions,
@@ -230,6 +260,7 @@ FMI2_Export fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuT
     }
     fmi2Component c = p_fmi2Instantiate(instanceName, fmuType, guid, resourceLocation,
                                         functions, visible, loggingOn);
+    if (c) compensate_findclass_decref();
     return c;
 }
 
