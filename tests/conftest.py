@@ -12,3 +12,13 @@ def vehicle():
 @pytest.fixture
 def rng():
     return np.random.default_rng(12345)
+
+
+@pytest.fixture(scope="session")
+def fmus(tmp_path_factory):
+    """Both FMUs, built once per test session into a temporary folder."""
+    from lanekeep.fmu_build import build_all
+    from fmu_helpers import ROOT
+
+    out = tmp_path_factory.mktemp("dist")
+    return build_all(out, ROOT)

@@ -28,14 +28,19 @@ def test_pd_baseline(m):
     assert 0.5 <= m["pd.peak_e_y"] <= 0.75
 
 
+# The barrier drives h to its edge 0 and holds it there, where round-off of a few ulps
+# of 1.0 (2.2e-16 each) decides the sign; -1e-12 (~4500 ulps) still means "h >= 0".
+H_ROUNDOFF = 1e-12
+
+
 def test_pd_with_barrier_holds_the_bound(runs, m):
     assert m["pd_barrier.peak_e_y"] <= 0.31
-    assert m["pd_barrier.min_h"] >= 0.0
+    assert m["pd_barrier.min_h"] >= -H_ROUNDOFF
     df = runs["pd_barrier"]
     assert df["barrier_active"].any()
     # the bound it holds is the ellipse of Eq. (25)
     h = 1 - (df["true_e_y"] / PAPER_TUNING.e_ym) ** 2 - (df["true_e_phi"] / PAPER_TUNING.e_phim) ** 2
-    assert h.min() >= 0.0
+    assert h.min() >= -H_ROUNDOFF
 
 
 def test_preview_barrier_is_silent(runs, m):

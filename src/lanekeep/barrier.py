@@ -39,8 +39,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .errors import check_range, check_shape
-from .vehicle import VehicleParams, continuous_error_model
+from .errors import check_range
+from .vehicle import VehicleParams
 
 
 @dataclass(frozen=True)
@@ -110,23 +110,38 @@ class SafetyBarrier:
 
     def h(self, x) -> float:
         """Barrier value :math:`h = 1 - x^T\\omega x`, Eq. (25)-(26)."""
-        x = np.asarray(x, dtype=float)
-        return 1.0 - (x[0] / self.e_ym) ** 2 - (x[2] / self.e_phim) ** 2
+        return 1.0 - (float(x[0]) / self.e_ym) ** 2 - (float(x[2]) / self.e_phim) ** 2
 
     def constraint(self, x, vx: float, c_R: float, vehicle: VehicleParams, dt: float
                    ) -> tuple[float, float, float]:
-        """Return ``(b, Phi_hat, h)`` of the linear constraint ``b*delta <= Phi_hat``, Eq. (33)."""
-        x = check_shape("x", x, (4,))
-        dt = check_range("dt", dt, 0.0, None, low_open=True)
-        Ao, Bo, Do = continuous_error_model(vehicle, vx)
-        we = self.omega_e
-        h = self.h(x)
-        xwe = x @ we
-        qdot = (x[1] / self.e_ym) ** 2 + (x[3] / self.e_phim) ** 2   # xdot' w xdot
-        phi_hat = ((self.gamma * (h - self.epsilon) - 2.0 * float(xwe @ x)) / dt
-                   - float(xwe @ Ao @ x) - float(xwe @ Do) * c_R - qdot)
-        b = float(xwe @ Bo)
-        return b, float(phi_hat), h
+        r"""Return ``(b, Phi_hat, h)`` of the linear constraint ``b*delta <= Phi_hat``, Eq. (33).
+
+        Computed in scalars: :math:`x^T\omega_e v = x_1 v_2/e_{ym}^2 + x_3 v_4/e_{\varphi m}^2`
+        (1-based), so only rows 2 and 4 of :math:`A_o, B_o, D_o` enter; the tests check
+        this against the matrix form.
+        """
+        if len(x) != 4:
+            raise ValueError(f"x must have 4 entries (e_y, de_y, e_phi, de_phi), got {len(x)}")
+        if not dt > 0.0:
+            raise ValueError(f"dt must lie in (0, inf), got {dt!r}")
+        if not vx > 0.0 or not math.isfinite(vx):
+            raise ValueError(f"vx must lie in (0, inf), got {vx!r}")
+        x0, x1, x2, x3 = (float(v) for v in x)
+        m, Iz = vehicle.m, vehicle.Iz
+        s1, s2, s3 = vehicle.sigma
+        ay = 1.0 / self.e_ym ** 2
+        ap = 1.0 / self.e_phim ** 2
+        a1x = -s1 / (m * vx) * x1 + s1 / m * x2 + s2 / (m * vx) * x3      # (A_o x)_2
+        a3x = s2 / (Iz * vx) * x1 - s2 / Iz * x2 + s3 / (Iz * vx) * x3    # (A_o x)_4
+        b1, b3 = 2.0 * vehicle.Caf / m, 2.0 * vehicle.lf * vehicle.Caf / Iz
+        d1, d3 = s2 / m - vx * vx, s3 / Iz
+        h = 1.0 - ay * x0 * x0 - ap * x2 * x2
+        xwex = ay * x0 * x1 + ap * x2 * x3                                 # x' w_e x
+        qdot = ay * x1 * x1 + ap * x3 * x3                                 # xdot' w xdot
+        phi_hat = ((self.gamma * (h - self.epsilon) - 2.0 * xwex) / dt
+                   - (ay * x0 * a1x + ap * x2 * a3x) - (ay * x0 * d1 + ap * x2 * d3) * c_R - qdot)
+        b = ay * x0 * b1 + ap * x2 * b3
+        return b, phi_hat, h
 
     def supervise(self, delta_star: float, x, vx: float, c_R: float, vehicle: VehicleParams,
                   dt: float) -> BarrierResult:

@@ -171,7 +171,7 @@ class Measurement:
     vy: float = 0.0
 
 
-@dataclass(frozen=True)
+@dataclass(slots=True)
 class Command:
     """Output of one step with its parts (all angles front-wheel, rad)."""
 
@@ -298,7 +298,7 @@ class LaneKeepingController:
         msgs: list[str] = []
         status = STATUS_OK
         vx, r, vy = meas.vx, meas.yaw_rate, meas.vy
-        if not all(math.isfinite(float(v)) for v in (vx, r, vy)):
+        if not math.isfinite(vx + r + vy):      # NaN or inf in any of them
             msgs.append(f"rejected vehicle inputs vx={vx!r}, yaw_rate={r!r}, vy={vy!r}: "
                         "holding the last command")
             return self._hold(STATUS_REJECTED, msgs)
@@ -326,7 +326,7 @@ class LaneKeepingController:
             if cp.size < need:
                 msgs.append(f"c_preview holds {cp.size} samples, N+1={need} needed: ignored")
                 status = STATUS_REJECTED
-            elif not np.all(np.isfinite(cp[:need])):
+            elif not math.isfinite(cp[:need].sum()):
                 msgs.append("rejected non-finite c_preview samples: feedforward from the camera")
                 status = STATUS_REJECTED
             else:
@@ -379,11 +379,11 @@ class LaneKeepingController:
         d_star = d_fb + d_ff
 
         # barrier (Eq. 33-35)
-        h = self._barrier.h(x)
-        d_bar, active, d_sup = math.inf, False, d_star
         if tun.barrier_enabled and not lost_long:
             res = self._barrier.supervise(d_star, x, vx, c_now, s.vehicle, s.dt)
             h, d_bar, active, d_sup = res.h, res.delta_bar, res.active, res.delta
+        else:
+            h, d_bar, active, d_sup = self._barrier.h(x), math.inf, False, d_star
             if active:
                 msgs.append(f"barrier intervened: h={h:.4f}, delta*={d_star:.5f} -> "
                             f"{d_sup:.5f} rad")

@@ -7,7 +7,7 @@ master applies over [t_k, t_k + h]. See ``fmu_src/LaneKeepingController/readme.m
 
 from __future__ import annotations
 
-import math
+import operator
 
 import numpy as np
 from pythonfmu.enums import Fmi2Status
@@ -38,7 +38,7 @@ class ControllerSlave(SpecSlave):
         self.ctrl: LaneKeepingController | None = None
         self._last_status = STATUS_OK
         self._last_active = False
-        self._preview_names = [f"c_preview[{j}]" for j in range(N_MAX + 1)]
+        self._preview = operator.itemgetter(*(f"c_preview[{j}]" for j in range(N_MAX + 1)))
 
     # -------------------------------------------------------------- mapping
     def tuning(self) -> Tuning:
@@ -64,7 +64,7 @@ class ControllerSlave(SpecSlave):
             return MarkerObservation(v[f"{side}_ey"], v[f"{side}_ephi"], v[f"{side}_c"],
                                      v[f"{side}_dc"], v[f"{side}_quality"], v[f"{side}_range"])
 
-        c = np.fromiter((v[n] for n in self._preview_names), float, N_MAX + 1)
+        c = np.array(self._preview(v))
         return Measurement(marker("left"), marker("right"), c, v["vx"], v["yaw_rate"], v["vy"])
 
     def publish(self, cmd: Command) -> None:

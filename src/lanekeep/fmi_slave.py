@@ -9,6 +9,8 @@ What it adds to pythonfmu, in the manner of the Modelica Reference-FMUs:
   ``fmi2Discard`` for that call (pythonfmu itself ignores a setter's result and
   turns an exception into ``fmi2Fatal``, so nothing here raises);
 * tunable parameters are applied at the next ``fmi2DoStep`` (:meth:`apply_tuning`);
+* no exception reaches pythonfmu (which would return ``fmi2Fatal`` and then free
+  the instance twice): a failure is logged and the step refused with ``fmi2Discard``;
 * communication steps are counted: ``t = t0 + k*dt``, and a step must be a whole
   number of the model's sample times;
 * ``fmi2GetFMUstate``/``fmi2SerializeFMUstate`` cover all internal state through
@@ -62,6 +64,9 @@ class SpecSlave(Fmi2Slave):
         self.t0 = 0.0
         for spec in self.VARIABLES:
             self._register(spec)
+        self._real_inputs = {i: s.name for i, s in enumerate(self.VARIABLES)
+                             if s.kind == "input" and s.type == "Real"}
+        self._input_lists: dict[tuple, list[str]] = {}
 
     # ------------------------------------------------------------ registration
     def _register(self, spec: VarSpec) -> None:
@@ -85,11 +90,15 @@ class SpecSlave(Fmi2Slave):
         """Log why a call was refused and raise the ``last_set_refused`` flag."""
         self.values["last_set_refused"] = 1
         cat = "logStatusDiscard" if status == Fmi2Status.discard else "logStatusWarning"
-        self.log(f"[{self.instance_name}] {reason}", status, cat)
+        self._emit(reason, status, cat)
 
     def note(self, msg: str, status: Fmi2Status = Fmi2Status.ok) -> None:
         cat = "logStatusWarning" if status == Fmi2Status.warning else "logAll"
-        self.log(f"[{self.instance_name}] {msg}", status, cat)
+        self._emit(msg, status, cat)
+
+    def _emit(self, msg: str, status: Fmi2Status, category: str) -> None:
+        # pythonfmu hands the text to the host logger as its printf format: escape '%'
+        self.log(f"[{self.instance_name}] {msg}".replace("%", "%%"), status, category)
 
     def _write(self, spec: VarSpec, value: Any) -> None:
         name = spec.name
@@ -146,8 +155,17 @@ class SpecSlave(Fmi2Slave):
         return p if p.is_absolute() else Path(self.resources or ".") / p
 
     def set_real(self, vrs, values):
+        """Real inputs take the fast path (a master sends the same list every step);
+        everything else goes through the checks of :meth:`_write`."""
         self.values["last_set_refused"] = 0
-        super().set_real(vrs, values)
+        key = tuple(vrs)
+        names = self._input_lists.get(key)
+        if names is None:
+            names = [self._real_inputs.get(vr) for vr in key]
+            if None in names or len(self._input_lists) >= 16:
+                return super().set_real(vrs, values)
+            self._input_lists[key] = names
+        self.values.update(zip(names, values))
 
     def set_integer(self, vrs, values):
         self.values["last_set_refused"] = 0
@@ -177,6 +195,9 @@ class SpecSlave(Fmi2Slave):
         except ValueError as exc:
             self.config_error = f"parameters inconsistent, the model cannot run: {exc}"
             self.refuse(self.config_error)
+        except Exception as exc:    # noqa: BLE001 - never let pythonfmu see it (fatal)
+            self.config_error = f"initialisation failed: {type(exc).__name__}: {exc}"
+            self.refuse(self.config_error)
 
     def do_step(self, current_time: float, step_size: float) -> bool:
         self.values["last_set_refused"] = 0
@@ -193,10 +214,17 @@ class SpecSlave(Fmi2Slave):
         if abs(current_time - expected) > 1e-6 * max(1.0, abs(expected)):
             self.note(f"step starts at t = {current_time!r} s, {self.k} steps counted give "
                       f"{expected!r} s; using the counted time", Fmi2Status.warning)
-        if self.tuning_dirty:
-            self.tuning_dirty = False
-            self.apply_tuning()
-        self.model_step(n)
+        try:
+            if self.tuning_dirty:
+                self.tuning_dirty = False
+                self.apply_tuning()
+            self.model_step(n)
+        except Exception as exc:    # noqa: BLE001 - an exception would be fmi2Fatal, and
+            # pythonfmu then frees the instance twice: refuse this and every later step
+            self.config_error = (f"step at t = {current_time!r} s failed, the instance cannot "
+                                 f"continue: {type(exc).__name__}: {exc}")
+            self.refuse(self.config_error)
+            return False
         self.k += n
         return True
 

@@ -288,3 +288,41 @@ PLANT_VARIABLES: tuple[VarSpec, ...] = tuple([
     VarSpec("curvature", "Real", "output", None, "road curvature at s", "1/m"),
     VarSpec("a_y", "Real", "output", None, "lateral acceleration", "m/s2"),
 ])
+
+
+BEGIN, END = "<!-- variables:begin -->", "<!-- variables:end -->"
+
+
+def markdown_table(variables, continuous_outputs: bool) -> str:
+    """The variables as a markdown table (for the FMU folders' readme.md)."""
+    rows = ["| vr | name | causality | variability | type | unit | start | min | max | "
+            "description |", "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+    for i, v in enumerate(variables):
+        start = "" if v.start is None else (f"{v.start:.6g}" if isinstance(v.start, float)
+                                            else str(v.start))
+        rng = [("" if x is None else f"{x:g}") for x in (v.min, v.max)]
+        rows.append(f"| {i} | `{v.name}` | {v.causality} | {v.variability(continuous_outputs)} "
+                    f"| {v.type} | {v.unit or ''} | {start} | {rng[0]} | {rng[1]} | "
+                    f"{v.description} |")
+    return "\n".join(rows)
+
+
+def readme_with_table(text: str, variables, continuous_outputs: bool) -> str:
+    """``text`` with the part between the variables markers replaced by the table."""
+    a, b = text.index(BEGIN) + len(BEGIN), text.index(END)
+    return text[:a] + "\n" + markdown_table(variables, continuous_outputs) + "\n" + text[b:]
+
+
+if __name__ == "__main__":
+    import sys
+    from pathlib import Path
+
+    from .fmi_controller import ControllerSlave
+    from .fmi_plant import PlantSlave
+
+    root = Path(sys.argv[1] if len(sys.argv) > 1 else ".")
+    for path, slave in ((root / "fmu_src/LaneKeepingController/readme.md", ControllerSlave),
+                        (root / "plant_models/BicyclePlant/readme.md", PlantSlave)):
+        path.write_text(readme_with_table(path.read_text(), slave.VARIABLES,
+                                          slave.continuous_outputs()))
+        print(f"updated {path}")

@@ -26,13 +26,13 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 from .errors import check_range
 
 
-@dataclass(frozen=True)
-class MarkerObservation:
-    """One lane marker as the camera reports it (camera frame, Eq. 1).
+class MarkerObservation(NamedTuple):
+    """One lane marker as the camera reports it (camera frame, Eq. 1); immutable.
 
     Attributes
     ----------
@@ -58,8 +58,9 @@ class MarkerObservation:
     range: float = 40.0
 
     def is_finite(self) -> bool:
-        return all(math.isfinite(v) for v in (self.ey, self.ephi, self.c, self.dc,
-                                              self.quality, self.range))
+        # a NaN or an infinity makes the sum non-finite (inf - inf is NaN); so would an
+        # overflow of absurd magnitudes (> 1e307), which is rejected alike
+        return math.isfinite(self.ey + self.ephi + self.c + self.dc + self.quality + self.range)
 
 
 @dataclass(frozen=True)
@@ -133,20 +134,21 @@ class LaneFusion:
             if 1.0 <= width <= 10.0:          # a plausible measurement updates the memory
                 self.width = width
         half = 0.5 * self.width
-
-        def centred(o: MarkerObservation, shift: float) -> tuple[float, float, float, float]:
-            return (o.ey - p.d_s * o.ephi + shift, o.ephi, o.c, o.dc)   # Eq. (3), then offset
-
+        # Eq. (3) moves each offset to the c.g.; then the marker is shifted to the centre
         if use_l and use_r:
             mu = left.quality / (left.quality + right.quality)
-            L, R = centred(left, -half), centred(right, half)
-            ey, ephi, c, dc = (mu * a + (1.0 - mu) * b for a, b in zip(L, R))   # Eq. (5)
+            nu = 1.0 - mu
+            ey = mu * (left.ey - p.d_s * left.ephi - half) + nu * (right.ey - p.d_s * right.ephi
+                                                                    + half)       # Eq. (5)
+            ephi = mu * left.ephi + nu * right.ephi
+            c = mu * left.c + nu * right.c
+            dc = mu * left.dc + nu * right.dc
             sides = 2
         elif use_l:
-            ey, ephi, c, dc = centred(left, -half)                              # Eq. (4)
-            mu, sides = 1.0, 1
+            ey, ephi, c, dc = left.ey - p.d_s * left.ephi - half, left.ephi, left.c, left.dc
+            mu, sides = 1.0, 1                                                    # Eq. (4)
         elif use_r:
-            ey, ephi, c, dc = centred(right, half)
+            ey, ephi, c, dc = right.ey - p.d_s * right.ephi + half, right.ephi, right.c, right.dc
             mu, sides = 0.0, 1
         else:
             return None

@@ -25,7 +25,7 @@ from __future__ import annotations
 import copy
 import math
 from collections import deque
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 
 import numpy as np
 from scipy.integrate import solve_ivp
@@ -243,6 +243,12 @@ class BicyclePlant(Plant):
         self._update_projection()
 
 
+#: A marker is seen only where it lies within this lateral distance of the camera axis, m.
+MARKER_VIEW_HALF_WIDTH = 15.0
+#: The cubic of Eq. (1) is fitted only to at least this many points spanning this far, m.
+MIN_FIT_POINTS, MIN_FIT_SPAN = 8, 5.0
+
+
 @dataclass(frozen=True)
 class CameraParams:
     """Camera model parameters.
@@ -311,7 +317,7 @@ class Camera:
         n = int(round(self.params.latency / self.dt))
         self._buffer: deque = deque(maxlen=n + 1)
 
-    def _ideal(self, plant: Plant) -> tuple[tuple[float, float, float, float], ...]:
+    def _ideal(self, plant: Plant) -> tuple[tuple[float, float, float, float] | None, ...]:
         p, out = self.params, plant.outputs()
         half = 0.5 * p.lane_width
         xs = np.arange(0.0, p.range + 1e-9, 0.5)
@@ -332,7 +338,10 @@ class Camera:
             mx, my = X - sgn * half * np.sin(th), Y + sgn * half * np.cos(th)
             lx = (mx - cx) * math.cos(out.psi) + (my - cy) * math.sin(out.psi)
             ly = -(mx - cx) * math.sin(out.psi) + (my - cy) * math.cos(out.psi)
-            keep = (lx >= 0.0) & (lx <= p.range)
+            keep = (lx >= 0.0) & (lx <= p.range) & (np.abs(ly) <= MARKER_VIEW_HALF_WIDTH)
+            if keep.sum() < MIN_FIT_POINTS or np.ptp(lx[keep]) < MIN_FIT_SPAN:
+                res.append(None)                 # not in view (e.g. the car left the road)
+                continue
             a0, a1, a2, a3 = np.polynomial.polynomial.polyfit(lx[keep], ly[keep], 3)
             res.append((float(a0), float(a1), float(2.0 * a2), float(6.0 * a3)))
         return tuple(res)
@@ -346,12 +355,13 @@ class Camera:
             if s0 <= s <= s1:
                 quality = min(quality, q)
         sides = []
-        for ey, ephi, c, dc in self._ideal(plant):
-            noise = self.rng.standard_normal(3)
-            drop = self.rng.random() < p.dropout
-            if drop or quality <= 0.0:
+        for ideal in self._ideal(plant):
+            noise = self.rng.standard_normal(3)      # drawn for every side: the stream
+            drop = self.rng.random() < p.dropout     # does not depend on what is seen
+            if ideal is None or drop or quality <= 0.0:
                 sides.append(None)
                 continue
+            ey, ephi, c, dc = ideal
             sides.append(MarkerObservation(ey + p.noise_ey * noise[0],
                                            ephi + p.noise_ephi * noise[1],
                                            c + p.noise_c * noise[2], dc, quality, p.range))
@@ -360,7 +370,7 @@ class Camera:
 
     def get_state(self) -> dict:
         """Generator state and latency buffer, as JSON-compatible values."""
-        buf = [[None if o is None else asdict(o) for o in sides] for sides in self._buffer]
+        buf = [[None if o is None else o._asdict() for o in sides] for sides in self._buffer]
         return {"rng": copy.deepcopy(self.rng.bit_generator.state), "buffer": buf}
 
     def set_state(self, st: dict) -> None:

@@ -21,6 +21,7 @@ Eq. (24), :math:`\delta = -K_b x`.
 
 from __future__ import annotations
 
+import bisect
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -276,6 +277,8 @@ class GainTable:
             raise ParameterError("speeds must be a strictly increasing 1-D grid of at least two "
                                  f"positive speeds, got {speeds.tolist()}")
         self.speeds = speeds
+        self._speed_list = speeds.tolist()
+        self._last_vx, self._last = None, None
         self.designs = [design_preview(vehicle, v, Q, R, N, dt) for v in speeds]
         self.Kb = np.array([g.Kb for g in self.designs])
         self.Kf = np.array([g.Kf for g in self.designs])
@@ -298,10 +301,18 @@ class GainTable:
         ParameterError
             If ``vx`` lies outside the grid (no extrapolation).
         """
-        vx = check_range("vx", vx, self.v_low, self.v_high)
-        i = int(np.searchsorted(self.speeds, vx, side="right")) - 1
-        i = min(max(i, 0), self.speeds.size - 2)
-        w = (vx - self.speeds[i]) / (self.speeds[i + 1] - self.speeds[i])
+        if vx == self._last_vx:                         # constant speed: same gains
+            return self._last
+        self._last = self._interpolate(vx)
+        self._last_vx = vx
+        return self._last
+
+    def _interpolate(self, vx: float) -> tuple[np.ndarray, np.ndarray, float, float]:
+        if not self.v_low <= vx <= self.v_high:        # also refuses NaN
+            check_range("vx", vx, self.v_low, self.v_high)
+        sp = self._speed_list
+        i = min(max(bisect.bisect_right(sp, vx) - 1, 0), len(sp) - 2)
+        w = (vx - sp[i]) / (sp[i + 1] - sp[i])
         if w == 0.0:
             return self.Kb[i], self.Kf[i], float(self.Kc[i]), float(self.Kcd[i])
         if w == 1.0:

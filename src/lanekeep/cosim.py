@@ -1,0 +1,310 @@
+"""FMPy-based master coupling the controller and plant FMUs.
+
+Master algorithm (Gauss-Seidel, fixed communication step ``dt``, counted steps
+``t_k = t0 + k*dt``):
+
+* initialisation: both FMUs are instantiated, parameters set, initialised; the
+  plant publishes its outputs at t0 in ``fmi2ExitInitializationMode``;
+* step k: (1) plant outputs at t_k -> controller inputs (all same-name
+  connections); (2) ``controller.doStep(t_k, dt)`` computes delta_k from them;
+  (3) ``delta`` -> plant input; (4) record; (5) ``plant.doStep(t_k, dt)``
+  integrates [t_k, t_k+1] with delta_k held.
+
+This is the loop of :func:`lanekeep.loop.run_closed_loop`, so an FMU run equals the
+in-process run (the tests check it bit for bit). A Jacobi master (both FMUs
+stepped on the outputs of t_{k-1}) would instead delay the command by one step.
+
+Three levels, as in FMPy: :class:`FMUInstance` (an FMU2Slave with names),
+:class:`CoSimulation` (the coupled system), :func:`simulate_system` (one call).
+"""
+
+from __future__ import annotations
+
+import logging
+import shutil
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Iterable, Mapping
+
+import numpy as np
+import pandas as pd
+
+from .loop import COLUMNS
+
+log = logging.getLogger(__name__)
+
+
+class CosimError(RuntimeError):
+    """The coupled simulation could not be set up or run."""
+
+
+@dataclass
+class FMUInstance:
+    """One FMU (extracted to a temporary folder) with access by variable name."""
+
+    path: Path
+    name: str
+    messages: list[tuple[int, str]] = field(default_factory=list)
+
+    def __post_init__(self) -> None:
+        from fmpy import extract, read_model_description
+        from fmpy.fmi2 import FMU2Slave
+
+        self.path = Path(self.path)
+        self.md = read_model_description(str(self.path))
+        if self.md.coSimulation is None:
+            raise CosimError(f"{self.path} has no co-simulation interface")
+        self._dir = tempfile.mkdtemp(prefix=f"lanekeep_{self.name}_")
+        extract(str(self.path), self._dir)
+        self.vars = {v.name: v for v in self.md.modelVariables}
+        self.slave = FMU2Slave(guid=self.md.guid, unzipDirectory=self._dir,
+                               modelIdentifier=self.md.coSimulation.modelIdentifier,
+                               instanceName=self.name)
+        self.slave.instantiate(loggingOn=True, callbacks=self._callbacks())
+
+    def _callbacks(self):
+        """A callback struct of this instance's own.
+
+        FMPy's default struct and its printf proxy are process-global, so with two
+        FMUs every message would reach the last logger registered. pythonfmu passes
+        the whole message as the format string, so no formatting is needed here.
+        """
+        from fmpy import calloc, free
+        from fmpy.fmi2 import (fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
+                               fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
+        out = logging.getLogger(f"lanekeep.fmu.{self.name}")
+
+        def logger(env, instance, status, category, message):
+            text = message.decode("utf-8", "replace") if isinstance(message, bytes) else message
+            text = str(text).replace("%%", "%")      # the slaves escape % for printf hosts
+            self.messages.append((int(status), text))
+            out.log(logging.INFO if status == 0 else logging.WARNING if status == 1
+                    else logging.ERROR, text)
+
+        cb = fmi2CallbackFunctions()
+        cb.logger = fmi2CallbackLoggerTYPE(logger)
+        cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+        cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+        self._cb = cb                  # keep alive while the FMU may call it
+        return cb
+
+    # -- names ---------------------------------------------------------------
+    def vr(self, names: Iterable[str]) -> list[int]:
+        try:
+            return [self.vars[n].valueReference for n in names]
+        except KeyError as exc:
+            raise CosimError(f"{self.name} has no variable {exc.args[0]!r}") from None
+
+    def names(self, causality: str, type_: str | None = None) -> list[str]:
+        return [v.name for v in self.md.modelVariables if v.causality == causality
+                and (type_ is None or v.type == type_)]
+
+    def set(self, values: Mapping[str, object]) -> None:
+        """Set variables by name (grouped by type into one FMI call each)."""
+        groups: dict[str, tuple[list[int], list]] = {}
+        for n, val in values.items():
+            if n not in self.vars:
+                raise CosimError(f"{self.name} has no variable {n!r}")
+            t = self.vars[n].type
+            g = groups.setdefault(t, ([], []))
+            g[0].append(self.vars[n].valueReference)
+            g[1].append(val)
+        from fmpy.fmi1 import FMICallException
+
+        for t, (vrs, vals) in groups.items():
+            seen = len(self.messages)
+            try:
+                if t == "Real":
+                    self.slave.setReal(vrs, [float(v) for v in vals])
+                elif t in ("Integer", "Enumeration"):
+                    self.slave.setInteger(vrs, [int(v) for v in vals])
+                elif t == "Boolean":
+                    self.slave.setBoolean(vrs, [bool(v) for v in vals])
+                else:
+                    self.slave.setString(vrs, [str(v) for v in vals])
+            except FMICallException as exc:
+                why = "; ".join(m for _, m in self.messages[seen:]) or str(exc)
+                raise CosimError(f"{self.name} refused a value: {why}") from None
+
+    def get(self, names: list[str]) -> list:
+        """Values of ``names`` in order (one FMI call per type)."""
+        out: list = [None] * len(names)
+        by_type: dict[str, list[int]] = {}
+        for i, n in enumerate(names):
+            if n not in self.vars:
+                raise CosimError(f"{self.name} has no variable {n!r}")
+            by_type.setdefault(self.vars[n].type, []).append(i)
+        for t, idx in by_type.items():
+            vrs = [self.vars[names[i]].valueReference for i in idx]
+            vals = (self.slave.getReal(vrs) if t == "Real" else
+                    self.slave.getInteger(vrs) if t in ("Integer", "Enumeration") else
+                    self.slave.getBoolean(vrs) if t == "Boolean" else self.slave.getString(vrs))
+            for i, v in zip(idx, vals):
+                out[i] = v
+        return out
+
+    def close(self) -> None:
+        try:
+            self.slave.terminate()
+        except Exception:          # noqa: BLE001 - already failed; free regardless
+            pass
+        try:
+            self.slave.freeInstance()
+        finally:
+            shutil.rmtree(self._dir, ignore_errors=True)
+
+
+class RealTransfer:
+    """Copy Real outputs of one FMU to Real inputs of another through preallocated
+    ctypes arrays (fmi2GetReal into the buffer, fmi2SetReal from it), as a native
+    master does: no Python list per step."""
+
+    def __init__(self, src: FMUInstance, src_names: list[str], dst: FMUInstance,
+                 dst_names: list[str]) -> None:
+        from fmpy.fmi2 import fmi2Real, fmi2ValueReference
+
+        n = len(src_names)
+        self.src, self.dst, self.n = src.slave, dst.slave, n
+        self.vr_src = (fmi2ValueReference * n)(*src.vr(src_names))
+        self.vr_dst = (fmi2ValueReference * n)(*dst.vr(dst_names))
+        self.buf = (fmi2Real * n)()
+
+    def get(self) -> None:
+        """fmi2GetReal of the source outputs into the buffer."""
+        self.src.fmi2GetReal(self.src.component, self.vr_src, self.n, self.buf)
+
+    def put(self) -> None:
+        """fmi2SetReal of the buffer into the destination inputs."""
+        self.dst.fmi2SetReal(self.dst.component, self.vr_dst, self.n, self.buf)
+
+    def __call__(self) -> None:
+        self.get()
+        self.put()
+
+
+class CoSimulation:
+    """Controller and plant FMUs coupled by name at a fixed communication step.
+
+    Parameters
+    ----------
+    controller, plant : path
+        The two FMUs.
+    controller_parameters, plant_parameters : mapping
+        Start values set before initialisation (names as in the FMUs).
+    dt : float
+        Communication step, s (default 0.04, the controller's sample time).
+    record : list of str, optional
+        Variables to record (default :data:`lanekeep.loop.COLUMNS`); a name is looked up
+        in the controller's outputs first, then the plant's.
+    """
+
+    def __init__(self, controller, plant, *, controller_parameters: Mapping | None = None,
+                 plant_parameters: Mapping | None = None, dt: float = 0.04,
+                 record: list[str] | None = None, start_time: float = 0.0) -> None:
+        self.dt, self.t0 = float(dt), float(start_time)
+        self.ctrl = FMUInstance(Path(controller), "controller")
+        try:
+            self.plant = FMUInstance(Path(plant), "plant")
+        except Exception:
+            self.ctrl.close()
+            raise
+        try:
+            self._links = [n for n in self.ctrl.names("input") if n in self.plant.vars
+                           and self.plant.vars[n].causality == "output"]
+            if "delta" not in self.plant.vars:
+                raise CosimError("the plant FMU has no input 'delta'")
+            self._xfer = RealTransfer(self.plant, self._links, self.ctrl, self._links)
+            self._xdelta = RealTransfer(self.ctrl, ["delta"], self.plant, ["delta"])
+            self.record = list(record) if record is not None else \
+                [c for c in COLUMNS if c != "time"]
+            self._rec = []
+            for n in self.record:
+                if n in self.ctrl.vars and self.ctrl.vars[n].causality == "output":
+                    self._rec.append((self.ctrl, n))
+                elif n in self.plant.vars:
+                    self._rec.append((self.plant, n))
+                else:
+                    raise CosimError(f"cannot record {n!r}: neither FMU has it")
+            for fmu, params in ((self.ctrl, controller_parameters),
+                                (self.plant, plant_parameters)):
+                fmu.slave.setupExperiment(startTime=self.t0)
+                fmu.slave.enterInitializationMode()
+                if params:
+                    fmu.set(dict(params))
+                fmu.slave.exitInitializationMode()
+            self.k = 0
+        except Exception:
+            self.close()
+            raise
+
+    def _record_row(self) -> list:
+        row = [self.t0 + self.k * self.dt]
+        groups: dict[int, list[str]] = {}
+        for fmu, n in self._rec:
+            groups.setdefault(id(fmu), []).append(n)
+        values = {}
+        for fmu in (self.ctrl, self.plant):
+            names = groups.get(id(fmu), [])
+            if names:
+                values.update({(id(fmu), n): v for n, v in zip(names, fmu.get(names))})
+        row += [values[(id(fmu), n)] for fmu, n in self._rec]
+        return row
+
+    def step(self, record: bool = True) -> list | None:
+        """One communication step (see the module docstring); returns the record at t_k."""
+        t = self.t0 + self.k * self.dt
+        self._xfer()
+        self.ctrl.slave.doStep(currentCommunicationPoint=t, communicationStepSize=self.dt)
+        self._xdelta()
+        row = self._record_row() if record else None
+        self.plant.slave.doStep(currentCommunicationPoint=t, communicationStepSize=self.dt)
+        self.k += 1
+        return row
+
+    def run(self, stop_time: float, progress: bool = False) -> pd.DataFrame:
+        """Run to ``stop_time`` and return the record, one row per step (t_k, k = 0..n)."""
+        n = int(round((stop_time - self.t0) / self.dt))
+        rows = []
+        rng = range(n + 1)
+        if progress:
+            from tqdm import tqdm
+            rng = tqdm(rng, desc="co-simulation", unit="step")
+        for k in rng:
+            if k < n:
+                rows.append(self.step())
+            else:   # last row: controller at t_n, no plant step after it
+                t = self.t0 + self.k * self.dt
+                self._xfer()
+                self.ctrl.slave.doStep(currentCommunicationPoint=t,
+                                       communicationStepSize=self.dt)
+                self._xdelta()
+                rows.append(self._record_row())
+        df = pd.DataFrame(rows, columns=["time"] + self.record)
+        for col in df.columns:
+            if df[col].map(type).eq(bool).all():
+                df[col] = df[col].astype(bool)
+        if "status" in df:
+            df["status"] = df["status"].astype(int)
+        return df
+
+    def close(self) -> None:
+        for fmu in (getattr(self, "ctrl", None), getattr(self, "plant", None)):
+            if fmu is not None:
+                fmu.close()
+
+    def __enter__(self) -> "CoSimulation":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+def simulate_system(controller, plant, stop_time: float = 20.0, *, dt: float = 0.04,
+                    controller_parameters: Mapping | None = None,
+                    plant_parameters: Mapping | None = None, record: list[str] | None = None,
+                    progress: bool = False) -> pd.DataFrame:
+    """One call, in the style of ``fmpy.simulate_fmu``: couple, run, return the record."""
+    with CoSimulation(controller, plant, controller_parameters=controller_parameters,
+                      plant_parameters=plant_parameters, dt=dt, record=record) as sim:
+        return sim.run(stop_time, progress=progress)
