@@ -1,14 +1,16 @@
 #!/usr/bin/env python3
-"""Build dist/LaneKeepingController.fmu and dist/BicyclePlant.fmu (thin: calls lanekeep).
+"""Build dist/LaneKeepingController.fmu, dist/BicyclePlant.fmu and dist/LaneKeeping.ssp.
 
-Usage: python build_fmu.py [--out DIR]
+Thin: calls lanekeep.fmu_build and lanekeep.ssp. Usage: python build_fmu.py [--out DIR]
 """
 
 import argparse
 import sys
 from pathlib import Path
 
+from lanekeep.archive import ArchiveError
 from lanekeep.fmu_build import BuildError, build_all
+from lanekeep.ssp import SSPError, pack_ssp
 
 
 def main(argv=None) -> int:
@@ -18,7 +20,8 @@ def main(argv=None) -> int:
     root = Path(__file__).resolve().parent
     try:
         built = build_all(Path(args.out), root)
-    except BuildError as exc:
+        built["ssp"] = pack_ssp(root / "ssp", built, Path(args.out) / "LaneKeeping.ssp")
+    except (BuildError, SSPError, ArchiveError) as exc:
         print(f"build_fmu: {exc}", file=sys.stderr)
         return 1
     for path in built.values():

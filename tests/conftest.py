@@ -22,3 +22,12 @@ def fmus(tmp_path_factory):
 
     out = tmp_path_factory.mktemp("dist")
     return build_all(out, ROOT)
+
+
+@pytest.fixture(scope="session")
+def ssp_package(fmus, tmp_path_factory):
+    """dist/LaneKeeping.ssp, packed from ssp/ and the session's FMUs."""
+    from lanekeep.ssp import pack_ssp
+    from fmu_helpers import ROOT
+
+    return pack_ssp(ROOT / "ssp", fmus, tmp_path_factory.mktemp("ssp") / "LaneKeeping.ssp")

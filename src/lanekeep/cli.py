@@ -10,7 +10,7 @@ import sys
 def _cmd_paper(args) -> int:
     from .paper import reproduce
 
-    res = reproduce(args.out)
+    res = reproduce(args.out, ssp=args.ssp)
     print(f"wrote {args.out}/fig3.png, fig4.png, fig6.png, fig6.csv, summary.md")
     m = res["metrics"]
     print(f"preview peak e_y {m['preview.peak_e_y']:.3f} m, PD {m['pd.peak_e_y']:.3f} m, "
@@ -18,20 +18,79 @@ def _cmd_paper(args) -> int:
     return 0
 
 
+def _project_root():
+    from pathlib import Path
+    here = Path(__file__).resolve()
+    for parent in here.parents:
+        if (parent / "fmu_src").is_dir() and (parent / "plant_models").is_dir():
+            return parent
+    raise OSError("the FMU sources (fmu_src/, plant_models/) are not found: run from a "
+                  "checkout of lanekeep")
+
+
+def _cmd_simulate(args) -> int:
+    from pathlib import Path
+
+    from .plots import plot_run
+    from .ssp import run_ssp
+
+    out = Path(args.out)
+    df = run_ssp(Path(args.ssp), args.parameter_set, args.stop_time,
+                 plant_parameter_set=args.plant_parameter_set, algorithm=args.algorithm,
+                 progress=not args.quiet)
+    out.mkdir(parents=True, exist_ok=True)
+    name = args.parameter_set or "default"
+    csv = out / f"{name}.csv"
+    df.to_csv(csv, index=False)
+    png = plot_run(df, out / f"{name}.png", title=f"{Path(args.ssp).name}: {name}")
+    print(f"wrote {csv} and {png}: peak |e_y| {df['true_e_y'].abs().max():.3f} m, "
+          f"min h {df['h'].min():.3g}, barrier active {int(df['barrier_active'].sum())} steps")
+    return 0
+
+
+def _cmd_export(args) -> int:
+    from .export import export
+
+    files = export(args.out, _project_root(), args.default_set)
+    print(f"wrote {len(files)} files to {args.out} (see {args.out}/IMPORTING.md)")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="lanekeep", description="Safeguard-protected preview "
                                 "lane keeping: reproduction, FMUs, co-simulation.")
-    p.add_argument("-v", "--verbose", action="store_true", help="log debug messages")
+    p.add_argument("-v", "--verbose", action="store_true",
+                   help="also log the FMUs' information messages")
     sub = p.add_subparsers(dest="command", required=True)
     sp = sub.add_parser("paper", help="reproduce the paper's Figs. 3, 4 and 6 in-process")
     sp.add_argument("--out", default="out/paper", help="output folder (default out/paper)")
+    sp.add_argument("--ssp", default=None,
+                    help="run Fig. 6 through this SSP package (FMUs) instead of in-process")
     sp.set_defaults(func=_cmd_paper)
+
+    sp = sub.add_parser("simulate", help="run an SSP package with the FMPy orchestrator")
+    sp.add_argument("ssp", help="the .ssp package (e.g. dist/LaneKeeping.ssp)")
+    sp.add_argument("--parameter-set", default=None,
+                    help="controller parameter set (default: the first bound)")
+    sp.add_argument("--plant-parameter-set", default=None, help="plant parameter set")
+    sp.add_argument("--stop-time", type=float, default=None, help="s (default: the SSD's)")
+    sp.add_argument("--algorithm", choices=["gauss-seidel", "jacobi"], default="gauss-seidel",
+                    help="master algorithm (jacobi reproduces libcosim)")
+    sp.add_argument("--out", default="out/simulate", help="output folder")
+    sp.add_argument("--quiet", action="store_true", help="no progress bar")
+    sp.set_defaults(func=_cmd_simulate)
+
+    sp = sub.add_parser("export", help="write FMUs, SSP, reference CSVs and an import guide")
+    sp.add_argument("--out", default="out/export", help="output folder")
+    sp.add_argument("--default-set", default="preview",
+                    help="controller parameter set bound first in the SSD (libcosim's choice)")
+    sp.set_defaults(func=_cmd_export)
     return p
 
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    logging.basicConfig(level=logging.DEBUG if args.verbose else logging.INFO,
+    logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING,
                         format="%(levelname)s %(name)s: %(message)s")
     try:
         return args.func(args)

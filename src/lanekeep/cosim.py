@@ -30,6 +30,7 @@ from typing import Iterable, Mapping
 import numpy as np
 import pandas as pd
 
+from .archive import check_fmu, safe_extract
 from .loop import COLUMNS
 
 log = logging.getLogger(__name__)
@@ -48,15 +49,21 @@ class FMUInstance:
     messages: list[tuple[int, str]] = field(default_factory=list)
 
     def __post_init__(self) -> None:
-        from fmpy import extract, read_model_description
+        from fmpy import read_model_description
         from fmpy.fmi2 import FMU2Slave
 
         self.path = Path(self.path)
-        self.md = read_model_description(str(self.path))
+        check_fmu(self.path)          # hostile archives and XML are refused here
+        self._tmp = tempfile.mkdtemp(prefix=f"lanekeep_{self.name}_")
+        try:
+            self._dir = str(safe_extract(self.path, Path(self._tmp) / "fmu"))
+            self.md = read_model_description(self._dir)
+        except Exception:
+            shutil.rmtree(self._tmp, ignore_errors=True)
+            raise
         if self.md.coSimulation is None:
+            shutil.rmtree(self._tmp, ignore_errors=True)
             raise CosimError(f"{self.path} has no co-simulation interface")
-        self._dir = tempfile.mkdtemp(prefix=f"lanekeep_{self.name}_")
-        extract(str(self.path), self._dir)
         self.vars = {v.name: v for v in self.md.modelVariables}
         self.slave = FMU2Slave(guid=self.md.guid, unzipDirectory=self._dir,
                                modelIdentifier=self.md.coSimulation.modelIdentifier,
@@ -152,7 +159,7 @@ class FMUInstance:
         try:
             self.slave.freeInstance()
         finally:
-            shutil.rmtree(self._dir, ignore_errors=True)
+            shutil.rmtree(self._tmp, ignore_errors=True)
 
 
 class RealTransfer:
@@ -183,8 +190,11 @@ class RealTransfer:
         self.put()
 
 
+ALGORITHMS = ("gauss-seidel", "jacobi")
+
+
 class CoSimulation:
-    """Controller and plant FMUs coupled by name at a fixed communication step.
+    """Controller and plant FMUs coupled at a fixed communication step.
 
     Parameters
     ----------
@@ -197,11 +207,23 @@ class CoSimulation:
     record : list of str, optional
         Variables to record (default :data:`lanekeep.loop.COLUMNS`); a name is looked up
         in the controller's outputs first, then the plant's.
+    connections : list of (start element, start connector, end element, end connector)
+        Elements are "controller" and "plant"; default: every controller input from the
+        plant output of the same name, and controller.delta -> plant.delta.
+    algorithm : {"gauss-seidel", "jacobi"}
+        Gauss-Seidel (default, see the module docstring) adds no delay; Jacobi steps both
+        FMUs on the outputs of the previous communication point (as libcosim's fixed-step
+        algorithm does), which delays the command by one step.
     """
 
     def __init__(self, controller, plant, *, controller_parameters: Mapping | None = None,
                  plant_parameters: Mapping | None = None, dt: float = 0.04,
-                 record: list[str] | None = None, start_time: float = 0.0) -> None:
+                 record: list[str] | None = None, start_time: float = 0.0,
+                 connections: list[tuple[str, str, str, str]] | None = None,
+                 algorithm: str = "gauss-seidel") -> None:
+        if algorithm not in ALGORITHMS:
+            raise CosimError(f"algorithm must be one of {ALGORITHMS}, got {algorithm!r}")
+        self.algorithm = algorithm
         self.dt, self.t0 = float(dt), float(start_time)
         self.ctrl = FMUInstance(Path(controller), "controller")
         try:
@@ -210,12 +232,23 @@ class CoSimulation:
             self.ctrl.close()
             raise
         try:
-            self._links = [n for n in self.ctrl.names("input") if n in self.plant.vars
-                           and self.plant.vars[n].causality == "output"]
-            if "delta" not in self.plant.vars:
-                raise CosimError("the plant FMU has no input 'delta'")
-            self._xfer = RealTransfer(self.plant, self._links, self.ctrl, self._links)
-            self._xdelta = RealTransfer(self.ctrl, ["delta"], self.plant, ["delta"])
+            self.connections = connections or self.default_connections()
+            self._into = {}
+            elements = {"controller": self.ctrl, "plant": self.plant}
+            for end in ("controller", "plant"):
+                links = [c for c in self.connections if c[2] == end]
+                for a, sa, e, se in links:
+                    if a not in elements or a == end:
+                        raise CosimError(f"connection {a}.{sa} -> {e}.{se}: the start must be "
+                                         "the other element")
+                    for fmu, n, caus in ((elements[a], sa, "output"), (elements[e], se, "input")):
+                        v = fmu.vars.get(n)
+                        if v is None or v.causality != caus or v.type != "Real":
+                            raise CosimError(f"connection {a}.{sa} -> {e}.{se}: {fmu.name} has "
+                                             f"no Real {caus} {n!r}")
+                other = elements["plant" if end == "controller" else "controller"]
+                self._into[end] = RealTransfer(other, [c[1] for c in links], elements[end],
+                                               [c[3] for c in links])
             self.record = list(record) if record is not None else \
                 [c for c in COLUMNS if c != "time"]
             self._rec = []
@@ -238,51 +271,57 @@ class CoSimulation:
             self.close()
             raise
 
+    def default_connections(self) -> list[tuple[str, str, str, str]]:
+        """Same-name connections plant -> controller, and controller.delta -> plant.delta."""
+        conns = [("plant", n, "controller", n) for n in self.ctrl.names("input")
+                 if n in self.plant.vars and self.plant.vars[n].causality == "output"]
+        return conns + [("controller", "delta", "plant", "delta")]
+
     def _record_row(self) -> list:
         row = [self.t0 + self.k * self.dt]
-        groups: dict[int, list[str]] = {}
-        for fmu, n in self._rec:
-            groups.setdefault(id(fmu), []).append(n)
         values = {}
         for fmu in (self.ctrl, self.plant):
-            names = groups.get(id(fmu), [])
+            names = [n for f, n in self._rec if f is fmu]
             if names:
                 values.update({(id(fmu), n): v for n, v in zip(names, fmu.get(names))})
         row += [values[(id(fmu), n)] for fmu, n in self._rec]
         return row
 
+    def _advance(self, record: bool, step_plant: bool = True) -> list | None:
+        t = self.t0 + self.k * self.dt
+        into_c, into_p = self._into["controller"], self._into["plant"]
+        if self.algorithm == "gauss-seidel":
+            into_c()
+            self.ctrl.slave.doStep(currentCommunicationPoint=t, communicationStepSize=self.dt)
+            into_p()
+            row = self._record_row() if record else None
+        else:                                   # jacobi: both from the values at t_k
+            into_c.get()
+            into_p.get()
+            into_c.put()
+            into_p.put()
+            row = self._record_row() if record else None
+            self.ctrl.slave.doStep(currentCommunicationPoint=t, communicationStepSize=self.dt)
+        if step_plant:
+            self.plant.slave.doStep(currentCommunicationPoint=t, communicationStepSize=self.dt)
+            self.k += 1
+        return row
+
     def step(self, record: bool = True) -> list | None:
         """One communication step (see the module docstring); returns the record at t_k."""
-        t = self.t0 + self.k * self.dt
-        self._xfer()
-        self.ctrl.slave.doStep(currentCommunicationPoint=t, communicationStepSize=self.dt)
-        self._xdelta()
-        row = self._record_row() if record else None
-        self.plant.slave.doStep(currentCommunicationPoint=t, communicationStepSize=self.dt)
-        self.k += 1
-        return row
+        return self._advance(record)
 
     def run(self, stop_time: float, progress: bool = False) -> pd.DataFrame:
         """Run to ``stop_time`` and return the record, one row per step (t_k, k = 0..n)."""
         n = int(round((stop_time - self.t0) / self.dt))
-        rows = []
         rng = range(n + 1)
         if progress:
             from tqdm import tqdm
             rng = tqdm(rng, desc="co-simulation", unit="step")
-        for k in rng:
-            if k < n:
-                rows.append(self.step())
-            else:   # last row: controller at t_n, no plant step after it
-                t = self.t0 + self.k * self.dt
-                self._xfer()
-                self.ctrl.slave.doStep(currentCommunicationPoint=t,
-                                       communicationStepSize=self.dt)
-                self._xdelta()
-                rows.append(self._record_row())
+        rows = [self._advance(True, step_plant=k < n) for k in rng]
         df = pd.DataFrame(rows, columns=["time"] + self.record)
         for col in df.columns:
-            if df[col].map(type).eq(bool).all():
+            if len(df) and df[col].map(type).eq(bool).all():
                 df[col] = df[col].astype(bool)
         if "status" in df:
             df["status"] = df["status"].astype(int)
@@ -303,8 +342,10 @@ class CoSimulation:
 def simulate_system(controller, plant, stop_time: float = 20.0, *, dt: float = 0.04,
                     controller_parameters: Mapping | None = None,
                     plant_parameters: Mapping | None = None, record: list[str] | None = None,
+                    connections=None, algorithm: str = "gauss-seidel",
                     progress: bool = False) -> pd.DataFrame:
     """One call, in the style of ``fmpy.simulate_fmu``: couple, run, return the record."""
     with CoSimulation(controller, plant, controller_parameters=controller_parameters,
-                      plant_parameters=plant_parameters, dt=dt, record=record) as sim:
+                      plant_parameters=plant_parameters, dt=dt, record=record,
+                      connections=connections, algorithm=algorithm) as sim:
         return sim.run(stop_time, progress=progress)

@@ -38,6 +38,14 @@ def paper_scenario(stop_time: float = 20.0) -> Scenario:
                     stop_time=stop_time, model=0, tuning=PAPER_TUNING)
 
 
+def fig6_runs_ssp(ssp_path, stop_time: float = 20.0) -> dict[str, pd.DataFrame]:
+    """The same runs through an SSP package (FMUs, orchestrator); see :func:`fig6_runs`."""
+    from .ssp import run_ssp
+
+    return {name: run_ssp(ssp_path, name, stop_time, plant_parameter_set="paper_road")
+            for name in (*FIG6_CASES, "preview_camera")}
+
+
 def fig6_runs(scenario: Scenario | None = None) -> dict[str, pd.DataFrame]:
     """The four Fig. 6 runs (plus ``preview_camera``: Eq. 22 from the camera polynomial)."""
     scenario = scenario or paper_scenario()
@@ -166,8 +174,11 @@ def summary_table(m: dict, decay: dict[float, int], fig4: dict) -> str:
     return "\n".join(lines)
 
 
-def reproduce(out_dir) -> dict:
-    """Write fig3.png, fig4.png, fig6.png, fig6.csv and summary.md into ``out_dir``."""
+def reproduce(out_dir, ssp=None) -> dict:
+    """Write fig3.png, fig4.png, fig6.png, fig6.csv and summary.md into ``out_dir``.
+
+    With ``ssp`` (a path to LaneKeeping.ssp) the Fig. 6 runs go through the FMUs.
+    """
     from pathlib import Path
 
     from . import plots
@@ -179,13 +190,15 @@ def reproduce(out_dir) -> dict:
     plots.plot_fig3(gains, out / "fig3.png", decay)
     f4 = fig4_surfaces()
     plots.plot_fig4(f4, out / "fig4.png")
-    runs = fig6_runs()
+    runs = fig6_runs_ssp(ssp) if ssp else fig6_runs()
     plots.plot_fig6(runs, out / "fig6.png", e_ym=PAPER_TUNING.e_ym)
     pd.concat({k: v for k, v in runs.items()}, names=["case", "k"]).to_csv(out / "fig6.csv")
     m = metrics(runs)
     t = PAPER_TUNING
     text = [
         "# Reproduction of the paper's simulation (Section 5.B)", "",
+        ("Fig. 6 ran through the FMUs of " + str(ssp) + " (lanekeep orchestrator, "
+         "Gauss-Seidel)." if ssp else "Fig. 6 ran in-process (library)."), "",
         "Plant: the error dynamics of Eq. (6), exact ZOH at 0.04 s (model 0); Table 2 vehicle;",
         "road straight for 100 m, then a 200 m radius left curve; 20 m/s.", "",
         f"Tuning: Q = diag{tuple(t.q)}, R = {t.R:g} (errors in m and rad, delta in rad), "
