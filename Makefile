@@ -18,14 +18,19 @@ $(STAMP): requirements.lock pyproject.toml
 	touch $(STAMP)
 
 demo: $(STAMP)
-	$(PY) -m lanekeep.cli paper --out out/paper
-	@echo "demo: see out/paper/summary.md and out/paper/*.png"
+	$(PY) build_fmu.py --out dist
+	$(PY) -m lanekeep.cli paper --ssp dist/LaneKeeping.ssp --out out/paper
+	$(PY) -m lanekeep.cli simulate dist/LaneKeeping.ssp --parameter-set tight_bound \
+		--stop-time 20 --out out/simulate --quiet
+	@echo "demo: see out/paper/summary.md, out/paper/*.png, out/simulate/ and dist/"
 
 test: $(STAMP)
 	$(PY) -m pytest -q
 
 bench: $(STAMP)
 	$(PY) bench/gains.py
+	$(PY) bench/fmu_step.py
+	$(PY) bench/cosim.py
 
 clean:
 	rm -rf $(VENV) dist out build .pytest_cache

@@ -134,6 +134,11 @@ def _fmt(v: float, unit: str = "", nd: int = 3) -> str:
     return f"{v:.{nd}f}{unit}"
 
 
+def _fmt_h(h: float) -> str:
+    """h held at the barrier's edge is 0 up to round-off of a few ulps of 1.0."""
+    return f"0 to round-off ({h:.1e})" if abs(h) < 1e-12 else f"{h:.3g}"
+
+
 def summary_table(m: dict, decay: dict[float, int], fig4: dict) -> str:
     """Markdown table of each figure's numbers beside the paper's."""
     ds = fig4["delta_star"]
@@ -161,7 +166,7 @@ def summary_table(m: dict, decay: dict[float, int], fig4: dict) -> str:
         ("Fig. 6: PD, peak e_y", "about 0.60 m", _fmt(m["pd.peak_e_y"], " m")),
         ("Fig. 6: PD, h first negative", "t = 7 s", f"t = {m['pd.first_h_negative_t']:.2f} s"),
         ("Fig. 6: PD + barrier, max abs e_y", "held at 0.30 m", _fmt(m["pd_barrier.peak_e_y"], " m")),
-        ("Fig. 6: PD + barrier, min h", ">= 0", f"{m['pd_barrier.min_h']:.2e}"),
+        ("Fig. 6: PD + barrier, min h", ">= 0", _fmt_h(m["pd_barrier.min_h"])),
         ("Fig. 6: PD + barrier, extra steering", "about 2 deg around t = 7 s",
          f"{m['pd_barrier.extra_steer_deg']:.2f} deg at t = {m['pd_barrier.extra_steer_t']:.2f} s"),
         ("Fig. 6: preview + barrier, interventions", "never",

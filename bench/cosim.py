@@ -1,0 +1,57 @@
+"""Benchmark: real-time factor of the coupled FMU run against the in-process loop.
+
+Run:  .venv/bin/python bench/cosim.py
+
+60 s of driving on the paper's road (20 m/s, straight then R = 200 m), Gauss-Seidel
+master at 0.04 s (1500 steps), recording every output of lanekeep.loop.COLUMNS. The
+baseline is lanekeep.loop.simulate of the same scenario in the same process. Best of
+three runs each (the machine is shared; the minimum is the least disturbed).
+"""
+
+from __future__ import annotations
+
+import platform
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+from lanekeep.cosim import simulate_system  # noqa: E402
+from lanekeep.fmu_build import build_all  # noqa: E402
+from lanekeep.loop import Scenario, simulate  # noqa: E402
+
+T = 60.0
+
+
+def best(fn, n=3) -> float:
+    out = []
+    for _ in range(n):
+        t0 = time.perf_counter()
+        fn()
+        out.append(time.perf_counter() - t0)
+    return min(out)
+
+
+def main() -> None:
+    with tempfile.TemporaryDirectory() as tmp:
+        fmus = build_all(Path(tmp), ROOT)
+        rows = []
+        for model in (0, 1):
+            lib = best(lambda: simulate(Scenario(stop_time=T, model=model)))
+            fmu = best(lambda: simulate_system(fmus["controller"], fmus["plant"], T,
+                                               plant_parameters={"model": model}))
+            rows.append((model, lib, fmu))
+    print(f"# bench/cosim.py  (python {platform.python_version()}, {T:g} s of driving, "
+          "1500 steps)\n")
+    print("| plant | in-process loop [s] | RTF | coupled FMUs [s] | RTF | FMU / in-process |")
+    print("| --- | --- | --- | --- | --- | --- |")
+    for model, lib, fmu in rows:
+        name = "model 0 (Eq. 6)" if model == 0 else "model 1 (bicycle)"
+        print(f"| {name} | {lib:.2f} | {T / lib:.0f} | {fmu:.2f} | {T / fmu:.0f} | "
+              f"{fmu / lib:.2f} |")
+
+
+if __name__ == "__main__":
+    sys.exit(main())
