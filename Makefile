@@ -31,6 +31,7 @@ bench: $(STAMP)
 	$(PY) bench/gains.py
 	$(PY) bench/fmu_step.py
 	$(PY) bench/cosim.py
+	$(PY) bench/sweep.py
 
 clean:
 	rm -rf $(VENV) dist out build .pytest_cache

@@ -56,6 +56,39 @@ def _cmd_export(args) -> int:
     return 0
 
 
+def _cmd_sweep(args) -> int:
+    import tempfile
+    from pathlib import Path
+
+    from .sweep import plan, run_sweep, save
+
+    factors = "all" if args.factors == "all" else [f for f in args.factors.split(",") if f]
+    ctrls = "all" if args.controllers == "all" else args.controllers.split(",")
+    specs = plan(args.scenario, args.samples, factors, args.seed, ctrls)
+    fmus = Path(args.fmus) if args.fmus else None
+    with tempfile.TemporaryDirectory(prefix="lanekeep_sweep_") as tmp:
+        if fmus is None:
+            from .fmu_build import build_all
+            built = build_all(Path(tmp), _project_root())
+            c, p = built["controller"], built["plant"]
+        else:
+            c, p = fmus / "LaneKeepingController.fmu", fmus / "BicyclePlant.fmu"
+        df = run_sweep(specs, c, p, workers=args.workers, scheduler=args.scheduler,
+                       progress=not args.quiet)
+    path = save(df, Path(args.out))
+    print(f"wrote {path}: {len(df)} runs; bound violated in "
+          f"{100 * df['bound_violated'].mean():.1f} % of them")
+    return 0
+
+
+def _cmd_report(args) -> int:
+    from .report import report
+
+    path = report(args.results, args.out)
+    print(f"wrote {path}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="lanekeep", description="Safeguard-protected preview "
                                 "lane keeping: reproduction, FMUs, co-simulation.")
@@ -79,6 +112,32 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--out", default="out/simulate", help="output folder")
     sp.add_argument("--quiet", action="store_true", help="no progress bar")
     sp.set_defaults(func=_cmd_simulate)
+
+    from .scenarios import SCENARIOS
+    from .sweep import FACTORS
+
+    sp = sub.add_parser("sweep", help="Monte Carlo sweep of the FMUs on Dask")
+    sp.add_argument("--scenario", default="paper", help=f"one of {', '.join(SCENARIOS)}")
+    sp.add_argument("--samples", type=int, default=25,
+                    help="random draws of the factors; each runs every controller")
+    sp.add_argument("--factors", default="all",
+                    help=f"comma-separated, or 'all': {', '.join(FACTORS)}")
+    sp.add_argument("--controllers", default="all",
+                    help="comma-separated parameter sets, or 'all' (preview, preview_barrier, "
+                    "pd, pd_barrier)")
+    sp.add_argument("--seed", type=int, default=0, help="seed of the draws")
+    sp.add_argument("--workers", type=int, default=2, help="LocalCluster worker processes")
+    sp.add_argument("--scheduler", default=None, help="address of an existing Dask scheduler")
+    sp.add_argument("--fmus", default=None,
+                    help="folder with the two FMUs (default: build them into a temporary folder)")
+    sp.add_argument("--out", default="out/sweep/sweep.parquet", help="Parquet file to write")
+    sp.add_argument("--quiet", action="store_true", help="no progress bar")
+    sp.set_defaults(func=_cmd_sweep)
+
+    sp = sub.add_parser("report", help="plots and a markdown table from a sweep")
+    sp.add_argument("results", help="the sweep's Parquet file")
+    sp.add_argument("--out", default="out/report", help="output folder")
+    sp.set_defaults(func=_cmd_report)
 
     sp = sub.add_parser("export", help="write FMUs, SSP, reference CSVs and an import guide")
     sp.add_argument("--out", default="out/export", help="output folder")

@@ -259,17 +259,28 @@ class CoSimulation:
                     self._rec.append((self.plant, n))
                 else:
                     raise CosimError(f"cannot record {n!r}: neither FMU has it")
-            for fmu, params in ((self.ctrl, controller_parameters),
-                                (self.plant, plant_parameters)):
-                fmu.slave.setupExperiment(startTime=self.t0)
-                fmu.slave.enterInitializationMode()
-                if params:
-                    fmu.set(dict(params))
-                fmu.slave.exitInitializationMode()
-            self.k = 0
+            self._initialise(controller_parameters, plant_parameters)
         except Exception:
             self.close()
             raise
+
+    def _initialise(self, controller_parameters, plant_parameters) -> None:
+        for fmu, params in ((self.ctrl, controller_parameters), (self.plant, plant_parameters)):
+            fmu.slave.setupExperiment(startTime=self.t0)
+            fmu.slave.enterInitializationMode()
+            if params:
+                fmu.set(dict(params))
+            fmu.slave.exitInitializationMode()
+        self.k = 0
+
+    def reset(self, controller_parameters: Mapping | None = None,
+              plant_parameters: Mapping | None = None) -> None:
+        """``fmi2Reset`` both FMUs and initialise them again with new parameters: the same
+        instances serve another run (as the sweep's workers do)."""
+        for fmu in (self.ctrl, self.plant):
+            fmu.slave.reset()
+            fmu.messages.clear()
+        self._initialise(controller_parameters, plant_parameters)
 
     def default_connections(self) -> list[tuple[str, str, str, str]]:
         """Same-name connections plant -> controller, and controller.delta -> plant.delta."""

@@ -20,27 +20,29 @@ from .road import clothoid, straight_then_arc, tabulated
 from .vehicle import VehicleParams
 
 
-def read_table(path, columns: tuple[str, str]) -> tuple[np.ndarray, np.ndarray]:
-    """Read a two-column CSV (a header line is allowed); raise ValueError on bad content."""
+def read_table(path, columns: tuple[str, ...]) -> tuple[np.ndarray, ...]:
+    """Read a CSV with ``len(columns)`` columns (a header line is allowed)."""
+    header = _header(path)
     try:
         data = np.loadtxt(path, delimiter=",", comments="#", ndmin=2,
-                          skiprows=_header_lines(path))
+                          skiprows=1 if header else 0)
     except (OSError, ValueError) as exc:
-        raise ValueError(f"cannot read {columns[0]},{columns[1]} table {path}: {exc}") from None
-    if data.shape[1] != 2 or data.shape[0] < 1 or not np.all(np.isfinite(data)):
-        raise ValueError(f"{path} must hold finite rows '{columns[0]},{columns[1]}', got shape "
+        raise ValueError(f"cannot read {','.join(columns)} table {path}: {exc}") from None
+    if data.shape[1] != len(columns) or data.shape[0] < 1 or not np.all(np.isfinite(data)):
+        raise ValueError(f"{path} must hold finite rows '{','.join(columns)}', got shape "
                          f"{data.shape}")
-    return data[:, 0], data[:, 1]
+    return tuple(data[:, i] for i in range(len(columns)))
 
 
-def _header_lines(path) -> int:
+def _header(path) -> list[str] | None:
+    """The header line's names, or None when the first line is data."""
     with open(path, encoding="utf-8") as f:
         first = f.readline()
     try:
         [float(x) for x in first.split(",")]
-        return 0
+        return None
     except ValueError:
-        return 1
+        return [x.strip() for x in first.split(",")]
 
 
 class PlantSlave(SpecSlave):
@@ -66,23 +68,32 @@ class PlantSlave(SpecSlave):
     # -------------------------------------------------------------- mapping
     def road(self):
         v = self.values
-        L = v["road_length"]
+        L, k = v["road_length"], v["curvature_scale"]
         if v["road_type"] == 0:
-            return straight_then_arc(v["road_s0"], v["road_radius"], v["road_direction"], L)
+            return straight_then_arc(v["road_s0"], v["road_radius"] / k, v["road_direction"], L)
         if v["road_type"] == 1:
-            return clothoid(v["road_s0"], v["clothoid_length"], v["road_radius"],
+            return clothoid(v["road_s0"], v["clothoid_length"], v["road_radius"] / k,
                             v["road_direction"], L)
         if not v["road_table"]:
             raise ValueError("road_type 2 needs road_table, the name of a CSV (s, curvature)")
-        s, k = read_table(self.resolve(v["road_table"]), ("s", "curvature"))
-        return tabulated(s, k, L)
+        s, kap = read_table(self.resolve(v["road_table"]), ("s", "curvature"))
+        return tabulated(s, kap * k, L)
 
     def speed(self) -> SpeedProfile:
         v = self.values
         if not v["speed_table"]:
-            return SpeedProfile(v["vx0"])
-        t, vx = read_table(self.resolve(v["speed_table"]), ("t", "vx"))
-        return SpeedProfile(v["vx0"], tuple(t), tuple(vx))
+            return SpeedProfile(v["vx0"], scale=v["speed_scale"])
+        path = self.resolve(v["speed_table"])
+        over = "distance" if (_header(path) or ["t"])[0] == "s" else "time"
+        x, vx = read_table(path, ("s" if over == "distance" else "t", "vx"))
+        return SpeedProfile(v["vx0"], tuple(x), tuple(vx), over, v["speed_scale"])
+
+    def outages(self) -> tuple[tuple[float, float, float], ...]:
+        if not self.values["outage_table"]:
+            return ()
+        a, b, q = read_table(self.resolve(self.values["outage_table"]),
+                             ("s_start", "s_end", "quality"))
+        return tuple(zip(a.tolist(), b.tolist(), q.tolist()))
 
     def publish(self) -> None:
         v = self.values
@@ -111,14 +122,15 @@ class PlantSlave(SpecSlave):
                             Car=v["Car"], steering_ratio=v["steering_ratio"])
         road, speed, dt = self.road(), self.speed(), v["dt"]
         if v["model"] == 0:
-            self.plant = LinearErrorPlant(veh, road, speed, dt, v["ey0"], v["ephi0"])
+            self.plant = LinearErrorPlant(veh, road, speed, dt, v["ey0"], v["ephi0"],
+                                          v["lateral_force"])
         else:
             self.plant = BicyclePlant(veh, road, speed, dt, v["ey0"], v["ephi0"],
                                       v["lateral_force"])
         cam = CameraParams(lane_width=v["lane_width"], d_s=v["d_s"], range=v["camera_range"],
                            noise_ey=v["noise_ey"], noise_ephi=v["noise_ephi"],
                            noise_c=v["noise_c"], latency=v["latency"], dropout=v["dropout"],
-                           seed=v["seed"])
+                           outages=self.outages(), seed=v["seed"])
         self.camera = Camera(cam, dt)
         self._delta = 0.0
         self.publish()

@@ -215,7 +215,8 @@ def build_fmu(slave_dir: Path, out_dir: Path, slave_class, *, stop_time: float =
         staged = tmp / "lanekeep"
         shutil.copytree(PACKAGE_DIR, staged,
                         ignore=shutil.ignore_patterns("__pycache__", "*.pyc", "native"))
-        raw = FmuBuilder.build_FMU(script, dest=tmp / "raw", project_files=[staged])
+        extra = [slave_dir / "scenarios"] if (slave_dir / "scenarios").is_dir() else []
+        raw = FmuBuilder.build_FMU(script, dest=tmp / "raw", project_files=[staged, *extra])
         with zipfile.ZipFile(raw) as z:
             entries = {n: z.read(n) for n in z.namelist() if not n.endswith("/")}
         so = f"binaries/linux64/{name}.so"

@@ -47,7 +47,7 @@ class Scenario:
     setup : Setup
     tuning : Tuning
     lateral_force : float
-        Constant lateral disturbance force on the bicycle plant, N (model 1).
+        Constant lateral disturbance force at the c.g., N (both models).
     """
 
     road: Road = field(default_factory=straight_then_arc)
@@ -68,7 +68,7 @@ class Scenario:
         dt = self.setup.dt
         if self.model == 0:
             return LinearErrorPlant(self.setup.vehicle, self.road, self.speed, dt, self.ey0,
-                                    self.ephi0)
+                                    self.ephi0, self.lateral_force)
         if self.model == 1:
             return BicyclePlant(self.setup.vehicle, self.road, self.speed, dt, self.ey0,
                                 self.ephi0, self.lateral_force)

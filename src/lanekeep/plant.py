@@ -28,6 +28,7 @@ from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
+import scipy.linalg
 from scipy.integrate import solve_ivp
 
 from .errors import ParameterError, check_range
@@ -38,26 +39,46 @@ from .vehicle import VehicleParams, continuous_error_model, discrete_error_model
 
 @dataclass(frozen=True)
 class SpeedProfile:
-    """Speed over time: constant ``vx0`` or a piecewise-linear table (t, v)."""
+    """Speed: constant ``vx0``, or a piecewise-linear table over time or over distance.
+
+    Attributes
+    ----------
+    vx0 : float
+        Constant speed (no table), m/s.
+    t_points, v_points : tuple of float
+        The table: abscissae (s of time, or m of distance) and speeds (m/s).
+    over : {"time", "distance"}
+        What the table's abscissae are.
+    scale : float
+        Factor on every speed (a sweep factor).
+    """
 
     vx0: float = 20.0
     t_points: tuple[float, ...] = ()
     v_points: tuple[float, ...] = ()
+    over: str = "time"
+    scale: float = 1.0
 
     def __post_init__(self) -> None:
         check_range("vx0", self.vx0, 0.0, 100.0)
+        check_range("speed_scale", self.scale, 0.0, 10.0, low_open=True)
+        if self.over not in ("time", "distance"):
+            raise ParameterError(f"speed table over must be 'time' or 'distance', got "
+                                 f"{self.over!r}")
         if len(self.t_points) != len(self.v_points):
             raise ParameterError("speed table t_points and v_points must have the same length, "
                                  f"got {len(self.t_points)} and {len(self.v_points)}")
         if self.t_points and (np.any(np.diff(self.t_points) <= 0)
                               or min(self.v_points) < 0 or max(self.v_points) > 100):
-            raise ParameterError("speed table must have increasing times and speeds in "
+            raise ParameterError("speed table must have increasing abscissae and speeds in "
                                  "[0, 100] m/s")
 
-    def at(self, t: float) -> float:
+    def at(self, t: float, s: float = 0.0) -> float:
+        """Speed at time ``t`` (s) and distance ``s`` (m)."""
         if not self.t_points:
-            return self.vx0
-        return float(np.interp(t, self.t_points, self.v_points))
+            return self.vx0 * self.scale
+        x = t if self.over == "time" else s
+        return float(np.interp(x, self.t_points, self.v_points)) * self.scale
 
 
 @dataclass(frozen=True)
@@ -97,9 +118,11 @@ class LinearErrorPlant(Plant):
     """Model 0: the error dynamics of Eq. (6), exact ZOH (Eq. 8)."""
 
     def __init__(self, vehicle: VehicleParams, road: Road, speed: SpeedProfile,
-                 dt: float = 0.04, ey0: float = 0.0, ephi0: float = 0.0) -> None:
+                 dt: float = 0.04, ey0: float = 0.0, ephi0: float = 0.0,
+                 lateral_force: float = 0.0) -> None:
         super().__init__(vehicle, road, speed, dt)
         self._x0 = np.array([ey0, 0.0, ephi0, 0.0])
+        self.lateral_force = check_range("lateral_force", lateral_force, -1e5, 1e5)
         self._cache: dict[float, tuple] = {}
         self.reset()
 
@@ -110,34 +133,47 @@ class LinearErrorPlant(Plant):
         self._delta = 0.0
 
     def _model(self, vx: float):
+        """(A, B, D, E) of Eq. (8) at ``vx``, E for a lateral force F at the c.g.
+        (continuous input column [0, 1/m, 0, 0]), all by one exact ZOH."""
         m = self._cache.get(vx)
         if m is None:
             if len(self._cache) > 64:
                 self._cache.clear()
-            m = self._cache[vx] = discrete_error_model(self.vehicle, vx, self.dt)
+            A, B, D = discrete_error_model(self.vehicle, vx, self.dt)
+            E = np.zeros(4)
+            if self.lateral_force:
+                Ao = continuous_error_model(self.vehicle, vx)[0]
+                M = np.zeros((5, 5))
+                M[:4, :4] = Ao
+                M[1, 4] = 1.0 / self.vehicle.m
+                E = scipy.linalg.expm(M * self.dt)[:4, 4]
+            m = self._cache[vx] = (A, B, D, E)
         return m
 
     def step(self, delta: float) -> None:
         """Advance one step of ``dt`` with ``delta`` held (front wheel, rad)."""
         t = self.k * self.dt
-        vx = self.speed.at(t)
+        vx = self.speed.at(t, self.s)
         c = float(self.road.curvature(self.s))
         if vx > 0:
-            A, B, D = self._model(vx)
+            A, B, D, E = self._model(vx)
             self.x = A @ self.x + B * delta + D * c
+            if self.lateral_force:
+                self.x = self.x + E * self.lateral_force
         self.s += vx * self.dt
         self._delta = float(delta)
         self.k += 1
 
     def outputs(self) -> PlantOutputs:
         t = self.k * self.dt
-        vx = self.speed.at(t)
+        vx = self.speed.at(t, self.s)
         c = float(self.road.curvature(self.s))
         e_y, de_y, e_phi, de_phi = (float(v) for v in self.x)
         a_y = 0.0
         if vx > 0:
             Ao, Bo, Do = continuous_error_model(self.vehicle, vx)
-            a_y = float((Ao @ self.x + Bo * self._delta + Do * c)[1]) + vx * vx * c
+            a_y = float((Ao @ self.x + Bo * self._delta + Do * c)[1]) + vx * vx * c \
+                + self.lateral_force / self.vehicle.m
         X, Y, th = self.road.point(min(self.s, self.road.length))
         psi = th + e_phi
         X -= e_y * math.sin(th)
@@ -184,7 +220,7 @@ class BicyclePlant(Plant):
 
     def reset(self) -> None:
         X, Y, th = self.road.point(0.0)
-        vx = self.speed.at(0.0)
+        vx = self.speed.at(0.0, 0.0)
         self.k = 0
         self.z = np.array([X - self.ey0 * math.sin(th), Y + self.ey0 * math.cos(th),
                            th + self.ephi0, 0.0, vx * float(self.road.curvature(0.0))])
@@ -208,7 +244,7 @@ class BicyclePlant(Plant):
 
     def step(self, delta: float) -> None:
         t = self.k * self.dt
-        vx = self.speed.at(t)
+        vx = self.speed.at(t, self.s)
         if vx > 0.5:
             sol = solve_ivp(self._rhs, (0.0, self.dt), self.z, method="DOP853", rtol=1e-9,
                             atol=1e-10, args=(float(delta), vx))
@@ -225,7 +261,7 @@ class BicyclePlant(Plant):
 
     def outputs(self) -> PlantOutputs:
         t = self.k * self.dt
-        vx = self.speed.at(t)
+        vx = self.speed.at(t, self.s)
         X, Y, psi, vy, r = (float(v) for v in self.z)
         a_y = 0.0
         if vx > 0.5:
@@ -243,8 +279,10 @@ class BicyclePlant(Plant):
         self._update_projection()
 
 
-#: A marker is seen only where it lies within this lateral distance of the camera axis, m.
-MARKER_VIEW_HALF_WIDTH = 15.0
+#: The camera sees a marker point only inside its horizontal field of view, +-25 deg
+#: (plus 2.5 m at the lens, so both markers are seen at the bottom of the image): in a
+#: tight turn the marker leaves the image, and the fitted range shrinks as in a real camera.
+FOV_TAN = math.tan(math.radians(25.0))
 #: The cubic of Eq. (1) is fitted only to at least this many points spanning this far, m.
 MIN_FIT_POINTS, MIN_FIT_SPAN = 8, 5.0
 
@@ -268,7 +306,8 @@ class CameraParams:
     dropout : float
         Probability that a side is not detected in a step.
     outages : tuple of (s_start, s_end, quality)
-        Stretches of road with faded (0 < quality < 1) or absent (quality 0) markers.
+        Stretches of road with faded (0 < quality < 1: noise divided by the quality,
+        dropout raised to 1 - (1 - dropout) quality) or absent (quality 0) markers.
     seed : int
         Seed of the noise and dropout generator.
     """
@@ -297,9 +336,10 @@ class Camera:
     """Marker polynomials (Eq. 1) seen from the plant, with noise, latency and dropout.
 
     For :class:`BicyclePlant` each marker (centre line shifted by half the lane
-    width) is sampled every 0.5 m over the range in the camera frame and a cubic
-    is fitted by least squares, so :math:`\\hat e_y, \\hat e_\\varphi, \\hat c_R,
-    \\dot{\\hat c}_R` are the coefficients of Eq. (1). For :class:`LinearErrorPlant`
+    width) is sampled every 0.5 m in the camera frame; offset and heading
+    (:math:`\\hat e_y, \\hat e_\\varphi`) are the line through the points within 1 m
+    of the lens, and :math:`\\hat c_R, \\dot{\\hat c}_R` the least-squares cubic terms of
+    Eq. (1) over the points in view (range and a +-25 deg field of view). For :class:`LinearErrorPlant`
     there is no global pose to sample: offset and heading follow from the error
     state (:math:`\\hat e_y = -e_y - d_s e_\\varphi \\pm w/2`,
     :math:`\\hat e_\\varphi = -e_\\varphi`), and curvature and its rate are the
@@ -338,11 +378,18 @@ class Camera:
             mx, my = X - sgn * half * np.sin(th), Y + sgn * half * np.cos(th)
             lx = (mx - cx) * math.cos(out.psi) + (my - cy) * math.sin(out.psi)
             ly = -(mx - cx) * math.sin(out.psi) + (my - cy) * math.cos(out.psi)
-            keep = (lx >= 0.0) & (lx <= p.range) & (np.abs(ly) <= MARKER_VIEW_HALF_WIDTH)
-            if keep.sum() < MIN_FIT_POINTS or np.ptp(lx[keep]) < MIN_FIT_SPAN:
+            keep = (lx >= 0.0) & (lx <= p.range) & (np.abs(ly) <= FOV_TAN * lx + 2.5)
+            near = np.abs(lx) <= 1.0
+            if (keep.sum() < MIN_FIT_POINTS or np.ptp(lx[keep]) < MIN_FIT_SPAN
+                    or near.sum() < 3 or np.abs(ly[near]).max() > 10.0):
                 res.append(None)                 # not in view (e.g. the car left the road)
                 continue
-            a0, a1, a2, a3 = np.polynomial.polynomial.polyfit(lx[keep], ly[keep], 3)
+            # offset and heading where the camera measures best, at the lens (x = 0); the
+            # curvature terms of Eq. (1) by least squares over what is in view
+            a1, a0 = np.polyfit(lx[near], ly[near], 1)
+            x = lx[keep]
+            a2, a3 = np.linalg.lstsq(np.column_stack([x * x, x ** 3]),
+                                     ly[keep] - a0 - a1 * x, rcond=None)[0]
             res.append((float(a0), float(a1), float(2.0 * a2), float(6.0 * a3)))
         return tuple(res)
 
@@ -355,16 +402,20 @@ class Camera:
             if s0 <= s <= s1:
                 quality = min(quality, q)
         sides = []
+        # faded markers (0 < quality < 1): noise / quality, dropout 1 - (1 - dropout) quality
+        p_drop = 1.0 - (1.0 - p.dropout) * quality
+        gain = 1.0 / quality if quality > 0.0 else 0.0
         for ideal in self._ideal(plant):
             noise = self.rng.standard_normal(3)      # drawn for every side: the stream
-            drop = self.rng.random() < p.dropout     # does not depend on what is seen
+            drop = self.rng.random() < p_drop        # does not depend on what is seen
             if ideal is None or drop or quality <= 0.0:
                 sides.append(None)
                 continue
             ey, ephi, c, dc = ideal
-            sides.append(MarkerObservation(ey + p.noise_ey * noise[0],
-                                           ephi + p.noise_ephi * noise[1],
-                                           c + p.noise_c * noise[2], dc, quality, p.range))
+            sides.append(MarkerObservation(ey + gain * p.noise_ey * noise[0],
+                                           ephi + gain * p.noise_ephi * noise[1],
+                                           c + gain * p.noise_c * noise[2], dc, quality,
+                                           p.range))
         self._buffer.append(tuple(sides))
         return self._buffer[0]
 

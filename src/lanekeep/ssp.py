@@ -23,6 +23,7 @@ from lxml import etree
 
 from .archive import ArchiveError, extracted, parse_xml
 from .fmi_vars import CONTROLLER_VARIABLES, PLANT_VARIABLES, UNITS, VarSpec
+from .scenarios import SCENARIOS
 
 NS = {"ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
       "ssc": "http://ssp-standard.org/SSP1/SystemStructureCommon",
@@ -47,10 +48,11 @@ CONTROLLER_SETS: dict[str, dict] = {
     "preview_camera": {**_PAPER, "preview_enabled": True, "barrier_enabled": False,
                        "preview_source": 0},
 }
-#: Plant parameter sets: the paper's road (Section 5.B).
+#: Plant parameter sets: the paper's road (Section 5.B) and the scenario library's roads.
 PLANT_SETS: dict[str, dict] = {
-    "paper_road": {"model": 0, "road_type": 0, "road_s0": 100.0, "road_radius": 200.0,
-                   "road_direction": 1, "vx0": 20.0},
+    "paper_road": SCENARIOS["paper"].plant_parameters(),
+    "open_road": SCENARIOS["open_road"].plant_parameters(),
+    "test_track": SCENARIOS["test_track"].plant_parameters(),
 }
 
 
@@ -418,7 +420,12 @@ def run_ssp(path: Path, parameter_set: str | None = None, stop_time: float | Non
                 raise SSPError(f"no {comp} parameter set {name!r}; valid: "
                                f"{', '.join(spec.parameter_set_names(comp))}")
             chosen[comp] = ps.values if ps else {}
-        stop = stop_time if stop_time is not None else (spec.stop_time or STOP)
+        if stop_time is not None:
+            stop = stop_time
+        elif plant_parameter_set in SCENARIOS:       # drive the whole road
+            stop = SCENARIOS[plant_parameter_set].duration()
+        else:
+            stop = spec.stop_time or STOP
         with CoSimulation(_inside(folder, spec.components["controller"].source),
                           _inside(folder, spec.components["plant"].source),
                           controller_parameters=chosen["controller"],

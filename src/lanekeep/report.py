@@ -1,0 +1,114 @@
+"""``lanekeep report``: plots and a markdown table from a sweep's Parquet file."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from .sweep import FACTORS
+
+ORDER = ["preview", "preview_barrier", "pd", "pd_barrier"]
+
+
+def summary(df: pd.DataFrame) -> pd.DataFrame:
+    """One row per controller: runs, errors, violations, barrier activity."""
+    g = df.groupby("controller")
+    out = pd.DataFrame({
+        "runs": g.size(),
+        "peak e_y mean [m]": g["peak_e_y"].mean(),
+        "peak e_y p95 [m]": g["peak_e_y"].quantile(0.95),
+        "peak e_y max [m]": g["peak_e_y"].max(),
+        "RMS e_y mean [m]": g["rms_e_y"].mean(),
+        "bound violated [%]": 100.0 * g["bound_violated"].mean(),
+        "min h (truth)": g["min_h_true"].min(),
+        "barrier active mean [s]": g["barrier_time"].mean(),
+        "peak steer rate p95 [rad/s]": g["peak_steer_rate"].quantile(0.95),
+        "peak lateral jerk p95 [m/s3]": g["peak_lateral_jerk"].quantile(0.95),
+    })
+    order = [c for c in ORDER if c in out.index] + [c for c in out.index if c not in ORDER]
+    return out.loc[order]
+
+
+def markdown(table: pd.DataFrame) -> str:
+    cols = ["controller"] + list(table.columns)
+    lines = ["| " + " | ".join(cols) + " |", "| " + " | ".join("---" for _ in cols) + " |"]
+    for name, row in table.iterrows():
+        cells = [name] + [f"{v:.0f}" if c == "runs" else f"{v:.3g}" for c, v in row.items()]
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def plots(df: pd.DataFrame, out: Path) -> list[Path]:
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    out.mkdir(parents=True, exist_ok=True)
+    files = []
+    factors = [f for f in FACTORS if f in df.columns and df[f].nunique() > 1]
+    ctrls = [c for c in ORDER if c in set(df["controller"])]
+    for what, col, agg in (("violation", "bound_violated", "mean"),
+                           ("peak_e_y", "peak_e_y", "mean")):
+        n = max(len(factors), 1)
+        fig, axes = plt.subplots((n + 3) // 4, min(n, 4), figsize=(4.2 * min(n, 4),
+                                                                    3.4 * ((n + 3) // 4)),
+                                 squeeze=False)
+        for ax, f in zip(axes.flat, factors):
+            bins = np.linspace(df[f].min(), df[f].max(), 7)
+            mid = 0.5 * (bins[1:] + bins[:-1])
+            for c in ctrls:
+                d = df[df["controller"] == c]
+                idx = np.clip(np.digitize(d[f], bins) - 1, 0, len(mid) - 1)
+                vals = d.groupby(idx)[col].agg(agg).reindex(range(len(mid)))
+                ax.plot(mid, vals.to_numpy() * (100 if what == "violation" else 1), "o-",
+                        label=c)
+            ax.set_xlabel(f"{f} [{FACTORS[f].unit}]")
+            ax.set_ylabel("bound violated [%]" if what == "violation" else "mean peak |e_y| [m]")
+            ax.grid(alpha=0.3)
+        for ax in list(axes.flat)[len(factors):]:
+            ax.axis("off")
+        axes.flat[0].legend(fontsize=8)
+        fig.suptitle(f"{'violation rate' if what == 'violation' else 'peak e_y'} against each "
+                     f"factor ({len(df)} runs)")
+        fig.tight_layout()
+        path = out / f"{what}_by_factor.png"
+        fig.savefig(path, dpi=100)
+        plt.close(fig)
+        files.append(path)
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4))
+    for ax, col, lab in ((axes[0], "peak_e_y", "peak |e_y| [m]"),
+                         (axes[1], "min_h_true", "min h (true errors)")):
+        ax.boxplot([df[df["controller"] == c][col] for c in ctrls], tick_labels=ctrls)
+        ax.set_ylabel(lab)
+        ax.grid(alpha=0.3)
+        ax.tick_params(axis="x", rotation=20)
+    axes[0].axhline(0.3, color="r", ls=":", lw=1)
+    axes[1].axhline(0.0, color="r", ls=":", lw=1)
+    fig.suptitle("distributions per controller")
+    fig.tight_layout()
+    path = out / "distributions.png"
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    files.append(path)
+    return files
+
+
+def report(results: Path, out: Path) -> Path:
+    """Write plots and report.md for the sweep in ``results`` (Parquet)."""
+    df = pd.read_parquet(results)
+    out = Path(out)
+    files = plots(df, out)
+    table = summary(df)
+    scen = ", ".join(sorted(set(df["scenario"])))
+    varied = [f for f in FACTORS if f in df.columns]
+    text = [f"# Robustness sweep: {scen}", "",
+            f"{len(df)} runs ({df['sample'].nunique()} samples x "
+            f"{df['controller'].nunique()} controllers) from `{Path(results).name}`; factors "
+            f"varied: {', '.join(varied) or 'none'}. The bound is the ellipse of Eq. (25) with "
+            "e_ym = 0.3 m, e_phim = 15 deg, judged on the true errors.", "",
+            markdown(table), "", *[f"![{p.stem}]({p.name})" for p in files], ""]
+    path = out / "report.md"
+    path.write_text("\n".join(text))
+    return path

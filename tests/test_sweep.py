@@ -1,0 +1,102 @@
+"""Sweeps on Dask: determinism across worker counts, a killed worker, the barrier's
+guarantee on the nominal model, refusals."""
+
+import os
+import signal
+import threading
+import time
+from dataclasses import replace
+
+import pytest
+
+from lanekeep import scenarios
+from lanekeep.errors import ParameterError
+from lanekeep.loop import simulate
+from lanekeep.plant import CameraParams
+from lanekeep.sweep import FACTORS, local_cluster, plan, run_sweep
+
+#: On the nominal model (model 0, the controller's design model) with exact sensors, the
+#: barrier keeps |e_y| within e_ym up to this margin: the Taylor step of Eq. (29) is
+#: truncated at second order and the rate limit can bind at the edge. Measured largest
+#: excess over the three roads at e_ym = 0.3 m and 0.1 m: -1e-5 m (none).
+DISCRETISATION_MARGIN = 1e-3
+
+
+def _rows(df):
+    return df.drop(columns=["worker_pid"])
+
+
+def test_same_rows_with_one_and_two_workers(fmus):
+    specs = plan("paper", 3, factors=["cornering_stiffness", "speed", "camera_noise",
+                                      "dropout"], seed=11)
+    one = run_sweep(specs, fmus["controller"], fmus["plant"], workers=1, progress=False)
+    two = run_sweep(specs, fmus["controller"], fmus["plant"], workers=2, progress=False)
+    assert len(one) == len(specs) == 12
+    assert _rows(one).equals(_rows(two))
+    assert two["worker_pid"].nunique() == 2          # both workers did share the work
+    # the paired draws: all four controllers saw the same plant
+    assert (one.groupby("sample")["speed"].nunique() == 1).all()
+
+
+def test_killed_worker_loses_no_row(fmus):
+    specs = plan("paper", 6, factors=["speed", "latency"], seed=5)
+    reference = run_sweep(specs, fmus["controller"], fmus["plant"], workers=1, progress=False)
+    client, cluster = local_cluster(2)
+    try:
+        victim = list(client.run(os.getpid).values())[0]
+        killed = {}
+
+        def killer():                       # 24 runs of ~0.5 s on 2 workers: ~6 s of work
+            time.sleep(2.0)
+            os.kill(victim, signal.SIGKILL)
+            killed["at"] = time.monotonic()
+
+        t = threading.Thread(target=killer)
+        t.start()
+        got = run_sweep(specs, fmus["controller"], fmus["plant"], client=client,
+                        progress=False)
+        end = time.monotonic()
+        t.join()
+        after = set(client.run(os.getpid).values())
+    finally:
+        client.close()
+        cluster.close()
+    assert killed["at"] < end                  # the worker died while the sweep ran
+    assert victim not in after                 # ... for good (the nanny started another)
+    assert sorted(got["run_id"]) == list(range(len(specs)))      # every row, once
+    assert _rows(got).equals(_rows(reference))
+
+
+@pytest.mark.parametrize("name", list(scenarios.SCENARIOS))
+@pytest.mark.parametrize("e_ym", [0.3, 0.1])
+def test_barrier_holds_on_the_nominal_model(name, e_ym):
+    spec = scenarios.get(name)
+    sc = replace(spec.library_scenario(), model=0, camera=CameraParams())
+    for preview in (False, True):
+        df = simulate(sc.with_tuning(preview_enabled=preview, barrier_enabled=True, e_ym=e_ym))
+        assert df["true_e_y"].abs().max() <= e_ym + DISCRETISATION_MARGIN
+
+
+def test_nominal_sweep_through_fmus_keeps_the_bound(fmus):
+    specs = plan("paper", 3, factors=["speed", "road_radius"], seed=2,
+                 controllers=["pd_barrier", "preview_barrier"])
+    df = run_sweep(specs, fmus["controller"], fmus["plant"], workers=1, progress=False)
+    assert (df["peak_e_y"] <= 0.3 + DISCRETISATION_MARGIN).all()
+
+
+def test_unknown_names_are_refused_with_the_valid_ones():
+    with pytest.raises(ParameterError, match="no scenario 'mcity'; valid: paper, open_road"):
+        plan("mcity", 2)
+    with pytest.raises(ParameterError, match="no factor 'wind'; valid: cornering_stiffness"):
+        plan("paper", 2, factors=["speed", "wind"])
+    with pytest.raises(ParameterError, match="no controller 'mpc'; valid: preview"):
+        plan("paper", 2, controllers=["mpc"])
+    with pytest.raises(ParameterError, match="samples must be a positive integer"):
+        plan("paper", 0)
+    assert set(FACTORS) >= {"cornering_stiffness", "mass_inertia", "latency", "dropout"}
+
+
+def test_draws_depend_only_on_the_seed():
+    a, b = plan("paper", 4, seed=9), plan("paper", 4, seed=9)
+    assert a == b and plan("paper", 4, seed=10) != a
+    assert plan("paper", 2, seed=9) == a[:8]           # a longer sweep extends a shorter one
