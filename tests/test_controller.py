@@ -128,3 +128,34 @@ def test_bit_for_bit_with_noise_seed():
     c = simulate(Scenario(stop_time=6.0, model=1, camera=CameraParams(noise_ey=0.02,
                                                                       dropout=0.1, seed=8)))
     assert not a["delta"].equals(c["delta"])
+
+
+def test_known_latency_is_compensated():
+    """One sample of camera latency with noise and dropout drives PD + barrier off the
+    road (the barrier's fast root, see README); told the latency, it holds the bound."""
+    from dataclasses import replace
+    from lanekeep.scenarios import get
+    from lanekeep.plant import CameraParams
+    base = get("paper").library_scenario()
+    cam = CameraParams(latency=0.08, noise_ey=0.01, noise_ephi=0.001, noise_c=4e-5,
+                       dropout=0.1, seed=3)
+    tun = dict(preview_enabled=False, barrier_enabled=True)
+    bad = simulate(replace(base, camera=cam).with_tuning(**tun))
+    good = simulate(replace(base, camera=cam, setup=Setup(sensor_latency=0.08)).with_tuning(**tun))
+    assert bad["true_e_y"].abs().max() > 1.0
+    assert good["true_e_y"].abs().max() <= 0.32     # e_ym + what 1 cm of noise adds
+    # and the estimate it acts on is the present state, not the 80 ms old one
+    err = (good["e_y"] - good["true_e_y"]).abs()
+    assert err.max() < 0.06
+
+
+def test_latency_history_is_part_of_the_state():
+    ctrl = LaneKeepingController(Setup(sensor_latency=0.12))
+    for k in range(5):
+        ctrl.step(meas(ey=0.02 * k, r=0.01 * k, vy=0.01))
+    st = ctrl.get_state()
+    assert len(st["rates"]) == 3
+    a = [ctrl.step(meas(ey=0.1, r=0.02)).delta for _ in range(6)]
+    other = LaneKeepingController(Setup(sensor_latency=0.12))
+    other.set_state(st)
+    assert [other.step(meas(ey=0.1, r=0.02)).delta for _ in range(6)] == a

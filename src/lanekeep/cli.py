@@ -64,7 +64,8 @@ def _cmd_sweep(args) -> int:
 
     factors = "all" if args.factors == "all" else [f for f in args.factors.split(",") if f]
     ctrls = "all" if args.controllers == "all" else args.controllers.split(",")
-    specs = plan(args.scenario, args.samples, factors, args.seed, ctrls)
+    specs = plan(args.scenario, args.samples, factors, args.seed, ctrls,
+                 compensate_latency=args.compensate_latency)
     fmus = Path(args.fmus) if args.fmus else None
     with tempfile.TemporaryDirectory(prefix="lanekeep_sweep_") as tmp:
         if fmus is None:
@@ -126,6 +127,8 @@ def build_parser() -> argparse.ArgumentParser:
                     help="comma-separated parameter sets, or 'all' (preview, preview_barrier, "
                     "pd, pd_barrier)")
     sp.add_argument("--seed", type=int, default=0, help="seed of the draws")
+    sp.add_argument("--compensate-latency", action="store_true",
+                    help="tell each controller its run's camera latency (sensor_latency)")
     sp.add_argument("--workers", type=int, default=2, help="LocalCluster worker processes")
     sp.add_argument("--scheduler", default=None, help="address of an existing Dask scheduler")
     sp.add_argument("--fmus", default=None,

@@ -35,6 +35,7 @@ Degraded modes (all logged through :attr:`Command.messages`):
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import asdict, dataclass, field, replace
 
 import numpy as np
@@ -117,6 +118,10 @@ class Setup:
         Longest preview window (size of the ``c_preview`` input minus one).
     lost_timeout : float
         Seconds of dead reckoning after the markers are lost.
+    sensor_latency : float
+        Known age of the camera's markers, s (0: none). The estimator carries the
+        measured offset and heading forward over the last round(latency / dt) samples
+        with the current-time rates, so the law and the barrier act on the present state.
     """
 
     vehicle: VehicleParams = VehicleParams()
@@ -129,6 +134,7 @@ class Setup:
     v_step: float = 0.5
     N_max: int = 100
     lost_timeout: float = 2.0
+    sensor_latency: float = 0.0
 
     def __post_init__(self) -> None:
         check_range("dt", self.dt, 1e-4, 1.0)
@@ -139,6 +145,11 @@ class Setup:
         check_range("v_step", self.v_step, 0.01, self.v_max - self.v_min)
         check_int("N_max", self.N_max, 0, 1000)
         check_range("lost_timeout", self.lost_timeout, 0.0, 60.0)
+        check_range("sensor_latency", self.sensor_latency, 0.0, 1.0)
+
+    @property
+    def latency_steps(self) -> int:
+        return int(round(self.sensor_latency / self.dt))
 
     def speed_grid(self) -> np.ndarray:
         n = int(math.ceil((self.v_max - self.v_min) / self.v_step - 1e-9))
@@ -251,12 +262,14 @@ class LaneKeepingController:
         self._c_last = 0.0
         self._lost_time = 0.0
         self._have_estimate = False
+        self._rates: deque = deque(maxlen=self.setup.latency_steps or None)
 
     def get_state(self) -> dict:
         """All internal memory as plain values (for FMU get/serialise state)."""
         return {"tuning": asdict(self.tuning), "delta_prev": self._delta_prev,
                 "x": self._x.tolist(), "c_last": self._c_last, "lost_time": self._lost_time,
-                "have_estimate": self._have_estimate, "width": self._fusion.width}
+                "have_estimate": self._have_estimate, "width": self._fusion.width,
+                "rates": [list(r) for r in self._rates]}
 
     def set_state(self, state: dict) -> None:
         """Restore what :meth:`get_state` returned (the gain table is redesigned or reused)."""
@@ -269,6 +282,8 @@ class LaneKeepingController:
         self._lost_time = float(state["lost_time"])
         self._have_estimate = bool(state["have_estimate"])
         self._fusion.width = float(state["width"])
+        self._rates.clear()
+        self._rates.extend(tuple(r) for r in state.get("rates", []))
 
     def steering_wheel_angle(self, command: Command) -> float:
         """Steering-wheel angle kappa_s * delta, rad."""
@@ -347,6 +362,10 @@ class LaneKeepingController:
         x = self._x
         if path is not None:
             e_y, e_phi = -path.ey, -path.ephi
+            if self._rates.maxlen:              # the markers are latency_steps old
+                for vy_j, vx_j, dphi_j in self._rates:
+                    e_y += s.dt * (vy_j + vx_j * e_phi)
+                    e_phi += s.dt * dphi_j
             self._lost_time = 0.0
             self._have_estimate = True
             if path.sides == 1:
@@ -363,6 +382,8 @@ class LaneKeepingController:
         de_phi = r - vx * c_now
         x = np.array([e_y, de_y, e_phi, de_phi])
         self._x = x
+        if self._rates.maxlen:
+            self._rates.append((vy, vx, de_phi))
 
         # control law
         lost_long = path is None and self._lost_time > s.lost_timeout

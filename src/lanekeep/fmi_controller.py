@@ -55,7 +55,8 @@ class ControllerSlave(SpecSlave):
         fusion = FusionParams(d_s=v["d_s"], d_o=v["d_o"], lane_width=v["lane_width"])
         return Setup(vehicle=veh, dt=v["dt"], fusion=fusion, delta_max=v["delta_max"],
                      delta_rate_max=v["delta_rate_max"], v_min=v["v_min"], v_max=v["v_max"],
-                     N_max=N_MAX, lost_timeout=v["lost_timeout"])
+                     N_max=N_MAX, lost_timeout=v["lost_timeout"],
+                     sensor_latency=v["sensor_latency"])
 
     def measurement(self) -> Measurement:
         v = self.values

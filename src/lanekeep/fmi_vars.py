@@ -196,6 +196,9 @@ CONTROLLER_VARIABLES: tuple[VarSpec, ...] = tuple([
     VarSpec("lost_timeout", "Real", "parameter", 2.0,
             "dead reckoning time after the markers are lost, then feedforward only", "s",
             0.0, 60.0),
+    VarSpec("sensor_latency", "Real", "parameter", 0.0,
+            "known age of the camera markers; the estimate is carried forward to the present "
+            "with the yaw rate and lateral velocity", "s", 0.0, 1.0),
     # inputs
     *_markers("input", ""),
     *_preview("input", ""),

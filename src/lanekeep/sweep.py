@@ -71,6 +71,7 @@ class RunSpec:
     controller: str
     seed: int
     factors: tuple[tuple[str, float], ...]
+    compensate_latency: bool = False
 
 
 def check_factors(names) -> list[str]:
@@ -96,8 +97,12 @@ def check_controllers(names) -> list[str]:
 
 
 def plan(scenario: str, samples: int, factors="all", seed: int = 0,
-         controllers="all") -> list[RunSpec]:
-    """The runs of a sweep: ``samples`` draws of the factors, each for every controller."""
+         controllers="all", compensate_latency: bool = False) -> list[RunSpec]:
+    """The runs of a sweep: ``samples`` draws of the factors, each for every controller.
+
+    With ``compensate_latency`` each controller is told the camera's latency of its run
+    (``sensor_latency``), as a system that timestamps its camera frames would be.
+    """
     get(scenario)
     names = check_factors(factors)
     ctrls = check_controllers(controllers)
@@ -109,7 +114,7 @@ def plan(scenario: str, samples: int, factors="all", seed: int = 0,
         draws = tuple((n, float(rng.uniform(FACTORS[n].low, FACTORS[n].high))) for n in names)
         cam_seed = int(rng.integers(0, 2**31 - 1))
         for c in ctrls:
-            runs.append(RunSpec(rid, i, scenario, c, cam_seed, draws))
+            runs.append(RunSpec(rid, i, scenario, c, cam_seed, draws, compensate_latency))
             rid += 1
     return runs
 
@@ -175,7 +180,9 @@ def run_one(spec: RunSpec, controller_fmu: str, plant_fmu: str) -> dict:
     # the FMUs' status messages stay in the instance (sim.ctrl.messages), not on stderr
     logging.getLogger("lanekeep.fmu").setLevel(logging.ERROR)
     key = (controller_fmu, plant_fmu)
-    ctrl = CONTROLLER_SETS[spec.controller]
+    ctrl = dict(CONTROLLER_SETS[spec.controller])
+    ctrl["sensor_latency"] = dict(spec.factors).get("latency", 0.0) \
+        if spec.compensate_latency else 0.0
     plant = plant_parameters(spec)
     sim = _SIMS.get(key)
     if sim is None:
@@ -185,7 +192,8 @@ def run_one(spec: RunSpec, controller_fmu: str, plant_fmu: str) -> dict:
         sim.reset(ctrl, plant)
     df = sim.run(duration(spec))
     row = {"run_id": spec.run_id, "sample": spec.sample, "scenario": spec.scenario,
-           "controller": spec.controller, "seed": spec.seed, **dict(spec.factors)}
+           "controller": spec.controller, "seed": spec.seed,
+           "compensate_latency": spec.compensate_latency, **dict(spec.factors)}
     row.update(metrics(df, sim.dt, ctrl["e_ym"], ctrl["e_phim"]))
     row["worker_pid"] = os.getpid()
     return row
