@@ -289,3 +289,11 @@ def test_fmu_run_equals_library_run(fmus):
     lib = simulate(Scenario(stop_time=12.0))
     lib["delta_bar"] = lib["delta_bar"].clip(-10.0, 10.0)   # the FMU reports within +-10
     pd.testing.assert_frame_equal(fmu, lib[fmu.columns], check_dtype=False, rtol=0, atol=0)
+
+
+def test_refused_step_ends_the_run_with_the_reason(fmus):
+    from lanekeep.cosim import CoSimulation, CosimError
+    with CoSimulation(fmus["controller"], fmus["plant"], dt=0.03) as sim:
+        with pytest.raises(CosimError, match="whole multiple of dt") as exc:
+            sim.run(1.0)
+    assert exc.value.partial.empty           # the record so far comes with the error

@@ -329,7 +329,21 @@ class CoSimulation:
         if progress:
             from tqdm import tqdm
             rng = tqdm(rng, desc="co-simulation", unit="step")
-        rows = [self._advance(True, step_plant=k < n) for k in rng]
+        from fmpy.fmi1 import FMICallException
+
+        rows = []
+        try:
+            for k in rng:
+                rows.append(self._advance(True, step_plant=k < n))
+        except FMICallException as exc:
+            why = "; ".join(m for fmu in (self.ctrl, self.plant) for st, m in fmu.messages[-3:]
+                            if st >= 2) or str(exc)
+            err = CosimError(f"the run stopped at t = {self.t0 + self.k * self.dt:.2f} s: {why}")
+            err.partial = self._frame(rows)
+            raise err from None
+        return self._frame(rows)
+
+    def _frame(self, rows: list) -> pd.DataFrame:
         df = pd.DataFrame(rows, columns=["time"] + self.record)
         for col in df.columns:
             if len(df) and df[col].map(type).eq(bool).all():

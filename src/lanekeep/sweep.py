@@ -174,7 +174,7 @@ _SIMS: dict = {}          # per worker process: (controller, plant) paths -> CoS
 
 def run_one(spec: RunSpec, controller_fmu: str, plant_fmu: str) -> dict:
     """Run ``spec`` on this process's FMU pair (created once, then reset)."""
-    from .cosim import CoSimulation
+    from .cosim import CoSimulation, CosimError
     from .ssp import CONTROLLER_SETS
 
     # the FMUs' status messages stay in the instance (sim.ctrl.messages), not on stderr
@@ -190,11 +190,17 @@ def run_one(spec: RunSpec, controller_fmu: str, plant_fmu: str) -> dict:
                                         plant_parameters=plant, record=RECORD)
     else:
         sim.reset(ctrl, plant)
-    df = sim.run(duration(spec))
+    error = ""
+    try:
+        df = sim.run(duration(spec))
+    except CosimError as exc:             # a refused step ends the run, not the sweep
+        df, error = exc.partial, str(exc)
+        _SIMS.pop(key).close()            # the instances refuse further steps: start anew
     row = {"run_id": spec.run_id, "sample": spec.sample, "scenario": spec.scenario,
            "controller": spec.controller, "seed": spec.seed,
            "compensate_latency": spec.compensate_latency, **dict(spec.factors)}
     row.update(metrics(df, sim.dt, ctrl["e_ym"], ctrl["e_phim"]))
+    row["completed"], row["error"] = not error, error
     row["worker_pid"] = os.getpid()
     return row
 
