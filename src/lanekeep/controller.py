@@ -261,14 +261,13 @@ class LaneKeepingController:
         self._x = np.zeros(4)
         self._c_last = 0.0
         self._lost_time = 0.0
-        self._have_estimate = False
         self._rates: deque = deque(maxlen=self.setup.latency_steps or None)
 
     def get_state(self) -> dict:
         """All internal memory as plain values (for FMU get/serialise state)."""
         return {"tuning": asdict(self.tuning), "delta_prev": self._delta_prev,
                 "x": self._x.tolist(), "c_last": self._c_last, "lost_time": self._lost_time,
-                "have_estimate": self._have_estimate, "width": self._fusion.width,
+                "width": self._fusion.width,
                 "rates": [list(r) for r in self._rates]}
 
     def set_state(self, state: dict) -> None:
@@ -280,7 +279,6 @@ class LaneKeepingController:
         self._x = np.array(state["x"], dtype=float)
         self._c_last = float(state["c_last"])
         self._lost_time = float(state["lost_time"])
-        self._have_estimate = bool(state["have_estimate"])
         self._fusion.width = float(state["width"])
         self._rates.clear()
         self._rates.extend(tuple(r) for r in state.get("rates", []))
@@ -367,7 +365,6 @@ class LaneKeepingController:
                     e_y += s.dt * (vy_j + vx_j * e_phi)
                     e_phi += s.dt * dphi_j
             self._lost_time = 0.0
-            self._have_estimate = True
             if path.sides == 1:
                 status = max(status, STATUS_ONE_SIDE)
                 msgs.append("one marker side usable: reference from Eq. (4)")

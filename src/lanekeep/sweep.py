@@ -74,26 +74,24 @@ class RunSpec:
     compensate_latency: bool = False
 
 
-def check_factors(names) -> list[str]:
-    """``names`` ("all" or a list), or ParameterError listing the valid factors."""
+def _check_names(kind: str, names, valid, default) -> list[str]:
+    """``names`` ("all" or a list), or ParameterError listing the valid ones."""
     if names in (None, "all", ["all"]):
-        return list(FACTORS)
-    bad = [n for n in names if n not in FACTORS]
+        return list(default)
+    bad = [n for n in names if n not in valid]
     if bad:
-        raise ParameterError(f"no factor {', '.join(map(repr, bad))}; valid: "
-                             f"{', '.join(FACTORS)}")
+        raise ParameterError(f"no {kind} {', '.join(map(repr, bad))}; valid: "
+                             f"{', '.join(valid)}")
     return list(names)
+
+
+def check_factors(names) -> list[str]:
+    return _check_names("factor", names, FACTORS, FACTORS)
 
 
 def check_controllers(names) -> list[str]:
-    if names in (None, "all", ["all"]):
-        return list(CONTROLLERS)
     from .ssp import CONTROLLER_SETS
-    bad = [n for n in names if n not in CONTROLLER_SETS]
-    if bad:
-        raise ParameterError(f"no controller {', '.join(map(repr, bad))}; valid: "
-                             f"{', '.join(CONTROLLER_SETS)}")
-    return list(names)
+    return _check_names("controller", names, CONTROLLER_SETS, CONTROLLERS)
 
 
 def plan(scenario: str, samples: int, factors="all", seed: int = 0,

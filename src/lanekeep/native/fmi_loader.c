@@ -41,18 +41,21 @@ static int own_python = 0;                    /* 1: we loaded libpython ourselve
 static char cfg_home[CFG_LINE], cfg_path[CFG_LINE], cfg_lib[CFG_LINE];
 static char model_id[256] = "";               /* basename of this library = slave module */
 
+/* every fmi2 function pythonfmu's library exports, once: declared and bound from here */
+#define FMI2_FUNCTIONS(X)                                                                  \
+    X(fmi2GetTypesPlatform) X(fmi2GetVersion) X(fmi2SetDebugLogging) X(fmi2Instantiate)    \
+    X(fmi2FreeInstance) X(fmi2SetupExperiment) X(fmi2EnterInitializationMode)              \
+    X(fmi2ExitInitializationMode) X(fmi2Terminate) X(fmi2Reset) X(fmi2GetReal)             \
+    X(fmi2GetInteger) X(fmi2GetBoolean) X(fmi2GetString) X(fmi2SetReal) X(fmi2SetInteger)  \
+    X(fmi2SetBoolean) X(fmi2SetString) X(fmi2GetFMUstate) X(fmi2SetFMUstate)               \
+    X(fmi2FreeFMUstate) X(fmi2SerializedFMUstateSize) X(fmi2SerializeFMUstate)             \
+    X(fmi2DeSerializeFMUstate) X(fmi2GetDirectionalDerivative)                             \
+    X(fmi2SetRealInputDerivatives) X(fmi2GetRealOutputDerivatives) X(fmi2DoStep)           \
+    X(fmi2CancelStep) X(fmi2GetStatus) X(fmi2GetRealStatus) X(fmi2GetIntegerStatus)        \
+    X(fmi2GetBooleanStatus) X(fmi2GetStringStatus)
+
 #define DECL(name) static name##TYPE *p_##name = NULL;
-DECL(fmi2GetTypesPlatform) DECL(fmi2GetVersion) DECL(fmi2SetDebugLogging)
-DECL(fmi2Instantiate) DECL(fmi2FreeInstance) DECL(fmi2SetupExperiment)
-DECL(fmi2EnterInitializationMode) DECL(fmi2ExitInitializationMode) DECL(fmi2Terminate)
-DECL(fmi2Reset) DECL(fmi2GetReal) DECL(fmi2GetInteger) DECL(fmi2GetBoolean)
-DECL(fmi2GetString) DECL(fmi2SetReal) DECL(fmi2SetInteger) DECL(fmi2SetBoolean)
-DECL(fmi2SetString) DECL(fmi2GetFMUstate) DECL(fmi2SetFMUstate) DECL(fmi2FreeFMUstate)
-DECL(fmi2SerializedFMUstateSize) DECL(fmi2SerializeFMUstate) DECL(fmi2DeSerializeFMUstate)
-DECL(fmi2GetDirectionalDerivative) DECL(fmi2SetRealInputDerivatives)
-DECL(fmi2GetRealOutputDerivatives) DECL(fmi2DoStep) DECL(fmi2CancelStep) DECL(fmi2GetStatus)
-DECL(fmi2GetRealStatus) DECL(fmi2GetIntegerStatus) DECL(fmi2GetBooleanStatus)
-DECL(fmi2GetStringStatus)
+FMI2_FUNCTIONS(DECL)
 
 /* dst = a + b, or 0 when it does not fit */
 static int join(char *dst, size_t n, const char *a, const char *b)
@@ -137,17 +140,7 @@ static void load(void)
         return;
     }
 #define BIND(name) p_##name = (name##TYPE *)dlsym(impl, #name);
-    BIND(fmi2GetTypesPlatform) BIND(fmi2GetVersion) BIND(fmi2SetDebugLogging)
-    BIND(fmi2Instantiate) BIND(fmi2FreeInstance) BIND(fmi2SetupExperiment)
-    BIND(fmi2EnterInitializationMode) BIND(fmi2ExitInitializationMode) BIND(fmi2Terminate)
-    BIND(fmi2Reset) BIND(fmi2GetReal) BIND(fmi2GetInteger) BIND(fmi2GetBoolean)
-    BIND(fmi2GetString) BIND(fmi2SetReal) BIND(fmi2SetInteger) BIND(fmi2SetBoolean)
-    BIND(fmi2SetString) BIND(fmi2GetFMUstate) BIND(fmi2SetFMUstate) BIND(fmi2FreeFMUstate)
-    BIND(fmi2SerializedFMUstateSize) BIND(fmi2SerializeFMUstate) BIND(fmi2DeSerializeFMUstate)
-    BIND(fmi2GetDirectionalDerivative) BIND(fmi2SetRealInputDerivatives)
-    BIND(fmi2GetRealOutputDerivatives) BIND(fmi2DoStep) BIND(fmi2CancelStep)
-    BIND(fmi2GetStatus) BIND(fmi2GetRealStatus) BIND(fmi2GetIntegerStatus)
-    BIND(fmi2GetBooleanStatus) BIND(fmi2GetStringStatus)
+    FMI2_FUNCTIONS(BIND)
     if (!p_fmi2Instantiate || !p_fmi2DoStep || !p_fmi2GetInteger) {
         snprintf(load_error, sizeof load_error, "lanekeep loader: %s lacks fmi2 functions", lib);
         impl = NULL;
