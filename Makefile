@@ -32,6 +32,7 @@ bench: $(STAMP)
 	$(PY) bench/fmu_step.py
 	$(PY) bench/cosim.py
 	$(PY) bench/sweep.py
+	$(PY) bench/compare.py
 
 clean:
 	rm -rf $(VENV) dist out build .pytest_cache

@@ -159,3 +159,10 @@ def test_latency_history_is_part_of_the_state():
     other = LaneKeepingController(Setup(sensor_latency=0.12))
     other.set_state(st)
     assert [other.step(meas(ey=0.1, r=0.02)).delta for _ in range(6)] == a
+
+
+def test_barrier_intervention_is_reported():
+    ctrl = LaneKeepingController(tuning=Tuning(preview_enabled=False))
+    cmd = ctrl.step(meas(ey=-0.29, vy=-0.3))     # near the edge and moving out
+    assert cmd.barrier_active
+    assert any(m.startswith("barrier intervened: h=") for m in cmd.messages)

@@ -295,6 +295,30 @@ class LaneKeepingController:
                        saturated=False, status=status, x=self._x.copy(),
                        messages=tuple(messages))
 
+    # -- the two stages a baseline may replace (lanekeep.baselines) -------------
+    def _nominal(self, x, vx, samples, path, lost_long, gains, msgs) -> tuple[float, float]:
+        """Nominal command as (feedback, feedforward): preview law Eq. (20)/(22) or PD (24)."""
+        Kb, Kf, Kc, Kcd = gains
+        tun = self.tuning
+        d_fb = 0.0 if lost_long else -float(Kb @ x)
+        d_ff = 0.0
+        if tun.preview_enabled:
+            if samples is not None and (tun.preview_source == PREVIEW_SAMPLES or path is None):
+                d_ff = float(Kf @ samples)                                   # Eq. (20)
+            elif path is not None:
+                d_ff = Kc * path.c + Kcd * path.dc                           # Eq. (22)
+        return d_fb, d_ff
+
+    def _supervise(self, d_star, x, vx, c_now, msgs) -> tuple[float, float, bool, float]:
+        """Safeguard: (h, delta_bar, active, supervised command), closed form Eq. (34)-(35)."""
+        res = self._barrier.supervise(d_star, x, vx, c_now, self.setup.vehicle, self.setup.dt)
+        return res.h, res.delta_bar, res.active, res.delta
+
+    @property
+    def delta_prev(self) -> float:
+        """The command of the previous step (what the rate limit starts from)."""
+        return self._delta_prev
+
     def step(self, meas: Measurement) -> Command:
         """Compute the steering command for one sample.
 
@@ -384,27 +408,20 @@ class LaneKeepingController:
 
         # control law
         lost_long = path is None and self._lost_time > s.lost_timeout
-        d_fb = 0.0 if lost_long else -float(Kb @ x)
-        d_ff = 0.0
-        if tun.preview_enabled:
-            if samples is not None and (tun.preview_source == PREVIEW_SAMPLES or path is None):
-                d_ff = float(Kf @ samples)                                   # Eq. (20)
-            elif path is not None:
-                d_ff = Kc * path.c + Kcd * path.dc                           # Eq. (22)
+        d_fb, d_ff = self._nominal(x, vx, samples, path, lost_long, (Kb, Kf, Kc, Kcd), msgs)
         if lost_long:
             msgs.append("lane lost beyond lost_timeout: feedback off, feedforward only; "
                         "hand over")
         d_star = d_fb + d_ff
 
-        # barrier (Eq. 33-35)
+        # safeguard (Eq. 33-35)
         if tun.barrier_enabled and not lost_long:
-            res = self._barrier.supervise(d_star, x, vx, c_now, s.vehicle, s.dt)
-            h, d_bar, active, d_sup = res.h, res.delta_bar, res.active, res.delta
-        else:
-            h, d_bar, active, d_sup = self._barrier.h(x), math.inf, False, d_star
+            h, d_bar, active, d_sup = self._supervise(d_star, x, vx, c_now, msgs)
             if active:
                 msgs.append(f"barrier intervened: h={h:.4f}, delta*={d_star:.5f} -> "
                             f"{d_sup:.5f} rad")
+        else:
+            h, d_bar, active, d_sup = self._barrier.h(x), math.inf, False, d_star
 
         # limits
         d_cmd = min(max(d_sup, -s.delta_max), s.delta_max)

@@ -13,6 +13,7 @@ artificial delay beyond the camera's own latency.
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -77,8 +78,11 @@ class Scenario:
 
 
 def run_closed_loop(controller: LaneKeepingController, plant, camera: Camera, n_steps: int,
-                    progress: bool = False) -> pd.DataFrame:
-    """Run ``n_steps`` of the master algorithm and return the record (see COLUMNS)."""
+                    progress: bool = False, step_times: list | None = None) -> pd.DataFrame:
+    """Run ``n_steps`` of the master algorithm and return the record (see COLUMNS).
+
+    With ``step_times`` (a list), the wall time of each ``controller.step`` is appended.
+    """
     n_prev = controller.setup.N_max + 1
     rows = np.empty((n_steps + 1, len(COLUMNS)))
     rng = range(n_steps + 1)
@@ -91,7 +95,12 @@ def run_closed_loop(controller: LaneKeepingController, plant, camera: Camera, n_
         left, right = camera.measure(plant)
         meas = Measurement(left, right, plant.curvature_preview(n_prev), out.vx, out.yaw_rate,
                            out.vy)
-        cmd = controller.step(meas)
+        if step_times is None:
+            cmd = controller.step(meas)
+        else:
+            t0 = time.perf_counter()
+            cmd = controller.step(meas)
+            step_times.append(time.perf_counter() - t0)
         rows[k] = (k * plant.dt, out.s, out.curvature, out.e_y, out.e_phi, out.vx, out.yaw_rate,
                    out.vy, out.X, out.Y, out.psi, out.a_y, cmd.delta, ratio * cmd.delta,
                    cmd.delta_star, cmd.delta_feedback, cmd.delta_feedforward, cmd.delta_bar,
