@@ -1,5 +1,6 @@
 """Hostile SSP and FMU archives are refused, and leave nothing behind."""
 
+import os
 import stat
 import tempfile
 import zipfile
@@ -67,6 +68,7 @@ def test_hostile_ssp_refused_and_clean(ssp_package, tmp_path, tmpdir_watch, kind
     assert list(tmpdir_watch.iterdir()) == []           # temporary folders removed
     assert not (tmp_path.parent / "evil.txt").exists()
     assert not (tmp_path / "evil.txt").exists()
+    assert not os.path.exists("/tmp/lanekeep_evil_abs.txt")      # the absolute entry
 
 
 @pytest.mark.parametrize("kind", ["dotdot", "symlink", "bomb", "dtd"])
