@@ -297,3 +297,19 @@ def test_refused_step_ends_the_run_with_the_reason(fmus):
         with pytest.raises(CosimError, match="whole multiple of dt") as exc:
             sim.run(1.0)
     assert exc.value.partial.empty           # the record so far comes with the error
+
+
+def test_sensor_latency_parameter_through_the_fmus(fmus):
+    """80 ms of camera latency with noise and dropout: PD + barrier leaves the road unless
+    the controller FMU is told the latency (sensor_latency)."""
+    from lanekeep.cosim import simulate_system
+    plant = {"latency": 0.08, "noise_ey": 0.01, "noise_ephi": 0.001, "noise_c": 4e-5,
+             "dropout": 0.1, "seed": 3}
+    ctrl = {"preview_enabled": False, "barrier_enabled": True}
+    bad = simulate_system(fmus["controller"], fmus["plant"], 20.0, plant_parameters=plant,
+                          controller_parameters=ctrl, record=["true_e_y"])
+    good = simulate_system(fmus["controller"], fmus["plant"], 20.0, plant_parameters=plant,
+                           controller_parameters={**ctrl, "sensor_latency": 0.08},
+                           record=["true_e_y"])
+    assert bad["true_e_y"].abs().max() > 1.0
+    assert good["true_e_y"].abs().max() <= 0.32
