@@ -33,6 +33,7 @@ bench: $(STAMP)
 	$(PY) bench/cosim.py
 	$(PY) bench/sweep.py
 	$(PY) bench/compare.py
+	$(PY) bench/barrier_findings.py
 
 clean:
 	rm -rf $(VENV) dist out build .pytest_cache
