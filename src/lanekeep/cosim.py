@@ -259,6 +259,9 @@ class CoSimulation:
                     self._rec.append((self.plant, n))
                 else:
                     raise CosimError(f"cannot record {n!r}: neither FMU has it")
+            self._rec_names = [(fmu, [n for f, n in self._rec if f is fmu])
+                               for fmu in (self.ctrl, self.plant)
+                               if any(f is fmu for f, _ in self._rec)]
             self._initialise(controller_parameters, plant_parameters)
         except Exception:
             self.close()
@@ -291,10 +294,8 @@ class CoSimulation:
     def _record_row(self) -> list:
         row = [self.t0 + self.k * self.dt]
         values = {}
-        for fmu in (self.ctrl, self.plant):
-            names = [n for f, n in self._rec if f is fmu]
-            if names:
-                values.update({(id(fmu), n): v for n, v in zip(names, fmu.get(names))})
+        for fmu, names in self._rec_names:
+            values.update({(id(fmu), n): v for n, v in zip(names, fmu.get(names))})
         row += [values[(id(fmu), n)] for fmu, n in self._rec]
         return row
 

@@ -16,7 +16,6 @@ from .controller import STATUS_OK, Command, LaneKeepingController, Measurement, 
 from .fmi_slave import SpecSlave
 from .fmi_vars import CONTROLLER_VARIABLES, N_MAX
 from .lane import FusionParams, MarkerObservation
-from .vehicle import VehicleParams
 
 STATUS_TEXT = {0: "ok", 1: "one lane side", 2: "lane lost", 3: "below v_min",
                4: "input rejected"}
@@ -29,9 +28,6 @@ class ControllerSlave(SpecSlave):
     VARIABLES = CONTROLLER_VARIABLES
     description = ("Safeguard-protected preview LQR lane-keeping controller: preview LQR "
                    "(Eq. 20/22) or PD (Eq. 24), supervised by a control barrier (Eq. 35)")
-    author = "lanekeep"
-    license = "MIT"
-    version = "0.1.0"
 
     def __init__(self, **kwargs) -> None:
         super().__init__(**kwargs)
@@ -50,8 +46,7 @@ class ControllerSlave(SpecSlave):
 
     def setup(self) -> Setup:
         v = self.values
-        veh = VehicleParams(m=v["m"], Iz=v["Iz"], lf=v["lf"], lr=v["lr"], Caf=v["Caf"],
-                            Car=v["Car"], steering_ratio=v["steering_ratio"])
+        veh = self.vehicle_params()
         fusion = FusionParams(d_s=v["d_s"], d_o=v["d_o"], lane_width=v["lane_width"])
         return Setup(vehicle=veh, dt=v["dt"], fusion=fusion, delta_max=v["delta_max"],
                      delta_rate_max=v["delta_rate_max"], v_min=v["v_min"], v_max=v["v_max"],

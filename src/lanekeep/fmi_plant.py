@@ -17,7 +17,6 @@ from .fmi_slave import SpecSlave
 from .fmi_vars import N_MAX, PLANT_VARIABLES
 from .plant import BicyclePlant, Camera, CameraParams, LinearErrorPlant, SpeedProfile
 from .road import clothoid, straight_then_arc, tabulated
-from .vehicle import VehicleParams
 
 
 def read_table(path, columns: tuple[str, ...]) -> tuple[np.ndarray, ...]:
@@ -51,9 +50,6 @@ class PlantSlave(SpecSlave):
     VARIABLES = PLANT_VARIABLES
     description = ("Vehicle plant for lane keeping: linear error dynamics (Eq. 6) or dynamic "
                    "bicycle in the global frame, with roads, speed profiles and a camera model")
-    author = "lanekeep"
-    license = "MIT"
-    version = "0.1.0"
 
     def __init__(self, **kwargs) -> None:
         super().__init__(**kwargs)
@@ -98,7 +94,7 @@ class PlantSlave(SpecSlave):
     def publish(self) -> None:
         v = self.values
         out = self.plant.outputs()
-        left, right = self.camera.measure(self.plant)
+        left, right = self.camera.measure(self.plant, out)
         for side, obs in (("left", left), ("right", right)):
             if obs is None:
                 v[f"{side}_ey"] = v[f"{side}_ephi"] = v[f"{side}_c"] = v[f"{side}_dc"] = 0.0
@@ -108,7 +104,7 @@ class PlantSlave(SpecSlave):
                 v[f"{side}_ey"], v[f"{side}_ephi"] = obs.ey, obs.ephi
                 v[f"{side}_c"], v[f"{side}_dc"] = obs.c, obs.dc
                 v[f"{side}_quality"], v[f"{side}_range"] = obs.quality, obs.range
-        for j, c in enumerate(self.plant.curvature_preview(N_MAX + 1)):
+        for j, c in enumerate(self.plant.curvature_preview(N_MAX + 1, out=out)):
             v[f"c_preview[{j}]"] = float(c)
         v["vx"], v["yaw_rate"], v["vy"] = out.vx, out.yaw_rate, out.vy
         v["true_e_y"], v["true_e_phi"] = out.e_y, out.e_phi
@@ -118,8 +114,7 @@ class PlantSlave(SpecSlave):
     # -------------------------------------------------------------- hooks
     def build_model(self) -> None:
         v = self.values
-        veh = VehicleParams(m=v["m"], Iz=v["Iz"], lf=v["lf"], lr=v["lr"], Caf=v["Caf"],
-                            Car=v["Car"], steering_ratio=v["steering_ratio"])
+        veh = self.vehicle_params()
         road, speed, dt = self.road(), self.speed(), v["dt"]
         if v["model"] == 0:
             self.plant = LinearErrorPlant(veh, road, speed, dt, v["ey0"], v["ephi0"],

@@ -31,7 +31,9 @@ from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability
 from pythonfmu.enums import Fmi2Initial, Fmi2Status
 from pythonfmu.variables import Boolean, Integer, Real, String
 
+from . import __version__
 from .fmi_vars import VarSpec
+from .vehicle import VehicleParams
 
 _TYPES = {"Real": Real, "Integer": Integer, "Boolean": Boolean, "String": String}
 _DEFAULT = {"Real": 0.0, "Integer": 0, "Boolean": False, "String": ""}
@@ -50,6 +52,9 @@ class SpecSlave(Fmi2Slave):
 
     VARIABLES: tuple[VarSpec, ...] = ()
     log_categories = LOG_CATEGORIES
+    author = "lanekeep"
+    license = "MIT"
+    version = __version__
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(**kwargs)
@@ -247,6 +252,12 @@ class SpecSlave(Fmi2Slave):
         self.config_error = state["config_error"]
 
     # ------------------------------------------------------------ hooks
+    def vehicle_params(self) -> VehicleParams:
+        """Table 2 parameters from the FMU's vehicle variables (both FMUs declare them)."""
+        v = self.values
+        return VehicleParams(m=v["m"], Iz=v["Iz"], lf=v["lf"], lr=v["lr"], Caf=v["Caf"],
+                             Car=v["Car"], steering_ratio=v["steering_ratio"])
+
     def model_dt(self) -> float:
         return float(self.values["dt"])
 

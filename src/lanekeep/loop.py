@@ -92,9 +92,9 @@ def run_closed_loop(controller: LaneKeepingController, plant, camera: Camera, n_
     ratio = controller.setup.vehicle.steering_ratio
     for k in rng:
         out = plant.outputs()
-        left, right = camera.measure(plant)
-        meas = Measurement(left, right, plant.curvature_preview(n_prev), out.vx, out.yaw_rate,
-                           out.vy)
+        left, right = camera.measure(plant, out)
+        meas = Measurement(left, right, plant.curvature_preview(n_prev, out=out), out.vx,
+                           out.yaw_rate, out.vy)
         if step_times is None:
             cmd = controller.step(meas)
         else:

@@ -107,9 +107,11 @@ class Plant:
         self.vehicle, self.road, self.speed = vehicle, road, speed
         self.dt = check_range("dt", dt, 1e-4, 1.0)
 
-    def curvature_preview(self, n: int, dt: float | None = None) -> np.ndarray:
-        """Curvature samples :math:`\\kappa(s + v_x\\Delta\\tau j)`, j = 0 ... n-1."""
-        out = self.outputs()
+    def curvature_preview(self, n: int, dt: float | None = None,
+                          out: PlantOutputs | None = None) -> np.ndarray:
+        """Curvature samples :math:`\\kappa(s + v_x\\Delta\\tau j)`, j = 0 ... n-1 (``out``:
+        the plant's outputs now, when the caller has them)."""
+        out = self.outputs() if out is None else out
         dt = self.dt if dt is None else dt
         return np.asarray(self.road.curvature(out.s + out.vx * dt * np.arange(n)), dtype=float)
 
@@ -357,8 +359,9 @@ class Camera:
         n = int(round(self.params.latency / self.dt))
         self._buffer: deque = deque(maxlen=n + 1)
 
-    def _ideal(self, plant: Plant) -> tuple[tuple[float, float, float, float] | None, ...]:
-        p, out = self.params, plant.outputs()
+    def _ideal(self, plant: Plant, out: PlantOutputs
+               ) -> tuple[tuple[float, float, float, float] | None, ...]:
+        p = self.params
         half = 0.5 * p.lane_width
         xs = np.arange(0.0, p.range + 1e-9, 0.5)
         if isinstance(plant, LinearErrorPlant):
@@ -393,10 +396,13 @@ class Camera:
             res.append((float(a0), float(a1), float(2.0 * a2), float(6.0 * a3)))
         return tuple(res)
 
-    def measure(self, plant: Plant) -> tuple[MarkerObservation | None, MarkerObservation | None]:
-        """Left and right markers as the controller receives them (None when lost)."""
+    def measure(self, plant: Plant, out: PlantOutputs | None = None
+                ) -> tuple[MarkerObservation | None, MarkerObservation | None]:
+        """Left and right markers as the controller receives them (None when lost);
+        ``out``: the plant's outputs now, when the caller has them."""
         p = self.params
-        s = plant.outputs().s
+        out = plant.outputs() if out is None else out
+        s = out.s
         quality = 1.0
         for s0, s1, q in p.outages:
             if s0 <= s <= s1:
@@ -405,7 +411,7 @@ class Camera:
         # faded markers (0 < quality < 1): noise / quality, dropout 1 - (1 - dropout) quality
         p_drop = 1.0 - (1.0 - p.dropout) * quality
         gain = 1.0 / quality if quality > 0.0 else 0.0
-        for ideal in self._ideal(plant):
+        for ideal in self._ideal(plant, out):
             noise = self.rng.standard_normal(3)      # drawn for every side: the stream
             drop = self.rng.random() < p_drop        # does not depend on what is seen
             if ideal is None or drop or quality <= 0.0:
