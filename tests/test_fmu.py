@@ -12,9 +12,8 @@ from fmpy.fmi1 import FMICallException
 from fmpy.util import read_csv
 from fmpy.validation import validate_fmu
 
-from fmu_helpers import CONTROLLER_DIR, PLANT_DIR, ROOT, open_instance
+from fmu_helpers import CONTROLLER_DIR, PLANT_DIR, open_instance
 from lanekeep import fmu_reference
-from lanekeep.controller import Tuning
 from lanekeep.fmi_controller import ControllerSlave
 from lanekeep.fmi_plant import PlantSlave
 from lanekeep.fmi_vars import readme_with_table

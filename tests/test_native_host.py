@@ -1,6 +1,5 @@
 """Both FMUs in a plain C host: dlopen(RTLD_LOCAL), clean environment, no preloading."""
 
-import os
 import shutil
 import subprocess
 

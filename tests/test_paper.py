@@ -1,7 +1,5 @@
 """The paper's Section 5.B results, with the documented tuning (the issue's bands)."""
 
-import math
-
 import numpy as np
 import pytest
 

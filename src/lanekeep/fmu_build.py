@@ -21,7 +21,6 @@ the archive:
 from __future__ import annotations
 
 import hashlib
-import io
 import shutil
 import site
 import subprocess

@@ -10,7 +10,6 @@ Run ``python -m lanekeep.fmu_reference PROJECT_ROOT`` to rewrite the CSVs.
 
 from __future__ import annotations
 
-import dataclasses
 import sys
 from pathlib import Path
 
