@@ -27,10 +27,10 @@ class Trivial(SpecSlave):
     )
 
     def build_model(self):
-        self.values["y"] = self.values["u"]
+        self.values["y"] = self.input("u")
 
     def model_step(self, n):
-        self.values["y"] = self.values["u"]
+        self.values["y"] = self.input("u")
 
     def model_state(self):
         return {}

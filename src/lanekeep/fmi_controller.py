@@ -7,8 +7,6 @@ master applies over [t_k, t_k + h]. See ``fmu_src/LaneKeepingController/readme.m
 
 from __future__ import annotations
 
-import operator
-
 import numpy as np
 from pythonfmu.enums import Fmi2Status
 
@@ -16,6 +14,8 @@ from .controller import STATUS_OK, Command, LaneKeepingController, Measurement, 
 from .fmi_slave import SpecSlave
 from .fmi_vars import CONTROLLER_VARIABLES, N_MAX
 from .lane import FusionParams, MarkerObservation
+
+MARKER_FIELDS = ("ey", "ephi", "c", "dc", "quality", "range")
 
 STATUS_TEXT = {0: "ok", 1: "one lane side", 2: "lane lost", 3: "below v_min",
                4: "input rejected"}
@@ -34,7 +34,14 @@ class ControllerSlave(SpecSlave):
         self.ctrl: LaneKeepingController | None = None
         self._last_status = STATUS_OK
         self._last_active = False
-        self._preview = operator.itemgetter(*(f"c_preview[{j}]" for j in range(N_MAX + 1)))
+        sl = self.slot
+        # the scalar inputs in the order of a Measurement: left marker, right, vx, r, vy
+        self._scalars = np.array([sl[f"{side}_{k}"] for side in ("left", "right")
+                                  for k in MARKER_FIELDS] + [sl["vx"], sl["yaw_rate"], sl["vy"]])
+        self._preview = slice(sl["c_preview[0]"], sl["c_preview[0]"] + N_MAX + 1)
+        if [sl[f"c_preview[{j}]"] for j in range(N_MAX + 1)] != list(range(
+                self._preview.start, self._preview.stop)):
+            raise RuntimeError("c_preview[0..N_max] must be consecutive Real inputs")
 
     # -------------------------------------------------------------- mapping
     def tuning(self) -> Tuning:
@@ -54,32 +61,32 @@ class ControllerSlave(SpecSlave):
                      sensor_latency=v["sensor_latency"])
 
     def measurement(self) -> Measurement:
-        v = self.values
-
-        def marker(side: str) -> MarkerObservation:
-            return MarkerObservation(v[f"{side}_ey"], v[f"{side}_ephi"], v[f"{side}_c"],
-                                     v[f"{side}_dc"], v[f"{side}_quality"], v[f"{side}_range"])
-
-        c = np.array(self._preview(v))
-        return Measurement(marker("left"), marker("right"), c, v["vx"], v["yaw_rate"], v["vy"])
+        """The inputs as a :class:`Measurement`. Its ``c_preview`` is a view of the input
+        buffer, which the master overwrites after the step: valid for this step only."""
+        u = self.inputs[self._scalars].tolist()
+        return Measurement(MarkerObservation._make(u[0:6]), MarkerObservation._make(u[6:12]),
+                           self.inputs[self._preview], u[12], u[13], u[14])
 
     def publish(self, cmd: Command) -> None:
         v = self.values
-        v["delta"] = cmd.delta
-        v["steering_wheel_angle"] = self.ctrl.steering_wheel_angle(cmd)
+        d, d_bar = cmd.delta, cmd.delta_bar
+        v["delta"] = d
+        v["steering_wheel_angle"] = self._ratio * d          # = ctrl.steering_wheel_angle
         v["delta_star"] = cmd.delta_star
         v["delta_feedback"] = cmd.delta_feedback
         v["delta_feedforward"] = cmd.delta_feedforward
-        v["delta_bar"] = min(max(cmd.delta_bar, -BOUND_REPORT), BOUND_REPORT)
+        v["delta_bar"] = (BOUND_REPORT if d_bar > BOUND_REPORT else
+                          -BOUND_REPORT if d_bar < -BOUND_REPORT else d_bar)
         v["h"] = cmd.h
         v["barrier_active"] = cmd.barrier_active
         v["saturated"] = cmd.saturated
         v["status"] = cmd.status
-        v["e_y"], v["de_y"], v["e_phi"], v["de_phi"] = (float(a) for a in cmd.x)
+        v["e_y"], v["de_y"], v["e_phi"], v["de_phi"] = cmd.x.tolist()
 
     # -------------------------------------------------------------- hooks
     def build_model(self) -> None:
         self.ctrl = LaneKeepingController(self.setup(), self.tuning())
+        self._ratio = self.ctrl.setup.vehicle.steering_ratio
         self._last_status, self._last_active = STATUS_OK, False
         v = self.values
         for name in ("delta", "steering_wheel_angle", "delta_star", "delta_feedback",
@@ -107,9 +114,10 @@ class ControllerSlave(SpecSlave):
                   f"{'on' if new.barrier_enabled else 'off'}")
 
     def model_step(self, n: int) -> None:
-        meas = self.measurement()
-        for _ in range(n):
-            cmd = self.ctrl.step(meas)
+        meas, step = self.measurement(), self.ctrl.step
+        cmd = step(meas)
+        for _ in range(n - 1):
+            cmd = step(meas)
         self.publish(cmd)
         if cmd.status != self._last_status or (cmd.barrier_active and not self._last_active):
             text = "; ".join(cmd.messages) or "normal operation"

@@ -131,7 +131,7 @@ class PlantSlave(SpecSlave):
         self.publish()
 
     def model_step(self, n: int) -> None:
-        d = self.values["delta"]
+        d = self.input("delta")
         if not math.isfinite(d):
             self.note(f"input delta = {d!r} is not finite: holding the last valid "
                       f"{self._delta!r} rad", Fmi2Status.warning)

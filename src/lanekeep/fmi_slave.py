@@ -8,6 +8,10 @@ What it adds to pythonfmu, in the manner of the Modelica Reference-FMUs:
   ``last_set_refused`` (value reference 0) tells the native loader to return
   ``fmi2Discard`` for that call (pythonfmu itself ignores a setter's result and
   turns an exception into ``fmi2Fatal``, so nothing here raises);
+* Real inputs live in one buffer shared with the native loader
+  (:mod:`lanekeep.fmi_shared`), which writes them without entering Python;
+  subclasses read them with :meth:`input` or from ``self.inputs`` at the
+  indices ``self.slot[name]``;
 * tunable parameters are applied at the next ``fmi2DoStep`` (:meth:`apply_tuning`);
 * no exception reaches pythonfmu (which would return ``fmi2Fatal`` and then free
   the instance twice): a failure is logged and the step refused with ``fmi2Discard``;
@@ -32,6 +36,7 @@ from pythonfmu.enums import Fmi2Initial, Fmi2Status
 from pythonfmu.variables import Boolean, Integer, Real, String
 
 from . import __version__
+from .fmi_shared import SharedBlock
 from .fmi_vars import VarSpec
 from .vehicle import VehicleParams
 
@@ -59,9 +64,12 @@ class SpecSlave(Fmi2Slave):
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(**kwargs)
         self.specs = {s.name: s for s in self.VARIABLES}
+        self.shared = SharedBlock(self.VARIABLES)
+        self.inputs = self.shared.real          # the Real inputs (shared with the loader)
+        self.slot = self.shared.slot
         self.values: dict[str, Any] = {
-            s.name: (s.start if s.start is not None else _DEFAULT[s.type]) for s in self.VARIABLES}
-        self.values["last_set_refused"] = 0
+            s.name: (s.start if s.start is not None else _DEFAULT[s.type]) for s in self.VARIABLES
+            if s.name not in self.slot and s.name != "last_set_refused"}
         self.mode = "instantiated"
         self.tuning_dirty = False
         self.config_error: str | None = None
@@ -69,17 +77,21 @@ class SpecSlave(Fmi2Slave):
         self.t0 = 0.0
         for spec in self.VARIABLES:
             self._register(spec)
-        self._real_inputs = {i: s.name for i, s in enumerate(self.VARIABLES)
-                             if s.kind == "input" and s.type == "Real"}
-        self._input_lists: dict[tuple, list[str]] = {}
+        self._input_lists: dict[tuple, list[int]] = {}
+        self.shared.attach(self.resources, type(self).__name__)
 
     # ------------------------------------------------------------ registration
     def _register(self, spec: VarSpec) -> None:
         cls = _TYPES[spec.type]
+        if spec.name in self.slot:
+            getter = (lambda i=self.slot[spec.name]: self.inputs[i])
+        elif spec.name == "last_set_refused":
+            getter = (lambda: self.shared.refused)
+        else:
+            getter = (lambda n=spec.name: self.values[n])
         kw = dict(causality=Fmi2Causality[spec.causality],
                   variability=Fmi2Variability[spec.variability(self.continuous_outputs())],
-                  description=spec.description,
-                  getter=lambda n=spec.name: self.values[n],
+                  description=spec.description, getter=getter,
                   setter=lambda v, s=spec: self._write(s, v))
         if spec.initial is not None:
             kw["initial"] = Fmi2Initial[spec.initial]
@@ -93,7 +105,7 @@ class SpecSlave(Fmi2Slave):
     # ------------------------------------------------------------ writes
     def refuse(self, reason: str, status: Fmi2Status = Fmi2Status.discard) -> None:
         """Log why a call was refused and raise the ``last_set_refused`` flag."""
-        self.values["last_set_refused"] = 1
+        self.shared.refused = 1
         cat = "logStatusDiscard" if status == Fmi2Status.discard else "logStatusWarning"
         self._emit(reason, status, cat)
 
@@ -139,6 +151,9 @@ class SpecSlave(Fmi2Slave):
             problem = self.check_string(spec, value)
             if problem:
                 return self.refuse(f"{name} = {value!r} refused: {problem}")
+        if name in self.slot:
+            self.inputs[self.slot[name]] = value
+            return
         self.values[name] = value
         if spec.kind == "tunable":
             self.tuning_dirty = True
@@ -159,29 +174,33 @@ class SpecSlave(Fmi2Slave):
         p = Path(value)
         return p if p.is_absolute() else Path(self.resources or ".") / p
 
+    def input(self, name: str) -> float:
+        """The current value of the Real input ``name``."""
+        return float(self.inputs[self.slot[name]])
+
     def set_real(self, vrs, values):
-        """Real inputs take the fast path (a master sends the same list every step);
-        everything else goes through the checks of :meth:`_write`."""
-        self.values["last_set_refused"] = 0
+        """A call naming Real inputs only writes the input buffer (what the loader does
+        itself when it is attached); everything else goes through :meth:`_write`."""
+        self.shared.refused = 0
         key = tuple(vrs)
-        names = self._input_lists.get(key)
-        if names is None:
-            names = [self._real_inputs.get(vr) for vr in key]
-            if None in names or len(self._input_lists) >= 16:
+        slots = self._input_lists.get(key)
+        if slots is None:
+            slots = [self.shared.slots_of.get(vr, -1) for vr in key]
+            if -1 in slots or len(self._input_lists) >= 16:
                 return super().set_real(vrs, values)
-            self._input_lists[key] = names
-        self.values.update(zip(names, values))
+            self._input_lists[key] = slots
+        self.inputs[slots] = values
 
     def set_integer(self, vrs, values):
-        self.values["last_set_refused"] = 0
+        self.shared.refused = 0
         super().set_integer(vrs, values)
 
     def set_boolean(self, vrs, values):
-        self.values["last_set_refused"] = 0
+        self.shared.refused = 0
         super().set_boolean(vrs, values)
 
     def set_string(self, vrs, values):
-        self.values["last_set_refused"] = 0
+        self.shared.refused = 0
         super().set_string(vrs, values)
 
     # ------------------------------------------------------------ life cycle
@@ -205,7 +224,7 @@ class SpecSlave(Fmi2Slave):
             self.refuse(self.config_error)
 
     def do_step(self, current_time: float, step_size: float) -> bool:
-        self.values["last_set_refused"] = 0
+        self.shared.refused = 0
         if self.config_error:
             self.refuse(self.config_error)
             return False
@@ -235,7 +254,8 @@ class SpecSlave(Fmi2Slave):
 
     # ------------------------------------------------------------ state
     def _get_fmu_state(self) -> dict:
-        return {"values": copy.deepcopy(self.values), "mode": self.mode, "k": self.k,
+        return {"values": copy.deepcopy(self.values), "inputs": self.inputs.tolist(),
+                "mode": self.mode, "k": self.k,
                 "t0": self.t0, "tuning_dirty": self.tuning_dirty,
                 "config_error": self.config_error,
                 "model": self.model_state() if self.mode == "step" and not self.config_error
@@ -243,6 +263,7 @@ class SpecSlave(Fmi2Slave):
 
     def _set_fmu_state(self, state: dict) -> None:
         self.values = copy.deepcopy(state["values"])
+        self.inputs[:] = state["inputs"]          # in place: the loader holds this buffer
         if state["model"] is not None:
             self.build_model()                     # from the restored parameters...
             self.restore_model_state(state["model"])

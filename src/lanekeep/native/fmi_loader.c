@@ -20,12 +20,26 @@
  * last_set_refused) into a status: a refused fmi2Set* returns fmi2Discard, a
  * refused tuning at fmi2DoStep returns fmi2Warning. pythonfmu alone returns
  * fmi2OK for every set, whatever the slave decided.
+ *
+ * Shared block (lanekeep_shared below, mirrored by lanekeep.fmi_shared): while
+ * it is constructed inside fmi2Instantiate or fmi2Reset, the slave calls
+ * lanekeep_attach() with a block that holds its Real input buffer, the type and
+ * input slot of every value reference and its refusal flag. The loader then
+ *   - writes a fmi2SetReal of inputs only straight into that buffer, without
+ *     entering Python (the slave reads the buffer at fmi2DoStep);
+ *   - reads the refusal flag from memory instead of an fmi2GetInteger call;
+ *   - refuses with fmi2Error, before Python sees them, value references that
+ *     do not exist or name a variable of another type (pythonfmu would raise,
+ *     return fmi2Fatal and free the instance twice).
+ * The component handed to the host wraps pythonfmu's with this block. Without
+ * a block (a slave of another origin) every call is forwarded as before.
  */
 #define _GNU_SOURCE
 #include <dlfcn.h>
 #include <limits.h>
 #include <pthread.h>
 #include <stdarg.h>
+#include <stdint.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -56,6 +70,55 @@ static char model_id[256] = "";               /* basename of this library = slav
 
 #define DECL(name) static name##TYPE *p_##name = NULL;
 FMI2_FUNCTIONS(DECL)
+
+/* ---- the block shared with the slave (lanekeep/fmi_shared.py mirrors it) ------- */
+
+#define LANEKEEP_SHARED_MAGIC 0x4c4b5348u     /* "LKSH" */
+#define LANEKEEP_SHARED_VERSION 1u
+enum { VT_NONE = 0, VT_REAL = 1, VT_INTEGER = 2, VT_BOOLEAN = 3, VT_STRING = 4 };
+
+typedef struct {
+    uint32_t magic, version;
+    int32_t refused;            /* the slave's refusal flag, 1: the last call was refused */
+    uint32_t n_vr;              /* value references 0 .. n_vr-1 exist */
+    const uint8_t *type_of_vr;  /* VT_* of each value reference */
+    const int32_t *slot_of_vr;  /* index into real[] of a Real input, else -1 */
+    double *real;               /* the slave's Real input buffer */
+    uint32_t n_slots;           /* length of real[] */
+} lanekeep_shared;
+
+typedef struct {
+    fmi2Component inner;        /* pythonfmu's component */
+    lanekeep_shared *sh;        /* NULL: forward everything */
+    fmi2CallbackLogger logger;  /* the host's, for the loader's own refusals */
+    fmi2ComponentEnvironment env;
+    char name[256];             /* instance name */
+} lk_comp;
+
+static _Thread_local lanekeep_shared *pending = NULL;   /* attached during this thread's call */
+
+/* Called by the slave (through ctypes) while fmi2Instantiate/fmi2Reset constructs it. */
+FMI2_Export int lanekeep_attach(lanekeep_shared *sh)
+{
+    if (!sh || sh->magic != LANEKEEP_SHARED_MAGIC || sh->version != LANEKEEP_SHARED_VERSION)
+        return -1;
+    pending = sh;
+    return 0;
+}
+
+static fmi2Component inner(fmi2Component c) { return c ? ((lk_comp *)c)->inner : NULL; }
+
+/* n if every value reference exists and has type t, else the index of the first that
+   does not (0 for a NULL array) */
+static size_t typed(const lanekeep_shared *sh, const fmi2ValueReference vr[], size_t n, int t)
+{
+    if (n && !vr) return 0;
+    for (size_t i = 0; i < n; i++)
+        if (vr[i] >= sh->n_vr || sh->type_of_vr[vr[i]] != t) return i;
+    return n;
+}
+
+static const char *const TYPE_NAME[] = {"none", "Real", "Integer", "Boolean", "String"};
 
 /* dst = a + b, or 0 when it does not fit */
 static int join(char *dst, size_t n, const char *a, const char *b)
@@ -251,55 +314,150 @@ FMI2_Export fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuT
                               "logStatusFatal", "%s", load_error);
         return NULL;
     }
+    lk_comp *w = (lk_comp *)calloc(1, sizeof *w);
+    if (!w) {
+        if (functions && functions->logger)
+            functions->logger(functions->componentEnvironment, instanceName, fmi2Fatal,
+                              "logStatusFatal", "lanekeep loader: out of memory");
+        return NULL;
+    }
+    if (functions) { w->logger = functions->logger; w->env = functions->componentEnvironment; }
+    snprintf(w->name, sizeof w->name, "%s", instanceName ? instanceName : "");
+    pending = NULL;
     fmi2Component c = p_fmi2Instantiate(instanceName, fmuType, guid, resourceLocation,
                                         functions, visible, loggingOn);
-    if (c) compensate_findclass_decref();
-    return c;
+    w->sh = pending;
+    pending = NULL;
+    if (!c) { free(w); return NULL; }
+    compensate_findclass_decref();
+    w->inner = c;
+    return (fmi2Component)w;
+}
+
+/* pythonfmu's reset constructs a new slave object: the old block goes with the old one */
+FMI2_Export fmi2Status fmi2Reset(fmi2Component c)
+{
+    if (!ready() || !c) return fmi2Error;
+    lk_comp *w = (lk_comp *)c;
+    w->sh = NULL;
+    pending = NULL;
+    fmi2Status st = p_fmi2Reset(w->inner);
+    w->sh = pending;
+    pending = NULL;
+    return st;
+}
+
+FMI2_Export void fmi2FreeInstance(fmi2Component c)
+{
+    if (!c) return;
+    lk_comp *w = (lk_comp *)c;
+    if (ready() && p_fmi2FreeInstance) p_fmi2FreeInstance(w->inner);
+    free(w);
 }
 
 static const fmi2ValueReference REFUSED_VR = 0;
 
-static fmi2Status refused(fmi2Component c, fmi2Status st, fmi2Status when_refused)
+static fmi2Status refused(lk_comp *w, fmi2Status st, fmi2Status when_refused)
 {
     if (st > fmi2Warning) return st;
     fmi2Integer flag = 0;
-    if (p_fmi2GetInteger(c, &REFUSED_VR, 1, &flag) != fmi2OK) return st;
+    if (w->sh) flag = w->sh->refused;
+    else if (p_fmi2GetInteger(w->inner, &REFUSED_VR, 1, &flag) != fmi2OK) return st;
     return flag ? when_refused : st;
 }
 
-#define SETTER(name, T)                                                                     \
+/* 0 if the call's arrays are sound, else logs why and returns 1 */
+static int bad_call(lk_comp *w, const char *fn, const fmi2ValueReference vr[], size_t n,
+                    const void *value, int t)
+{
+    const lanekeep_shared *sh = w->sh;
+    if (!sh) return 0;
+    char msg[320];
+    size_t i = typed(sh, vr, n, t);
+    if (i == n && (!n || value)) return 0;
+    if (n && !vr)
+        snprintf(msg, sizeof msg, "%s refused: the value reference array is NULL", fn);
+    else if (i == n)
+        snprintf(msg, sizeof msg, "%s refused: the value array is NULL", fn);
+    else if (vr[i] >= sh->n_vr)
+        snprintf(msg, sizeof msg, "%s refused: value reference %u does not exist (0 .. %u)",
+                 fn, (unsigned)vr[i], (unsigned)sh->n_vr - 1u);
+    else
+        snprintf(msg, sizeof msg, "%s refused: value reference %u is a%s %s, not a%s %s", fn,
+                 (unsigned)vr[i], sh->type_of_vr[vr[i]] == VT_INTEGER ? "n" : "",
+                 TYPE_NAME[sh->type_of_vr[vr[i]] % 5], t == VT_INTEGER ? "n" : "",
+                 TYPE_NAME[t]);
+    /* the message is the format (no '%' in it), as pythonfmu's are: hosts that print
+       the format without arguments read the same text */
+    if (w->logger) w->logger(w->env, w->name, fmi2Error, "logStatusError", msg);
+    return 1;
+}
+
+FMI2_Export fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                                   const fmi2Real value[])
+{
+    if (!ready() || !c) return fmi2Error;
+    lk_comp *w = (lk_comp *)c;
+    lanekeep_shared *sh = w->sh;
+    if (sh) {
+        if (bad_call(w, "fmi2SetReal", vr, nvr, value, VT_REAL)) return fmi2Error;
+        size_t i = 0;
+        while (i < nvr && sh->slot_of_vr[vr[i]] >= 0) i++;
+        if (i == nvr) {                               /* inputs only: no Python */
+            for (i = 0; i < nvr; i++) sh->real[sh->slot_of_vr[vr[i]]] = value[i];
+            sh->refused = 0;
+            return fmi2OK;
+        }
+    }
+    return refused(w, p_fmi2SetReal(w->inner, vr, nvr, value), fmi2Discard);
+}
+
+#define SETTER(name, T, VT)                                                                 \
     FMI2_Export fmi2Status name(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, \
                                 const T value[])                                            \
     {                                                                                       \
-        if (!ready()) return fmi2Fatal;                                                     \
-        return refused(c, p_##name(c, vr, nvr, value), fmi2Discard);                        \
+        if (!ready() || !c) return fmi2Error;                                               \
+        lk_comp *w = (lk_comp *)c;                                                          \
+        if (bad_call(w, #name, vr, nvr, value, VT)) return fmi2Error;                       \
+        return refused(w, p_##name(w->inner, vr, nvr, value), fmi2Discard);                 \
     }
-SETTER(fmi2SetReal, fmi2Real)
-SETTER(fmi2SetInteger, fmi2Integer)
-SETTER(fmi2SetBoolean, fmi2Boolean)
-SETTER(fmi2SetString, fmi2String)
+SETTER(fmi2SetInteger, fmi2Integer, VT_INTEGER)
+SETTER(fmi2SetBoolean, fmi2Boolean, VT_BOOLEAN)
+SETTER(fmi2SetString, fmi2String, VT_STRING)
+
+#define GETTER(name, T, VT)                                                                 \
+    FMI2_Export fmi2Status name(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, \
+                                T value[])                                                  \
+    {                                                                                       \
+        if (!ready() || !c) return fmi2Error;                                               \
+        lk_comp *w = (lk_comp *)c;                                                          \
+        if (bad_call(w, #name, vr, nvr, value, VT)) return fmi2Error;                       \
+        return p_##name(w->inner, vr, nvr, value);                                          \
+    }
+GETTER(fmi2GetReal, fmi2Real, VT_REAL)
+GETTER(fmi2GetInteger, fmi2Integer, VT_INTEGER)
+GETTER(fmi2GetBoolean, fmi2Boolean, VT_BOOLEAN)
+GETTER(fmi2GetString, fmi2String, VT_STRING)
 
 FMI2_Export fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean noSet)
 {
-    if (!ready()) return fmi2Fatal;
-    fmi2Status st = p_fmi2DoStep(c, t, h, noSet);
+    if (!ready() || !c) return fmi2Error;
+    lk_comp *w = (lk_comp *)c;
+    fmi2Status st = p_fmi2DoStep(w->inner, t, h, noSet);
     if (st != fmi2OK) return st;
-    return refused(c, st, fmi2Warning);
+    return refused(w, st, fmi2Warning);
 }
 
 /* ---- plain forwards ----------------------------------------------------------- */
 
+/* `args` name the component `c`: it is pythonfmu's inside the body */
 #define FWD(ret, name, params, args)                                                         \
     FMI2_Export ret name params                                                              \
     {                                                                                        \
-        if (!ready() || !p_##name) return (ret)fmi2Error;                                   \
+        if (!ready() || !p_##name || !c) return (ret)fmi2Error;                              \
+        c = inner(c);                                                                        \
         return p_##name args;                                                                \
     }
-
-FMI2_Export void fmi2FreeInstance(fmi2Component c)
-{
-    if (ready() && p_fmi2FreeInstance) p_fmi2FreeInstance(c);
-}
 
 FWD(fmi2Status, fmi2SetDebugLogging,
     (fmi2Component c, fmi2Boolean on, size_t n, const fmi2String cat[]), (c, on, n, cat))
@@ -309,15 +467,6 @@ FWD(fmi2Status, fmi2SetupExperiment,
 FWD(fmi2Status, fmi2EnterInitializationMode, (fmi2Component c), (c))
 FWD(fmi2Status, fmi2ExitInitializationMode, (fmi2Component c), (c))
 FWD(fmi2Status, fmi2Terminate, (fmi2Component c), (c))
-FWD(fmi2Status, fmi2Reset, (fmi2Component c), (c))
-FWD(fmi2Status, fmi2GetReal, (fmi2Component c, const fmi2ValueReference vr[], size_t n,
-                              fmi2Real v[]), (c, vr, n, v))
-FWD(fmi2Status, fmi2GetInteger, (fmi2Component c, const fmi2ValueReference vr[], size_t n,
-                                 fmi2Integer v[]), (c, vr, n, v))
-FWD(fmi2Status, fmi2GetBoolean, (fmi2Component c, const fmi2ValueReference vr[], size_t n,
-                                 fmi2Boolean v[]), (c, vr, n, v))
-FWD(fmi2Status, fmi2GetString, (fmi2Component c, const fmi2ValueReference vr[], size_t n,
-                                fmi2String v[]), (c, vr, n, v))
 FWD(fmi2Status, fmi2GetFMUstate, (fmi2Component c, fmi2FMUstate *s), (c, s))
 FWD(fmi2Status, fmi2SetFMUstate, (fmi2Component c, fmi2FMUstate s), (c, s))
 FWD(fmi2Status, fmi2FreeFMUstate, (fmi2Component c, fmi2FMUstate *s), (c, s))
