@@ -34,8 +34,10 @@ of :math:`\min (\delta-\delta^*)^2` subject to :math:`b\delta \le \hat\Phi`.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -43,9 +45,8 @@ from .errors import check_range
 from .vehicle import VehicleParams
 
 
-@dataclass(frozen=True)
-class BarrierResult:
-    """Outcome of one supervision step.
+class BarrierResult(NamedTuple):
+    """Outcome of one supervision step (immutable).
 
     Attributes
     ----------
@@ -94,6 +95,7 @@ class SafetyBarrier:
         check_range("e_ym", self.e_ym, 0.0, None, low_open=True)
         check_range("e_phim", self.e_phim, 0.0, math.pi / 2, low_open=True, high_open=True)
         check_range("epsilon", self.epsilon, 0.0, 1.0, high_open=True)
+        object.__setattr__(self, "_memo", [(None, None, None, None)])   # cache, not a field
 
     @property
     def omega(self) -> np.ndarray:
@@ -107,6 +109,11 @@ class SafetyBarrier:
         w[0, 1] = 1.0 / self.e_ym ** 2
         w[2, 3] = 1.0 / self.e_phim ** 2
         return w
+
+    @functools.cached_property
+    def _weights(self) -> tuple[float, float]:
+        """:math:`(1/e_{ym}^2, 1/e_{\\varphi m}^2)`, the non-zero entries of :math:`\\omega`."""
+        return 1.0 / self.e_ym ** 2, 1.0 / self.e_phim ** 2
 
     def h(self, x) -> float:
         """Barrier value :math:`h = 1 - x^T\\omega x`, Eq. (25)-(26)."""
@@ -122,19 +129,14 @@ class SafetyBarrier:
         """
         if len(x) != 4:
             raise ValueError(f"x must have 4 entries (e_y, de_y, e_phi, de_phi), got {len(x)}")
-        if not dt > 0.0:
-            raise ValueError(f"dt must lie in (0, inf), got {dt!r}")
-        if not vx > 0.0 or not math.isfinite(vx):
-            raise ValueError(f"vx must lie in (0, inf), got {vx!r}")
-        x0, x1, x2, x3 = (float(v) for v in x)
-        m, Iz = vehicle.m, vehicle.Iz
-        s1, s2, s3 = vehicle.sigma
-        ay = 1.0 / self.e_ym ** 2
-        ap = 1.0 / self.e_phim ** 2
-        a1x = -s1 / (m * vx) * x1 + s1 / m * x2 + s2 / (m * vx) * x3      # (A_o x)_2
-        a3x = s2 / (Iz * vx) * x1 - s2 / Iz * x2 + s3 / (Iz * vx) * x3    # (A_o x)_4
-        b1, b3 = 2.0 * vehicle.Caf / m, 2.0 * vehicle.lf * vehicle.Caf / Iz
-        d1, d3 = s2 / m - vx * vx, s3 / Iz
+        x0, x1, x2, x3 = x.tolist() if isinstance(x, np.ndarray) else map(float, x)
+        memo = self._memo[0]         # (vehicle, vx, dt, rows of A_o, B_o, D_o), one object
+        if memo[0] is not vehicle or memo[1] != vx or memo[2] != dt:
+            memo = self._memo[0] = (vehicle, vx, dt, self._rows(vx, vehicle, dt))
+        a1, a2, a3, c1, c2, c3, b1, b3, d1, d3 = memo[3]
+        ay, ap = self._weights
+        a1x = a1 * x1 + a2 * x2 + a3 * x3                                  # (A_o x)_2
+        a3x = c1 * x1 + c2 * x2 + c3 * x3                                  # (A_o x)_4
         h = 1.0 - ay * x0 * x0 - ap * x2 * x2
         xwex = ay * x0 * x1 + ap * x2 * x3                                 # x' w_e x
         qdot = ay * x1 * x1 + ap * x3 * x3                                 # xdot' w xdot
@@ -142,6 +144,19 @@ class SafetyBarrier:
                    - (ay * x0 * a1x + ap * x2 * a3x) - (ay * x0 * d1 + ap * x2 * d3) * c_R - qdot)
         b = ay * x0 * b1 + ap * x2 * b3
         return b, phi_hat, h
+
+    @staticmethod
+    def _rows(vx: float, vehicle: VehicleParams, dt: float) -> tuple[float, ...]:
+        """Rows 2 and 4 of :math:`A_o`, :math:`B_o`, :math:`D_o` (Eq. 6) at ``vx``."""
+        if not dt > 0.0:
+            raise ValueError(f"dt must lie in (0, inf), got {dt!r}")
+        if not vx > 0.0 or not math.isfinite(vx):
+            raise ValueError(f"vx must lie in (0, inf), got {vx!r}")
+        m, Iz = vehicle.m, vehicle.Iz
+        s1, s2, s3 = vehicle.sigma
+        return (-s1 / (m * vx), s1 / m, s2 / (m * vx), s2 / (Iz * vx), -s2 / Iz, s3 / (Iz * vx),
+                2.0 * vehicle.Caf / m, 2.0 * vehicle.lf * vehicle.Caf / Iz, s2 / m - vx * vx,
+                s3 / Iz)
 
     def supervise(self, delta_star: float, x, vx: float, c_R: float, vehicle: VehicleParams,
                   dt: float) -> BarrierResult:
@@ -162,15 +177,12 @@ class SafetyBarrier:
             Sample time of Eq. (28), s.
         """
         b, phi_hat, h = self.constraint(x, vx, c_R, vehicle, dt)
+        delta_star = float(delta_star)
         if b == 0.0:
-            return BarrierResult(delta=float(delta_star), h=h, delta_bar=math.inf, sense=0,
-                                 active=False)
+            return BarrierResult(delta_star, h, math.inf, 0, False)
         delta_bar = phi_hat / b
-        if b > 0.0:
-            delta = min(delta_star, delta_bar)
-            sense = 1
-        else:
-            delta = max(delta_star, delta_bar)
-            sense = -1
-        return BarrierResult(delta=float(delta), h=h, delta_bar=float(delta_bar), sense=sense,
-                             active=bool(delta != delta_star))
+        if b > 0.0:                                  # an upper bound: min(delta*, bound)
+            delta = delta_bar if delta_bar < delta_star else delta_star
+            return BarrierResult(delta, h, delta_bar, 1, delta != delta_star)
+        delta = delta_bar if delta_bar > delta_star else delta_star       # a lower bound
+        return BarrierResult(delta, h, delta_bar, -1, delta != delta_star)

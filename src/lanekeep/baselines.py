@@ -108,8 +108,8 @@ class MPCController(LaneKeepingController):
         hit = self._qp[key] = (Phi, G, F, W, Hq, prob)
         return hit
 
-    def _nominal(self, x, vx, samples, path, lost_long, gains, msgs):
-        d_fb, d_ff = super()._nominal(x, vx, samples, path, lost_long, gains, msgs)
+    def _nominal(self, x, vx, samples, ff_samples, path, lost_long, gains, msgs):
+        d_fb, d_ff = super()._nominal(x, vx, samples, ff_samples, path, lost_long, gains, msgs)
         if lost_long or not self.tuning.preview_enabled:
             return d_fb, d_ff              # PD keeps the paper's law; lost lane as designed
         N = self.tuning.N

@@ -36,6 +36,7 @@ from __future__ import annotations
 
 import math
 from collections import deque
+from typing import NamedTuple
 from dataclasses import asdict, dataclass, field, replace
 
 import numpy as np
@@ -156,9 +157,8 @@ class Setup:
         return np.linspace(self.v_min, self.v_min + n * self.v_step, n + 1)
 
 
-@dataclass(frozen=True)
-class Measurement:
-    """Inputs of one step.
+class Measurement(NamedTuple):
+    """Inputs of one step (immutable).
 
     Attributes
     ----------
@@ -258,15 +258,16 @@ class LaneKeepingController:
         """Forget all memory (estimator, rate limiter, lane width, timers)."""
         self._fusion = LaneFusion(self.setup.fusion)
         self._delta_prev = 0.0
-        self._x = np.zeros(4)
+        self._x = (0.0, 0.0, 0.0, 0.0)            # last state estimate, as floats
         self._c_last = 0.0
         self._lost_time = 0.0
-        self._rates: deque = deque(maxlen=self.setup.latency_steps or None)
+        self._lag = self.setup.latency_steps
+        self._rates: deque = deque(maxlen=self._lag or None)
 
     def get_state(self) -> dict:
         """All internal memory as plain values (for FMU get/serialise state)."""
         return {"tuning": asdict(self.tuning), "delta_prev": self._delta_prev,
-                "x": self._x.tolist(), "c_last": self._c_last, "lost_time": self._lost_time,
+                "x": list(self._x), "c_last": self._c_last, "lost_time": self._lost_time,
                 "width": self._fusion.width,
                 "rates": [list(r) for r in self._rates]}
 
@@ -276,7 +277,7 @@ class LaneKeepingController:
         t["q"] = tuple(t["q"])
         self.retune(Tuning(**t))
         self._delta_prev = float(state["delta_prev"])
-        self._x = np.array(state["x"], dtype=float)
+        self._x = tuple(float(v) for v in state["x"])
         self._c_last = float(state["c_last"])
         self._lost_time = float(state["lost_time"])
         self._fusion.width = float(state["width"])
@@ -292,27 +293,34 @@ class LaneKeepingController:
         d = self._delta_prev
         return Command(delta=d, delta_star=d, delta_feedback=0.0, delta_feedforward=0.0,
                        delta_bar=math.inf, h=self._barrier.h(self._x), barrier_active=False,
-                       saturated=False, status=status, x=self._x.copy(),
+                       saturated=False, status=status, x=np.array(self._x),
                        messages=tuple(messages))
 
     # -- the two stages a baseline may replace (lanekeep.baselines) -------------
-    def _nominal(self, x, vx, samples, path, lost_long, gains, msgs) -> tuple[float, float]:
-        """Nominal command as (feedback, feedforward): preview law Eq. (20)/(22) or PD (24)."""
+    def _nominal(self, x, vx, samples, ff_samples, path, lost_long, gains, msgs
+                 ) -> tuple[float, float]:
+        """Nominal command as (feedback, feedforward): preview law Eq. (20)/(22) or PD (24).
+
+        ``ff_samples`` is :math:`\\sum_j K_{f,j} c_R(k+j)` over ``samples`` (computed once
+        by :meth:`step`, which checks it), None without valid samples.
+        """
         Kb, Kf, Kc, Kcd = gains
         tun = self.tuning
-        d_fb = 0.0 if lost_long else -float(Kb @ x)
+        d_fb = 0.0 if lost_long else -float(Kb.dot(x))
         d_ff = 0.0
         if tun.preview_enabled:
             if samples is not None and (tun.preview_source == PREVIEW_SAMPLES or path is None):
-                d_ff = float(Kf @ samples)                                   # Eq. (20)
+                d_ff = ff_samples                                            # Eq. (20)
             elif path is not None:
                 d_ff = Kc * path.c + Kcd * path.dc                           # Eq. (22)
         return d_fb, d_ff
 
     def _supervise(self, d_star, x, vx, c_now, msgs) -> tuple[float, float, bool, float]:
         """Safeguard: (h, delta_bar, active, supervised command), closed form Eq. (34)-(35)."""
-        res = self._barrier.supervise(d_star, x, vx, c_now, self.setup.vehicle, self.setup.dt)
-        return res.h, res.delta_bar, res.active, res.delta
+        s = self.setup
+        delta, h, delta_bar, _, active = self._barrier.supervise(d_star, x, vx, c_now, s.vehicle,
+                                                                 s.dt)
+        return h, delta_bar, active, delta
 
     @property
     def delta_prev(self) -> float:
@@ -334,7 +342,7 @@ class LaneKeepingController:
         s, tun = self.setup, self.tuning
         msgs: list[str] = []
         status = STATUS_OK
-        vx, r, vy = meas.vx, meas.yaw_rate, meas.vy
+        left, right, c_preview, vx, r, vy = meas
         if not math.isfinite(vx + r + vy):      # NaN or inf in any of them
             msgs.append(f"rejected vehicle inputs vx={vx!r}, yaw_rate={r!r}, vy={vy!r}: "
                         "holding the last command")
@@ -347,27 +355,34 @@ class LaneKeepingController:
             msgs.append(f"vx={vx:g} m/s above v_max={s.v_max:g} m/s of the gain table: "
                         f"using the design at {s.v_max:g} m/s")
             status = STATUS_REJECTED
-        Kb, Kf, Kc, Kcd = self._table.at(min(vx, s.v_max))
+        Kb, Kf, Kc, Kcd = self._table.at(vx if vx <= s.v_max else s.v_max)
 
-        left, right = meas.left, meas.right
-        for side, obs in (("left", left), ("right", right)):
-            if obs is not None and not obs.is_finite():
-                msgs.append(f"rejected non-finite {side} marker {obs}: side treated as lost")
-                status = STATUS_REJECTED
-        path = self._fusion.fuse(left, right)
+        if left is not None and not left.is_finite():
+            msgs.append(f"rejected non-finite left marker {left}: side treated as lost")
+            status, left = STATUS_REJECTED, None
+        if right is not None and not right.is_finite():
+            msgs.append(f"rejected non-finite right marker {right}: side treated as lost")
+            status, right = STATUS_REJECTED, None
+        path = self._fusion.fuse_finite(left, right)
 
-        samples = None
-        if meas.c_preview is not None:
-            cp = np.asarray(meas.c_preview, dtype=float)
+        samples = ff_samples = None
+        if c_preview is not None:
+            cp = np.asarray(c_preview, dtype=float)
             need = tun.N + 1
             if cp.size < need:
                 msgs.append(f"c_preview holds {cp.size} samples, N+1={need} needed: ignored")
                 status = STATUS_REJECTED
-            elif not math.isfinite(cp[:need].sum()):
-                msgs.append("rejected non-finite c_preview samples: feedforward from the camera")
-                status = STATUS_REJECTED
             else:
                 samples = cp[:need]
+                # Eq. (20)'s sum, also the check: with K_f finite it is finite exactly when
+                # every sample is (a NaN or an inf propagates, even through a zero gain);
+                # an overflow of absurd magnitudes is rejected alike
+                ff_samples = float(Kf.dot(samples))     # .dot: the same sum as @, faster
+                if not math.isfinite(ff_samples):
+                    msgs.append("rejected non-finite c_preview samples: feedforward from the "
+                                "camera")
+                    status = STATUS_REJECTED
+                    samples = ff_samples = None
 
         # current curvature for the kinematics and the barrier
         if tun.preview_source == PREVIEW_SAMPLES and samples is not None:
@@ -381,10 +396,10 @@ class LaneKeepingController:
         self._c_last = c_now
 
         # state estimate
-        x = self._x
+        x_prev = self._x
         if path is not None:
             e_y, e_phi = -path.ey, -path.ephi
-            if self._rates.maxlen:              # the markers are latency_steps old
+            if self._lag:                       # the markers are latency_steps old
                 for vy_j, vx_j, dphi_j in self._rates:
                     e_y += s.dt * (vy_j + vx_j * e_phi)
                     e_phi += s.dt * dphi_j
@@ -395,20 +410,21 @@ class LaneKeepingController:
         else:
             status = max(status, STATUS_LANE_LOST)
             dt = s.dt
-            e_phi = x[2] + dt * x[3]           # dead reckoning from the last rates
-            e_y = x[0] + dt * x[1]
+            e_phi = x_prev[2] + dt * x_prev[3]       # dead reckoning from the last rates
+            e_y = x_prev[0] + dt * x_prev[1]
             self._lost_time += dt
             msgs.append(f"no usable lane marker for {self._lost_time:.2f} s: dead reckoning")
         de_y = vy + vx * e_phi
         de_phi = r - vx * c_now
-        x = np.array([e_y, de_y, e_phi, de_phi])
-        self._x = x
-        if self._rates.maxlen:
+        self._x = (e_y, de_y, e_phi, de_phi)
+        x = np.array(self._x)
+        if self._lag:
             self._rates.append((vy, vx, de_phi))
 
         # control law
         lost_long = path is None and self._lost_time > s.lost_timeout
-        d_fb, d_ff = self._nominal(x, vx, samples, path, lost_long, (Kb, Kf, Kc, Kcd), msgs)
+        d_fb, d_ff = self._nominal(x, vx, samples, ff_samples, path, lost_long,
+                                   (Kb, Kf, Kc, Kcd), msgs)
         if lost_long:
             msgs.append("lane lost beyond lost_timeout: feedback off, feedforward only; "
                         "hand over")
@@ -424,13 +440,13 @@ class LaneKeepingController:
             h, d_bar, active, d_sup = self._barrier.h(x), math.inf, False, d_star
 
         # limits
-        d_cmd = min(max(d_sup, -s.delta_max), s.delta_max)
-        step_max = s.delta_rate_max * s.dt
-        d = self._delta_prev + min(max(d_cmd - self._delta_prev, -step_max), step_max)
+        d_max, step_max, d_prev = s.delta_max, s.delta_rate_max * s.dt, self._delta_prev
+        d_cmd = d_max if d_sup > d_max else (-d_max if d_sup < -d_max else d_sup)
+        move = d_cmd - d_prev
+        d = d_prev + (step_max if move > step_max else (-step_max if move < -step_max else move))
         saturated = d != d_sup
         if saturated:
             msgs.append(f"steering limited: requested {d_sup:.5f} rad, commanded {d:.5f} rad")
         self._delta_prev = d
-        return Command(delta=d, delta_star=d_star, delta_feedback=d_fb, delta_feedforward=d_ff,
-                       delta_bar=d_bar, h=h, barrier_active=active, saturated=saturated,
-                       status=status, x=x.copy(), messages=tuple(msgs))
+        return Command(d, d_star, d_fb, d_ff, d_bar, h, active, saturated, status, x,
+                       tuple(msgs))

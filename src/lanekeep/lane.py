@@ -60,12 +60,11 @@ class MarkerObservation(NamedTuple):
     def is_finite(self) -> bool:
         # a NaN or an infinity makes the sum non-finite (inf - inf is NaN); so would an
         # overflow of absurd magnitudes (> 1e307), which is rejected alike
-        return math.isfinite(self.ey + self.ephi + self.c + self.dc + self.quality + self.range)
+        return math.isfinite(sum(self))
 
 
-@dataclass(frozen=True)
-class LanePath:
-    """The fused reference path at the c.g. (after Eq. 3 and Eq. 4/5).
+class LanePath(NamedTuple):
+    """The fused reference path at the c.g. (after Eq. 3 and Eq. 4/5); immutable.
 
     ``ey`` and ``ephi`` are the path's offset and heading seen from the vehicle
     (so the tracking errors are ``e_y = -ey``, ``e_phi = -ephi``).
@@ -127,29 +126,41 @@ class LaneFusion:
     def fuse(self, left: MarkerObservation | None, right: MarkerObservation | None
              ) -> LanePath | None:
         """Return the reference path, or None when neither marker is usable."""
+        return self.fuse_finite(left if left is None or left.is_finite() else None,
+                                right if right is None or right.is_finite() else None)
+
+    def fuse_finite(self, left: MarkerObservation | None, right: MarkerObservation | None
+                    ) -> LanePath | None:
+        """:meth:`fuse` of markers known to be finite (or None): the controller's path,
+        which has checked them already."""
         p = self.params
-        use_l, use_r = self.usable(left), self.usable(right)
+        q_min, r_min = p.quality_min, p.range_min
+        use_l = left is not None and left.quality >= q_min and left.range >= r_min
+        use_r = right is not None and right.quality >= q_min and right.range >= r_min
         if use_l and use_r:
-            width = left.ey - right.ey
+            l_ey, l_ephi, l_c, l_dc, l_q, _ = left
+            r_ey, r_ephi, r_c, r_dc, r_q, _ = right
+            width = l_ey - r_ey
             if 1.0 <= width <= 10.0:          # a plausible measurement updates the memory
                 self.width = width
-        half = 0.5 * self.width
-        # Eq. (3) moves each offset to the c.g.; then the marker is shifted to the centre
-        if use_l and use_r:
-            mu = left.quality / (left.quality + right.quality)
+            half = 0.5 * self.width
+            # Eq. (3) moves each offset to the c.g.; then the marker is shifted to the centre
+            mu = l_q / (l_q + r_q)
             nu = 1.0 - mu
-            ey = mu * (left.ey - p.d_s * left.ephi - half) + nu * (right.ey - p.d_s * right.ephi
-                                                                    + half)       # Eq. (5)
-            ephi = mu * left.ephi + nu * right.ephi
-            c = mu * left.c + nu * right.c
-            dc = mu * left.dc + nu * right.dc
+            ey = mu * (l_ey - p.d_s * l_ephi - half) + nu * (r_ey - p.d_s * r_ephi
+                                                            + half)               # Eq. (5)
+            ephi = mu * l_ephi + nu * r_ephi
+            c = mu * l_c + nu * r_c
+            dc = mu * l_dc + nu * r_dc
             sides = 2
         elif use_l:
+            half = 0.5 * self.width
             ey, ephi, c, dc = left.ey - p.d_s * left.ephi - half, left.ephi, left.c, left.dc
             mu, sides = 1.0, 1                                                    # Eq. (4)
         elif use_r:
+            half = 0.5 * self.width
             ey, ephi, c, dc = right.ey - p.d_s * right.ephi + half, right.ephi, right.c, right.dc
             mu, sides = 0.0, 1
         else:
             return None
-        return LanePath(ey=ey + p.d_o, ephi=ephi, c=c, dc=dc, sides=sides, mu=mu)
+        return LanePath(ey + p.d_o, ephi, c, dc, sides, mu)

@@ -8,6 +8,7 @@ left-hand curve).
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -47,9 +48,9 @@ class VehicleParams:
         for name in ("m", "Iz", "lf", "lr", "Caf", "Car", "steering_ratio"):
             check_range(name, getattr(self, name), 0.0, None, low_open=True)
 
-    @property
+    @functools.cached_property
     def sigma(self) -> tuple[float, float, float]:
-        r"""Lumped coefficients of Eq. (7).
+        r"""Lumped coefficients of Eq. (7) (computed once per parameter set).
 
         .. math::
             \sigma_1 = 2(C_{\alpha f} + C_{\alpha r}),\quad
