@@ -5,13 +5,24 @@ Run:  .venv/bin/python bench/fmu_step.py
 The floor is bench/Trivial (y = u), built by the same pipeline (pythonfmu + the
 lanekeep loader). Every FMU is driven as a native master drives it: fmi2SetReal of
 its inputs and fmi2GetReal of what the other side needs, through preallocated
-ctypes arrays (lanekeep.cosim.RealTransfer), around fmi2DoStep. The controller sets
-its 118 Real inputs, steps, gets delta; the plant sets delta, steps, gets the 118
-Reals the controller needs. All in this process; 2000 timed steps after 50 warm-up.
+ctypes arrays, around fmi2DoStep, all in this process.
+
+* controller, held: its 118 Real inputs set (the plant's outputs at t = 0, every
+  step the same: a straight road at 20 m/s, on the centre line), step, delta got;
+* controller, replayed: the plant outputs of the paper's scenario (Fig. 6, 15 m/s,
+  recorded here through both FMUs) set one row per step, so markers, curvature and
+  the barrier's state change as on the road;
+* the plant, model 0 and 1: delta set, step, the 118 Reals the controller needs got.
+
+Timer noise on a shared machine drifts over seconds, so the cases are timed in
+interleaved rounds (ROUNDS x STEPS steps each, after WARM steps) and each ratio is
+taken within a round, against the floor timed in the same round; the table gives
+the median over the rounds and the range of the per-round ratios.
 """
 
 from __future__ import annotations
 
+import ctypes
 import platform
 import statistics
 import sys
@@ -27,59 +38,114 @@ from fmu_helpers import open_instance  # noqa: E402
 from lanekeep.cosim import RealTransfer  # noqa: E402
 from lanekeep.fmu_build import build_all, build_fmu  # noqa: E402
 
-N, WARM = 2000, 50
+ROUNDS, STEPS, WARM = 9, 400, 100
+DT = 0.04
 
 
-def timed(fmu, before, after) -> list[float]:
-    """Per-step times of before(); fmi2DoStep; after() on ``fmu``."""
-    out, t = [], 0.0
-    step = fmu.slave.fmi2DoStep
-    comp = fmu.slave.component
-    for k in range(N + WARM):
-        t0 = time.perf_counter()
-        before()
-        step(comp, t, 0.04, 1)
-        after()
-        dt = time.perf_counter() - t0
-        t += 0.04
-        if k >= WARM:
-            out.append(dt)
-    return out
+class Case:
+    """One FMU driven step by step: ``before(k)``; fmi2DoStep; ``after()``."""
+
+    def __init__(self, name: str, fmu, before, after) -> None:
+        self.name, self.fmu, self.before, self.after = name, fmu, before, after
+        self.k = 0
+        self.medians: list[float] = []
+        self.samples: list[float] = []
+
+    def run(self, n: int, keep: bool) -> None:
+        step, comp = self.fmu.slave.fmi2DoStep, self.fmu.slave.component
+        before, after, clock = self.before, self.after, time.perf_counter
+        ts = []
+        for _ in range(n):
+            t0 = clock()
+            before(self.k)
+            step(comp, self.k * DT, DT, 1)
+            after()
+            ts.append(clock() - t0)
+            self.k += 1
+        if keep:
+            self.medians.append(statistics.median(ts))
+            self.samples.extend(ts)
+
+
+def record_paper_inputs(fmus: dict, n: int) -> list:
+    """The controller's 118 inputs over ``n`` steps of the paper's scenario (closed loop)."""
+    c = open_instance(fmus["controller"], "rec_ctrl")
+    p = open_instance(fmus["plant"], "rec_plant")
+    links = c.names("input")
+    to_c = RealTransfer(p, links, c, links)
+    to_p = RealTransfer(c, ["delta"], p, ["delta"])
+    rows = []
+    for k in range(n):
+        to_c()
+        rows.append((ctypes.c_double * to_c.n)(*to_c.buf))
+        c.slave.fmi2DoStep(c.slave.component, k * DT, DT, 1)
+        to_p()
+        p.slave.fmi2DoStep(p.slave.component, k * DT, DT, 1)
+    c.close()
+    p.close()
+    return rows
 
 
 def main() -> None:
     from Trivial import Trivial
 
-    res = {}
+    opened = []
     with tempfile.TemporaryDirectory() as tmp:
         fmus = build_all(Path(tmp), ROOT)
         triv = build_fmu(ROOT / "bench" / "Trivial", Path(tmp), Trivial)
-        a, b = open_instance(triv, "trivial_a"), open_instance(triv, "trivial_b")
-        res["trivial (y = u): 1 input set, step, 1 output get"] = timed(
-            a, RealTransfer(b, ["y"], a, ["u"]).put, RealTransfer(a, ["y"], b, ["u"]).get)
-        c = open_instance(fmus["controller"], "ctrl")
-        p = open_instance(fmus["plant"], "plant")
+
+        def inst(path, name, params=None):
+            f = open_instance(path, name, params)
+            opened.append(f)
+            return f
+
+        a, b = inst(triv, "trivial_a"), inst(triv, "trivial_b")
+        t_put, t_get = RealTransfer(b, ["y"], a, ["u"]), RealTransfer(a, ["y"], b, ["u"])
+        cases = [Case("trivial (y = u): 1 input set, step, 1 output get", a,
+                      lambda k: t_put.put(), t_get.get)]
+
+        c, p = inst(fmus["controller"], "ctrl"), inst(fmus["plant"], "plant")
         links = c.names("input")
-        to_c = RealTransfer(p, links, c, links)
-        to_p = RealTransfer(c, ["delta"], p, ["delta"])
-        to_c.get()                              # the plant's outputs at t0, held
-        res["controller: 118 inputs set, step, delta get"] = timed(c, to_c.put, to_p.get)
-        res["plant (model 0): delta set, step, 118 outputs get"] = timed(p, to_p.put, to_c.get)
-        p1 = open_instance(fmus["plant"], "plant1", {"model": 1})
-        to_c1 = RealTransfer(p1, links, c, links)
-        to_p1 = RealTransfer(c, ["delta"], p1, ["delta"])
-        res["plant (model 1): delta set, step, 118 outputs get"] = timed(p1, to_p1.put,
-                                                                         to_c1.get)
-        for f in (a, b, c, p, p1):
+        held = RealTransfer(p, links, c, links)
+        held.get()                              # the plant's outputs at t0, held (own buffer)
+        to_c, to_p = RealTransfer(p, links, c, links), RealTransfer(c, ["delta"], p, ["delta"])
+        cases.append(Case("controller, held inputs: 118 set, step, delta get", c,
+                          lambda k: held.put(), to_p.get))
+
+        rows = record_paper_inputs(fmus, WARM + ROUNDS * STEPS)
+        cr = inst(fmus["controller"], "ctrl_replay")
+        set_real, comp_r, vr_r = cr.slave.fmi2SetReal, cr.slave.component, held.vr_dst
+        n_in = held.n
+        get_r = RealTransfer(cr, ["delta"], p, ["delta"])
+        cases.append(Case("controller, paper scenario replayed: 118 set, step, delta get", cr,
+                          lambda k: set_real(comp_r, vr_r, n_in, rows[k]), get_r.get))
+
+        cases.append(Case("plant (model 0): delta set, step, 118 outputs get", p,
+                          lambda k: to_p.put(), to_c.get))
+        p1 = inst(fmus["plant"], "plant1", {"model": 1})
+        to_c1, to_p1 = RealTransfer(p1, links, c, links), RealTransfer(c, ["delta"], p1, ["delta"])
+        cases.append(Case("plant (model 1): delta set, step, 118 outputs get", p1,
+                          lambda k: to_p1.put(), to_c1.get))
+
+        for case in cases:
+            case.run(WARM, keep=False)
+        for _ in range(ROUNDS):
+            for case in cases:
+                case.run(STEPS, keep=True)
+        for f in opened:
             f.close()
-    floor = statistics.median(next(iter(res.values())))
-    print(f"# bench/fmu_step.py  (python {platform.python_version()}, {N} steps)\n")
-    print("| FMU step | median [us] | p99 [us] | ratio to trivial |")
+
+    floor = cases[0]
+    print(f"# bench/fmu_step.py  (python {platform.python_version()}, {ROUNDS} rounds x "
+          f"{STEPS} steps)\n")
+    print("| FMU step | median [us] | p99 [us] | ratio to trivial (range over rounds) |")
     print("| --- | --- | --- | --- |")
-    for name, ts in res.items():
-        ts = sorted(ts)
-        med, p99 = statistics.median(ts), ts[int(0.99 * len(ts))]
-        print(f"| {name} | {1e6 * med:.0f} | {1e6 * p99:.0f} | {med / floor:.1f} |")
+    for case in cases:
+        ratios = [m / f for m, f in zip(case.medians, floor.medians)]
+        ts = sorted(case.samples)
+        med, p99 = statistics.median(case.medians), ts[int(0.99 * len(ts))]
+        print(f"| {case.name} | {1e6 * med:.1f} | {1e6 * p99:.0f} | "
+              f"{statistics.median(ratios):.2f} ({min(ratios):.2f}-{max(ratios):.2f}) |")
 
 
 if __name__ == "__main__":
