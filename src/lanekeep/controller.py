@@ -37,7 +37,7 @@ from __future__ import annotations
 import math
 from collections import deque
 from typing import NamedTuple
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import asdict, dataclass, replace
 
 import numpy as np
 
@@ -182,9 +182,12 @@ class Measurement(NamedTuple):
     vy: float = 0.0
 
 
-@dataclass(slots=True)
-class Command:
-    """Output of one step with its parts (all angles front-wheel, rad)."""
+class Command(NamedTuple):
+    """Output of one step with its parts (all angles front-wheel, rad); immutable.
+
+    ``x`` is the state estimate :math:`(e_y, \\dot e_y, e_\\varphi, \\dot e_\\varphi)`
+    as 4 floats (m, m/s, rad, rad/s).
+    """
 
     delta: float
     delta_star: float
@@ -195,8 +198,8 @@ class Command:
     barrier_active: bool
     saturated: bool
     status: int
-    x: np.ndarray
-    messages: tuple[str, ...] = field(default=())
+    x: tuple[float, float, float, float]
+    messages: tuple[str, ...] = ()
 
 
 class LaneKeepingController:
@@ -262,6 +265,7 @@ class LaneKeepingController:
         self._c_last = 0.0
         self._lost_time = 0.0
         self._lag = self.setup.latency_steps
+        self._kb_of, self._kb = None, (0.0, 0.0, 0.0, 0.0)   # the array K_b; it as floats
         self._rates: deque = deque(maxlen=self._lag or None)
 
     def get_state(self) -> dict:
@@ -293,7 +297,7 @@ class LaneKeepingController:
         d = self._delta_prev
         return Command(delta=d, delta_star=d, delta_feedback=0.0, delta_feedforward=0.0,
                        delta_bar=math.inf, h=self._barrier.h(self._x), barrier_active=False,
-                       saturated=False, status=status, x=np.array(self._x),
+                       saturated=False, status=status, x=self._x,
                        messages=tuple(messages))
 
     # -- the two stages a baseline may replace (lanekeep.baselines) -------------
@@ -301,12 +305,14 @@ class LaneKeepingController:
                  ) -> tuple[float, float]:
         """Nominal command as (feedback, feedforward): preview law Eq. (20)/(22) or PD (24).
 
+        ``x`` is the state as 4 floats, ``gains`` is ``(K_b as 4 floats, K_f, K_c, K_cd)``;
         ``ff_samples`` is :math:`\\sum_j K_{f,j} c_R(k+j)` over ``samples`` (computed once
         by :meth:`step`, which checks it), None without valid samples.
         """
         Kb, Kf, Kc, Kcd = gains
         tun = self.tuning
-        d_fb = 0.0 if lost_long else -float(Kb.dot(x))
+        d_fb = 0.0 if lost_long else -(Kb[0] * x[0] + Kb[1] * x[1] + Kb[2] * x[2]
+                                       + Kb[3] * x[3])
         d_ff = 0.0
         if tun.preview_enabled:
             if samples is not None and (tun.preview_source == PREVIEW_SAMPLES or path is None):
@@ -356,11 +362,14 @@ class LaneKeepingController:
                         f"using the design at {s.v_max:g} m/s")
             status = STATUS_REJECTED
         Kb, Kf, Kc, Kcd = self._table.at(vx if vx <= s.v_max else s.v_max)
+        if Kb is not self._kb_of:               # the table returns the same arrays at one vx
+            self._kb_of, self._kb = Kb, tuple(Kb.tolist())
 
-        if left is not None and not left.is_finite():
+        # MarkerObservation.is_finite, inlined (the hot path of every step)
+        if left is not None and not math.isfinite(sum(left)):
             msgs.append(f"rejected non-finite left marker {left}: side treated as lost")
             status, left = STATUS_REJECTED, None
-        if right is not None and not right.is_finite():
+        if right is not None and not math.isfinite(sum(right)):
             msgs.append(f"rejected non-finite right marker {right}: side treated as lost")
             status, right = STATUS_REJECTED, None
         path = self._fusion.fuse_finite(left, right)
@@ -416,15 +425,14 @@ class LaneKeepingController:
             msgs.append(f"no usable lane marker for {self._lost_time:.2f} s: dead reckoning")
         de_y = vy + vx * e_phi
         de_phi = r - vx * c_now
-        self._x = (e_y, de_y, e_phi, de_phi)
-        x = np.array(self._x)
+        x = self._x = (e_y, de_y, e_phi, de_phi)
         if self._lag:
             self._rates.append((vy, vx, de_phi))
 
         # control law
         lost_long = path is None and self._lost_time > s.lost_timeout
         d_fb, d_ff = self._nominal(x, vx, samples, ff_samples, path, lost_long,
-                                   (Kb, Kf, Kc, Kcd), msgs)
+                                   (self._kb, Kf, Kc, Kcd), msgs)
         if lost_long:
             msgs.append("lane lost beyond lost_timeout: feedback off, feedforward only; "
                         "hand over")

@@ -81,7 +81,7 @@ class ControllerSlave(SpecSlave):
         v["barrier_active"] = cmd.barrier_active
         v["saturated"] = cmd.saturated
         v["status"] = cmd.status
-        v["e_y"], v["de_y"], v["e_phi"], v["de_phi"] = cmd.x.tolist()
+        v["e_y"], v["de_y"], v["e_phi"], v["de_phi"] = cmd.x
 
     # -------------------------------------------------------------- hooks
     def build_model(self) -> None:
