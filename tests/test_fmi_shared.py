@@ -181,3 +181,28 @@ def test_python_slave_input_buffer_is_the_only_copy():
     s.inputs[s.slot["c_preview[3]"]] = -1.5
     assert s.get_real([vr]) == [-1.5]
     np.testing.assert_array_equal(s.measurement().c_preview[:4], [0.0, 0.0, 0.0, -1.5])
+
+
+@pytest.mark.parametrize("blob", [b"\x00\xffnot json", b"[1, 2, 3]", b'{"values": {}}',
+                                  b'{"invalid": 1}'])
+def test_malformed_state_is_refused_not_fatal(fmus, blob):
+    """Bytes that are not this FMU's state: fmi2DeSerializeFMUstate accepts them (it only
+    reads), fmi2SetFMUstate refuses them with fmi2Error and the reason, nothing changes."""
+    from fmpy.fmi1 import FMICallException
+    f = open_instance(fmus["controller"], "badstate")
+    try:
+        for k in range(5):
+            f.set(inputs(k))
+            f.slave.doStep(0.04 * k, 0.04)
+        before = f.get(["delta", "e_y", "h"])
+        state = f.slave.deSerializeFMUstate(blob)
+        with pytest.raises(FMICallException, match="error"):
+            f.slave.setFMUstate(state)
+        assert "fmi2SetFMUstate refused" in f.messages[-1][1], f.messages[-1]
+        assert f.get(["delta", "e_y", "h"]) == before
+        f.set(inputs(5))
+        f.slave.doStep(0.2, 0.04)                 # still running
+        assert math.isfinite(f.get(["delta"])[0])
+        f.slave.freeFMUstate(state)
+    finally:
+        f.close()

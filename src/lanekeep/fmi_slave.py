@@ -106,7 +106,8 @@ class SpecSlave(Fmi2Slave):
     def refuse(self, reason: str, status: Fmi2Status = Fmi2Status.discard) -> None:
         """Log why a call was refused and raise the ``last_set_refused`` flag."""
         self.shared.refused = 1
-        cat = "logStatusDiscard" if status == Fmi2Status.discard else "logStatusWarning"
+        cat = {Fmi2Status.discard: "logStatusDiscard",
+               Fmi2Status.error: "logStatusError"}.get(status, "logStatusWarning")
         self._emit(reason, status, cat)
 
     def note(self, msg: str, status: Fmi2Status = Fmi2Status.ok) -> None:
@@ -261,16 +262,55 @@ class SpecSlave(Fmi2Slave):
                 "model": self.model_state() if self.mode == "step" and not self.config_error
                 else None}
 
+    def _state_problem(self, state: Any) -> str | None:
+        """Why ``state`` is not a state of this FMU (None if it is one)."""
+        if not isinstance(state, dict):
+            return f"not a state object ({type(state).__name__})"
+        if "invalid" in state:
+            return str(state["invalid"])
+        missing = {"values", "inputs", "mode", "k", "t0", "tuning_dirty", "config_error",
+                   "model"} - set(state)
+        if missing:
+            return f"keys missing: {sorted(missing)}"
+        if not isinstance(state["values"], dict) or set(state["values"]) != set(self.values):
+            return "its variables are not this FMU's"
+        if not isinstance(state["inputs"], list) or len(state["inputs"]) != self.inputs.size:
+            return f"{self.inputs.size} Real inputs expected"
+        if state["mode"] not in ("instantiated", "init", "step"):
+            return f"unknown mode {state['mode']!r}"
+        return None
+
     def _set_fmu_state(self, state: dict) -> None:
-        self.values = copy.deepcopy(state["values"])
-        self.inputs[:] = state["inputs"]          # in place: the loader holds this buffer
-        if state["model"] is not None:
-            self.build_model()                     # from the restored parameters...
-            self.restore_model_state(state["model"])
-            self.values = copy.deepcopy(state["values"])   # ...and the restored outputs
-        self.mode, self.k, self.t0 = state["mode"], int(state["k"]), float(state["t0"])
-        self.tuning_dirty = bool(state["tuning_dirty"])
-        self.config_error = state["config_error"]
+        """Restore a state of :meth:`_get_fmu_state`; a malformed or foreign one is refused
+        (fmi2Error from the loader) and changes nothing."""
+        self.shared.refused = 0
+        problem = self._state_problem(state)
+        if problem:
+            return self.refuse(f"fmi2SetFMUstate refused: {problem}; the state is unchanged",
+                               Fmi2Status.error)
+        try:
+            self.values = copy.deepcopy(state["values"])
+            self.inputs[:] = state["inputs"]      # in place: the loader holds this buffer
+            if state["model"] is not None:
+                self.build_model()                 # from the restored parameters...
+                self.restore_model_state(state["model"])
+                self.values = copy.deepcopy(state["values"])   # ...and the restored outputs
+            self.mode, self.k, self.t0 = state["mode"], int(state["k"]), float(state["t0"])
+            self.tuning_dirty = bool(state["tuning_dirty"])
+            self.config_error = state["config_error"]
+        except Exception as exc:    # noqa: BLE001 - pythonfmu would make it fmi2Fatal
+            self.config_error = (f"fmi2SetFMUstate failed part-way, the instance cannot "
+                                 f"continue: {type(exc).__name__}: {exc}")
+            self.refuse(self.config_error, Fmi2Status.error)
+
+    @staticmethod
+    def _fmu_state_from_bytes(state: bytes) -> dict:
+        """Deserialise without raising (pythonfmu would return fmi2Fatal): bytes that are
+        not a state become one that :meth:`_set_fmu_state` refuses with the reason."""
+        try:
+            return Fmi2Slave._fmu_state_from_bytes(state)
+        except Exception as exc:    # noqa: BLE001
+            return {"invalid": f"the serialised state cannot be read ({type(exc).__name__})"}
 
     # ------------------------------------------------------------ hooks
     def vehicle_params(self) -> VehicleParams:

@@ -18,7 +18,8 @@
  *
  * It also turns the slave's refusal flag (Integer value reference 0,
  * last_set_refused) into a status: a refused fmi2Set* returns fmi2Discard, a
- * refused tuning at fmi2DoStep returns fmi2Warning. pythonfmu alone returns
+ * refused tuning at fmi2DoStep returns fmi2Warning, a refused (malformed or
+ * foreign) state at fmi2SetFMUstate fmi2Error. pythonfmu alone returns
  * fmi2OK for every set, whatever the slave decided.
  *
  * Shared block (lanekeep_shared below, mirrored by lanekeep.fmi_shared): while
@@ -468,7 +469,13 @@ FWD(fmi2Status, fmi2EnterInitializationMode, (fmi2Component c), (c))
 FWD(fmi2Status, fmi2ExitInitializationMode, (fmi2Component c), (c))
 FWD(fmi2Status, fmi2Terminate, (fmi2Component c), (c))
 FWD(fmi2Status, fmi2GetFMUstate, (fmi2Component c, fmi2FMUstate *s), (c, s))
-FWD(fmi2Status, fmi2SetFMUstate, (fmi2Component c, fmi2FMUstate s), (c, s))
+/* a malformed or foreign state is refused by the slave (flag raised): fmi2Error */
+FMI2_Export fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate s)
+{
+    if (!ready() || !p_fmi2SetFMUstate || !c) return fmi2Error;
+    lk_comp *w = (lk_comp *)c;
+    return refused(w, p_fmi2SetFMUstate(w->inner, s), fmi2Error);
+}
 FWD(fmi2Status, fmi2FreeFMUstate, (fmi2Component c, fmi2FMUstate *s), (c, s))
 FWD(fmi2Status, fmi2SerializedFMUstateSize, (fmi2Component c, fmi2FMUstate s, size_t *n),
     (c, s, n))
