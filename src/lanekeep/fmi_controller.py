@@ -15,8 +15,6 @@ from .fmi_slave import SpecSlave
 from .fmi_vars import CONTROLLER_VARIABLES, N_MAX
 from .lane import FusionParams, MarkerObservation
 
-MARKER_FIELDS = ("ey", "ephi", "c", "dc", "quality", "range")
-
 STATUS_TEXT = {0: "ok", 1: "one lane side", 2: "lane lost", 3: "below v_min",
                4: "input rejected"}
 BOUND_REPORT = 10.0      # |delta_bar| reported at most; "no effective bound"
@@ -37,7 +35,8 @@ class ControllerSlave(SpecSlave):
         sl = self.slot
         # the scalar inputs in the order of a Measurement: left marker, right, vx, r, vy
         self._scalars = np.array([sl[f"{side}_{k}"] for side in ("left", "right")
-                                  for k in MARKER_FIELDS] + [sl["vx"], sl["yaw_rate"], sl["vy"]])
+                                  for k in MarkerObservation._fields]
+                                 + [sl["vx"], sl["yaw_rate"], sl["vy"]])
         self._preview = slice(sl["c_preview[0]"], sl["c_preview[0]"] + N_MAX + 1)
         if [sl[f"c_preview[{j}]"] for j in range(N_MAX + 1)] != list(range(
                 self._preview.start, self._preview.stop)):

@@ -31,8 +31,6 @@ CONTROLLER_OUTPUTS = ("delta", "delta_star", "delta_feedback", "delta_feedforwar
 PLANT_OUTPUTS = ("true_e_y", "true_e_phi", "vx", "yaw_rate", "vy", "left_ey", "left_ephi",
                  "left_c", "left_dc", "right_ey", "c_preview[0]", "c_preview[50]", "s",
                  "curvature")
-MARKER_FIELDS = ("ey", "ephi", "c", "dc", "quality", "range")
-
 
 def controller_inputs() -> pd.DataFrame:
     """Inputs from a noisy bicycle-plant run of the paper's road, with a lost-lane and a
@@ -56,7 +54,7 @@ def controller_inputs() -> pd.DataFrame:
         row = {"time": t}
         for side, obs in (("left", left), ("right", right)):
             o = obs or MarkerObservation(0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
-            row.update({f"{side}_{f}": getattr(o, f) for f in MARKER_FIELDS})
+            row.update({f"{side}_{f}": getattr(o, f) for f in MarkerObservation._fields})
         row.update({f"c_preview[{j}]": float(c) for j, c in enumerate(cp)})
         row.update({"vx": out.vx, "yaw_rate": out.yaw_rate, "vy": out.vy})
         rows.append(row)
@@ -68,7 +66,7 @@ def controller_inputs() -> pd.DataFrame:
 
 def _measurement(row) -> Measurement:
     def marker(side):
-        return MarkerObservation(*(row[f"{side}_{f}"] for f in MARKER_FIELDS))
+        return MarkerObservation(*(row[f"{side}_{f}"] for f in MarkerObservation._fields))
     cp = np.array([row[f"c_preview[{j}]"] for j in range(N_MAX + 1)])
     return Measurement(marker("left"), marker("right"), cp, row["vx"], row["yaw_rate"],
                        row["vy"])

@@ -119,9 +119,8 @@ class LaneFusion:
 
     def usable(self, obs: MarkerObservation | None) -> bool:
         """A marker is used if present, finite, of enough quality and range."""
-        p = self.params
-        return (obs is not None and obs.is_finite() and obs.quality >= p.quality_min
-                and obs.range >= p.range_min)
+        # the acceptance test is fuse_finite's own (one marker alone changes no memory)
+        return obs is not None and obs.is_finite() and self.fuse_finite(obs, None) is not None
 
     def fuse(self, left: MarkerObservation | None, right: MarkerObservation | None
              ) -> LanePath | None:
@@ -138,13 +137,14 @@ class LaneFusion:
         use_l = left is not None and left.quality >= q_min and left.range >= r_min
         use_r = right is not None and right.quality >= q_min and right.range >= r_min
         if use_l and use_r:
-            l_ey, l_ephi, l_c, l_dc, l_q, _ = left
-            r_ey, r_ephi, r_c, r_dc, r_q, _ = right
-            width = l_ey - r_ey
+            width = left.ey - right.ey
             if 1.0 <= width <= 10.0:          # a plausible measurement updates the memory
                 self.width = width
-            half = 0.5 * self.width
-            # Eq. (3) moves each offset to the c.g.; then the marker is shifted to the centre
+        half = 0.5 * self.width
+        # Eq. (3) moves each offset to the c.g.; then the marker is shifted to the centre
+        if use_l and use_r:
+            l_ey, l_ephi, l_c, l_dc, l_q, _ = left
+            r_ey, r_ephi, r_c, r_dc, r_q, _ = right
             mu = l_q / (l_q + r_q)
             nu = 1.0 - mu
             ey = mu * (l_ey - p.d_s * l_ephi - half) + nu * (r_ey - p.d_s * r_ephi
@@ -154,11 +154,9 @@ class LaneFusion:
             dc = mu * l_dc + nu * r_dc
             sides = 2
         elif use_l:
-            half = 0.5 * self.width
             ey, ephi, c, dc = left.ey - p.d_s * left.ephi - half, left.ephi, left.c, left.dc
             mu, sides = 1.0, 1                                                    # Eq. (4)
         elif use_r:
-            half = 0.5 * self.width
             ey, ephi, c, dc = right.ey - p.d_s * right.ephi + half, right.ephi, right.c, right.dc
             mu, sides = 0.0, 1
         else:
