@@ -1,16 +1,16 @@
 #!/usr/bin/env python3
 """Build dist/LaneKeepingController.fmu, dist/BicyclePlant.fmu and dist/LaneKeeping.ssp.
 
-Thin: calls lanekeep.fmu_build and lanekeep.ssp. Usage: python build_fmu.py [--out DIR]
+Thin: calls lanekeep.fmi.build and lanekeep.system.ssp. Usage: python build_fmu.py [--out DIR]
 """
 
 import argparse
 import sys
 from pathlib import Path
 
-from lanekeep.archive import ArchiveError
-from lanekeep.fmu_build import BuildError, build_all
-from lanekeep.ssp import SSPError, pack_ssp
+from lanekeep.system.archive import ArchiveError
+from lanekeep.fmi.build import BuildError, build_all
+from lanekeep.system.ssp import SSPError, pack_ssp
 
 
 def main(argv=None) -> int:

@@ -18,16 +18,16 @@ import tempfile
 from dataclasses import replace
 from pathlib import Path
 
-from lanekeep.baselines import make_controller
-from lanekeep.cosim import CoSimulation
-from lanekeep.fmu_build import build_all
-from lanekeep.loop import run_closed_loop, simulate
-from lanekeep.paper import paper_scenario
-from lanekeep.plant import Camera, CameraParams, LinearErrorPlant, SpeedProfile
-from lanekeep.road import straight_then_arc
-from lanekeep.ssp import CONTROLLER_SETS
-from lanekeep.sweep import duration, plan, plant_parameters
-from lanekeep.vehicle import VehicleParams
+from lanekeep.control.baselines import make_controller
+from lanekeep.system.cosim import CoSimulation
+from lanekeep.fmi.build import build_all
+from lanekeep.sim.loop import run_closed_loop, simulate
+from lanekeep.study.paper import paper_scenario
+from lanekeep.world.plant import Camera, CameraParams, LinearErrorPlant, SpeedProfile
+from lanekeep.world.road import straight_then_arc
+from lanekeep.system.ssp import CONTROLLER_SETS
+from lanekeep.study.sweep import duration, plan, plant_parameters
+from lanekeep.control.vehicle import VehicleParams
 
 ROOT = Path(__file__).resolve().parents[1]
 PD_BARRIER = dict(preview_enabled=False, barrier_enabled=True)
@@ -47,7 +47,7 @@ def part1() -> None:
             df = simulate(replace(base, camera=cam).with_tuning(epsilon=eps, **PD_BARRIER))
             cells.append(f"{df['true_e_y'].abs().max():.3g}")
         print(f"| {lat:g} | " + " | ".join(cells) + " |")
-    from lanekeep.controller import Setup
+    from lanekeep.control.controller import Setup
     fast = replace(base, camera=CameraParams(latency=0.08),
                    setup=Setup(delta_rate_max=50.0, delta_max=1.0))
     df = simulate(fast.with_tuning(**PD_BARRIER))

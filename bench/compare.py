@@ -18,10 +18,10 @@ import statistics
 
 import numpy as np
 
-from lanekeep.baselines import make_controller
-from lanekeep.loop import run_closed_loop
-from lanekeep.plant import Camera
-from lanekeep.scenarios import SCENARIOS
+from lanekeep.control.baselines import make_controller
+from lanekeep.sim.loop import run_closed_loop
+from lanekeep.world.plant import Camera
+from lanekeep.study.scenarios import SCENARIOS
 
 LAWS = ("preview", "pd", "mpc")
 GUARDS = ("none", "closed_form", "qp")

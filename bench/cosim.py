@@ -3,8 +3,8 @@
 Run:  .venv/bin/python bench/cosim.py
 
 60 s of driving on the paper's road (20 m/s, straight then R = 200 m), Gauss-Seidel
-master at 0.04 s (1500 steps), recording every output of lanekeep.loop.COLUMNS. The
-baseline is lanekeep.loop.simulate of the same scenario in the same process. Best of
+master at 0.04 s (1500 steps), recording every output of lanekeep.sim.loop.COLUMNS. The
+baseline is lanekeep.sim.loop.simulate of the same scenario in the same process. Best of
 three runs each (the machine is shared; the minimum is the least disturbed).
 """
 
@@ -18,9 +18,9 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 
-from lanekeep.cosim import simulate_system  # noqa: E402
-from lanekeep.fmu_build import build_all  # noqa: E402
-from lanekeep.loop import Scenario, simulate  # noqa: E402
+from lanekeep.system.cosim import simulate_system  # noqa: E402
+from lanekeep.fmi.build import build_all  # noqa: E402
+from lanekeep.sim.loop import Scenario, simulate  # noqa: E402
 
 T = 60.0
 

@@ -19,10 +19,10 @@ import timeit
 
 import numpy as np
 
-from lanekeep.controller import LaneKeepingController, Measurement
-from lanekeep.lane import MarkerObservation
-from lanekeep.preview import design_preview, design_preview_augmented
-from lanekeep.vehicle import VehicleParams
+from lanekeep.control.controller import LaneKeepingController, Measurement
+from lanekeep.control.lane import MarkerObservation
+from lanekeep.control.preview import design_preview, design_preview_augmented
+from lanekeep.control.vehicle import VehicleParams
 
 Q = np.diag([1.0, 0.0, 1.0, 0.0])
 

@@ -20,8 +20,8 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 
-from lanekeep.fmu_build import build_all  # noqa: E402
-from lanekeep.sweep import local_cluster, plan, run_sweep  # noqa: E402
+from lanekeep.fmi.build import build_all  # noqa: E402
+from lanekeep.study.sweep import local_cluster, plan, run_sweep  # noqa: E402
 
 
 def peak_rss_mib() -> float:

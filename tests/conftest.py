@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from lanekeep.vehicle import VehicleParams
+from lanekeep.control.vehicle import VehicleParams
 
 
 @pytest.fixture
@@ -17,7 +17,7 @@ def rng():
 @pytest.fixture(scope="session")
 def fmus(tmp_path_factory):
     """Both FMUs, built once per test session into a temporary folder."""
-    from lanekeep.fmu_build import build_all
+    from lanekeep.fmi.build import build_all
     from fmu_helpers import ROOT
 
     out = tmp_path_factory.mktemp("dist")
@@ -27,7 +27,7 @@ def fmus(tmp_path_factory):
 @pytest.fixture(scope="session")
 def ssp_package(fmus, tmp_path_factory):
     """dist/LaneKeeping.ssp, packed from ssp/ and the session's FMUs."""
-    from lanekeep.ssp import pack_ssp
+    from lanekeep.system.ssp import pack_ssp
     from fmu_helpers import ROOT
 
     return pack_ssp(ROOT / "ssp", fmus, tmp_path_factory.mktemp("ssp") / "LaneKeeping.ssp")

@@ -11,7 +11,7 @@ PLANT_DIR = ROOT / "plant_models" / "BicyclePlant"
 
 def open_instance(path, name="x", params=None):
     """An initialised FMUInstance (caller closes it)."""
-    from lanekeep.cosim import FMUInstance
+    from lanekeep.system.cosim import FMUInstance
 
     f = FMUInstance(path, name)
     f.slave.setupExperiment(startTime=0.0)

@@ -7,8 +7,8 @@ import zipfile
 
 import pytest
 
-from lanekeep import ssp
-from lanekeep.archive import ArchiveError, parse_xml, safe_extract
+from lanekeep.system import ssp
+from lanekeep.system.archive import ArchiveError, parse_xml, safe_extract
 
 LAUGHS = (b'<?xml version="1.0"?>\n<!DOCTYPE lolz [<!ENTITY lol "lol">'
           b'<!ENTITY lol2 "&lol;&lol;&lol;&lol;&lol;&lol;&lol;&lol;&lol;&lol;">'
@@ -73,7 +73,7 @@ def test_hostile_ssp_refused_and_clean(ssp_package, tmp_path, tmpdir_watch, kind
 
 @pytest.mark.parametrize("kind", ["dotdot", "symlink", "bomb", "dtd"])
 def test_hostile_fmu_refused_by_the_orchestrator(fmus, tmp_path, tmpdir_watch, kind):
-    from lanekeep.cosim import CoSimulation
+    from lanekeep.system.cosim import CoSimulation
     spec = dict(HOSTILE.get(kind, {}))
     if kind == "dtd":
         spec = dict(replace={"modelDescription.xml": lambda d: LAUGHS + d.split(b"?>", 1)[1]})

@@ -7,8 +7,8 @@ import pytest
 import scipy.linalg
 from scipy.optimize import minimize
 
-from lanekeep.barrier import SafetyBarrier
-from lanekeep.vehicle import continuous_error_model
+from lanekeep.control.barrier import SafetyBarrier
+from lanekeep.control.vehicle import continuous_error_model
 
 BAR = SafetyBarrier(gamma=4.0, e_ym=0.3, e_phim=math.radians(15.0))
 

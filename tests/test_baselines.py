@@ -6,11 +6,11 @@ import math
 import numpy as np
 import pytest
 
-from lanekeep import baselines
-from lanekeep.baselines import CBFQPController, MPCController, make_controller
-from lanekeep.controller import LaneKeepingController, Measurement, Setup, Tuning
+from lanekeep.control import baselines
+from lanekeep.control.baselines import CBFQPController, MPCController, make_controller
+from lanekeep.control.controller import LaneKeepingController, Measurement, Setup, Tuning
 from lanekeep.errors import ParameterError
-from lanekeep.lane import MarkerObservation
+from lanekeep.control.lane import MarkerObservation
 
 
 def meas(ey, ephi, c, vx=20.0, r=None, vy=0.0, dc=0.0, N=101):

@@ -1,4 +1,4 @@
-"""The block the slaves share with the native loader (lanekeep.fmi_shared, fmi_loader.c).
+"""The block the slaves share with the native loader (lanekeep.fmi.shared, fmi_loader.c).
 
 The loader writes Real inputs into the slave's buffer without entering Python and
 checks value references before pythonfmu sees them. These tests show that both
@@ -16,9 +16,9 @@ import pytest
 from fmpy.fmi2 import fmi2Integer, fmi2Real, fmi2ValueReference
 
 from fmu_helpers import open_instance
-from lanekeep.fmi_controller import ControllerSlave
-from lanekeep.fmi_shared import SharedBlock
-from lanekeep.fmi_vars import CONTROLLER_VARIABLES
+from lanekeep.fmi.controller_slave import ControllerSlave
+from lanekeep.fmi.shared import SharedBlock
+from lanekeep.fmi.variables import CONTROLLER_VARIABLES
 
 FMI2_OK, FMI2_ERROR = 0, 3
 

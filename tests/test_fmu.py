@@ -13,12 +13,12 @@ from fmpy.util import read_csv
 from fmpy.validation import validate_fmu
 
 from fmu_helpers import CONTROLLER_DIR, PLANT_DIR, open_instance
-from lanekeep import fmu_reference
-from lanekeep.fmi_controller import ControllerSlave
-from lanekeep.fmi_plant import PlantSlave
-from lanekeep.fmi_vars import readme_with_table
-from lanekeep.preview import design_preview
-from lanekeep.vehicle import VehicleParams
+from lanekeep.fmi import reference as fmu_reference
+from lanekeep.fmi.controller_slave import ControllerSlave
+from lanekeep.fmi.plant_slave import PlantSlave
+from lanekeep.fmi.variables import readme_with_table
+from lanekeep.control.preview import design_preview
+from lanekeep.control.vehicle import VehicleParams
 
 
 @pytest.mark.parametrize("which", ["controller", "plant"])
@@ -48,7 +48,7 @@ def test_model_description_is_complete(fmus, which):
 
 
 def test_build_is_reproducible(fmus, tmp_path):
-    from lanekeep.fmu_build import build_fmu
+    from lanekeep.fmi.build import build_fmu
     again = build_fmu(CONTROLLER_DIR, tmp_path, ControllerSlave)
     assert again.read_bytes() == fmus["controller"].read_bytes()
 
@@ -206,7 +206,7 @@ def _run(sim, n):
 
 @pytest.mark.parametrize("serialise", [False, True])
 def test_state_save_restore_is_exact(fmus, serialise):
-    from lanekeep.cosim import CoSimulation
+    from lanekeep.system.cosim import CoSimulation
     noisy = {"model": 1, "noise_ey": 0.02, "noise_ephi": 0.002, "dropout": 0.2, "seed": 5,
              "latency": 0.08}
     with CoSimulation(fmus["controller"], fmus["plant"], plant_parameters=noisy) as sim:
@@ -230,12 +230,12 @@ def test_state_save_restore_is_exact(fmus, serialise):
 
 
 def test_reset_and_independent_instances(fmus):
-    from lanekeep.cosim import simulate_system
+    from lanekeep.system.cosim import simulate_system
     a_alone = simulate_system(fmus["controller"], fmus["plant"], 6.0,
                               controller_parameters={"R": 1000.0})
     b_alone = simulate_system(fmus["controller"], fmus["plant"], 6.0,
                               controller_parameters={"R": 100.0, "preview_enabled": False})
-    from lanekeep.cosim import CoSimulation
+    from lanekeep.system.cosim import CoSimulation
     with CoSimulation(fmus["controller"], fmus["plant"],
                       controller_parameters={"R": 1000.0}) as a, \
             CoSimulation(fmus["controller"], fmus["plant"],
@@ -282,8 +282,8 @@ def test_many_instances_in_one_process(fmus):
 
 
 def test_fmu_run_equals_library_run(fmus):
-    from lanekeep.cosim import simulate_system
-    from lanekeep.loop import Scenario, simulate
+    from lanekeep.system.cosim import simulate_system
+    from lanekeep.sim.loop import Scenario, simulate
     fmu = simulate_system(fmus["controller"], fmus["plant"], 12.0)
     lib = simulate(Scenario(stop_time=12.0))
     lib["delta_bar"] = lib["delta_bar"].clip(-10.0, 10.0)   # the FMU reports within +-10
@@ -291,7 +291,7 @@ def test_fmu_run_equals_library_run(fmus):
 
 
 def test_refused_step_ends_the_run_with_the_reason(fmus):
-    from lanekeep.cosim import CoSimulation, CosimError
+    from lanekeep.system.cosim import CoSimulation, CosimError
     with CoSimulation(fmus["controller"], fmus["plant"], dt=0.03) as sim:
         with pytest.raises(CosimError, match="whole multiple of dt") as exc:
             sim.run(1.0)
@@ -301,7 +301,7 @@ def test_refused_step_ends_the_run_with_the_reason(fmus):
 def test_sensor_latency_parameter_through_the_fmus(fmus):
     """80 ms of camera latency with noise and dropout: PD + barrier leaves the road unless
     the controller FMU is told the latency (sensor_latency)."""
-    from lanekeep.cosim import simulate_system
+    from lanekeep.system.cosim import simulate_system
     plant = {"latency": 0.08, "noise_ey": 0.01, "noise_ephi": 0.001, "noise_c": 4e-5,
              "dropout": 0.1, "seed": 3}
     ctrl = {"preview_enabled": False, "barrier_enabled": True}

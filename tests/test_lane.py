@@ -4,7 +4,7 @@ import math
 
 import pytest
 
-from lanekeep.lane import FusionParams, LaneFusion, MarkerObservation
+from lanekeep.control.lane import FusionParams, LaneFusion, MarkerObservation
 
 
 def mk(ey, ephi=0.0, c=0.0, dc=0.0, q=1.0, rng=40.0):

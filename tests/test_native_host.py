@@ -9,8 +9,8 @@ import pytest
 from fmpy import extract, read_model_description
 
 from fmu_helpers import ROOT
-from lanekeep.fmu_build import fmi_headers
-from lanekeep.loop import Scenario, simulate
+from lanekeep.fmi.build import fmi_headers
+from lanekeep.sim.loop import Scenario, simulate
 
 HOST_SRC = ROOT / "tests" / "native" / "fmi_host.c"
 

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from lanekeep.paper import PAPER_TUNING, fig4_surfaces, fig6_runs, metrics
+from lanekeep.study.paper import PAPER_TUNING, fig4_surfaces, fig6_runs, metrics
 
 
 @pytest.fixture(scope="module")

@@ -7,9 +7,9 @@ import pytest
 import scipy.linalg
 
 from lanekeep.errors import DesignError, ParameterError
-from lanekeep.preview import (GainTable, _check_stabilisable, augmented_system, design_preview,
+from lanekeep.control.preview import (GainTable, _check_stabilisable, augmented_system, design_preview,
                               design_preview_augmented)
-from lanekeep.vehicle import discrete_error_model
+from lanekeep.control.vehicle import discrete_error_model
 
 Q1 = np.diag([1.0, 0.0, 1.0, 0.0])
 Q2 = np.diag([5.0, 0.1, 2.0, 0.05])
@@ -100,7 +100,7 @@ def test_preview_equals_unconstrained_mpc(vehicle, rng, vx, N):
 
 
 def test_kf_decay_bands(vehicle):
-    from lanekeep.paper import fig3_gains, kf_decay_step
+    from lanekeep.study.paper import fig3_gains, kf_decay_step
     gains = fig3_gains(vehicle, N=100)
     assert 40 <= kf_decay_step(gains[8.0]) <= 70
     assert 20 <= kf_decay_step(gains[15.0]) <= 45

@@ -6,8 +6,9 @@ import pandas as pd
 import pytest
 
 from fmu_helpers import PLANT_DIR
-from lanekeep import scenarios, ssp
-from lanekeep.loop import simulate
+from lanekeep.study import scenarios
+from lanekeep.system import ssp
+from lanekeep.sim.loop import simulate
 
 
 def test_committed_tables_are_current():
@@ -28,7 +29,7 @@ def test_speed_profile_respects_its_limits(name):
     accel = np.diff(v ** 2) / (2 * np.diff(s))
     assert np.abs(accel).max() <= spec.a_lon_max + 1e-9
     sp, kp = spec.road_table()
-    from lanekeep.road import tabulated
+    from lanekeep.world.road import tabulated
     road = tabulated(sp, kp)
     k = np.abs(road.curvature(s))
     assert np.all(v ** 2 * k <= spec.a_lat_max + 1e-9)     # slows in curves

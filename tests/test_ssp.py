@@ -7,10 +7,10 @@ import pandas as pd
 import pytest
 
 from fmu_helpers import ROOT
-from lanekeep import ssp
-from lanekeep.archive import parse_xml
-from lanekeep.loop import simulate
-from lanekeep.paper import FIG6_CASES, paper_scenario
+from lanekeep.system import ssp
+from lanekeep.system.archive import parse_xml
+from lanekeep.sim.loop import simulate
+from lanekeep.study.paper import FIG6_CASES, paper_scenario
 
 
 def test_committed_ssp_folder_is_current_and_valid():

@@ -9,11 +9,11 @@ from dataclasses import replace
 
 import pytest
 
-from lanekeep import scenarios
+from lanekeep.study import scenarios
 from lanekeep.errors import ParameterError
-from lanekeep.loop import simulate
-from lanekeep.plant import CameraParams
-from lanekeep.sweep import FACTORS, local_cluster, plan, run_sweep
+from lanekeep.sim.loop import simulate
+from lanekeep.world.plant import CameraParams
+from lanekeep.study.sweep import FACTORS, local_cluster, plan, run_sweep
 
 #: On the nominal model (model 0, the controller's design model) with exact sensors, the
 #: barrier keeps |e_y| within e_ym up to this margin: the Taylor step of Eq. (29) is

@@ -9,8 +9,8 @@ import sys
 if "lanekeep" in sys.modules:
     sys.modules["lanekeep"].__path__.append(os.path.join(os.path.dirname(__file__), "lanekeep"))
 
-from lanekeep.fmi_slave import SpecSlave  # noqa: E402
-from lanekeep.fmi_vars import VarSpec  # noqa: E402
+from lanekeep.fmi.slave import SpecSlave  # noqa: E402
+from lanekeep.fmi.variables import VarSpec  # noqa: E402
 
 _PYTHONFMU_GLOBALS_RESERVE = (globals(),) * 1024
 

@@ -1,7 +1,7 @@
 """LaneKeepingController FMU: the thin pythonfmu slave (all maths is in lanekeep).
 
-Variables, units and ranges: lanekeep.fmi_vars.CONTROLLER_VARIABLES.
-Mapping onto the library: lanekeep.fmi_controller.ControllerSlave.
+Variables, units and ranges: lanekeep.fmi.variables.CONTROLLER_VARIABLES.
+Mapping onto the library: lanekeep.fmi.controller_slave.ControllerSlave.
 """
 
 import os
@@ -13,7 +13,7 @@ import sys
 if "lanekeep" in sys.modules:
     sys.modules["lanekeep"].__path__.append(os.path.join(os.path.dirname(__file__), "lanekeep"))
 
-from lanekeep.fmi_controller import ControllerSlave  # noqa: E402
+from lanekeep.fmi.controller_slave import ControllerSlave  # noqa: E402
 
 # pythonfmu 0.7 releases, at each instantiation, one reference to this module's globals
 # that it does not own; the lanekeep loader gives it back after each fmi2Instantiate, and

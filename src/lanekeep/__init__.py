@@ -1,11 +1,11 @@
 """lanekeep: safeguard-protected preview lane-keeping control.
 
-The library behind the FMUs: vehicle error dynamics (:mod:`lanekeep.vehicle`),
-preview LQR gain design (:mod:`lanekeep.preview`), the control-barrier safeguard
-(:mod:`lanekeep.barrier`), lane-marker fusion (:mod:`lanekeep.lane`), the
-controller step (:mod:`lanekeep.controller`), roads and plants
-(:mod:`lanekeep.road`, :mod:`lanekeep.plant`) and the closed loop
-(:mod:`lanekeep.loop`).
+The library behind the FMUs: vehicle error dynamics (:mod:`lanekeep.control.vehicle`),
+preview LQR gain design (:mod:`lanekeep.control.preview`), the control-barrier safeguard
+(:mod:`lanekeep.control.barrier`), lane-marker fusion (:mod:`lanekeep.control.lane`), the
+controller step (:mod:`lanekeep.control.controller`), roads and plants
+(:mod:`lanekeep.world.road`, :mod:`lanekeep.world.plant`) and the closed loop
+(:mod:`lanekeep.sim.loop`).
 
 Reference: "Safeguard Protected Preview Lane Keeping Control for Automated
 Vehicles" (preview LQR + control barrier function, Lincoln MKZ at Mcity).

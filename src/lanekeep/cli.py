@@ -8,7 +8,7 @@ import sys
 
 
 def _cmd_paper(args) -> int:
-    from .paper import reproduce
+    from lanekeep.study.paper import reproduce
 
     res = reproduce(args.out, ssp=args.ssp)
     print(f"wrote {args.out}/fig3.png, fig4.png, fig6.png, fig6.csv, summary.md")
@@ -31,8 +31,8 @@ def _project_root():
 def _cmd_simulate(args) -> int:
     from pathlib import Path
 
-    from .plots import plot_run
-    from .ssp import run_ssp
+    from lanekeep.study.plots import plot_run
+    from lanekeep.system.ssp import run_ssp
 
     out = Path(args.out)
     df = run_ssp(Path(args.ssp), args.parameter_set, args.stop_time,
@@ -49,7 +49,7 @@ def _cmd_simulate(args) -> int:
 
 
 def _cmd_export(args) -> int:
-    from .export import export
+    from lanekeep.study.export import export
 
     files = export(args.out, _project_root(), args.default_set)
     print(f"wrote {len(files)} files to {args.out} (see {args.out}/IMPORTING.md)")
@@ -60,7 +60,7 @@ def _cmd_sweep(args) -> int:
     import tempfile
     from pathlib import Path
 
-    from .sweep import plan, run_sweep, save
+    from lanekeep.study.sweep import plan, run_sweep, save
 
     factors = "all" if args.factors == "all" else [f for f in args.factors.split(",") if f]
     ctrls = "all" if args.controllers == "all" else args.controllers.split(",")
@@ -69,7 +69,7 @@ def _cmd_sweep(args) -> int:
     fmus = Path(args.fmus) if args.fmus else None
     with tempfile.TemporaryDirectory(prefix="lanekeep_sweep_") as tmp:
         if fmus is None:
-            from .fmu_build import build_all
+            from lanekeep.fmi.build import build_all
             built = build_all(Path(tmp), _project_root())
             c, p = built["controller"], built["plant"]
         else:
@@ -83,7 +83,7 @@ def _cmd_sweep(args) -> int:
 
 
 def _cmd_report(args) -> int:
-    from .report import report
+    from lanekeep.study.report import report
 
     path = report(args.results, args.out)
     print(f"wrote {path}")
@@ -114,8 +114,8 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--quiet", action="store_true", help="no progress bar")
     sp.set_defaults(func=_cmd_simulate)
 
-    from .scenarios import SCENARIOS
-    from .sweep import FACTORS
+    from lanekeep.study.scenarios import SCENARIOS
+    from lanekeep.study.sweep import FACTORS
 
     sp = sub.add_parser("sweep", help="Monte Carlo sweep of the FMUs on Dask")
     sp.add_argument("--scenario", default="paper", help=f"one of {', '.join(SCENARIOS)}")

@@ -14,13 +14,13 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
-from .barrier import SafetyBarrier
-from .controller import PREVIEW_CAMERA, PREVIEW_SAMPLES, Tuning
-from .loop import Scenario, simulate
-from .preview import design_preview
-from .road import straight_then_arc
-from .plant import SpeedProfile
-from .vehicle import VehicleParams
+from lanekeep.control.barrier import SafetyBarrier
+from lanekeep.control.controller import PREVIEW_CAMERA, PREVIEW_SAMPLES, Tuning
+from lanekeep.sim.loop import Scenario, simulate
+from lanekeep.control.preview import design_preview
+from lanekeep.world.road import straight_then_arc
+from lanekeep.world.plant import SpeedProfile
+from lanekeep.control.vehicle import VehicleParams
 
 #: Q = diag(1, 0, 1, 0), R = 1000, N = 50; barrier gamma = 4, e_ym = 0.3 m, e_phim = 15 deg.
 PAPER_TUNING = Tuning(q=(1.0, 0.0, 1.0, 0.0), R=1000.0, N=50, e_ym=0.3,
@@ -40,7 +40,7 @@ def paper_scenario(stop_time: float = 20.0) -> Scenario:
 
 def fig6_runs_ssp(ssp_path, stop_time: float = 20.0) -> dict[str, pd.DataFrame]:
     """The same runs through an SSP package (FMUs, orchestrator); see :func:`fig6_runs`."""
-    from .ssp import run_ssp
+    from lanekeep.system.ssp import run_ssp
 
     return {name: run_ssp(ssp_path, name, stop_time, plant_parameter_set="paper_road")
             for name in (*FIG6_CASES, "preview_camera")}
@@ -186,7 +186,7 @@ def reproduce(out_dir, ssp=None) -> dict:
     """
     from pathlib import Path
 
-    from . import plots
+    from lanekeep.study import plots
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)

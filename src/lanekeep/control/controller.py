@@ -3,7 +3,7 @@ r"""The lane-keeping controller: one :meth:`LaneKeepingController.step` per samp
 Pipeline of a step (DESIGN.md, "Data flow"):
 
 1. **Checks** — non-finite inputs are rejected group by group (status 4).
-2. **Lane fusion** — markers to a reference path (Eq. 1-5, :mod:`lanekeep.lane`).
+2. **Lane fusion** — markers to a reference path (Eq. 1-5, :mod:`lanekeep.control.lane`).
 3. **State estimate** — :math:`e_y = -\hat e_y`, :math:`e_\varphi = -\hat e_\varphi`,
    :math:`\dot e_y = v_y + v_x e_\varphi`, :math:`\dot e_\varphi = r - v_x c_R`
    (the kinematics behind Eq. 6). With no usable marker the offsets are
@@ -11,8 +11,8 @@ Pipeline of a step (DESIGN.md, "Data flow"):
 4. **Law** — preview :math:`\delta^* = -K_b x + \sum_j K_{f,j} c_R(k+j)` (Eq. 20,
    curvature samples) or :math:`-K_b x + K_c c_R + K_{cd}\dot c_R` (Eq. 22, camera
    polynomial); with preview off the PD law :math:`-K_b x` (Eq. 24). Gains come
-   from a speed-scheduled :class:`~lanekeep.preview.GainTable`.
-5. **Barrier** — :class:`~lanekeep.barrier.SafetyBarrier` supervises
+   from a speed-scheduled :class:`~lanekeep.control.preview.GainTable`.
+5. **Barrier** — :class:`~lanekeep.control.barrier.SafetyBarrier` supervises
    :math:`\delta^*` (Eq. 33-35).
 6. **Limits** — saturation at ``delta_max``, then a rate limit ``delta_rate_max``.
 
@@ -41,11 +41,11 @@ from dataclasses import asdict, dataclass, replace
 
 import numpy as np
 
-from .barrier import SafetyBarrier
-from .errors import ParameterError, check_int, check_range
-from .lane import FusionParams, LaneFusion, MarkerObservation
-from .preview import DEFAULT_DT, DEFAULT_N, DEFAULT_Q, DEFAULT_R, GainTable, check_weights
-from .vehicle import VehicleParams
+from lanekeep.control.barrier import SafetyBarrier
+from lanekeep.errors import ParameterError, check_int, check_range
+from lanekeep.control.lane import FusionParams, LaneFusion, MarkerObservation
+from lanekeep.control.preview import DEFAULT_DT, DEFAULT_N, DEFAULT_Q, DEFAULT_R, GainTable, check_weights
+from lanekeep.control.vehicle import VehicleParams
 
 STATUS_OK, STATUS_ONE_SIDE, STATUS_LANE_LOST, STATUS_LOW_SPEED, STATUS_REJECTED = range(5)
 PREVIEW_CAMERA, PREVIEW_SAMPLES = 0, 1
@@ -64,7 +64,7 @@ class Tuning:
     N : int
         Preview steps, 0 ... N_max.
     e_ym, e_phim, gamma, epsilon : float
-        Barrier parameters (see :class:`~lanekeep.barrier.SafetyBarrier`).
+        Barrier parameters (see :class:`~lanekeep.control.barrier.SafetyBarrier`).
     preview_enabled : bool
         False gives the PD baseline of Eq. (24).
     barrier_enabled : bool
@@ -300,7 +300,7 @@ class LaneKeepingController:
                        saturated=False, status=status, x=self._x,
                        messages=tuple(messages))
 
-    # -- the two stages a baseline may replace (lanekeep.baselines) -------------
+    # -- the two stages a baseline may replace (lanekeep.control.baselines) -------------
     def _nominal(self, x, vx, samples, ff_samples, path, lost_long, gains, msgs
                  ) -> tuple[float, float]:
         """Nominal command as (feedback, feedforward): preview law Eq. (20)/(22) or PD (24).

@@ -31,10 +31,10 @@ import numpy as np
 import scipy.linalg
 from scipy.integrate import solve_ivp
 
-from .errors import ParameterError, check_range
-from .lane import MarkerObservation
-from .road import Road
-from .vehicle import VehicleParams, continuous_error_model, discrete_error_model
+from lanekeep.errors import ParameterError, check_range
+from lanekeep.control.lane import MarkerObservation
+from lanekeep.world.road import Road
+from lanekeep.control.vehicle import VehicleParams, continuous_error_model, discrete_error_model
 
 
 @dataclass(frozen=True)

@@ -1,6 +1,6 @@
 """The in-process closed loop: plant, camera and controller at one sample time.
 
-Master algorithm (the same one :mod:`lanekeep.cosim` runs over the FMUs): at
+Master algorithm (the same one :mod:`lanekeep.system.cosim` runs over the FMUs): at
 step k, t_k = k*dt (counted, never accumulated),
 
 1. read the plant at t_k (pose, speed, yaw rate, v_y) and the camera at t_k;
@@ -19,9 +19,9 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 import pandas as pd
 
-from .controller import LaneKeepingController, Measurement, Setup, Tuning
-from .plant import BicyclePlant, Camera, CameraParams, LinearErrorPlant, SpeedProfile
-from .road import Road, straight_then_arc
+from lanekeep.control.controller import LaneKeepingController, Measurement, Setup, Tuning
+from lanekeep.world.plant import BicyclePlant, Camera, CameraParams, LinearErrorPlant, SpeedProfile
+from lanekeep.world.road import Road, straight_then_arc
 
 #: Columns of a closed-loop record, in order.
 COLUMNS = ("time", "s", "curvature", "true_e_y", "true_e_phi", "vx", "yaw_rate", "vy", "X", "Y",

@@ -1,6 +1,6 @@
 """Monte Carlo robustness sweeps of the coupled FMUs on Dask.
 
-A sweep is a scenario (:mod:`lanekeep.scenarios`) times random variations of the
+A sweep is a scenario (:mod:`lanekeep.study.scenarios`) times random variations of the
 plant and the sensors, run for every controller variant on the same draws (a paired
 comparison): preview and PD, each with and without the barrier. Each sample has its
 own random stream, ``SeedSequence(seed).spawn``, so the rows do not depend on how
@@ -9,7 +9,7 @@ many workers run them or in which order.
 The runs go to a ``dask.distributed`` cluster: a LocalCluster of worker processes by
 default, or an existing scheduler (``scheduler="tcp://host:8786"``; the FMU files must
 then be readable by the workers at the same paths). Each worker process keeps one
-:class:`~lanekeep.cosim.CoSimulation` and reuses it with ``fmi2Reset`` between runs. A
+:class:`~lanekeep.system.cosim.CoSimulation` and reuses it with ``fmi2Reset`` between runs. A
 worker that dies mid-run loses nothing: the scheduler reruns its tasks elsewhere, and
 rows are collected by run id, once each.
 
@@ -27,9 +27,9 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from .errors import ParameterError
-from .scenarios import SCENARIOS, ScenarioSpec, get
-from .vehicle import VehicleParams
+from lanekeep.errors import ParameterError
+from lanekeep.study.scenarios import SCENARIOS, ScenarioSpec, get
+from lanekeep.control.vehicle import VehicleParams
 
 
 @dataclass(frozen=True)
@@ -56,7 +56,7 @@ FACTORS: dict[str, Factor] = {
     "dropout": Factor(0.0, 0.3, "1", "probability a marker side is lost in a step"),
 }
 
-#: Controller variants run on every sample (names of lanekeep.ssp.CONTROLLER_SETS).
+#: Controller variants run on every sample (names of lanekeep.system.ssp.CONTROLLER_SETS).
 CONTROLLERS = ("preview", "preview_barrier", "pd", "pd_barrier")
 RECORD = ["true_e_y", "true_e_phi", "delta", "a_y", "h", "barrier_active", "status"]
 
@@ -90,7 +90,7 @@ def check_factors(names) -> list[str]:
 
 
 def check_controllers(names) -> list[str]:
-    from .ssp import CONTROLLER_SETS
+    from lanekeep.system.ssp import CONTROLLER_SETS
     return _check_names("controller", names, CONTROLLER_SETS, CONTROLLERS)
 
 
@@ -172,8 +172,8 @@ _SIMS: dict = {}          # per worker process: (controller, plant) paths -> CoS
 
 def run_one(spec: RunSpec, controller_fmu: str, plant_fmu: str) -> dict:
     """Run ``spec`` on this process's FMU pair (created once, then reset)."""
-    from .cosim import CoSimulation, CosimError
-    from .ssp import CONTROLLER_SETS
+    from lanekeep.system.cosim import CoSimulation, CosimError
+    from lanekeep.system.ssp import CONTROLLER_SETS
 
     # the FMUs' status messages stay in the instance (sim.ctrl.messages), not on stderr
     logging.getLogger("lanekeep.fmu").setLevel(logging.ERROR)

@@ -76,7 +76,7 @@ Jacobi: `delta` reaches the plant one step later than with lanekeep's orchestrat
 ```
 lanekeep simulate LaneKeeping.ssp --parameter-set pd_barrier --stop-time 20 --out out
 ```
-or, from Python, `lanekeep.cosim.simulate_system(controller_fmu, plant_fmu, 20.0)`.
+or, from Python, `lanekeep.system.cosim.simulate_system(controller_fmu, plant_fmu, 20.0)`.
 FMPy's own `fmpy.ssp.simulate_ssp` also runs the package (Jacobi, all connectors start
 at 0, parameter sets must be passed by the caller).
 """
@@ -84,8 +84,8 @@ at 0, parameter sets must be passed by the caller).
 
 def export(out: Path, project_root: Path, default_set: str = "preview") -> list[Path]:
     """Build and collect the integration package into ``out``; returns the files."""
-    from .fmu_build import build_all
-    from .ssp import CONTROLLER_SETS, PLANT_SETS, pack_ssp, ssp_files
+    from lanekeep.fmi.build import build_all
+    from lanekeep.system.ssp import CONTROLLER_SETS, PLANT_SETS, pack_ssp, ssp_files
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)

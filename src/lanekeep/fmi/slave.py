@@ -1,4 +1,4 @@
-"""A pythonfmu ``Fmi2Slave`` driven by a :mod:`lanekeep.fmi_vars` table.
+"""A pythonfmu ``Fmi2Slave`` driven by a :mod:`lanekeep.fmi.variables` table.
 
 What it adds to pythonfmu, in the manner of the Modelica Reference-FMUs:
 
@@ -9,7 +9,7 @@ What it adds to pythonfmu, in the manner of the Modelica Reference-FMUs:
   ``fmi2Discard`` for that call (pythonfmu itself ignores a setter's result and
   turns an exception into ``fmi2Fatal``, so nothing here raises);
 * Real inputs live in one buffer shared with the native loader
-  (:mod:`lanekeep.fmi_shared`), which writes them without entering Python;
+  (:mod:`lanekeep.fmi.shared`), which writes them without entering Python;
   subclasses read them with :meth:`input` or from ``self.inputs`` at the
   indices ``self.slot[name]``;
 * tunable parameters are applied at the next ``fmi2DoStep`` (:meth:`apply_tuning`);
@@ -35,10 +35,10 @@ from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability
 from pythonfmu.enums import Fmi2Initial, Fmi2Status
 from pythonfmu.variables import Boolean, Integer, Real, String
 
-from . import __version__
-from .fmi_shared import SharedBlock
-from .fmi_vars import VarSpec
-from .vehicle import VehicleParams
+from lanekeep import __version__
+from lanekeep.fmi.shared import SharedBlock
+from lanekeep.fmi.variables import VarSpec
+from lanekeep.control.vehicle import VehicleParams
 
 _TYPES = {"Real": Real, "Integer": Integer, "Boolean": Boolean, "String": String}
 _DEFAULT = {"Real": 0.0, "Integer": 0, "Boolean": False, "String": ""}

@@ -41,8 +41,8 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .errors import check_range
-from .vehicle import VehicleParams
+from lanekeep.errors import check_range
+from lanekeep.control.vehicle import VehicleParams
 
 
 class BarrierResult(NamedTuple):

@@ -1,4 +1,4 @@
-"""FMI binding of :class:`~lanekeep.controller.LaneKeepingController` (no maths here).
+"""FMI binding of :class:`~lanekeep.control.controller.LaneKeepingController` (no maths here).
 
 Each ``fmi2DoStep(t_k, h)`` samples the inputs set at t_k, runs ``h/dt``
 controller samples with them (normally one) and publishes the command, which the
@@ -10,10 +10,10 @@ from __future__ import annotations
 import numpy as np
 from pythonfmu.enums import Fmi2Status
 
-from .controller import STATUS_OK, Command, LaneKeepingController, Measurement, Setup, Tuning
-from .fmi_slave import SpecSlave
-from .fmi_vars import CONTROLLER_VARIABLES, N_MAX
-from .lane import FusionParams, MarkerObservation
+from lanekeep.control.controller import STATUS_OK, Command, LaneKeepingController, Measurement, Setup, Tuning
+from lanekeep.fmi.slave import SpecSlave
+from lanekeep.fmi.variables import CONTROLLER_VARIABLES, N_MAX
+from lanekeep.control.lane import FusionParams, MarkerObservation
 
 STATUS_TEXT = {0: "ok", 1: "one lane side", 2: "lane lost", 3: "below v_min",
                4: "input rejected"}

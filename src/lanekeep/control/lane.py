@@ -28,7 +28,7 @@ import math
 from dataclasses import dataclass
 from typing import NamedTuple
 
-from .errors import check_range
+from lanekeep.errors import check_range
 
 
 class MarkerObservation(NamedTuple):

@@ -27,8 +27,8 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.linalg
 
-from .errors import DesignError, ParameterError, check_int, check_range, check_shape
-from .vehicle import VehicleParams, discrete_error_model
+from lanekeep.errors import DesignError, ParameterError, check_int, check_range, check_shape
+from lanekeep.control.vehicle import VehicleParams, discrete_error_model
 
 #: Default weights (documented in README): errors in m and rad, delta in rad.
 DEFAULT_Q = (1.0, 0.0, 1.0, 0.0)

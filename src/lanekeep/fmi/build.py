@@ -9,7 +9,7 @@ the archive:
   pythonfmu's library beside it as ``pythonfmu-export.so``;
 * ``resources/lanekeep_python.cfg`` records the build interpreter (libpython,
   prefix, site-packages) for native hosts;
-* ``modelDescription.xml`` is written from :mod:`lanekeep.fmi_vars`: unit
+* ``modelDescription.xml`` is written from :mod:`lanekeep.fmi.variables`: unit
   definitions, units, min/max, descriptions, causality/variability/initial,
   ModelStructure (outputs without direct feedthrough; InitialUnknowns),
   DefaultExperiment and LogCategories;
@@ -32,12 +32,18 @@ import zipfile
 from pathlib import Path
 from xml.etree import ElementTree as ET
 
-from . import __version__
-from .fmi_slave import LOG_CATEGORIES
-from .fmi_vars import UNITS, VarSpec
+from lanekeep import __version__
+from lanekeep.fmi.slave import LOG_CATEGORIES
+from lanekeep.fmi.variables import UNITS, VarSpec
 
-PACKAGE_DIR = Path(__file__).resolve().parent
-LOADER_SRC = PACKAGE_DIR / "native" / "fmi_loader.c"
+PACKAGE_DIR = Path(__file__).resolve().parents[1]        # src/lanekeep
+LOADER_SRC = Path(__file__).resolve().parent / "native" / "fmi_loader.c"
+#: What of lanekeep each FMU ships: the base modules and the layers its slave imports.
+SHIPPED_MODULES = ("__init__.py", "errors.py")
+SHIPPED_LAYERS = {"LaneKeepingController": ("control", "fmi"),
+                  "BicyclePlant": ("control", "world", "fmi")}
+#: Modules of the fmi layer that only the build machine uses.
+BUILD_ONLY = ("build.py", "reference.py", "regenerate.py", "native")
 ZIP_DATE = (1980, 1, 1, 0, 0, 0)
 GUID_NAMESPACE = uuid.UUID("6f1c6d2e-2b55-4b7a-9a55-1a2b3c4d5e6f")
 
@@ -188,6 +194,17 @@ def write_zip(path: Path, entries: dict[str, bytes]) -> Path:
     return path
 
 
+def stage_package(dest: Path, layers) -> Path:
+    """Copy the part of lanekeep an FMU needs into ``dest``: the base modules and ``layers``."""
+    dest.mkdir(parents=True)
+    for module in SHIPPED_MODULES:
+        shutil.copy2(PACKAGE_DIR / module, dest / module)
+    skip = shutil.ignore_patterns("__pycache__", "*.pyc", *BUILD_ONLY)
+    for layer in layers:
+        shutil.copytree(PACKAGE_DIR / layer, dest / layer, ignore=skip)
+    return dest
+
+
 def build_fmu(slave_dir: Path, out_dir: Path, slave_class, *, stop_time: float = 20.0,
               step_size: float = 0.04) -> Path:
     """Build ``<out_dir>/<name>.fmu`` from the slave script in ``slave_dir``.
@@ -211,9 +228,7 @@ def build_fmu(slave_dir: Path, out_dir: Path, slave_class, *, stop_time: float =
     out_dir.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(prefix="lanekeep_fmu_") as tmp:
         tmp = Path(tmp)
-        staged = tmp / "lanekeep"
-        shutil.copytree(PACKAGE_DIR, staged,
-                        ignore=shutil.ignore_patterns("__pycache__", "*.pyc", "native"))
+        staged = stage_package(tmp / "lanekeep", SHIPPED_LAYERS.get(name, ("control", "fmi")))
         extra = [slave_dir / "scenarios"] if (slave_dir / "scenarios").is_dir() else []
         raw = FmuBuilder.build_FMU(script, dest=tmp / "raw", project_files=[staged, *extra])
         with zipfile.ZipFile(raw) as z:
@@ -238,8 +253,8 @@ def build_fmu(slave_dir: Path, out_dir: Path, slave_class, *, stop_time: float =
 
 def build_all(out_dir: Path, project_root: Path) -> dict[str, Path]:
     """Build both FMUs of the project into ``out_dir``."""
-    from .fmi_controller import ControllerSlave
-    from .fmi_plant import PlantSlave
+    from lanekeep.fmi.controller_slave import ControllerSlave
+    from lanekeep.fmi.plant_slave import PlantSlave
 
     return {
         "controller": build_fmu(project_root / "fmu_src" / "LaneKeepingController", out_dir,

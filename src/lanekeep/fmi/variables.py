@@ -328,8 +328,8 @@ if __name__ == "__main__":
     import sys
     from pathlib import Path
 
-    from .fmi_controller import ControllerSlave
-    from .fmi_plant import PlantSlave
+    from lanekeep.fmi.controller_slave import ControllerSlave
+    from lanekeep.fmi.plant_slave import PlantSlave
 
     root = Path(sys.argv[1] if len(sys.argv) > 1 else ".")
     for path, slave in ((root / "fmu_src/LaneKeepingController/readme.md", ControllerSlave),

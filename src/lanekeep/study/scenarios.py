@@ -5,7 +5,7 @@ speed profile (over distance, slowing in curves to a lateral-acceleration limit)
 marker outages (faded or absent stretches) and a plant model. It exists in three
 forms from one definition here: FMU parameters of the plant (tables as CSV in the
 plant FMU's resources, ``scenarios/``), an SSP plant parameter set of the same name,
-and an in-process :class:`lanekeep.loop.Scenario`.
+and an in-process :class:`lanekeep.sim.loop.Scenario`.
 
 * ``paper``: Section 5.B, straight 100 m then R = 200 m, 20 m/s, the linear error
   plant of Eq. (6) (model 0).
@@ -24,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import ParameterError
+from lanekeep.errors import ParameterError
 
 
 @dataclass(frozen=True)
@@ -68,7 +68,7 @@ class ScenarioSpec:
     def speed_table(self, ds: float = 2.0) -> tuple[np.ndarray, np.ndarray]:
         """Speed over distance: set speed, capped by sqrt(a_lat_max / |kappa|) looking 40 m
         ahead, then limited to +-a_lon_max (forward and backward passes)."""
-        from .road import tabulated
+        from lanekeep.world.road import tabulated
 
         s_pts, k_pts = self.road_table()
         road = tabulated(s_pts, k_pts)
@@ -121,10 +121,10 @@ class ScenarioSpec:
         return p
 
     def library_scenario(self, **overrides):
-        """The same scenario for the in-process loop (:func:`lanekeep.loop.simulate`)."""
-        from .loop import Scenario
-        from .plant import CameraParams, SpeedProfile
-        from .road import straight_then_arc, tabulated
+        """The same scenario for the in-process loop (:func:`lanekeep.sim.loop.simulate`)."""
+        from lanekeep.sim.loop import Scenario
+        from lanekeep.world.plant import CameraParams, SpeedProfile
+        from lanekeep.world.road import straight_then_arc, tabulated
 
         if self.straight_then_arc:
             road = straight_then_arc(*self.straight_then_arc)

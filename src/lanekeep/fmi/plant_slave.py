@@ -1,4 +1,4 @@
-"""FMI binding of the plants and camera of :mod:`lanekeep.plant` (no maths here).
+"""FMI binding of the plants and camera of :mod:`lanekeep.world.plant` (no maths here).
 
 ``fmi2DoStep(t_k, h)`` integrates ``h/dt`` plant samples with the input ``delta``
 held, and publishes the camera, preview and ground truth at t_k + h. The outputs
@@ -13,10 +13,10 @@ import math
 import numpy as np
 from pythonfmu.enums import Fmi2Status
 
-from .fmi_slave import SpecSlave
-from .fmi_vars import N_MAX, PLANT_VARIABLES
-from .plant import BicyclePlant, Camera, CameraParams, LinearErrorPlant, SpeedProfile
-from .road import clothoid, straight_then_arc, tabulated
+from lanekeep.fmi.slave import SpecSlave
+from lanekeep.fmi.variables import N_MAX, PLANT_VARIABLES
+from lanekeep.world.plant import BicyclePlant, Camera, CameraParams, LinearErrorPlant, SpeedProfile
+from lanekeep.world.road import clothoid, straight_then_arc, tabulated
 
 
 def read_table(path, columns: tuple[str, ...]) -> tuple[np.ndarray, ...]:

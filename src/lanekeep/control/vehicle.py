@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg
 
-from .errors import check_range
+from lanekeep.errors import check_range
 
 
 @dataclass(frozen=True)

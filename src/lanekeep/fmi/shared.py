@@ -31,7 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .fmi_vars import VarSpec
+from lanekeep.fmi.variables import VarSpec
 
 MAGIC = 0x4C4B5348          # "LKSH"
 VERSION = 1

@@ -1,6 +1,6 @@
 r"""Baselines for the head-to-head: a linear MPC and a CBF-QP safety filter (OSQP).
 
-Both replace one stage of :class:`~lanekeep.controller.LaneKeepingController`, so they
+Both replace one stage of :class:`~lanekeep.control.controller.LaneKeepingController`, so they
 run in the same closed loop, on the same estimate and limits, as the paper's laws.
 
 * :class:`MPCController` replaces the preview law by linear MPC on the same discrete
@@ -37,9 +37,9 @@ import math
 import numpy as np
 import scipy.sparse as sp
 
-from .controller import LaneKeepingController, Setup, Tuning
-from .preview import design_preview
-from .vehicle import discrete_error_model
+from lanekeep.control.controller import LaneKeepingController, Setup, Tuning
+from lanekeep.control.preview import design_preview
+from lanekeep.control.vehicle import discrete_error_model
 
 #: Linear (exact-penalty) weight of the CBF-QP's slack. The barrier row is divided by |b|,
 #: so the slack is in rad and the constraint's multiplier is 2 |delta* - delta_bar| (at
@@ -180,7 +180,7 @@ def make_controller(law: str = "preview", safeguard: str = "closed_form",
     "closed_form", "qp")."""
     from dataclasses import replace
 
-    from .errors import ParameterError
+    from lanekeep.errors import ParameterError
 
     laws, guards = ("preview", "pd", "mpc"), ("none", "closed_form", "qp")
     if law not in laws or safeguard not in guards:

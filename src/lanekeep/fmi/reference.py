@@ -5,7 +5,7 @@ The FMUs' tests feed ``<Model>_in.csv`` to each FMU through FMPy and compare wit
 co-simulation timing: the outputs at t_{k+1} are the result of the step from t_k
 with the inputs at t_k; the outputs at t0 are those after initialisation.
 
-Run ``python -m lanekeep.fmu_reference PROJECT_ROOT`` to rewrite the CSVs.
+Run ``python -m lanekeep.fmi.reference PROJECT_ROOT`` to rewrite the CSVs.
 """
 
 from __future__ import annotations
@@ -16,13 +16,13 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from .controller import LaneKeepingController, Measurement, Setup, Tuning
-from .fmi_vars import N_MAX
-from .lane import MarkerObservation
-from .loop import Scenario, simulate
-from .plant import Camera, CameraParams, LinearErrorPlant, SpeedProfile
-from .road import straight_then_arc
-from .vehicle import VehicleParams
+from lanekeep.control.controller import LaneKeepingController, Measurement, Setup, Tuning
+from lanekeep.fmi.variables import N_MAX
+from lanekeep.control.lane import MarkerObservation
+from lanekeep.sim.loop import Scenario, simulate
+from lanekeep.world.plant import Camera, CameraParams, LinearErrorPlant, SpeedProfile
+from lanekeep.world.road import straight_then_arc
+from lanekeep.control.vehicle import VehicleParams
 
 DT = 0.04
 STOP = 10.0

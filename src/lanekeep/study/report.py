@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from .sweep import FACTORS
+from lanekeep.study.sweep import FACTORS
 
 ORDER = ["preview", "preview_barrier", "pd", "pd_barrier"]
 

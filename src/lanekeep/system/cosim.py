@@ -10,7 +10,7 @@ Master algorithm (Gauss-Seidel, fixed communication step ``dt``, counted steps
   (3) ``delta`` -> plant input; (4) record; (5) ``plant.doStep(t_k, dt)``
   integrates [t_k, t_k+1] with delta_k held.
 
-This is the loop of :func:`lanekeep.loop.run_closed_loop`, so an FMU run equals the
+This is the loop of :func:`lanekeep.sim.loop.run_closed_loop`, so an FMU run equals the
 in-process run (the tests check it bit for bit). A Jacobi master (both FMUs
 stepped on the outputs of t_{k-1}) would instead delay the command by one step.
 
@@ -29,8 +29,8 @@ from typing import Iterable, Mapping
 
 import pandas as pd
 
-from .archive import check_fmu, safe_extract
-from .loop import COLUMNS
+from lanekeep.system.archive import check_fmu, safe_extract
+from lanekeep.sim.loop import COLUMNS
 
 log = logging.getLogger(__name__)
 
@@ -204,7 +204,7 @@ class CoSimulation:
     dt : float
         Communication step, s (default 0.04, the controller's sample time).
     record : list of str, optional
-        Variables to record (default :data:`lanekeep.loop.COLUMNS`); a name is looked up
+        Variables to record (default :data:`lanekeep.sim.loop.COLUMNS`); a name is looked up
         in the controller's outputs first, then the plant's.
     connections : list of (start element, start connector, end element, end connector)
         Elements are "controller" and "plant"; default: every controller input from the

@@ -7,7 +7,7 @@ two FMUs and one ``.ssv`` parameter set per case. Parameter sets are bound to th
 component (names relative to it), as libcosim reads them; each component's first
 binding is the default (libcosim applies the first).
 
-Reading treats the package as hostile (:mod:`lanekeep.archive`), validates the SSD
+Reading treats the package as hostile (:mod:`lanekeep.system.archive`), validates the SSD
 and SSVs against the SSP 1.0 schemas FMPy ships, and checks every connector and
 parameter name against the FMUs' model descriptions: importers silently ignore a
 name that matches nothing.
@@ -21,9 +21,9 @@ from pathlib import Path
 
 from lxml import etree
 
-from .archive import ArchiveError, extracted, parse_xml
-from .fmi_vars import CONTROLLER_VARIABLES, PLANT_VARIABLES, UNITS, VarSpec
-from .scenarios import SCENARIOS
+from lanekeep.system.archive import ArchiveError, extracted, parse_xml
+from lanekeep.fmi.variables import CONTROLLER_VARIABLES, PLANT_VARIABLES, UNITS, VarSpec
+from lanekeep.study.scenarios import SCENARIOS
 
 NS = {"ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
       "ssc": "http://ssp-standard.org/SSP1/SystemStructureCommon",
@@ -228,7 +228,7 @@ def pack_ssp(ssp_dir: Path, fmus: dict[str, Path], out: Path,
 
     The package is checked (schema, names against the FMUs) before it is written.
     """
-    from .fmu_build import write_zip
+    from lanekeep.fmi.build import write_zip
 
     ssp_dir = Path(ssp_dir)
     entries = {}
@@ -345,7 +345,7 @@ def check_against_fmus(spec: SystemSpec, folder: Path) -> list[str]:
     """Problems of ``spec`` against the FMUs' model descriptions (empty when none)."""
     from fmpy import read_model_description
 
-    from .archive import check_fmu
+    from lanekeep.system.archive import check_fmu
 
     problems = []
     mds = {}
@@ -403,7 +403,7 @@ def run_ssp(path: Path, parameter_set: str | None = None, stop_time: float | Non
         If the package is invalid or a parameter set does not exist (the message lists
         the valid ones).
     """
-    from .cosim import CoSimulation
+    from lanekeep.system.cosim import CoSimulation
 
     with extracted(Path(path), "lanekeep_ssp_") as folder:
         spec = read_ssd(folder)

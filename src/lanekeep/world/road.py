@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.integrate import cumulative_simpson
 
-from .errors import ParameterError, check_range
+from lanekeep.errors import ParameterError, check_range
 
 GRID_DS = 0.05          # m; chord sag ds^2/(8R) < 1e-6 m for R >= 10 m... see project()
 
