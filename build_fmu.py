@@ -10,7 +10,8 @@ from pathlib import Path
 
 from lanekeep.system.archive import ArchiveError
 from lanekeep.fmi.build import BuildError, build_all
-from lanekeep.system.ssp import SSPError, pack_ssp
+from lanekeep.study.cases import pack_ssp
+from lanekeep.system.ssp import SSPError
 
 
 def main(argv=None) -> int:

@@ -25,7 +25,7 @@ from lanekeep.sim.loop import run_closed_loop, simulate
 from lanekeep.study.paper import paper_scenario
 from lanekeep.world.plant import Camera, CameraParams, LinearErrorPlant, SpeedProfile
 from lanekeep.world.road import straight_then_arc
-from lanekeep.system.ssp import CONTROLLER_SETS
+from lanekeep.study.cases import CONTROLLER_SETS
 from lanekeep.study.sweep import duration, plan, plant_parameters
 from lanekeep.control.vehicle import VehicleParams
 

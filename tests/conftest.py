@@ -27,7 +27,7 @@ def fmus(tmp_path_factory):
 @pytest.fixture(scope="session")
 def ssp_package(fmus, tmp_path_factory):
     """dist/LaneKeeping.ssp, packed from ssp/ and the session's FMUs."""
-    from lanekeep.system.ssp import pack_ssp
+    from lanekeep.study.cases import pack_ssp
     from fmu_helpers import ROOT
 
     return pack_ssp(ROOT / "ssp", fmus, tmp_path_factory.mktemp("ssp") / "LaneKeeping.ssp")

@@ -10,11 +10,13 @@ from fmu_helpers import ROOT
 from lanekeep.system import ssp
 from lanekeep.system.archive import parse_xml
 from lanekeep.sim.loop import simulate
-from lanekeep.study.paper import FIG6_CASES, paper_scenario
+from lanekeep.study import cases
+from lanekeep.study.cases import FIG6_CASES
+from lanekeep.study.paper import paper_scenario
 
 
 def test_committed_ssp_folder_is_current_and_valid():
-    files = ssp.ssp_files()
+    files = cases.ssp_files()
     assert sorted(p.name for p in (ROOT / "ssp").iterdir()) == sorted(files)
     for name, data in files.items():
         assert (ROOT / "ssp" / name).read_bytes() == data, name
@@ -72,7 +74,7 @@ def test_unknown_parameter_set_lists_valid_ones(ssp_package):
 @pytest.mark.parametrize("case", list(FIG6_CASES) + ["tight_bound"])
 def test_paper_cases_through_fmus_equal_library(ssp_package, case):
     fmu = ssp.run_ssp(ssp_package, case, 20.0, plant_parameter_set="paper_road")
-    v = ssp.CONTROLLER_SETS[case]
+    v = cases.CONTROLLER_SETS[case]
     lib = simulate(paper_scenario(20.0).with_tuning(
         q=(v["q_ey"], v["q_dey"], v["q_ephi"], v["q_dephi"]), R=v["R"], N=v["N"],
         e_ym=v["e_ym"], e_phim=v["e_phim"], gamma=v["gamma"], epsilon=v["epsilon"],
@@ -105,7 +107,7 @@ def _libcosim_run(package, steps):
 
 @pytest.mark.parametrize("case", ["preview", "pd_barrier"])
 def test_libcosim_matches_orchestrator(fmus, tmp_path, case):
-    pkg = ssp.pack_ssp(ROOT / "ssp", fmus, tmp_path / f"{case}.ssp", first_controller_set=case)
+    pkg = cases.pack_ssp(ROOT / "ssp", fmus, tmp_path / f"{case}.ssp", first_controller_set=case)
     n = 400
     lc = _libcosim_run(pkg, n)
     jac = ssp.run_ssp(pkg, case, n * 0.04, algorithm="jacobi")

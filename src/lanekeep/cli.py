@@ -32,10 +32,13 @@ def _cmd_simulate(args) -> int:
     from pathlib import Path
 
     from lanekeep.study.plots import plot_run
+    from lanekeep.study.cases import default_stop_time
     from lanekeep.system.ssp import run_ssp
 
     out = Path(args.out)
-    df = run_ssp(Path(args.ssp), args.parameter_set, args.stop_time,
+    stop = args.stop_time if args.stop_time is not None else \
+        default_stop_time(args.plant_parameter_set)
+    df = run_ssp(Path(args.ssp), args.parameter_set, stop,
                  plant_parameter_set=args.plant_parameter_set, algorithm=args.algorithm,
                  progress=not args.quiet)
     out.mkdir(parents=True, exist_ok=True)

@@ -36,6 +36,7 @@ from __future__ import annotations
 
 import math
 from collections import deque
+from enum import IntEnum
 from typing import NamedTuple
 from dataclasses import asdict, dataclass, replace
 
@@ -47,8 +48,34 @@ from lanekeep.control.lane import FusionParams, LaneFusion, MarkerObservation
 from lanekeep.control.preview import DEFAULT_DT, DEFAULT_N, DEFAULT_Q, DEFAULT_R, GainTable, check_weights
 from lanekeep.control.vehicle import VehicleParams
 
-STATUS_OK, STATUS_ONE_SIDE, STATUS_LANE_LOST, STATUS_LOW_SPEED, STATUS_REJECTED = range(5)
-PREVIEW_CAMERA, PREVIEW_SAMPLES = 0, 1
+class Status(IntEnum):
+    """The controller's operating status (output ``status``): the highest that applies."""
+
+    OK = 0           #: both marker sides usable
+    ONE_SIDE = 1     #: one marker side: Eq. (4) with the remembered lane width
+    LANE_LOST = 2    #: no usable marker: dead reckoning, then feedforward only
+    LOW_SPEED = 3    #: vx below v_min: last command held
+    REJECTED = 4     #: an input was rejected (NaN/inf, speed above the gain table)
+
+    @property
+    def text(self) -> str:
+        """Short description for log messages."""
+        return _STATUS_TEXT[self]
+
+
+_STATUS_TEXT = {Status.OK: "ok", Status.ONE_SIDE: "one lane side", Status.LANE_LOST: "lane lost",
+                Status.LOW_SPEED: "below v_min", Status.REJECTED: "input rejected"}
+
+
+class PreviewSource(IntEnum):
+    """Where the feedforward takes the road curvature from (parameter ``preview_source``)."""
+
+    CAMERA = 0       #: the camera's marker polynomial, Eq. (22)
+    SAMPLES = 1      #: the previewed curvature samples, Eq. (20)
+
+
+STATUS_OK, STATUS_ONE_SIDE, STATUS_LANE_LOST, STATUS_LOW_SPEED, STATUS_REJECTED = Status
+PREVIEW_CAMERA, PREVIEW_SAMPLES = PreviewSource
 
 
 @dataclass(frozen=True)

@@ -10,13 +10,12 @@ from __future__ import annotations
 import numpy as np
 from pythonfmu.enums import Fmi2Status
 
-from lanekeep.control.controller import STATUS_OK, Command, LaneKeepingController, Measurement, Setup, Tuning
+from lanekeep.control.controller import (STATUS_OK, Command, LaneKeepingController, Measurement,
+                                         Setup, Status, Tuning)
 from lanekeep.fmi.slave import SpecSlave
-from lanekeep.fmi.variables import CONTROLLER_VARIABLES, N_MAX
-from lanekeep.control.lane import FusionParams, MarkerObservation
+from lanekeep.fmi.variables import CONTROLLER_VARIABLES, N_MAX, from_values, values_of
+from lanekeep.control.lane import MarkerObservation
 
-STATUS_TEXT = {0: "ok", 1: "one lane side", 2: "lane lost", 3: "below v_min",
-               4: "input rejected"}
 BOUND_REPORT = 10.0      # |delta_bar| reported at most; "no effective bound"
 
 
@@ -44,20 +43,12 @@ class ControllerSlave(SpecSlave):
 
     # -------------------------------------------------------------- mapping
     def tuning(self) -> Tuning:
-        v = self.values
-        return Tuning(q=(v["q_ey"], v["q_dey"], v["q_ephi"], v["q_dephi"]), R=v["R"], N=v["N"],
-                      e_ym=v["e_ym"], e_phim=v["e_phim"], gamma=v["gamma"],
-                      epsilon=v["epsilon"], preview_enabled=v["preview_enabled"],
-                      barrier_enabled=v["barrier_enabled"], preview_source=v["preview_source"])
+        """The tunable variables as a :class:`Tuning` (mapping: the variables' fields)."""
+        return from_values(self.VARIABLES, self.values, "tuning", Tuning())
 
     def setup(self) -> Setup:
-        v = self.values
-        veh = self.vehicle_params()
-        fusion = FusionParams(d_s=v["d_s"], d_o=v["d_o"], lane_width=v["lane_width"])
-        return Setup(vehicle=veh, dt=v["dt"], fusion=fusion, delta_max=v["delta_max"],
-                     delta_rate_max=v["delta_rate_max"], v_min=v["v_min"], v_max=v["v_max"],
-                     N_max=N_MAX, lost_timeout=v["lost_timeout"],
-                     sensor_latency=v["sensor_latency"])
+        """The fixed variables as a :class:`Setup`; ``N_max`` is the build-time constant."""
+        return from_values(self.VARIABLES, self.values, "setup", Setup(), N_max=N_MAX)
 
     def measurement(self) -> Measurement:
         """The inputs as a :class:`Measurement`. Its ``c_preview`` is a view of the input
@@ -99,12 +90,7 @@ class ControllerSlave(SpecSlave):
         try:
             self.ctrl.retune(new)
         except ValueError as exc:
-            old = self.ctrl.tuning
-            v = self.values
-            v["q_ey"], v["q_dey"], v["q_ephi"], v["q_dephi"] = old.q
-            for name in ("R", "N", "e_ym", "e_phim", "gamma", "epsilon", "preview_enabled",
-                         "barrier_enabled", "preview_source"):
-                v[name] = getattr(old, name)
+            self.values.update(values_of(self.VARIABLES, {"tuning": self.ctrl.tuning}))
             self.refuse(f"new tuning refused ({exc}); running on the last valid tuning",
                         Fmi2Status.warning)
             return
@@ -122,7 +108,7 @@ class ControllerSlave(SpecSlave):
             text = "; ".join(cmd.messages) or "normal operation"
             status = Fmi2Status.ok if cmd.status == STATUS_OK else Fmi2Status.warning
             self.note(f"t = {self.t0 + (self.k + n) * self.model_dt():.3f} s: status "
-                      f"{cmd.status} ({STATUS_TEXT[cmd.status]}): {text}", status)
+                      f"{cmd.status} ({Status(cmd.status).text}): {text}", status)
         self._last_status, self._last_active = cmd.status, cmd.barrier_active
 
     def model_state(self) -> dict:

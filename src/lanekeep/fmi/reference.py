@@ -132,8 +132,3 @@ def write_all(root: Path) -> list[Path]:
     for path, df in files.items():
         df.to_csv(path, index=False, float_format="%.17g")
     return list(files)
-
-
-if __name__ == "__main__":
-    for p in write_all(Path(sys.argv[1] if len(sys.argv) > 1 else ".")):
-        print(f"wrote {p}")

@@ -37,7 +37,7 @@ from pythonfmu.variables import Boolean, Integer, Real, String
 
 from lanekeep import __version__
 from lanekeep.fmi.shared import SharedBlock
-from lanekeep.fmi.variables import VarSpec
+from lanekeep.fmi.variables import VarSpec, from_values
 from lanekeep.control.vehicle import VehicleParams
 
 _TYPES = {"Real": Real, "Integer": Integer, "Boolean": Boolean, "String": String}
@@ -315,9 +315,7 @@ class SpecSlave(Fmi2Slave):
     # ------------------------------------------------------------ hooks
     def vehicle_params(self) -> VehicleParams:
         """Table 2 parameters from the FMU's vehicle variables (both FMUs declare them)."""
-        v = self.values
-        return VehicleParams(m=v["m"], Iz=v["Iz"], lf=v["lf"], lr=v["lr"], Caf=v["Caf"],
-                             Car=v["Car"], steering_ratio=v["steering_ratio"])
+        return from_values(self.VARIABLES, self.values, "setup.vehicle", VehicleParams())
 
     def model_dt(self) -> float:
         return float(self.values["dt"])

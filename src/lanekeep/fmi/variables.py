@@ -9,8 +9,9 @@ the native loader (``fmi_loader.c``) reads to turn a refused write into
 
 from __future__ import annotations
 
-import math
+import dataclasses
 from dataclasses import dataclass
+from typing import Any
 
 #: Unit name -> SI base-unit exponents, for <UnitDefinitions>.
 UNITS: dict[str, dict[str, int]] = {
@@ -50,6 +51,10 @@ class VarSpec:
     unit: str | None = None
     min: float | int | None = None
     max: float | int | None = None
+    #: Where the value lives in the library: ``"tuning.R"``, ``"tuning.q[0]"``,
+    #: ``"setup.vehicle.m"``, ``"setup.fusion.d_s"`` (None: FMU-only). The start value of a
+    #: variable with a field is the dataclass default (:func:`with_defaults`).
+    field: str | None = None
 
     @property
     def causality(self) -> str:
@@ -81,7 +86,87 @@ class VarSpec:
 
 
 N_MAX = 100
-DEG = math.pi / 180.0
+
+
+def _F(field: str, name: str, type_: str, kind: str, description: str, unit: str | None = None,
+       min: float | int | None = None, max: float | int | None = None) -> VarSpec:
+    """A variable bound to a library field; its start is the field's default."""
+    return VarSpec(name, type_, kind, None, description, unit, min, max, field)
+
+
+def library_defaults() -> dict[str, Any]:
+    """The objects whose defaults are the FMU start values (imported late: no cycle)."""
+    from lanekeep.control.controller import Setup, Tuning
+    return {"tuning": Tuning(), "setup": Setup()}
+
+
+def get_field(roots: dict[str, Any], path: str) -> Any:
+    """The value at ``path`` (``"setup.vehicle.m"``, ``"tuning.q[2]"``) below ``roots``."""
+    head, *rest = path.split(".")
+    obj = roots[head]
+    for part in rest:
+        name, _, index = part.partition("[")
+        obj = getattr(obj, name)
+        if index:
+            obj = obj[int(index.rstrip("]"))]
+    return obj
+
+
+def with_defaults(specs: list[VarSpec]) -> tuple[VarSpec, ...]:
+    """``specs`` with each field-bound start taken from the library's defaults."""
+    roots = library_defaults()
+    out = []
+    for v in specs:
+        if v.field is not None:
+            value = get_field(roots, v.field)
+            v = dataclasses.replace(v, start=type(v.start)(value) if v.start is not None
+                                    else (bool(value) if v.type == "Boolean" else
+                                          int(value) if v.type == "Integer" else float(value)))
+        out.append(v)
+    return tuple(out)
+
+
+def from_values(specs, values: dict[str, Any], root: str, default: Any, **extra: Any) -> Any:
+    """The library object ``root`` (``"tuning"``, ``"setup"``) rebuilt from FMU ``values``.
+
+    Starts from ``default`` and replaces every field bound to a variable of ``specs``
+    (nested dataclasses and tuple entries included), then the keyword ``extra`` fields;
+    the dataclasses' own checks run on the result.
+    """
+    updates: dict[str, Any] = {}
+    for v in specs:
+        if v.field is not None and v.field.startswith(root + "."):
+            updates[v.field[len(root) + 1:]] = values[v.name]
+    return _replace(default, updates, extra)
+
+
+def _replace(obj: Any, updates: dict[str, Any], extra: dict[str, Any]) -> Any:
+    direct: dict[str, Any] = dict(extra)
+    nested: dict[str, dict[str, Any]] = {}
+    items: dict[str, dict[int, Any]] = {}
+    for path, value in updates.items():
+        head, dot, rest = path.partition(".")
+        name, bracket, index = head.partition("[")
+        if dot:
+            nested.setdefault(name, {})[rest] = value
+        elif bracket:
+            items.setdefault(name, {})[int(index.rstrip("]"))] = value
+        else:
+            direct[name] = value
+    for name, sub in nested.items():
+        direct[name] = _replace(getattr(obj, name), sub, {})
+    for name, entries in items.items():
+        seq = list(getattr(obj, name))
+        for i, value in entries.items():
+            seq[i] = value
+        direct[name] = tuple(seq)
+    return dataclasses.replace(obj, **direct)
+
+
+def values_of(specs, roots: dict[str, Any]) -> dict[str, Any]:
+    """FMU variable name -> value, for every variable of ``specs`` bound below ``roots``."""
+    return {v.name: get_field(roots, v.field) for v in specs
+            if v.field is not None and v.field.split(".")[0] in roots}
 
 
 def _refused() -> VarSpec:
@@ -92,18 +177,18 @@ def _refused() -> VarSpec:
 
 
 def _vehicle(p: str = "") -> list[VarSpec]:
-    return [
-        VarSpec("m", "Real", "parameter", 1800.0, f"{p}vehicle mass", "kg", 100.0, 1e5),
-        VarSpec("Iz", "Real", "parameter", 3270.0, f"{p}yaw moment of inertia", "kg.m2", 10.0, 1e6),
-        VarSpec("lf", "Real", "parameter", 1.20, f"{p}distance c.g. to front axle", "m", 0.1, 10.0),
-        VarSpec("lr", "Real", "parameter", 1.65, f"{p}distance c.g. to rear axle", "m", 0.1, 10.0),
-        VarSpec("Caf", "Real", "parameter", 70000.0,
+    return [dataclasses.replace(v, field=f"setup.vehicle.{v.name}") for v in [
+        VarSpec("m", "Real", "parameter", None, f"{p}vehicle mass", "kg", 100.0, 1e5),
+        VarSpec("Iz", "Real", "parameter", None, f"{p}yaw moment of inertia", "kg.m2", 10.0, 1e6),
+        VarSpec("lf", "Real", "parameter", None, f"{p}distance c.g. to front axle", "m", 0.1, 10.0),
+        VarSpec("lr", "Real", "parameter", None, f"{p}distance c.g. to rear axle", "m", 0.1, 10.0),
+        VarSpec("Caf", "Real", "parameter", None,
                 f"{p}cornering stiffness of one front wheel", "N/rad", 1e3, 1e6),
-        VarSpec("Car", "Real", "parameter", 60000.0,
+        VarSpec("Car", "Real", "parameter", None,
                 f"{p}cornering stiffness of one rear wheel", "N/rad", 1e3, 1e6),
-        VarSpec("steering_ratio", "Real", "parameter", 16.0,
+        VarSpec("steering_ratio", "Real", "parameter", None,
                 f"{p}steering-wheel angle over front-wheel angle", "1", 1.0, 50.0),
-    ]
+    ]]
 
 
 def _markers(kind: str, what: str) -> list[VarSpec]:
@@ -145,58 +230,58 @@ def _motion(kind: str, what: str) -> list[VarSpec]:
     ]
 
 
-CONTROLLER_VARIABLES: tuple[VarSpec, ...] = tuple([
+CONTROLLER_VARIABLES: tuple[VarSpec, ...] = with_defaults([
     _refused(),
     VarSpec("N_max", "Integer", "constant", N_MAX,
             "longest preview window (build-time constant): c_preview has N_max + 1 entries"),
     # tunable
-    VarSpec("q_ey", "Real", "tunable", 1.0, "weight of e_y^2 in Q (Eq. 9)", "1/m2", 0.0, 1e6),
-    VarSpec("q_dey", "Real", "tunable", 0.0, "weight of de_y^2 in Q (Eq. 9)", "s2/m2", 0.0, 1e6),
-    VarSpec("q_ephi", "Real", "tunable", 1.0, "weight of e_phi^2 in Q (Eq. 9)", "1/rad2",
+    _F("tuning.q[0]", "q_ey", "Real", "tunable", "weight of e_y^2 in Q (Eq. 9)", "1/m2", 0.0, 1e6),
+    _F("tuning.q[1]", "q_dey", "Real", "tunable", "weight of de_y^2 in Q (Eq. 9)", "s2/m2", 0.0, 1e6),
+    _F("tuning.q[2]", "q_ephi", "Real", "tunable", "weight of e_phi^2 in Q (Eq. 9)", "1/rad2",
             0.0, 1e6),
-    VarSpec("q_dephi", "Real", "tunable", 0.0, "weight of de_phi^2 in Q (Eq. 9)", "s2/rad2",
+    _F("tuning.q[3]", "q_dephi", "Real", "tunable", "weight of de_phi^2 in Q (Eq. 9)", "s2/rad2",
             0.0, 1e6),
-    VarSpec("R", "Real", "tunable", 1000.0, "weight of delta^2 (Eq. 9)", "1/rad2", 1e-6, 1e9),
-    VarSpec("N", "Integer", "tunable", 50, "preview steps (window of N+1 samples, Eq. 12)",
+    _F("tuning.R", "R", "Real", "tunable", "weight of delta^2 (Eq. 9)", "1/rad2", 1e-6, 1e9),
+    _F("tuning.N", "N", "Integer", "tunable", "preview steps (window of N+1 samples, Eq. 12)",
             min=0, max=N_MAX),
-    VarSpec("e_ym", "Real", "tunable", 0.3, "lateral bound of the safe ellipse (Eq. 25)", "m",
+    _F("tuning.e_ym", "e_ym", "Real", "tunable", "lateral bound of the safe ellipse (Eq. 25)", "m",
             0.01, 5.0),
-    VarSpec("e_phim", "Real", "tunable", 15 * DEG, "heading bound of the safe ellipse (Eq. 25)",
+    _F("tuning.e_phim", "e_phim", "Real", "tunable", "heading bound of the safe ellipse (Eq. 25)",
             "rad", 0.001, 1.5),
-    VarSpec("gamma", "Real", "tunable", 4.0, "barrier decay rate gamma (Eq. 27)", "1/s",
+    _F("tuning.gamma", "gamma", "Real", "tunable", "barrier decay rate gamma (Eq. 27)", "1/s",
             0.001, 100.0),
-    VarSpec("epsilon", "Real", "tunable", 0.0, "barrier slack epsilon (Eq. 27)", "1", 0.0, 0.99),
-    VarSpec("preview_enabled", "Boolean", "tunable", True,
+    _F("tuning.epsilon", "epsilon", "Real", "tunable", "barrier slack epsilon (Eq. 27)", "1", 0.0, 0.99),
+    _F("tuning.preview_enabled", "preview_enabled", "Boolean", "tunable",
             "true: preview law (Eq. 20/22); false: PD baseline (Eq. 24)"),
-    VarSpec("barrier_enabled", "Boolean", "tunable", True,
+    _F("tuning.barrier_enabled", "barrier_enabled", "Boolean", "tunable",
             "true: the safety barrier supervises the command (Eq. 35)"),
-    VarSpec("preview_source", "Integer", "tunable", 1,
+    _F("tuning.preview_source", "preview_source", "Integer", "tunable",
             "feedforward source: 0 camera polynomial (Eq. 22), 1 curvature samples (Eq. 20)",
             min=0, max=1),
     # fixed
     *_vehicle(),
-    VarSpec("dt", "Real", "parameter", 0.04,
+    _F("setup.dt", "dt", "Real", "parameter",
             "controller sample time; a communication step must be a whole multiple", "s",
             0.001, 1.0),
-    VarSpec("d_s", "Real", "parameter", 0.4, "camera position ahead of the c.g. (Eq. 3)", "m",
+    _F("setup.fusion.d_s", "d_s", "Real", "parameter", "camera position ahead of the c.g. (Eq. 3)", "m",
             -5.0, 5.0),
-    VarSpec("d_o", "Real", "parameter", 0.0,
+    _F("setup.fusion.d_o", "d_o", "Real", "parameter",
             "desired offset of the c.g. from the lane centre, left positive (Eq. 4-5)", "m",
             -2.0, 2.0),
-    VarSpec("lane_width", "Real", "parameter", 3.6,
+    _F("setup.fusion.lane_width", "lane_width", "Real", "parameter",
             "lane width assumed until both markers have been seen", "m", 1.0, 10.0),
-    VarSpec("delta_max", "Real", "parameter", 0.5, "front-wheel angle limit", "rad", 0.001, 1.5),
-    VarSpec("delta_rate_max", "Real", "parameter", 0.5, "front-wheel rate limit", "rad/s",
+    _F("setup.delta_max", "delta_max", "Real", "parameter", "front-wheel angle limit", "rad", 0.001, 1.5),
+    _F("setup.delta_rate_max", "delta_rate_max", "Real", "parameter", "front-wheel rate limit", "rad/s",
             0.001, 100.0),
-    VarSpec("v_min", "Real", "parameter", 2.0,
+    _F("setup.v_min", "v_min", "Real", "parameter",
             "speed below which the controller holds its last command (status 3)", "m/s",
             0.1, 100.0),
-    VarSpec("v_max", "Real", "parameter", 45.0, "highest speed of the gain table", "m/s",
+    _F("setup.v_max", "v_max", "Real", "parameter", "highest speed of the gain table", "m/s",
             1.0, 100.0),
-    VarSpec("lost_timeout", "Real", "parameter", 2.0,
+    _F("setup.lost_timeout", "lost_timeout", "Real", "parameter",
             "dead reckoning time after the markers are lost, then feedforward only", "s",
             0.0, 60.0),
-    VarSpec("sensor_latency", "Real", "parameter", 0.0,
+    _F("setup.sensor_latency", "sensor_latency", "Real", "parameter",
             "known age of the camera markers; the estimate is carried forward to the present "
             "with the yaw rate and lateral velocity", "s", 0.0, 1.0),
     # inputs
@@ -229,7 +314,7 @@ CONTROLLER_VARIABLES: tuple[VarSpec, ...] = tuple([
     VarSpec("de_phi", "Real", "output", None, "estimated heading error rate", "rad/s"),
 ])
 
-PLANT_VARIABLES: tuple[VarSpec, ...] = tuple([
+PLANT_VARIABLES: tuple[VarSpec, ...] = with_defaults([
     _refused(),
     *_vehicle(),
     VarSpec("model", "Integer", "parameter", 0,
@@ -322,18 +407,3 @@ def readme_with_table(text: str, variables, continuous_outputs: bool) -> str:
     """``text`` with the part between the variables markers replaced by the table."""
     a, b = text.index(BEGIN) + len(BEGIN), text.index(END)
     return text[:a] + "\n" + markdown_table(variables, continuous_outputs) + "\n" + text[b:]
-
-
-if __name__ == "__main__":
-    import sys
-    from pathlib import Path
-
-    from lanekeep.fmi.controller_slave import ControllerSlave
-    from lanekeep.fmi.plant_slave import PlantSlave
-
-    root = Path(sys.argv[1] if len(sys.argv) > 1 else ".")
-    for path, slave in ((root / "fmu_src/LaneKeepingController/readme.md", ControllerSlave),
-                        (root / "plant_models/BicyclePlant/readme.md", PlantSlave)):
-        path.write_text(readme_with_table(path.read_text(), slave.VARIABLES,
-                                          slave.continuous_outputs()))
-        print(f"updated {path}")

@@ -85,7 +85,7 @@ at 0, parameter sets must be passed by the caller).
 def export(out: Path, project_root: Path, default_set: str = "preview") -> list[Path]:
     """Build and collect the integration package into ``out``; returns the files."""
     from lanekeep.fmi.build import build_all
-    from lanekeep.system.ssp import CONTROLLER_SETS, PLANT_SETS, pack_ssp, ssp_files
+    from lanekeep.study.cases import CONTROLLER_SETS, PLANT_SETS, pack_ssp, ssp_files
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)

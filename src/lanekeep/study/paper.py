@@ -15,21 +15,13 @@ import numpy as np
 import pandas as pd
 
 from lanekeep.control.barrier import SafetyBarrier
-from lanekeep.control.controller import PREVIEW_CAMERA, PREVIEW_SAMPLES, Tuning
 from lanekeep.sim.loop import Scenario, simulate
 from lanekeep.control.preview import design_preview
 from lanekeep.world.road import straight_then_arc
 from lanekeep.world.plant import SpeedProfile
 from lanekeep.control.vehicle import VehicleParams
 
-#: Q = diag(1, 0, 1, 0), R = 1000, N = 50; barrier gamma = 4, e_ym = 0.3 m, e_phim = 15 deg.
-PAPER_TUNING = Tuning(q=(1.0, 0.0, 1.0, 0.0), R=1000.0, N=50, e_ym=0.3,
-                      e_phim=math.radians(15.0), gamma=4.0, epsilon=0.0,
-                      preview_source=PREVIEW_SAMPLES)
-
-#: The four cases of Fig. 6: name -> (preview_enabled, barrier_enabled).
-FIG6_CASES = {"preview": (True, False), "pd": (False, False), "pd_barrier": (False, True),
-              "preview_barrier": (True, True)}
+from lanekeep.study.cases import CONTROLLER_CASES, FIG6_CASES, PAPER_TUNING
 
 
 def paper_scenario(stop_time: float = 20.0) -> Scenario:
@@ -49,11 +41,10 @@ def fig6_runs_ssp(ssp_path, stop_time: float = 20.0) -> dict[str, pd.DataFrame]:
 def fig6_runs(scenario: Scenario | None = None) -> dict[str, pd.DataFrame]:
     """The four Fig. 6 runs (plus ``preview_camera``: Eq. 22 from the camera polynomial)."""
     scenario = scenario or paper_scenario()
-    runs = {name: simulate(scenario.with_tuning(preview_enabled=p, barrier_enabled=b))
-            for name, (p, b) in FIG6_CASES.items()}
-    runs["preview_camera"] = simulate(scenario.with_tuning(barrier_enabled=False,
-                                                           preview_source=PREVIEW_CAMERA))
-    return runs
+    flags = ("preview_enabled", "barrier_enabled", "preview_source")
+    return {name: simulate(scenario.with_tuning(**{f: getattr(CONTROLLER_CASES[name], f)
+                                                   for f in flags}))
+            for name in (*FIG6_CASES, "preview_camera")}
 
 
 def kf_decay_step(kf: np.ndarray, fraction: float = 0.05) -> int:

@@ -188,10 +188,3 @@ def write_tables(folder: Path) -> list[Path]:
             (folder / name).write_bytes(data)
             out.append(folder / name)
     return out
-
-
-if __name__ == "__main__":
-    import sys
-    for p in write_tables(Path(sys.argv[1] if len(sys.argv) > 1
-                               else "plant_models/BicyclePlant/scenarios")):
-        print(f"wrote {p}")

@@ -56,7 +56,7 @@ FACTORS: dict[str, Factor] = {
     "dropout": Factor(0.0, 0.3, "1", "probability a marker side is lost in a step"),
 }
 
-#: Controller variants run on every sample (names of lanekeep.system.ssp.CONTROLLER_SETS).
+#: Controller variants run on every sample (names of lanekeep.study.cases.CONTROLLER_SETS).
 CONTROLLERS = ("preview", "preview_barrier", "pd", "pd_barrier")
 RECORD = ["true_e_y", "true_e_phi", "delta", "a_y", "h", "barrier_active", "status"]
 
@@ -90,7 +90,7 @@ def check_factors(names) -> list[str]:
 
 
 def check_controllers(names) -> list[str]:
-    from lanekeep.system.ssp import CONTROLLER_SETS
+    from lanekeep.study.cases import CONTROLLER_SETS
     return _check_names("controller", names, CONTROLLER_SETS, CONTROLLERS)
 
 
@@ -173,7 +173,7 @@ _SIMS: dict = {}          # per worker process: (controller, plant) paths -> CoS
 def run_one(spec: RunSpec, controller_fmu: str, plant_fmu: str) -> dict:
     """Run ``spec`` on this process's FMU pair (created once, then reset)."""
     from lanekeep.system.cosim import CoSimulation, CosimError
-    from lanekeep.system.ssp import CONTROLLER_SETS
+    from lanekeep.study.cases import CONTROLLER_SETS
 
     # the FMUs' status messages stay in the instance (sim.ctrl.messages), not on stderr
     logging.getLogger("lanekeep.fmu").setLevel(logging.ERROR)

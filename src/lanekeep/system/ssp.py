@@ -23,7 +23,6 @@ from lxml import etree
 
 from lanekeep.system.archive import ArchiveError, extracted, parse_xml
 from lanekeep.fmi.variables import CONTROLLER_VARIABLES, PLANT_VARIABLES, UNITS, VarSpec
-from lanekeep.study.scenarios import SCENARIOS
 
 NS = {"ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
       "ssc": "http://ssp-standard.org/SSP1/SystemStructureCommon",
@@ -34,27 +33,6 @@ COMPONENTS = {"controller": ("LaneKeepingController", CONTROLLER_VARIABLES),
               "plant": ("BicyclePlant", PLANT_VARIABLES)}
 STEP = 0.04
 STOP = 20.0
-
-_PAPER = {"q_ey": 1.0, "q_dey": 0.0, "q_ephi": 1.0, "q_dephi": 0.0, "R": 1000.0, "N": 50,
-          "gamma": 4.0, "e_ym": 0.3, "e_phim": math.radians(15.0), "epsilon": 0.0,
-          "preview_source": 1}
-#: Controller parameter sets: the paper's four cases of Fig. 6 and two more.
-CONTROLLER_SETS: dict[str, dict] = {
-    "preview": {**_PAPER, "preview_enabled": True, "barrier_enabled": False},
-    "pd": {**_PAPER, "preview_enabled": False, "barrier_enabled": False},
-    "pd_barrier": {**_PAPER, "preview_enabled": False, "barrier_enabled": True},
-    "preview_barrier": {**_PAPER, "preview_enabled": True, "barrier_enabled": True},
-    "tight_bound": {**_PAPER, "preview_enabled": True, "barrier_enabled": True, "e_ym": 0.1},
-    "preview_camera": {**_PAPER, "preview_enabled": True, "barrier_enabled": False,
-                       "preview_source": 0},
-}
-#: Plant parameter sets: the paper's road (Section 5.B) and the scenario library's roads.
-PLANT_SETS: dict[str, dict] = {
-    "paper_road": SCENARIOS["paper"].plant_parameters(),
-    "open_road": SCENARIOS["open_road"].plant_parameters(),
-    "test_track": SCENARIOS["test_track"].plant_parameters(),
-}
-
 
 class SSPError(ValueError):
     """An SSP (or one of its files) is invalid; the message lists the problems."""
@@ -197,34 +175,10 @@ def default_connections() -> list[tuple[str, str, str, str]]:
     return conns + [("controller", "delta", "plant", "delta")]
 
 
-def ssp_files(first_controller_set: str = "preview") -> dict[str, bytes]:
-    """The files of ``ssp/`` (SSD and SSVs); ``first_controller_set`` is the default."""
-    if first_controller_set not in CONTROLLER_SETS:
-        raise SSPError(f"no controller parameter set {first_controller_set!r}; valid: "
-                       f"{', '.join(CONTROLLER_SETS)}")
-    order = [first_controller_set] + [n for n in CONTROLLER_SETS if n != first_controller_set]
-    files = {"SystemStructure.ssd": ssd_document(order, list(PLANT_SETS))}
-    for name, values in CONTROLLER_SETS.items():
-        files[f"{name}.ssv"] = ssv_document(name, values, CONTROLLER_VARIABLES)
-    for name, values in PLANT_SETS.items():
-        files[f"{name}.ssv"] = ssv_document(name, values, PLANT_VARIABLES)
-    return files
-
-
-def write_ssp_dir(folder: Path) -> list[Path]:
-    """Write the committed ``ssp/`` folder."""
-    folder = Path(folder)
-    folder.mkdir(parents=True, exist_ok=True)
-    out = []
-    for name, data in ssp_files().items():
-        (folder / name).write_bytes(data)
-        out.append(folder / name)
-    return out
-
-
-def pack_ssp(ssp_dir: Path, fmus: dict[str, Path], out: Path,
-             first_controller_set: str | None = None) -> Path:
+def pack_ssp(ssp_dir: Path, fmus: dict[str, Path], out: Path, ssd: bytes | None = None) -> Path:
     """``LaneKeeping.ssp``: the SSD at the root, FMUs and SSVs under resources/.
+
+    ``ssd`` replaces ``ssp_dir``'s ``SystemStructure.ssd`` when given.
 
     The package is checked (schema, names against the FMUs) before it is written.
     """
@@ -234,10 +188,8 @@ def pack_ssp(ssp_dir: Path, fmus: dict[str, Path], out: Path,
     entries = {}
     for f in sorted(ssp_dir.glob("*.ssv")):
         entries[f"resources/{f.name}"] = f.read_bytes()
-    ssd = (ssp_dir / "SystemStructure.ssd").read_bytes()
-    if first_controller_set is not None:
-        ssd = ssp_files(first_controller_set)["SystemStructure.ssd"]
-    entries["SystemStructure.ssd"] = ssd
+    entries["SystemStructure.ssd"] = ssd if ssd is not None else \
+        (ssp_dir / "SystemStructure.ssd").read_bytes()
     for comp, (model, _) in COMPONENTS.items():
         entries[f"resources/{model}.fmu"] = Path(fmus[comp]).read_bytes()
     out = Path(out)
@@ -420,12 +372,7 @@ def run_ssp(path: Path, parameter_set: str | None = None, stop_time: float | Non
                 raise SSPError(f"no {comp} parameter set {name!r}; valid: "
                                f"{', '.join(spec.parameter_set_names(comp))}")
             chosen[comp] = ps.values if ps else {}
-        if stop_time is not None:
-            stop = stop_time
-        elif plant_parameter_set in SCENARIOS:       # drive the whole road
-            stop = SCENARIOS[plant_parameter_set].duration()
-        else:
-            stop = spec.stop_time or STOP
+        stop = stop_time if stop_time is not None else (spec.stop_time or STOP)
         with CoSimulation(_inside(folder, spec.components["controller"].source),
                           _inside(folder, spec.components["plant"].source),
                           controller_parameters=chosen["controller"],
@@ -433,9 +380,3 @@ def run_ssp(path: Path, parameter_set: str | None = None, stop_time: float | Non
                           record=record, start_time=spec.start_time,
                           connections=spec.connections, algorithm=algorithm) as sim:
             return sim.run(stop, progress=progress)
-
-
-if __name__ == "__main__":
-    import sys
-    for p in write_ssp_dir(Path(sys.argv[1] if len(sys.argv) > 1 else "ssp")):
-        print(f"wrote {p}")

@@ -1,0 +1,88 @@
+"""The paper's tuning and cases, defined once: the library, the SSP and the sweeps use these.
+
+* :data:`PAPER_TUNING` is :class:`~lanekeep.control.controller.Tuning`'s defaults: Q =
+  diag(1, 0, 1, 0), R = 1000, N = 50 (the paper does not give Q and R; README, "Tuning
+  used"), barrier γ = 4, e_ym = 0.3 m, e_φm = 15°, ε = 0, curvature-sample preview.
+* :data:`CONTROLLER_CASES`: the four cases of Fig. 6 and two more, as tunings.
+* :data:`CONTROLLER_SETS` / :data:`PLANT_SETS`: the same as FMU parameter values (names of
+  the FMUs' variables, mapped through their fields), which the SSP package carries.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from pathlib import Path
+
+from lanekeep.control.controller import PreviewSource, Tuning
+from lanekeep.fmi.variables import CONTROLLER_VARIABLES, PLANT_VARIABLES, values_of
+from lanekeep.study.scenarios import SCENARIOS
+from lanekeep.system import ssp
+
+PAPER_TUNING = Tuning()
+
+#: The four cases of Fig. 6, in the paper's order.
+FIG6_CASES: tuple[str, ...] = ("preview", "pd", "pd_barrier", "preview_barrier")
+
+#: Controller cases: Fig. 6, the tight bound (e_ym = 0.1 m) and Eq. (22) from the camera.
+CONTROLLER_CASES: dict[str, Tuning] = {
+    "preview": replace(PAPER_TUNING, preview_enabled=True, barrier_enabled=False),
+    "pd": replace(PAPER_TUNING, preview_enabled=False, barrier_enabled=False),
+    "pd_barrier": replace(PAPER_TUNING, preview_enabled=False, barrier_enabled=True),
+    "preview_barrier": replace(PAPER_TUNING, preview_enabled=True, barrier_enabled=True),
+    "tight_bound": replace(PAPER_TUNING, preview_enabled=True, barrier_enabled=True, e_ym=0.1),
+    "preview_camera": replace(PAPER_TUNING, preview_enabled=True, barrier_enabled=False,
+                              preview_source=PreviewSource.CAMERA),
+}
+
+#: The controller cases as FMU parameter values.
+CONTROLLER_SETS: dict[str, dict] = {
+    name: values_of(CONTROLLER_VARIABLES, {"tuning": t}) for name, t in CONTROLLER_CASES.items()}
+
+#: Plant parameter sets: the paper's road (Section 5.B) and the scenario library's roads.
+PLANT_SETS: dict[str, dict] = {
+    "paper_road": SCENARIOS["paper"].plant_parameters(),
+    "open_road": SCENARIOS["open_road"].plant_parameters(),
+    "test_track": SCENARIOS["test_track"].plant_parameters(),
+}
+
+#: The scenario each plant set drives (its duration is the run's default stop time).
+PLANT_SET_SCENARIO = {"open_road": "open_road", "test_track": "test_track"}
+
+
+def ssp_files(first_controller_set: str = "preview") -> dict[str, bytes]:
+    """The files of ``ssp/`` (SSD and SSVs); ``first_controller_set`` is the default."""
+    if first_controller_set not in CONTROLLER_SETS:
+        raise ssp.SSPError(f"no controller parameter set {first_controller_set!r}; valid: "
+                           f"{', '.join(CONTROLLER_SETS)}")
+    order = [first_controller_set] + [n for n in CONTROLLER_SETS if n != first_controller_set]
+    files = {"SystemStructure.ssd": ssp.ssd_document(order, list(PLANT_SETS))}
+    for name, values in CONTROLLER_SETS.items():
+        files[f"{name}.ssv"] = ssp.ssv_document(name, values, CONTROLLER_VARIABLES)
+    for name, values in PLANT_SETS.items():
+        files[f"{name}.ssv"] = ssp.ssv_document(name, values, PLANT_VARIABLES)
+    return files
+
+
+def write_ssp_dir(folder: Path) -> list[Path]:
+    """Write the committed ``ssp/`` folder."""
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    out = []
+    for name, data in ssp_files().items():
+        (folder / name).write_bytes(data)
+        out.append(folder / name)
+    return out
+
+
+def pack_ssp(ssp_dir: Path, fmus: dict[str, Path], out: Path,
+             first_controller_set: str | None = None) -> Path:
+    """:func:`lanekeep.system.ssp.pack_ssp` with, optionally, another default controller set."""
+    ssd = None if first_controller_set is None else \
+        ssp_files(first_controller_set)["SystemStructure.ssd"]
+    return ssp.pack_ssp(ssp_dir, fmus, out, ssd=ssd)
+
+
+def default_stop_time(plant_parameter_set: str | None) -> float | None:
+    """The whole road's duration for a scenario's plant set, else None (the SSD's)."""
+    name = PLANT_SET_SCENARIO.get(plant_parameter_set or "")
+    return None if name is None else SCENARIOS[name].duration()
