@@ -6,6 +6,8 @@ import argparse
 import logging
 import sys
 
+from lanekeep.errors import LanekeepError, one_line
+
 
 def _cmd_paper(args) -> int:
     from lanekeep.study.paper import reproduce
@@ -24,7 +26,7 @@ def _project_root():
     for parent in here.parents:
         if (parent / "fmu_src").is_dir() and (parent / "plant_models").is_dir():
             return parent
-    raise OSError("the FMU sources (fmu_src/, plant_models/) are not found: run from a "
+    raise FileNotFoundError("the FMU sources (fmu_src/, plant_models/) are not found: run from a "
                   "checkout of lanekeep")
 
 
@@ -93,6 +95,17 @@ def _cmd_report(args) -> int:
     return 0
 
 
+def _positive_seconds(text: str) -> float:
+    """argparse type: a finite time > 0 in seconds."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a number of seconds, got {text!r}") from None
+    if not (value > 0.0 and value < 1e9):
+        raise argparse.ArgumentTypeError(f"must be finite and > 0 (s), got {text!r}")
+    return value
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="lanekeep", description="Safeguard-protected preview "
                                 "lane keeping: reproduction, FMUs, co-simulation.")
@@ -110,7 +123,7 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--parameter-set", default=None,
                     help="controller parameter set (default: the first bound)")
     sp.add_argument("--plant-parameter-set", default=None, help="plant parameter set")
-    sp.add_argument("--stop-time", type=float, default=None, help="s (default: the SSD's)")
+    sp.add_argument("--stop-time", type=_positive_seconds, default=None, help="s (default: the SSD's)")
     sp.add_argument("--algorithm", choices=["gauss-seidel", "jacobi"], default="gauss-seidel",
                     help="master algorithm (jacobi reproduces libcosim)")
     sp.add_argument("--out", default="out/simulate", help="output folder")
@@ -159,9 +172,12 @@ def main(argv: list[str] | None = None) -> int:
                         format="%(levelname)s %(name)s: %(message)s")
     try:
         return args.func(args)
-    except (ValueError, OSError) as exc:
-        print(f"lanekeep: error: {exc}", file=sys.stderr)
+    except (LanekeepError, OSError, ValueError) as exc:   # ValueError: numpy/pandas on bad data
+        print(f"lanekeep: error: {one_line(exc)}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        print("lanekeep: interrupted", file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":

@@ -28,6 +28,39 @@ class DesignError(LanekeepError, ValueError):
     """A gain design is impossible (e.g. the pair (A, B) is not stabilisable)."""
 
 
+class ArchiveError(LanekeepError, ValueError):
+    """An archive (FMU, SSP) or XML document is unsafe or malformed."""
+
+
+class SSPError(LanekeepError, ValueError):
+    """An SSP (or one of its files) is invalid; the message lists the problems."""
+
+
+class FileFormatError(LanekeepError, ValueError):
+    """A data file (CSV table, Parquet results) cannot be read as what it must be."""
+
+
+class BuildError(LanekeepError, RuntimeError):
+    """An FMU could not be built (no compiler, pythonfmu failed, ...)."""
+
+
+class CosimError(LanekeepError, RuntimeError):
+    """An FMU refused a call during a co-simulation.
+
+    ``partial`` holds what was recorded up to the refused step (a DataFrame, or None).
+    """
+
+    def __init__(self, message: str, partial=None) -> None:
+        super().__init__(message)
+        self.partial = partial
+
+
+def one_line(exc: BaseException) -> str:
+    """The message of ``exc`` on one line (a multi-line list joined with '; ')."""
+    parts = [s.strip() for s in str(exc).splitlines() if s.strip()]
+    return "; ".join(parts) or type(exc).__name__
+
+
 def check_range(name: str, value: Any, low: float | None = None, high: float | None = None,
                 *, low_open: bool = False, high_open: bool = False) -> float:
     """Return ``value`` as float, or raise ParameterError naming the allowed range.

@@ -41,7 +41,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from lanekeep.errors import check_range
+from lanekeep.errors import DimensionError, ParameterError, check_range
 from lanekeep.control.vehicle import VehicleParams
 
 
@@ -128,7 +128,7 @@ class SafetyBarrier:
         this against the matrix form.
         """
         if len(x) != 4:
-            raise ValueError(f"x must have 4 entries (e_y, de_y, e_phi, de_phi), got {len(x)}")
+            raise DimensionError(f"x must have 4 entries (e_y, de_y, e_phi, de_phi), got {len(x)}")
         x0, x1, x2, x3 = x.tolist() if isinstance(x, np.ndarray) else map(float, x)
         memo = self._memo[0]         # (vehicle, vx, dt, rows of A_o, B_o, D_o), one object
         if memo[0] is not vehicle or memo[1] != vx or memo[2] != dt:
@@ -149,9 +149,9 @@ class SafetyBarrier:
     def _rows(vx: float, vehicle: VehicleParams, dt: float) -> tuple[float, ...]:
         """Rows 2 and 4 of :math:`A_o`, :math:`B_o`, :math:`D_o` (Eq. 6) at ``vx``."""
         if not dt > 0.0:
-            raise ValueError(f"dt must lie in (0, inf), got {dt!r}")
+            raise ParameterError(f"dt must lie in (0, inf), got {dt!r}")
         if not vx > 0.0 or not math.isfinite(vx):
-            raise ValueError(f"vx must lie in (0, inf), got {vx!r}")
+            raise ParameterError(f"vx must lie in (0, inf), got {vx!r}")
         m, Iz = vehicle.m, vehicle.Iz
         s1, s2, s3 = vehicle.sigma
         return (-s1 / (m * vx), s1 / m, s2 / (m * vx), s2 / (Iz * vx), -s2 / Iz, s3 / (Iz * vx),

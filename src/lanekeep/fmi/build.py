@@ -32,6 +32,7 @@ import zipfile
 from pathlib import Path
 from xml.etree import ElementTree as ET
 
+from lanekeep.errors import BuildError
 from lanekeep import __version__
 from lanekeep.fmi.slave import LOG_CATEGORIES
 from lanekeep.fmi.variables import UNITS, VarSpec
@@ -46,10 +47,6 @@ SHIPPED_LAYERS = {"LaneKeepingController": ("control", "fmi"),
 BUILD_ONLY = ("build.py", "reference.py", "regenerate.py", "native")
 ZIP_DATE = (1980, 1, 1, 0, 0, 0)
 GUID_NAMESPACE = uuid.UUID("6f1c6d2e-2b55-4b7a-9a55-1a2b3c4d5e6f")
-
-
-class BuildError(RuntimeError):
-    """The FMU could not be built (no compiler, pythonfmu failure, ...)."""
 
 
 def fmi_headers() -> Path:

@@ -10,6 +10,7 @@ from __future__ import annotations
 import numpy as np
 from pythonfmu.enums import Fmi2Status
 
+from lanekeep.errors import BuildError
 from lanekeep.control.controller import (STATUS_OK, Command, LaneKeepingController, Measurement,
                                          Setup, Status, Tuning)
 from lanekeep.fmi.slave import SpecSlave
@@ -39,7 +40,7 @@ class ControllerSlave(SpecSlave):
         self._preview = slice(sl["c_preview[0]"], sl["c_preview[0]"] + N_MAX + 1)
         if [sl[f"c_preview[{j}]"] for j in range(N_MAX + 1)] != list(range(
                 self._preview.start, self._preview.stop)):
-            raise RuntimeError("c_preview[0..N_max] must be consecutive Real inputs")
+            raise BuildError("c_preview[0..N_max] must be consecutive Real inputs")
 
     # -------------------------------------------------------------- mapping
     def tuning(self) -> Tuning:

@@ -13,10 +13,11 @@ import math
 import numpy as np
 from pythonfmu.enums import Fmi2Status
 
+from lanekeep.errors import FileFormatError, ParameterError
 from lanekeep.fmi.slave import SpecSlave
 from lanekeep.fmi.variables import N_MAX, PLANT_VARIABLES
-from lanekeep.world.plant import BicyclePlant, Camera, CameraParams, LinearErrorPlant, SpeedProfile
-from lanekeep.world.road import clothoid, straight_then_arc, tabulated
+from lanekeep.world.plant import PlantModel, BicyclePlant, Camera, CameraParams, LinearErrorPlant, SpeedProfile
+from lanekeep.world.road import RoadType, clothoid, straight_then_arc, tabulated
 
 
 def read_table(path, columns: tuple[str, ...]) -> tuple[np.ndarray, ...]:
@@ -26,9 +27,9 @@ def read_table(path, columns: tuple[str, ...]) -> tuple[np.ndarray, ...]:
         data = np.loadtxt(path, delimiter=",", comments="#", ndmin=2,
                           skiprows=1 if header else 0)
     except (OSError, ValueError) as exc:
-        raise ValueError(f"cannot read {','.join(columns)} table {path}: {exc}") from None
+        raise FileFormatError(f"cannot read {','.join(columns)} table {path}: {exc}") from None
     if data.shape[1] != len(columns) or data.shape[0] < 1 or not np.all(np.isfinite(data)):
-        raise ValueError(f"{path} must hold finite rows '{','.join(columns)}', got shape "
+        raise FileFormatError(f"{path} must hold finite rows '{','.join(columns)}', got shape "
                          f"{data.shape}")
     return tuple(data[:, i] for i in range(len(columns)))
 
@@ -65,13 +66,13 @@ class PlantSlave(SpecSlave):
     def road(self):
         v = self.values
         L, k = v["road_length"], v["curvature_scale"]
-        if v["road_type"] == 0:
+        if v["road_type"] == RoadType.STRAIGHT_THEN_ARC:
             return straight_then_arc(v["road_s0"], v["road_radius"] / k, v["road_direction"], L)
-        if v["road_type"] == 1:
+        if v["road_type"] == RoadType.CLOTHOID:
             return clothoid(v["road_s0"], v["clothoid_length"], v["road_radius"] / k,
                             v["road_direction"], L)
         if not v["road_table"]:
-            raise ValueError("road_type 2 needs road_table, the name of a CSV (s, curvature)")
+            raise ParameterError("road_type 2 needs road_table, the name of a CSV (s, curvature)")
         s, kap = read_table(self.resolve(v["road_table"]), ("s", "curvature"))
         return tabulated(s, kap * k, L)
 
@@ -116,7 +117,7 @@ class PlantSlave(SpecSlave):
         v = self.values
         veh = self.vehicle_params()
         road, speed, dt = self.road(), self.speed(), v["dt"]
-        if v["model"] == 0:
+        if v["model"] == PlantModel.LINEAR_ERROR:
             self.plant = LinearErrorPlant(veh, road, speed, dt, v["ey0"], v["ephi0"],
                                           v["lateral_force"])
         else:

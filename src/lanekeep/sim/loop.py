@@ -19,8 +19,9 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 import pandas as pd
 
+from lanekeep.errors import ParameterError
 from lanekeep.control.controller import LaneKeepingController, Measurement, Setup, Tuning
-from lanekeep.world.plant import BicyclePlant, Camera, CameraParams, LinearErrorPlant, SpeedProfile
+from lanekeep.world.plant import PlantModel, BicyclePlant, Camera, CameraParams, LinearErrorPlant, SpeedProfile
 from lanekeep.world.road import Road, straight_then_arc
 
 #: Columns of a closed-loop record, in order.
@@ -67,13 +68,13 @@ class Scenario:
 
     def make_plant(self):
         dt = self.setup.dt
-        if self.model == 0:
+        if self.model == PlantModel.LINEAR_ERROR:
             return LinearErrorPlant(self.setup.vehicle, self.road, self.speed, dt, self.ey0,
                                     self.ephi0, self.lateral_force)
-        if self.model == 1:
+        if self.model == PlantModel.BICYCLE:
             return BicyclePlant(self.setup.vehicle, self.road, self.speed, dt, self.ey0,
                                 self.ephi0, self.lateral_force)
-        raise ValueError(f"model must be 0 (linear error) or 1 (dynamic bicycle), got "
+        raise ParameterError(f"model must be 0 (linear error) or 1 (dynamic bicycle), got "
                          f"{self.model!r}")
 
 

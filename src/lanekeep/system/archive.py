@@ -20,15 +20,12 @@ from contextlib import contextmanager
 from pathlib import Path, PurePosixPath
 
 from lxml import etree
+from lanekeep.errors import ArchiveError
 
 MAX_ENTRIES = 20_000
 MAX_TOTAL_BYTES = 1 << 30          # 1 GiB uncompressed
 MAX_RATIO = 200                    # uncompressed / compressed, per entry (> 1 MiB)
 MAX_XML_BYTES = 64 << 20
-
-
-class ArchiveError(ValueError):
-    """An archive or XML document was refused (the message says why)."""
 
 
 def check_members(zf: zipfile.ZipFile, what: str) -> list[zipfile.ZipInfo]:

@@ -29,14 +29,11 @@ from typing import Iterable, Mapping
 
 import pandas as pd
 
+from lanekeep.errors import CosimError
 from lanekeep.system.archive import check_fmu, safe_extract
 from lanekeep.sim.loop import COLUMNS
 
 log = logging.getLogger(__name__)
-
-
-class CosimError(RuntimeError):
-    """The coupled simulation could not be set up or run."""
 
 
 @dataclass

@@ -21,6 +21,7 @@ from pathlib import Path
 
 from lxml import etree
 
+from lanekeep.errors import SSPError
 from lanekeep.system.archive import ArchiveError, extracted, parse_xml
 from lanekeep.fmi.variables import CONTROLLER_VARIABLES, PLANT_VARIABLES, UNITS, VarSpec
 
@@ -33,10 +34,6 @@ COMPONENTS = {"controller": ("LaneKeepingController", CONTROLLER_VARIABLES),
               "plant": ("BicyclePlant", PLANT_VARIABLES)}
 STEP = 0.04
 STOP = 20.0
-
-class SSPError(ValueError):
-    """An SSP (or one of its files) is invalid; the message lists the problems."""
-
 
 @dataclass(frozen=True)
 class ParameterSet:

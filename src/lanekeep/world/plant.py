@@ -26,6 +26,7 @@ import copy
 import math
 from collections import deque
 from dataclasses import dataclass
+from enum import IntEnum
 
 import numpy as np
 import scipy.linalg
@@ -35,6 +36,13 @@ from lanekeep.errors import ParameterError, check_range
 from lanekeep.control.lane import MarkerObservation
 from lanekeep.world.road import Road
 from lanekeep.control.vehicle import VehicleParams, continuous_error_model, discrete_error_model
+
+
+class PlantModel(IntEnum):
+    """The plant's ``model``."""
+
+    LINEAR_ERROR = 0   #: the paper's error dynamics, Eq. (6), exact ZOH (:class:`LinearErrorPlant`)
+    BICYCLE = 1        #: dynamic bicycle in the global frame (:class:`BicyclePlant`)
 
 
 @dataclass(frozen=True)

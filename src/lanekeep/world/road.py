@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from enum import IntEnum
 
 import numpy as np
 from scipy.integrate import cumulative_simpson
@@ -22,6 +23,14 @@ from scipy.integrate import cumulative_simpson
 from lanekeep.errors import ParameterError, check_range
 
 GRID_DS = 0.05          # m; chord sag ds^2/(8R) < 1e-6 m for R >= 10 m... see project()
+
+
+class RoadType(IntEnum):
+    """The plant FMU's ``road_type``."""
+
+    STRAIGHT_THEN_ARC = 0   #: :func:`straight_then_arc`
+    CLOTHOID = 1            #: :func:`clothoid`: straight, linear-curvature transition, arc
+    TABLE = 2               #: :func:`tabulated`: curvature over distance from a CSV
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,85 @@
+"""The command line turns every lanekeep error into one line on stderr and exit code 2."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import pytest
+
+from fmu_helpers import ROOT
+from lanekeep import cli
+from lanekeep.study import cases
+from lanekeep.system import ssp
+
+
+def run_cli(capsys, *argv) -> tuple[int, str]:
+    code = cli.main(list(argv))
+    return code, capsys.readouterr().err
+
+
+def assert_one_line_error(code: int, err: str, *needles: str) -> None:
+    assert code == 2, err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1, err                      # one line, no traceback
+    assert lines[0].startswith("lanekeep: error: "), err
+    for n in needles:
+        assert n in lines[0], err
+
+
+@pytest.fixture(scope="module")
+def bad_step_ssp(fmus, tmp_path_factory):
+    """The package with a base step of 0.03 s, which the FMUs (dt = 0.04 s) refuse."""
+    ssd = cases.ssp_files()["SystemStructure.ssd"].replace(b'baseStepSize="0.04"',
+                                                           b'baseStepSize="0.03"')
+    assert b'baseStepSize="0.03"' in ssd
+    return ssp.pack_ssp(ROOT / "ssp", fmus, tmp_path_factory.mktemp("bad") / "bad.ssp", ssd=ssd)
+
+
+def test_refused_cosimulation_step(capsys, bad_step_ssp, tmp_path):
+    code, err = run_cli(capsys, "simulate", str(bad_step_ssp), "--stop-time", "1",
+                        "--quiet", "--out", str(tmp_path / "out"))
+    assert_one_line_error(code, err, "whole multiple of dt")
+
+
+def test_unknown_parameter_set(capsys, ssp_package, tmp_path):
+    code, err = run_cli(capsys, "simulate", str(ssp_package), "--parameter-set", "no_such",
+                        "--stop-time", "1", "--quiet", "--out", str(tmp_path / "out"))
+    assert_one_line_error(code, err, "no_such", "preview")     # names the valid ones
+
+
+def test_bad_parameter(capsys, tmp_path):
+    code, err = run_cli(capsys, "sweep", "--samples", "-3", "--out", str(tmp_path / "s.parquet"))
+    assert_one_line_error(code, err, "samples")
+
+
+def test_missing_file(capsys, tmp_path):
+    code, err = run_cli(capsys, "simulate", str(tmp_path / "nothing.ssp"), "--quiet",
+                        "--out", str(tmp_path / "out"))
+    assert_one_line_error(code, err, "nothing.ssp")
+
+
+def test_report_of_a_missing_file(capsys, tmp_path):
+    code, err = run_cli(capsys, "report", str(tmp_path / "none.parquet"),
+                        "--out", str(tmp_path / "r"))
+    assert_one_line_error(code, err, "none.parquet")
+
+
+@pytest.mark.parametrize("value", ["inf", "-1", "nan", "abc"])
+def test_bad_stop_time_is_refused_by_the_parser(value, tmp_path):
+    """argparse refuses it before anything runs (its own exit code 2, usage line)."""
+    proc = subprocess.run([sys.executable, "-m", "lanekeep.cli", "simulate", "x.ssp",
+                           "--stop-time", value], capture_output=True, text=True, timeout=60,
+                          cwd=tmp_path)
+    assert proc.returncode == 2
+    assert "Traceback" not in proc.stderr
+    assert "--stop-time" in proc.stderr
+
+
+def test_error_in_a_subprocess_has_no_traceback(tmp_path):
+    proc = subprocess.run([sys.executable, "-m", "lanekeep.cli", "simulate",
+                           str(tmp_path / "missing.ssp"), "--quiet"], capture_output=True,
+                          text=True, timeout=60, cwd=tmp_path)
+    assert proc.returncode == 2
+    assert "Traceback" not in proc.stderr
+    assert proc.stderr.startswith("lanekeep: error: ")
