@@ -8,9 +8,9 @@ import argparse
 import sys
 from pathlib import Path
 
-from lanekeep.system.archive import ArchiveError
 from lanekeep.fmi.build import BuildError, build_all
 from lanekeep.study.cases import pack_ssp
+from lanekeep.system.archive import ArchiveError
 from lanekeep.system.ssp import SSPError
 
 

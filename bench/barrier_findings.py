@@ -19,15 +19,15 @@ from dataclasses import replace
 from pathlib import Path
 
 from lanekeep.control.baselines import make_controller
-from lanekeep.system.cosim import CoSimulation
+from lanekeep.control.vehicle import VehicleParams
 from lanekeep.fmi.build import build_all
 from lanekeep.sim.loop import run_closed_loop, simulate
+from lanekeep.study.cases import CONTROLLER_SETS
 from lanekeep.study.paper import paper_scenario
+from lanekeep.study.sweep import duration, plan, plant_parameters
+from lanekeep.system.cosim import CoSimulation
 from lanekeep.world.plant import Camera, CameraParams, LinearErrorPlant, SpeedProfile
 from lanekeep.world.road import straight_then_arc
-from lanekeep.study.cases import CONTROLLER_SETS
-from lanekeep.study.sweep import duration, plan, plant_parameters
-from lanekeep.control.vehicle import VehicleParams
 
 ROOT = Path(__file__).resolve().parents[1]
 PD_BARRIER = dict(preview_enabled=False, barrier_enabled=True)

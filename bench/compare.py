@@ -20,8 +20,8 @@ import numpy as np
 
 from lanekeep.control.baselines import make_controller
 from lanekeep.sim.loop import run_closed_loop
-from lanekeep.world.plant import Camera
 from lanekeep.study.scenarios import SCENARIOS
+from lanekeep.world.plant import Camera
 
 LAWS = ("preview", "pd", "mpc")
 GUARDS = ("none", "closed_form", "qp")

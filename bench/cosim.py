@@ -18,9 +18,9 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 
-from lanekeep.system.cosim import simulate_system  # noqa: E402
 from lanekeep.fmi.build import build_all  # noqa: E402
 from lanekeep.sim.loop import Scenario, simulate  # noqa: E402
+from lanekeep.system.cosim import simulate_system  # noqa: E402
 
 T = 60.0
 

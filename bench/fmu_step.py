@@ -35,8 +35,9 @@ sys.path.insert(0, str(ROOT / "tests"))
 sys.path.insert(0, str(ROOT / "bench" / "Trivial"))
 
 from fmu_helpers import open_instance  # noqa: E402
-from lanekeep.system.cosim import RealTransfer  # noqa: E402
+
 from lanekeep.fmi.build import build_all, build_fmu  # noqa: E402
+from lanekeep.system.cosim import RealTransfer  # noqa: E402
 
 ROUNDS, STEPS, WARM = 9, 400, 100
 DT = 0.04

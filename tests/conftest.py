@@ -17,8 +17,9 @@ def rng():
 @pytest.fixture(scope="session")
 def fmus(tmp_path_factory):
     """Both FMUs, built once per test session into a temporary folder."""
-    from lanekeep.fmi.build import build_all
     from fmu_helpers import ROOT
+
+    from lanekeep.fmi.build import build_all
 
     out = tmp_path_factory.mktemp("dist")
     return build_all(out, ROOT)
@@ -27,7 +28,8 @@ def fmus(tmp_path_factory):
 @pytest.fixture(scope="session")
 def ssp_package(fmus, tmp_path_factory):
     """dist/LaneKeeping.ssp, packed from ssp/ and the session's FMUs."""
-    from lanekeep.study.cases import pack_ssp
     from fmu_helpers import ROOT
+
+    from lanekeep.study.cases import pack_ssp
 
     return pack_ssp(ROOT / "ssp", fmus, tmp_path_factory.mktemp("ssp") / "LaneKeeping.ssp")

@@ -7,10 +7,20 @@ import numpy as np
 import pytest
 
 from lanekeep.control import baselines
-from lanekeep.control.baselines import CBFQPController, MPCController, make_controller
+from lanekeep.control.baselines import CBFQPSafeguard, MPCLaw, make_controller
 from lanekeep.control.controller import LaneKeepingController, Measurement, Setup, Tuning
-from lanekeep.errors import ParameterError
 from lanekeep.control.lane import MarkerObservation
+from lanekeep.errors import ParameterError
+
+
+def MPCController(setup=Setup(), tuning=Tuning()):
+    """The pipeline with MPC as its law."""
+    return LaneKeepingController(setup, tuning, law=MPCLaw())
+
+
+def CBFQPController(setup=Setup(), tuning=Tuning()):
+    """The pipeline with the CBF-QP as its safeguard."""
+    return LaneKeepingController(setup, tuning, safeguard=CBFQPSafeguard())
 
 
 def meas(ey, ephi, c, vx=20.0, r=None, vy=0.0, dc=0.0, N=101):
@@ -64,7 +74,7 @@ def test_cbf_qp_conflict_uses_the_slack_and_says_so():
     ctrl = CBFQPController(setup, Tuning(preview_enabled=False))
     cmd = ctrl.step(meas(-0.29, -0.05, 0.0, vy=-0.5))
     assert math.isfinite(cmd.delta) and abs(cmd.delta) <= 0.01 * 0.04 + 1e-12
-    assert ctrl.last_slack > 0 and any("slack" in m for m in cmd.messages)
+    assert ctrl.safeguard.last_slack > 0 and any("slack" in m for m in cmd.messages)
 
 
 def test_solver_failures_fall_back_with_a_message(monkeypatch):
@@ -80,6 +90,6 @@ def test_solver_failures_fall_back_with_a_message(monkeypatch):
 def test_make_controller_refuses_unknown_names():
     with pytest.raises(ParameterError, match="law must be one of"):
         make_controller("lqg", "qp")
-    assert isinstance(make_controller("mpc", "qp"), MPCController)
-    assert isinstance(make_controller("mpc", "qp"), CBFQPController)
+    both = make_controller("mpc", "qp")
+    assert isinstance(both.law, MPCLaw) and isinstance(both.safeguard, CBFQPSafeguard)
     assert not make_controller("pd", "none").tuning.preview_enabled

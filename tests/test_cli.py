@@ -6,8 +6,8 @@ import subprocess
 import sys
 
 import pytest
-
 from fmu_helpers import ROOT
+
 from lanekeep import cli
 from lanekeep.study import cases
 from lanekeep.system import ssp

@@ -5,14 +5,22 @@ import math
 import numpy as np
 import pytest
 
-from lanekeep.control.controller import (STATUS_LANE_LOST, STATUS_LOW_SPEED, STATUS_OK, STATUS_ONE_SIDE,
-                                 STATUS_REJECTED, LaneKeepingController, Measurement, Setup,
-                                 Tuning)
-from lanekeep.errors import ParameterError
+from lanekeep.control.controller import (
+    STATUS_LANE_LOST,
+    STATUS_LOW_SPEED,
+    STATUS_OK,
+    STATUS_ONE_SIDE,
+    STATUS_REJECTED,
+    LaneKeepingController,
+    Measurement,
+    Setup,
+    Tuning,
+)
 from lanekeep.control.lane import MarkerObservation
+from lanekeep.control.preview import design_preview
+from lanekeep.errors import ParameterError
 from lanekeep.sim.loop import Scenario, simulate
 from lanekeep.world.plant import CameraParams
-from lanekeep.control.preview import design_preview
 
 
 def meas(ey=0.0, ephi=0.0, c=0.0, vx=20.0, r=0.0, vy=0.0, N=101, left=True, right=True):
@@ -134,6 +142,7 @@ def test_known_latency_is_compensated():
     """One sample of camera latency with noise and dropout drives PD + barrier off the
     road (the barrier's fast root, see README); told the latency, it holds the bound."""
     from dataclasses import replace
+
     from lanekeep.study.scenarios import get
     from lanekeep.world.plant import CameraParams
     base = get("paper").library_scenario()

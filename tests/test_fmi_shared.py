@@ -14,8 +14,8 @@ import math
 import numpy as np
 import pytest
 from fmpy.fmi2 import fmi2Integer, fmi2Real, fmi2ValueReference
-
 from fmu_helpers import open_instance
+
 from lanekeep.fmi.controller_slave import ControllerSlave
 from lanekeep.fmi.shared import SharedBlock
 from lanekeep.fmi.variables import CONTROLLER_VARIABLES

@@ -11,14 +11,14 @@ from fmpy import simulate_fmu
 from fmpy.fmi1 import FMICallException
 from fmpy.util import read_csv
 from fmpy.validation import validate_fmu
-
 from fmu_helpers import CONTROLLER_DIR, PLANT_DIR, open_instance
+
+from lanekeep.control.preview import design_preview
+from lanekeep.control.vehicle import VehicleParams
 from lanekeep.fmi import reference as fmu_reference
 from lanekeep.fmi.controller_slave import ControllerSlave
 from lanekeep.fmi.plant_slave import PlantSlave
 from lanekeep.fmi.variables import readme_with_table
-from lanekeep.control.preview import design_preview
-from lanekeep.control.vehicle import VehicleParams
 
 
 @pytest.mark.parametrize("which", ["controller", "plant"])
@@ -256,7 +256,7 @@ def test_fmi_reset_restarts(fmus):
     f = open_instance(fmus["controller"], "reset")
     try:
         out = []
-        for rep in range(2):
+        for _rep in range(2):
             for k in range(10):
                 f.set(steady_inputs(ey=0.01 * k))
                 f.slave.doStep(0.04 * k, 0.04)
@@ -282,8 +282,8 @@ def test_many_instances_in_one_process(fmus):
 
 
 def test_fmu_run_equals_library_run(fmus):
-    from lanekeep.system.cosim import simulate_system
     from lanekeep.sim.loop import Scenario, simulate
+    from lanekeep.system.cosim import simulate_system
     fmu = simulate_system(fmus["controller"], fmus["plant"], 12.0)
     lib = simulate(Scenario(stop_time=12.0))
     lib["delta_bar"] = lib["delta_bar"].clip(-10.0, 10.0)   # the FMU reports within +-10
@@ -291,7 +291,7 @@ def test_fmu_run_equals_library_run(fmus):
 
 
 def test_refused_step_ends_the_run_with_the_reason(fmus):
-    from lanekeep.system.cosim import CoSimulation, CosimError
+    from lanekeep.system.cosim import CosimError, CoSimulation
     with CoSimulation(fmus["controller"], fmus["plant"], dt=0.03) as sim:
         with pytest.raises(CosimError, match="whole multiple of dt") as exc:
             sim.run(1.0)

@@ -6,10 +6,15 @@ import numpy as np
 import pytest
 import scipy.linalg
 
-from lanekeep.errors import DesignError, ParameterError
-from lanekeep.control.preview import (GainTable, _check_stabilisable, augmented_system, design_preview,
-                              design_preview_augmented)
+from lanekeep.control.preview import (
+    GainTable,
+    _check_stabilisable,
+    augmented_system,
+    design_preview,
+    design_preview_augmented,
+)
 from lanekeep.control.vehicle import discrete_error_model
+from lanekeep.errors import DesignError, ParameterError
 
 Q1 = np.diag([1.0, 0.0, 1.0, 0.0])
 Q2 = np.diag([5.0, 0.1, 2.0, 0.05])

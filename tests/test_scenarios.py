@@ -4,11 +4,11 @@ run in-process and through the SSP and FMUs."""
 import numpy as np
 import pandas as pd
 import pytest
-
 from fmu_helpers import PLANT_DIR
+
+from lanekeep.sim.loop import simulate
 from lanekeep.study import scenarios
 from lanekeep.system import ssp
-from lanekeep.sim.loop import simulate
 
 
 def test_committed_tables_are_current():

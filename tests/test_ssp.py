@@ -5,14 +5,14 @@ import zipfile
 import numpy as np
 import pandas as pd
 import pytest
-
 from fmu_helpers import ROOT
-from lanekeep.system import ssp
-from lanekeep.system.archive import parse_xml
+
 from lanekeep.sim.loop import simulate
 from lanekeep.study import cases
 from lanekeep.study.cases import FIG6_CASES
 from lanekeep.study.paper import paper_scenario
+from lanekeep.system import ssp
+from lanekeep.system.archive import parse_xml
 
 
 def test_committed_ssp_folder_is_current_and_valid():

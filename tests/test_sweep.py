@@ -9,11 +9,11 @@ from dataclasses import replace
 
 import pytest
 
-from lanekeep.study import scenarios
 from lanekeep.errors import ParameterError
 from lanekeep.sim.loop import simulate
-from lanekeep.world.plant import CameraParams
+from lanekeep.study import scenarios
 from lanekeep.study.sweep import FACTORS, local_cluster, plan, run_sweep
+from lanekeep.world.plant import CameraParams
 
 #: On the nominal model (model 0, the controller's design model) with exact sensors, the
 #: barrier keeps |e_y| within e_ym up to this margin: the Taylor step of Eq. (29) is
@@ -26,6 +26,7 @@ def _rows(df):
     return df.drop(columns=["worker_pid"])
 
 
+@pytest.mark.slow
 def test_same_rows_with_one_and_two_workers(fmus):
     specs = plan("paper", 3, factors=["cornering_stiffness", "speed", "camera_noise",
                                       "dropout"], seed=11)
@@ -38,6 +39,7 @@ def test_same_rows_with_one_and_two_workers(fmus):
     assert (one.groupby("sample")["speed"].nunique() == 1).all()
 
 
+@pytest.mark.slow
 def test_killed_worker_loses_no_row(fmus):
     specs = plan("paper", 6, factors=["speed", "latency"], seed=5)
     reference = run_sweep(specs, fmus["controller"], fmus["plant"], workers=1, progress=False)
@@ -77,6 +79,7 @@ def test_barrier_holds_on_the_nominal_model(name, e_ym):
         assert df["true_e_y"].abs().max() <= e_ym + DISCRETISATION_MARGIN
 
 
+@pytest.mark.slow
 def test_nominal_sweep_through_fmus_keeps_the_bound(fmus):
     specs = plan("paper", 3, factors=["speed", "road_radius"], seed=2,
                  controllers=["pd_barrier", "preview_barrier"])

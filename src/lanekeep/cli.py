@@ -33,8 +33,8 @@ def _project_root():
 def _cmd_simulate(args) -> int:
     from pathlib import Path
 
-    from lanekeep.study.plots import plot_run
     from lanekeep.study.cases import default_stop_time
+    from lanekeep.study.plots import plot_run
     from lanekeep.system.ssp import run_ssp
 
     out = Path(args.out)
@@ -123,7 +123,8 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--parameter-set", default=None,
                     help="controller parameter set (default: the first bound)")
     sp.add_argument("--plant-parameter-set", default=None, help="plant parameter set")
-    sp.add_argument("--stop-time", type=_positive_seconds, default=None, help="s (default: the SSD's)")
+    sp.add_argument("--stop-time", type=_positive_seconds, default=None,
+                    help="s (default: the SSD's)")
     sp.add_argument("--algorithm", choices=["gauss-seidel", "jacobi"], default="gauss-seidel",
                     help="master algorithm (jacobi reproduces libcosim)")
     sp.add_argument("--out", default="out/simulate", help="output folder")

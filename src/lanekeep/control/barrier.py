@@ -36,13 +36,13 @@ from __future__ import annotations
 
 import functools
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import NamedTuple
 
 import numpy as np
 
-from lanekeep.errors import DimensionError, ParameterError, check_range
 from lanekeep.control.vehicle import VehicleParams
+from lanekeep.errors import DimensionError, ParameterError, check_range
 
 
 class BarrierResult(NamedTuple):
@@ -89,13 +89,15 @@ class SafetyBarrier:
     e_ym: float
     e_phim: float
     epsilon: float = 0.0
+    _memo: list[tuple] = field(default_factory=list, init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         check_range("gamma", self.gamma, 0.0, None, low_open=True)
         check_range("e_ym", self.e_ym, 0.0, None, low_open=True)
         check_range("e_phim", self.e_phim, 0.0, math.pi / 2, low_open=True, high_open=True)
         check_range("epsilon", self.epsilon, 0.0, 1.0, high_open=True)
-        object.__setattr__(self, "_memo", [(None, None, None, None)])   # cache, not a field
+        # cache of the rows at the last (vehicle, vx, dt); not a field
+        object.__setattr__(self, "_memo", [(None, None, None, None)])
 
     @property
     def omega(self) -> np.ndarray:

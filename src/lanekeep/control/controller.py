@@ -12,8 +12,11 @@ Pipeline of a step (DESIGN.md, "Data flow"):
    curvature samples) or :math:`-K_b x + K_c c_R + K_{cd}\dot c_R` (Eq. 22, camera
    polynomial); with preview off the PD law :math:`-K_b x` (Eq. 24). Gains come
    from a speed-scheduled :class:`~lanekeep.control.preview.GainTable`.
-5. **Barrier** — :class:`~lanekeep.control.barrier.SafetyBarrier` supervises
-   :math:`\delta^*` (Eq. 33-35).
+5. **Safeguard** — by default :class:`~lanekeep.control.barrier.SafetyBarrier`'s closed
+   form supervises :math:`\delta^*` (Eq. 33-35).
+
+The law (4) and the safeguard (5) are objects given to the controller
+(:mod:`lanekeep.control.stages`): the baselines and new safeguards plug in there.
 6. **Limits** — saturation at ``delta_max``, then a rate limit ``delta_rate_max``.
 
 Degraded modes (all logged through :attr:`Command.messages`):
@@ -36,43 +39,26 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from enum import IntEnum
-from typing import NamedTuple
 from dataclasses import asdict, dataclass, replace
+from typing import NamedTuple
 
 import numpy as np
 
 from lanekeep.control.barrier import SafetyBarrier
-from lanekeep.errors import ParameterError, check_int, check_range
-from lanekeep.control.lane import FusionParams, LaneFusion, MarkerObservation
-from lanekeep.control.preview import DEFAULT_DT, DEFAULT_N, DEFAULT_Q, DEFAULT_R, GainTable, check_weights
+from lanekeep.control.lane import FusionParams, LaneFusion, LanePath, MarkerObservation
+from lanekeep.control.modes import PreviewSource, Status
+from lanekeep.control.preview import (
+    DEFAULT_DT,
+    DEFAULT_N,
+    DEFAULT_Q,
+    DEFAULT_R,
+    GainTable,
+    cached_gain_table,
+    check_weights,
+)
+from lanekeep.control.stages import ClosedFormBarrier, NominalLaw, PaperLaw, Safeguard, StepContext
 from lanekeep.control.vehicle import VehicleParams
-
-class Status(IntEnum):
-    """The controller's operating status (output ``status``): the highest that applies."""
-
-    OK = 0           #: both marker sides usable
-    ONE_SIDE = 1     #: one marker side: Eq. (4) with the remembered lane width
-    LANE_LOST = 2    #: no usable marker: dead reckoning, then feedforward only
-    LOW_SPEED = 3    #: vx below v_min: last command held
-    REJECTED = 4     #: an input was rejected (NaN/inf, speed above the gain table)
-
-    @property
-    def text(self) -> str:
-        """Short description for log messages."""
-        return _STATUS_TEXT[self]
-
-
-_STATUS_TEXT = {Status.OK: "ok", Status.ONE_SIDE: "one lane side", Status.LANE_LOST: "lane lost",
-                Status.LOW_SPEED: "below v_min", Status.REJECTED: "input rejected"}
-
-
-class PreviewSource(IntEnum):
-    """Where the feedforward takes the road curvature from (parameter ``preview_source``)."""
-
-    CAMERA = 0       #: the camera's marker polynomial, Eq. (22)
-    SAMPLES = 1      #: the previewed curvature samples, Eq. (20)
-
+from lanekeep.errors import ParameterError, check_int, check_range
 
 STATUS_OK, STATUS_ONE_SIDE, STATUS_LANE_LOST, STATUS_LOW_SPEED, STATUS_REJECTED = Status
 PREVIEW_CAMERA, PREVIEW_SAMPLES = PreviewSource
@@ -110,7 +96,7 @@ class Tuning:
     barrier_enabled: bool = True
     preview_source: int = PREVIEW_SAMPLES
 
-    def validate(self, N_max: int) -> "Tuning":
+    def validate(self, N_max: int) -> Tuning:
         """Return self, or raise ParameterError naming the offending parameter."""
         if len(self.q) != 4:
             raise ParameterError(f"q must hold 4 weights, got {len(self.q)}")
@@ -238,6 +224,12 @@ class LaneKeepingController:
         Fixed parameters.
     tuning : Tuning
         Initial tunable parameters; validated, gains designed at construction.
+    law : NominalLaw, optional
+        Stage 4 of the step (default :class:`~lanekeep.control.stages.PaperLaw`: preview
+        Eq. 20/22, or PD Eq. 24 with ``preview_enabled`` false).
+    safeguard : Safeguard, optional
+        Stage 5, used while ``barrier_enabled`` (default
+        :class:`~lanekeep.control.stages.ClosedFormBarrier`, Eq. 34-35).
 
     Raises
     ------
@@ -245,9 +237,12 @@ class LaneKeepingController:
         If the tuning is out of range or gives no stabilising design.
     """
 
-    def __init__(self, setup: Setup = Setup(), tuning: Tuning = Tuning()) -> None:
+    def __init__(self, setup: Setup = Setup(), tuning: Tuning = Tuning(),
+                 law: NominalLaw | None = None, safeguard: Safeguard | None = None) -> None:
         self.setup = setup
-        self._tables: dict[tuple, GainTable] = {}
+        self.law: NominalLaw = PaperLaw() if law is None else law
+        self.safeguard: Safeguard = ClosedFormBarrier() if safeguard is None else safeguard
+        self._speeds = tuple(setup.speed_grid().tolist())
         self.tuning = tuning
         self._table = self._gain_table(tuning.validate(setup.N_max))
         self._barrier = SafetyBarrier(tuning.gamma, tuning.e_ym, tuning.e_phim, tuning.epsilon)
@@ -255,15 +250,9 @@ class LaneKeepingController:
 
     # ------------------------------------------------------------------ tuning
     def _gain_table(self, tuning: Tuning) -> GainTable:
-        key = (tuple(float(q) for q in tuning.q), float(tuning.R), int(tuning.N))
-        table = self._tables.get(key)
-        if table is None:
-            s = self.setup
-            table = GainTable(s.vehicle, np.diag(key[0]), key[1], key[2], s.dt, s.speed_grid())
-            if len(self._tables) >= 8:          # bounded cache of recent designs
-                self._tables.pop(next(iter(self._tables)))
-            self._tables[key] = table
-        return table
+        s = self.setup
+        return cached_gain_table(s.vehicle, tuple(float(q) for q in tuning.q), float(tuning.R),
+                                 int(tuning.N), float(s.dt), self._speeds)
 
     def retune(self, tuning: Tuning) -> None:
         """Switch to new tunable parameters; gains are redesigned before the next step.
@@ -294,6 +283,8 @@ class LaneKeepingController:
         self._lag = self.setup.latency_steps
         self._kb_of, self._kb = None, (0.0, 0.0, 0.0, 0.0)   # the array K_b; it as floats
         self._rates: deque = deque(maxlen=self._lag or None)
+        self.law.reset()
+        self.safeguard.reset()
 
     def get_state(self) -> dict:
         """All internal memory as plain values (for FMU get/serialise state)."""
@@ -327,41 +318,13 @@ class LaneKeepingController:
                        saturated=False, status=status, x=self._x,
                        messages=tuple(messages))
 
-    # -- the two stages a baseline may replace (lanekeep.control.baselines) -------------
-    def _nominal(self, x, vx, samples, ff_samples, path, lost_long, gains, msgs
-                 ) -> tuple[float, float]:
-        """Nominal command as (feedback, feedforward): preview law Eq. (20)/(22) or PD (24).
-
-        ``x`` is the state as 4 floats, ``gains`` is ``(K_b as 4 floats, K_f, K_c, K_cd)``;
-        ``ff_samples`` is :math:`\\sum_j K_{f,j} c_R(k+j)` over ``samples`` (computed once
-        by :meth:`step`, which checks it), None without valid samples.
-        """
-        Kb, Kf, Kc, Kcd = gains
-        tun = self.tuning
-        d_fb = 0.0 if lost_long else -(Kb[0] * x[0] + Kb[1] * x[1] + Kb[2] * x[2]
-                                       + Kb[3] * x[3])
-        d_ff = 0.0
-        if tun.preview_enabled:
-            if samples is not None and (tun.preview_source == PREVIEW_SAMPLES or path is None):
-                d_ff = ff_samples                                            # Eq. (20)
-            elif path is not None:
-                d_ff = Kc * path.c + Kcd * path.dc                           # Eq. (22)
-        return d_fb, d_ff
-
-    def _supervise(self, d_star, x, vx, c_now, msgs) -> tuple[float, float, bool, float]:
-        """Safeguard: (h, delta_bar, active, supervised command), closed form Eq. (34)-(35)."""
-        s = self.setup
-        delta, h, delta_bar, _, active = self._barrier.supervise(d_star, x, vx, c_now, s.vehicle,
-                                                                 s.dt)
-        return h, delta_bar, active, delta
-
     @property
     def delta_prev(self) -> float:
         """The command of the previous step (what the rate limit starts from)."""
         return self._delta_prev
 
     def step(self, meas: Measurement) -> Command:
-        """Compute the steering command for one sample.
+        """Compute the steering command for one sample: the pipeline of the module docstring.
 
         Parameters
         ----------
@@ -372,8 +335,43 @@ class LaneKeepingController:
         Command
             ``delta`` is always finite and within ``delta_max``.
         """
-        s, tun = self.setup, self.tuning
         msgs: list[str] = []
+        checked = self._check_inputs(meas, msgs)                      # 1. checks
+        if isinstance(checked, Command):
+            return checked
+        status, left, right, samples, ff_samples, vx, r, vy, gains = checked
+        path = self._fusion.fuse_finite(left, right)                   # 2. fusion, Eq. 1-5
+        c_now = self._current_curvature(samples, path)
+        x, status = self._estimate(path, c_now, vx, r, vy, status, msgs)   # 3. estimate
+        s, tun = self.setup, self.tuning
+        lost_long = path is None and self._lost_time > s.lost_timeout
+        ctx = StepContext(x, vx, c_now, samples, ff_samples, path, lost_long, gains,
+                          self._delta_prev, s, tun, self._barrier, msgs)
+        d_fb, d_ff = self.law(ctx)                                     # 4. law
+        if lost_long:
+            msgs.append("lane lost beyond lost_timeout: feedback off, feedforward only; "
+                        "hand over")
+        d_star = d_fb + d_ff
+        if tun.barrier_enabled and not lost_long:                      # 5. safeguard
+            h, d_bar, active, d_sup = self.safeguard(d_star, ctx)
+            if active:
+                msgs.append(f"barrier intervened: h={h:.4f}, delta*={d_star:.5f} -> "
+                            f"{d_sup:.5f} rad")
+        else:
+            h, d_bar, active, d_sup = self._barrier.h(x), math.inf, False, d_star
+        d, saturated = self._limit(d_sup, msgs)                         # 6. limits
+        return Command(d, d_star, d_fb, d_ff, d_bar, h, active, saturated, status, x,
+                       tuple(msgs))
+
+    # -- the stages of step(), in order ------------------------------------------------
+    def _check_inputs(self, meas: Measurement, msgs: list[str]):
+        """Stage 1: reject non-finite inputs group by group; the gains at ``vx``.
+
+        Returns a held :class:`Command` (vehicle inputs rejected, or below ``v_min``), or
+        ``(status, left, right, samples, ff_samples, vx, r, vy, gains)`` with rejected
+        markers set to None and rejected samples to None.
+        """
+        s, tun = self.setup, self.tuning
         status = STATUS_OK
         left, right, c_preview, vx, r, vy = meas
         if not math.isfinite(vx + r + vy):      # NaN or inf in any of them
@@ -399,9 +397,9 @@ class LaneKeepingController:
         if right is not None and not math.isfinite(sum(right)):
             msgs.append(f"rejected non-finite right marker {right}: side treated as lost")
             status, right = STATUS_REJECTED, None
-        path = self._fusion.fuse_finite(left, right)
 
-        samples = ff_samples = None
+        samples: np.ndarray | None = None
+        ff_samples: float | None = None
         if c_preview is not None:
             cp = np.asarray(c_preview, dtype=float)
             need = tun.N + 1
@@ -419,9 +417,12 @@ class LaneKeepingController:
                                 "camera")
                     status = STATUS_REJECTED
                     samples = ff_samples = None
+        return status, left, right, samples, ff_samples, vx, r, vy, (self._kb, Kf, Kc, Kcd)
 
-        # current curvature for the kinematics and the barrier
-        if tun.preview_source == PREVIEW_SAMPLES and samples is not None:
+    def _current_curvature(self, samples: np.ndarray | None, path: LanePath | None) -> float:
+        """The curvature the kinematics and the barrier use: the samples' first (Eq. 20
+        source) or the camera's, whichever is valid, else the last one."""
+        if self.tuning.preview_source == PREVIEW_SAMPLES and samples is not None:
             c_now = float(samples[0])
         elif path is not None:
             c_now = path.c
@@ -430,8 +431,13 @@ class LaneKeepingController:
         else:
             c_now = self._c_last
         self._c_last = c_now
+        return c_now
 
-        # state estimate
+    def _estimate(self, path: LanePath | None, c_now: float, vx: float, r: float, vy: float,
+                  status: int, msgs: list[str]) -> tuple[tuple[float, float, float, float], int]:
+        """Stage 3: the state estimate (kinematics behind Eq. 6; latency carried forward;
+        dead reckoning without markers) and the status it implies."""
+        s = self.setup
         x_prev = self._x
         if path is not None:
             e_y, e_phi = -path.ey, -path.ephi
@@ -455,26 +461,11 @@ class LaneKeepingController:
         x = self._x = (e_y, de_y, e_phi, de_phi)
         if self._lag:
             self._rates.append((vy, vx, de_phi))
+        return x, status
 
-        # control law
-        lost_long = path is None and self._lost_time > s.lost_timeout
-        d_fb, d_ff = self._nominal(x, vx, samples, ff_samples, path, lost_long,
-                                   (self._kb, Kf, Kc, Kcd), msgs)
-        if lost_long:
-            msgs.append("lane lost beyond lost_timeout: feedback off, feedforward only; "
-                        "hand over")
-        d_star = d_fb + d_ff
-
-        # safeguard (Eq. 33-35)
-        if tun.barrier_enabled and not lost_long:
-            h, d_bar, active, d_sup = self._supervise(d_star, x, vx, c_now, msgs)
-            if active:
-                msgs.append(f"barrier intervened: h={h:.4f}, delta*={d_star:.5f} -> "
-                            f"{d_sup:.5f} rad")
-        else:
-            h, d_bar, active, d_sup = self._barrier.h(x), math.inf, False, d_star
-
-        # limits
+    def _limit(self, d_sup: float, msgs: list[str]) -> tuple[float, bool]:
+        """Stage 6: saturation at ``delta_max``, then the rate limit; (command, limited)."""
+        s = self.setup
         d_max, step_max, d_prev = s.delta_max, s.delta_rate_max * s.dt, self._delta_prev
         d_cmd = d_max if d_sup > d_max else (-d_max if d_sup < -d_max else d_sup)
         move = d_cmd - d_prev
@@ -483,5 +474,4 @@ class LaneKeepingController:
         if saturated:
             msgs.append(f"steering limited: requested {d_sup:.5f} rad, commanded {d:.5f} rad")
         self._delta_prev = d
-        return Command(d, d_star, d_fb, d_ff, d_bar, h, active, saturated, status, x,
-                       tuple(msgs))
+        return d, saturated

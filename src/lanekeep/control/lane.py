@@ -134,15 +134,17 @@ class LaneFusion:
         which has checked them already."""
         p = self.params
         q_min, r_min = p.quality_min, p.range_min
-        use_l = left is not None and left.quality >= q_min and left.range >= r_min
-        use_r = right is not None and right.quality >= q_min and right.range >= r_min
-        if use_l and use_r:
+        if left is not None and not (left.quality >= q_min and left.range >= r_min):
+            left = None                       # seen, but not usable
+        if right is not None and not (right.quality >= q_min and right.range >= r_min):
+            right = None
+        if left is not None and right is not None:
             width = left.ey - right.ey
             if 1.0 <= width <= 10.0:          # a plausible measurement updates the memory
                 self.width = width
         half = 0.5 * self.width
         # Eq. (3) moves each offset to the c.g.; then the marker is shifted to the centre
-        if use_l and use_r:
+        if left is not None and right is not None:
             l_ey, l_ephi, l_c, l_dc, l_q, _ = left
             r_ey, r_ephi, r_c, r_dc, r_q, _ = right
             mu = l_q / (l_q + r_q)
@@ -153,10 +155,10 @@ class LaneFusion:
             c = mu * l_c + nu * r_c
             dc = mu * l_dc + nu * r_dc
             sides = 2
-        elif use_l:
+        elif left is not None:
             ey, ephi, c, dc = left.ey - p.d_s * left.ephi - half, left.ephi, left.c, left.dc
             mu, sides = 1.0, 1                                                    # Eq. (4)
-        elif use_r:
+        elif right is not None:
             ey, ephi, c, dc = right.ey - p.d_s * right.ephi + half, right.ephi, right.c, right.dc
             mu, sides = 0.0, 1
         else:

@@ -22,13 +22,14 @@ Eq. (24), :math:`\delta = -K_b x`.
 from __future__ import annotations
 
 import bisect
+import functools
 from dataclasses import dataclass, field
 
 import numpy as np
 import scipy.linalg
 
-from lanekeep.errors import DesignError, ParameterError, check_int, check_range, check_shape
 from lanekeep.control.vehicle import VehicleParams, discrete_error_model
+from lanekeep.errors import DesignError, ParameterError, check_int, check_range, check_shape
 
 #: Default weights (documented in README): errors in m and rad, delta in rad.
 DEFAULT_Q = (1.0, 0.0, 1.0, 0.0)
@@ -278,7 +279,9 @@ class GainTable:
                                  f"positive speeds, got {speeds.tolist()}")
         self.speeds = speeds
         self._speed_list = speeds.tolist()
-        self._last_vx, self._last = None, None
+        self._last_vx: float | None = None
+        self._last: tuple[np.ndarray, np.ndarray, float, float] = (
+            np.zeros(4), np.zeros(N + 1), 0.0, 0.0)       # valid once _last_vx is set
         self.designs = [design_preview(vehicle, v, Q, R, N, dt) for v in speeds]
         self.Kb = np.array([g.Kb for g in self.designs])
         self.Kf = np.array([g.Kf for g in self.designs])
@@ -322,3 +325,16 @@ class GainTable:
         return (a * self.Kb[i] + w * self.Kb[i + 1], a * self.Kf[i] + w * self.Kf[i + 1],
                 float(a * self.Kc[i] + w * self.Kc[i + 1]),
                 float(a * self.Kcd[i] + w * self.Kcd[i + 1]))
+
+
+@functools.lru_cache(maxsize=32)
+def cached_gain_table(vehicle: VehicleParams, q: tuple[float, ...], R: float, N: int, dt: float,
+                      speeds: tuple[float, ...]) -> GainTable:
+    """A :class:`GainTable` for diagonal Q = diag(``q``), shared per process.
+
+    The design is a pure function of these frozen inputs, so every controller (and every
+    ``fmi2Reset`` of an FMU instance, every run of a sweep worker) with the same tuning
+    reuses one table instead of designing the 87 grid speeds again. Callers must not
+    modify the arrays the table returns.
+    """
+    return GainTable(vehicle, np.diag(q), R, N, dt, speeds)

@@ -79,7 +79,8 @@ def continuous_error_model(vehicle: VehicleParams, vx: float
             0 & 0 & 0 & 1\\
             0 & \frac{\sigma_2}{I_z v_x} & -\frac{\sigma_2}{I_z} & \frac{\sigma_3}{I_z v_x}
         \end{bmatrix},\;
-        B_o = \begin{bmatrix}0\\ \frac{2C_{\alpha f}}{m}\\ 0\\ \frac{2 l_f C_{\alpha f}}{I_z}\end{bmatrix},\;
+        B_o = \begin{bmatrix}0\\ \frac{2C_{\alpha f}}{m}\\ 0\\
+              \frac{2 l_f C_{\alpha f}}{I_z}\end{bmatrix},\;
         D_o = \begin{bmatrix}0\\ \frac{\sigma_2}{m} - v_x^2\\ 0\\ \frac{\sigma_3}{I_z}\end{bmatrix}.
 
     Parameters

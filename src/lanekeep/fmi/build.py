@@ -32,8 +32,8 @@ import zipfile
 from pathlib import Path
 from xml.etree import ElementTree as ET
 
-from lanekeep.errors import BuildError
 from lanekeep import __version__
+from lanekeep.errors import BuildError
 from lanekeep.fmi.slave import LOG_CATEGORIES
 from lanekeep.fmi.variables import UNITS, VarSpec
 
@@ -165,7 +165,7 @@ def render_readme(readme: Path, title: str) -> bytes:
             "<style>body{font-family:sans-serif;max-width:60em;margin:2em auto}"
             "table{border-collapse:collapse}td,th{border:1px solid #999;padding:2px 6px}"
             "code,pre{background:#f4f4f4}</style></head><body>\n"
-            f"{body}\n</body></html>\n").encode("utf-8")
+            f"{body}\n</body></html>\n").encode()
 
 
 def _content_guid(entries: dict[str, bytes]) -> str:
@@ -223,8 +223,8 @@ def build_fmu(slave_dir: Path, out_dir: Path, slave_class, *, stop_time: float =
     if not script.is_file():
         raise BuildError(f"no slave script {script}")
     out_dir.mkdir(parents=True, exist_ok=True)
-    with tempfile.TemporaryDirectory(prefix="lanekeep_fmu_") as tmp:
-        tmp = Path(tmp)
+    with tempfile.TemporaryDirectory(prefix="lanekeep_fmu_") as tmp_name:
+        tmp = Path(tmp_name)
         staged = stage_package(tmp / "lanekeep", SHIPPED_LAYERS.get(name, ("control", "fmi")))
         extra = [slave_dir / "scenarios"] if (slave_dir / "scenarios").is_dir() else []
         raw = FmuBuilder.build_FMU(script, dest=tmp / "raw", project_files=[staged, *extra])

@@ -10,12 +10,19 @@ from __future__ import annotations
 import numpy as np
 from pythonfmu.enums import Fmi2Status
 
+from lanekeep.control.controller import (
+    STATUS_OK,
+    Command,
+    LaneKeepingController,
+    Measurement,
+    Setup,
+    Status,
+    Tuning,
+)
+from lanekeep.control.lane import MarkerObservation
 from lanekeep.errors import BuildError
-from lanekeep.control.controller import (STATUS_OK, Command, LaneKeepingController, Measurement,
-                                         Setup, Status, Tuning)
 from lanekeep.fmi.slave import SpecSlave
 from lanekeep.fmi.variables import CONTROLLER_VARIABLES, N_MAX, from_values, values_of
-from lanekeep.control.lane import MarkerObservation
 
 BOUND_REPORT = 10.0      # |delta_bar| reported at most; "no effective bound"
 

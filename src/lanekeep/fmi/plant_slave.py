@@ -16,7 +16,14 @@ from pythonfmu.enums import Fmi2Status
 from lanekeep.errors import FileFormatError, ParameterError
 from lanekeep.fmi.slave import SpecSlave
 from lanekeep.fmi.variables import N_MAX, PLANT_VARIABLES
-from lanekeep.world.plant import PlantModel, BicyclePlant, Camera, CameraParams, LinearErrorPlant, SpeedProfile
+from lanekeep.world.plant import (
+    BicyclePlant,
+    Camera,
+    CameraParams,
+    LinearErrorPlant,
+    PlantModel,
+    SpeedProfile,
+)
 from lanekeep.world.road import RoadType, clothoid, straight_then_arc, tabulated
 
 

@@ -10,19 +10,18 @@ Run ``python -m lanekeep.fmi.reference PROJECT_ROOT`` to rewrite the CSVs.
 
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
 from lanekeep.control.controller import LaneKeepingController, Measurement, Setup, Tuning
-from lanekeep.fmi.variables import N_MAX
 from lanekeep.control.lane import MarkerObservation
+from lanekeep.control.vehicle import VehicleParams
+from lanekeep.fmi.variables import N_MAX
 from lanekeep.sim.loop import Scenario, simulate
 from lanekeep.world.plant import Camera, CameraParams, LinearErrorPlant, SpeedProfile
 from lanekeep.world.road import straight_then_arc
-from lanekeep.control.vehicle import VehicleParams
 
 DT = 0.04
 STOP = 10.0
@@ -109,6 +108,7 @@ def plant_reference(inputs: pd.DataFrame) -> pd.DataFrame:
     for k, d in enumerate(inputs["delta"].to_numpy()):
         out = plant.outputs()
         left, right = cam.measure(plant)
+        assert left is not None and right is not None     # no dropout in this run
         cp = plant.curvature_preview(N_MAX + 1)
         rows.append({"time": round(k * DT, 10), "true_e_y": out.e_y, "true_e_phi": out.e_phi,
                      "vx": out.vx, "yaw_rate": out.yaw_rate, "vy": out.vy,

@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import copy
 import math
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -36,9 +37,9 @@ from pythonfmu.enums import Fmi2Initial, Fmi2Status
 from pythonfmu.variables import Boolean, Integer, Real, String
 
 from lanekeep import __version__
+from lanekeep.control.vehicle import VehicleParams
 from lanekeep.fmi.shared import SharedBlock
 from lanekeep.fmi.variables import VarSpec, from_values
-from lanekeep.control.vehicle import VehicleParams
 
 _TYPES = {"Real": Real, "Integer": Integer, "Boolean": Boolean, "String": String}
 _DEFAULT = {"Real": 0.0, "Integer": 0, "Boolean": False, "String": ""}
@@ -83,6 +84,7 @@ class SpecSlave(Fmi2Slave):
     # ------------------------------------------------------------ registration
     def _register(self, spec: VarSpec) -> None:
         cls = _TYPES[spec.type]
+        getter: Callable[[], Any]
         if spec.name in self.slot:
             getter = (lambda i=self.slot[spec.name]: self.inputs[i])
         elif spec.name == "last_set_refused":

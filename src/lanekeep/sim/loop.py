@@ -19,9 +19,16 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 import pandas as pd
 
-from lanekeep.errors import ParameterError
 from lanekeep.control.controller import LaneKeepingController, Measurement, Setup, Tuning
-from lanekeep.world.plant import PlantModel, BicyclePlant, Camera, CameraParams, LinearErrorPlant, SpeedProfile
+from lanekeep.errors import ParameterError
+from lanekeep.world.plant import (
+    BicyclePlant,
+    Camera,
+    CameraParams,
+    LinearErrorPlant,
+    PlantModel,
+    SpeedProfile,
+)
 from lanekeep.world.road import Road, straight_then_arc
 
 #: Columns of a closed-loop record, in order.
@@ -63,7 +70,7 @@ class Scenario:
     tuning: Tuning = Tuning()
     lateral_force: float = 0.0
 
-    def with_tuning(self, **changes) -> "Scenario":
+    def with_tuning(self, **changes) -> Scenario:
         return replace(self, tuning=replace(self.tuning, **changes))
 
     def make_plant(self):

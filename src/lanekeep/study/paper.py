@@ -15,13 +15,12 @@ import numpy as np
 import pandas as pd
 
 from lanekeep.control.barrier import SafetyBarrier
-from lanekeep.sim.loop import Scenario, simulate
 from lanekeep.control.preview import design_preview
-from lanekeep.world.road import straight_then_arc
-from lanekeep.world.plant import SpeedProfile
 from lanekeep.control.vehicle import VehicleParams
-
+from lanekeep.sim.loop import Scenario, simulate
 from lanekeep.study.cases import CONTROLLER_CASES, FIG6_CASES, PAPER_TUNING
+from lanekeep.world.plant import SpeedProfile
+from lanekeep.world.road import straight_then_arc
 
 
 def paper_scenario(stop_time: float = 20.0) -> Scenario:
@@ -156,7 +155,8 @@ def summary_table(m: dict, decay: dict[float, int], fig4: dict) -> str:
          f"onset {m['preview.steer_onset_t']:.2f} s, curve at {m['curve_entry_t']:.2f} s"),
         ("Fig. 6: PD, peak e_y", "about 0.60 m", _fmt(m["pd.peak_e_y"], " m")),
         ("Fig. 6: PD, h first negative", "t = 7 s", f"t = {m['pd.first_h_negative_t']:.2f} s"),
-        ("Fig. 6: PD + barrier, max abs e_y", "held at 0.30 m", _fmt(m["pd_barrier.peak_e_y"], " m")),
+        ("Fig. 6: PD + barrier, max abs e_y", "held at 0.30 m",
+         _fmt(m["pd_barrier.peak_e_y"], " m")),
         ("Fig. 6: PD + barrier, min h", ">= 0", _fmt_h(m["pd_barrier.min_h"])),
         ("Fig. 6: PD + barrier, extra steering", "about 2 deg around t = 7 s",
          f"{m['pd_barrier.extra_steer_deg']:.2f} deg at t = {m['pd_barrier.extra_steer_t']:.2f} s"),

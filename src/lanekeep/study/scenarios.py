@@ -112,9 +112,10 @@ class ScenarioSpec:
         """Start values of the plant FMU (tables named relative to its resources)."""
         if self.straight_then_arc:
             s0, r = self.straight_then_arc
-            return {"model": self.model, "road_type": int(RoadType.STRAIGHT_THEN_ARC), "road_s0": s0, "road_radius": r,
-                    "road_direction": 1, "vx0": self.vx}
-        p = {"model": self.model, "road_type": int(RoadType.TABLE), "road_table": f"scenarios/{self.name}_road.csv",
+            return {"model": self.model, "road_type": int(RoadType.STRAIGHT_THEN_ARC),
+                    "road_s0": s0, "road_radius": r, "road_direction": 1, "vx0": self.vx}
+        p = {"model": self.model, "road_type": int(RoadType.TABLE),
+             "road_table": f"scenarios/{self.name}_road.csv",
              "speed_table": f"scenarios/{self.name}_speed.csv",
              "road_length": self.length + 200.0}
         if self.outages:

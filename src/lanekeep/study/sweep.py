@@ -27,9 +27,9 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from lanekeep.control.vehicle import VehicleParams
 from lanekeep.errors import ParameterError
 from lanekeep.study.scenarios import SCENARIOS, ScenarioSpec, get
-from lanekeep.control.vehicle import VehicleParams
 
 
 @dataclass(frozen=True)
@@ -172,8 +172,8 @@ _SIMS: dict = {}          # per worker process: (controller, plant) paths -> CoS
 
 def run_one(spec: RunSpec, controller_fmu: str, plant_fmu: str) -> dict:
     """Run ``spec`` on this process's FMU pair (created once, then reset)."""
-    from lanekeep.system.cosim import CoSimulation, CosimError
     from lanekeep.study.cases import CONTROLLER_SETS
+    from lanekeep.system.cosim import CosimError, CoSimulation
 
     # the FMUs' status messages stay in the instance (sim.ctrl.messages), not on stderr
     logging.getLogger("lanekeep.fmu").setLevel(logging.ERROR)

@@ -20,6 +20,7 @@ from contextlib import contextmanager
 from pathlib import Path, PurePosixPath
 
 from lxml import etree
+
 from lanekeep.errors import ArchiveError
 
 MAX_ENTRIES = 20_000

@@ -23,15 +23,15 @@ from __future__ import annotations
 import logging
 import shutil
 import tempfile
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Iterable, Mapping
 
 import pandas as pd
 
 from lanekeep.errors import CosimError
-from lanekeep.system.archive import check_fmu, safe_extract
 from lanekeep.sim.loop import COLUMNS
+from lanekeep.system.archive import check_fmu, safe_extract
 
 log = logging.getLogger(__name__)
 
@@ -74,8 +74,12 @@ class FMUInstance:
         the whole message as the format string, so no formatting is needed here.
         """
         from fmpy import calloc, free
-        from fmpy.fmi2 import (fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
-                               fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
+        from fmpy.fmi2 import (
+            fmi2CallbackAllocateMemoryTYPE,
+            fmi2CallbackFreeMemoryTYPE,
+            fmi2CallbackFunctions,
+            fmi2CallbackLoggerTYPE,
+        )
         out = logging.getLogger(f"lanekeep.fmu.{self.name}")
 
         def logger(env, instance, status, category, message):
@@ -354,7 +358,7 @@ class CoSimulation:
             if fmu is not None:
                 fmu.close()
 
-    def __enter__(self) -> "CoSimulation":
+    def __enter__(self) -> CoSimulation:
         return self
 
     def __exit__(self, *exc) -> None:

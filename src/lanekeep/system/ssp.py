@@ -15,15 +15,14 @@ name that matches nothing.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from lxml import etree
 
 from lanekeep.errors import SSPError
-from lanekeep.system.archive import ArchiveError, extracted, parse_xml
 from lanekeep.fmi.variables import CONTROLLER_VARIABLES, PLANT_VARIABLES, UNITS, VarSpec
+from lanekeep.system.archive import ArchiveError, extracted, parse_xml
 
 NS = {"ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
       "ssc": "http://ssp-standard.org/SSP1/SystemStructureCommon",
@@ -316,7 +315,7 @@ def check_against_fmus(spec: SystemSpec, folder: Path) -> list[str]:
                 problems.append(f"{name}: connector {cname!r} unit {unit!r}, the FMU "
                                 f"{v.unit!r}")
         for ps in comp.parameter_sets:
-            for pname, value in ps.values.items():
+            for pname in ps.values:
                 v = vars_.get(pname)
                 if v is None:
                     problems.append(f"{name}: parameter set {ps.name!r} sets {pname!r}, which "

@@ -32,10 +32,10 @@ import numpy as np
 import scipy.linalg
 from scipy.integrate import solve_ivp
 
-from lanekeep.errors import ParameterError, check_range
 from lanekeep.control.lane import MarkerObservation
-from lanekeep.world.road import Road
 from lanekeep.control.vehicle import VehicleParams, continuous_error_model, discrete_error_model
+from lanekeep.errors import ParameterError, check_range
+from lanekeep.world.road import Road
 
 
 class PlantModel(IntEnum):
@@ -349,7 +349,8 @@ class Camera:
     width) is sampled every 0.5 m in the camera frame; offset and heading
     (:math:`\\hat e_y, \\hat e_\\varphi`) are the line through the points within 1 m
     of the lens, and :math:`\\hat c_R, \\dot{\\hat c}_R` the least-squares cubic terms of
-    Eq. (1) over the points in view (range and a +-25 deg field of view). For :class:`LinearErrorPlant`
+    Eq. (1) over the points in view (range and a +-25 deg field of view). For
+    :class:`LinearErrorPlant`
     there is no global pose to sample: offset and heading follow from the error
     state (:math:`\\hat e_y = -e_y - d_s e_\\varphi \\pm w/2`,
     :math:`\\hat e_\\varphi = -e_\\varphi`), and curvature and its rate are the
