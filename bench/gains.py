@@ -21,7 +21,7 @@ import numpy as np
 
 from lanekeep.control.controller import LaneKeepingController, Measurement
 from lanekeep.control.lane import MarkerObservation
-from lanekeep.control.preview import design_preview, design_preview_augmented
+from lanekeep.control.preview import cached_gain_table, design_preview, design_preview_augmented
 from lanekeep.control.vehicle import VehicleParams
 
 Q = np.diag([1.0, 0.0, 1.0, 0.0])
@@ -53,7 +53,7 @@ def main() -> None:
     t_law = median_time(lambda: -Kb @ x + Kf @ c[:51], 20000)
     t_step = median_time(lambda: ctrl.step(m), 2000)
     t_retune = median_time(lambda: (ctrl.update(R=1001.0), ctrl.update(R=1000.0),
-                                    ctrl._tables.clear()), 3, 5) / 2
+                                    cached_gain_table.cache_clear()), 3, 5) / 2
     print("| controller | median [us] | ratio to bare law |")
     print("| --- | --- | --- |")
     print(f"| bare law -Kb@x + Kf@c (baseline) | {1e6 * t_law:.2f} | 1 |")
