@@ -22,7 +22,6 @@ polynomials (Eq. 1) with seeded noise, latency and dropout, and
 
 from __future__ import annotations
 
-import copy
 import math
 from collections import deque
 from dataclasses import dataclass
@@ -31,6 +30,7 @@ import numpy as np
 import scipy.linalg
 from scipy.integrate import solve_ivp
 
+from . import counter_rng, lsq
 from .errors import ParameterError, check_range
 from .lane import MarkerObservation
 from .road import Road
@@ -192,6 +192,11 @@ class LinearErrorPlant(Plant):
         self.x = np.array(st["x"], dtype=float)
 
 
+#: Model 1's RK4: largest :math:`h\lambda` of a sub-step and the fewest sub-steps per dt
+#: (measured error against DOP853 in :class:`BicyclePlant`'s docstring).
+RK4_HLAMBDA, RK4_MIN_SUBSTEPS = 0.05, 4
+
+
 class BicyclePlant(Plant):
     r"""Model 1: dynamic single-track vehicle in the global frame.
 
@@ -206,16 +211,30 @@ class BicyclePlant(Plant):
         F_{yr} = -2C_{\alpha r}\frac{v_y - l_r r}{v_x}.
 
     ``lateral_force`` (N, at the c.g., e.g. wind or the bank component
-    :math:`m g \sin\phi_{bank}`) enters the :math:`v_y` equation. Integrated with
-    ``solve_ivp`` (DOP853, rtol 1e-9) over each step with :math:`\delta` and
-    :math:`v_x` held; the errors are measured by projecting the c.g. on the
-    centre line.
+    :math:`m g \sin\phi_{bank}`) enters the :math:`v_y` equation. Integrated over
+    each step with :math:`\delta` and :math:`v_x` held by classical RK4 in
+    :meth:`substeps` fixed sub-steps (a C core repeats it operation by operation);
+    the errors are measured by projecting the c.g. on the centre line.
+    ``integrator="dop853"`` keeps the former ``solve_ivp`` (DOP853, rtol 1e-9,
+    atol 1e-10) as the yardstick.
+
+    Measured error of RK4 (``RK4_HLAMBDA`` 0.05, at least 4 sub-steps: 13 at 20 m/s,
+    15-18 on the scenario tables) against DOP853 at rtol 1e-9, both driven by the
+    same delta sequence (the closed-loop run's), max abs over the run: the paper's
+    road at 20 m/s (20 s) e_y 2.8e-11 m, e_phi 7.7e-12 rad, v_y 4.9e-10 m/s; the test
+    track e_y 6.0e-11 m, e_phi 1.5e-11 rad, X 8.3e-11 m, v_y 6.5e-10 m/s; the open road
+    e_y 4.6e-11 m. This is the size of DOP853's own tolerance: far below anything the
+    campaigns report (cm, mrad). With ``RK4_HLAMBDA`` 0.2 (4-5 sub-steps) e_y moves
+    up to 1.2e-8 m.
     """
 
     def __init__(self, vehicle: VehicleParams, road: Road, speed: SpeedProfile,
                  dt: float = 0.04, ey0: float = 0.0, ephi0: float = 0.0,
-                 lateral_force: float = 0.0) -> None:
+                 lateral_force: float = 0.0, integrator: str = "rk4") -> None:
         super().__init__(vehicle, road, speed, dt)
+        if integrator not in ("rk4", "dop853"):
+            raise ParameterError(f"integrator must be 'rk4' or 'dop853', got {integrator!r}")
+        self.integrator = integrator
         self.ey0, self.ephi0 = ey0, ephi0
         self.lateral_force = check_range("lateral_force", lateral_force, -1e5, 1e5)
         self.reset()
@@ -240,6 +259,30 @@ class BicyclePlant(Plant):
                 r, (Fyf * cd + Fyr + self.lateral_force) / v.m - vx * r,
                 (v.lf * Fyf * cd - v.lr * Fyr) / v.Iz]
 
+    def substeps(self, vx: float) -> int:
+        r"""RK4 sub-steps per ``dt`` at ``vx``: :math:`\max(n_{min}, \lceil \Delta\tau
+        \lambda / (h\lambda)_{max} \rceil)` with :math:`\lambda = (\sigma_1/m +
+        |\sigma_3|/I_z)/v_x` bounding the tyre modes' rates (see :data:`RK4_HLAMBDA`)."""
+        v = self.vehicle
+        lam = (2.0 * (v.Caf + v.Car) / v.m
+               + 2.0 * (v.lf * v.lf * v.Caf + v.lr * v.lr * v.Car) / v.Iz) / vx
+        return max(RK4_MIN_SUBSTEPS, math.ceil(self.dt * lam / RK4_HLAMBDA))
+
+    def _rk4(self, z: list[float], delta: float, vx: float) -> list[float]:
+        """Classical RK4 over ``dt`` in :meth:`substeps` equal sub-steps, ``delta`` and
+        ``vx`` held; the C core repeats these operations in this order."""
+        n = self.substeps(vx)
+        h = self.dt / n
+        h2, h6 = 0.5 * h, h / 6.0
+        f = self._rhs
+        for _ in range(n):
+            k1 = f(0.0, z, delta, vx)
+            k2 = f(0.0, [z[i] + h2 * k1[i] for i in range(5)], delta, vx)
+            k3 = f(0.0, [z[i] + h2 * k2[i] for i in range(5)], delta, vx)
+            k4 = f(0.0, [z[i] + h * k3[i] for i in range(5)], delta, vx)
+            z = [z[i] + h6 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]) for i in range(5)]
+        return z
+
     def _update_projection(self) -> None:
         self.s, self._e_y, th = self.road.project(self.z[0], self.z[1], self.s)
         self._e_phi = math.remainder(self.z[2] - th, 2.0 * math.pi)
@@ -248,9 +291,12 @@ class BicyclePlant(Plant):
         t = self.k * self.dt
         vx = self.speed.at(t, self.s)
         if vx > 0.5:
-            sol = solve_ivp(self._rhs, (0.0, self.dt), self.z, method="DOP853", rtol=1e-9,
-                            atol=1e-10, args=(float(delta), vx))
-            self.z = sol.y[:, -1].copy()
+            if self.integrator == "dop853":
+                sol = solve_ivp(self._rhs, (0.0, self.dt), self.z, method="DOP853", rtol=1e-9,
+                                atol=1e-10, args=(float(delta), vx))
+                self.z = sol.y[:, -1].copy()
+            else:
+                self.z = np.array(self._rk4([float(v) for v in self.z], float(delta), vx))
         elif vx > 0:        # creeping: kinematic, no tyre slip model (singular at 0)
             X, Y, psi, vy, r = self.z
             self.z = np.array([X + vx * self.dt * math.cos(psi), Y + vx * self.dt * math.sin(psi),
@@ -347,6 +393,13 @@ class Camera:
     :math:`\\hat e_\\varphi = -e_\\varphi`), and curvature and its rate are the
     least-squares line through :math:`\\kappa` over the range (Eq. 2 fitted to
     the road).
+
+    The lines and cubic terms are the closed-form least squares of :mod:`lanekeep.lsq`;
+    noise and dropout come from the counter-based generator of
+    :mod:`lanekeep.counter_rng` keyed by ``seed``: measurement ``m`` uses the normals
+    ``6 m + 3 side + i`` (side 0 left, 1 right; i = 0, 1, 2 for offset, heading,
+    curvature) of stream ``NOISE`` and the uniform ``2 m + side`` of stream
+    ``DROPOUT``, drawn for every side whatever is seen.
     """
 
     def __init__(self, params: CameraParams, dt: float) -> None:
@@ -355,7 +408,9 @@ class Camera:
         self.reset()
 
     def reset(self) -> None:
-        self.rng = np.random.Generator(np.random.PCG64(self.params.seed))
+        self._noise_key = counter_rng.stream_key(self.params.seed, counter_rng.NOISE)
+        self._drop_key = counter_rng.stream_key(self.params.seed, counter_rng.DROPOUT)
+        self.count = 0          # measurements made: the generator's position
         n = int(round(self.params.latency / self.dt))
         self._buffer: deque = deque(maxlen=n + 1)
 
@@ -367,7 +422,7 @@ class Camera:
         if isinstance(plant, LinearErrorPlant):
             # Eq. (2) fitted to the road ahead: least-squares line through kappa
             kap = np.asarray(plant.road.curvature(out.s + p.d_s + xs))
-            dc, c = np.polyfit(xs, kap, 1)
+            dc, c = lsq.line_fit(xs.tolist(), kap.tolist())
             base = -out.e_y - p.d_s * out.e_phi
             return tuple((base + sgn * half, -out.e_phi, float(c), float(dc))
                          for sgn in (1, -1))
@@ -389,10 +444,9 @@ class Camera:
                 continue
             # offset and heading where the camera measures best, at the lens (x = 0); the
             # curvature terms of Eq. (1) by least squares over what is in view
-            a1, a0 = np.polyfit(lx[near], ly[near], 1)
+            a1, a0 = lsq.line_fit(lx[near].tolist(), ly[near].tolist())
             x = lx[keep]
-            a2, a3 = np.linalg.lstsq(np.column_stack([x * x, x ** 3]),
-                                     ly[keep] - a0 - a1 * x, rcond=None)[0]
+            a2, a3 = lsq.cubic_terms(x.tolist(), (ly[keep] - a0 - a1 * x).tolist())
             res.append((float(a0), float(a1), float(2.0 * a2), float(6.0 * a3)))
         return tuple(res)
 
@@ -411,9 +465,13 @@ class Camera:
         # faded markers (0 < quality < 1): noise / quality, dropout 1 - (1 - dropout) quality
         p_drop = 1.0 - (1.0 - p.dropout) * quality
         gain = 1.0 / quality if quality > 0.0 else 0.0
-        for ideal in self._ideal(plant, out):
-            noise = self.rng.standard_normal(3)      # drawn for every side: the stream
-            drop = self.rng.random() < p_drop        # does not depend on what is seen
+        m = self.count
+        self.count += 1
+        for side, ideal in enumerate(self._ideal(plant, out)):
+            # drawn for every side: the streams do not depend on what is seen
+            noise = [counter_rng.normal(self._noise_key, 6 * m + 3 * side + i)
+                     for i in range(3)]
+            drop = counter_rng.uniform(self._drop_key, 2 * m + side) < p_drop
             if ideal is None or drop or quality <= 0.0:
                 sides.append(None)
                 continue
@@ -426,12 +484,12 @@ class Camera:
         return self._buffer[0]
 
     def get_state(self) -> dict:
-        """Generator state and latency buffer, as JSON-compatible values."""
+        """Generator position and latency buffer, as JSON-compatible values."""
         buf = [[None if o is None else o._asdict() for o in sides] for sides in self._buffer]
-        return {"rng": copy.deepcopy(self.rng.bit_generator.state), "buffer": buf}
+        return {"count": self.count, "buffer": buf}
 
     def set_state(self, st: dict) -> None:
-        self.rng.bit_generator.state = copy.deepcopy(st["rng"])
+        self.count = int(st["count"])
         self._buffer.clear()
         for sides in st["buffer"]:
             self._buffer.append(tuple(None if o is None else MarkerObservation(**o)
