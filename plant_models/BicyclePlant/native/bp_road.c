@@ -1,0 +1,566 @@
+/* Roads and speed profiles (see bp_road.h; the library: src/lanekeep/road.py). */
+#include "bp_road.h"
+
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+static void say(char *why, size_t n, const char *msg)
+{
+    if (why != NULL && n > 0) {
+        snprintf(why, n, "%s", msg);
+    }
+}
+
+void bp_repr(double v, char *buf, size_t n)
+{
+    char tmp[40], digits[24], out[48];
+    int prec, exp10, nd = 0, neg, k, pos = 0;
+    const char *e;
+    if (buf == NULL || n == 0) {
+        return;
+    }
+    if (isnan(v)) {
+        snprintf(buf, n, "nan");
+        return;
+    }
+    if (isinf(v)) {
+        snprintf(buf, n, v > 0 ? "inf" : "-inf");
+        return;
+    }
+    /* the shortest %.{p-1}e that reads back as v: its digits and decimal exponent */
+    for (prec = 1; prec <= 17; prec++) {
+        snprintf(tmp, sizeof tmp, "%.*e", prec - 1, v);
+        if (strtod(tmp, NULL) == v) {
+            break;
+        }
+    }
+    neg = tmp[0] == '-';
+    for (k = neg; tmp[k] != '\0' && tmp[k] != 'e'; k++) {
+        if (tmp[k] >= '0' && tmp[k] <= '9' && nd < (int)sizeof digits - 1) {
+            digits[nd++] = tmp[k];
+        }
+    }
+    while (nd > 1 && digits[nd - 1] == '0') {
+        nd--;
+    }
+    digits[nd] = '\0';
+    e = strchr(tmp, 'e');
+    exp10 = e != NULL ? atoi(e + 1) : 0;
+    if (neg) {
+        out[pos++] = '-';
+    }
+    if (exp10 < -4 || exp10 >= 16) {          /* Python's repr: scientific */
+        out[pos++] = digits[0];
+        if (nd > 1) {
+            out[pos++] = '.';
+            for (k = 1; k < nd; k++) {
+                out[pos++] = digits[k];
+            }
+        }
+        snprintf(out + pos, sizeof out - (size_t)pos, "e%c%02d", exp10 < 0 ? '-' : '+',
+                 exp10 < 0 ? -exp10 : exp10);
+    } else if (exp10 < 0) {                    /* 0.000ddd */
+        out[pos++] = '0';
+        out[pos++] = '.';
+        for (k = 0; k < -exp10 - 1; k++) {
+            out[pos++] = '0';
+        }
+        for (k = 0; k < nd; k++) {
+            out[pos++] = digits[k];
+        }
+        out[pos] = '\0';
+    } else {                                   /* ddd.ddd, at least one decimal */
+        for (k = 0; k <= exp10; k++) {
+            out[pos++] = k < nd ? digits[k] : '0';
+        }
+        out[pos++] = '.';
+        if (nd > exp10 + 1) {
+            for (k = exp10 + 1; k < nd; k++) {
+                out[pos++] = digits[k];
+            }
+        } else {
+            out[pos++] = '0';
+        }
+        out[pos] = '\0';
+    }
+    snprintf(buf, n, "%s", out);
+}
+
+int bp_check_range(const char *name, double v, double low, double high, int low_open,
+                   int high_open, char *why, size_t nwhy)
+{
+    int lo_ok = isinf(low) && low < 0 ? 1 : (low_open ? v > low : v >= low);
+    int hi_ok = isinf(high) && high > 0 ? 1 : (high_open ? v < high : v <= high);
+    if (isfinite(v) && lo_ok && hi_ok) {
+        return BP_OK;
+    }
+    if (why != NULL && nwhy > 0) {
+        char lo[32], hi[32], val[40];
+        int lo_unb = isinf(low) && low < 0, hi_unb = isinf(high) && high > 0;
+        if (lo_unb) {
+            snprintf(lo, sizeof lo, "-inf");
+        } else {
+            snprintf(lo, sizeof lo, "%g", low);
+        }
+        if (hi_unb) {
+            snprintf(hi, sizeof hi, "inf");
+        } else {
+            snprintf(hi, sizeof hi, "%g", high);
+        }
+        bp_repr(v, val, sizeof val);
+        snprintf(why, nwhy, "%s must lie in %c%s, %s%c, got %s", name == NULL ? "value" : name,
+                 (low_open || lo_unb) ? '(' : '[', lo, hi, (high_open || hi_unb) ? ')' : ']',
+                 val);
+    }
+    return BP_ERANGE;
+}
+
+/* The j with xp[j] <= x < xp[j + 1] (numpy's binary_search_with_guess), for
+ * xp[0] <= x < xp[n - 1]. */
+static int bracket(double x, const double *xp, int n)
+{
+    int lo = 0, hi = n - 1;
+    while (hi - lo > 1) {
+        int mid = lo + (hi - lo) / 2;
+        if (xp[mid] <= x) {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    return lo;
+}
+
+double bp_interp(double x, const double *xp, const double *fp, int n)
+{
+    int j;
+    double slope, r;
+    if (xp == NULL || fp == NULL || n < 1) {
+        return NAN;
+    }
+    if (n == 1) {
+        return fp[0];           /* numpy: left, right and the value are all fp[0] */
+    }
+    if (isnan(x)) {
+        return x;
+    }
+    if (x > xp[n - 1]) {
+        return fp[n - 1];
+    }
+    if (x < xp[0]) {
+        return fp[0];
+    }
+    if (x == xp[n - 1]) {
+        return fp[n - 1];
+    }
+    j = bracket(x, xp, n);
+    if (x == xp[j]) {
+        return fp[j];
+    }
+    slope = (fp[j + 1] - fp[j]) / (xp[j + 1] - xp[j]);
+    r = slope * (x - xp[j]) + fp[j];
+    if (isnan(r)) {
+        r = slope * (x - xp[j + 1]) + fp[j + 1];
+        if (isnan(r) && fp[j] == fp[j + 1]) {
+            r = fp[j];
+        }
+    }
+    return r;
+}
+
+/* The grid's s_i of np.linspace(0, grid_end, grid_n + 1). */
+static double grid_s(const bp_road *road, int i)
+{
+    return i == road->grid_n ? road->grid_end : (double)i * road->grid_step + 0.0;
+}
+
+/* np.interp on the grid (x within [0, grid_end]): the grid is uniform, so the bracket
+ * comes from x / step, corrected to numpy's. */
+static double grid_interp(const bp_road *road, double x, const double *fp)
+{
+    int n = road->grid_n, j;
+    double slope, r, xj, xj1;
+    if (isnan(x)) {
+        return x;
+    }
+    if (x >= road->grid_end) {
+        return fp[n];           /* x > end: right value; x == end: fp[n] */
+    }
+    if (x < 0.0) {
+        return fp[0];
+    }
+    j = (int)(x / road->grid_step);
+    if (j > n - 1) {
+        j = n - 1;
+    }
+    while (j > 0 && grid_s(road, j) > x) {
+        j--;
+    }
+    while (j < n - 1 && grid_s(road, j + 1) <= x) {
+        j++;
+    }
+    xj = grid_s(road, j);
+    xj1 = grid_s(road, j + 1);
+    if (x == xj) {
+        return fp[j];
+    }
+    slope = (fp[j + 1] - fp[j]) / (xj1 - xj);
+    r = slope * (x - xj) + fp[j];
+    if (isnan(r)) {
+        r = slope * (x - xj1) + fp[j + 1];
+        if (isnan(r) && fp[j] == fp[j + 1]) {
+            r = fp[j];
+        }
+    }
+    return r;
+}
+
+/* i = clip(searchsorted(sp, s, side="right") - 1, 0, n - 1). */
+static int segment(const bp_road *road, double s)
+{
+    int lo = 0, hi = road->n;       /* count of sp <= s, by bisection */
+    while (lo < hi) {
+        int mid = lo + (hi - lo) / 2;
+        if (road->s[mid] <= s) {
+            lo = mid + 1;
+        } else {
+            hi = mid;
+        }
+    }
+    lo -= 1;
+    if (lo < 0) {
+        lo = 0;
+    }
+    if (lo > road->n - 1) {
+        lo = road->n - 1;
+    }
+    return lo;
+}
+
+double bp_road_curvature(const bp_road *road, double s)
+{
+    int i, j;
+    double span, w;
+    if (road == NULL || road->n < 1) {
+        return NAN;
+    }
+    i = segment(road, s);
+    j = i + 1 < road->n - 1 ? i + 1 : road->n - 1;
+    span = road->s[j] - road->s[i];
+    w = span > 0 ? (s - road->s[i]) / span : 0.0;
+    if (w < 0.0) {
+        w = 0.0;
+    }
+    if (w > 1.0) {
+        w = 1.0;
+    }
+    if (s < 0) {
+        return road->kappa[0];
+    }
+    return road->kappa[i] + w * (road->kappa[j] - road->kappa[i]);
+}
+
+double bp_road_heading(const bp_road *road, double s)
+{
+    int i, j;
+    double ds, k0, span, slope;
+    if (road == NULL || road->n < 1) {
+        return NAN;
+    }
+    i = segment(road, s);
+    ds = s - road->s[i];
+    k0 = road->kappa[i];
+    j = i + 1 < road->n - 1 ? i + 1 : road->n - 1;
+    span = road->s[j] - road->s[i];
+    slope = (span > 0 && j > i) ? (road->kappa[j] - road->kappa[i]) / span : 0.0;
+    if (j > i ? ds <= span : 1) {
+        return road->cum[i] + k0 * ds + 0.5 * slope * (ds * ds);
+    }
+    return road->cum[j] + road->kappa[j] * (ds - span);
+}
+
+int bp_road_init(bp_road *road, const double *s, const double *kappa, int n, double length,
+                 char *why, size_t nwhy)
+{
+    int i, rc, gn;
+    double stop, step;
+    if (road == NULL || s == NULL || kappa == NULL) {
+        say(why, nwhy, "bp_road_init: NULL argument");
+        return BP_EARG;
+    }
+    if (n < 1 || n > BP_TABLE_MAX) {
+        if (why != NULL && nwhy > 0) {
+            snprintf(why, nwhy, "a road needs 1 to %d breakpoints, got %d", BP_TABLE_MAX, n);
+        }
+        return n < 1 ? BP_ETABLE : BP_ECAP;
+    }
+    for (i = 0; i < n; i++) {
+        if (!isfinite(s[i]) || (i == 0 && s[0] != 0.0) || (i > 0 && s[i] < s[i - 1])) {
+            if (why != NULL && nwhy > 0) {
+                char v[40];
+                bp_repr(s[i], v, sizeof v);
+                snprintf(why, nwhy, "s_points must start at 0 and not decrease, got s[%d] = %s",
+                         i, v);
+            }
+            return BP_ETABLE;
+        }
+        if (!isfinite(kappa[i]) || fabs(kappa[i]) > 1.0) {
+            if (why != NULL && nwhy > 0) {
+                char v[40];
+                bp_repr(kappa[i], v, sizeof v);
+                snprintf(why, nwhy, "kappa_points must be finite with |kappa| <= 1 1/m, got "
+                         "kappa[%d] = %s", i, v);
+            }
+            return BP_ETABLE;
+        }
+    }
+    rc = bp_check_range("length", length, 1.0, 1e6, 0, 0, why, nwhy);
+    if (rc) {
+        return rc;
+    }
+    gn = (int)ceil(length / BP_GRID_DS);
+    if (gn + 1 > BP_GRID_MAX) {
+        if (why != NULL && nwhy > 0) {
+            snprintf(why, nwhy, "road_length %g m needs %d grid points, more than the %d of "
+                     "this build (roads up to %g m)", length, gn + 1, BP_GRID_MAX,
+                     (BP_GRID_MAX - 1) * BP_GRID_DS);
+        }
+        return BP_ECAP;
+    }
+    road->n = n;
+    road->cum[0] = 0.0;
+    for (i = 0; i < n; i++) {
+        road->s[i] = s[i];
+        road->kappa[i] = kappa[i];
+        if (i > 0) {
+            road->cum[i] = road->cum[i - 1]
+                + 0.5 * (kappa[i] + kappa[i - 1]) * (s[i] - s[i - 1]);
+        }
+    }
+    road->length = length;
+    stop = (double)gn * BP_GRID_DS;
+    step = stop / (double)gn;
+    road->grid_n = gn;
+    road->grid_step = step;
+    road->grid_end = stop;
+    /* cumulative_simpson(f, x=s, initial=0), f = cos theta (X) and sin theta (Y): interval
+     * i from the points i, i+1, i+2 (scipy's h1 formula) when i is even and not the last,
+     * else from i+1, i, i-1 (h2, the reversed grid); X, Y hold the running sums. The arrays
+     * first hold f; out[i + 1] overwrites f[i + 1] only after the last use but two, which
+     * are kept in f_im1, f_i. dx[k] = s[k+1] - s[k] as np.diff takes it. */
+    for (i = 0; i <= gn; i++) {
+        double th = bp_road_heading(road, grid_s(road, i));
+        road->X[i] = cos(th);
+        road->Y[i] = sin(th);
+    }
+    {
+        int f;
+        for (f = 0; f < 2; f++) {
+            double *out = f == 0 ? road->X : road->Y;
+            double acc = 0.0, f_im1 = 0.0, f_i = out[0];
+            out[0] = 0.0;
+            for (i = 0; i < gn; i++) {
+                double x21, x32, x31, r31, r32, rr, f1, f2, f3, sub;
+                double f_ip1 = out[i + 1];
+                if (i % 2 == 0 && i < gn - 1) {
+                    x21 = grid_s(road, i + 1) - grid_s(road, i);
+                    x32 = grid_s(road, i + 2) - grid_s(road, i + 1);
+                    f1 = f_i;
+                    f2 = f_ip1;
+                    f3 = out[i + 2];
+                } else {
+                    x21 = grid_s(road, i + 1) - grid_s(road, i);
+                    x32 = grid_s(road, i) - grid_s(road, i - 1);
+                    f1 = f_ip1;
+                    f2 = f_i;
+                    f3 = f_im1;
+                }
+                x31 = x21 + x32;
+                r31 = x21 / x31;
+                r32 = x21 / x32;
+                rr = r31 * r32;
+                sub = x21 / 6 * ((3 - r31) * f1 + (3 + rr + r31) * f2 + (-rr) * f3);
+                acc = acc + sub;
+                f_im1 = f_i;
+                f_i = f_ip1;
+                out[i + 1] = acc;
+            }
+        }
+    }
+    return BP_OK;
+}
+
+int bp_road_straight_then_arc(bp_road *road, double s0, double radius, int direction,
+                              double length, char *why, size_t nwhy)
+{
+    double s[3], k[3], kap;
+    int rc = bp_check_range("road_s0", s0, 0.0, length, 0, 0, why, nwhy);
+    if (rc == BP_OK) {
+        rc = bp_check_range("road_radius", radius, 1.0, INFINITY, 0, 0, why, nwhy);
+    }
+    if (rc) {
+        return rc;
+    }
+    if (direction != 1 && direction != -1) {
+        if (why != NULL && nwhy > 0) {
+            snprintf(why, nwhy, "direction must be +1 (left) or -1 (right), got %d", direction);
+        }
+        return BP_ERANGE;
+    }
+    kap = (double)direction / radius;
+    if (s0 == 0.0) {
+        return bp_road_init(road, &s0, &kap, 1, length, why, nwhy);
+    }
+    s[0] = 0.0; s[1] = s0; s[2] = s0;
+    k[0] = 0.0; k[1] = 0.0; k[2] = kap;
+    return bp_road_init(road, s, k, 3, length, why, nwhy);
+}
+
+int bp_road_clothoid(bp_road *road, double s0, double transition, double radius, int direction,
+                     double length, char *why, size_t nwhy)
+{
+    double s[3], k[3], kap;
+    int rc = bp_check_range("road_s0", s0, 0.0, length, 0, 0, why, nwhy);
+    if (rc == BP_OK) {
+        rc = bp_check_range("transition", transition, 0.0, length, 1, 0, why, nwhy);
+    }
+    if (rc == BP_OK) {
+        rc = bp_check_range("road_radius", radius, 1.0, INFINITY, 0, 0, why, nwhy);
+    }
+    if (rc) {
+        return rc;
+    }
+    if (direction != 1 && direction != -1) {
+        if (why != NULL && nwhy > 0) {
+            snprintf(why, nwhy, "direction must be +1 (left) or -1 (right), got %d", direction);
+        }
+        return BP_ERANGE;
+    }
+    kap = (double)direction / radius;
+    if (s0 == 0.0) {
+        s[0] = 0.0; s[1] = transition;
+        k[0] = 0.0; k[1] = kap;
+        return bp_road_init(road, s, k, 2, length, why, nwhy);
+    }
+    s[0] = 0.0; s[1] = s0; s[2] = s0 + transition;
+    k[0] = 0.0; k[1] = 0.0; k[2] = kap;
+    return bp_road_init(road, s, k, 3, length, why, nwhy);
+}
+
+int bp_road_point(const bp_road *road, double s, double *X, double *Y, double *theta)
+{
+    if (road == NULL || X == NULL || Y == NULL || theta == NULL) {
+        return BP_EARG;
+    }
+    if (!(0.0 <= s && s <= road->grid_end)) {
+        return BP_ERANGE;
+    }
+    *X = grid_interp(road, s, road->X);
+    *Y = grid_interp(road, s, road->Y);
+    *theta = bp_road_heading(road, s);
+    return BP_OK;
+}
+
+void bp_road_point_clipped(const bp_road *road, double s, double *X, double *Y, double *theta)
+{
+    if (road == NULL || X == NULL || Y == NULL || theta == NULL) {
+        return;
+    }
+    if (s < 0.0) {              /* np.clip */
+        s = 0.0;
+    }
+    if (s > road->grid_end) {
+        s = road->grid_end;
+    }
+    *X = grid_interp(road, s, road->X);
+    *Y = grid_interp(road, s, road->Y);
+    *theta = bp_road_heading(road, s);
+}
+
+void bp_road_project(const bp_road *road, double X, double Y, double s_guess, double *s_out,
+                     double *e_y_out, double *theta_out)
+{
+    double s = s_guess, cx, cy, th, e_y;
+    int it;
+    if (road == NULL || s_out == NULL || e_y_out == NULL || theta_out == NULL) {
+        return;
+    }
+    for (it = 0; it < 20; it++) {
+        double dx, dy, along, k, den, ds;
+        double sc = s > 0.0 ? s : 0.0;
+        sc = sc < road->grid_end ? sc : road->grid_end;
+        bp_road_point(road, sc, &cx, &cy, &th);
+        dx = X - cx;
+        dy = Y - cy;
+        along = dx * cos(th) + dy * sin(th);
+        e_y = -dx * sin(th) + dy * cos(th);
+        k = bp_road_curvature(road, s);
+        den = 1.0 - k * e_y;
+        ds = along / (den > 0.1 ? den : 0.1);
+        s += ds;
+        if (fabs(ds) < 1e-10) {
+            break;
+        }
+    }
+    {
+        double sc = s > 0.0 ? s : 0.0;
+        sc = sc < road->grid_end ? sc : road->grid_end;
+        bp_road_point(road, sc, &cx, &cy, &th);
+    }
+    *s_out = s;
+    *e_y_out = -(X - cx) * sin(th) + (Y - cy) * cos(th);
+    *theta_out = th;
+}
+
+int bp_speed_init(bp_speed *sp, double vx0, double scale, int over_distance, const double *x,
+                  const double *v, int n, char *why, size_t nwhy)
+{
+    int i, rc;
+    if (sp == NULL || (n > 0 && (x == NULL || v == NULL))) {
+        say(why, nwhy, "bp_speed_init: NULL argument");
+        return BP_EARG;
+    }
+    rc = bp_check_range("vx0", vx0, 0.0, 100.0, 0, 0, why, nwhy);
+    if (rc == BP_OK) {
+        rc = bp_check_range("speed_scale", scale, 0.0, 10.0, 1, 0, why, nwhy);
+    }
+    if (rc) {
+        return rc;
+    }
+    if (n < 0 || n > BP_TABLE_MAX) {
+        if (why != NULL && nwhy > 0) {
+            snprintf(why, nwhy, "a speed table holds at most %d rows, got %d", BP_TABLE_MAX, n);
+        }
+        return BP_ECAP;
+    }
+    for (i = 0; i < n; i++) {
+        if (!isfinite(x[i]) || !isfinite(v[i]) || (i > 0 && !(x[i] > x[i - 1]))
+            || v[i] < 0 || v[i] > 100) {
+            say(why, nwhy, "speed table must have increasing abscissae and speeds in "
+                "[0, 100] m/s");
+            return BP_ETABLE;
+        }
+    }
+    sp->vx0 = vx0;
+    sp->scale = scale;
+    sp->over_distance = over_distance ? 1 : 0;
+    sp->n = n;
+    for (i = 0; i < n; i++) {
+        sp->x[i] = x[i];
+        sp->v[i] = v[i];
+    }
+    return BP_OK;
+}
+
+double bp_speed_at(const bp_speed *sp, double t, double s)
+{
+    if (sp == NULL) {
+        return NAN;
+    }
+    if (sp->n == 0) {
+        return sp->vx0 * sp->scale;
+    }
+    return bp_interp(sp->over_distance ? s : t, sp->x, sp->v, sp->n) * sp->scale;
+}
