@@ -257,18 +257,22 @@ def test_every_output_equals_the_library(lib, label, values, duration, kw):
     assert not bad, f"{label}: outputs differ by more than {TOL}: {bad}"
 
 
-def test_speed_over_time_and_outages_on_the_paper_road(lib, tmp_path):
-    """A speed table over time (header t,vx) and an outage table written here."""
-    (tmp_path / "speed.csv").write_text("t,vx\n0,12\n5,22.5\n9,8\n20,15\n")
+@pytest.mark.parametrize("model", [0, 1])
+@pytest.mark.parametrize("dt,latency", [(0.04, 0.08), (0.02, 0.05)])
+def test_speed_over_time_stop_and_go_and_outages(lib, tmp_path, model, dt, latency):
+    """A speed table over time (header t,vx) through standstill and creeping (the kinematic
+    branch of model 1 below 0.5 m/s, RK4 with hundreds of sub-steps just above), an outage
+    table written here, another dt (latency 0.05 / 0.02 = 2.5 samples: half to even)."""
+    (tmp_path / "speed.csv").write_text("t,vx\n0,0\n1,0.3\n2.5,0.45\n3,0.7\n6,22.5\n9,8\n"
+                                        "14,15\n")
     (tmp_path / "out.csv").write_text("s_start,s_end,quality\n# stretches\n"
                                       "30,60,0.5\n80,95,0\n150,170,0.2\n")
-    for model in (0, 1):
-        values = {"model": model, "speed_table": str(tmp_path / "speed.csv"),
-                  "outage_table": str(tmp_path / "out.csv"), **NOISY}
-        worst = compare(lib, values, 15.0)
-        for k in ("_seen", "_steps", "_end_ey"):
-            worst.pop(k)
-        assert max(worst.values()) <= TOL, worst
+    values = {"model": model, "speed_table": str(tmp_path / "speed.csv"),
+              "outage_table": str(tmp_path / "out.csv"), **NOISY, "dt": dt, "latency": latency}
+    worst = compare(lib, values, 14.0)
+    for k in ("_seen", "_steps", "_end_ey"):
+        worst.pop(k)
+    assert max(worst.values()) <= TOL, worst
 
 
 def test_state_copy_restores_exactly(lib):
