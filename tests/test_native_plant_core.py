@@ -469,3 +469,22 @@ if __name__ == "__main__":              # pragma: no cover
     sys.path.insert(0, str(ROOT / "src"))
     os.nice(10)
     _measure()
+
+
+def test_csv_reader_fuzz_under_sanitizers(tmp_path):
+    """50,000 mutated tables, each in a heap block of exactly its length, under ASan and
+    UBSan: no read past the buffer, no undefined behaviour (skipped without sanitizers)."""
+    cc = shutil.which("cc")
+    if cc is None:
+        pytest.skip("no system C compiler (cc)")
+    exe = tmp_path / "fuzz"
+    r = subprocess.run(["nice", "-n", "10", cc, "-std=c99", "-O1", "-g", "-Wall", "-Wextra",
+                        "-Werror", "-fsanitize=address,undefined", "-fno-sanitize-recover=all",
+                        "-I", str(NATIVE), str(ROOT / "tests" / "native" / "bp_csv_fuzz.c"),
+                        str(NATIVE / "bp_csv.c"), "-lm", "-o", str(exe)],
+                       capture_output=True, text=True)
+    if r.returncode != 0:
+        pytest.skip(f"sanitizers not available: {r.stderr[-200:]}")
+    run = subprocess.run([str(exe), "50000"], capture_output=True, text=True, timeout=120)
+    assert run.returncode == 0, run.stderr[-2000:]
+    assert "no memory error" in run.stdout

@@ -401,7 +401,7 @@ static void error_model(const bp_params *p, double vx, double Ao[4][4], double B
  * column [0, 1/m, 0, 0]) by a 5 x 5 one, cached at the last vx. */
 static void zoh(bp_model *m, double vx)
 {
-    double Ao[4][4], Bo[4], Do[4], M[36], E6[36];
+    double Ao[4][4], Bo[4], Do[4], M[36], E6[36] = {0.0};
     int i, j;
     if (m->zoh_vx == vx) {
         return;
@@ -427,6 +427,7 @@ static void zoh(bp_model *m, double vx)
     if (m->p.lateral_force != 0.0) {
         double M5[25], E5[25];
         memset(M5, 0, sizeof M5);
+        memset(E5, 0, sizeof E5);
         for (i = 0; i < 4; i++) {
             for (j = 0; j < 4; j++) {
                 M5[i * 5 + j] = Ao[i][j] * m->p.dt;

@@ -482,7 +482,7 @@ void bp_road_point_clipped(const bp_road *road, double s, double *X, double *Y, 
 void bp_road_project(const bp_road *road, double X, double Y, double s_guess, double *s_out,
                      double *e_y_out, double *theta_out)
 {
-    double s = s_guess, cx, cy, th, e_y;
+    double s = s_guess, cx = NAN, cy = NAN, th = NAN, e_y;
     int it;
     if (road == NULL || s_out == NULL || e_y_out == NULL || theta_out == NULL) {
         return;
