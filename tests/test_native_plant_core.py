@@ -488,3 +488,11 @@ def test_csv_reader_fuzz_under_sanitizers(tmp_path):
     run = subprocess.run([str(exe), "50000"], capture_output=True, text=True, timeout=120)
     assert run.returncode == 0, run.stderr[-2000:]
     assert "no memory error" in run.stdout
+
+
+def test_the_core_covers_every_output_of_the_plant_fmu(lib):
+    """The outputs come from the variable table, not from the C code's own list."""
+    from lanekeep.fmi_vars import N_MAX, PLANT_VARIABLES
+    names = [lib.bp_output_name(k).decode() for k in range(lib.bp_sizeof_outputs() // 8)]
+    assert sorted(names) == sorted(v.name for v in PLANT_VARIABLES if v.kind == "output")
+    assert f"c_preview[{N_MAX}]" in names and lib.bp_output_name(len(names)) is None
