@@ -1,5 +1,6 @@
 # make demo : build the FMUs and SSP, run the paper's scenario, write plots and a summary
-# make test : run the test suite
+# make test : run the test suite (fast: under a minute)
+# make test-slow / test-all / lint : the slow end-to-end tests / everything / ruff + mypy
 # Each target bootstraps .venv from nothing with the pinned versions of requirements.lock.
 
 PYTHON ?= python3
@@ -7,7 +8,7 @@ VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 
-.PHONY: demo test bench clean venv
+.PHONY: demo test test-slow test-all lint bench clean venv
 
 venv: $(STAMP)
 
@@ -25,7 +26,17 @@ demo: $(STAMP)
 	@echo "demo: see out/paper/summary.md, out/paper/*.png, out/simulate/ and dist/"
 
 test: $(STAMP)
+	$(PY) -m pytest -q -m "not slow"
+
+test-slow: $(STAMP)
+	$(PY) -m pytest -q -m slow
+
+test-all: $(STAMP)
 	$(PY) -m pytest -q
+
+lint: $(STAMP)
+	$(PY) -m ruff check
+	$(PY) -m mypy
 
 bench: $(STAMP)
 	$(PY) bench/gains.py

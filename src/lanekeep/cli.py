@@ -95,6 +95,35 @@ def _cmd_report(args) -> int:
     return 0
 
 
+def _cmd_design(args) -> int:
+    from dataclasses import replace
+    from pathlib import Path
+
+    from lanekeep.control.controller import Tuning
+    from lanekeep.study.design import design_report, markdown, plot
+
+    tuning = Tuning()
+    if args.q is not None:
+        tuning = replace(tuning, q=tuple(float(v) for v in args.q.split(",")))
+    if args.R is not None:
+        tuning = replace(tuning, R=args.R)
+    if args.N is not None:
+        tuning = replace(tuning, N=args.N)
+    from lanekeep.control.controller import Setup
+    tuning.validate(Setup().N_max)
+    speeds = None if args.speeds is None else [float(v) for v in args.speeds.split(",")]
+    points = design_report(tuning=tuning, speeds=speeds)
+    text = markdown(points, tuning)
+    print(text, end="")
+    if args.out:
+        out = Path(args.out)
+        out.mkdir(parents=True, exist_ok=True)
+        (out / "design.md").write_text(text)
+        plot(points, out / "design.png")
+        print(f"wrote {out / 'design.md'} and {out / 'design.png'}")
+    return 0
+
+
 def _positive_seconds(text: str) -> float:
     """argparse type: a finite time > 0 in seconds."""
     try:
@@ -117,6 +146,15 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--ssp", default=None,
                     help="run Fig. 6 through this SSP package (FMUs) instead of in-process")
     sp.set_defaults(func=_cmd_paper)
+
+    sp = sub.add_parser("design", help="gains, closed-loop poles, damping and stability "
+                        "margins of a tuning over the speed grid (python-control)")
+    sp.add_argument("--q", default=None, help="diagonal of Q, 4 comma-separated weights")
+    sp.add_argument("--R", type=float, default=None, help="steering weight")
+    sp.add_argument("--N", type=int, default=None, help="preview steps")
+    sp.add_argument("--speeds", default=None, help="comma-separated m/s (default 5, 10, ... 45)")
+    sp.add_argument("--out", default=None, help="also write design.md and design.png here")
+    sp.set_defaults(func=_cmd_design)
 
     sp = sub.add_parser("simulate", help="run an SSP package with the FMPy orchestrator")
     sp.add_argument("ssp", help="the .ssp package (e.g. dist/LaneKeeping.ssp)")

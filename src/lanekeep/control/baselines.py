@@ -161,7 +161,7 @@ class CBFQPSafeguard:
     def reset(self) -> None:
         self.last_slack = 0.0
 
-    def __call__(self, d_star: float, ctx: StepContext) -> SafeguardResult:
+    def __call__(self, delta_star: float, ctx: StepContext) -> SafeguardResult:
         s = ctx.setup
         b, phi_hat, h = ctx.barrier.constraint(ctx.x, ctx.vx, ctx.c_now, s.vehicle, s.dt)
         step = s.delta_rate_max * s.dt
@@ -169,14 +169,14 @@ class CBFQPSafeguard:
         hi = min(s.delta_max, ctx.delta_prev + step)
         nb = abs(b) if abs(b) > 1e-9 else 1.0       # the barrier row in rad: b/|b|, Phi/|b|
         # entry 0 of the constraint matrix (row 0, column 0, CSC order) is b/|b|
-        self._prob.update(q=np.array([-2.0 * d_star, RHO]), Ax=np.array([b / nb]),
+        self._prob.update(q=np.array([-2.0 * delta_star, RHO]), Ax=np.array([b / nb]),
                           Ax_idx=np.array([0]), l=np.array([-np.inf, lo, 0.0]),
                           u=np.array([phi_hat / nb, hi, np.inf]))
         res = self._prob.solve(raise_error=False)
         if not _solved(res):
             ctx.messages.append(f"CBF-QP not solved ({res.info.status}): closed-form barrier "
                                 "used")
-            return self._closed(d_star, ctx)
+            return self._closed(delta_star, ctx)
         d, slack = float(res.x[0]), float(max(res.x[1], 0.0))
         self.last_slack = slack
         if slack > 1e-9:
@@ -184,8 +184,8 @@ class CBFQPSafeguard:
                                 f"{slack:.3g}")
         bound = phi_hat / b if b != 0.0 else math.inf
         # an intervention changes the command by more than the solver's tolerance
-        active = bool(abs(d - d_star) > SOLVER_TOL or slack > 1e-9)
-        return SafeguardResult(h, bound, active, d if active else d_star)
+        active = bool(abs(d - delta_star) > SOLVER_TOL or slack > 1e-9)
+        return SafeguardResult(h, bound, active, d if active else delta_star)
 
 
 LAWS = ("preview", "pd", "mpc")

@@ -281,7 +281,8 @@ class LaneKeepingController:
         self._c_last = 0.0
         self._lost_time = 0.0
         self._lag = self.setup.latency_steps
-        self._kb_of, self._kb = None, (0.0, 0.0, 0.0, 0.0)   # the array K_b; it as floats
+        self._kb_of: np.ndarray | None = None             # the array K_b ...
+        self._kb = (0.0, 0.0, 0.0, 0.0)                   # ... and it as floats
         self._rates: deque = deque(maxlen=self._lag or None)
         self.law.reset()
         self.safeguard.reset()
@@ -299,7 +300,8 @@ class LaneKeepingController:
         t["q"] = tuple(t["q"])
         self.retune(Tuning(**t))
         self._delta_prev = float(state["delta_prev"])
-        self._x = tuple(float(v) for v in state["x"])
+        e_y, de_y, e_phi, de_phi = (float(v) for v in state["x"])
+        self._x = (e_y, de_y, e_phi, de_phi)
         self._c_last = float(state["c_last"])
         self._lost_time = float(state["lost_time"])
         self._fusion.width = float(state["width"])

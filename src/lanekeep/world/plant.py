@@ -115,6 +115,10 @@ class Plant:
         self.vehicle, self.road, self.speed = vehicle, road, speed
         self.dt = check_range("dt", dt, 1e-4, 1.0)
 
+    def outputs(self) -> PlantOutputs:
+        """The plant's outputs now (each model implements it)."""
+        raise NotImplementedError
+
     def curvature_preview(self, n: int, dt: float | None = None,
                           out: PlantOutputs | None = None) -> np.ndarray:
         """Curvature samples :math:`\\kappa(s + v_x\\Delta\\tau j)`, j = 0 ... n-1 (``out``:
@@ -440,7 +444,7 @@ class Camera:
         cy = out.Y + p.d_s * math.sin(out.psi)
         ss = out.s + np.arange(-2.0, p.range + 5.0, 0.5)
         X, Y, th = road.points(ss)
-        res = []
+        res: list[tuple[float, float, float, float] | None] = []
         for sgn in (1, -1):
             mx, my = X - sgn * half * np.sin(th), Y + sgn * half * np.cos(th)
             lx = (mx - cx) * math.cos(out.psi) + (my - cy) * math.sin(out.psi)
@@ -470,7 +474,7 @@ class Camera:
         for s0, s1, q in p.outages:
             if s0 <= s <= s1:
                 quality = min(quality, q)
-        sides = []
+        sides: list[MarkerObservation | None] = []
         # faded markers (0 < quality < 1): noise / quality, dropout 1 - (1 - dropout) quality
         p_drop = 1.0 - (1.0 - p.dropout) * quality
         gain = 1.0 / quality if quality > 0.0 else 0.0

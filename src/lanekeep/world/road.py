@@ -50,7 +50,7 @@ class Road:
     s_points: tuple[float, ...]
     kappa_points: tuple[float, ...]
     length: float = 3000.0
-    _grid: dict | None = field(default=None, init=False, repr=False, compare=False, hash=False)
+    _grid: dict = field(default_factory=dict, init=False, repr=False, compare=False, hash=False)
 
     def __post_init__(self) -> None:
         s = np.asarray(self.s_points, dtype=float)
