@@ -41,7 +41,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from lanekeep.control.vehicle import VehicleParams
+from lanekeep.control.vehicle import VehicleParams, continuous_error_model
 from lanekeep.errors import DimensionError, ParameterError, check_range
 
 
@@ -149,16 +149,15 @@ class SafetyBarrier:
 
     @staticmethod
     def _rows(vx: float, vehicle: VehicleParams, dt: float) -> tuple[float, ...]:
-        """Rows 2 and 4 of :math:`A_o`, :math:`B_o`, :math:`D_o` (Eq. 6) at ``vx``."""
+        """Rows 2 and 4 of :math:`A_o`, :math:`B_o`, :math:`D_o` (Eq. 6, from
+        :func:`~lanekeep.control.vehicle.continuous_error_model`) at ``vx``."""
         if not dt > 0.0:
             raise ParameterError(f"dt must lie in (0, inf), got {dt!r}")
         if not vx > 0.0 or not math.isfinite(vx):
             raise ParameterError(f"vx must lie in (0, inf), got {vx!r}")
-        m, Iz = vehicle.m, vehicle.Iz
-        s1, s2, s3 = vehicle.sigma
-        return (-s1 / (m * vx), s1 / m, s2 / (m * vx), s2 / (Iz * vx), -s2 / Iz, s3 / (Iz * vx),
-                2.0 * vehicle.Caf / m, 2.0 * vehicle.lf * vehicle.Caf / Iz, s2 / m - vx * vx,
-                s3 / Iz)
+        Ao, Bo, Do = continuous_error_model(vehicle, vx)
+        return (*Ao[1, 1:].tolist(), *Ao[3, 1:].tolist(), float(Bo[1]), float(Bo[3]),
+                float(Do[1]), float(Do[3]))
 
     def supervise(self, delta_star: float, x, vx: float, c_R: float, vehicle: VehicleParams,
                   dt: float) -> BarrierResult:

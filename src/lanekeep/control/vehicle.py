@@ -118,7 +118,7 @@ def continuous_error_model(vehicle: VehicleParams, vx: float
         [0.0, s2 / (Iz * vx), -s2 / Iz, s3 / (Iz * vx)],
     ])
     Bo = np.array([0.0, 2.0 * vehicle.Caf / m, 0.0, 2.0 * lf * vehicle.Caf / Iz])
-    Do = np.array([0.0, s2 / m - vx ** 2, 0.0, s3 / Iz])
+    Do = np.array([0.0, s2 / m - vx * vx, 0.0, s3 / Iz])   # vx * vx: correctly rounded, as C
     return Ao, Bo, Do
 
 
