@@ -26,8 +26,10 @@ from lanekeep.study.cases import CONTROLLER_SETS
 from lanekeep.study.paper import paper_scenario
 from lanekeep.study.sweep import duration, plan, plant_parameters
 from lanekeep.system.cosim import CoSimulation
-from lanekeep.world.plant import Camera, CameraParams, LinearErrorPlant, SpeedProfile
+from lanekeep.world.camera import Camera, CameraParams
+from lanekeep.world.plant import LinearErrorPlant
 from lanekeep.world.road import straight_then_arc
+from lanekeep.world.speed import SpeedProfile
 
 ROOT = Path(__file__).resolve().parents[1]
 PD_BARRIER = dict(preview_enabled=False, barrier_enabled=True)

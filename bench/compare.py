@@ -21,7 +21,7 @@ import numpy as np
 from lanekeep.control.baselines import make_controller
 from lanekeep.sim.loop import run_closed_loop
 from lanekeep.study.scenarios import SCENARIOS
-from lanekeep.world.plant import Camera
+from lanekeep.world.camera import Camera
 
 LAWS = ("preview", "pd", "mpc")
 GUARDS = ("none", "closed_form", "qp")

@@ -20,7 +20,7 @@ from lanekeep.control.lane import MarkerObservation
 from lanekeep.control.preview import design_preview
 from lanekeep.errors import ParameterError
 from lanekeep.sim.loop import Scenario, simulate
-from lanekeep.world.plant import CameraParams
+from lanekeep.world.camera import CameraParams
 
 
 def meas(ey=0.0, ephi=0.0, c=0.0, vx=20.0, r=0.0, vy=0.0, N=101, left=True, right=True):
@@ -144,7 +144,7 @@ def test_known_latency_is_compensated():
     from dataclasses import replace
 
     from lanekeep.study.scenarios import get
-    from lanekeep.world.plant import CameraParams
+    from lanekeep.world.camera import CameraParams
     base = get("paper").library_scenario()
     cam = CameraParams(latency=0.08, noise_ey=0.01, noise_ephi=0.001, noise_c=4e-5,
                        dropout=0.1, seed=3)

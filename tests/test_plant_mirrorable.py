@@ -9,8 +9,10 @@ import pytest
 
 from lanekeep.control.vehicle import VehicleParams
 from lanekeep.world import counter_rng, lsq
-from lanekeep.world.plant import BicyclePlant, Camera, CameraParams, SpeedProfile
+from lanekeep.world.camera import Camera, CameraParams
+from lanekeep.world.plant import BicyclePlant
 from lanekeep.world.road import straight_then_arc
+from lanekeep.world.speed import SpeedProfile
 
 
 def test_line_fit_equals_polyfit(rng):

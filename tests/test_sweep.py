@@ -13,7 +13,7 @@ from lanekeep.errors import ParameterError
 from lanekeep.sim.loop import simulate
 from lanekeep.study import scenarios
 from lanekeep.study.sweep import FACTORS, local_cluster, plan, run_sweep
-from lanekeep.world.plant import CameraParams
+from lanekeep.world.camera import CameraParams
 
 #: On the nominal model (model 0, the controller's design model) with exact sensors, the
 #: barrier keeps |e_y| within e_ym up to this margin: the Taylor step of Eq. (29) is

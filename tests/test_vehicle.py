@@ -9,8 +9,9 @@ from scipy.integrate import quad_vec
 
 from lanekeep.control.vehicle import VehicleParams, continuous_error_model, discrete_error_model
 from lanekeep.errors import ParameterError
-from lanekeep.world.plant import BicyclePlant, SpeedProfile
+from lanekeep.world.plant import BicyclePlant
 from lanekeep.world.road import straight_then_arc
+from lanekeep.world.speed import SpeedProfile
 
 
 @pytest.mark.parametrize("vx", [5.0, 20.0, 35.0])

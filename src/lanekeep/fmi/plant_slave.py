@@ -16,15 +16,10 @@ from pythonfmu.enums import Fmi2Status
 from lanekeep.errors import FileFormatError, ParameterError
 from lanekeep.fmi.slave import SpecSlave
 from lanekeep.fmi.variables import N_MAX, PLANT_VARIABLES
-from lanekeep.world.plant import (
-    BicyclePlant,
-    Camera,
-    CameraParams,
-    LinearErrorPlant,
-    PlantModel,
-    SpeedProfile,
-)
+from lanekeep.world.camera import Camera, CameraParams
+from lanekeep.world.plant import BicyclePlant, LinearErrorPlant, PlantModel
 from lanekeep.world.road import RoadType, clothoid, straight_then_arc, tabulated
+from lanekeep.world.speed import SpeedProfile
 
 
 def read_table(path, columns: tuple[str, ...]) -> tuple[np.ndarray, ...]:

@@ -20,8 +20,10 @@ from lanekeep.control.lane import MarkerObservation
 from lanekeep.control.vehicle import VehicleParams
 from lanekeep.fmi.variables import N_MAX
 from lanekeep.sim.loop import Scenario, simulate
-from lanekeep.world.plant import Camera, CameraParams, LinearErrorPlant, SpeedProfile
+from lanekeep.world.camera import Camera, CameraParams
+from lanekeep.world.plant import LinearErrorPlant
 from lanekeep.world.road import straight_then_arc
+from lanekeep.world.speed import SpeedProfile
 
 DT = 0.04
 STOP = 10.0

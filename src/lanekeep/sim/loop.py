@@ -21,15 +21,10 @@ import pandas as pd
 
 from lanekeep.control.controller import LaneKeepingController, Measurement, Setup, Tuning
 from lanekeep.errors import ParameterError
-from lanekeep.world.plant import (
-    BicyclePlant,
-    Camera,
-    CameraParams,
-    LinearErrorPlant,
-    PlantModel,
-    SpeedProfile,
-)
+from lanekeep.world.camera import Camera, CameraParams
+from lanekeep.world.plant import BicyclePlant, LinearErrorPlant, PlantModel
 from lanekeep.world.road import Road, straight_then_arc
+from lanekeep.world.speed import SpeedProfile
 
 #: Columns of a closed-loop record, in order.
 COLUMNS = ("time", "s", "curvature", "true_e_y", "true_e_phi", "vx", "yaw_rate", "vy", "X", "Y",

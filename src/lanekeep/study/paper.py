@@ -19,8 +19,8 @@ from lanekeep.control.preview import design_preview
 from lanekeep.control.vehicle import VehicleParams
 from lanekeep.sim.loop import Scenario, simulate
 from lanekeep.study.cases import CONTROLLER_CASES, FIG6_CASES, PAPER_TUNING
-from lanekeep.world.plant import SpeedProfile
 from lanekeep.world.road import straight_then_arc
+from lanekeep.world.speed import SpeedProfile
 
 
 def paper_scenario(stop_time: float = 20.0) -> Scenario:

@@ -125,8 +125,9 @@ class ScenarioSpec:
     def library_scenario(self, **overrides):
         """The same scenario for the in-process loop (:func:`lanekeep.sim.loop.simulate`)."""
         from lanekeep.sim.loop import Scenario
-        from lanekeep.world.plant import CameraParams, SpeedProfile
+        from lanekeep.world.camera import CameraParams
         from lanekeep.world.road import straight_then_arc, tabulated
+        from lanekeep.world.speed import SpeedProfile
 
         if self.straight_then_arc:
             road = straight_then_arc(*self.straight_then_arc)

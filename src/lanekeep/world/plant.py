@@ -14,7 +14,7 @@ jumps by :math:`v_x \Delta c_R`, whereas the bicycle's yaw rate is continuous. O
 the paper's road (a step from straight to R = 200 m) the bicycle therefore tracks
 the curve entry better than model 0 with the same gains.
 
-Both expose :class:`PlantOutputs`; :class:`Camera` turns them into marker
+Both expose :class:`PlantOutputs`; :class:`~lanekeep.world.camera.Camera` turns them into marker
 polynomials (Eq. 1) with seeded noise, latency and dropout, and
 :meth:`Plant.curvature_preview` gives the curvature samples
 :math:`c_R(k+j) = \kappa(s + v_x \Delta\tau j)` for the controller's preview.
@@ -23,7 +23,6 @@ polynomials (Eq. 1) with seeded noise, latency and dropout, and
 from __future__ import annotations
 
 import math
-from collections import deque
 from dataclasses import dataclass
 from enum import IntEnum
 
@@ -31,11 +30,10 @@ import numpy as np
 import scipy.linalg
 from scipy.integrate import solve_ivp
 
-from lanekeep.control.lane import MarkerObservation
 from lanekeep.control.vehicle import VehicleParams, continuous_error_model, discrete_error_model
 from lanekeep.errors import ParameterError, check_range
-from lanekeep.world import counter_rng, lsq
 from lanekeep.world.road import Road
+from lanekeep.world.speed import SpeedProfile
 
 
 class PlantModel(IntEnum):
@@ -43,50 +41,6 @@ class PlantModel(IntEnum):
 
     LINEAR_ERROR = 0   #: the paper's error dynamics, Eq. (6), exact ZOH (:class:`LinearErrorPlant`)
     BICYCLE = 1        #: dynamic bicycle in the global frame (:class:`BicyclePlant`)
-
-
-@dataclass(frozen=True)
-class SpeedProfile:
-    """Speed: constant ``vx0``, or a piecewise-linear table over time or over distance.
-
-    Attributes
-    ----------
-    vx0 : float
-        Constant speed (no table), m/s.
-    t_points, v_points : tuple of float
-        The table: abscissae (s of time, or m of distance) and speeds (m/s).
-    over : {"time", "distance"}
-        What the table's abscissae are.
-    scale : float
-        Factor on every speed (a sweep factor).
-    """
-
-    vx0: float = 20.0
-    t_points: tuple[float, ...] = ()
-    v_points: tuple[float, ...] = ()
-    over: str = "time"
-    scale: float = 1.0
-
-    def __post_init__(self) -> None:
-        check_range("vx0", self.vx0, 0.0, 100.0)
-        check_range("speed_scale", self.scale, 0.0, 10.0, low_open=True)
-        if self.over not in ("time", "distance"):
-            raise ParameterError(f"speed table over must be 'time' or 'distance', got "
-                                 f"{self.over!r}")
-        if len(self.t_points) != len(self.v_points):
-            raise ParameterError("speed table t_points and v_points must have the same length, "
-                                 f"got {len(self.t_points)} and {len(self.v_points)}")
-        if self.t_points and (np.any(np.diff(self.t_points) <= 0)
-                              or min(self.v_points) < 0 or max(self.v_points) > 100):
-            raise ParameterError("speed table must have increasing abscissae and speeds in "
-                                 "[0, 100] m/s")
-
-    def at(self, t: float, s: float = 0.0) -> float:
-        """Speed at time ``t`` (s) and distance ``s`` (m)."""
-        if not self.t_points:
-            return self.vx0 * self.scale
-        x = t if self.over == "time" else s
-        return float(np.interp(x, self.t_points, self.v_points)) * self.scale
 
 
 @dataclass(frozen=True)
@@ -109,6 +63,10 @@ class PlantOutputs:
 
 class Plant:
     """Common part of the plant models (road, speed, time, preview)."""
+
+    #: Whether the model has a global pose (X, Y, psi) the camera can sample the lane
+    #: from; without one the camera fits the road ahead from the error state.
+    has_global_pose: bool = False
 
     def __init__(self, vehicle: VehicleParams, road: Road, speed: SpeedProfile, dt: float
                  ) -> None:
@@ -240,6 +198,8 @@ class BicyclePlant(Plant):
     up to 1.2e-8 m.
     """
 
+    has_global_pose = True
+
     def __init__(self, vehicle: VehicleParams, road: Road, speed: SpeedProfile,
                  dt: float = 0.04, ey0: float = 0.0, ephi0: float = 0.0,
                  lateral_force: float = 0.0, integrator: str = "rk4") -> None:
@@ -339,171 +299,3 @@ class BicyclePlant(Plant):
         self._update_projection()
 
 
-#: The camera sees a marker point only inside its horizontal field of view, +-25 deg
-#: (plus 2.5 m at the lens, so both markers are seen at the bottom of the image): in a
-#: tight turn the marker leaves the image, and the fitted range shrinks as in a real camera.
-FOV_TAN = math.tan(math.radians(25.0))
-#: The cubic of Eq. (1) is fitted only to at least this many points spanning this far, m.
-MIN_FIT_POINTS, MIN_FIT_SPAN = 8, 5.0
-
-
-@dataclass(frozen=True)
-class CameraParams:
-    """Camera model parameters.
-
-    Attributes
-    ----------
-    lane_width : float
-        Distance between the markers, m.
-    d_s : float
-        Camera position ahead of the c.g., m.
-    range : float
-        Distance over which the marker polynomial is fitted, m.
-    noise_ey, noise_ephi, noise_c : float
-        Standard deviations of white noise on offset (m), heading (rad), curvature (1/m).
-    latency : float
-        Delay of the measurement, s (rounded to whole steps).
-    dropout : float
-        Probability that a side is not detected in a step.
-    outages : tuple of (s_start, s_end, quality)
-        Stretches of road with faded (0 < quality < 1: noise divided by the quality,
-        dropout raised to 1 - (1 - dropout) quality) or absent (quality 0) markers.
-    seed : int
-        Seed of the noise and dropout generator.
-    """
-
-    lane_width: float = 3.6
-    d_s: float = 0.4
-    range: float = 40.0
-    noise_ey: float = 0.0
-    noise_ephi: float = 0.0
-    noise_c: float = 0.0
-    latency: float = 0.0
-    dropout: float = 0.0
-    outages: tuple[tuple[float, float, float], ...] = ()
-    seed: int = 0
-
-    def __post_init__(self) -> None:
-        check_range("lane_width", self.lane_width, 1.0, 10.0)
-        check_range("camera_range", self.range, 5.0, 200.0)
-        for n in ("noise_ey", "noise_ephi", "noise_c"):
-            check_range(n, getattr(self, n), 0.0, 1.0)
-        check_range("latency", self.latency, 0.0, 1.0)
-        check_range("dropout", self.dropout, 0.0, 1.0)
-
-
-class Camera:
-    """Marker polynomials (Eq. 1) seen from the plant, with noise, latency and dropout.
-
-    For :class:`BicyclePlant` each marker (centre line shifted by half the lane
-    width) is sampled every 0.5 m in the camera frame; offset and heading
-    (:math:`\\hat e_y, \\hat e_\\varphi`) are the line through the points within 1 m
-    of the lens, and :math:`\\hat c_R, \\dot{\\hat c}_R` the least-squares cubic terms of
-    Eq. (1) over the points in view (range and a +-25 deg field of view). For
-    :class:`LinearErrorPlant`
-    there is no global pose to sample: offset and heading follow from the error
-    state (:math:`\\hat e_y = -e_y - d_s e_\\varphi \\pm w/2`,
-    :math:`\\hat e_\\varphi = -e_\\varphi`), and curvature and its rate are the
-    least-squares line through :math:`\\kappa` over the range (Eq. 2 fitted to
-    the road).
-
-    The lines and cubic terms are the closed-form least squares of :mod:`lanekeep.lsq`;
-    noise and dropout come from the counter-based generator of
-    :mod:`lanekeep.counter_rng` keyed by ``seed``: measurement ``m`` uses the normals
-    ``6 m + 3 side + i`` (side 0 left, 1 right; i = 0, 1, 2 for offset, heading,
-    curvature) of stream ``NOISE`` and the uniform ``2 m + side`` of stream
-    ``DROPOUT``, drawn for every side whatever is seen.
-    """
-
-    def __init__(self, params: CameraParams, dt: float) -> None:
-        self.params = params
-        self.dt = dt
-        self.reset()
-
-    def reset(self) -> None:
-        self._noise_key = counter_rng.stream_key(self.params.seed, counter_rng.NOISE)
-        self._drop_key = counter_rng.stream_key(self.params.seed, counter_rng.DROPOUT)
-        self.count = 0          # measurements made: the generator's position
-        n = int(round(self.params.latency / self.dt))
-        self._buffer: deque = deque(maxlen=n + 1)
-
-    def _ideal(self, plant: Plant, out: PlantOutputs
-               ) -> tuple[tuple[float, float, float, float] | None, ...]:
-        p = self.params
-        half = 0.5 * p.lane_width
-        xs = np.arange(0.0, p.range + 1e-9, 0.5)
-        if isinstance(plant, LinearErrorPlant):
-            # Eq. (2) fitted to the road ahead: least-squares line through kappa
-            kap = np.asarray(plant.road.curvature(out.s + p.d_s + xs))
-            dc, c = lsq.line_fit(xs.tolist(), kap.tolist())
-            base = -out.e_y - p.d_s * out.e_phi
-            return tuple((base + sgn * half, -out.e_phi, float(c), float(dc))
-                         for sgn in (1, -1))
-        road = plant.road
-        cx = out.X + p.d_s * math.cos(out.psi)
-        cy = out.Y + p.d_s * math.sin(out.psi)
-        ss = out.s + np.arange(-2.0, p.range + 5.0, 0.5)
-        X, Y, th = road.points(ss)
-        res: list[tuple[float, float, float, float] | None] = []
-        for sgn in (1, -1):
-            mx, my = X - sgn * half * np.sin(th), Y + sgn * half * np.cos(th)
-            lx = (mx - cx) * math.cos(out.psi) + (my - cy) * math.sin(out.psi)
-            ly = -(mx - cx) * math.sin(out.psi) + (my - cy) * math.cos(out.psi)
-            keep = (lx >= 0.0) & (lx <= p.range) & (np.abs(ly) <= FOV_TAN * lx + 2.5)
-            near = np.abs(lx) <= 1.0
-            if (keep.sum() < MIN_FIT_POINTS or np.ptp(lx[keep]) < MIN_FIT_SPAN
-                    or near.sum() < 3 or np.abs(ly[near]).max() > 10.0):
-                res.append(None)                 # not in view (e.g. the car left the road)
-                continue
-            # offset and heading where the camera measures best, at the lens (x = 0); the
-            # curvature terms of Eq. (1) by least squares over what is in view
-            a1, a0 = lsq.line_fit(lx[near].tolist(), ly[near].tolist())
-            x = lx[keep]
-            a2, a3 = lsq.cubic_terms(x.tolist(), (ly[keep] - a0 - a1 * x).tolist())
-            res.append((float(a0), float(a1), float(2.0 * a2), float(6.0 * a3)))
-        return tuple(res)
-
-    def measure(self, plant: Plant, out: PlantOutputs | None = None
-                ) -> tuple[MarkerObservation | None, MarkerObservation | None]:
-        """Left and right markers as the controller receives them (None when lost);
-        ``out``: the plant's outputs now, when the caller has them."""
-        p = self.params
-        out = plant.outputs() if out is None else out
-        s = out.s
-        quality = 1.0
-        for s0, s1, q in p.outages:
-            if s0 <= s <= s1:
-                quality = min(quality, q)
-        sides: list[MarkerObservation | None] = []
-        # faded markers (0 < quality < 1): noise / quality, dropout 1 - (1 - dropout) quality
-        p_drop = 1.0 - (1.0 - p.dropout) * quality
-        gain = 1.0 / quality if quality > 0.0 else 0.0
-        m = self.count
-        self.count += 1
-        for side, ideal in enumerate(self._ideal(plant, out)):
-            # drawn for every side: the streams do not depend on what is seen
-            noise = [counter_rng.normal(self._noise_key, 6 * m + 3 * side + i)
-                     for i in range(3)]
-            drop = counter_rng.uniform(self._drop_key, 2 * m + side) < p_drop
-            if ideal is None or drop or quality <= 0.0:
-                sides.append(None)
-                continue
-            ey, ephi, c, dc = ideal
-            sides.append(MarkerObservation(ey + gain * p.noise_ey * noise[0],
-                                           ephi + gain * p.noise_ephi * noise[1],
-                                           c + gain * p.noise_c * noise[2], dc, quality,
-                                           p.range))
-        self._buffer.append(tuple(sides))
-        return self._buffer[0]
-
-    def get_state(self) -> dict:
-        """Generator position and latency buffer, as JSON-compatible values."""
-        buf = [[None if o is None else o._asdict() for o in sides] for sides in self._buffer]
-        return {"count": self.count, "buffer": buf}
-
-    def set_state(self, st: dict) -> None:
-        self.count = int(st["count"])
-        self._buffer.clear()
-        for sides in st["buffer"]:
-            self._buffer.append(tuple(None if o is None else MarkerObservation(**o)
-                                      for o in sides))
