@@ -312,3 +312,17 @@ def test_sensor_latency_parameter_through_the_fmus(fmus):
                            record=["true_e_y"])
     assert bad["true_e_y"].abs().max() > 1.0
     assert good["true_e_y"].abs().max() <= 0.32
+
+
+@pytest.mark.parametrize("which,layers", [("controller", {"control", "fmi"}),
+                                          ("plant", {"control", "world", "fmi"})])
+def test_each_fmu_ships_only_the_layers_it_needs(fmus, which, layers):
+    import zipfile
+    with zipfile.ZipFile(fmus[which]) as z:
+        names = [n for n in z.namelist() if n.startswith("resources/lanekeep/")]
+    shipped = {n.split("/")[2] for n in names if n.count("/") >= 3}
+    assert shipped == layers, shipped
+    top = {n.split("/")[2] for n in names if n.count("/") == 2}
+    assert top == {"__init__.py", "errors.py"}, top
+    other = "plant_slave.py" if which == "controller" else "controller_slave.py"
+    assert not any(n.endswith(("/build.py", "/reference.py", other)) for n in names)

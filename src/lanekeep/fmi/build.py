@@ -43,8 +43,10 @@ LOADER_SRC = Path(__file__).resolve().parent / "native" / "fmi_loader.c"
 SHIPPED_MODULES = ("__init__.py", "errors.py")
 SHIPPED_LAYERS = {"LaneKeepingController": ("control", "fmi"),
                   "BicyclePlant": ("control", "world", "fmi")}
-#: Modules of the fmi layer that only the build machine uses.
-BUILD_ONLY = ("build.py", "reference.py", "regenerate.py", "native")
+#: Modules of the fmi layer that only the build machine uses, and each FMU's other binding.
+BUILD_ONLY = ("build.py", "reference.py", "native")
+NOT_SHIPPED = {"LaneKeepingController": ("plant_slave.py",),
+               "BicyclePlant": ("controller_slave.py",)}
 ZIP_DATE = (1980, 1, 1, 0, 0, 0)
 GUID_NAMESPACE = uuid.UUID("6f1c6d2e-2b55-4b7a-9a55-1a2b3c4d5e6f")
 
@@ -191,12 +193,13 @@ def write_zip(path: Path, entries: dict[str, bytes]) -> Path:
     return path
 
 
-def stage_package(dest: Path, layers) -> Path:
-    """Copy the part of lanekeep an FMU needs into ``dest``: the base modules and ``layers``."""
+def stage_package(dest: Path, layers, exclude=()) -> Path:
+    """Copy the part of lanekeep an FMU needs into ``dest``: the base modules and ``layers``
+    (less the build-only modules and ``exclude``)."""
     dest.mkdir(parents=True)
     for module in SHIPPED_MODULES:
         shutil.copy2(PACKAGE_DIR / module, dest / module)
-    skip = shutil.ignore_patterns("__pycache__", "*.pyc", *BUILD_ONLY)
+    skip = shutil.ignore_patterns("__pycache__", "*.pyc", *BUILD_ONLY, *exclude)
     for layer in layers:
         shutil.copytree(PACKAGE_DIR / layer, dest / layer, ignore=skip)
     return dest
@@ -225,7 +228,8 @@ def build_fmu(slave_dir: Path, out_dir: Path, slave_class, *, stop_time: float =
     out_dir.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(prefix="lanekeep_fmu_") as tmp_name:
         tmp = Path(tmp_name)
-        staged = stage_package(tmp / "lanekeep", SHIPPED_LAYERS.get(name, ("control", "fmi")))
+        staged = stage_package(tmp / "lanekeep", SHIPPED_LAYERS.get(name, ("control", "fmi")),
+                               NOT_SHIPPED.get(name, ()))
         extra = [slave_dir / "scenarios"] if (slave_dir / "scenarios").is_dir() else []
         raw = FmuBuilder.build_FMU(script, dest=tmp / "raw", project_files=[staged, *extra])
         with zipfile.ZipFile(raw) as z:
