@@ -1,0 +1,71 @@
+/*
+ * Trivial native FMU: y = u every dt (one Real input, one Real output), the floor of what a
+ * native fmi2DoStep costs, built by the same pipeline as the product FMUs
+ * (lanekeep.native_build). Variables: lanekeep.native_build.TRIVIAL_VARIABLES.
+ */
+#include "model.h"
+
+#include <math.h>
+#include <stdio.h>
+
+double model_dt(const FwInstance *inst)
+{
+    return inst->v.r[FW_R_dt];
+}
+
+void model_reset(FwInstance *inst)
+{
+    inst->state.last_u = 0.0;
+    inst->state.steps = 0;
+}
+
+fmi2Status model_setup(FwInstance *inst, char *why, size_t n)
+{
+    (void)why;
+    (void)n;
+    inst->v.r[FW_R_y] = inst->v.r[FW_R_u];   /* the initial output */
+    inst->state.last_u = inst->v.r[FW_R_u];
+    inst->state.steps = 0;
+    return fmi2OK;
+}
+
+fmi2Status model_tunables_changed(FwInstance *inst, char *why, size_t n)
+{
+    (void)inst;
+    (void)why;
+    (void)n;
+    return fmi2OK;                           /* no tunables */
+}
+
+fmi2Status model_step(FwInstance *inst, char *why, size_t n)
+{
+    (void)why;
+    (void)n;
+    inst->state.last_u = inst->v.r[FW_R_u];
+    inst->v.r[FW_R_y] = inst->state.last_u;
+    inst->state.steps++;
+    return fmi2OK;
+}
+
+int model_check_write(const FwInstance *inst, fmi2ValueReference vr, const void *value,
+                      char *why, size_t n)
+{
+    (void)inst;
+    (void)vr;
+    (void)value;
+    (void)why;
+    (void)n;
+    return 0;                                /* the table's checks are all it needs */
+}
+
+int model_check_state(const FwInstance *inst, const FwValues *values, const ModelState *state,
+                      char *why, size_t n)
+{
+    (void)inst;
+    (void)values;
+    if (state->steps < 0) {
+        snprintf(why, n, "model state: steps = %lld is negative", state->steps);
+        return 1;
+    }
+    return 0;
+}

@@ -1,0 +1,114 @@
+/*
+ * lanekeep native FMI 2.0 co-simulation framework: the model-free part.
+ *
+ * The framework owns the instance (callbacks, logger, instance name, GUID check, resource
+ * folder, the FMI state machine), the value arrays (Real/Integer/Boolean/String by slot, as
+ * the generated variable table fw_vars.h/.c lays them out) and the model's POD state
+ * (ModelState, defined by the model in its model_config.h). A model implements the hooks of
+ * model.h; it reads and writes its variables as inst->v.r[FW_R_name] and so on.
+ *
+ * Rules: C99, no globals (the variable table is a read-only constant), no allocation in
+ * fmi2DoStep, every exported function checks its state and arguments.
+ */
+#ifndef FMI2_FRAMEWORK_H
+#define FMI2_FRAMEWORK_H
+
+#include <stddef.h>
+
+#include "fmi2Functions.h"
+#include "fw_vars.h"        /* generated from the Python VarSpec table */
+#include "model_config.h"   /* the model's ModelState (POD, fixed size, no pointers) */
+
+#ifndef FW_STRING_MAX
+#define FW_STRING_MAX 255         /* longest String value in bytes (longer is refused) */
+#endif
+#ifndef FW_PATH_MAX
+#define FW_PATH_MAX 4096          /* longest resource folder path in bytes */
+#endif
+#ifndef FW_NAME_MAX
+#define FW_NAME_MAX 255           /* longest instance name kept (longer is cut) */
+#endif
+#ifndef FW_MAX_SUBSTEPS
+#define FW_MAX_SUBSTEPS 1000000L  /* most model steps one fmi2DoStep may take */
+#endif
+#define FW_MSG_MAX 1024           /* longest log message */
+
+#define FW_DIM(n) ((n) > 0 ? (n) : 1)
+
+typedef enum { FW_REAL = 0, FW_INTEGER = 1, FW_BOOLEAN = 2, FW_STRING = 3 } FwType;
+
+/* VarSpec.kind of lanekeep.fmi_vars */
+typedef enum {
+    FW_PARAMETER = 0,   /* causality parameter, variability fixed */
+    FW_TUNABLE = 1,     /* causality parameter, variability tunable */
+    FW_INPUT = 2,
+    FW_OUTPUT = 3,
+    FW_LOCAL = 4,
+    FW_CONSTANT = 5
+} FwKind;
+
+/* One row of the variable table; the value reference is the row's index. */
+typedef struct {
+    const char *name;
+    const char *unit;       /* "" if none */
+    FwType type;
+    FwKind kind;
+    unsigned slot;          /* index in the array of its type */
+    double start;           /* Real, Integer or Boolean start (0 if none) */
+    const char *start_str;  /* String start ("" if none) */
+    int has_min, has_max;
+    double min, max;        /* Real or Integer range (exact for 32-bit integers) */
+} FwVar;
+
+/* The table of the generated fw_vars.c: FW_NVARS rows. */
+const FwVar *fw_var_table(void);
+
+typedef enum {
+    FW_MODE_INSTANTIATED = 1,
+    FW_MODE_INIT = 2,
+    FW_MODE_STEP_COMPLETE = 4,
+    FW_MODE_STEP_FAILED = 8,
+    FW_MODE_TERMINATED = 16,
+    FW_MODE_ERROR = 32
+} FwMode;
+
+/* Every variable's current value, by type and slot (fixed size, no pointers). */
+typedef struct {
+    fmi2Real r[FW_DIM(FW_NR)];
+    fmi2Integer i[FW_DIM(FW_NI)];
+    fmi2Boolean b[FW_DIM(FW_NB)];
+    char s[FW_DIM(FW_NS)][FW_STRING_MAX + 1];
+} FwValues;
+
+/* What an FMU state holds besides the values: it is restored as a whole. */
+typedef struct {
+    int mode;               /* FwMode */
+    int tuning_dirty;       /* a tunable was written since the last step */
+    long long k;            /* model steps since the start: t = t0 + k * dt */
+    double t0;              /* start time of fmi2SetupExperiment */
+    double dt;              /* the model's dt fixed at fmi2ExitInitializationMode */
+} FwClock;
+
+typedef struct FwInstance {
+    unsigned magic;                         /* FW_INSTANCE_MAGIC while alive */
+    fmi2CallbackFunctions cb;               /* copied */
+    char name[FW_NAME_MAX + 1];
+    char resources[FW_PATH_MAX + 1];        /* decoded resource folder, no trailing '/' */
+    int logging_on;
+    unsigned log_mask;                      /* enabled categories (bit per category) */
+    FwClock clock;
+    FwValues v;
+    ModelState state;                       /* the model's own state */
+} FwInstance;
+
+/* Log levels of the model cores' lk_log_fn convention. */
+enum { FW_LOG_INFO = 0, FW_LOG_WARNING = 1, FW_LOG_ERROR = 2 };
+
+/* A message from the model (env is the FwInstance): level 0 is logged only with
+ * loggingOn, warnings and errors always. Signature of the cores' lk_log_fn. */
+void fw_log(void *env, int level, const char *msg);
+
+/* Current model time t0 + k*dt. */
+double fw_time(const FwInstance *inst);
+
+#endif

@@ -1,0 +1,53 @@
+/*
+ * The interface a model implements for the lanekeep FMI 2.0 framework (fmi2_framework.c).
+ *
+ * The model lives in one or more C files compiled together with the framework and the
+ * generated variable table (fw_vars.h, fw_vars.c), plus a model_config.h that defines
+ *
+ *     typedef struct { ... } ModelState;   POD, fixed size, no pointers
+ *
+ * The framework saves, restores and serialises ModelState with memcpy, so everything the model
+ * keeps between calls must be inside it. Values (parameters, inputs, outputs) live in
+ * inst->v, addressed by the generated slot macros (FW_R_<name>, FW_I_<name>, FW_B_<name>,
+ * FW_S_<name>). A hook that refuses writes the reason (naming the parameter, its range and
+ * value, values printed with %.17g) into why[0..n-1]; the framework logs it.
+ *
+ * Status convention of the hooks returning fmi2Status: fmi2OK / fmi2Warning go on;
+ * fmi2Discard refuses (doStep: the step failed, stepFailed state); fmi2Error puts the
+ * instance in the error state (only get, state restore, reset and free are then possible).
+ */
+#ifndef LK_MODEL_H
+#define LK_MODEL_H
+
+#include "fmi2_framework.h"
+
+/* The model's sample time in seconds (from its fixed parameters; finite and > 0). */
+double model_dt(const FwInstance *inst);
+
+/* Put inst->state at rest; called at fmi2Instantiate and fmi2Reset after every value is set
+ * to its start. Must not fail. */
+void model_reset(FwInstance *inst);
+
+/* fmi2ExitInitializationMode: check the parameter combination, design, compute the initial
+ * outputs. fmi2OK/fmi2Warning to go on, fmi2Error with the reason otherwise. */
+fmi2Status model_setup(FwInstance *inst, char *why, size_t n);
+
+/* Called before the next model step when tunable parameters were written (in step mode). */
+fmi2Status model_tunables_changed(FwInstance *inst, char *why, size_t n);
+
+/* Advance the model by one dt from time fw_time(inst). No allocation. */
+fmi2Status model_step(FwInstance *inst, char *why, size_t n);
+
+/* A model's own check of one write that passed the table's checks (type, causality,
+ * range, finiteness): return 0 to accept, nonzero to refuse with fmi2Discard and the reason.
+ * `value` points to a fmi2Real, fmi2Integer, fmi2Boolean or a NUL-terminated string
+ * (the type of the variable of vr). */
+int model_check_write(const FwInstance *inst, fmi2ValueReference vr, const void *value,
+                      char *why, size_t n);
+
+/* Is `state` (from a saved or deserialised FMU state, restored with `values`) a state this
+ * model can continue from? 0 yes, nonzero no with the reason. Nothing has been changed yet. */
+int model_check_state(const FwInstance *inst, const FwValues *values, const ModelState *state,
+                      char *why, size_t n);
+
+#endif
