@@ -1,0 +1,118 @@
+"""Cross-compile a native FMU for every platform with the ``ziglang`` pip package.
+
+``python -m ziglang cc`` is clang with libc headers and import stubs for every target, so
+one Linux machine builds:
+
+============ ========================== ==============================================
+FMU folder   zig target                 what it needs on the target
+============ ========================== ==============================================
+linux64      ``x86_64-linux-gnu.2.17``  glibc 2.17 or newer (no libstdc++)
+win64        ``x86_64-windows-gnu``     KERNEL32 and the Universal CRT (Windows 10+)
+darwin64     ``x86_64-macos`` and       libSystem; one universal file written here
+             ``aarch64-macos``          (:func:`lanekeep.binary_inspect.write_fat_macho`)
+============ ========================== ==============================================
+
+Each compile is cached by the hash of (zig version, target, flags, sources) in
+``$LANEKEEP_NATIVE_CACHE`` or ``~/.cache/lanekeep/native``; zig keeps its own cache of the
+C runtimes (the first win64 build compiles the MinGW CRT: minutes).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import importlib.util
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+from .binary_inspect import write_fat_macho
+from .native_build import CFLAGS, NativeBuildError, c_files
+
+#: The ziglang version this project pins (requirements.lock).
+ZIGLANG_VERSION = "0.17.1"
+
+#: FMU platform folder -> (zig targets, file suffix).
+PLATFORMS: dict[str, tuple[tuple[str, ...], str]] = {
+    "linux64": (("x86_64-linux-gnu.2.17",), ".so"),
+    "win64": (("x86_64-windows-gnu",), ".dll"),
+    "darwin64": (("x86_64-macos", "aarch64-macos"), ".dylib"),
+}
+
+
+def zig_cc() -> list[str]:
+    """The command of zig's C compiler (the ``ziglang`` package of this interpreter)."""
+    if importlib.util.find_spec("ziglang") is None:
+        raise NativeBuildError("cross-compiling needs the ziglang package: "
+                               f"pip install ziglang=={ZIGLANG_VERSION}")
+    return [sys.executable, "-m", "ziglang", "cc"]
+
+
+def zig_version() -> str:
+    res = subprocess.run([sys.executable, "-m", "ziglang", "version"], capture_output=True,
+                         text=True)
+    if res.returncode != 0:
+        raise NativeBuildError(f"zig does not run: {res.stderr.strip()}")
+    return res.stdout.strip()
+
+
+def cache_dir(path: Path | None = None) -> Path:
+    if path is None:
+        path = Path(os.environ.get("LANEKEEP_NATIVE_CACHE")
+                    or Path.home() / ".cache" / "lanekeep" / "native")
+    Path(path).mkdir(parents=True, exist_ok=True)
+    return Path(path)
+
+
+def _flags(target: str, name: str) -> list[str]:
+    flags = [*CFLAGS, "-shared", "-s", "-target", target]
+    if "macos" in target:
+        flags += [f"-Wl,-install_name,@rpath/{name}"]
+    return flags
+
+
+def compile_target(sources: dict[str, bytes], target: str, name: str,
+                   cache: Path | None = None) -> bytes:
+    """Compile ``sources`` for one zig target into the shared library ``name``; cached."""
+    from .fmu_build import fmi_headers
+
+    flags = _flags(target, name)
+    key = hashlib.sha256()
+    key.update(zig_version().encode() + b"\0" + "\0".join(flags).encode() + b"\0")
+    for header in sorted(fmi_headers().glob("fmi2*.h")):
+        key.update(header.name.encode() + b"\0" + header.read_bytes())
+    for fname in sorted(sources):
+        key.update(fname.encode() + b"\0" + hashlib.sha256(sources[fname]).digest())
+    cached = cache_dir(cache) / f"{key.hexdigest()}-{name}"
+    if cached.is_file():
+        return cached.read_bytes()
+    with tempfile.TemporaryDirectory(prefix="lanekeep_zig_") as tmp:
+        tmp = Path(tmp)
+        for fname, data in sources.items():
+            (tmp / fname).write_bytes(data)
+        cmd = ["nice", "-n", "10", *zig_cc(), *flags, "-I", str(fmi_headers()), "-I", ".",
+               "-o", name, *c_files(sources), *([] if "windows" in target else ["-lm"])]
+        if shutil.which("nice") is None:
+            cmd = cmd[3:]
+        res = subprocess.run(cmd, cwd=tmp, capture_output=True, text=True)
+        if res.returncode != 0:
+            raise NativeBuildError(f"zig cc -target {target} failed:\n{res.stderr}")
+        data = (tmp / name).read_bytes()
+    part = cached.with_suffix(".part")
+    part.write_bytes(data)
+    part.replace(cached)
+    return data
+
+
+def build_all_platforms(sources: dict[str, bytes], model_identifier: str,
+                        cache_dir: Path | None = None) -> dict[str, bytes]:
+    """``binaries/<platform>/<id><ext>`` -> bytes for linux64, win64 and darwin64."""
+    out = {}
+    for platform, (targets, ext) in PLATFORMS.items():
+        name = model_identifier + ext
+        thins = [compile_target(sources, t, name, cache_dir) for t in targets]
+        out[f"binaries/{platform}/{name}"] = thins[0] if len(thins) == 1 else \
+            write_fat_macho(thins)
+    return out
