@@ -10,9 +10,15 @@ from pathlib import Path
 
 from fmpy import extract, read_model_description
 from fmpy.fmi1 import FMICallException
-from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
-                       fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, fmi2CoSimulation,
-                       fmi2FMUstate)
+from fmpy.fmi2 import (
+    FMU2Slave,
+    fmi2CallbackAllocateMemoryTYPE,
+    fmi2CallbackFreeMemoryTYPE,
+    fmi2CallbackFunctions,
+    fmi2CallbackLoggerTYPE,
+    fmi2CoSimulation,
+    fmi2FMUstate,
+)
 from fmpy.fmi2 import calloc as fmpy_calloc
 from fmpy.fmi2 import free as fmpy_free
 
@@ -70,7 +76,7 @@ def status_of(call) -> int:
 # FMPy's logger proxy (it formats the variadic message in C) keeps ONE Python logger for the
 # process, so every instance shares one callbacks struct and the logger dispatches on the
 # instance name.
-_INSTANCES: dict[str, "Instance"] = {}
+_INSTANCES: dict[str, Instance] = {}
 _COUNT = 0
 _SHARED: list = []
 
@@ -193,6 +199,25 @@ def reseal(data: bytes) -> bytes:
     return HEADER.pack(*fields) + data[HEADER.size:]
 
 
-__all__ = ["OK", "WARNING", "DISCARD", "ERROR", "FATAL", "Instance", "Unpacked", "status_of",
-           "build_trivials", "PLUS_VARIABLES", "HEADER", "reseal", "fnv1a64", "c_char_p",
-           "c_double", "c_int", "c_size_t", "c_uint", "c_void_p", "fmi2FMUstate"]
+__all__ = [
+    "DISCARD",
+    "ERROR",
+    "FATAL",
+    "HEADER",
+    "OK",
+    "PLUS_VARIABLES",
+    "WARNING",
+    "Instance",
+    "Unpacked",
+    "build_trivials",
+    "c_char_p",
+    "c_double",
+    "c_int",
+    "c_size_t",
+    "c_uint",
+    "c_void_p",
+    "fmi2FMUstate",
+    "fnv1a64",
+    "reseal",
+    "status_of",
+]

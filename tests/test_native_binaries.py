@@ -10,13 +10,20 @@ import zipfile
 
 import pytest
 from fmpy.validation import validate_fmu
+from native_fmu_helpers import Instance, Unpacked
 
-from lanekeep.binary_inspect import (FMI2_COMMON_FUNCTIONS, FMI2_CS_FUNCTIONS,
-                                     FMI2_ME_FUNCTIONS, BinaryFormatError, fat_slices,
-                                     inspect_binary, read_elf, write_fat_macho)
+from lanekeep.binary_inspect import (
+    FMI2_COMMON_FUNCTIONS,
+    FMI2_CS_FUNCTIONS,
+    FMI2_ME_FUNCTIONS,
+    BinaryFormatError,
+    fat_slices,
+    inspect_binary,
+    read_elf,
+    write_fat_macho,
+)
 from lanekeep.fmu_build import fmi_headers
 from lanekeep.native_build import CFLAGS, build_trivial, project_root
-from native_fmu_helpers import Instance, Unpacked
 
 pytest.importorskip("ziglang", reason="cross-compiling needs the ziglang package")
 

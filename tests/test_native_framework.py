@@ -16,15 +16,30 @@ from pathlib import Path
 import numpy as np
 import pytest
 from fmpy import simulate_fmu
-from fmpy.fmi2 import fmi2FMUstate, fmi2ModelExchange
+from fmpy.fmi2 import fmi2ModelExchange
 from fmpy.validation import validate_fmu
+from native_fmu_helpers import (
+    DISCARD,
+    ERROR,
+    HEADER,
+    OK,
+    PLUS_VARIABLES,
+    WARNING,
+    Instance,
+    Unpacked,
+    build_trivials,
+    reseal,
+    status_of,
+)
 
 from lanekeep.fmi_vars import CONTROLLER_VARIABLES, PLANT_VARIABLES
 from lanekeep.fmu_build import fmi_headers
-from lanekeep.native_build import (TRIVIAL_VARIABLES, build_trivial, c_identifier,
-                                   generate_variable_table, project_root)
-from native_fmu_helpers import (DISCARD, ERROR, HEADER, OK, PLUS_VARIABLES, WARNING, Instance,
-                                Unpacked, build_trivials, reseal, status_of)
+from lanekeep.native_build import (
+    build_trivial,
+    c_identifier,
+    generate_variable_table,
+    project_root,
+)
 
 ROOT = project_root()
 HOST_SRC = ROOT / "tests" / "native" / "fmi_host.c"
@@ -620,8 +635,9 @@ print("done")
 def test_address_and_undefined_sanitizers(plus, tmp_path):
     """The trivial FMU built with -fsanitize=address,undefined, driven by the C host (also
     instrumented) and by FMPy (libasan preloaded into Python): no report."""
-    from lanekeep.native_build import compile_linux64, stage_sources
     from native_fmu_helpers import PLUS_VARIABLES, TRIVIAL_FILES
+
+    from lanekeep.native_build import compile_linux64, stage_sources
 
     sources = stage_sources(TRIVIAL_FILES, PLUS_VARIABLES, "TrivialPlus", plus.guid)
     so = plus.dir / "binaries" / "linux64" / "TrivialPlus.so"

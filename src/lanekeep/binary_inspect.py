@@ -221,7 +221,7 @@ def read_macho_thin(data: bytes) -> BinaryInfo:
                 if ntype & 0xE0 or not ntype & 0x01 or ntype & 0x10 or (ntype & 0x0E) != 0x0E:
                     continue                    # stab, not external, private, not defined
                 name = _cstr(data, stroff + strx)
-                exports.add(name[1:] if name.startswith("_") else name)
+                exports.add(name.removeprefix("_"))
         elif cmd == LC_DYLD_INFO_ONLY:
             export_off, export_size = _unpack("<II", data, pos + 40)
             if export_size:
@@ -230,7 +230,7 @@ def read_macho_thin(data: bytes) -> BinaryInfo:
             trie = _export_trie(data, *_unpack("<II", data, pos + 8))
         pos += size
     if trie is not None:        # the export trie is what dyld exports; the symbol table
-        exports = {n[1:] if n.startswith("_") else n for n in trie}   # may list more
+        exports = {n.removeprefix("_") for n in trie}   # may list more
     arch = MACHO_CPU.get(cputype & 0xFFFFFFFF, hex(cputype & 0xFFFFFFFF))
     return BinaryInfo("Mach-O", arch, frozenset(exports), tuple(imports))
 
