@@ -820,7 +820,7 @@ static int check_snapshot(const FwInstance *inst, const FwSnapshot *s, char *why
             return 1;
         }
     }
-    if (model_check_state(inst, &s->v, &s->state, why, n))
+    if (model_check_state(inst, &s->clock, &s->v, &s->state, why, n))
         return 1;
     return 0;
 }

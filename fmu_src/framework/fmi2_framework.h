@@ -4,7 +4,8 @@
  * The framework owns the instance (callbacks, logger, instance name, GUID check, resource
  * folder, the FMI state machine), the value arrays (Real/Integer/Boolean/String by slot, as
  * the generated variable table fw_vars.h/.c lays them out) and the model's POD state
- * (ModelState, defined by the model in its model_config.h). A model implements the hooks of
+ * (ModelState, defined by the model in its model_config.h; a model that needs work space
+ * outside its state defines MODEL_HAS_SCRATCH and a ModelScratch type there too). A model implements the hooks of
  * model.h; it reads and writes its variables as inst->v.r[FW_R_name] and so on.
  *
  * Rules: C99, no globals (the variable table is a read-only constant), no allocation in
@@ -99,6 +100,9 @@ typedef struct FwInstance {
     FwClock clock;
     FwValues v;
     ModelState state;                       /* the model's own state */
+#ifdef MODEL_HAS_SCRATCH
+    ModelScratch scratch;                   /* the model's work space, not in FMU states */
+#endif
 } FwInstance;
 
 /* Log levels of the model cores' lk_log_fn convention. */

@@ -45,9 +45,10 @@ fmi2Status model_step(FwInstance *inst, char *why, size_t n);
 int model_check_write(const FwInstance *inst, fmi2ValueReference vr, const void *value,
                       char *why, size_t n);
 
-/* Is `state` (from a saved or deserialised FMU state, restored with `values`) a state this
- * model can continue from? 0 yes, nonzero no with the reason. Nothing has been changed yet. */
-int model_check_state(const FwInstance *inst, const FwValues *values, const ModelState *state,
-                      char *why, size_t n);
+/* Is `state` (from a saved or deserialised FMU state, restored with `clock` and `values`) a
+ * state this model can continue from? 0 yes, nonzero no with the reason. Nothing has been
+ * changed yet; the framework has checked the clock and every value against the table. */
+int model_check_state(const FwInstance *inst, const FwClock *clock, const FwValues *values,
+                      const ModelState *state, char *why, size_t n);
 
 #endif

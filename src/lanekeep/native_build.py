@@ -48,8 +48,10 @@ def project_root() -> Path:
 FRAMEWORK_DIR = project_root() / "fmu_src" / "framework"
 FRAMEWORK_FILES = ("fmi2_framework.c", "fmi2_framework.h", "model.h")
 GUID_NAMESPACE = uuid.UUID("1d3b7f0e-8a4c-4e42-9a5e-6c0b7d2f9e11")
+#: -ffp-contract=off: no fused multiply-add contraction (clang contracts by default, and on
+#: arm64 that changes results): the same IEEE operations as the library on every platform.
 CFLAGS = ("-std=c99", "-O2", "-Wall", "-Wextra", "-Werror", "-pedantic", "-fPIC",
-          "-fvisibility=hidden")
+          "-fvisibility=hidden", "-ffp-contract=off")
 
 #: The trivial FMU of ``bench/Trivial`` (same table as ``bench/Trivial/Trivial.py``).
 TRIVIAL_VARIABLES: tuple[VarSpec, ...] = (
@@ -312,4 +314,36 @@ def build_trivial(out_dir: Path, **kwargs) -> Path:
     d = project_root() / "bench" / "Trivial" / "native"
     return build_native_fmu([d / "trivial_model.c", d / "model_config.h"], TRIVIAL_VARIABLES,
                             "Trivial", out_dir, description="benchmark floor: y = u (native)",
+                            **kwargs)
+
+
+def _model_files(glue_dir: Path, core_dir: Path, prefix: str) -> list[Path]:
+    files = sorted(Path(glue_dir).glob("*.[ch]"))
+    core = sorted(p for p in Path(core_dir).glob(f"{prefix}*.[ch]"))
+    if not core:
+        raise NativeBuildError(f"no {prefix}*.c/h core files in {core_dir}")
+    return files + [p for p in core if p.name not in {f.name for f in files}]
+
+
+def _documentation(folder: Path, title: str) -> dict[str, bytes]:
+    readme = folder / "readme.md"
+    if not readme.is_file():
+        return {}
+    from .fmu_build import render_readme
+
+    return {"index.html": render_readme(readme, title)}
+
+
+def build_native_controller(out_dir: Path, core_dir: Path | None = None, **kwargs) -> Path:
+    """The native LaneKeepingController FMU: the glue ``controller_model.c`` and the core
+    ``lk_*.c`` (both in ``fmu_src/LaneKeepingController/native`` unless ``core_dir``)."""
+    from .fmi_controller import ControllerSlave
+
+    folder = project_root() / "fmu_src" / "LaneKeepingController"
+    glue = folder / "native"
+    files = _model_files(glue, core_dir or glue, "lk_")
+    return build_native_fmu(files, ControllerSlave.VARIABLES, "LaneKeepingController", out_dir,
+                            description=ControllerSlave.description,
+                            continuous_outputs=ControllerSlave.continuous_outputs(),
+                            documentation=_documentation(folder, "LaneKeepingController"),
                             **kwargs)

@@ -58,13 +58,14 @@ int model_check_write(const FwInstance *inst, fmi2ValueReference vr, const void 
     return 0;                                /* the table's checks are all it needs */
 }
 
-int model_check_state(const FwInstance *inst, const FwValues *values, const ModelState *state,
-                      char *why, size_t n)
+int model_check_state(const FwInstance *inst, const FwClock *clock, const FwValues *values,
+                      const ModelState *state, char *why, size_t n)
 {
     (void)inst;
     (void)values;
-    if (state->steps < 0) {
-        snprintf(why, n, "model state: steps = %lld is negative", state->steps);
+    if (state->steps < 0 || state->steps != clock->k) {
+        snprintf(why, n, "model state: %lld steps taken, the clock counts %lld", state->steps,
+                 clock->k);
         return 1;
     }
     return 0;

@@ -1,0 +1,21 @@
+/* The native controller FMU's state for the framework (fmu_src/framework): the whole
+ * controller core instance (setup, tuning, gain table, memory) plus what the FMU binding
+ * remembers between steps (lanekeep.fmi_controller.ControllerSlave). POD, no pointers. */
+#ifndef LK_MODEL_CONFIG_H
+#define LK_MODEL_CONFIG_H
+
+#include "lk_controller.h"
+
+typedef struct {
+    lk_controller ctrl;
+    int last_status;        /* status of the last step (a change is logged) */
+    int last_active;        /* barrier_active of the last step */
+} ModelState;
+
+/* Work space of a redesign (lk_controller_retune), not part of an FMU state. */
+#define MODEL_HAS_SCRATCH 1
+typedef struct {
+    lk_gain_table work;
+} ModelScratch;
+
+#endif
