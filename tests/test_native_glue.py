@@ -123,3 +123,121 @@ def test_controller_state_round_trip(controller):
         again.append(fmu.get("delta"))
     assert again == ref                     # the same machine code on the same state: exact
     fmu.free()
+
+
+# ---------------------------------------------------------------- plant
+
+from lanekeep.fmi_plant import PlantSlave  # noqa: E402
+from lanekeep.fmi_vars import PLANT_VARIABLES  # noqa: E402
+from lanekeep.native_build import build_native_plant  # noqa: E402
+
+PLANT_CORE = Path(os.environ.get("LANEKEEP_PLANT_CORE",
+                                 ROOT / "plant_models" / "BicyclePlant" / "native"))
+PLANT_OUTPUTS = [v.name for v in PLANT_VARIABLES if v.kind == "output"]
+CASES = {
+    "model0_arc": {},
+    "model1_clothoid": {"model": 1, "road_type": 1, "road_direction": -1, "ey0": 0.2},
+    "model1_test_track": {"model": 1, "road_type": 2,
+                          "road_table": "scenarios/test_track_road.csv",
+                          "speed_table": "scenarios/test_track_speed.csv",
+                          "outage_table": "scenarios/test_track_outages.csv",
+                          "road_length": 1006.0, "noise_ey": 0.01, "noise_ephi": 0.002,
+                          "noise_c": 1e-4, "latency": 0.08, "dropout": 0.05, "seed": 3},
+}
+
+
+@pytest.fixture(scope="module")
+def plant(tmp_path_factory):
+    if not list(PLANT_CORE.glob("bp_*.c")):
+        pytest.skip(f"no plant core (bp_*.c) in {PLANT_CORE}")
+    fmu = build_native_plant(tmp_path_factory.mktemp("plant"), core_dir=PLANT_CORE)
+    return Unpacked(fmu, tmp_path_factory.mktemp("plant_x"))
+
+
+def test_plant_fmu_validates(plant):
+    assert validate_fmu(str(plant.fmu)) == []
+
+
+LIBRARY_TRACE = r"""
+import json, sys
+from types import SimpleNamespace
+import numpy as np
+from lanekeep.fmi_plant import PlantSlave
+from lanekeep.fmi_slave import SpecSlave
+values, resources, deltas, names, out = json.loads(sys.argv[1])
+fake = SimpleNamespace(values=values, resources=resources, delta=0.0)
+fake.vehicle_params = lambda: SpecSlave.vehicle_params(fake)
+fake.resolve = lambda v: SpecSlave.resolve(fake, v)
+for name in ("road", "speed", "outages"):
+    setattr(fake, name, getattr(PlantSlave, name).__get__(fake))
+fake.publish = lambda: PlantSlave.publish(fake)
+fake.input = lambda name: fake.delta
+fake.note = lambda *args: None
+PlantSlave.build_model(fake)           # PlantSlave's own binding on a stand-in slave
+rows = []
+for d in deltas + [None]:
+    rows.append([float(fake.values[n]) for n in names])
+    if d is not None:
+        fake.delta = d
+        PlantSlave.model_step(fake, 1)
+np.save(out, np.array(rows))
+"""
+
+
+def _library_trace(values: dict, resources: Path, deltas: list[float], tmp: Path):
+    """The library plant's outputs before each step and after the last, computed in a child
+    process with the library of LANEKEEP_PLANT_LIB (a src folder; default this checkout's):
+    the plant core mirrors the library of its own branch until the merge."""
+    import json
+    import subprocess
+    import sys
+
+    src = os.environ.get("LANEKEEP_PLANT_LIB", str(ROOT / "src"))
+    out = tmp / "trace.npy"
+    arg = json.dumps([values, str(resources), deltas, PLANT_OUTPUTS, str(out)])
+    subprocess.run([sys.executable, "-c", LIBRARY_TRACE, arg], env=dict(os.environ,
+                   PYTHONPATH=src), check=True, timeout=300)
+    return np.load(out)
+
+
+@pytest.mark.parametrize("case", sorted(CASES))
+def test_plant_equals_the_library(plant, case, tmp_path):
+    params = CASES[case]
+    values = {v.name: v.start for v in PLANT_VARIABLES if v.start is not None}
+    values.update(params)
+    deltas = [0.02 * math.sin(0.03 * k) + (0.01 if k > 100 else 0.0) for k in range(400)]
+    lib = _library_trace(values, plant.dir / "resources", deltas, tmp_path)
+    fmu = Instance(plant)
+    fmu.slave.setupExperiment(startTime=0.0)
+    fmu.slave.enterInitializationMode()
+    for name, x in params.items():
+        assert fmu.set(name, x) == OK, fmu.log
+    fmu.slave.exitInitializationMode()
+    got = []
+    for k, delta in enumerate(deltas + [None]):
+        got.append([fmu.get(n) for n in PLANT_OUTPUTS])
+        if delta is not None:
+            assert fmu.set("delta", delta) == OK
+            assert fmu.step(k * 0.04, 0.04) in (OK, WARNING)
+    diff = np.abs(np.array(got) - lib)
+    worst = float(diff.max())
+    k, j = np.unravel_index(int(diff.argmax()), diff.shape)
+    print(f"{case}: worst |native - library| over 400 steps: {worst:.3g} "
+          f"({PLANT_OUTPUTS[j]} at step {k})")
+    assert worst <= 1e-9, (case, PLANT_OUTPUTS[j], k)       # the brief's 1e-9 absolute
+    fmu.free()
+
+
+def test_plant_refuses_paths_outside_its_resources(plant):
+    fmu = Instance(plant)
+    fmu.slave.setupExperiment(startTime=0.0)
+    fmu.slave.enterInitializationMode()
+    for value, text in [("/etc/passwd", "relative path"), ("../x.csv", "'..'"),
+                        ("scenarios/../../x.csv", "'..'"), ("C:/x.csv", "relative path"),
+                        ("a\\b.csv", "separator"), ("scenarios/none.csv", "no such file")]:
+        fmu.clear()
+        assert fmu.set("road_table", value) == 2, value               # fmi2Discard
+        assert any(text in m for m in fmu.messages(2)), (value, fmu.log)
+    assert fmu.set("road_direction", 0) == 2
+    assert fmu.get("road_table") == ""
+    fmu.free()

@@ -347,3 +347,23 @@ def build_native_controller(out_dir: Path, core_dir: Path | None = None, **kwarg
                             continuous_outputs=ControllerSlave.continuous_outputs(),
                             documentation=_documentation(folder, "LaneKeepingController"),
                             **kwargs)
+
+
+def build_native_plant(out_dir: Path, core_dir: Path | None = None,
+                       resources: dict[str, bytes] | None = None, **kwargs) -> Path:
+    """The native BicyclePlant FMU: the glue ``plant_model.c`` and the core ``bp_*.c`` (both
+    in ``plant_models/BicyclePlant/native`` unless ``core_dir``); ``resources`` default to
+    the CSV tables of ``plant_models/BicyclePlant/resources`` when that folder exists."""
+    from .fmi_plant import PlantSlave
+
+    folder = project_root() / "plant_models" / "BicyclePlant"
+    glue = folder / "native"
+    files = _model_files(glue, core_dir or glue, "bp_")
+    if resources is None:
+        resources = {f"scenarios/{p.name}": p.read_bytes()
+                     for p in sorted((folder / "scenarios").glob("*.csv"))}
+    return build_native_fmu(files, PlantSlave.VARIABLES, "BicyclePlant", out_dir,
+                            description=PlantSlave.description,
+                            continuous_outputs=PlantSlave.continuous_outputs(),
+                            resources=resources,
+                            documentation=_documentation(folder, "BicyclePlant"), **kwargs)
