@@ -282,3 +282,36 @@ def test_native_pair_in_the_c_host_equals_the_library(controller, plant, tmp_pat
     # by Taylor scaling and squaring): differences of 1e-13..1e-11 per step, well inside 1e-9
     assert worst <= 1e-9
     assert out["true_e_y"].abs().max() > 0.05                 # it did drive the curve
+
+
+def test_native_fmus_run_in_fmpy_simulate(controller, plant):
+    from fmpy import simulate_fmu
+
+    for u in (controller, plant):
+        res = simulate_fmu(str(u.fmu), stop_time=2.0, output_interval=0.04)
+        assert len(res) == 51
+        assert all(np.isfinite(res[n]).all() for n in res.dtype.names)
+
+
+def test_product_fmus_cross_compile(tmp_path):
+    """Both product FMUs for every platform: exactly the FMI 2.0 CS functions exported, only
+    the C runtime imported (see test_native_binaries for the rules)."""
+    pytest.importorskip("ziglang")
+    if not list(CTRL_CORE.glob("lk_*.c")) or not list(PLANT_CORE.glob("bp_*.c")):
+        pytest.skip("cores not present")
+    import zipfile
+
+    from lanekeep.binary_inspect import inspect_binary
+    from test_native_binaries import C_RUNTIME, FMI2_CS, MACHO_LINKER_SYMBOLS
+
+    for fmu in (build_native_controller(tmp_path, core_dir=CTRL_CORE, cross=True),
+                build_native_plant(tmp_path, core_dir=PLANT_CORE, cross=True)):
+        assert validate_fmu(str(fmu)) == []
+        with zipfile.ZipFile(fmu) as z:
+            bins = [n for n in z.namelist() if n.startswith("binaries/")]
+            assert sorted(b.split("/")[1] for b in bins) == ["darwin64", "linux64", "win64"]
+            for name in bins:
+                for info in inspect_binary(z.read(name)):
+                    extra = MACHO_LINKER_SYMBOLS if info.format == "Mach-O" else frozenset()
+                    assert info.exports - extra == FMI2_CS, (name, info.arch)
+                    assert all(C_RUNTIME[info.format](lib) for lib in info.imports), info
