@@ -565,6 +565,9 @@ def test_truncated_foreign_and_edited_states_are_refused(plus, triv):
     edited = bytearray(good)
     struct.pack_into("<q", edited, HEADER.size + 8, -1)   # k < 0
     _refused_state(i, reseal(bytes(edited)), "inconsistent clock")
+    edited = bytearray(good)                              # the model's own check: its step
+    struct.pack_into("<q", edited, len(good) - 8, 99)     # count (last field) != clock's k
+    _refused_state(i, reseal(bytes(edited)), "model state: 99 steps taken, the clock counts 2")
     i.free()
 
 

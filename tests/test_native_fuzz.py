@@ -1,0 +1,70 @@
+"""Randomised FMI call sequences against the native FMUs, each batch in a child process so a
+crash or hang is caught with its seed: the trivial FMU built with ASan+UBSan, and the
+product FMUs when their cores are present."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+
+import pytest
+
+from lanekeep.native_build import compile_linux64, project_root, stage_sources
+from native_fmu_helpers import PLUS_VARIABLES, TRIVIAL_FILES, Unpacked, build_trivials
+
+ROOT = project_root()
+SCRIPT = ROOT / "tests" / "native_fuzz.py"
+
+
+def _run(fmu, unpacked_dir, seeds, count, env=None, timeout=300):
+    results = []
+    for seed in seeds:
+        res = subprocess.run([sys.executable, str(SCRIPT), str(fmu), str(unpacked_dir),
+                              str(seed), str(count)], capture_output=True, text=True,
+                             timeout=timeout, env=dict(os.environ, PYTHONPATH=os.pathsep.join(
+                                 [str(ROOT / "src"), str(ROOT / "tests")]), **(env or {})))
+        assert res.returncode == 0, f"seed {seed}: exit {res.returncode}\n{res.stderr[-3000:]}"
+        assert "AddressSanitizer" not in res.stderr and "runtime error" not in res.stderr, \
+            f"seed {seed}:\n{res.stderr[-3000:]}"
+        out = json.loads(res.stdout.strip().splitlines()[-1])
+        assert out["breaks"] == [], out["breaks"][:10]
+        results.append(out)
+    return results
+
+
+def test_fuzz_trivial_under_sanitizers(tmp_path):
+    fmus = build_trivials(tmp_path / "fmus")
+    u = Unpacked(fmus["TrivialPlus"], tmp_path / "plus")
+    sources = stage_sources(TRIVIAL_FILES, PLUS_VARIABLES, "TrivialPlus", u.guid)
+    compile_linux64(sources, u.dir / "binaries" / "linux64" / "TrivialPlus.so",
+                    extra_flags=("-fsanitize=address,undefined", "-fno-sanitize-recover=all",
+                                 "-fno-omit-frame-pointer", "-g"))
+    libasan = subprocess.run(["cc", "-print-file-name=libasan.so"], capture_output=True,
+                             text=True, check=True).stdout.strip()
+    res = _run(u.fmu, u.dir, range(4), 250, env={"LD_PRELOAD": libasan,
+                                                  "ASAN_OPTIONS": "detect_leaks=0"})
+    assert sum(r["sequences"] for r in res) == 1000
+    seen = {}
+    for r in res:
+        for k, v in r["statuses"].items():
+            seen[int(k)] = seen.get(int(k), 0) + v
+    assert set(seen) <= {0, 1, 2, 3} and seen.get(3, 0) > 0 and seen.get(0, 0) > 0
+
+
+@pytest.mark.parametrize("which", ["controller", "plant"])
+def test_fuzz_product_fmus(which, tmp_path):
+    from test_native_glue import CTRL_CORE, PLANT_CORE
+
+    from lanekeep.native_build import build_native_controller, build_native_plant
+
+    core = CTRL_CORE if which == "controller" else PLANT_CORE
+    if not list(core.glob("*_*.c")):
+        pytest.skip(f"no core in {core}")
+    build = build_native_controller if which == "controller" else build_native_plant
+    fmu = build(tmp_path, core_dir=core)
+    u = Unpacked(fmu, tmp_path / "x")
+    _run(u.fmu, u.dir, range(100, 104), 50)
+    shutil.rmtree(tmp_path / "x")
