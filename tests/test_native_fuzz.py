@@ -11,9 +11,9 @@ import subprocess
 import sys
 
 import pytest
+from native_fmu_helpers import PLUS_VARIABLES, TRIVIAL_FILES, Unpacked, build_trivials
 
 from lanekeep.native_build import compile_linux64, project_root, stage_sources
-from native_fmu_helpers import PLUS_VARIABLES, TRIVIAL_FILES, Unpacked, build_trivials
 
 ROOT = project_root()
 SCRIPT = ROOT / "tests" / "native_fuzz.py"

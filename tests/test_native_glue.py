@@ -14,6 +14,7 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 from fmpy.validation import validate_fmu
+from native_fmu_helpers import OK, WARNING, Instance, Unpacked
 
 from lanekeep.controller import LaneKeepingController, Measurement
 from lanekeep.fmi_controller import BOUND_REPORT, ControllerSlave
@@ -21,7 +22,6 @@ from lanekeep.fmi_slave import SpecSlave
 from lanekeep.fmi_vars import CONTROLLER_VARIABLES, N_MAX
 from lanekeep.lane import MarkerObservation
 from lanekeep.native_build import build_native_controller, project_root
-from native_fmu_helpers import OK, WARNING, Instance, Unpacked
 
 ROOT = project_root()
 CTRL_CORE = Path(os.environ.get("LANEKEEP_CTRL_CORE",
@@ -127,9 +127,8 @@ def test_controller_state_round_trip(controller):
 
 # ---------------------------------------------------------------- plant
 
-from lanekeep.fmi_plant import PlantSlave  # noqa: E402
-from lanekeep.fmi_vars import PLANT_VARIABLES  # noqa: E402
-from lanekeep.native_build import build_native_plant  # noqa: E402
+from lanekeep.fmi_vars import PLANT_VARIABLES
+from lanekeep.native_build import build_native_plant
 
 PLANT_CORE = Path(os.environ.get("LANEKEEP_PLANT_CORE",
                                  ROOT / "plant_models" / "BicyclePlant" / "native"))
@@ -301,8 +300,9 @@ def test_product_fmus_cross_compile(tmp_path):
         pytest.skip("cores not present")
     import zipfile
 
-    from lanekeep.binary_inspect import inspect_binary
     from test_native_binaries import C_RUNTIME, FMI2_CS, MACHO_LINKER_SYMBOLS
+
+    from lanekeep.binary_inspect import inspect_binary
 
     for fmu in (build_native_controller(tmp_path, core_dir=CTRL_CORE, cross=True),
                 build_native_plant(tmp_path, core_dir=PLANT_CORE, cross=True)):
