@@ -61,7 +61,7 @@ def test_fuzz_product_fmus(which, tmp_path):
     from lanekeep.native_build import build_native_controller, build_native_plant
 
     core = CTRL_CORE if which == "controller" else PLANT_CORE
-    if not list(core.glob("*_*.c")):
+    if not list(core.glob("lk_*.c" if which == "controller" else "bp_*.c")):
         pytest.skip(f"no core in {core}")
     build = build_native_controller if which == "controller" else build_native_plant
     fmu = build(tmp_path, core_dir=core)
