@@ -7,8 +7,8 @@ import numpy as np
 import pandas as pd
 import pytest
 from fmpy import extract, read_model_description
-from fmu_helpers import ROOT
 
+from fmu_helpers import ROOT
 from lanekeep.fmu_build import fmi_headers
 from lanekeep.loop import Scenario, simulate
 
