@@ -1,0 +1,317 @@
+"""The native product FMUs built from the glue (controller_model.c, plant_model.c) and the
+cores: they validate, run in FMPy and equal the library step by step.
+
+The cores are written in other worktrees until the merge: LANEKEEP_CTRL_CORE /
+LANEKEEP_PLANT_CORE name their folders (default: beside the glue, as after the merge)."""
+
+from __future__ import annotations
+
+import math
+import os
+from pathlib import Path
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+from fmpy.validation import validate_fmu
+from native_fmu_helpers import OK, WARNING, Instance, Unpacked
+
+from lanekeep.controller import LaneKeepingController, Measurement
+from lanekeep.fmi_controller import BOUND_REPORT, ControllerSlave
+from lanekeep.fmi_slave import SpecSlave
+from lanekeep.fmi_vars import CONTROLLER_VARIABLES, N_MAX
+from lanekeep.lane import MarkerObservation
+from lanekeep.native_build import build_native_controller, project_root
+
+ROOT = project_root()
+CTRL_CORE = Path(os.environ.get("LANEKEEP_CTRL_CORE",
+                                ROOT / "fmu_src" / "LaneKeepingController" / "native"))
+
+
+@pytest.fixture(scope="module")
+def controller(tmp_path_factory):
+    if not list(CTRL_CORE.glob("lk_*.c")):
+        pytest.skip(f"no controller core (lk_*.c) in {CTRL_CORE}")
+    fmu = build_native_controller(tmp_path_factory.mktemp("ctrl"), core_dir=CTRL_CORE)
+    return Unpacked(fmu, tmp_path_factory.mktemp("ctrl_x"))
+
+
+def test_controller_fmu_validates(controller):
+    assert validate_fmu(str(controller.fmu)) == []
+
+
+def _library_controller(values: dict) -> LaneKeepingController:
+    """The library's controller from the FMU's variables, by ControllerSlave's own mapping."""
+    fake = SimpleNamespace(values=values)
+    fake.vehicle_params = lambda: SpecSlave.vehicle_params(fake)
+    return LaneKeepingController(ControllerSlave.setup(fake), ControllerSlave.tuning(fake))
+
+
+def _inputs(k: int) -> dict:
+    """A drive with a curve, a lost right marker and a dip below v_min."""
+    c = 0.0 if k < 50 else 1 / 200
+    ey = 0.3 * math.sin(0.05 * k)
+    vx = 1.0 if 200 <= k < 205 else 20.0
+    u = {"left_ey": 1.8 + ey, "right_ey": -1.8 + ey, "left_ephi": 0.02 * math.cos(0.05 * k),
+         "right_ephi": 0.02 * math.cos(0.05 * k), "left_c": c, "right_c": c, "left_dc": 0.0,
+         "right_dc": 0.0, "left_quality": 1.0, "right_quality": 0.0 if 100 <= k < 130 else 1.0,
+         "left_range": 40.0, "right_range": 40.0, "vx": vx, "yaw_rate": vx * c, "vy": 0.1 * ey}
+    u.update({f"c_preview[{j}]": (0.0 if k + j < 50 else 1 / 200) for j in range(N_MAX + 1)})
+    return u
+
+
+def test_controller_equals_the_library(controller):
+    values = {v.name: v.start for v in CONTROLLER_VARIABLES if v.start is not None}
+    lib = _library_controller(values)
+    fmu = Instance(controller, logging_on=True)
+    fmu.init()
+    worst = 0.0
+    for k in range(300):
+        u = _inputs(k)
+        for name, x in u.items():
+            assert fmu.set(name, x) == OK
+        if k == 150:                        # a retune between steps, both sides
+            assert fmu.set("R", 500.0) == OK
+            lib.retune(lib.tuning._replace(R=500.0) if hasattr(lib.tuning, "_replace") else
+                       __import__("dataclasses").replace(lib.tuning, R=500.0))
+        assert fmu.step(k * 0.04, 0.04) in (OK, WARNING)
+        meas = Measurement(MarkerObservation(*(u[f"left_{f}"] for f in MarkerObservation._fields)),
+                           MarkerObservation(*(u[f"right_{f}"] for f in
+                                               MarkerObservation._fields)),
+                           np.array([u[f"c_preview[{j}]"] for j in range(N_MAX + 1)]),
+                           u["vx"], u["yaw_rate"], u["vy"])
+        cmd = lib.step(meas)
+        expect = {"delta": cmd.delta, "delta_star": cmd.delta_star,
+                  "delta_feedback": cmd.delta_feedback,
+                  "delta_feedforward": cmd.delta_feedforward,
+                  "delta_bar": max(-BOUND_REPORT, min(BOUND_REPORT, cmd.delta_bar)),
+                  "h": cmd.h, "e_y": cmd.x[0], "de_y": cmd.x[1], "e_phi": cmd.x[2],
+                  "de_phi": cmd.x[3]}
+        for name, x in expect.items():
+            got = fmu.get(name)
+            worst = max(worst, abs(got - x))
+            assert abs(got - x) <= 1e-9, (k, name, got, x)     # the brief's 1e-9 absolute
+        assert fmu.get("status") == cmd.status, k
+        assert bool(fmu.get("barrier_active")) == cmd.barrier_active
+        assert bool(fmu.get("saturated")) == cmd.saturated
+    statuses = " ".join(fmu.messages())
+    assert "status 1 (one lane side)" in statuses and "status 3 (below v_min)" in statuses
+    assert "gains redesigned" in statuses
+    print(f"worst |native - library| over 300 steps: {worst:.3g}")
+    fmu.free()
+
+
+def test_controller_state_round_trip(controller):
+    fmu = Instance(controller)
+    fmu.init()
+    for k in range(20):
+        for name, x in _inputs(k + 45).items():
+            fmu.set(name, x)
+        fmu.step(k * 0.04, 0.04)
+    saved = fmu.slave.getFMUstate()
+    data = fmu.serialize(saved)
+    ref = [fmu.get("delta")]
+    for k in range(20, 30):
+        fmu.step(k * 0.04, 0.04)
+        ref.append(fmu.get("delta"))
+    st, restored = fmu.deserialize(data)
+    assert st == OK
+    fmu.slave.setFMUstate(restored)
+    again = [fmu.get("delta")]
+    for k in range(20, 30):
+        fmu.step(k * 0.04, 0.04)
+        again.append(fmu.get("delta"))
+    assert again == ref                     # the same machine code on the same state: exact
+    fmu.free()
+
+
+# ---------------------------------------------------------------- plant
+
+from lanekeep.fmi_vars import PLANT_VARIABLES
+from lanekeep.native_build import build_native_plant
+
+PLANT_CORE = Path(os.environ.get("LANEKEEP_PLANT_CORE",
+                                 ROOT / "plant_models" / "BicyclePlant" / "native"))
+PLANT_OUTPUTS = [v.name for v in PLANT_VARIABLES if v.kind == "output"]
+CASES = {
+    "model0_arc": {},
+    "model1_clothoid": {"model": 1, "road_type": 1, "road_direction": -1, "ey0": 0.2},
+    "model1_test_track": {"model": 1, "road_type": 2,
+                          "road_table": "scenarios/test_track_road.csv",
+                          "speed_table": "scenarios/test_track_speed.csv",
+                          "outage_table": "scenarios/test_track_outages.csv",
+                          "road_length": 1006.0, "noise_ey": 0.01, "noise_ephi": 0.002,
+                          "noise_c": 1e-4, "latency": 0.08, "dropout": 0.05, "seed": 3},
+}
+
+
+@pytest.fixture(scope="module")
+def plant(tmp_path_factory):
+    if not list(PLANT_CORE.glob("bp_*.c")):
+        pytest.skip(f"no plant core (bp_*.c) in {PLANT_CORE}")
+    fmu = build_native_plant(tmp_path_factory.mktemp("plant"), core_dir=PLANT_CORE)
+    return Unpacked(fmu, tmp_path_factory.mktemp("plant_x"))
+
+
+def test_plant_fmu_validates(plant):
+    assert validate_fmu(str(plant.fmu)) == []
+
+
+LIBRARY_TRACE = r"""
+import json, sys
+from types import SimpleNamespace
+import numpy as np
+from lanekeep.fmi_plant import PlantSlave
+from lanekeep.fmi_slave import SpecSlave
+values, resources, deltas, names, out = json.loads(sys.argv[1])
+fake = SimpleNamespace(values=values, resources=resources, delta=0.0)
+fake.vehicle_params = lambda: SpecSlave.vehicle_params(fake)
+fake.resolve = lambda v: SpecSlave.resolve(fake, v)
+for name in ("road", "speed", "outages"):
+    setattr(fake, name, getattr(PlantSlave, name).__get__(fake))
+fake.publish = lambda: PlantSlave.publish(fake)
+fake.input = lambda name: fake.delta
+fake.note = lambda *args: None
+PlantSlave.build_model(fake)           # PlantSlave's own binding on a stand-in slave
+rows = []
+for d in deltas + [None]:
+    rows.append([float(fake.values[n]) for n in names])
+    if d is not None:
+        fake.delta = d
+        PlantSlave.model_step(fake, 1)
+np.save(out, np.array(rows))
+"""
+
+
+def _library_trace(values: dict, resources: Path, deltas: list[float], tmp: Path):
+    """The library plant's outputs before each step and after the last, computed in a child
+    process with the library of LANEKEEP_PLANT_LIB (a src folder; default this checkout's):
+    the plant core mirrors the library of its own branch until the merge."""
+    import json
+    import subprocess
+    import sys
+
+    src = os.environ.get("LANEKEEP_PLANT_LIB", str(ROOT / "src"))
+    out = tmp / "trace.npy"
+    arg = json.dumps([values, str(resources), deltas, PLANT_OUTPUTS, str(out)])
+    subprocess.run([sys.executable, "-c", LIBRARY_TRACE, arg], env=dict(os.environ,
+                   PYTHONPATH=src), check=True, timeout=300)
+    return np.load(out)
+
+
+@pytest.mark.parametrize("case", sorted(CASES))
+def test_plant_equals_the_library(plant, case, tmp_path):
+    params = CASES[case]
+    values = {v.name: v.start for v in PLANT_VARIABLES if v.start is not None}
+    values.update(params)
+    deltas = [0.02 * math.sin(0.03 * k) + (0.01 if k > 100 else 0.0) for k in range(400)]
+    lib = _library_trace(values, plant.dir / "resources", deltas, tmp_path)
+    fmu = Instance(plant)
+    fmu.slave.setupExperiment(startTime=0.0)
+    fmu.slave.enterInitializationMode()
+    for name, x in params.items():
+        assert fmu.set(name, x) == OK, fmu.log
+    fmu.slave.exitInitializationMode()
+    got = []
+    for k, delta in enumerate(deltas + [None]):
+        got.append([fmu.get(n) for n in PLANT_OUTPUTS])
+        if delta is not None:
+            assert fmu.set("delta", delta) == OK
+            assert fmu.step(k * 0.04, 0.04) in (OK, WARNING)
+    diff = np.abs(np.array(got) - lib)
+    worst = float(diff.max())
+    k, j = np.unravel_index(int(diff.argmax()), diff.shape)
+    print(f"{case}: worst |native - library| over 400 steps: {worst:.3g} "
+          f"({PLANT_OUTPUTS[j]} at step {k})")
+    assert worst <= 1e-9, (case, PLANT_OUTPUTS[j], k)       # the brief's 1e-9 absolute
+    fmu.free()
+
+
+def test_plant_refuses_paths_outside_its_resources(plant):
+    fmu = Instance(plant)
+    fmu.slave.setupExperiment(startTime=0.0)
+    fmu.slave.enterInitializationMode()
+    for value, text in [("/etc/passwd", "relative path"), ("../x.csv", "'..'"),
+                        ("scenarios/../../x.csv", "'..'"), ("C:/x.csv", "relative path"),
+                        ("a\\b.csv", "separator"), ("scenarios/none.csv", "no such file")]:
+        fmu.clear()
+        assert fmu.set("road_table", value) == 2, value               # fmi2Discard
+        assert any(text in m for m in fmu.messages(2)), (value, fmu.log)
+    assert fmu.set("road_direction", 0) == 2
+    assert fmu.get("road_table") == ""
+    fmu.free()
+
+
+# ---------------------------------------------------------------- the pair in the C host
+
+def test_native_pair_in_the_c_host_equals_the_library(controller, plant, tmp_path):
+    """Both native FMUs coupled by the plain C host (Gauss-Seidel as lanekeep.cosim), a clean
+    environment, against the library's closed loop on the paper's road (model 0)."""
+    import subprocess
+
+    import pandas as pd
+
+    from lanekeep.fmu_build import fmi_headers
+    from lanekeep.loop import Scenario, simulate
+
+    host = tmp_path / "fmi_host"
+    subprocess.run(["cc", "-std=c11", "-O2", "-Wall", "-Werror", "-I", str(fmi_headers()),
+                    "-o", str(host), str(ROOT / "tests" / "native" / "fmi_host.c"), "-ldl"],
+                   check=True)
+    c, p = controller.vr, plant.vr
+    lines = [f"fmu 0 {controller.dir} LaneKeepingController {controller.guid}",
+             f"fmu 1 {plant.dir} BicyclePlant {plant.guid}"]
+    lines += [f"link 1 {p[n]} 0 {c[n]}" for n in c if n in p and
+              next(v for v in controller.md.modelVariables if v.name == n).causality == "input"]
+    lines.append(f"link 0 {c['delta']} 1 {p['delta']}")
+    rec = [("true_e_y", 1, p), ("true_e_phi", 1, p), ("delta", 0, c), ("h", 0, c),
+           ("delta_star", 0, c)]
+    lines += [f"record {slot} {vs[n]} {n}" for n, slot, vs in rec]
+    cfg = tmp_path / "host.cfg"
+    cfg.write_text("\n".join(lines) + "\n")
+    res = subprocess.run([str(host), str(cfg), "300", "0.04"], env={"PATH": "/usr/bin:/bin"},
+                         capture_output=True, text=True, timeout=120)
+    assert res.returncode == 0, res.stderr[-2000:]
+    out = pd.read_csv(pd.io.common.StringIO(res.stdout))
+    lib = simulate(Scenario(stop_time=12.0))
+    assert len(out) == len(lib) == 301
+    worst = max(float(np.abs(out[n].to_numpy() - lib[n].to_numpy()).max()) for n, _, _ in rec)
+    print(f"C host, native pair vs library, 12 s: worst {worst:.3g}")
+    # the cores mirror their branches' library (DARE polished by a Newton step, model 0's ZOH
+    # by Taylor scaling and squaring): differences of 1e-13..1e-11 per step, well inside 1e-9
+    assert worst <= 1e-9
+    assert out["true_e_y"].abs().max() > 0.05                 # it did drive the curve
+
+
+def test_native_fmus_run_in_fmpy_simulate(controller, plant):
+    from fmpy import simulate_fmu
+
+    for u in (controller, plant):
+        res = simulate_fmu(str(u.fmu), stop_time=2.0, output_interval=0.04)
+        assert len(res) == 51
+        assert all(np.isfinite(res[n]).all() for n in res.dtype.names)
+
+
+def test_product_fmus_cross_compile(tmp_path):
+    """Both product FMUs for every platform: exactly the FMI 2.0 CS functions exported, only
+    the C runtime imported (see test_native_binaries for the rules)."""
+    pytest.importorskip("ziglang")
+    if not list(CTRL_CORE.glob("lk_*.c")) or not list(PLANT_CORE.glob("bp_*.c")):
+        pytest.skip("cores not present")
+    import zipfile
+
+    from test_native_binaries import C_RUNTIME, FMI2_CS, MACHO_LINKER_SYMBOLS
+
+    from lanekeep.binary_inspect import inspect_binary
+
+    for fmu in (build_native_controller(tmp_path, core_dir=CTRL_CORE, cross=True),
+                build_native_plant(tmp_path, core_dir=PLANT_CORE, cross=True)):
+        assert validate_fmu(str(fmu)) == []
+        with zipfile.ZipFile(fmu) as z:
+            bins = [n for n in z.namelist() if n.startswith("binaries/")]
+            assert sorted(b.split("/")[1] for b in bins) == ["darwin64", "linux64", "win64"]
+            for name in bins:
+                for info in inspect_binary(z.read(name)):
+                    extra = MACHO_LINKER_SYMBOLS if info.format == "Mach-O" else frozenset()
+                    assert info.exports - extra == FMI2_CS, (name, info.arch)
+                    assert all(C_RUNTIME[info.format](lib) for lib in info.imports), info
