@@ -22,8 +22,8 @@ from fmpy.fmi2 import (
 from fmpy.fmi2 import calloc as fmpy_calloc
 from fmpy.fmi2 import free as fmpy_free
 
-from lanekeep.fmi_vars import VarSpec
-from lanekeep.native_build import TRIVIAL_VARIABLES, build_native_fmu, project_root
+from lanekeep.fmi.native_build import TRIVIAL_VARIABLES, build_native_fmu, project_root
+from lanekeep.fmi.variables import VarSpec
 
 OK, WARNING, DISCARD, ERROR, FATAL = range(5)
 TRIVIAL_DIR = project_root() / "bench" / "Trivial" / "native"

@@ -9,10 +9,11 @@ import subprocess
 import zipfile
 
 import pytest
+import ziglang  # noqa: F401  (pinned in requirements.lock: a missing package fails, not skips)
 from fmpy.validation import validate_fmu
 from native_fmu_helpers import Instance, Unpacked
 
-from lanekeep.binary_inspect import (
+from lanekeep.fmi.binary_inspect import (
     FMI2_COMMON_FUNCTIONS,
     FMI2_CS_FUNCTIONS,
     FMI2_ME_FUNCTIONS,
@@ -22,10 +23,12 @@ from lanekeep.binary_inspect import (
     read_elf,
     write_fat_macho,
 )
-from lanekeep.fmu_build import fmi_headers
-from lanekeep.native_build import CFLAGS, build_trivial, project_root
+from lanekeep.fmi.build import fmi_headers
+from lanekeep.fmi.native_build import CFLAGS, build_trivial, project_root
 
-pytest.importorskip("ziglang", reason="cross-compiling needs the ziglang package")
+#: zig builds every platform's C runtime once per machine (about 4 min for win64, cached
+#: after): end-to-end, so in the slow suite
+pytestmark = pytest.mark.slow
 
 ROOT = project_root()
 FMI2_CS = frozenset(FMI2_COMMON_FUNCTIONS + FMI2_CS_FUNCTIONS)
@@ -81,7 +84,7 @@ def test_fat_file_layout(binaries):
     data = binaries["darwin64"]
     slices = fat_slices(data)
     assert [s[0] for s in slices] == [0x01000007, 0x0100000C]      # CPU_TYPE_X86_64, ARM64
-    for cpu, sub, off, size, align in slices:
+    for cpu, _sub, off, size, align in slices:
         assert off % (1 << align) == 0 and off + size <= len(data)
         assert data[off:off + 4] == b"\xcf\xfa\xed\xfe"              # MH_MAGIC_64
         assert struct.unpack_from("<i", data, off + 4)[0] == cpu

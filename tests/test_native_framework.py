@@ -32,14 +32,14 @@ from native_fmu_helpers import (
     status_of,
 )
 
-from lanekeep.fmi_vars import CONTROLLER_VARIABLES, PLANT_VARIABLES
-from lanekeep.fmu_build import fmi_headers
-from lanekeep.native_build import (
+from lanekeep.fmi.build import fmi_headers
+from lanekeep.fmi.native_build import (
     build_trivial,
     c_identifier,
     generate_variable_table,
     project_root,
 )
+from lanekeep.fmi.variables import CONTROLLER_VARIABLES, PLANT_VARIABLES
 
 ROOT = project_root()
 HOST_SRC = ROOT / "tests" / "native" / "fmi_host.c"
@@ -640,7 +640,7 @@ def test_address_and_undefined_sanitizers(plus, tmp_path):
     instrumented) and by FMPy (libasan preloaded into Python): no report."""
     from native_fmu_helpers import PLUS_VARIABLES, TRIVIAL_FILES
 
-    from lanekeep.native_build import compile_linux64, stage_sources
+    from lanekeep.fmi.native_build import compile_linux64, stage_sources
 
     sources = stage_sources(TRIVIAL_FILES, PLUS_VARIABLES, "TrivialPlus", plus.guid)
     so = plus.dir / "binaries" / "linux64" / "TrivialPlus.so"

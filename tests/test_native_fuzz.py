@@ -13,7 +13,7 @@ import sys
 import pytest
 from native_fmu_helpers import PLUS_VARIABLES, TRIVIAL_FILES, Unpacked, build_trivials
 
-from lanekeep.native_build import compile_linux64, project_root, stage_sources
+from lanekeep.fmi.native_build import compile_linux64, project_root, stage_sources
 
 ROOT = project_root()
 SCRIPT = ROOT / "tests" / "native_fuzz.py"
@@ -58,7 +58,7 @@ def test_fuzz_trivial_under_sanitizers(tmp_path):
 def test_fuzz_product_fmus(which, tmp_path):
     from test_native_glue import CTRL_CORE, PLANT_CORE
 
-    from lanekeep.native_build import build_native_controller, build_native_plant
+    from lanekeep.fmi.native_build import build_native_controller, build_native_plant
 
     core = CTRL_CORE if which == "controller" else PLANT_CORE
     if not list(core.glob("lk_*.c" if which == "controller" else "bp_*.c")):

@@ -16,12 +16,12 @@ import pytest
 from fmpy.validation import validate_fmu
 from native_fmu_helpers import OK, WARNING, Instance, Unpacked
 
-from lanekeep.controller import LaneKeepingController, Measurement
-from lanekeep.fmi_controller import BOUND_REPORT, ControllerSlave
-from lanekeep.fmi_slave import SpecSlave
-from lanekeep.fmi_vars import CONTROLLER_VARIABLES, N_MAX
-from lanekeep.lane import MarkerObservation
-from lanekeep.native_build import build_native_controller, project_root
+from lanekeep.control.controller import LaneKeepingController, Measurement
+from lanekeep.control.lane import MarkerObservation
+from lanekeep.fmi.controller_slave import BOUND_REPORT, ControllerSlave
+from lanekeep.fmi.native_build import build_native_controller, project_root
+from lanekeep.fmi.slave import SpecSlave
+from lanekeep.fmi.variables import CONTROLLER_VARIABLES, N_MAX
 
 ROOT = project_root()
 CTRL_CORE = Path(os.environ.get("LANEKEEP_CTRL_CORE",
@@ -127,8 +127,8 @@ def test_controller_state_round_trip(controller):
 
 # ---------------------------------------------------------------- plant
 
-from lanekeep.fmi_vars import PLANT_VARIABLES
-from lanekeep.native_build import build_native_plant
+from lanekeep.fmi.native_build import build_native_plant
+from lanekeep.fmi.variables import PLANT_VARIABLES
 
 PLANT_CORE = Path(os.environ.get("LANEKEEP_PLANT_CORE",
                                  ROOT / "plant_models" / "BicyclePlant" / "native"))
@@ -161,10 +161,10 @@ LIBRARY_TRACE = r"""
 import json, sys
 from types import SimpleNamespace
 import numpy as np
-from lanekeep.fmi_plant import PlantSlave
-from lanekeep.fmi_slave import SpecSlave
+from lanekeep.fmi.plant_slave import PlantSlave
+from lanekeep.fmi.slave import SpecSlave
 values, resources, deltas, names, out = json.loads(sys.argv[1])
-fake = SimpleNamespace(values=values, resources=resources, delta=0.0)
+fake = SimpleNamespace(values=values, resources=resources, delta=0.0, VARIABLES=PlantSlave.VARIABLES)
 fake.vehicle_params = lambda: SpecSlave.vehicle_params(fake)
 fake.resolve = lambda v: SpecSlave.resolve(fake, v)
 for name in ("road", "speed", "outages"):
@@ -245,14 +245,14 @@ def test_plant_refuses_paths_outside_its_resources(plant):
 # ---------------------------------------------------------------- the pair in the C host
 
 def test_native_pair_in_the_c_host_equals_the_library(controller, plant, tmp_path):
-    """Both native FMUs coupled by the plain C host (Gauss-Seidel as lanekeep.cosim), a clean
+    """Both native FMUs coupled by the plain C host (Gauss-Seidel as lanekeep.system.cosim), a clean
     environment, against the library's closed loop on the paper's road (model 0)."""
     import subprocess
 
     import pandas as pd
 
-    from lanekeep.fmu_build import fmi_headers
-    from lanekeep.loop import Scenario, simulate
+    from lanekeep.fmi.build import fmi_headers
+    from lanekeep.sim.loop import Scenario, simulate
 
     host = tmp_path / "fmi_host"
     subprocess.run(["cc", "-std=c11", "-O2", "-Wall", "-Werror", "-I", str(fmi_headers()),
@@ -302,7 +302,7 @@ def test_product_fmus_cross_compile(tmp_path):
 
     from test_native_binaries import C_RUNTIME, FMI2_CS, MACHO_LINKER_SYMBOLS
 
-    from lanekeep.binary_inspect import inspect_binary
+    from lanekeep.fmi.binary_inspect import inspect_binary
 
     for fmu in (build_native_controller(tmp_path, core_dir=CTRL_CORE, cross=True),
                 build_native_plant(tmp_path, core_dir=PLANT_CORE, cross=True)):

@@ -9,7 +9,7 @@ FMU folder   zig target                 what it needs on the target
 linux64      ``x86_64-linux-gnu.2.17``  glibc 2.17 or newer (no libstdc++)
 win64        ``x86_64-windows-gnu``     KERNEL32 and the Universal CRT (Windows 10+)
 darwin64     ``x86_64-macos`` and       libSystem; one universal file written here
-             ``aarch64-macos``          (:func:`lanekeep.binary_inspect.write_fat_macho`)
+             ``aarch64-macos``          (:func:`lanekeep.fmi.binary_inspect.write_fat_macho`)
 ============ ========================== ==============================================
 
 Each compile is cached by the hash of (zig version, target, flags, sources) in
@@ -28,8 +28,8 @@ import sys
 import tempfile
 from pathlib import Path
 
-from .binary_inspect import write_fat_macho
-from .native_build import CFLAGS, NativeBuildError, c_files
+from lanekeep.fmi.binary_inspect import write_fat_macho
+from lanekeep.fmi.native_build import CFLAGS, NativeBuildError, c_files
 
 #: The ziglang version this project pins (requirements.lock).
 ZIGLANG_VERSION = "0.17.1"
@@ -76,7 +76,7 @@ def _flags(target: str, name: str) -> list[str]:
 def compile_target(sources: dict[str, bytes], target: str, name: str,
                    cache: Path | None = None) -> bytes:
     """Compile ``sources`` for one zig target into the shared library ``name``; cached."""
-    from .fmu_build import fmi_headers
+    from lanekeep.fmi.build import fmi_headers
 
     flags = _flags(target, name)
     key = hashlib.sha256()
