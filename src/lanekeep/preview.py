@@ -72,6 +72,34 @@ def _check_stabilisable(A: np.ndarray, B: np.ndarray) -> None:
                     "moved by the steering input (check Caf and lf, which must be > 0)")
 
 
+def _refine_dare(A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: float, P: np.ndarray
+                 ) -> np.ndarray:
+    r"""One Newton (Kleinman) step on the DARE in correction form, from scipy's P.
+
+    With :math:`g = R + B^T P B`, :math:`K = B^T P A / g`, :math:`A_{cl} = A - B K` and the
+    residual :math:`\mathcal R(P) = Q + A^T P A - A^T P B\, g^{-1} B^T P A - P`, the
+    correction solves the Stein equation :math:`E - A_{cl}^T E A_{cl} = \mathcal R(P)`
+    and :math:`P + E` is returned (symmetrised). ``solve_discrete_are`` (QZ) leaves a
+    relative residual up to ~1e-13 on slow closed loops; the step brings it to rounding
+    (~1e-16), the accuracy the native core's Riccati solver reaches, so both agree.
+    When the Stein equation is singular (no stabilising P, e.g. Q = 0) P is returned
+    unchanged and the closed-loop test of :func:`design_preview` refuses it.
+    """
+    PA = P @ A
+    bPA = B @ PA
+    g = R + float(B @ P @ B)
+    Acl = A - np.outer(B, bPA / g)
+    res = Q + A.T @ PA - np.outer(bPA, bPA) / g - P
+    try:
+        E = scipy.linalg.solve_discrete_lyapunov(Acl.T, res)
+    except (np.linalg.LinAlgError, ValueError):   # no stabilising P: the caller refuses it
+        return P
+    if not np.all(np.isfinite(E)):
+        return P
+    P = P + E
+    return 0.5 * (P + P.T)
+
+
 @dataclass(frozen=True)
 class PreviewGains:
     """Gains of the preview law at one speed.
@@ -179,7 +207,7 @@ def design_preview(vehicle: VehicleParams, vx: float, Q=np.diag(DEFAULT_Q), R: f
     except (np.linalg.LinAlgError, ValueError) as exc:
         raise DesignError(f"the DARE has no stabilising solution for Q = {Q.tolist()}, "
                           f"R = {R:g} at vx = {vx:g} m/s: {exc}") from None
-    P = 0.5 * (P + P.T)
+    P = _refine_dare(A, B, Q, R, 0.5 * (P + P.T))
     g = R + float(B @ P @ B)
     Kb = (B @ P @ A) / g
     Acl = A - np.outer(B, Kb)

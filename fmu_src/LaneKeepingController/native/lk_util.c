@@ -1,0 +1,120 @@
+/*
+ * lk_util.c - see lk_util.h.
+ */
+#include "lk_util.h"
+#include "lk_linalg.h"
+
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+void lk_copy_text(char *dst, size_t size, const char *src)
+{
+    size_t n;
+    if (!dst || size == 0) return;
+    if (!src) src = "";
+    n = strlen(src);
+    if (n >= size) n = size - 1;
+    memcpy(dst, src, n);
+    dst[n] = '\0';
+}
+
+static int lk_special(char *buf, size_t size, double v)
+{
+    if (isnan(v)) { lk_copy_text(buf, size, "nan"); return 1; }
+    if (isinf(v)) { lk_copy_text(buf, size, v > 0 ? "inf" : "-inf"); return 1; }
+    return 0;
+}
+
+char *lk_repr(char *buf, size_t size, double v)
+{
+    char tmp[40], digits[24], out[64];
+    int prec, exp10 = 0, nd = 0, decpt, pos = 0, i;
+    const char *p;
+    if (!buf || size == 0) return buf;
+    if (lk_special(buf, size, v)) return buf;
+    if (v == 0.0) { lk_copy_text(buf, size, signbit(v) ? "-0.0" : "0.0"); return buf; }
+    for (prec = 1; prec <= 17; ++prec) {     /* shortest correctly rounded digits */
+        snprintf(tmp, sizeof tmp, "%.*e", prec - 1, v);
+        if (strtod(tmp, NULL) == v) break;
+    }
+    p = tmp;
+    if (*p == '-') { out[pos++] = '-'; ++p; }
+    for (; *p && *p != 'e'; ++p)
+        if (*p >= '0' && *p <= '9') digits[nd++] = *p;
+    if (*p == 'e') exp10 = atoi(p + 1);
+    while (nd > 1 && digits[nd - 1] == '0') --nd;
+    digits[nd] = '\0';
+    decpt = exp10 + 1;                         /* v = 0.d1d2... * 10^decpt */
+    if (decpt <= -4 || decpt > 16) {
+        out[pos++] = digits[0];
+        if (nd > 1) {
+            out[pos++] = '.';
+            for (i = 1; i < nd; ++i) out[pos++] = digits[i];
+        }
+        pos += snprintf(out + pos, sizeof out - (size_t)pos, "e%c%02d", exp10 < 0 ? '-' : '+',
+                        exp10 < 0 ? -exp10 : exp10);
+    } else if (decpt <= 0) {
+        out[pos++] = '0';
+        out[pos++] = '.';
+        for (i = 0; i < -decpt; ++i) out[pos++] = '0';
+        for (i = 0; i < nd; ++i) out[pos++] = digits[i];
+    } else {
+        for (i = 0; i < decpt; ++i) out[pos++] = i < nd ? digits[i] : '0';
+        out[pos++] = '.';
+        if (nd > decpt)
+            for (i = decpt; i < nd; ++i) out[pos++] = digits[i];
+        else
+            out[pos++] = '0';
+    }
+    out[pos] = '\0';
+    lk_copy_text(buf, size, out);
+    return buf;
+}
+
+char *lk_fmt_g(char *buf, size_t size, double v)
+{
+    if (!buf || size == 0) return buf;
+    if (!lk_special(buf, size, v)) snprintf(buf, size, "%g", v);
+    return buf;
+}
+
+char *lk_fmt_f(char *buf, size_t size, int prec, double v)
+{
+    if (!buf || size == 0) return buf;
+    if (!lk_special(buf, size, v)) snprintf(buf, size, "%.*f", prec, v);
+    return buf;
+}
+
+int lk_check_range(const char *name, double v, int has_low, double low, int has_high,
+                   double high, int low_open, int high_open, char *err, size_t errlen)
+{
+    char lo[32], hi[32], val[40], msg[256];
+    int lo_ok = !has_low || (low_open ? v > low : v >= low);
+    int hi_ok = !has_high || (high_open ? v < high : v <= high);
+    if (!name) return LK_EARG;
+    if (isfinite(v) && lo_ok && hi_ok) return LK_OK;
+    if (has_low) lk_fmt_g(lo, sizeof lo, low); else lk_copy_text(lo, sizeof lo, "-inf");
+    if (has_high) lk_fmt_g(hi, sizeof hi, high); else lk_copy_text(hi, sizeof hi, "inf");
+    snprintf(msg, sizeof msg, "%s must lie in %c%s, %s%c, got %s", name,
+             (low_open || !has_low) ? '(' : '[', lo, hi, (high_open || !has_high) ? ')' : ']',
+             lk_repr(val, sizeof val, v));
+    lk_copy_text(err, errlen, msg);
+    return LK_ERANGE;
+}
+
+int lk_check_int(const char *name, long v, long low, int has_high, long high, char *err,
+                 size_t errlen)
+{
+    char msg[160];
+    if (!name) return LK_EARG;
+    if (v >= low && (!has_high || v <= high)) return LK_OK;
+    if (has_high)
+        snprintf(msg, sizeof msg, "%s must be an integer in [%ld, %ld], got %ld", name, low,
+                 high, v);
+    else
+        snprintf(msg, sizeof msg, "%s must be an integer in [%ld, inf], got %ld", name, low, v);
+    lk_copy_text(err, errlen, msg);
+    return LK_ERANGE;
+}
