@@ -451,7 +451,12 @@ class LaneKeepingController:
         d_max, step_max, d_prev = s.delta_max, s.delta_rate_max * s.dt, self._delta_prev
         d_cmd = d_max if d_sup > d_max else (-d_max if d_sup < -d_max else d_sup)
         move = d_cmd - d_prev
-        d = d_prev + (step_max if move > step_max else (-step_max if move < -step_max else move))
+        if move > step_max:
+            d = d_prev + step_max
+        elif move < -step_max:
+            d = d_prev - step_max
+        else:               # within the rate limit: the command itself, not d_prev + move,
+            d = d_cmd       # which may differ from it in the last bit (a false "limited")
         saturated = d != d_sup
         if saturated:
             msgs.append(f"steering limited: requested {d_sup:.5f} rad, commanded {d:.5f} rad")

@@ -277,6 +277,14 @@ static void lk_q_text(char *buf, size_t size, const double q[4])
     snprintf(buf + used, size - used, "]");
 }
 
+/* the texts of a refusal, formatted only when one is written */
+#define LK_DESIGN_TEXTS()                                                                     \
+    do {                                                                                      \
+        lk_q_text(qtext, sizeof qtext, q);                                                    \
+        lk_fmt_g(gtxt, sizeof gtxt, R);                                                       \
+        lk_fmt_g(vtxt, sizeof vtxt, vx);                                                      \
+    } while (0)
+
 int lk_design_preview(const lk_vehicle_params *v, double vx, const double q[4], double R, int N,
                       double dt, lk_gains *out, char *err, size_t errlen)
 {
@@ -301,11 +309,9 @@ int lk_design_preview(const lk_vehicle_params *v, double vx, const double q[4], 
     if (rc) return rc;
     memset(Q, 0, sizeof Q);
     for (i = 0; i < 4; ++i) Q[i * 4 + i] = q[i];
-    lk_q_text(qtext, sizeof qtext, q);
-    lk_fmt_g(gtxt, sizeof gtxt, R);
-    lk_fmt_g(vtxt, sizeof vtxt, vx);
     rc = lk_dare(A, B, Q, R, P, NULL, why, sizeof why);
     if (rc) {
+        LK_DESIGN_TEXTS();
         snprintf(msg, sizeof msg, "the DARE has no stabilising solution for Q = %s, R = %s at "
                  "vx = %s m/s: %s", qtext, gtxt, vtxt, why);
         lk_copy_text(err, errlen, msg);
@@ -323,6 +329,7 @@ int lk_design_preview(const lk_vehicle_params *v, double vx, const double q[4], 
     rc = lk_spectral_radius4(Acl, &rho);
     if (rc || !(rho < 1.0)) {
         char rtxt[40];
+        LK_DESIGN_TEXTS();
         if (isfinite(rho)) snprintf(rtxt, sizeof rtxt, "%.6g", rho);
         else lk_copy_text(rtxt, sizeof rtxt, "nan");
         snprintf(msg, sizeof msg, "the design does not stabilise the loop (spectral radius %s "
@@ -342,6 +349,7 @@ int lk_design_preview(const lk_vehicle_params *v, double vx, const double q[4], 
     lk_matrix_power(zeta, N + 1, zN1);
     for (i = 0; i < 16; ++i) I_z[i] = ((i % 5) == 0 ? 1.0 : 0.0) - zeta[i];
     if (lk_mat_inverse(4, I_z, inv1)) {
+        LK_DESIGN_TEXTS();
         snprintf(msg, sizeof msg, "I - zeta is singular for Q = %s, R = %s, vx = %s m/s", qtext,
                  gtxt, vtxt);
         lk_copy_text(err, errlen, msg);

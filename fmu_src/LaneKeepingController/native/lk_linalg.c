@@ -348,7 +348,7 @@ int lk_spectral_radius4(const double *A, double *rho)
             z[i].im -= d.im;
             change += fabs(d.re) + fabs(d.im);
         }
-        if (change <= 1e-15 * bound) break;
+        if (change <= 1e-12 * bound) break;   /* rho to ~1e-12: enough for rho < 1 */
     }
     *rho = 0.0;
     for (i = 0; i < 4; ++i) {

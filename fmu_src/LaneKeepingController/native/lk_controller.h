@@ -1,0 +1,167 @@
+/*
+ * lk_controller.h - the lane-keeping controller's run time in C, mirroring
+ * lanekeep.controller.LaneKeepingController (Setup, Tuning, step, get/set state),
+ * lanekeep.lane (fusion, Eq. 1-5) and lanekeep.barrier (Eq. 25-35).
+ *
+ * One lk_controller holds a whole instance (setup, tuning, gain table, memory) as
+ * plain data with no pointers: the caller owns it (static, stack or its own
+ * allocation), may copy it with memcpy, and nothing here allocates.
+ *
+ * Step pipeline (as LaneKeepingController.step): input checks (status 4), lane fusion
+ * (Eq. 1-5), the estimate with the sensor_latency ring of rates, the law (preview
+ * Eq. 20 from the samples, Eq. 22 from the camera polynomial, PD Eq. 24), the barrier
+ * (Eq. 33-35), saturation and rate limit, the degraded modes (status 0-4); the
+ * messages are the library's, passed one by one to the log callback in its order.
+ */
+#ifndef LK_CONTROLLER_H
+#define LK_CONTROLLER_H
+
+#include <stddef.h>
+
+#include "lk_design.h"
+#include "lk_util.h"
+
+/** Longest sensor latency in samples held by the estimator's ring of rates. */
+#define LK_LAG_MAX 256
+/** Longest message passed to the log callback (including the terminator). */
+#define LK_MSG_MAX 512
+
+#define LK_STATUS_OK 0
+#define LK_STATUS_ONE_SIDE 1
+#define LK_STATUS_LANE_LOST 2
+#define LK_STATUS_LOW_SPEED 3
+#define LK_STATUS_REJECTED 4
+
+#define LK_PREVIEW_CAMERA 0
+#define LK_PREVIEW_SAMPLES 1
+
+/** Tags telling a valid instance / state from foreign bytes (bump on layout change). */
+#define LK_CONTROLLER_MAGIC 0x4C4B4331u   /* "LKC1" */
+#define LK_STATE_MAGIC 0x4C4B5331u        /* "LKS1" */
+
+/** lanekeep.lane.FusionParams. */
+typedef struct {
+    double d_s, d_o, lane_width, quality_min, range_min;
+} lk_fusion_params;
+
+/** lanekeep.controller.Setup (fixed before initialisation). */
+typedef struct {
+    lk_vehicle_params vehicle;
+    double dt;
+    lk_fusion_params fusion;
+    double delta_max, delta_rate_max, v_min, v_max, v_step;
+    int N_max;
+    double lost_timeout, sensor_latency;
+} lk_setup;
+
+/** lanekeep.controller.Tuning (may change between steps). Booleans are 0 / 1. */
+typedef struct {
+    double q[4];
+    double R;
+    int N;
+    double e_ym, e_phim, gamma, epsilon;
+    int preview_enabled, barrier_enabled, preview_source;
+} lk_tuning;
+
+/** lanekeep.lane.MarkerObservation. */
+typedef struct {
+    double ey, ephi, c, dc, quality, range;
+} lk_marker;
+
+/** lanekeep.controller.Measurement; c_preview NULL (or n_preview < 0) means None. */
+typedef struct {
+    int has_left, has_right;
+    lk_marker left, right;
+    const double *c_preview;
+    int n_preview;
+    double vx, yaw_rate, vy;
+} lk_inputs;
+
+/** lanekeep.controller.Command without the message texts (those go to the log). */
+typedef struct {
+    double delta, delta_star, delta_feedback, delta_feedforward, delta_bar, h;
+    int barrier_active, saturated, status;
+    double x[4];
+    int n_messages;
+} lk_outputs;
+
+/**
+ * The memory of an instance (what LaneKeepingController.get_state returns): tuning,
+ * previous command, estimate, last curvature, time lost, lane width and the rates
+ * (vy, vx, de_phi) of the last min(k, lag) samples, oldest first.
+ */
+typedef struct {
+    unsigned magic;
+    lk_tuning tuning;
+    double delta_prev;
+    double x[4];
+    double c_last, lost_time, width;
+    int n_rates;
+    double rates[LK_LAG_MAX][3];
+} lk_state;
+
+/** A whole controller instance. Treat as opaque; plain data. */
+typedef struct {
+    unsigned magic;
+    lk_setup setup;
+    lk_tuning tuning;
+    int lag;                      /* round(sensor_latency / dt) */
+    /* memory */
+    double delta_prev, x[4], c_last, lost_time, width;
+    int n_rates, rate_head;       /* ring of rates: oldest at rate_head */
+    double rates[LK_LAG_MAX][3];
+    /* interpolated gains at the last speed (GainTable.at's cache) */
+    int cache_valid;
+    double cache_vx, cache_Kb[4], cache_Kf[LK_N_MAX + 1], cache_Kc, cache_Kcd;
+    lk_gain_table table;
+} lk_controller;
+
+/** Library defaults: Setup() and Tuning(). */
+void lk_setup_defaults(lk_setup *s);
+void lk_tuning_defaults(lk_tuning *t);
+
+/** Setup's checks (vehicle, fusion, then its own fields in the library's order), plus
+ *  this build's limits: N_max <= LK_N_MAX, the speed grid <= LK_GRID_MAX speeds,
+ *  round(sensor_latency / dt) <= LK_LAG_MAX. 0 or an error code with the reason. */
+int lk_setup_check(const lk_setup *s, char *err, size_t errlen);
+/** Tuning.validate(N_max): the same ranges and messages. */
+int lk_tuning_check(const lk_tuning *t, int N_max, char *err, size_t errlen);
+/** 1 when going from tuning a to b needs new gains (q, R or N changed), else 0. */
+int lk_tuning_needs_redesign(const lk_tuning *a, const lk_tuning *b);
+
+/** LaneKeepingController(setup, tuning): checks, designs the gain table, resets. */
+int lk_controller_init(lk_controller *c, const lk_setup *s, const lk_tuning *t, char *err,
+                       size_t errlen);
+/** LaneKeepingController.reset: forgets the memory, keeps setup, tuning and gains. */
+int lk_controller_reset(lk_controller *c);
+/** 0 if c looks like an initialised instance (tag, sizes, finite memory). */
+int lk_controller_validate(const lk_controller *c, char *err, size_t errlen);
+
+/**
+ * LaneKeepingController.retune: checks the tuning and, if q, R or N changed, designs
+ * the new gains into *work (caller-owned scratch, may be NULL when no redesign is
+ * needed) before taking them over; on any error nothing changes.
+ */
+int lk_controller_retune(lk_controller *c, const lk_tuning *t, lk_gain_table *work, char *err,
+                         size_t errlen);
+
+/** One sample: LaneKeepingController.step. log may be NULL. */
+int lk_controller_step(lk_controller *c, const lk_inputs *in, lk_outputs *out, lk_log_fn log,
+                       void *env);
+
+/** get_state: the memory, rates oldest first. */
+int lk_controller_get_state(const lk_controller *c, lk_state *st);
+/** set_state: checks the state (tag, tuning, finite values, rates <= lag), retunes
+ *  (redesign into *work if needed) and restores; on any error nothing changes. */
+int lk_controller_set_state(lk_controller *c, const lk_state *st, lk_gain_table *work,
+                            char *err, size_t errlen);
+
+/** sizeof of the public structs, for bindings that mirror them: which = 0 lk_setup,
+ *  1 lk_tuning, 2 lk_inputs, 3 lk_outputs, 4 lk_state, 5 lk_controller, 6 lk_gain_table,
+ *  7 lk_gains; 0 for another value. */
+size_t lk_struct_size(int which);
+
+/** Barrier value h = 1 - (x0 / e_ym)^2 - (x2 / e_phim)^2 (SafetyBarrier.h). */
+double lk_barrier_h(const lk_tuning *t, const double x[4]);
+
+#endif
