@@ -9,6 +9,8 @@
 #include <string.h>
 
 #define LK_PI 3.14159265358979323846
+/* room for any double in %.5f (309 integer digits at most) */
+#define LK_NUM_MAX 330
 
 /* ------------------------------------------------------------------ defaults, checks */
 
@@ -423,7 +425,7 @@ int lk_controller_step(lk_controller *c, const lk_inputs *in, lk_outputs *out, l
     const lk_setup *s;
     const lk_tuning *tun;
     lk_msgs msgs;
-    char msg[LK_MSG_MAX], t1[48], t2[48], t3[48], mk[320];
+    char msg[LK_MSG_MAX], t1[LK_NUM_MAX], t2[LK_NUM_MAX], t3[LK_NUM_MAX], mk[320];
     const lk_marker *left, *right;
     double vx, r, vy, path[4] = {0.0, 0.0, 0.0, 0.0}, c_now, e_y, e_phi, de_y, de_phi;
     double ff = 0.0, d_fb, d_ff, d_star, h, d_bar, d_sup, d_max, step_max, d_prev, d_cmd, move, d;
@@ -618,7 +620,7 @@ int lk_controller_step(lk_controller *c, const lk_inputs *in, lk_outputs *out, l
             active = d_sup != d_star;
         }
         if (active) {
-            char t4[48];
+            char t4[LK_NUM_MAX];
             snprintf(msg, sizeof msg, "barrier intervened: h=%s, delta*=%s -> %s rad",
                      lk_fmt_f(t1, sizeof t1, 4, h), lk_fmt_f(t2, sizeof t2, 5, d_star),
                      lk_fmt_f(t4, sizeof t4, 5, d_sup));

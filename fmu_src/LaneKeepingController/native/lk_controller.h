@@ -24,7 +24,7 @@
 /** Longest sensor latency in samples held by the estimator's ring of rates. */
 #define LK_LAG_MAX 256
 /** Longest message passed to the log callback (including the terminator). */
-#define LK_MSG_MAX 512
+#define LK_MSG_MAX 1100
 
 #define LK_STATUS_OK 0
 #define LK_STATUS_ONE_SIDE 1
