@@ -596,3 +596,36 @@ def test_report_worst_differences():
     print("\nworst differences:", {k: f"{v:.3g}" for k, v in WORST.items()})
     print(f"messages equal to the printed precision but not character for character: "
           f"{len(INEXACT_MESSAGES)}", INEXACT_MESSAGES[:3])
+
+
+def test_absurd_finite_inputs_never_reach_delta(lib):
+    """C only (the library raises OverflowError here): |values| near 1e308 overflow the
+    law or the barrier; the command stays finite, within delta_max and the rate limit."""
+    rng = np.random.default_rng(61)
+    setup = Setup()
+    core = nb.Core(lib, setup, Tuning(e_ym=0.1))
+    step_max = setup.delta_rate_max * setup.dt
+    d_prev = 0.0
+    for k in range(1000):
+        def val(scale):
+            return float(rng.choice((1e308, -1e308, 1e200, NAN))) if rng.random() < 0.2 \
+                else float(rng.normal() * scale)
+        m = MarkerObservation(val(1.5), val(0.05), val(0.01), val(1e-4), 1.0, 40.0)
+        meas = Measurement(m, m._replace(ey=val(1.5)), np.array([val(0.01)] * 101),
+                           abs(val(20.0)) + 2.0, val(0.2), val(0.5))
+        b = core.step(meas)
+        assert math.isfinite(b.delta) and abs(b.delta) <= setup.delta_max
+        assert abs(b.delta - d_prev) <= step_max * (1 + 4 * EPS) + 4 * EPS
+        d_prev = b.delta
+
+
+def test_both_markers_at_quality_zero(lib):
+    """quality_min = 0 and both qualities 0: the blend weighs the sides equally."""
+    setup = Setup(fusion=FusionParams(quality_min=0.0))
+    ctrl, core = LaneKeepingController(setup, Tuning()), nb.Core(lib, setup, Tuning())
+    m = Measurement(MarkerObservation(1.7, 0.01, 0.002, 0.0, 0.0, 40.0),
+                    MarkerObservation(-1.9, 0.02, 0.002, 0.0, 0.0, 40.0), None, 20.0, 0.04, 0.0)
+    a, b = ctrl.step(m), core.step(m)
+    assert math.isfinite(a.delta) and a.x == pytest.approx(b.x, abs=1e-15)
+    assert a.x[0] == pytest.approx(-(0.5 * (1.7 - 0.4 * 0.01 - 1.8) + 0.5 * (-1.9 - 0.4 * 0.02
+                                                                            + 1.8)), abs=1e-15)

@@ -145,7 +145,8 @@ class LaneFusion:
         if use_l and use_r:
             l_ey, l_ephi, l_c, l_dc, l_q, _ = left
             r_ey, r_ephi, r_c, r_dc, r_q, _ = right
-            mu = l_q / (l_q + r_q)
+            q_sum = l_q + r_q
+            mu = l_q / q_sum if q_sum > 0.0 else 0.5     # both at quality 0 (quality_min = 0)
             nu = 1.0 - mu
             ey = mu * (l_ey - p.d_s * l_ephi - half) + nu * (r_ey - p.d_s * r_ephi
                                                             + half)               # Eq. (5)

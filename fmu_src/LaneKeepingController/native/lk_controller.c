@@ -393,7 +393,8 @@ static int lk_fuse(lk_controller *c, const lk_marker *left, const lk_marker *rig
     }
     half = 0.5 * c->width;
     if (use_l && use_r) {
-        double mu = left->quality / (left->quality + right->quality);
+        double q_sum = left->quality + right->quality;
+        double mu = q_sum > 0.0 ? left->quality / q_sum : 0.5;  /* both 0 (quality_min = 0) */
         double nu = 1.0 - mu;
         ey = mu * (left->ey - p->d_s * left->ephi - half)
              + nu * (right->ey - p->d_s * right->ephi + half);                /* Eq. (5) */
@@ -642,6 +643,14 @@ int lk_controller_step(lk_controller *c, const lk_inputs *in, lk_outputs *out, l
     if (move > step_max) d = d_prev + step_max;
     else if (move < -step_max) d = d_prev - step_max;
     else d = d_cmd;                       /* within the rate limit: the command itself */
+    if (!isfinite(d)) {
+        /* C only: absurd finite inputs (|value| ~ 1e308) can overflow the law or the barrier
+         * to inf - inf; the library raises OverflowError there. Never command a NaN/inf. */
+        lk_emit(&msgs, 1, "non-finite command from out-of-range inputs: holding the last "
+                          "command");
+        status = LK_STATUS_REJECTED;
+        d = d_prev;
+    }
     out->saturated = d != d_sup;
     if (out->saturated) {
         snprintf(msg, sizeof msg, "steering limited: requested %s rad, commanded %s rad",
