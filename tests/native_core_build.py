@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import ctypes as C
 import math
+import os
 import shutil
 import subprocess
 from pathlib import Path
@@ -87,14 +88,22 @@ class GainTableC(C.Structure):
 
 
 def build(folder: Path) -> C.CDLL:
-    """Compile the core with the system ``cc`` into ``folder``/liblkcore.so and load it."""
-    cc = shutil.which("cc")
-    if cc is None:
+    """Compile the core with the system ``cc`` into ``folder``/liblkcore.so and load it.
+
+    ``LK_CORE_CC`` (a command, split on spaces) replaces ``cc`` and ``LK_CORE_CFLAGS``
+    adds flags, e.g. ``LK_CORE_CC="python -m ziglang cc"`` to check clang's build or
+    ``LK_CORE_CFLAGS="-O3 -march=native"`` to check that FMA contraction stays off.
+    """
+    cc = os.environ.get("LK_CORE_CC", "").split() or [shutil.which("cc") or ""]
+    if not cc[0]:
         raise RuntimeError("no C compiler (cc) on PATH")
     out = Path(folder) / "liblkcore.so"
-    subprocess.run(["nice", "-n", "10", cc, *CFLAGS, "-shared", "-o", str(out),
-                    *(str(NATIVE / s) for s in SOURCES), "-lm"], check=True,
-                   capture_output=True, text=True)
+    extra = os.environ.get("LK_CORE_CFLAGS", "").split()
+    proc = subprocess.run(["nice", "-n", "10", *cc, *CFLAGS, *extra, "-shared", "-o", str(out),
+                           *(str(NATIVE / s) for s in SOURCES), "-lm"], capture_output=True,
+                          text=True)
+    if proc.returncode:
+        raise RuntimeError(f"compiling the core failed:\n{proc.stderr}")
     lib = C.CDLL(str(out))
     _declare(lib)
     for which, cls in enumerate((SetupC, TuningC, Inputs, Outputs, State)):

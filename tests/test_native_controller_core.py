@@ -629,3 +629,33 @@ def test_both_markers_at_quality_zero(lib):
     assert math.isfinite(a.delta) and a.x == pytest.approx(b.x, abs=1e-15)
     assert a.x[0] == pytest.approx(-(0.5 * (1.7 - 0.4 * 0.01 - 1.8) + 0.5 * (-1.9 - 0.4 * 0.02
                                                                             + 1.8)), abs=1e-15)
+
+
+def test_init_and_retune_refusals_change_nothing(lib):
+    bad = replace(Tuning(), q=(0.0, 0.0, 0.0, 0.0))       # in range, but no design exists
+    with pytest.raises(DesignError) as exc:
+        LaneKeepingController(Setup(), bad)
+    with pytest.raises(ValueError) as cexc:
+        nb.Core(lib, Setup(), bad)
+    # scipy returns a P that the closed-loop test refuses; the doubling iteration does not
+    # converge: the same refusal, under the other of the library's two DesignError texts
+    assert "does not stabilise" in str(exc.value) or "no stabilising" in str(exc.value)
+    assert str(cexc.value).startswith("the DARE has no stabilising solution for Q = [[0.0, ")
+    core = nb.Core(lib, Setup(), Tuning())
+    m = Measurement(MarkerObservation(1.7, 0.01, 0.002, 0.0), MarkerObservation(-1.9, 0.01,
+                                                                                0.002, 0.0),
+                    np.full(101, 0.002), 20.0, 0.04, 0.0)
+    for _ in range(5):
+        core.step(m)
+    before = bytes(core.buf)
+    for tuning in (bad, replace(Tuning(), N=101), replace(Tuning(), e_phim=2.0)):
+        with pytest.raises(ValueError):
+            core.retune(tuning)
+        assert bytes(core.buf) == before
+    # a redesign needs the caller's scratch table; without one it is refused, unchanged
+    t = nb.tuning_c(replace(Tuning(), N=20))
+    assert lib.lk_controller_retune(core.buf, C.byref(t), None, err_buf(), 1024) == -1
+    assert bytes(core.buf) == before
+    # a change that needs no redesign needs no scratch table
+    t = nb.tuning_c(replace(Tuning(), e_ym=0.2, barrier_enabled=False))
+    assert lib.lk_controller_retune(core.buf, C.byref(t), None, err_buf(), 1024) == 0
