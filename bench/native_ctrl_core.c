@@ -27,7 +27,7 @@ static int cmp(const void *a, const void *b)
     return (x > y) - (x < y);
 }
 
-static lk_controller ctrl;   /* ~290 kB: static, not on the stack */
+static lk_controller ctrl;   /* ~230 kB: static, not on the stack */
 
 static double steps(int n, int vary_speed)
 {

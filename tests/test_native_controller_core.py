@@ -409,7 +409,7 @@ def record_and_compare(lib, scenario: Scenario, n_steps: int, perturb=default_pe
     plant = scenario.make_plant()
     camera = Camera(scenario.camera, setup.dt)
     n_prev = setup.N_max + 1
-    worst, statuses, n_msgs, n_active, n_sat = 0.0, set(), 0, 0, 0
+    worst, statuses, n_msgs, n_active, n_sat, kinds = 0.0, set(), 0, 0, 0, set()
     for k in range(n_steps):
         if retunes and k in retunes:
             new = replace(ctrl.tuning, **retunes[k])
@@ -435,6 +435,7 @@ def record_and_compare(lib, scenario: Scenario, n_steps: int, perturb=default_pe
             (b.barrier_active, b.saturated, b.status), (name, k, a, b)
         assert same_messages(a.messages, b.messages), (name, k, a.messages, b.messages)
         statuses.add(a.status)
+        kinds.update(msg[:16] for msg in a.messages)
         n_msgs += len(a.messages)
         n_active += a.barrier_active
         n_sat += a.saturated
@@ -443,7 +444,7 @@ def record_and_compare(lib, scenario: Scenario, n_steps: int, perturb=default_pe
     print(f"\n{name}: {n_steps} steps, worst |difference| {worst:.3g}, statuses "
           f"{sorted(statuses)}, {n_msgs} messages, barrier active {n_active}, saturated {n_sat}")
     assert worst <= STEP_TOL
-    return statuses, n_active, n_sat
+    return statuses, n_active, n_sat, kinds
 
 
 NOISY = CameraParams(noise_ey=0.02, noise_ephi=0.002, noise_c=1e-4, dropout=0.1,
@@ -463,8 +464,11 @@ CASES = {
 def test_fig6_cases_step_by_step(lib, case):
     sc = replace(paper_scenario(20.0), camera=NOISY, ey0=0.2, ephi0=0.02)
     sc = sc.with_tuning(**CASES[case])
-    statuses, n_active, _ = record_and_compare(lib, sc, 500, name=case)
+    statuses, n_active, _, kinds = record_and_compare(lib, sc, 500, name=case)
     assert {0, 1, 2, 3, 4} <= statuses                # every degraded mode was visited
+    for start in ("rejected vehicle", "rejected non-fin", "c_preview holds ", "vx=1 m/s below v",
+                  "vx=47.5 m/s abov", "one marker side ", "no usable lane m", "lane lost beyond"):
+        assert start in kinds, (start, kinds)         # and every message of the pipeline
     if case in ("pd_barrier", "tight_bound"):       # preview alone stays inside the bound
         assert n_active > 0
 
