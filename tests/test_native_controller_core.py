@@ -663,3 +663,22 @@ def test_init_and_retune_refusals_change_nothing(lib):
     # a change that needs no redesign needs no scratch table
     t = nb.tuning_c(replace(Tuning(), e_ym=0.2, barrier_enabled=False))
     assert lib.lk_controller_retune(core.buf, C.byref(t), None, err_buf(), 1024) == 0
+
+
+def test_paper_design_table_strictly_equal(lib, veh):
+    """The paper's tuning (Q = diag(1, 0, 1, 0), R = 1000, N = 50) on the default grid:
+    every gain at every speed within 1e-12 relative, K_cd included (its closed form is
+    well conditioned here: cond_1(I - zeta) stays small)."""
+    speeds = np.ascontiguousarray(Setup().speed_grid())
+    q = np.array(PAPER_TUNING.q)
+    table = nb.GainTableC()
+    assert lib.lk_table_design(C.byref(table), C.byref(veh), nb.ptr(q), PAPER_TUNING.R,
+                               PAPER_TUNING.N, 0.04, nb.ptr(speeds), speeds.size, err_buf(),
+                               1024) == 0
+    ref = GainTable(VehicleParams(), np.diag(q), PAPER_TUNING.R, PAPER_TUNING.N, 0.04, speeds)
+    n, N = speeds.size, PAPER_TUNING.N
+    worst = max(max(rel(table.Kb[i], ref.Kb[i]), rel(np.array(table.Kf[i][:N + 1]), ref.Kf[i]),
+                    rel(table.Kc[i], ref.Kc[i]), rel(table.Kcd[i], ref.Kcd[i]))
+                for i in range(n))
+    WORST["paper table, every gain"] = worst
+    assert worst <= 1e-12
