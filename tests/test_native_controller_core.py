@@ -595,13 +595,6 @@ def test_library_matches_its_python_state(lib):
                                rtol=0)
 
 
-def test_report_worst_differences():
-    """Prints the worst differences measured above (run with -s to see them)."""
-    print("\nworst differences:", {k: f"{v:.3g}" for k, v in WORST.items()})
-    print(f"messages equal to the printed precision but not character for character: "
-          f"{len(INEXACT_MESSAGES)}", INEXACT_MESSAGES[:3])
-
-
 def test_absurd_finite_inputs_never_reach_delta(lib):
     """C only (the library raises OverflowError here): |values| near 1e308 overflow the
     law or the barrier; the command stays finite, within delta_max and the rate limit."""
@@ -682,3 +675,10 @@ def test_paper_design_table_strictly_equal(lib, veh):
                 for i in range(n))
     WORST["paper table, every gain"] = worst
     assert worst <= 1e-12
+
+
+def test_report_worst_differences():
+    """Prints the worst differences measured above (run with -s to see them)."""
+    print("\nworst differences:", {k: f"{v:.3g}" for k, v in WORST.items()})
+    print(f"messages equal to the printed precision but not character for character: "
+          f"{len(INEXACT_MESSAGES)}", INEXACT_MESSAGES[:3])

@@ -150,6 +150,14 @@ int lk_tuning_check(const lk_tuning *t, int N_max, char *err, size_t errlen)
     return LK_OK;
 }
 
+int lk_controller_check_params(const lk_setup *s, const lk_tuning *t, char *err, size_t errlen)
+{
+    int rc;
+    if (!s || !t) return LK_EARG;
+    if ((rc = lk_setup_check(s, err, errlen))) return rc;
+    return lk_tuning_check(t, s->N_max, err, errlen);
+}
+
 int lk_tuning_needs_redesign(const lk_tuning *a, const lk_tuning *b)
 {
     int i;
@@ -193,8 +201,7 @@ int lk_controller_init(lk_controller *c, const lk_setup *s, const lk_tuning *t, 
     int rc;
     if (!c || !s || !t) return LK_EARG;
     c->magic = 0;
-    if ((rc = lk_setup_check(s, err, errlen))) return rc;
-    if ((rc = lk_tuning_check(t, s->N_max, err, errlen))) return rc;
+    if ((rc = lk_controller_check_params(s, t, err, errlen))) return rc;
     if ((rc = lk_design_for(s, t, &c->table, err, errlen))) return rc;
     c->setup = *s;
     c->tuning = *t;

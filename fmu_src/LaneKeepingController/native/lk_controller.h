@@ -126,6 +126,9 @@ void lk_tuning_defaults(lk_tuning *t);
 int lk_setup_check(const lk_setup *s, char *err, size_t errlen);
 /** Tuning.validate(N_max): the same ranges and messages. */
 int lk_tuning_check(const lk_tuning *t, int N_max, char *err, size_t errlen);
+/** The native-plan convention's *_check_params: lk_setup_check, then lk_tuning_check
+ *  against s->N_max (what LaneKeepingController(setup, tuning) checks before designing). */
+int lk_controller_check_params(const lk_setup *s, const lk_tuning *t, char *err, size_t errlen);
 /** 1 when going from tuning a to b needs new gains (q, R or N changed), else 0. */
 int lk_tuning_needs_redesign(const lk_tuning *a, const lk_tuning *b);
 
