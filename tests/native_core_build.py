@@ -10,7 +10,6 @@ controller instance with :class:`lanekeep.controller.Measurement` values.
 from __future__ import annotations
 
 import ctypes as C
-import math
 import os
 import shutil
 import subprocess
@@ -101,7 +100,7 @@ def build(folder: Path) -> C.CDLL:
     extra = os.environ.get("LK_CORE_CFLAGS", "").split()
     proc = subprocess.run(["nice", "-n", "10", *cc, *CFLAGS, *extra, "-shared", "-o", str(out),
                            *(str(NATIVE / s) for s in SOURCES), "-lm"], capture_output=True,
-                          text=True)
+                          text=True, check=False)
     if proc.returncode:
         raise RuntimeError(f"compiling the core failed:\n{proc.stderr}")
     lib = C.CDLL(str(out))
@@ -232,7 +231,3 @@ class Core:
     def set_state(self, st: State) -> int:
         return self.lib.lk_controller_set_state(self.buf, C.byref(st), C.byref(self.work),
                                                 self.err, len(self.err))
-
-
-def finite_or_nan(v: float) -> float:
-    return v if math.isfinite(v) else float("nan")

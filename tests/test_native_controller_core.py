@@ -128,7 +128,7 @@ def test_dare_residual_and_solution(lib, veh):
     worst_res = worst_p = 0.0
     for _ in range(60):
         vx, q, R, N = random_design(rng)
-        A, B, D = (np.ascontiguousarray(a) for a in _discrete(vx))
+        A, B, _ = (np.ascontiguousarray(a) for a in _discrete(vx))
         Q = np.diag(q)
         P = np.zeros((4, 4))
         res_c = C.c_double()
@@ -279,9 +279,6 @@ def _setup_message(changes):
 
 @pytest.mark.parametrize("changes", BAD_SETUPS)
 def test_setup_check_messages(lib, changes):
-    base = dict(Setup().__dict__)
-    base.update(changes)
-    cs = nb.SetupC()
     cs = nb.setup_c(Setup())
     for k, v in changes.items():
         setattr(cs, k, v)
@@ -603,7 +600,7 @@ def test_absurd_finite_inputs_never_reach_delta(lib):
     core = nb.Core(lib, setup, Tuning(e_ym=0.1))
     step_max = setup.delta_rate_max * setup.dt
     d_prev = 0.0
-    for k in range(1000):
+    for _ in range(1000):
         def val(scale):
             return float(rng.choice((1e308, -1e308, 1e200, NAN))) if rng.random() < 0.2 \
                 else float(rng.normal() * scale)
