@@ -4,7 +4,7 @@ Tests only: :func:`build` compiles the C sources with the system ``cc`` into a s
 library in a folder the caller gives (a pytest tmp folder) and :class:`Core` mirrors the
 public structs of ``lk_design.h`` / ``lk_controller.h`` (their sizes are checked against
 ``lk_struct_size``), converts the library's dataclasses to them and drives one
-controller instance with :class:`lanekeep.controller.Measurement` values.
+controller instance with :class:`lanekeep.control.controller.Measurement` values.
 """
 
 from __future__ import annotations
@@ -17,8 +17,8 @@ from pathlib import Path
 
 import numpy as np
 
-from lanekeep.controller import Command, Measurement, Setup, Tuning
-from lanekeep.vehicle import VehicleParams
+from lanekeep.control.controller import Command, Measurement, Setup, Tuning
+from lanekeep.control.vehicle import VehicleParams
 
 NATIVE = Path(__file__).resolve().parents[1] / "fmu_src" / "LaneKeepingController" / "native"
 SOURCES = ("lk_linalg.c", "lk_util.c", "lk_design.c", "lk_controller.c")

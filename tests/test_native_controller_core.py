@@ -12,20 +12,26 @@ import math
 import re
 from dataclasses import replace
 
+import native_core_build as nb
 import numpy as np
 import pytest
 import scipy.linalg
 
-import native_core_build as nb
-from lanekeep.controller import (LaneKeepingController, Measurement, PREVIEW_CAMERA, Setup,
-                                 Tuning)
+from lanekeep.control.controller import (
+    PREVIEW_CAMERA,
+    LaneKeepingController,
+    Measurement,
+    Setup,
+    Tuning,
+)
+from lanekeep.control.lane import FusionParams, MarkerObservation
+from lanekeep.control.preview import GainTable, design_preview
+from lanekeep.control.vehicle import VehicleParams, continuous_error_model
 from lanekeep.errors import DesignError, ParameterError
-from lanekeep.lane import FusionParams, MarkerObservation
-from lanekeep.loop import Scenario
-from lanekeep.paper import PAPER_TUNING, paper_scenario
-from lanekeep.plant import Camera, CameraParams, SpeedProfile
-from lanekeep.preview import GainTable, design_preview
-from lanekeep.vehicle import VehicleParams, continuous_error_model
+from lanekeep.sim.loop import Scenario
+from lanekeep.study.paper import PAPER_TUNING, paper_scenario
+from lanekeep.world.camera import Camera, CameraParams
+from lanekeep.world.speed import SpeedProfile
 
 EPS = np.finfo(float).eps
 STEP_TOL = 1e-9          # the contract: every step output equal to 1e-9 absolute or better
@@ -161,7 +167,7 @@ def test_dare_residual_and_solution(lib, veh):
 
 
 def _discrete(vx):
-    from lanekeep.vehicle import discrete_error_model
+    from lanekeep.control.vehicle import discrete_error_model
     return discrete_error_model(VehicleParams(), vx, 0.04)
 
 

@@ -62,7 +62,7 @@ def test_fuzz_product_fmus(which, tmp_path):
 
     core = CTRL_CORE if which == "controller" else PLANT_CORE
     if not list(core.glob("lk_*.c" if which == "controller" else "bp_*.c")):
-        pytest.skip(f"no core in {core}")
+        pytest.fail(f"no core in {core}")
     build = build_native_controller if which == "controller" else build_native_plant
     fmu = build(tmp_path, core_dir=core)
     u = Unpacked(fmu, tmp_path / "x")

@@ -31,7 +31,7 @@ CTRL_CORE = Path(os.environ.get("LANEKEEP_CTRL_CORE",
 @pytest.fixture(scope="module")
 def controller(tmp_path_factory):
     if not list(CTRL_CORE.glob("lk_*.c")):
-        pytest.skip(f"no controller core (lk_*.c) in {CTRL_CORE}")
+        pytest.fail(f"no controller core (lk_*.c) in {CTRL_CORE}")
     fmu = build_native_controller(tmp_path_factory.mktemp("ctrl"), core_dir=CTRL_CORE)
     return Unpacked(fmu, tmp_path_factory.mktemp("ctrl_x"))
 
@@ -42,7 +42,7 @@ def test_controller_fmu_validates(controller):
 
 def _library_controller(values: dict) -> LaneKeepingController:
     """The library's controller from the FMU's variables, by ControllerSlave's own mapping."""
-    fake = SimpleNamespace(values=values)
+    fake = SimpleNamespace(values=values, VARIABLES=ControllerSlave.VARIABLES)
     fake.vehicle_params = lambda: SpecSlave.vehicle_params(fake)
     return LaneKeepingController(ControllerSlave.setup(fake), ControllerSlave.tuning(fake))
 
@@ -148,7 +148,7 @@ CASES = {
 @pytest.fixture(scope="module")
 def plant(tmp_path_factory):
     if not list(PLANT_CORE.glob("bp_*.c")):
-        pytest.skip(f"no plant core (bp_*.c) in {PLANT_CORE}")
+        pytest.fail(f"no plant core (bp_*.c) in {PLANT_CORE}")
     fmu = build_native_plant(tmp_path_factory.mktemp("plant"), core_dir=PLANT_CORE)
     return Unpacked(fmu, tmp_path_factory.mktemp("plant_x"))
 
@@ -292,12 +292,13 @@ def test_native_fmus_run_in_fmpy_simulate(controller, plant):
         assert all(np.isfinite(res[n]).all() for n in res.dtype.names)
 
 
+@pytest.mark.slow
 def test_product_fmus_cross_compile(tmp_path):
     """Both product FMUs for every platform: exactly the FMI 2.0 CS functions exported, only
     the C runtime imported (see test_native_binaries for the rules)."""
-    pytest.importorskip("ziglang")
+    import ziglang  # noqa: F401  (pinned)
     if not list(CTRL_CORE.glob("lk_*.c")) or not list(PLANT_CORE.glob("bp_*.c")):
-        pytest.skip("cores not present")
+        pytest.fail("cores not present")
     import zipfile
 
     from test_native_binaries import C_RUNTIME, FMI2_CS, MACHO_LINKER_SYMBOLS

@@ -37,7 +37,7 @@ def build(folder: Path) -> Path:
     """Compile every bp_*.c into ``folder``/libbp.so with the system cc."""
     cc = shutil.which("cc")
     if cc is None:
-        pytest.skip("no system C compiler (cc)")
+        pytest.fail("no system C compiler (cc): the native flavor needs one")
     out = folder / "libbp.so"
     srcs = sorted(str(p) for p in NATIVE.glob("bp_*.c"))
     subprocess.run(["nice", "-n", "10", cc, *CFLAGS, "-o", str(out), *srcs, "-lm"], check=True,
@@ -476,7 +476,7 @@ def test_csv_reader_fuzz_under_sanitizers(tmp_path):
     UBSan: no read past the buffer, no undefined behaviour (skipped without sanitizers)."""
     cc = shutil.which("cc")
     if cc is None:
-        pytest.skip("no system C compiler (cc)")
+        pytest.fail("no system C compiler (cc): the native flavor needs one")
     exe = tmp_path / "fuzz"
     r = subprocess.run(["nice", "-n", "10", cc, "-std=c99", "-O1", "-g", "-Wall", "-Wextra",
                         "-Werror", "-fsanitize=address,undefined", "-fno-sanitize-recover=all",
