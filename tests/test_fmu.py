@@ -314,15 +314,17 @@ def test_sensor_latency_parameter_through_the_fmus(fmus):
     assert good["true_e_y"].abs().max() <= 0.32
 
 
-@pytest.mark.parametrize("which,layers", [("controller", {"control", "fmi"}),
-                                          ("plant", {"control", "world", "fmi"})])
-def test_each_fmu_ships_only_the_layers_it_needs(fmus, which, layers):
+@pytest.mark.parametrize("which", ["controller", "plant"])
+def test_each_fmu_ships_only_the_run_time_layers(fmus, which):
+    """control, world and fmi (both bindings: one interpreter serves every pythonfmu FMU of a
+    process from the first copy imported), without the build-only modules."""
     import zipfile
     with zipfile.ZipFile(fmus[which]) as z:
         names = [n for n in z.namelist() if n.startswith("resources/lanekeep/")]
     shipped = {n.split("/")[2] for n in names if n.count("/") >= 3}
-    assert shipped == layers, shipped
+    assert shipped == {"control", "world", "fmi"}, shipped
     top = {n.split("/")[2] for n in names if n.count("/") == 2}
     assert top == {"__init__.py", "errors.py"}, top
-    other = "plant_slave.py" if which == "controller" else "controller_slave.py"
-    assert not any(n.endswith(("/build.py", "/reference.py", other)) for n in names)
+    assert not any(n.endswith(("/build.py", "/reference.py", "/native_build.py")) for n in names)
+    assert any(n.endswith("/controller_slave.py") for n in names)
+    assert any(n.endswith("/plant_slave.py") for n in names)

@@ -35,6 +35,7 @@ def _run(fmu, unpacked_dir, seeds, count, env=None, timeout=300):
     return results
 
 
+@pytest.mark.slow
 def test_fuzz_trivial_under_sanitizers(tmp_path):
     fmus = build_trivials(tmp_path / "fmus")
     u = Unpacked(fmus["TrivialPlus"], tmp_path / "plus")
@@ -54,6 +55,7 @@ def test_fuzz_trivial_under_sanitizers(tmp_path):
     assert set(seen) <= {0, 1, 2, 3} and seen.get(3, 0) > 0 and seen.get(0, 0) > 0
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("which", ["controller", "plant"])
 def test_fuzz_product_fmus(which, tmp_path):
     from test_native_glue import CTRL_CORE, PLANT_CORE

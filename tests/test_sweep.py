@@ -69,7 +69,9 @@ def test_killed_worker_loses_no_row(fmus):
     assert _rows(got).equals(_rows(reference))
 
 
-@pytest.mark.parametrize("name", list(scenarios.SCENARIOS))
+@pytest.mark.parametrize("name", [
+    pytest.param(n, marks=[] if n == "paper" else [pytest.mark.slow])   # long roads: slow suite
+    for n in scenarios.SCENARIOS])
 @pytest.mark.parametrize("e_ym", [0.3, 0.1])
 def test_barrier_holds_on_the_nominal_model(name, e_ym):
     spec = scenarios.get(name)

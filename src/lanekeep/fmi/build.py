@@ -39,14 +39,16 @@ from lanekeep.fmi.variables import UNITS, VarSpec
 
 PACKAGE_DIR = Path(__file__).resolve().parents[1]        # src/lanekeep
 LOADER_SRC = Path(__file__).resolve().parent / "native" / "fmi_loader.c"
-#: What of lanekeep each FMU ships: the base modules and the layers its slave imports.
+#: What of lanekeep the pythonfmu FMUs ship: the base modules and the run-time layers, not
+#: sim/, system/, study/ or the CLI. Both FMUs ship the same subset: pythonfmu runs every
+#: FMU of a process in one interpreter, where the first ``lanekeep`` imported serves them
+#: all (a C host loading the controller first then imports the plant's slave from the
+#: controller's copy), so each copy must hold both bindings.
 SHIPPED_MODULES = ("__init__.py", "errors.py")
-SHIPPED_LAYERS = {"LaneKeepingController": ("control", "fmi"),
-                  "BicyclePlant": ("control", "world", "fmi")}
-#: Modules of the fmi layer that only the build machine uses, and each FMU's other binding.
-BUILD_ONLY = ("build.py", "reference.py", "native")
-NOT_SHIPPED = {"LaneKeepingController": ("plant_slave.py",),
-               "BicyclePlant": ("controller_slave.py",)}
+SHIPPED_LAYERS = ("control", "world", "fmi")
+#: Modules of the fmi layer that only the build machine uses.
+BUILD_ONLY = ("build.py", "reference.py", "native", "native_build.py", "native_cross.py",
+              "binary_inspect.py")
 ZIP_DATE = (1980, 1, 1, 0, 0, 0)
 GUID_NAMESPACE = uuid.UUID("6f1c6d2e-2b55-4b7a-9a55-1a2b3c4d5e6f")
 
@@ -228,8 +230,7 @@ def build_fmu(slave_dir: Path, out_dir: Path, slave_class, *, stop_time: float =
     out_dir.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(prefix="lanekeep_fmu_") as tmp_name:
         tmp = Path(tmp_name)
-        staged = stage_package(tmp / "lanekeep", SHIPPED_LAYERS.get(name, ("control", "fmi")),
-                               NOT_SHIPPED.get(name, ()))
+        staged = stage_package(tmp / "lanekeep", SHIPPED_LAYERS)
         extra = [slave_dir / "scenarios"] if (slave_dir / "scenarios").is_dir() else []
         raw = FmuBuilder.build_FMU(script, dest=tmp / "raw", project_files=[staged, *extra])
         with zipfile.ZipFile(raw) as z:
