@@ -66,14 +66,13 @@ def test_report_of_a_missing_file(capsys, tmp_path):
 
 
 @pytest.mark.parametrize("value", ["inf", "-1", "nan", "abc"])
-def test_bad_stop_time_is_refused_by_the_parser(value, tmp_path):
+def test_bad_stop_time_is_refused_by_the_parser(value, capsys):
     """argparse refuses it before anything runs (its own exit code 2, usage line)."""
-    proc = subprocess.run([sys.executable, "-m", "lanekeep.cli", "simulate", "x.ssp",
-                           "--stop-time", value], capture_output=True, text=True, timeout=60,
-                          cwd=tmp_path)
-    assert proc.returncode == 2
-    assert "Traceback" not in proc.stderr
-    assert "--stop-time" in proc.stderr
+    with pytest.raises(SystemExit) as exc:
+        cli.main(["simulate", "x.ssp", "--stop-time", value])
+    assert exc.value.code == 2
+    err = capsys.readouterr().err
+    assert "Traceback" not in err and "--stop-time" in err
 
 
 def test_error_in_a_subprocess_has_no_traceback(tmp_path):
