@@ -6,7 +6,7 @@ import argparse
 import logging
 import sys
 
-from lanekeep.errors import LanekeepError, one_line
+from lanekeep.errors import LanekeepError, ParameterError, one_line
 
 
 def _cmd_paper(args) -> int:
@@ -104,7 +104,10 @@ def _cmd_design(args) -> int:
 
     tuning = Tuning()
     if args.q is not None:
-        tuning = replace(tuning, q=tuple(float(v) for v in args.q.split(",")))
+        q = [float(v) for v in args.q.split(",")]
+        if len(q) != 4:
+            raise ParameterError(f"--q must hold 4 comma-separated weights, got {args.q!r}")
+        tuning = replace(tuning, q=(q[0], q[1], q[2], q[3]))
     if args.R is not None:
         tuning = replace(tuning, R=args.R)
     if args.N is not None:

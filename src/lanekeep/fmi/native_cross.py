@@ -88,8 +88,8 @@ def compile_target(sources: dict[str, bytes], target: str, name: str,
     cached = cache_dir(cache) / f"{key.hexdigest()}-{name}"
     if cached.is_file():
         return cached.read_bytes()
-    with tempfile.TemporaryDirectory(prefix="lanekeep_zig_") as tmp:
-        tmp = Path(tmp)
+    with tempfile.TemporaryDirectory(prefix="lanekeep_zig_") as tmp_name:
+        tmp = Path(tmp_name)
         for fname, data in sources.items():
             (tmp / fname).write_bytes(data)
         cmd = ["nice", "-n", "10", *zig_cc(), *flags, "-I", str(fmi_headers()), "-I", ".",

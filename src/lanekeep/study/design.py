@@ -35,7 +35,7 @@ class DesignPoint:
     """The design at one speed."""
 
     vx: float
-    Kb: tuple[float, float, float, float]
+    Kb: tuple[float, ...]
     Kc: float
     poles: tuple[complex, ...]
     slowest_pole_abs: float        # the largest |z| of the closed loop (1 = marginal)
