@@ -80,3 +80,11 @@ def check_shape(name: str, array: Any, shape: tuple[int, ...]) -> np.ndarray:
     if not np.all(np.isfinite(a)):
         raise ParameterError(f"{name} must be finite, got {a.tolist()}")
     return a
+
+
+class ManifestError(LanekeepError, ValueError):
+    """A sweep's output folder holds another sweep (its manifest differs), or none."""
+
+
+class SweepError(LanekeepError, RuntimeError):
+    """A sweep could not finish: runs failed on the cluster after their retries."""

@@ -96,8 +96,11 @@ def plots(df: pd.DataFrame, out: Path) -> list[Path]:
 
 
 def report(results: Path, out: Path) -> Path:
-    """Write plots and report.md for the sweep in ``results`` (Parquet)."""
-    df = pd.read_parquet(results)
+    """Write plots and report.md for the sweep in ``results`` (a dataset folder or one
+    Parquet file)."""
+    from .sweep_store import read_rows
+
+    df = read_rows(results)
     out = Path(out)
     files = plots(df, out)
     table = summary(df)

@@ -7,11 +7,18 @@ own random stream, ``SeedSequence(seed).spawn``, so the rows do not depend on ho
 many workers run them or in which order.
 
 The runs go to a ``dask.distributed`` cluster: a LocalCluster of worker processes by
-default, or an existing scheduler (``scheduler="tcp://host:8786"``; the FMU files must
-then be readable by the workers at the same paths). Each worker process keeps one
-:class:`~lanekeep.cosim.CoSimulation` and reuses it with ``fmi2Reset`` between runs. A
-worker that dies mid-run loses nothing: the scheduler reruns its tasks elsewhere, and
-rows are collected by run id, once each.
+default, or an existing scheduler (``scheduler="tcp://host:8786"``). The FMUs travel
+with the work: the client reads the two archives once and registers them as a worker
+plugin (:class:`lanekeep.sweep_worker.FMUBundle`); each worker writes them into a
+temporary folder of its own and checks their SHA-256, so no path is shared. Each
+worker keeps one :class:`~lanekeep.cosim.CoSimulation` and reuses it with
+``fmi2Reset`` between runs. A worker that dies mid-run loses nothing: the scheduler
+reruns its tasks elsewhere, and rows are collected by run id, once each.
+
+With ``out`` the rows stream to disk as they arrive, a Parquet dataset in parts beside
+a manifest (:mod:`lanekeep.sweep_store`); ``resume=True`` runs only the run ids
+missing there, and refuses a folder whose manifest differs. The client side is
+:mod:`lanekeep.sweep_driver`, the worker side :mod:`lanekeep.sweep_worker`.
 
 The plant varies; the controller keeps the Table 2 design (model mismatch).
 """
@@ -20,15 +27,16 @@ from __future__ import annotations
 
 import logging
 import math
-import os
+import sys
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
-from .errors import ParameterError
+from .errors import ParameterError, check_range
 from .scenarios import SCENARIOS, ScenarioSpec, get
+from .sweep_worker import RECORD, Simulations, metrics  # noqa: F401 - re-exported
 from .vehicle import VehicleParams
 
 
@@ -58,7 +66,6 @@ FACTORS: dict[str, Factor] = {
 
 #: Controller variants run on every sample (names of lanekeep.ssp.CONTROLLER_SETS).
 CONTROLLERS = ("preview", "preview_barrier", "pd", "pd_barrier")
-RECORD = ["true_e_y", "true_e_phi", "delta", "a_y", "h", "barrier_active", "status"]
 
 
 @dataclass(frozen=True)
@@ -72,6 +79,7 @@ class RunSpec:
     seed: int
     factors: tuple[tuple[str, float], ...]
     compensate_latency: bool = False
+    stop_time: float | None = None        # s; None: the scenario's (see duration)
 
 
 def _check_names(kind: str, names, valid, default) -> list[str]:
@@ -95,12 +103,16 @@ def check_controllers(names) -> list[str]:
 
 
 def plan(scenario: str, samples: int, factors="all", seed: int = 0,
-         controllers="all", compensate_latency: bool = False) -> list[RunSpec]:
+         controllers="all", compensate_latency: bool = False,
+         stop_time: float | None = None) -> list[RunSpec]:
     """The runs of a sweep: ``samples`` draws of the factors, each for every controller.
 
     With ``compensate_latency`` each controller is told the camera's latency of its run
     (``sensor_latency``), as a system that timestamps its camera frames would be.
+    ``stop_time`` (s) shortens every run (never beyond the scenario's own length).
     """
+    if stop_time is not None:
+        stop_time = check_range("stop_time", stop_time, 0.0, None, low_open=True)
     get(scenario)
     names = check_factors(factors)
     ctrls = check_controllers(controllers)
@@ -112,9 +124,20 @@ def plan(scenario: str, samples: int, factors="all", seed: int = 0,
         draws = tuple((n, float(rng.uniform(FACTORS[n].low, FACTORS[n].high))) for n in names)
         cam_seed = int(rng.integers(0, 2**31 - 1))
         for c in ctrls:
-            runs.append(RunSpec(rid, i, scenario, c, cam_seed, draws, compensate_latency))
+            runs.append(RunSpec(rid, i, scenario, c, cam_seed, draws, compensate_latency,
+                                stop_time))
             rid += 1
     return runs
+
+
+def plan_info(scenario: str, samples: int, factors="all", seed: int = 0,
+              controllers="all", compensate_latency: bool = False,
+              stop_time: float | None = None) -> dict:
+    """The arguments of :func:`plan`, names expanded, as a sweep's manifest records them
+    (``lanekeep sweep --resume`` takes the options not given from there)."""
+    return {"scenario": scenario, "samples": samples, "factors": check_factors(factors),
+            "seed": seed, "controllers": check_controllers(controllers),
+            "compensate_latency": bool(compensate_latency), "stop_time": stop_time}
 
 
 def plant_parameters(spec: RunSpec) -> dict:
@@ -139,68 +162,39 @@ def plant_parameters(spec: RunSpec) -> dict:
 
 
 def duration(spec: RunSpec) -> float:
-    """Run length: the scenario's, shortened for a faster speed (the road ends)."""
+    """Run length: the scenario's, shortened for a faster speed (the road ends), and to
+    ``spec.stop_time`` if that is shorter."""
     sc = SCENARIOS[spec.scenario]
     t = sc.duration()
-    if sc.straight_then_arc:
-        return t
-    return math.floor(t / max(1.0, dict(spec.factors).get("speed", 1.0)) / 0.04) * 0.04
-
-
-def metrics(df: pd.DataFrame, dt: float, e_ym: float, e_phim: float) -> dict:
-    """The row of a run: errors, steering rate, jerk, barrier activity, bound."""
-    ey, ephi = df["true_e_y"].to_numpy(), df["true_e_phi"].to_numpy()
-    h_true = 1.0 - (ey / e_ym) ** 2 - (ephi / e_phim) ** 2
-    d, ay = df["delta"].to_numpy(), df["a_y"].to_numpy()
-    return {
-        "peak_e_y": float(np.abs(ey).max()), "rms_e_y": float(np.sqrt(np.mean(ey ** 2))),
-        "peak_e_phi": float(np.abs(ephi).max()),
-        "rms_e_phi": float(np.sqrt(np.mean(ephi ** 2))),
-        "peak_steer_rate": float(np.abs(np.diff(d)).max() / dt) if len(d) > 1 else 0.0,
-        "peak_lateral_jerk": float(np.abs(np.diff(ay)).max() / dt) if len(ay) > 1 else 0.0,
-        "barrier_time": float(df["barrier_active"].sum() * dt),
-        "min_h": float(df["h"].min()), "min_h_true": float(h_true.min()),
-        "bound_violated": bool(h_true.min() < 0.0),
-        "lane_lost_time": float((df["status"] == 2).sum() * dt),
-        "steps": int(len(df)),
-    }
+    if not sc.straight_then_arc:
+        t = math.floor(t / max(1.0, dict(spec.factors).get("speed", 1.0)) / 0.04) * 0.04
+    return t if spec.stop_time is None else min(t, spec.stop_time)
 
 
 # ---------------------------------------------------------------------- workers
-_SIMS: dict = {}          # per worker process: (controller, plant) paths -> CoSimulation
-
-
-def run_one(spec: RunSpec, controller_fmu: str, plant_fmu: str) -> dict:
-    """Run ``spec`` on this process's FMU pair (created once, then reset)."""
-    from .cosim import CoSimulation, CosimError
+def task_of(spec: RunSpec) -> dict:
+    """The worker's task for ``spec`` (:func:`lanekeep.sweep_worker.run_task`): start
+    values of both FMUs, stop time and the row's identifying fields, as plain data, so
+    a worker needs neither the scenarios nor the gain design."""
     from .ssp import CONTROLLER_SETS
 
-    # the FMUs' status messages stay in the instance (sim.ctrl.messages), not on stderr
-    logging.getLogger("lanekeep.fmu").setLevel(logging.ERROR)
-    key = (controller_fmu, plant_fmu)
     ctrl = dict(CONTROLLER_SETS[spec.controller])
     ctrl["sensor_latency"] = dict(spec.factors).get("latency", 0.0) \
         if spec.compensate_latency else 0.0
-    plant = plant_parameters(spec)
-    sim = _SIMS.get(key)
-    if sim is None:
-        sim = _SIMS[key] = CoSimulation(controller_fmu, plant_fmu, controller_parameters=ctrl,
-                                        plant_parameters=plant, record=RECORD)
-    else:
-        sim.reset(ctrl, plant)
-    error = ""
-    try:
-        df = sim.run(duration(spec))
-    except CosimError as exc:             # a refused step ends the run, not the sweep
-        df, error = exc.partial, str(exc)
-        _SIMS.pop(key).close()            # the instances refuse further steps: start anew
     row = {"run_id": spec.run_id, "sample": spec.sample, "scenario": spec.scenario,
            "controller": spec.controller, "seed": spec.seed,
            "compensate_latency": spec.compensate_latency, **dict(spec.factors)}
-    row.update(metrics(df, sim.dt, ctrl["e_ym"], ctrl["e_phim"]))
-    row["completed"], row["error"] = not error, error
-    row["worker_pid"] = os.getpid()
-    return row
+    return {"row": row, "controller_parameters": ctrl, "plant_parameters":
+            plant_parameters(spec), "stop_time": duration(spec)}
+
+
+_SIMS = Simulations()     # this process's FMU pairs for run_one
+
+
+def run_one(spec: RunSpec, controller_fmu: str, plant_fmu: str) -> dict:
+    """Run ``spec`` in this process on the FMUs at these paths (created once, then
+    reset); the row a sweep's worker would return."""
+    return _SIMS.run(task_of(spec), str(controller_fmu), str(plant_fmu))
 
 
 # ---------------------------------------------------------------------- driver
@@ -219,7 +213,9 @@ def local_cluster(workers: int):
 
 def run_sweep(specs: list[RunSpec], controller_fmu, plant_fmu, *, workers: int = 2,
               scheduler: str | None = None, progress: bool = True,
-              client=None) -> pd.DataFrame:
+              client=None, out=None, resume: bool = False, plan_info: dict | None = None,
+              part_rows: int = 500, part_seconds: float = 30.0,
+              retries: int = 2) -> pd.DataFrame:
     """Run ``specs`` on Dask; one row per run, sorted by run id.
 
     Parameters
@@ -231,42 +227,82 @@ def run_sweep(specs: list[RunSpec], controller_fmu, plant_fmu, *, workers: int =
         Address of an existing Dask scheduler.
     client : distributed.Client, optional
         An existing client (the tests pass one to kill a worker).
-    """
-    from distributed import Client, as_completed
+    out : path, optional
+        Stream the rows into this dataset folder (:class:`lanekeep.sweep_store.Dataset`)
+        as they arrive, a part per ``part_rows`` rows or ``part_seconds`` s; the result
+        is then read back from it. Without it the rows are held in memory.
+    resume : bool
+        Continue the sweep in ``out``: only run ids without a row there are run;
+        :class:`~lanekeep.errors.ManifestError` when its manifest differs from this
+        sweep's (plan, FMU digests, lanekeep version).
+    plan_info : dict, optional
+        The plan's arguments, recorded in the manifest (see
+        :func:`lanekeep.sweep_store.manifest_of`).
+    retries : int
+        Resubmissions of a task that raised before it counts as lost
+        (:class:`~lanekeep.errors.SweepError` at the end; its rows are missing).
 
+    An interrupt (``KeyboardInterrupt``) writes the rows received so far before it
+    propagates.
+    """
+    from distributed import Client
+
+    from .sweep_driver import Progress, Sink, drive
+    from .sweep_store import Dataset, manifest_of, read_rows, specs_digest
+    from .sweep_worker import bundle_from_files, sha256
+
+    if resume and out is None:
+        raise ParameterError("resume needs out, the folder of the sweep to continue")
     logging.getLogger("distributed").setLevel(logging.ERROR)
-    own = []
-    if client is None:
-        if scheduler:
-            client = Client(scheduler)
-        else:
-            client, cluster = local_cluster(workers)
-            own.append(cluster)
-        own.insert(0, client)
-    try:
-        c, p = str(Path(controller_fmu).resolve()), str(Path(plant_fmu).resolve())
-        # deterministic keys: a task rerun after a worker died is the same task
-        futures = [client.submit(run_one, s, c, p, retries=2,
-                                 key=f"lanekeep-run-{s.scenario}-{s.run_id}-{s.seed}")
-                   for s in specs]
-        rows: dict[int, dict] = {}
-        it = as_completed(futures)
-        if progress:
-            from tqdm import tqdm
-            it = tqdm(it, total=len(futures), desc="sweep", unit="run")
-        for fut in it:
-            row = fut.result()
-            rows[row["run_id"]] = row
-        if len(rows) != len(specs):
-            raise RuntimeError(f"{len(specs) - len(rows)} runs are missing")
-        return pd.DataFrame([rows[s.run_id] for s in specs])
-    finally:
-        for obj in own:
-            obj.close()
+    bundle = bundle_from_files(controller_fmu, plant_fmu)     # the bytes, read once
+    held: dict[int, dict] = {}
+    done: set[int] = set()
+    if out is not None:
+        info = dict(plan_info or {})
+        info["factor_ranges"] = {n: [FACTORS[n].low, FACTORS[n].high]
+                                 for n, _ in (specs[0].factors if specs else ())}
+        manifest = manifest_of(specs, bundle.digests, info)
+        ds = Dataset.resume(out, manifest) if resume else Dataset.create(out, manifest)
+        done = ds.done_ids() if resume else set()
+        flush = ds.write
+    else:
+        def flush(rows):
+            held.update((r["run_id"], r) for r in rows)
+    todo = [s for s in specs if s.run_id not in done]
+    prog = Progress(len(specs), len(specs) - len(todo),
+                    stream=sys.stderr if progress else None)
+    if todo:
+        own = []
+        if client is None:
+            if scheduler:
+                client = Client(scheduler)
+            else:
+                client, cluster = local_cluster(workers)
+                own.append(cluster)
+            own.insert(0, client)
+        try:
+            # deterministic keys (a task rerun after a worker died is the same task),
+            # distinct for another plan or other FMUs on the same scheduler
+            tag = sha256((specs_digest(specs) + bundle.name).encode())[:12]
+            drive(client, [task_of(s) for s in todo], bundle,
+                  Sink(flush, part_rows, part_seconds), prog, retries=retries,
+                  key_prefix=f"lanekeep-run-{tag}")
+        finally:
+            for obj in own:
+                obj.close()
+    else:
+        prog.close()
+    if out is None:
+        if len(held) != len(specs):
+            raise RuntimeError(f"{len(specs) - len(held)} runs are missing")
+        return pd.DataFrame([held[s.run_id] for s in specs])
+    ds.consolidate()
+    return read_rows(out)
 
 
 def save(df: pd.DataFrame, path: Path) -> Path:
-    """Parquet, one row per run."""
+    """One Parquet file, one row per run (``run_sweep(out=...)`` writes a dataset
+    instead; :func:`lanekeep.sweep_store.read_rows` reads both)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     df.to_parquet(path, index=False)

@@ -1,0 +1,246 @@
+"""The client side of a sweep on Dask: ship the FMUs, feed the runs, stream the rows.
+
+:func:`drive` submits the runs' tasks (:func:`lanekeep.sweep_worker.run_task`) in a
+bounded window (a few per worker thread, so a 100,000-run sweep does not put 100,000
+tasks on the scheduler at once, and an interrupted client has little to cancel), hands
+each finished row to a sink as it arrives, and reports :class:`Progress`.
+
+Failures: a run whose step the FMUs refused is a row (``completed`` false, ``error``
+its reason), written as any other. A *task* that raised (a worker without the FMUs'
+run-time, a broken archive) or that the scheduler gave up on (``KilledWorker``: its
+workers died repeatedly) is resubmitted under a new key up to ``retries`` times
+(counted as *retried*); after that it is *lost*: no row, the sweep ends with
+:class:`~lanekeep.errors.SweepError` naming the first reasons, and a resumed sweep
+reruns it. A task whose worker died once is rerun by the scheduler under the same key,
+invisibly to the client; the progress line counts the workers that left instead.
+"""
+
+from __future__ import annotations
+
+import collections
+import sys
+import time
+from typing import Callable
+
+from .errors import SweepError
+
+
+def _hms(seconds: float) -> str:
+    if seconds != seconds or seconds == float("inf"):
+        return "?"
+    s = int(round(seconds))
+    return f"{s // 3600}h{s % 3600 // 60:02d}m" if s >= 3600 else \
+        f"{s // 60}m{s % 60:02d}s" if s >= 60 else f"{s}s"
+
+
+class Progress:
+    """Counts of a sweep and the line that reports them.
+
+    ``done`` counts the rows on disk (or held) including those of earlier sessions
+    (``session`` those of this one),
+    ``failed`` the rows of runs the FMUs stopped, ``retried`` the resubmitted tasks,
+    ``lost`` the tasks given up. The rate is over the rows of the last ``window``
+    seconds of this session; time left = runs left / rate.
+
+    Parameters
+    ----------
+    total : int
+        Runs planned.
+    done : int
+        Rows already on disk (a resumed sweep).
+    stream : file, optional
+        Where lines go (default ``sys.stderr``); None for silence.
+    every : float
+        Seconds between log lines (without a tty) or bar refreshes.
+    bar : bool, optional
+        tqdm bar with the counts as postfix; default: when ``stream`` is a tty.
+    """
+
+    def __init__(self, total: int, done: int = 0, *, stream=sys.stderr, every: float = 10.0,
+                 bar: bool | None = None, window: float = 60.0) -> None:
+        self.total, self.done, self.failed, self.retried, self.lost = total, done, 0, 0, 0
+        self.session = 0
+        self.workers, self.workers_lost = 0, 0
+        self.stream, self.every, self.window = stream, every, window
+        self.t0 = time.monotonic()
+        self._stamps: collections.deque = collections.deque()
+        self._last = self.t0
+        use_bar = bar if bar is not None else bool(stream is not None and
+                                                   getattr(stream, "isatty", lambda: False)())
+        self._bar = None
+        if use_bar and stream is not None:
+            from tqdm import tqdm
+            self._bar = tqdm(total=total, initial=done, desc="sweep", unit="run", file=stream,
+                             bar_format="{l_bar}{bar}| {n_fmt}/{total_fmt} [{elapsed}{postfix}]")
+
+    def rate(self) -> float:
+        """Rows per second of this session over the last ``window`` s (over the session
+        while it is younger): a stalled cluster shows its rate falling to 0."""
+        now = time.monotonic()
+        while self._stamps and now - self._stamps[0] > self.window:
+            self._stamps.popleft()
+        span = min(now - self.t0, self.window)
+        return len(self._stamps) / span if span > 0 else 0.0
+
+    def row(self, row: dict) -> None:
+        self.done += 1
+        self.session += 1
+        self.failed += not row.get("completed", True)
+        self._stamps.append(time.monotonic())
+        if self._bar is not None:
+            self._bar.update(1)
+        self._maybe()
+
+    def retry(self) -> None:
+        self.retried += 1
+        self._maybe()
+
+    def lose(self) -> None:
+        self.lost += 1
+        self._maybe()
+
+    def counts(self) -> str:
+        """``failed, retried, lost; rate, time left, workers`` (the bar's postfix)."""
+        r = self.rate()
+        left = 0.0 if self.done >= self.total else \
+            (self.total - self.done) / r if r > 0 else float("inf")
+        w = f", {self.workers} workers" if self.workers else ""
+        w += f" ({self.workers_lost} left)" if self.workers_lost else ""
+        return (f"{self.failed} failed, {self.retried} retried, {self.lost} lost; "
+                f"{r:.2f} runs/s, {_hms(left)} left{w}")
+
+    def line(self) -> str:
+        """The whole report, e.g. ``120/400 runs done, 2 failed, ... 1m27s left``."""
+        return (f"{self.done}/{self.total} runs done ({self.session} in this session), "
+                f"{self.counts()}")
+
+    def _maybe(self, force: bool = False) -> None:
+        now = time.monotonic()
+        if self.stream is None or (not force and now - self._last < self.every):
+            return
+        self._last = now
+        if self._bar is not None:
+            self._bar.set_postfix_str(self.counts(), refresh=True)
+        else:
+            print(f"sweep: {self.line()}", file=self.stream, flush=True)
+
+    def tick(self) -> None:
+        """A periodic report without a new row (e.g. after a worker count update)."""
+        self._maybe()
+
+    def close(self) -> None:
+        if self._bar is not None:
+            self._bar.close()
+            self._bar = None
+        if self.stream is not None:
+            print(f"sweep: {self.line()}", file=self.stream, flush=True)
+
+
+class Sink:
+    """Rows in batches: ``flush(rows)`` after ``rows`` rows or ``seconds`` s."""
+
+    def __init__(self, flush: Callable[[list], object], rows: int = 500,
+                 seconds: float = 30.0) -> None:
+        if rows < 1 or seconds <= 0:
+            raise ValueError(f"a part needs rows >= 1 and seconds > 0, got {rows}, {seconds}")
+        self._flush, self.rows, self.seconds = flush, rows, seconds
+        self.buf: list = []
+        self._t = time.monotonic()
+
+    def add(self, row: dict) -> None:
+        self.buf.append(row)
+        if len(self.buf) >= self.rows or time.monotonic() - self._t >= self.seconds:
+            self.flush()
+
+    def flush(self) -> None:
+        rows, self.buf = self.buf, []
+        self._t = time.monotonic()
+        if rows:
+            self._flush(rows)
+
+
+def drive(client, tasks: list[dict], bundle, sink: Sink, progress: Progress, *,
+          retries: int = 2, window: int | None = None, key_prefix: str = "lanekeep",
+          max_lost: int = 20) -> None:
+    """Run ``tasks`` on ``client``'s cluster with the FMUs of ``bundle``.
+
+    Registers ``bundle`` (a :class:`~lanekeep.sweep_worker.FMUBundle`) as a worker
+    plugin, keeps at most ``window`` tasks in flight (default: 4 per worker thread, at
+    least 16), and gives every row to ``sink`` as it arrives. The sink is flushed and
+    the unfinished tasks cancelled however this returns (an interrupt included).
+    """
+    from distributed import as_completed
+
+    from .sweep_worker import run_task
+
+    client.register_plugin(bundle, name=bundle.name)
+    if window is None:
+        window = max(16, 4 * sum(client.nthreads().values()))
+    todo = collections.deque(tasks)
+    inflight: dict = {}
+    reasons: list[str] = []
+    ac = as_completed()
+    seen_workers: set = set()
+    last_info = [0.0]
+
+    def submit(task: dict, attempt: int) -> None:
+        rid = task["row"]["run_id"]
+        key = f"{key_prefix}-{rid}" + (f"-retry{attempt}" if attempt else "")
+        fut = client.submit(run_task, task, bundle.name, key=key, pure=False)
+        inflight[fut.key] = (fut, task, attempt)
+        ac.add(fut)
+
+    def refill() -> None:
+        while todo and len(inflight) < window:
+            submit(todo.popleft(), 0)
+
+    def workers() -> None:
+        if time.monotonic() - last_info[0] < 5.0:
+            return
+        last_info[0] = time.monotonic()
+        now = set(client.scheduler_info(n_workers=-1).get("workers", {}))
+        progress.workers_lost += len(seen_workers - now)
+        seen_workers.clear()
+        seen_workers.update(now)
+        progress.workers = len(now)
+
+    try:
+        workers()
+        refill()
+        for fut in ac:
+            _, task, attempt = inflight.pop(fut.key)
+            if fut.status == "finished":
+                row = fut.result()
+                sink.add(row)
+                progress.row(row)
+            else:
+                try:
+                    exc = fut.exception() if fut.status == "error" else None
+                    why = f"{type(exc).__name__}: {exc}" if exc is not None else fut.status
+                except Exception as e:                    # noqa: BLE001 - cancelled
+                    why = f"{type(e).__name__}: {e}"
+                if attempt < retries:
+                    progress.retry()
+                    submit(task, attempt + 1)
+                else:
+                    progress.lose()
+                    reasons.append(f"run {task['row']['run_id']}: {why}")
+                    if len(reasons) >= max_lost:
+                        raise SweepError(f"{len(reasons)} runs failed on the cluster after "
+                                         f"{retries} retries each (first: {reasons[0]}); the "
+                                         "sweep stops")
+            fut.release()
+            workers()
+            refill()
+            progress.tick()
+        if reasons:
+            raise SweepError(f"{len(reasons)} runs failed on the cluster after {retries} "
+                             f"retries each and have no row: " + "; ".join(reasons[:3]))
+    finally:
+        try:
+            sink.flush()
+        finally:
+            pending = [f for f, _, _ in inflight.values()]
+            if pending:
+                client.cancel(pending)
+            progress.close()
