@@ -159,6 +159,24 @@ class Sink:
             self._flush(rows)
 
 
+def register(client, bundle, attempts: int = 3, pause: float = 1.0) -> None:
+    """Register ``bundle`` on every worker, present and future.
+
+    The scheduler stores the plugin, then broadcasts it; a worker that dies meanwhile
+    fails the broadcast with a connection error although the plugin is stored (and the
+    survivors have it). Such a registration is repeated (an equal bundle replaces
+    itself); a worker refusing the bundle (a digest mismatch) raises at once.
+    """
+    for attempt in range(attempts):
+        try:
+            client.register_plugin(bundle, name=bundle.name)
+            return
+        except OSError as exc:                    # CommClosedError is one
+            if attempt == attempts - 1:
+                raise SweepError(f"the FMUs could not be sent to the workers: {exc}") from exc
+            time.sleep(pause)
+
+
 def drive(client, tasks: list[dict], bundle, sink: Sink, progress: Progress, *,
           retries: int = 2, window: int | None = None, key_prefix: str = "lanekeep",
           max_lost: int = 20) -> None:
@@ -173,7 +191,7 @@ def drive(client, tasks: list[dict], bundle, sink: Sink, progress: Progress, *,
 
     from .sweep_worker import run_task
 
-    client.register_plugin(bundle, name=bundle.name)
+    register(client, bundle)
     if window is None:
         window = max(16, 4 * sum(client.nthreads().values()))
     todo = collections.deque(tasks)
