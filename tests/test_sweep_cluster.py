@@ -50,12 +50,9 @@ class Processes:
         self.procs: list[subprocess.Popen] = []
 
     def start(self, args: list[str], cwd: Path, log: Path) -> subprocess.Popen:
-        fh = open(log, "wb")
-        try:
+        with open(log, "wb") as fh:
             p = subprocess.Popen(args, cwd=cwd, env=_env(), stdout=fh,
                                  stderr=subprocess.STDOUT, start_new_session=True)
-        finally:
-            fh.close()
         self.procs.append(p)
         return p
 
@@ -227,7 +224,7 @@ def test_interrupted_sweep_resumes_to_the_same_rows(cluster, fmu_copy, tmp_path)
     # resume: only the missing run ids run; the union is the uninterrupted sweep
     res = subprocess.run(_cli("--resume", str(out), "--scheduler", cluster["address"],
                               "--fmus", str(fmu_copy["controller"].parent)),
-                         cwd=tmp_path, env=_env(), capture_output=True, text=True,
+                         cwd=tmp_path, env=_env(), check=False, capture_output=True, text=True,
                          timeout=START_TIMEOUT + 120)
     assert res.returncode == 0, res.stderr
     assert f"{len(specs)}/{len(specs)} runs done ({len(specs) - before} in this session)" \
@@ -249,7 +246,7 @@ def test_resume_refuses_another_sweep(cluster, fmu_copy, tmp_path):
     # the CLI names the option that differs
     res = subprocess.run(_cli("--resume", str(out), "--seed", "4", "--fmus",
                               str(fmu_copy["controller"].parent)),
-                         cwd=tmp_path, env=_env(), capture_output=True, text=True,
+                         cwd=tmp_path, env=_env(), check=False, capture_output=True, text=True,
                          timeout=START_TIMEOUT)
     assert res.returncode == 2
     assert "holds another sweep; differences: plan.seed: 3 there, 4 here;" in res.stderr
@@ -272,7 +269,7 @@ def test_killed_worker_on_the_real_scheduler_loses_no_row(cluster, fmu_copy, tmp
                           progress=False)
     out = tmp_path / "sweep.parquet"
     with Client(cluster["address"], timeout=START_TIMEOUT) as client:
-        victim = list(client.run(os.getpid).values())[0]
+        victim = next(iter(client.run(os.getpid).values()))
         killed = {}
 
         def killer():                                # after the first rows are on disk

@@ -14,8 +14,15 @@ import pytest
 from lanekeep import sweep_driver
 from lanekeep.errors import ManifestError, SweepError
 from lanekeep.sweep_driver import Progress, Sink, drive
-from lanekeep.sweep_store import (MANIFEST, Dataset, differences, id_ranges, ids_of,
-                                  read_manifest, read_rows)
+from lanekeep.sweep_store import (
+    MANIFEST,
+    Dataset,
+    differences,
+    id_ranges,
+    ids_of,
+    read_manifest,
+    read_rows,
+)
 from lanekeep.sweep_worker import BundleError, FMUBundle, sha256
 
 SRC = Path(__file__).resolve().parents[1] / "src"
@@ -135,10 +142,10 @@ def test_a_failing_task_is_retried_then_lost_without_a_row():
     rows: list = []
     p = Progress(4, stream=None)
     with Client(processes=False, n_workers=1, threads_per_worker=1,
-                dashboard_address=None) as client:
-        with pytest.raises(SweepError, match="1 runs failed .* run 1: OSError: no FMU run-time"):
-            drive(client, tasks, FlakyBundle({"controller": b"c", "plant": b"p"}),
-                  Sink(rows.extend, rows=10), p, retries=2)
+                dashboard_address=None) as client, \
+            pytest.raises(SweepError, match="1 runs failed .* run 1: OSError: no FMU run-time"):
+        drive(client, tasks, FlakyBundle({"controller": b"c", "plant": b"p"}),
+              Sink(rows.extend, rows=10), p, retries=2)
     assert sorted(r["run_id"] for r in rows) == [0, 2, 3]      # the others are kept
     assert (p.retried, p.lost, p.done) == (2, 1, 3)
 
@@ -148,7 +155,7 @@ def test_worker_module_imports_no_study_code():
             "print(sorted(m for m in sys.modules if m.split('.')[0] in "
             "('matplotlib', 'tqdm', 'scipy', 'lxml', 'fmpy') or m in ('lanekeep.sweep', "
             "'lanekeep.scenarios', 'lanekeep.ssp', 'lanekeep.report', 'lanekeep.vehicle')))")
-    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+    res = subprocess.run([sys.executable, "-c", code], check=False, capture_output=True, text=True,
                          env={"PYTHONPATH": str(SRC), "PATH": "/usr/bin:/bin"}, timeout=120)
     assert res.returncode == 0, res.stderr
     assert res.stdout.strip() == "[]"

@@ -18,17 +18,18 @@ invisibly to the client; the progress line counts the workers that left instead.
 from __future__ import annotations
 
 import collections
+import math
 import sys
 import time
-from typing import Callable
+from collections.abc import Callable
 
 from .errors import SweepError
 
 
 def _hms(seconds: float) -> str:
-    if seconds != seconds or seconds == float("inf"):
+    if not math.isfinite(seconds):
         return "?"
-    s = int(round(seconds))
+    s = round(seconds)
     return f"{s // 3600}h{s % 3600 // 60:02d}m" if s >= 3600 else \
         f"{s // 60}m{s % 60:02d}s" if s >= 60 else f"{s}s"
 

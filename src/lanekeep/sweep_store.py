@@ -41,7 +41,7 @@ FORMAT = "lanekeep-sweep/1"
 def id_ranges(ids) -> list[list[int]]:
     """Sorted run ids as ``[[start, stop), ...]`` ranges (a 100,000-run plan is one)."""
     out: list[list[int]] = []
-    for i in sorted(set(int(x) for x in ids)):
+    for i in sorted({int(x) for x in ids}):
         if out and out[-1][1] == i:
             out[-1][1] = i + 1
         else:
@@ -138,7 +138,7 @@ class Dataset:
 
     # -- opening -------------------------------------------------------------
     @classmethod
-    def create(cls, path, manifest: dict) -> "Dataset":
+    def create(cls, path, manifest: dict) -> Dataset:
         """A new sweep at ``path``: an earlier sweep's files there are removed, as is an
         older single-file result (``*.parquet`` file); any other content is refused."""
         ds = cls(path)
@@ -161,7 +161,7 @@ class Dataset:
         return ds
 
     @classmethod
-    def resume(cls, path, manifest: dict) -> "Dataset":
+    def resume(cls, path, manifest: dict) -> Dataset:
         """The sweep at ``path`` continued; ManifestError unless its manifest equals
         ``manifest`` (the message names every difference)."""
         ds = cls(path)

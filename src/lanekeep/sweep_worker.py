@@ -72,7 +72,7 @@ def metrics(df: pd.DataFrame, dt: float, e_ym: float, e_phim: float) -> dict:
         "min_h": float(df["h"].min()), "min_h_true": float(h_true.min()),
         "bound_violated": bool(h_true.min() < 0.0),
         "lane_lost_time": float((df["status"] == 2).sum() * dt),
-        "steps": int(len(df)),
+        "steps": len(df),
     }
 
 
@@ -98,7 +98,7 @@ class Simulations:
 
     def run(self, task: dict, controller_fmu: str, plant_fmu: str) -> dict:
         """Run ``task`` (see :func:`lanekeep.sweep.task_of`) and return its row."""
-        from .cosim import CoSimulation, CosimError
+        from .cosim import CosimError, CoSimulation
 
         # the FMUs' status messages stay in the instance (sim.ctrl.messages), not on stderr
         logging.getLogger("lanekeep.fmu").setLevel(logging.ERROR)
