@@ -68,11 +68,33 @@ def test_create_replaces_a_sweep_and_refuses_foreign_content(tmp_path):
     ds.write([_row(3)])
     Dataset.create(old, {"format": "lanekeep-sweep/1", "runs": 2})   # a new sweep there
     assert read_rows(old).empty and read_manifest(old)["runs"] == 2
+    ds = Dataset.create(old, {"format": "lanekeep-sweep/1", "runs": 2})
+    ds.write([_row(0)])                              # interrupted after 1 of 2 runs
+    with pytest.raises(ManifestError, match=r"unfinished sweep \(1 of 2 runs\): `--resume"):
+        Dataset.create(old, {"format": "lanekeep-sweep/1", "runs": 2})
+    assert read_rows(old)["run_id"].tolist() == [0]           # its row is still there
     (old / "notes.txt").write_text("mine")
     with pytest.raises(ManifestError, match="notes.txt"):
         Dataset.create(old, {"format": "lanekeep-sweep/1"})
     with pytest.raises(ManifestError, match="no _manifest.json"):
         Dataset.resume(tmp_path / "nothing", {})
+
+
+def test_sink_keeps_rows_a_failed_flush_did_not_write():
+    written, calls = [], []
+
+    def flush(rows):
+        calls.append(len(rows))
+        if len(calls) == 1:
+            raise KeyboardInterrupt                  # Ctrl-C while a part is written
+        written.extend(rows)
+
+    sink = Sink(flush, rows=2)
+    sink.add(_row(0))
+    with pytest.raises(KeyboardInterrupt):
+        sink.add(_row(1))                            # the batch is full: flush
+    sink.flush()                                     # the driver's finally
+    assert [r["run_id"] for r in written] == [0, 1] and calls == [2, 2]
 
 
 def test_manifest_differences_are_named():

@@ -154,10 +154,12 @@ class Sink:
             self.flush()
 
     def flush(self) -> None:
-        rows, self.buf = self.buf, []
+        """Hand the buffer over; it is emptied only once that returned (an interrupt
+        while a part is written leaves the rows for the next flush)."""
         self._t = time.monotonic()
-        if rows:
-            self._flush(rows)
+        if self.buf:
+            self._flush(list(self.buf))
+            self.buf = []
 
 
 def register(client, bundle, attempts: int = 3, pause: float = 1.0) -> None:

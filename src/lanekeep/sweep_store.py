@@ -139,8 +139,10 @@ class Dataset:
     # -- opening -------------------------------------------------------------
     @classmethod
     def create(cls, path, manifest: dict) -> Dataset:
-        """A new sweep at ``path``: an earlier sweep's files there are removed, as is an
-        older single-file result (``*.parquet`` file); any other content is refused."""
+        """A new sweep at ``path``: a finished earlier sweep's files there are removed,
+        as is an older single-file result (``*.parquet`` file). An unfinished sweep
+        (fewer rows than its manifest's runs) is refused, so that rerunning the command
+        of an interrupted sweep does not discard its rows, and so is any other content."""
         ds = cls(path)
         p = ds.path
         if p.is_file():
@@ -152,6 +154,13 @@ class Dataset:
             if foreign:
                 raise ManifestError(f"{p} holds files that are not a sweep's "
                                     f"({', '.join(sorted(foreign)[:3])}): choose another --out")
+            if (p / MANIFEST).is_file():
+                runs = read_manifest(p).get("runs", 0)
+                done = len(ds.done_ids())
+                if 0 < done < runs:             # rows that would be lost
+                    raise ManifestError(f"{p} holds an unfinished sweep ({done} of {runs} "
+                                        f"runs): `--resume {p}` continues it; remove the "
+                                        "folder to start anew")
             for q in p.iterdir():
                 q.unlink()
         p.mkdir(parents=True, exist_ok=True)

@@ -76,13 +76,18 @@ def metrics(df: pd.DataFrame, dt: float, e_ym: float, e_phim: float) -> dict:
     }
 
 
+_CURRENT = threading.local()   # per thread: the Simulations that ran last
+
+
 class Simulations:
     """One reusable FMU pair per thread and per pair of archive paths.
 
     The first run on a thread instantiates a :class:`~lanekeep.cosim.CoSimulation`;
     later runs ``fmi2Reset`` it with their start values. A run whose step the FMUs
     refused closes its pair (the instances refuse further steps); the next run starts
-    a new one.
+    a new one. A thread keeps the pairs of one Simulations only: when another's run
+    comes (a later sweep with other FMUs on a long-lived cluster), the previous one's
+    pairs on this thread are freed, so a worker holds one pair per thread.
     """
 
     def __init__(self) -> None:
@@ -102,7 +107,14 @@ class Simulations:
 
         # the FMUs' status messages stay in the instance (sim.ctrl.messages), not on stderr
         logging.getLogger("lanekeep.fmu").setLevel(logging.ERROR)
+        last = getattr(_CURRENT, "sims", None)
+        if last is not self:
+            if last is not None:
+                last.close()
+            _CURRENT.sims = self
         sims, key = self._cache(), (controller_fmu, plant_fmu)
+        for k in [k for k in sims if k != key]:    # one pair per thread
+            sims.pop(k).close()
         ctrl, plant = task["controller_parameters"], task["plant_parameters"]
         sim = sims.get(key)
         if sim is None:
