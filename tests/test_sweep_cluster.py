@@ -221,6 +221,12 @@ def test_interrupted_sweep_resumes_to_the_same_rows(cluster, fmu_copy, tmp_path)
     assert 0 < before < len(specs), log              # interrupted part-way, rows kept
     assert (out / MANIFEST).is_file()
 
+    # the first command again would discard the rows: refused, pointing at --resume
+    res = subprocess.run(_cli(*args, "--out", str(out), "--quiet"), cwd=tmp_path, env=_env(),
+                         check=False, capture_output=True, text=True, timeout=START_TIMEOUT)
+    assert res.returncode == 2 and "unfinished sweep" in res.stderr, res.stderr
+    assert len(Dataset(out).done_ids()) == before
+
     # resume: only the missing run ids run; the union is the uninterrupted sweep
     res = subprocess.run(_cli("--resume", str(out), "--scheduler", cluster["address"],
                               "--fmus", str(fmu_copy["controller"].parent)),
