@@ -179,7 +179,7 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--fmus", default=None,
                     help="folder with the two FMUs (default: build them into a temporary folder)")
     sp.add_argument("--out", default=None, help="dataset folder to write (default "
-                    "out/sweep/sweep.parquet; an earlier sweep there is replaced)")
+                    "out/sweep/sweep.parquet; a finished sweep there is replaced)")
     sp.add_argument("--resume", default=None, metavar="OUT",
                     help="continue the sweep in OUT: run only its missing run ids (refused "
                     "when OUT's manifest differs from this sweep)")
