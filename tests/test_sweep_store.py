@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pandas as pd
@@ -95,6 +96,20 @@ def test_sink_keeps_rows_a_failed_flush_did_not_write():
         sink.add(_row(1))                            # the batch is full: flush
     sink.flush()                                     # the driver's finally
     assert [r["run_id"] for r in written] == [0, 1] and calls == [2, 2]
+
+
+def test_sink_writes_on_time_while_no_row_comes():
+    written = []
+    sink = Sink(written.append, rows=100, seconds=0.2)
+    sink.start()
+    try:
+        sink.add(_row(0))
+        deadline = time.monotonic() + 10.0           # the thread checks every 0.05 s
+        while not written and time.monotonic() < deadline:
+            time.sleep(0.01)
+    finally:
+        sink.stop()
+    assert [[r["run_id"] for r in part] for part in written] == [[0]]
 
 
 def test_manifest_differences_are_named():

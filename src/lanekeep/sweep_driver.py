@@ -20,6 +20,7 @@ from __future__ import annotations
 import collections
 import math
 import sys
+import threading
 import time
 from collections.abc import Callable
 
@@ -138,7 +139,9 @@ class Progress:
 
 
 class Sink:
-    """Rows in batches: ``flush(rows)`` after ``rows`` rows or ``seconds`` s."""
+    """Rows in batches: ``flush(rows)`` after ``rows`` rows, or ``seconds`` s after the
+    last flush (checked at each row and, between :meth:`start` and :meth:`stop`, by a
+    thread of its own, so a stalled cluster does not hold finished rows in memory)."""
 
     def __init__(self, flush: Callable[[list], object], rows: int = 500,
                  seconds: float = 30.0) -> None:
@@ -147,19 +150,59 @@ class Sink:
         self._flush, self.rows, self.seconds = flush, rows, seconds
         self.buf: list = []
         self._t = time.monotonic()
+        self._lock = threading.RLock()
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+        self._error: BaseException | None = None
 
     def add(self, row: dict) -> None:
-        self.buf.append(row)
-        if len(self.buf) >= self.rows or time.monotonic() - self._t >= self.seconds:
-            self.flush()
+        with self._lock:
+            self._raise()
+            self.buf.append(row)
+            if len(self.buf) >= self.rows or time.monotonic() - self._t >= self.seconds:
+                self._write()
 
     def flush(self) -> None:
         """Hand the buffer over; it is emptied only once that returned (an interrupt
         while a part is written leaves the rows for the next flush)."""
+        with self._lock:
+            self._raise()
+            self._write()
+
+    def _write(self) -> None:
         self._t = time.monotonic()
         if self.buf:
             self._flush(list(self.buf))
             self.buf = []
+
+    def _raise(self) -> None:
+        if self._error is not None:
+            err, self._error = self._error, None
+            raise err
+
+    def _run(self) -> None:
+        while not self._stop.wait(min(1.0, self.seconds / 4)):
+            with self._lock:
+                if self.buf and time.monotonic() - self._t >= self.seconds:
+                    try:
+                        self._write()
+                    except Exception as exc:          # noqa: BLE001 - raised in the caller
+                        self._error = exc
+                        return
+
+    def start(self) -> None:
+        """Flush on time from a background thread too."""
+        if self._thread is None:
+            self._stop.clear()
+            self._thread = threading.Thread(target=self._run, name="lanekeep-sink",
+                                            daemon=True)
+            self._thread.start()
+
+    def stop(self) -> None:
+        if self._thread is not None:
+            self._stop.set()
+            self._thread.join()
+            self._thread = None
 
 
 def register(client, bundle, attempts: int = 3, pause: float = 1.0) -> None:
@@ -226,6 +269,7 @@ def drive(client, tasks: list[dict], bundle, sink: Sink, progress: Progress, *,
         progress.workers = len(now)
 
     try:
+        sink.start()
         workers()
         refill()
         for fut in ac:
@@ -259,6 +303,7 @@ def drive(client, tasks: list[dict], bundle, sink: Sink, progress: Progress, *,
                              f"retries each and have no row: " + "; ".join(reasons[:3]))
     finally:
         try:
+            sink.stop()
             sink.flush()
         finally:
             pending = [f for f, _, _ in inflight.values()]
