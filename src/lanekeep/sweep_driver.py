@@ -18,6 +18,7 @@ invisibly to the client; the progress line counts the workers that left instead.
 from __future__ import annotations
 
 import collections
+import logging
 import math
 import sys
 import threading
@@ -25,6 +26,8 @@ import time
 from collections.abc import Callable
 
 from .errors import SweepError
+
+log = logging.getLogger(__name__)
 
 
 def _hms(seconds: float) -> str:
@@ -230,7 +233,7 @@ def drive(client, tasks: list[dict], bundle, sink: Sink, progress: Progress, *,
 
     Registers ``bundle`` (a :class:`~lanekeep.sweep_worker.FMUBundle`) as a worker
     plugin, keeps at most ``window`` tasks in flight (default: 4 per worker thread, at
-    least 16), and gives every row to ``sink`` as it arrives. The sink is flushed and
+    least 16, updated every 5 s as workers come and go), and gives every row to ``sink`` as it arrives. The sink is flushed and
     the unfinished tasks cancelled however this returns (an interrupt included).
     """
     from distributed import as_completed
@@ -238,8 +241,7 @@ def drive(client, tasks: list[dict], bundle, sink: Sink, progress: Progress, *,
     from .sweep_worker import run_task
 
     register(client, bundle)
-    if window is None:
-        window = max(16, 4 * sum(client.nthreads().values()))
+    limit = [window or 16]
     todo = collections.deque(tasks)
     inflight: dict = {}
     reasons: list[str] = []
@@ -255,14 +257,17 @@ def drive(client, tasks: list[dict], bundle, sink: Sink, progress: Progress, *,
         ac.add(fut)
 
     def refill() -> None:
-        while todo and len(inflight) < window:
+        while todo and len(inflight) < limit[0]:
             submit(todo.popleft(), 0)
 
     def workers() -> None:
         if time.monotonic() - last_info[0] < 5.0:
             return
         last_info[0] = time.monotonic()
-        now = set(client.scheduler_info(n_workers=-1).get("workers", {}))
+        info = client.scheduler_info(n_workers=-1).get("workers", {})
+        now = set(info)
+        if window is None:                    # the window follows the cluster's size
+            limit[0] = max(16, 4 * sum(w.get("nthreads", 1) for w in info.values()))
         progress.workers_lost += len(seen_workers - now)
         seen_workers.clear()
         seen_workers.update(now)
@@ -306,7 +311,11 @@ def drive(client, tasks: list[dict], bundle, sink: Sink, progress: Progress, *,
             sink.stop()
             sink.flush()
         finally:
-            pending = [f for f, _, _ in inflight.values()]
-            if pending:
-                client.cancel(pending)
-            progress.close()
+            try:
+                pending = [f for f, _, _ in inflight.values()]
+                if pending:
+                    client.cancel(pending)
+            except Exception as exc:          # noqa: BLE001 - the scheduler may be gone
+                log.warning("the unfinished runs could not be cancelled: %s", exc)
+            finally:
+                progress.close()
