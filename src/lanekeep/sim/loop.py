@@ -21,18 +21,14 @@ import pandas as pd
 
 from lanekeep.control.controller import LaneKeepingController, Measurement, Setup, Tuning
 from lanekeep.errors import ParameterError
+from lanekeep.sim.signals import COLUMNS
 from lanekeep.world.camera import Camera, CameraParams
 from lanekeep.world.plant import BicyclePlant, LinearErrorPlant, PlantModel
 from lanekeep.world.road import Road, straight_then_arc
 from lanekeep.world.speed import SpeedProfile
 
+
 #: Columns of a closed-loop record, in order.
-COLUMNS = ("time", "s", "curvature", "true_e_y", "true_e_phi", "vx", "yaw_rate", "vy", "X", "Y",
-           "psi", "a_y", "delta", "steering_wheel_angle", "delta_star", "delta_feedback",
-           "delta_feedforward", "delta_bar", "h", "barrier_active", "saturated", "status",
-           "e_y", "de_y", "e_phi", "de_phi")
-
-
 @dataclass(frozen=True)
 class Scenario:
     """Everything that defines one closed-loop run.

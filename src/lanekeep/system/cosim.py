@@ -30,7 +30,7 @@ from pathlib import Path
 import pandas as pd
 
 from lanekeep.errors import CosimError
-from lanekeep.sim.loop import COLUMNS
+from lanekeep.sim.signals import COLUMNS
 from lanekeep.system.archive import check_fmu, safe_extract
 
 log = logging.getLogger(__name__)
