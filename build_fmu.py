@@ -1,15 +1,17 @@
 #!/usr/bin/env python3
-"""Build dist/LaneKeepingController.fmu, dist/BicyclePlant.fmu and dist/LaneKeeping.ssp.
+"""Build the native dist/LaneKeepingController.fmu, dist/BicyclePlant.fmu, their pythonfmu
+flavor in dist/python/, and dist/LaneKeeping.ssp (the native pair, carrying the other).
 
-Thin: calls lanekeep.fmi.build and lanekeep.system.ssp. Usage: python build_fmu.py [--out DIR]
+Thin: calls lanekeep.fmi.flavors. Usage: python build_fmu.py [--out DIR] [--no-cross]
+(every platform via the ziglang package when it is installed; --no-cross: linux64 with cc).
 """
 
 import argparse
 import sys
 from pathlib import Path
 
-from lanekeep.fmi.build import BuildError, build_all
-from lanekeep.study.cases import pack_ssp
+from lanekeep.fmi.build import BuildError
+from lanekeep.fmi.flavors import build_flavors, pack_flavors
 from lanekeep.system.archive import ArchiveError
 from lanekeep.system.ssp import SSPError
 
@@ -17,16 +19,20 @@ from lanekeep.system.ssp import SSPError
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--out", default="dist", help="output folder (default dist)")
+    p.add_argument("--no-cross", action="store_true",
+                   help="native FMUs for linux64 only, with the system cc (no zig)")
     args = p.parse_args(argv)
     root = Path(__file__).resolve().parent
     try:
-        built = build_all(Path(args.out), root)
-        built["ssp"] = pack_ssp(root / "ssp", built, Path(args.out) / "LaneKeeping.ssp")
+        built = build_flavors(Path(args.out), root, cross=False if args.no_cross else None)
+        ssp = pack_flavors(root / "ssp", built, Path(args.out) / "LaneKeeping.ssp")
     except (BuildError, SSPError, ArchiveError) as exc:
         print(f"build_fmu: {exc}", file=sys.stderr)
         return 1
-    for path in built.values():
-        print(f"built {path}")
+    for flavor, pair in built.items():
+        for path in pair.values():
+            print(f"built {path} ({flavor})")
+    print(f"built {ssp} (binds the native pair, carries the python one)")
     return 0
 
 

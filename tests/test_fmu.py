@@ -191,7 +191,7 @@ def test_bad_inputs_never_reach_delta(fmus, bad):
 def test_step_size_must_be_a_multiple_of_dt(fmus):
     f = open_instance(fmus["controller"], "dt")
     try:
-        with pytest.raises(FMICallException, match="discard"):
+        with pytest.raises(FMICallException, match="error"):
             f.slave.doStep(0.0, 0.03)
         assert any("whole multiple" in m for _, m in f.messages)
         f.slave.doStep(0.0, 0.08)               # two controller samples

@@ -42,7 +42,7 @@ def _cmd_simulate(args) -> int:
         default_stop_time(args.plant_parameter_set)
     df = run_ssp(Path(args.ssp), args.parameter_set, stop,
                  plant_parameter_set=args.plant_parameter_set, algorithm=args.algorithm,
-                 progress=not args.quiet)
+                 progress=not args.quiet, flavor=args.flavor)
     out.mkdir(parents=True, exist_ok=True)
     name = args.parameter_set or "default"
     csv = out / f"{name}.csv"
@@ -74,8 +74,12 @@ def _cmd_sweep(args) -> int:
     fmus = Path(args.fmus) if args.fmus else None
     with tempfile.TemporaryDirectory(prefix="lanekeep_sweep_") as tmp:
         if fmus is None:
-            from lanekeep.fmi.build import build_all
-            built = build_all(Path(tmp), _project_root())
+            if args.flavor == "native":
+                from lanekeep.fmi.flavors import build_native_pair
+                built = build_native_pair(Path(tmp), cross=False)   # this machine only
+            else:
+                from lanekeep.fmi.build import build_all
+                built = build_all(Path(tmp), _project_root())
             c, p = built["controller"], built["plant"]
         else:
             c, p = fmus / "LaneKeepingController.fmu", fmus / "BicyclePlant.fmu"
@@ -165,6 +169,9 @@ def build_parser() -> argparse.ArgumentParser:
                     help="s (default: the SSD's)")
     sp.add_argument("--algorithm", choices=["gauss-seidel", "jacobi"], default="gauss-seidel",
                     help="master algorithm (jacobi reproduces libcosim)")
+    sp.add_argument("--flavor", choices=["native", "python"], default="native",
+                    help="FMUs to run: the native ones the SSD binds (default) or the "
+                    "pythonfmu ones the package carries under resources/python/")
     sp.add_argument("--out", default="out/simulate", help="output folder")
     sp.add_argument("--quiet", action="store_true", help="no progress bar")
     sp.set_defaults(func=_cmd_simulate)
@@ -188,6 +195,8 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--scheduler", default=None, help="address of an existing Dask scheduler")
     sp.add_argument("--fmus", default=None,
                     help="folder with the two FMUs (default: build them into a temporary folder)")
+    sp.add_argument("--flavor", choices=["native", "python"], default="native",
+                    help="which FMUs to build when --fmus is not given (default native)")
     sp.add_argument("--out", default="out/sweep/sweep.parquet", help="Parquet file to write")
     sp.add_argument("--quiet", action="store_true", help="no progress bar")
     sp.set_defaults(func=_cmd_sweep)

@@ -88,7 +88,7 @@ class SpecSlave(Fmi2Slave):
         if spec.name in self.slot:
             getter = (lambda i=self.slot[spec.name]: self.inputs[i])
         elif spec.name == "last_set_refused":
-            getter = (lambda: self.shared.refused)
+            getter = (lambda: min(self.shared.refused, 1))
         else:
             getter = (lambda n=spec.name: self.values[n])
         kw = dict(causality=Fmi2Causality[spec.causality],
@@ -106,8 +106,9 @@ class SpecSlave(Fmi2Slave):
 
     # ------------------------------------------------------------ writes
     def refuse(self, reason: str, status: Fmi2Status = Fmi2Status.discard) -> None:
-        """Log why a call was refused and raise the ``last_set_refused`` flag."""
-        self.shared.refused = 1
+        """Log why a call was refused and raise the ``last_set_refused`` flag (2 in the shared
+        block for ``status=fmi2Error``: the loader then returns fmi2Error, not fmi2Discard)."""
+        self.shared.refused = 2 if status == Fmi2Status.error else 1
         cat = {Fmi2Status.discard: "logStatusDiscard",
                Fmi2Status.error: "logStatusError"}.get(status, "logStatusWarning")
         self._emit(reason, status, cat)
@@ -122,10 +123,10 @@ class SpecSlave(Fmi2Slave):
 
     def _write(self, spec: VarSpec, value: Any) -> None:
         name = spec.name
-        if spec.kind in ("output", "local", "constant"):
+        if spec.kind in ("output", "local", "constant"):   # an illegal call in FMI 2.0: Error
             return self.refuse(f"{name} is {spec.causality}"
                                f"{' constant' if spec.kind == 'constant' else ''}: it cannot "
-                               "be set")
+                               "be set", Fmi2Status.error)
         if spec.kind == "parameter" and self.mode == "step":
             return self.refuse(f"{name} is a fixed parameter: it can only be set before "
                                "fmi2ExitInitializationMode (now in step mode); kept "
@@ -235,7 +236,8 @@ class SpecSlave(Fmi2Slave):
         n = round(step_size / dt)
         if n < 1 or abs(n * dt - step_size) > 1e-9 * max(1.0, step_size):
             self.refuse(f"communication step {step_size!r} s refused: must be a whole "
-                        f"multiple of dt = {dt!r} s")
+                        f"multiple of dt = {dt!r} s (canHandleVariableCommunicationStepSize="
+                        "false)", Fmi2Status.error)
             return False
         expected = self.t0 + self.k * dt
         if abs(current_time - expected) > 1e-6 * max(1.0, abs(expected)):

@@ -17,11 +17,13 @@ Files: `LaneKeepingController.fmu` and `BicyclePlant.fmu` (FMI 2.0 co-simulation
 {sets}), `ssp/` (the same SSD and SSV files unpacked), `reference/` (each FMU's input
 and expected output, FMI cross-check layout, and its readme).
 
-The FMUs embed Python: the machine needs the Python they were built with, or another
-CPython >= 3.10 with numpy, scipy and control installed. In a host that is not Python,
-the FMU's loader starts the interpreter recorded in `resources/lanekeep_python.cfg`;
-point it elsewhere with `LANEKEEP_LIBPYTHON`, `LANEKEEP_PYTHONHOME` and
-`LANEKEEP_PYTHONPATH`. Binaries: linux64 (with the loader), win64 (pythonfmu's own).
+The FMUs are native C99 (no Python, no runtime beyond the platform's C library):
+binaries for linux64 (x86_64, glibc 2.17 or newer), win64 (Windows 10+, UCRT) and
+darwin64 (one universal x86_64 + arm64 file) when the exporting machine has the
+`ziglang` package, linux64 only otherwise; `sources/` (listed in modelDescription.xml)
+compiles with any C99 compiler for any other target. `python/` holds the pythonfmu
+flavor of both FMUs (same modelIdentifier and variables; it needs a CPython with numpy
+and scipy on the target, see its `resources/lanekeep_python.cfg`).
 Use a communication step of 0.04 s (or a multiple): the controller samples at
 `dt = 0.04` s and refuses other steps.
 
@@ -32,9 +34,9 @@ Use a communication step of 0.04 s (or a multiple): the controller samples at
    0.04 s.
 2. On the *Parameters* tab set the tunable parameters (`q_ey`, `R`, `N`, `e_ym`,
    `gamma`, `preview_enabled`, `barrier_enabled`, ...); they can change during the run.
-3. Since the FMU runs Python, prefer *Run out of process* (Advanced tab): a failure of
-   the embedded interpreter cannot take MATLAB down, and MATLAB's own libraries cannot
-   clash with Python's.
+3. The native FMU runs in process; only the pythonfmu flavor (`python/`) should run
+   *out of process* (Advanced tab), so that its embedded interpreter cannot take MATLAB
+   down.
 4. Wire your vehicle's camera, preview and motion signals to the inputs (names and
    units in the block's input list, or in `reference/LaneKeepingController.readme.md`),
    and `delta` (front wheel, rad) to your steering actuator; `status` tells the mode.
@@ -58,7 +60,6 @@ delay; a parallel (Jacobi) master delays `delta` by one step.
 ## libcosim (Open Simulation Platform)
 
 ```python
-import lanekeep          # if lanekeep is installed: import it before the FMUs load
 from libcosimpy.CosimExecution import CosimExecution
 from libcosimpy.CosimObserver import CosimObserver
 ex = CosimExecution.from_ssp_file("LaneKeeping.ssp", step_size=40_000_000)  # ns
@@ -84,20 +85,20 @@ at 0, parameter sets must be passed by the caller).
 
 def export(out: Path, project_root: Path, default_set: str = "preview") -> list[Path]:
     """Build and collect the integration package into ``out``; returns the files."""
-    from lanekeep.fmi.build import build_all
-    from lanekeep.study.cases import CONTROLLER_SETS, PLANT_SETS, pack_ssp, ssp_files
+    from lanekeep.fmi.flavors import build_flavors, pack_flavors
+    from lanekeep.study.cases import CONTROLLER_SETS, PLANT_SETS, ssp_files
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    fmus = build_all(out, project_root)
+    built = build_flavors(out, project_root)        # native here, pythonfmu in python/
     ssp_dir = out / "ssp"
     ssp_dir.mkdir(exist_ok=True)
     for name, data in ssp_files(default_set).items():
         (ssp_dir / name).write_bytes(data)
-    pkg = pack_ssp(ssp_dir, fmus, out / "LaneKeeping.ssp")
+    pkg = pack_flavors(ssp_dir, built, out / "LaneKeeping.ssp")
     ref = out / "reference"
     ref.mkdir(exist_ok=True)
-    files = [*fmus.values(), pkg]
+    files = [*built["native"].values(), *built["python"].values(), pkg]
     for folder in (project_root / "fmu_src" / "LaneKeepingController",
                    project_root / "plant_models" / "BicyclePlant"):
         for f in sorted(folder.glob("*.csv")):

@@ -171,10 +171,13 @@ def default_connections() -> list[tuple[str, str, str, str]]:
     return conns + [("controller", "delta", "plant", "delta")]
 
 
-def pack_ssp(ssp_dir: Path, fmus: dict[str, Path], out: Path, ssd: bytes | None = None) -> Path:
+def pack_ssp(ssp_dir: Path, fmus: dict[str, Path], out: Path, ssd: bytes | None = None,
+             extra_entries: dict[str, bytes] | None = None) -> Path:
     """``LaneKeeping.ssp``: the SSD at the root, FMUs and SSVs under resources/.
 
-    ``ssd`` replaces ``ssp_dir``'s ``SystemStructure.ssd`` when given.
+    ``ssd`` replaces ``ssp_dir``'s ``SystemStructure.ssd`` when given; ``extra_entries``
+    (archive name -> bytes) are added as they are (the other flavor's FMUs,
+    :mod:`lanekeep.fmi.flavors`).
 
     The package is checked (schema, names against the FMUs) before it is written.
     """
@@ -188,6 +191,7 @@ def pack_ssp(ssp_dir: Path, fmus: dict[str, Path], out: Path, ssd: bytes | None 
         (ssp_dir / "SystemStructure.ssd").read_bytes()
     for comp, (model, _) in COMPONENTS.items():
         entries[f"resources/{model}.fmu"] = Path(fmus[comp]).read_bytes()
+    entries.update(extra_entries or {})
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = out.with_suffix(".ssp.partial")
@@ -342,8 +346,11 @@ def check_package(path: Path) -> list[str]:
 # ------------------------------------------------------------------------ running
 def run_ssp(path: Path, parameter_set: str | None = None, stop_time: float | None = None,
             plant_parameter_set: str | None = None, record: list[str] | None = None,
-            algorithm: str = "gauss-seidel", progress: bool = False):
+            algorithm: str = "gauss-seidel", progress: bool = False, flavor: str = "native"):
     """Run an SSP with the orchestrator; returns the record as a DataFrame.
+
+    ``flavor="python"`` runs the pythonfmu FMUs the package carries under
+    ``resources/python/`` in place of the SSD's (native) sources (:mod:`lanekeep.fmi.flavors`).
 
     Raises
     ------
@@ -351,8 +358,10 @@ def run_ssp(path: Path, parameter_set: str | None = None, stop_time: float | Non
         If the package is invalid or a parameter set does not exist (the message lists
         the valid ones).
     """
+    from lanekeep.fmi.flavors import check_flavor, flavor_source
     from lanekeep.system.cosim import CoSimulation
 
+    check_flavor(flavor)
     with extracted(Path(path), "lanekeep_ssp_") as folder:
         spec = read_ssd(folder)
         problems = check_against_fmus(spec, folder)
@@ -369,8 +378,9 @@ def run_ssp(path: Path, parameter_set: str | None = None, stop_time: float | Non
                                f"{', '.join(spec.parameter_set_names(comp))}")
             chosen[comp] = ps.values if ps else {}
         stop = stop_time if stop_time is not None else (spec.stop_time or STOP)
-        with CoSimulation(_inside(folder, spec.components["controller"].source),
-                          _inside(folder, spec.components["plant"].source),
+        src = {c: _inside(folder, flavor_source(spec.components[c].source, flavor))
+               for c in ("controller", "plant")}      # SSPError if that flavor is not there
+        with CoSimulation(src["controller"], src["plant"],
                           controller_parameters=chosen["controller"],
                           plant_parameters=chosen["plant"], dt=spec.step_size or STEP,
                           record=record, start_time=spec.start_time,

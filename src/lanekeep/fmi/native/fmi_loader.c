@@ -17,7 +17,8 @@
  * LANEKEEP_PYTHONPATH override them (to point the FMU at another Python).
  *
  * It also turns the slave's refusal flag (Integer value reference 0,
- * last_set_refused) into a status: a refused fmi2Set* returns fmi2Discard, a
+ * last_set_refused) into a status: a refused fmi2Set* returns fmi2Discard (fmi2Error for
+ * flag 2: an illegal call, such as writing an output, or a step not a multiple of dt), a
  * refused tuning at fmi2DoStep returns fmi2Warning, a refused (malformed or
  * foreign) state at fmi2SetFMUstate fmi2Error. pythonfmu alone returns
  * fmi2OK for every set, whatever the slave decided.
@@ -364,6 +365,7 @@ static fmi2Status refused(lk_comp *w, fmi2Status st, fmi2Status when_refused)
     fmi2Integer flag = 0;
     if (w->sh) flag = w->sh->refused;
     else if (p_fmi2GetInteger(w->inner, &REFUSED_VR, 1, &flag) != fmi2OK) return st;
+    if (flag >= 2) return fmi2Error;          /* refused as an illegal call (FMI 2.0) */
     return flag ? when_refused : st;
 }
 
@@ -445,6 +447,7 @@ FMI2_Export fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2B
     if (!ready() || !c) return fmi2Error;
     lk_comp *w = (lk_comp *)c;
     fmi2Status st = p_fmi2DoStep(w->inner, t, h, noSet);
+    if (st == fmi2Discard && w->sh && w->sh->refused >= 2) return fmi2Error;
     if (st != fmi2OK) return st;
     return refused(w, st, fmi2Warning);
 }
