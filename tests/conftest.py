@@ -33,3 +33,26 @@ def ssp_package(fmus, tmp_path_factory):
     from lanekeep.study.cases import pack_ssp
 
     return pack_ssp(ROOT / "ssp", fmus, tmp_path_factory.mktemp("ssp") / "LaneKeeping.ssp")
+
+
+@pytest.fixture(scope="session")
+def flavor_fmus(fmus, tmp_path_factory):
+    """Both flavors, built once per session: flavor -> {"controller", "plant"} (the native
+    pair with the system cc, linux64: the flavor this machine runs; the pythonfmu pair is
+    the session's ``fmus``)."""
+    from lanekeep.fmi.flavors import build_native_pair
+
+    return {"native": build_native_pair(tmp_path_factory.mktemp("native"), cross=False),
+            "python": fmus}
+
+
+@pytest.fixture(scope="session")
+def flavor_ssp(flavor_fmus, tmp_path_factory):
+    """LaneKeeping.ssp as build_fmu.py packs it: the native pair bound, the python one
+    carried under resources/python/."""
+    from fmu_helpers import ROOT
+
+    from lanekeep.fmi.flavors import pack_flavors
+
+    return pack_flavors(ROOT / "ssp", flavor_fmus,
+                        tmp_path_factory.mktemp("flavor_ssp") / "LaneKeeping.ssp")

@@ -1,0 +1,346 @@
+"""The FMU contract, on both flavors (native C99 and pythonfmu) in one parametrised suite.
+
+Each test drives the FMUs through FMPy's low-level FMI 2.0 API (native_fmu_helpers.Instance,
+a logger that records every message) or through the orchestrator; ``flavor_fmus`` builds
+both flavors once per session. Where the pythonfmu flavor does not meet the contract today
+and the hardening issue (12) fixes it, the case is an xfail naming what is missing (not
+strict: it passes once that work is merged).
+
+The status rules both flavors follow (FMI 2.0, section 2.1.3 and the call-state table of
+2.2.7/4.2.4):
+
+* a value the FMU refuses (out of [min, max], non-finite, a fixed parameter after
+  initialisation): fmi2Discard, the previous value kept;
+* an illegal call (writing an output or a constant, a value reference that does not
+  exist, a call in the wrong state, a communication step that is not a multiple of dt with
+  canHandleVariableCommunicationStepSize="false"): fmi2Error;
+* a new tuning that has no stabilising design, found at the next fmi2DoStep: fmi2Warning,
+  the step taken on the last valid tuning.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+
+import numpy as np
+import pytest
+from fmpy import read_model_description
+from native_fmu_helpers import DISCARD, ERROR, OK, WARNING, Instance, Unpacked, status_of
+
+from lanekeep.fmi.flavors import FLAVORS
+
+STEP = 0.04
+ISSUE12 = "pythonfmu flavor: fixed by the hardening issue (12)"
+
+
+@pytest.fixture(params=FLAVORS)
+def flavor(request):
+    return request.param
+
+
+_UNPACKED: dict = {}
+
+
+@pytest.fixture
+def unpacked(flavor_fmus, flavor, tmp_path_factory):
+    """component -> Unpacked FMU of this flavor (extracted once per session)."""
+    if flavor not in _UNPACKED:
+        _UNPACKED[flavor] = {c: Unpacked(p, tmp_path_factory.mktemp(f"{flavor}_{c}"))
+                             for c, p in flavor_fmus[flavor].items()}
+    return _UNPACKED[flavor]
+
+
+def xfail_python(request, flavor, why=ISSUE12):
+    """Mark the python case xfail (not strict): it still runs, and passes once fixed."""
+    if flavor == "python":
+        request.applymarker(pytest.mark.xfail(reason=why, strict=False))
+
+
+def drive(ey=0.1, c=0.002, vx=20.0) -> dict:
+    """Controller inputs of a car ey to the left of the centre on a curve c, at vx."""
+    d = {"left_ey": 1.8 - ey, "right_ey": -1.8 - ey, "left_c": c, "right_c": c,
+         "vx": vx, "yaw_rate": vx * c, "vy": 0.0}
+    d.update({f"c_preview[{j}]": c for j in range(101)})
+    return d
+
+
+def controller(unpacked, logging_on=True, params=None) -> Instance:
+    f = Instance(unpacked["controller"], "ctrl", logging_on=logging_on)
+    f.init(params)
+    return f
+
+
+def put(f: Instance, values: dict) -> None:
+    for name, v in values.items():
+        assert f.set(name, v) == OK, (name, f.messages())
+
+
+def outputs(f: Instance) -> list:
+    return [f.get(v.name) for v in f.u.md.modelVariables if v.causality == "output"]
+
+
+# ---------------------------------------------------------------- description
+def test_both_flavors_share_one_table(flavor_fmus):
+    """Same modelIdentifier, names, value references, causalities and types; neither claims
+    to handle variable communication steps."""
+    for comp in ("controller", "plant"):
+        mds = {fl: read_model_description(str(flavor_fmus[fl][comp])) for fl in FLAVORS}
+        ids = {fl: md.coSimulation.modelIdentifier for fl, md in mds.items()}
+        assert len(set(ids.values())) == 1, ids
+        tables = {fl: [(v.name, v.valueReference, v.causality, v.variability, v.type)
+                       for v in md.modelVariables] for fl, md in mds.items()}
+        assert tables["native"] == tables["python"]
+        for md in mds.values():
+            assert md.coSimulation.canHandleVariableCommunicationStepSize is False
+        assert mds["native"].coSimulation.needsExecutionTool is False
+
+
+# ---------------------------------------------------------------- refused writes
+REFUSALS = [          # name, value, status, what the message must say
+    ("R", -1.0, DISCARD, r"R = -1(\.0)? refused"),
+    ("R", math.nan, DISCARD, r"R = nan refused"),
+    ("gamma", math.inf, DISCARD, r"gamma = inf refused"),
+    ("e_ym", 0.0, DISCARD, r"e_ym = 0(\.0)? refused"),
+    ("N", 101, DISCARD, r"N = 101 refused"),
+    ("preview_source", 2, DISCARD, r"preview_source = 2 refused"),
+    ("m", 2000.0, DISCARD, r"m is a fixed parameter"),
+    ("delta", 0.1, ERROR, r"delta is (an )?output"),
+    ("N_max", 50, ERROR, r"N_max is .*constant"),
+]
+
+
+@pytest.mark.parametrize("logging_on", [True, False], ids=["logging", "silent"])
+@pytest.mark.parametrize("name,value,status,pattern", REFUSALS,
+                         ids=[f"{n}={v}" for n, v, _, _ in REFUSALS])
+def test_refused_write_is_logged_and_harmless(request, unpacked, flavor, logging_on, name,
+                                              value, status, pattern):
+    if not logging_on:
+        xfail_python(request, flavor, "pythonfmu flavor: refusals are logged only with loggingOn "
+                     "(pythonfmu filters its log queue; hardening issue 12)")
+    f = controller(unpacked, logging_on)
+    try:
+        put(f, drive())
+        assert f.step(0.0, STEP) == OK
+        before = f.get(name)
+        f.clear()
+        assert f.set(name, value) == status
+        assert any(re.search(pattern, m) for m in f.messages()), f.messages()
+        assert f.get(name) == before
+        assert f.step(STEP, STEP) == OK          # runs on the last valid values
+        assert math.isfinite(f.get("delta"))
+    finally:
+        f.free()
+
+
+def test_wrong_value_reference_is_an_error(unpacked, flavor):
+    f = controller(unpacked)
+    try:
+        n = len(f.u.md.modelVariables)
+        assert status_of(lambda: f.slave.setReal([n + 5], [1.0])) == ERROR
+        assert any("value reference" in m for m in f.messages())
+        assert status_of(lambda: f.slave.getReal([n + 5])) == ERROR
+        assert f.step(0.0, STEP) == OK
+    finally:
+        f.free()
+
+
+def test_refused_retune_is_a_warning_at_the_step(unpacked, flavor):
+    f = controller(unpacked)
+    try:
+        put(f, drive())
+        assert f.step(0.0, STEP) == OK
+        put(f, {"q_ey": 0.0, "q_ephi": 0.0})     # each in range, together no design
+        assert f.step(STEP, STEP) == WARNING
+        assert (f.get("q_ey"), f.get("q_ephi")) == (1.0, 1.0)
+        assert any("new tuning refused" in m for m in f.messages())
+        assert f.step(2 * STEP, STEP) == OK
+    finally:
+        f.free()
+
+
+# ---------------------------------------------------------------- delta
+BAD_INPUTS = [{"vx": math.nan}, {"yaw_rate": math.inf}, {"vy": -math.inf},
+              {"left_ey": math.nan, "right_ey": math.nan}, {"c_preview[7]": math.nan},
+              {"left_quality": math.nan}, {"left_ephi": math.inf}]
+
+
+@pytest.mark.parametrize("bad", BAD_INPUTS, ids=[",".join(b) for b in BAD_INPUTS])
+def test_non_finite_inputs_never_reach_delta(unpacked, flavor, bad):
+    f = controller(unpacked)
+    try:
+        for k in range(5):
+            put(f, drive())
+            assert f.step(k * STEP, STEP) == OK
+        good = f.get("delta")
+        for k in range(5, 10):
+            u = drive()
+            u.update(bad)
+            put(f, u)
+            assert f.step(k * STEP, STEP) in (OK, WARNING)
+            d = f.get("delta")
+            assert math.isfinite(d) and abs(d) <= f.get("delta_max")
+            if any(not math.isfinite(u[n]) for n in ("vx", "yaw_rate", "vy")):
+                assert d == good                  # the vehicle state is unknown: held
+        put(f, drive())
+        assert f.step(10 * STEP, STEP) == OK      # back to normal
+        assert math.isfinite(f.get("delta"))
+    finally:
+        f.free()
+
+
+def test_delta_within_its_angle_and_rate_limits(unpacked, flavor):
+    """Inputs that jump from one edge of the lane to the other every 0.4 s on a 25 m curve,
+    with an aggressive tuning: the command saturates, and never leaves the limits."""
+    f = controller(unpacked, params={"R": 1.0, "gamma": 50.0})
+    try:
+        dmax, rate = f.get("delta_max"), f.get("delta_rate_max")
+        prev, saturated = 0.0, 0
+        for k in range(200):
+            ey = 1.5 if (k // 10) % 2 else -1.5
+            put(f, drive(ey=ey, c=0.04 if k % 20 < 10 else -0.04, vx=15.0))
+            assert f.step(k * STEP, STEP) in (OK, WARNING)
+            d = f.get("delta")
+            # exact limits: the FMUs clip to delta_max and to prev +- rate*dt; 1e-12 covers
+            # the rounding of prev + rate*dt (a few ulp of 0.01 rad)
+            assert abs(d) <= dmax
+            assert abs(d - prev) <= rate * STEP + 1e-12
+            saturated += bool(f.get("saturated"))
+            prev = d
+        assert saturated > 10                     # the limits were reached, not just kept
+    finally:
+        f.free()
+
+
+# ---------------------------------------------------------------- state
+def _trace(f: Instance, k0: int, n: int) -> list:
+    rows = []
+    for k in range(k0, k0 + n):
+        put(f, drive(ey=0.3 * math.sin(0.1 * k), c=0.004 * math.cos(0.05 * k)))
+        assert f.step(k * STEP, STEP) == OK
+        rows.append(outputs(f))
+    return rows
+
+
+@pytest.mark.parametrize("serialise", [False, True], ids=["get_set", "serialise"])
+def test_state_round_trip(unpacked, flavor, serialise):
+    f = controller(unpacked)
+    try:
+        _trace(f, 0, 30)
+        s = f.slave.getFMUstate()
+        if serialise:
+            blob = f.serialize(s)
+            f.slave.freeFMUstate(s)
+            st, s = f.deserialize(blob)
+            assert st == OK
+        first = _trace(f, 30, 40)
+        f.slave.setFMUstate(s)
+        second = _trace(f, 30, 40)
+        f.slave.freeFMUstate(s)
+        assert first == second                    # bit for bit: the same state, same code
+        assert len({tuple(r) for r in first}) > 1
+    finally:
+        f.free()
+
+
+@pytest.mark.parametrize("how", ["foreign", "truncated"])
+def test_foreign_or_truncated_state_refused_nothing_changed(unpacked, flavor, how):
+    f = controller(unpacked)
+    twin = controller(unpacked)
+    plant = Instance(unpacked["plant"], "plant", logging_on=True)
+    plant.init()
+    try:
+        _trace(f, 0, 20)
+        _trace(twin, 0, 20)
+        if how == "foreign":
+            assert plant.step(0.0, STEP) == OK
+            ps = plant.slave.getFMUstate()
+            blob = plant.serialize(ps)
+            plant.slave.freeFMUstate(ps)
+        else:
+            s = f.slave.getFMUstate()
+            full = f.serialize(s)
+            f.slave.freeFMUstate(s)
+            blob = full[:len(full) // 2]
+        f.clear()
+        st, s = f.deserialize(blob)
+        if st == OK:                               # read, then refused when applied
+            st = status_of(lambda: f.slave.setFMUstate(s))
+        assert st >= ERROR
+        assert f.messages(ERROR) or f.messages(DISCARD), f.log
+        # nothing changed: the instance goes on exactly as its twin
+        assert _trace(f, 20, 20) == _trace(twin, 20, 20)
+    finally:
+        for x in (f, twin, plant):
+            x.free()
+
+
+def test_fmi2_reset_restarts(unpacked, flavor):
+    f = controller(unpacked)
+    try:
+        runs = []
+        for _ in range(2):
+            runs.append(_trace(f, 0, 25))
+            assert status_of(lambda: f.slave.reset()) == OK
+            f.init()
+        assert runs[0] == runs[1]
+    finally:
+        f.free()
+
+
+def test_many_instances_in_one_process(unpacked, flavor):
+    """12 controllers with different tunings, stepped interleaved, each equal to the same
+    tuning run alone; then 30 plant instances created and freed in turn."""
+    tunings = [{"R": 100.0 * (i + 1), "N": 10 + 5 * i} for i in range(12)]
+    alone = []
+    for p in tunings:
+        f = controller(unpacked, params=p)
+        alone.append(_trace(f, 0, 15))
+        f.free()
+    many = [controller(unpacked, params=p) for p in tunings]
+    together = [[] for _ in many]
+    for k in range(15):
+        for i, f in enumerate(many):
+            together[i] += _trace(f, k, 1)
+    for f in many:
+        f.free()
+    assert together == alone
+    assert len({tuple(map(tuple, r)) for r in alone}) == len(tunings)
+    for i in range(30):
+        p = Instance(unpacked["plant"], f"p{i}")
+        p.init()
+        assert p.step(0.0, STEP) == OK
+        p.free()
+
+
+# ---------------------------------------------------------------- FMI states
+def test_wrong_state_calls_are_errors(request, unpacked, flavor):
+    xfail_python(request, flavor, "pythonfmu flavor: calls in the wrong FMI state are accepted "
+                 "(hardening issue 12)")
+    f = Instance(unpacked["controller"], "states", logging_on=True)
+    try:
+        s = f.slave
+        assert f.step(0.0, STEP) == ERROR                       # before initialisation
+        assert status_of(lambda: s.exitInitializationMode()) == ERROR
+        f.init()
+        assert status_of(lambda: s.enterInitializationMode()) == ERROR
+        assert status_of(lambda: s.setupExperiment(startTime=0.0)) == ERROR
+        assert f.messages(ERROR)
+        assert f.step(0.0, STEP) == OK                          # still usable
+        assert status_of(lambda: s.terminate()) == OK
+        assert f.step(STEP, STEP) == ERROR                      # after fmi2Terminate
+    finally:
+        f.free()
+
+
+@pytest.mark.parametrize("h", [0.03, 0.05, 0.02, 0.1])
+def test_step_not_a_multiple_of_dt_is_refused(unpacked, flavor, h):
+    for comp in ("controller", "plant"):
+        f = Instance(unpacked[comp], comp, logging_on=True)
+        f.init()
+        try:
+            assert f.step(0.0, h) == ERROR
+            assert any("multiple" in m for m in f.messages(ERROR)), f.log
+            assert f.step(0.0, 2 * STEP) == OK                  # two samples in one step
+        finally:
+            f.free()
