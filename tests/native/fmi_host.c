@@ -8,7 +8,8 @@
  *   record <slot> <vr> <name>                       (Real, printed per step)
  * Per step k: links into slot 0 (the controller), step slot 0, links into slot 1
  * (the plant), print the records, step slot 1 (Gauss-Seidel, as lanekeep.cosim). Each FMU is
- * dlopen()ed with RTLD_NOW | RTLD_LOCAL; nothing is preloaded.
+ * dlopen()ed with RTLD_NOW | RTLD_LOCAL; nothing is preloaded. A slot with no FMU is skipped
+ * (one FMU alone: its records are printed after its step, or before it for slot 1).
  */
 #include <dlfcn.h>
 #include <stdarg.h>
@@ -107,7 +108,7 @@ int main(int argc, char **argv)
     for (int k = 0; k <= steps; k++) {
         double t = k * dt;
         for (int to = 0; to < 2; to++) {            /* inputs of slot `to`, then its step */
-            for (int i = 0; i < nlink; i++) {
+            for (int i = 0; i < nlink && f[to].c; i++) {
                 if (link[i][2] != to) continue;
                 fmi2ValueReference a = (fmi2ValueReference)link[i][1];
                 fmi2ValueReference b = (fmi2ValueReference)link[i][3];
@@ -126,13 +127,14 @@ int main(int argc, char **argv)
                 printf("\n");
                 if (k == steps) break;
             }
-            if (f[to].step(f[to].c, t, dt, fmi2True) > fmi2Warning) {
+            if (f[to].c && f[to].step(f[to].c, t, dt, fmi2True) > fmi2Warning) {
                 fprintf(stderr, "doStep failed at t=%g\n", t);
                 return 6;
             }
         }
     }
     for (int s = 0; s < 2; s++) {
+        if (!f[s].c) continue;
         f[s].terminate(f[s].c);
         f[s].free_(f[s].c);
     }

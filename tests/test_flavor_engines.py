@@ -1,0 +1,146 @@
+"""The native pair in other engines (libcosim from the SSP, FMPy's simulate_fmu and
+simulate_ssp, the plain C host), the SSP carrying both flavors, and fmpy validate on all
+four FMUs."""
+
+from __future__ import annotations
+
+import shutil
+import subprocess
+import zipfile
+
+import numpy as np
+import pandas as pd
+import pytest
+from fmpy import extract, read_model_description, simulate_fmu
+from fmpy.validation import validate_fmu
+from fmu_helpers import ROOT
+
+from lanekeep.fmi.build import fmi_headers
+from lanekeep.fmi.flavors import FLAVORS, flavor_source, pack_flavors
+from lanekeep.system import ssp
+
+
+@pytest.mark.parametrize("flavor", FLAVORS)
+@pytest.mark.parametrize("comp", ["controller", "plant"])
+def test_fmpy_validate_finds_nothing(flavor_fmus, flavor, comp):
+    assert validate_fmu(str(flavor_fmus[flavor][comp])) == []
+
+
+def test_the_package_binds_native_and_carries_python(flavor_ssp, flavor_fmus):
+    with zipfile.ZipFile(flavor_ssp) as z:
+        names = set(z.namelist())
+        ssd = z.read("SystemStructure.ssd").decode()
+        for comp, model in (("controller", "LaneKeepingController"),
+                            ("plant", "BicyclePlant")):
+            assert f'source="resources/{model}.fmu"' in ssd
+            assert z.read(f"resources/{model}.fmu") == \
+                flavor_fmus["native"][comp].read_bytes()
+            assert z.read(f"resources/python/{model}.fmu") == \
+                flavor_fmus["python"][comp].read_bytes()
+    assert "resources/python/LaneKeepingController.fmu" in names
+    assert ssp.check_package(flavor_ssp) == []
+    assert flavor_source("resources/BicyclePlant.fmu", "python") == \
+        "resources/python/BicyclePlant.fmu"
+
+
+def test_run_ssp_either_flavor(flavor_ssp):
+    """Both flavors from one package: the same run to 1e-9 (test_flavor_equality)."""
+    nat = ssp.run_ssp(flavor_ssp, "pd_barrier", 8.0, flavor="native")
+    py = ssp.run_ssp(flavor_ssp, "pd_barrier", 8.0, flavor="python")
+    assert list(nat.columns) == list(py.columns)
+    np.testing.assert_allclose(nat.to_numpy(float), py.to_numpy(float), rtol=0, atol=1e-9)
+    with pytest.raises(ValueError, match="unknown FMU flavor"):
+        ssp.run_ssp(flavor_ssp, None, 1.0, flavor="java")
+
+
+def test_run_ssp_python_flavor_missing_is_refused(flavor_fmus, tmp_path):
+    only_native = pack_flavors(ROOT / "ssp", {"native": flavor_fmus["native"]},
+                               tmp_path / "native_only.ssp")
+    with pytest.raises(ssp.SSPError, match="not in the package"):
+        ssp.run_ssp(only_native, None, 1.0, flavor="python")
+
+
+def test_cli_simulate_flavor(flavor_ssp, tmp_path):
+    from lanekeep.cli import main
+    for flavor in FLAVORS:
+        out = tmp_path / flavor
+        assert main(["simulate", str(flavor_ssp), "--parameter-set", "preview",
+                     "--stop-time", "4", "--flavor", flavor, "--out", str(out),
+                     "--quiet"]) == 0
+    a, b = (pd.read_csv(tmp_path / f / "preview.csv") for f in FLAVORS)
+    # the CSV holds 17 significant digits: the 1e-9 agreement survives it
+    np.testing.assert_allclose(a.to_numpy(float), b.to_numpy(float), rtol=0, atol=1e-9)
+
+
+@pytest.mark.parametrize("case", ["preview", "pd_barrier"])
+def test_libcosim_runs_the_native_pair_as_jacobi(flavor_fmus, tmp_path, case):
+    from test_ssp import _libcosim_run
+
+    pkg = pack_flavors(ROOT / "ssp", flavor_fmus, tmp_path / f"{case}.ssp",
+                       first_controller_set=case)
+    n = 400
+    lc = _libcosim_run(pkg, n)
+    jac = ssp.run_ssp(pkg, case, n * 0.04, algorithm="jacobi")
+    # libcosim's fixed-step algorithm is Jacobi and its observer reads after each step:
+    # the same FMU binary, the same calls in the same order: identical doubles
+    np.testing.assert_array_equal(lc[:, 0], jac["true_e_y"].to_numpy()[1:n + 1])
+    np.testing.assert_array_equal(lc[:, 1], jac["delta"].to_numpy()[1:n + 1])
+    assert np.abs(lc[:, 0]).max() > 0.05
+
+
+@pytest.mark.parametrize("comp", ["controller", "plant"])
+def test_fmpy_simulate_fmu_on_each_native_fmu(flavor_fmus, comp):
+    res = simulate_fmu(str(flavor_fmus["native"][comp]), stop_time=8.0, output_interval=0.04)
+    assert len(res) == 201
+    assert all(np.isfinite(res[n]).all() for n in res.dtype.names)
+    if comp == "plant":                       # delta = 0: it leaves the lane in the curve (s > 100 m)
+        assert np.abs(res["true_e_y"]).max() > 0.0
+
+
+def test_fmpy_simulate_ssp_runs_the_native_package(flavor_ssp):
+    from fmpy.ssp.simulation import simulate_ssp
+    r = simulate_ssp(str(flavor_ssp), stop_time=8.0, step_size=0.04)
+    jac = ssp.run_ssp(flavor_ssp, None, 8.0, algorithm="jacobi",
+                      plant_parameter_set="paper_road")
+    ey = r["plant.true_e_y"]
+    # as test_ssp.test_fmpy_simulate_ssp_runs_the_package: FMPy records after the step,
+    # starts every connector at 0 and applies no parameter set (FMU defaults); after the
+    # first sample it is the Jacobi run. Same binary, same calls: 1e-12 is FMPy's own
+    # float formatting of the time grid, not the model
+    np.testing.assert_allclose(ey[1:], jac["true_e_y"].to_numpy()[2:len(ey) + 1], atol=1e-12)
+    assert np.abs(ey).max() > 0.05
+
+
+@pytest.fixture(scope="module")
+def host(tmp_path_factory):
+    cc = shutil.which("cc") or shutil.which("gcc")
+    if cc is None:
+        pytest.fail("no C compiler: the C host needs cc (the native build needs it too)")
+    exe = tmp_path_factory.mktemp("host") / "fmi_host"
+    subprocess.run([cc, "-std=c11", "-O2", "-Wall", "-Werror", "-I", str(fmi_headers()), "-o",
+                    str(exe), str(ROOT / "tests" / "native" / "fmi_host.c"), "-ldl"],
+                   check=True)
+    return exe
+
+
+@pytest.mark.parametrize("comp,slot,records", [
+    ("controller", 0, ["delta", "status", "h"]),
+    ("plant", 1, ["true_e_y", "left_ey", "vx"])])
+def test_each_native_fmu_alone_in_the_c_host(flavor_fmus, host, tmp_path, comp, slot,
+                                             records):
+    """Alone (no inputs connected), dlopen(RTLD_LOCAL), a clean environment: 250 steps,
+    then fmi2Terminate and fmi2FreeInstance, and a clean exit (no abort at _dl_fini)."""
+    fmu = flavor_fmus["native"][comp]
+    md = read_model_description(str(fmu))
+    d = extract(str(fmu), str(tmp_path / comp))
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    lines = [f"fmu {slot} {d} {md.coSimulation.modelIdentifier} {md.guid}"]
+    lines += [f"record {slot} {vr[n]} {n}" for n in records if
+              next(v for v in md.modelVariables if v.name == n).type == "Real"]
+    cfg = tmp_path / "host.cfg"
+    cfg.write_text("\n".join(lines) + "\n")
+    res = subprocess.run([str(host), str(cfg), "250", "0.04"], env={"PATH": "/usr/bin:/bin"},
+                         capture_output=True, text=True, timeout=120)
+    assert res.returncode == 0, res.stderr[-2000:]
+    out = pd.read_csv(pd.io.common.StringIO(res.stdout))
+    assert len(out) == 251 and np.isfinite(out.to_numpy(float)).all()
