@@ -11,7 +11,8 @@ import sys
 from pathlib import Path
 
 from lanekeep.fmi.build import BuildError
-from lanekeep.fmi.flavors import build_flavors, pack_flavors
+from lanekeep.fmi.flavors import build_flavors
+from lanekeep.study.cases import pack_flavors
 from lanekeep.system.archive import ArchiveError
 from lanekeep.system.ssp import SSPError
 

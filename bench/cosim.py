@@ -1,4 +1,5 @@
-"""Benchmark: real-time factor of the coupled FMU run against the in-process loop.
+"""Benchmark: real-time factor of the coupled FMU run, native and pythonfmu pair, against
+the in-process loop (issue 11's goal: the native pair >= 2000x real time).
 
 Run:  .venv/bin/python bench/cosim.py
 
@@ -19,6 +20,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 
 from lanekeep.fmi.build import build_all  # noqa: E402
+from lanekeep.fmi.flavors import build_native_pair  # noqa: E402
 from lanekeep.sim.loop import Scenario, simulate  # noqa: E402
 from lanekeep.system.cosim import simulate_system  # noqa: E402
 
@@ -36,21 +38,25 @@ def best(fn, n=3) -> float:
 
 def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
-        fmus = build_all(Path(tmp), ROOT)
+        fmus = build_all(Path(tmp) / "python", ROOT)
+        native = build_native_pair(Path(tmp) / "native", cross=False)
         rows = []
         for model in (0, 1):
             lib = best(lambda: simulate(Scenario(stop_time=T, model=model)))
             fmu = best(lambda: simulate_system(fmus["controller"], fmus["plant"], T,
                                                plant_parameters={"model": model}))
-            rows.append((model, lib, fmu))
+            nat = best(lambda: simulate_system(native["controller"], native["plant"], T,
+                                               plant_parameters={"model": model}), n=5)
+            rows.append((model, lib, fmu, nat))
     print(f"# bench/cosim.py  (python {platform.python_version()}, {T:g} s of driving, "
           "1500 steps)\n")
-    print("| plant | in-process loop [s] | RTF | coupled FMUs [s] | RTF | FMU / in-process |")
-    print("| --- | --- | --- | --- | --- | --- |")
-    for model, lib, fmu in rows:
+    print("| plant | in-process loop [s] | RTF | pythonfmu pair [s] | RTF | native pair [s] "
+          "| RTF | native speed-up over pythonfmu |")
+    print("| --- | --- | --- | --- | --- | --- | --- | --- |")
+    for model, lib, fmu, nat in rows:
         name = "model 0 (Eq. 6)" if model == 0 else "model 1 (bicycle)"
         print(f"| {name} | {lib:.2f} | {T / lib:.0f} | {fmu:.2f} | {T / fmu:.0f} | "
-              f"{fmu / lib:.2f} |")
+              f"{nat:.3f} | {T / nat:.0f} | {fmu / nat:.1f} |")
 
 
 if __name__ == "__main__":

@@ -1,9 +1,12 @@
-"""Benchmark: median fmi2DoStep (with its set/get) of each FMU against a trivial FMU.
+"""Benchmark: median fmi2DoStep (with its set/get) of each FMU against a trivial FMU, for
+both flavors, and the controller's instantiate + initialisation.
 
 Run:  .venv/bin/python bench/fmu_step.py
 
-The floor is bench/Trivial (y = u), built by the same pipeline (pythonfmu + the
-lanekeep loader). Every FMU is driven as a native master drives it: fmi2SetReal of
+The floor of each flavor is its trivial FMU (y = u) built by the same pipeline:
+bench/Trivial for pythonfmu (+ the lanekeep loader), bench/Trivial/native
+(``native_build.build_trivial``) for the native flavor; each case's ratio is to its own
+flavor's floor (issue 11's goals: native controller within 1.5x, native plant within 3x). Every FMU is driven as a native master drives it: fmi2SetReal of
 its inputs and fmi2GetReal of what the other side needs, through preallocated
 ctypes arrays, around fmi2DoStep, all in this process.
 
@@ -37,6 +40,8 @@ sys.path.insert(0, str(ROOT / "bench" / "Trivial"))
 from fmu_helpers import open_instance  # noqa: E402
 
 from lanekeep.fmi.build import build_all, build_fmu  # noqa: E402
+from lanekeep.fmi.flavors import build_native_pair  # noqa: E402
+from lanekeep.fmi.native_build import build_trivial  # noqa: E402
 from lanekeep.system.cosim import RealTransfer  # noqa: E402
 
 ROUNDS, STEPS, WARM = 9, 400, 100
@@ -87,47 +92,77 @@ def record_paper_inputs(fmus: dict, n: int) -> list:
     return rows
 
 
+def flavor_cases(tag: str, fmus: dict, triv, inst, rows) -> list[Case]:
+    """The floor, the controller (held, replayed) and the plant (model 0, 1) of a flavor."""
+    a, b = inst(triv, f"{tag}_trivial_a"), inst(triv, f"{tag}_trivial_b")
+    t_put, t_get = RealTransfer(b, ["y"], a, ["u"]), RealTransfer(a, ["y"], b, ["u"])
+    cases = [Case(f"{tag}: trivial (y = u): 1 input set, step, 1 output get", a,
+                  lambda k: t_put.put(), t_get.get)]
+    c, p = inst(fmus["controller"], f"{tag}_ctrl"), inst(fmus["plant"], f"{tag}_plant")
+    links = c.names("input")
+    held = RealTransfer(p, links, c, links)
+    held.get()                              # the plant's outputs at t0, held (own buffer)
+    to_c, to_p = RealTransfer(p, links, c, links), RealTransfer(c, ["delta"], p, ["delta"])
+    cases.append(Case(f"{tag}: controller, held inputs: 118 set, step, delta get", c,
+                      lambda k: held.put(), to_p.get))
+    cr = inst(fmus["controller"], f"{tag}_ctrl_replay")
+    set_real, comp_r, vr_r = cr.slave.fmi2SetReal, cr.slave.component, held.vr_dst
+    n_in = held.n
+    get_r = RealTransfer(cr, ["delta"], p, ["delta"])
+    cases.append(Case(f"{tag}: controller, paper scenario replayed: 118 set, step, delta get",
+                      cr, lambda k: set_real(comp_r, vr_r, n_in, rows[k]), get_r.get))
+    cases.append(Case(f"{tag}: plant (model 0): delta set, step, 118 outputs get", p,
+                      lambda k: to_p.put(), to_c.get))
+    p1 = inst(fmus["plant"], f"{tag}_plant1", {"model": 1})
+    to_c1, to_p1 = RealTransfer(p1, links, c, links), RealTransfer(c, ["delta"], p1, ["delta"])
+    cases.append(Case(f"{tag}: plant (model 1): delta set, step, 118 outputs get", p1,
+                      lambda k: to_p1.put(), to_c1.get))
+    return cases
+
+
+def instantiate_times(path, n: int) -> list[float]:
+    """fmi2Instantiate + setup + enter/exit initialisation (the gain table) of the
+    controller, library already loaded, ``n`` times (each instance freed after)."""
+    from fmpy import extract, read_model_description
+    from fmpy.fmi2 import FMU2Slave
+
+    md = read_model_description(str(path))
+    with tempfile.TemporaryDirectory() as d:
+        extract(str(path), d)
+        slave = FMU2Slave(guid=md.guid, unzipDirectory=d,
+                          modelIdentifier=md.coSimulation.modelIdentifier, instanceName="inst")
+        out = []
+        for _ in range(n):
+            t0 = time.perf_counter()
+            slave.instantiate()
+            slave.setupExperiment(startTime=0.0)
+            slave.enterInitializationMode()
+            slave.exitInitializationMode()
+            out.append(time.perf_counter() - t0)
+            slave.fmi2FreeInstance(slave.component)
+        slave.freeLibrary()
+    return out
+
+
 def main() -> None:
     from Trivial import Trivial
 
     opened = []
     with tempfile.TemporaryDirectory() as tmp:
-        fmus = build_all(Path(tmp), ROOT)
-        triv = build_fmu(ROOT / "bench" / "Trivial", Path(tmp), Trivial)
+        fmus = build_all(Path(tmp) / "python", ROOT)
+        triv = build_fmu(ROOT / "bench" / "Trivial", Path(tmp) / "python", Trivial)
+        native = build_native_pair(Path(tmp) / "native", cross=False)
+        ntriv = build_trivial(Path(tmp) / "native")
 
         def inst(path, name, params=None):
             f = open_instance(path, name, params)
             opened.append(f)
             return f
 
-        a, b = inst(triv, "trivial_a"), inst(triv, "trivial_b")
-        t_put, t_get = RealTransfer(b, ["y"], a, ["u"]), RealTransfer(a, ["y"], b, ["u"])
-        cases = [Case("trivial (y = u): 1 input set, step, 1 output get", a,
-                      lambda k: t_put.put(), t_get.get)]
-
-        c, p = inst(fmus["controller"], "ctrl"), inst(fmus["plant"], "plant")
-        links = c.names("input")
-        held = RealTransfer(p, links, c, links)
-        held.get()                              # the plant's outputs at t0, held (own buffer)
-        to_c, to_p = RealTransfer(p, links, c, links), RealTransfer(c, ["delta"], p, ["delta"])
-        cases.append(Case("controller, held inputs: 118 set, step, delta get", c,
-                          lambda k: held.put(), to_p.get))
-
         rows = record_paper_inputs(fmus, WARM + ROUNDS * STEPS)
-        cr = inst(fmus["controller"], "ctrl_replay")
-        set_real, comp_r, vr_r = cr.slave.fmi2SetReal, cr.slave.component, held.vr_dst
-        n_in = held.n
-        get_r = RealTransfer(cr, ["delta"], p, ["delta"])
-        cases.append(Case("controller, paper scenario replayed: 118 set, step, delta get", cr,
-                          lambda k: set_real(comp_r, vr_r, n_in, rows[k]), get_r.get))
-
-        cases.append(Case("plant (model 0): delta set, step, 118 outputs get", p,
-                          lambda k: to_p.put(), to_c.get))
-        p1 = inst(fmus["plant"], "plant1", {"model": 1})
-        to_c1, to_p1 = RealTransfer(p1, links, c, links), RealTransfer(c, ["delta"], p1, ["delta"])
-        cases.append(Case("plant (model 1): delta set, step, 118 outputs get", p1,
-                          lambda k: to_p1.put(), to_c1.get))
-
+        groups = [flavor_cases("native", native, ntriv, inst, rows),
+                  flavor_cases("python", fmus, triv, inst, rows)]
+        cases = [c for g in groups for c in g]
         for case in cases:
             case.run(WARM, keep=False)
         for _ in range(ROUNDS):
@@ -135,18 +170,27 @@ def main() -> None:
                 case.run(STEPS, keep=True)
         for f in opened:
             f.close()
+        init = {"native": instantiate_times(native["controller"], 50),
+                "python": instantiate_times(fmus["controller"], 3)}
 
-    floor = cases[0]
     print(f"# bench/fmu_step.py  (python {platform.python_version()}, {ROUNDS} rounds x "
           f"{STEPS} steps)\n")
-    print("| FMU step | median [us] | p99 [us] | ratio to trivial (range over rounds) |")
+    print("| FMU step | median [us] | p99 [us] | ratio to its flavor's trivial "
+          "(range over rounds) |")
     print("| --- | --- | --- | --- |")
-    for case in cases:
-        ratios = [m / f for m, f in zip(case.medians, floor.medians)]
-        ts = sorted(case.samples)
-        med, p99 = statistics.median(case.medians), ts[int(0.99 * len(ts))]
-        print(f"| {case.name} | {1e6 * med:.1f} | {1e6 * p99:.0f} | "
-              f"{statistics.median(ratios):.2f} ({min(ratios):.2f}-{max(ratios):.2f}) |")
+    for group in groups:
+        floor = group[0]
+        for case in group:
+            ratios = [m / f for m, f in zip(case.medians, floor.medians)]
+            ts = sorted(case.samples)
+            med, p99 = statistics.median(case.medians), ts[int(0.99 * len(ts))]
+            print(f"| {case.name} | {1e6 * med:.1f} | {1e6 * p99:.0f} | "
+                  f"{statistics.median(ratios):.2f} ({min(ratios):.2f}-{max(ratios):.2f}) |")
+    print("\n| controller instantiate + initialisation | median [ms] | max [ms] | runs |")
+    print("| --- | --- | --- | --- |")
+    for flavor, ts in init.items():
+        print(f"| {flavor} | {1e3 * statistics.median(ts):.2f} | {1e3 * max(ts):.2f} | "
+              f"{len(ts)} |")
 
 
 if __name__ == "__main__":

@@ -1,16 +1,19 @@
-"""Benchmark: sweep throughput with 1 and 2 Dask workers, and peak memory per worker.
+"""Benchmark: sweep throughput of the native and the pythonfmu pair with 1 and 2 Dask
+workers, and peak memory per worker (issue 11's goal: native >= 50x pythonfmu per worker).
 
-Run:  .venv/bin/python bench/sweep.py
+Run:  .venv/bin/python bench/sweep.py [--native-samples N]
 
-A sweep of the paper's scenario (20 s of driving per run, all factors varied), 6
-samples x 4 controllers = 24 runs, on a fresh LocalCluster of 1 and of 2 worker
-processes in this process. Throughput counts from the first submitted run to the last
+A sweep of the paper's scenario (20 s of driving per run, all factors varied): for the
+pythonfmu pair 6 samples x 4 controllers = 24 runs, for the native pair 60 x 4 = 240
+(the same first draws: more runs, so that the clock sees more than Dask's start), on a
+fresh LocalCluster of 1 and of 2 worker processes in this process. Throughput counts from the first submitted run to the last
 result (worker start-up excluded: the cluster is up before the clock starts). Peak
 memory is each worker process's maximum resident set (getrusage) after the sweep.
 """
 
 from __future__ import annotations
 
+import argparse
 import os
 import platform
 import resource
@@ -21,6 +24,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 
 from lanekeep.fmi.build import build_all  # noqa: E402
+from lanekeep.fmi.flavors import build_native_pair  # noqa: E402
 from lanekeep.study.sweep import local_cluster, plan, run_sweep  # noqa: E402
 
 
@@ -28,30 +32,47 @@ def peak_rss_mib() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 
-def main() -> None:
-    specs = plan("paper", 6, seed=1)
+def measure(specs, pair, n: int) -> tuple[float, float, float]:
+    """(runs/s, wall s, peak RSS MiB) of ``specs`` on ``pair`` with ``n`` workers."""
+    client, cluster = local_cluster(n)
+    try:
+        client.run(os.getpid)                     # workers up
+        t0 = time.perf_counter()
+        df = run_sweep(specs, pair["controller"], pair["plant"], client=client,
+                       progress=False)
+        wall = time.perf_counter() - t0
+        mem = list(client.run(peak_rss_mib).values())
+    finally:
+        client.close()
+        cluster.close()
+    return len(df) / wall, wall, max(mem)
+
+
+def main(argv=None) -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--native-samples", type=int, default=60)
+    ap.add_argument("--python-samples", type=int, default=6)
+    args = ap.parse_args(argv)
     res = {}
     with tempfile.TemporaryDirectory() as tmp:
-        fmus = build_all(Path(tmp), ROOT)
-        for n in (1, 2):
-            client, cluster = local_cluster(n)
-            try:
-                client.run(os.getpid)                     # workers up
-                t0 = time.perf_counter()
-                df = run_sweep(specs, fmus["controller"], fmus["plant"], client=client,
-                               progress=False)
-                wall = time.perf_counter() - t0
-                mem = list(client.run(peak_rss_mib).values())
-            finally:
-                client.close()
-                cluster.close()
-            res[n] = (len(df) / wall, wall, max(mem))
-    print(f"# bench/sweep.py  (python {platform.python_version()}, {len(specs)} runs of "
-          "20 s, paper scenario)\n")
-    print("| workers | wall [s] | runs/s | speed-up | peak RSS per worker [MiB] |")
-    print("| --- | --- | --- | --- | --- |")
-    for n, (rate, wall, mem) in res.items():
-        print(f"| {n} | {wall:.1f} | {rate:.2f} | {rate / res[1][0]:.2f} | {mem:.0f} |")
+        pairs = {"native": build_native_pair(Path(tmp) / "native", cross=False),
+                 "python": build_all(Path(tmp) / "python", ROOT)}
+        samples = {"native": args.native_samples, "python": args.python_samples}
+        for flavor, pair in pairs.items():
+            specs = plan("paper", samples[flavor], seed=1)
+            for n in (1, 2):
+                res[flavor, n] = (len(specs), *measure(specs, pair, n))
+    print(f"# bench/sweep.py  (python {platform.python_version()}, runs of 20 s, paper "
+          "scenario, all factors)\n")
+    print("| pair | workers | runs | wall [s] | runs/s | runs/s per worker | speed-up | "
+          "peak RSS per worker [MiB] |")
+    print("| --- | --- | --- | --- | --- | --- | --- | --- |")
+    for (flavor, n), (runs, rate, wall, mem) in res.items():
+        print(f"| {flavor} | {n} | {runs} | {wall:.1f} | {rate:.2f} | {rate / n:.2f} | "
+              f"{rate / res[flavor, 1][1]:.2f} | {mem:.0f} |")
+    for n in (1, 2):
+        print(f"\nnative / pythonfmu runs/s with {n} worker(s): "
+              f"{res['native', n][1] / res['python', n][1]:.0f}x")
 
 
 if __name__ == "__main__":

@@ -52,7 +52,7 @@ def flavor_ssp(flavor_fmus, tmp_path_factory):
     carried under resources/python/."""
     from fmu_helpers import ROOT
 
-    from lanekeep.fmi.flavors import pack_flavors
+    from lanekeep.study.cases import pack_flavors
 
     return pack_flavors(ROOT / "ssp", flavor_fmus,
                         tmp_path_factory.mktemp("flavor_ssp") / "LaneKeeping.ssp")

@@ -16,7 +16,8 @@ from fmpy.validation import validate_fmu
 from fmu_helpers import ROOT
 
 from lanekeep.fmi.build import fmi_headers
-from lanekeep.fmi.flavors import FLAVORS, flavor_source, pack_flavors
+from lanekeep.fmi.flavors import FLAVORS, flavor_source
+from lanekeep.study.cases import pack_flavors
 from lanekeep.system import ssp
 
 
@@ -144,3 +145,28 @@ def test_each_native_fmu_alone_in_the_c_host(flavor_fmus, host, tmp_path, comp, 
     assert res.returncode == 0, res.stderr[-2000:]
     out = pd.read_csv(pd.io.common.StringIO(res.stdout))
     assert len(out) == 251 and np.isfinite(out.to_numpy(float)).all()
+
+
+@pytest.mark.slow
+def test_build_fmu_script_and_export_ship_native(tmp_path, monkeypatch):
+    """build_fmu.py: native FMUs in dist/, pythonfmu in dist/python/, the SSP binding the
+    native pair; lanekeep export ships the same layout (linux64-only native build here:
+    LANEKEEP_NATIVE_CROSS=0, the cross build is test_native_glue's)."""
+    import runpy
+
+    from lanekeep.study.export import export
+
+    monkeypatch.setenv("LANEKEEP_NATIVE_CROSS", "0")
+    main = runpy.run_path(str(ROOT / "build_fmu.py"))["main"]
+    assert main(["--out", str(tmp_path / "dist")]) == 0
+    files = export(tmp_path / "export", ROOT)
+    for folder in (tmp_path / "dist", tmp_path / "export"):
+        for model in ("LaneKeepingController", "BicyclePlant"):
+            native = read_model_description(str(folder / f"{model}.fmu"))
+            python = read_model_description(str(folder / "python" / f"{model}.fmu"))
+            assert native.coSimulation.needsExecutionTool is False
+            assert python.coSimulation.needsExecutionTool is True
+            assert native.coSimulation.modelIdentifier == python.coSimulation.modelIdentifier
+        assert ssp.check_package(folder / "LaneKeeping.ssp") == []
+    assert tmp_path / "export" / "LaneKeepingController.fmu" in files
+    assert "native C99" in (tmp_path / "export" / "IMPORTING.md").read_text()

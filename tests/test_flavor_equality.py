@@ -145,8 +145,9 @@ def _compare_sweeps(flavor_fmus, samples: int):
     # at worst, rms_e_phi of a PD + barrier run that leaves the lane); the others to 1e-9.
     np.testing.assert_array_less(diff, 1e-3 * np.maximum(np.abs(py[metrics].to_numpy()), 1.0))
     exact = (diff <= ATOL).all(axis=1)
+    rel = float((diff / np.maximum(np.abs(py[metrics].to_numpy()), 1e-300)).max())
     print(f"{samples} draws, {len(specs)} runs: {int(exact.sum())} equal to 1e-9 in every "
-          f"metric; worst relative {float((diff / np.maximum(np.abs(py[metrics].to_numpy()), 1e-300)).max()):.2g}")
+          f"metric; worst relative {rel:.2g}")
     assert exact.mean() >= 0.5
     assert nat["completed"].all()
     return nat, py, specs, diff
@@ -161,7 +162,7 @@ def test_sweep_divergence_starts_at_rounding(flavor_fmus):
     """The sweep run whose metrics differ most: the two flavors' traces agree to rounding
     (1e-12) and then part gradually, never by a jump (a modelling difference would show as
     a first difference far above rounding)."""
-    from lanekeep.study.sweep import plan, plant_parameters, duration
+    from lanekeep.study.sweep import duration, plan, plant_parameters
     specs = plan("paper", 6, "all", seed=7)
     nat, py = (_sweep_rows(flavor_fmus[f], specs) for f in ("native", "python"))
     worst = int(np.abs(nat["rms_e_y"] - py["rms_e_y"]).idxmax())

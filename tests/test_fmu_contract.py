@@ -23,7 +23,6 @@ from __future__ import annotations
 import math
 import re
 
-import numpy as np
 import pytest
 from fmpy import read_model_description
 from native_fmu_helpers import DISCARD, ERROR, OK, WARNING, Instance, Unpacked, status_of

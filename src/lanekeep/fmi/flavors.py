@@ -13,7 +13,7 @@ flavor      files (``dist/``)                               what the target need
 Both flavors of a model carry the same modelIdentifier, variable table and value references,
 so an SSP, the orchestrator or a host swaps one for the other by file name alone.
 
-The SSP package (:func:`pack_flavors`) binds the native pair in its SSD
+The SSP package (:func:`lanekeep.study.cases.pack_flavors`) binds the native pair in its SSD
 (``resources/<model>.fmu``, what libcosim, FMPy's ``simulate_ssp`` and every other SSP tool
 run) and carries the pythonfmu pair under ``resources/python/<model>.fmu``;
 :func:`lanekeep.system.ssp.run_ssp` with ``flavor="python"`` runs those instead.
@@ -67,8 +67,11 @@ def build_native_pair(out_dir: Path, *, cross: bool | None = None) -> dict[str, 
         Build linux64 (glibc 2.17), win64 and darwin64 (universal) with zig; default: when
         :func:`cross_available`, otherwise linux64 only with the system ``cc``.
     """
-    from lanekeep.fmi.native_build import (NativeBuildError, build_native_controller,
-                                           build_native_plant)
+    from lanekeep.fmi.native_build import (
+        NativeBuildError,
+        build_native_controller,
+        build_native_plant,
+    )
 
     if cross is None:
         cross = cross_available()
@@ -113,18 +116,6 @@ def ssp_extra_entries(built: dict[str, dict[str, Path]]) -> dict[str, bytes]:
             entries[f"resources/{FLAVOR_DIRS[flavor]}/{MODELS[comp]}.fmu"] = \
                 Path(path).read_bytes()
     return entries
-
-
-def pack_flavors(ssp_dir: Path, built: dict[str, dict[str, Path]], out: Path,
-                 first_controller_set: str | None = None) -> Path:
-    """``LaneKeeping.ssp`` binding the native pair and carrying the others (see module)."""
-    from lanekeep.study.cases import ssp_files
-    from lanekeep.system import ssp
-
-    ssd = None if first_controller_set is None else \
-        ssp_files(first_controller_set)["SystemStructure.ssd"]
-    return ssp.pack_ssp(ssp_dir, built["native"], out, ssd=ssd,
-                        extra_entries=ssp_extra_entries(built))
 
 
 def flavor_source(source: str, flavor: str) -> str:

@@ -82,6 +82,19 @@ def pack_ssp(ssp_dir: Path, fmus: dict[str, Path], out: Path,
     return ssp.pack_ssp(ssp_dir, fmus, out, ssd=ssd)
 
 
+def pack_flavors(ssp_dir: Path, built: dict[str, dict[str, Path]], out: Path,
+                 first_controller_set: str | None = None) -> Path:
+    """``LaneKeeping.ssp`` binding the native pair of ``built`` (flavor -> {"controller",
+    "plant"}, :func:`lanekeep.fmi.flavors.build_flavors`) and carrying the other flavors
+    under ``resources/<flavor>/``, which ``run_ssp(..., flavor=...)`` runs instead."""
+    from lanekeep.fmi.flavors import ssp_extra_entries
+
+    ssd = None if first_controller_set is None else \
+        ssp_files(first_controller_set)["SystemStructure.ssd"]
+    return ssp.pack_ssp(ssp_dir, built["native"], out, ssd=ssd,
+                        extra_entries=ssp_extra_entries(built))
+
+
 def default_stop_time(plant_parameter_set: str | None) -> float | None:
     """The whole road's duration for a scenario's plant set, else None (the SSD's)."""
     name = PLANT_SET_SCENARIO.get(plant_parameter_set or "")

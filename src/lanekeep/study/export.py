@@ -85,8 +85,8 @@ at 0, parameter sets must be passed by the caller).
 
 def export(out: Path, project_root: Path, default_set: str = "preview") -> list[Path]:
     """Build and collect the integration package into ``out``; returns the files."""
-    from lanekeep.fmi.flavors import build_flavors, pack_flavors
-    from lanekeep.study.cases import CONTROLLER_SETS, PLANT_SETS, ssp_files
+    from lanekeep.fmi.flavors import build_flavors
+    from lanekeep.study.cases import CONTROLLER_SETS, PLANT_SETS, pack_flavors, ssp_files
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
