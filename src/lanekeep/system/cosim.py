@@ -262,6 +262,8 @@ class CoSimulation:
             self._rec_names = [(fmu, [n for f, n in self._rec if f is fmu])
                                for fmu in (self.ctrl, self.plant)
                                if any(f is fmu for f, _ in self._rec)]
+            from lanekeep.system.recorder import Recorder
+            self._recorder = Recorder(self._rec)
             self._initialise(controller_parameters, plant_parameters)
         except Exception:
             self.close()
@@ -292,6 +294,9 @@ class CoSimulation:
         return conns + [("controller", "delta", "plant", "delta")]
 
     def _record_row(self) -> list:
+        return self._recorder.row(self.t0 + self.k * self.dt)   # as _record_row_fmpy, faster
+
+    def _record_row_fmpy(self) -> list:
         row = [self.t0 + self.k * self.dt]
         values = {}
         for fmu, names in self._rec_names:
