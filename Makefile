@@ -43,6 +43,7 @@ bench: $(STAMP)
 	$(PY) bench/fmu_step.py
 	$(PY) bench/cosim.py
 	$(PY) bench/sweep.py
+	$(PY) bench/sweep_flavors.py
 	$(PY) bench/compare.py
 	$(PY) bench/barrier_findings.py
 
