@@ -33,18 +33,27 @@ def _project_root():
 def _cmd_simulate(args) -> int:
     from pathlib import Path
 
+    from lanekeep.errors import Interrupted
     from lanekeep.study.cases import default_stop_time
     from lanekeep.study.plots import plot_run
     from lanekeep.system.ssp import run_ssp
 
     out = Path(args.out)
+    name = args.parameter_set or "default"
     stop = args.stop_time if args.stop_time is not None else \
         default_stop_time(args.plant_parameter_set)
-    df = run_ssp(Path(args.ssp), args.parameter_set, stop,
-                 plant_parameter_set=args.plant_parameter_set, algorithm=args.algorithm,
-                 progress=not args.quiet)
+    try:
+        df = run_ssp(Path(args.ssp), args.parameter_set, stop,
+                     plant_parameter_set=args.plant_parameter_set, algorithm=args.algorithm,
+                     progress=not args.quiet)
+    except Interrupted as exc:        # Ctrl-C at a communication point: keep what was done
+        if exc.partial is not None and len(exc.partial):
+            out.mkdir(parents=True, exist_ok=True)
+            exc.partial.to_csv(out / f"{name}.partial.csv", index=False)
+            print(f"wrote {out / f'{name}.partial.csv'} ({len(exc.partial)} steps)",
+                  file=sys.stderr)
+        raise
     out.mkdir(parents=True, exist_ok=True)
-    name = args.parameter_set or "default"
     csv = out / f"{name}.csv"
     df.to_csv(csv, index=False)
     png = plot_run(df, out / f"{name}.png", title=f"{Path(args.ssp).name}: {name}")

@@ -55,6 +55,27 @@ class CosimError(LanekeepError, RuntimeError):
         self.partial = partial
 
 
+class Interrupted(KeyboardInterrupt):
+    """A run stopped by Ctrl-C at a communication point; ``partial`` holds the record.
+
+    A KeyboardInterrupt (so anything that handles Ctrl-C still does), raised by the
+    master between FMI calls, never inside one.
+    """
+
+    def __init__(self, message: str, partial=None) -> None:
+        super().__init__(message)
+        self.partial = partial
+
+
+def check_time(name: str, value, *, allow_none: bool = False):
+    """``value`` as a finite float > 0 (s), or ParameterError naming ``name``."""
+    if value is None and allow_none:
+        return None
+    if isinstance(value, bool):
+        raise ParameterError(f"{name} must be a number of seconds, got {value!r}")
+    return check_range(f"{name} (s)", value, 0.0, 1e9, low_open=True)
+
+
 def one_line(exc: BaseException) -> str:
     """The message of ``exc`` on one line (a multi-line list joined with '; ')."""
     parts = [s.strip() for s in str(exc).splitlines() if s.strip()]

@@ -168,7 +168,9 @@ def render_readme(readme: Path, title: str) -> bytes:
             f"{body}\n</body></html>\n").encode()
 
 
-def _content_guid(entries: dict[str, bytes]) -> str:
+def content_guid(entries: dict[str, bytes]) -> str:
+    """The GUID of an FMU: a hash of every entry but the loader's configuration, with the
+    modelDescription as written with the zero GUID (checked by the orchestrator)."""
     h = hashlib.sha256()
     for name in sorted(entries):
         if name in ("modelDescription.xml", "resources/lanekeep_python.cfg"):
@@ -244,7 +246,7 @@ def build_fmu(slave_dir: Path, out_dir: Path, slave_class, *, stop_time: float =
             continuous_outputs=slave_class.continuous_outputs(), stop_time=stop_time,
             step_size=step_size)
         entries["modelDescription.xml"] = md("{00000000-0000-0000-0000-000000000000}")
-        entries["modelDescription.xml"] = md(_content_guid(entries))
+        entries["modelDescription.xml"] = md(content_guid(entries))
         return write_zip(out_dir / f"{name}.fmu", entries)
 
 

@@ -49,13 +49,30 @@ PLANT_SETS: dict[str, dict] = {
 PLANT_SET_SCENARIO = {"open_road": "open_road", "test_track": "test_track"}
 
 
+#: The plant set of ``SystemStructure.ssd`` and of every controller case's SSD.
+DEFAULT_PLANT_SET = "paper_road"
+
+
 def ssp_files(first_controller_set: str = "preview") -> dict[str, bytes]:
-    """The files of ``ssp/`` (SSD and SSVs); ``first_controller_set`` is the default."""
+    """The files of ``ssp/``: the SSDs and the SSVs.
+
+    ``SystemStructure.ssd`` binds ``first_controller_set`` and the paper's road; every
+    other controller case has ``<case>.ssd`` (on the paper's road) and every other plant
+    set ``<set>.ssd`` (with ``first_controller_set``, stopping at the end of its road).
+    Each SSD binds one set per component, so SSP 1.0's rule (all bindings in order)
+    gives the case it is named after.
+    """
     if first_controller_set not in CONTROLLER_SETS:
         raise ssp.SSPError(f"no controller parameter set {first_controller_set!r}; valid: "
                            f"{', '.join(CONTROLLER_SETS)}")
-    order = [first_controller_set] + [n for n in CONTROLLER_SETS if n != first_controller_set]
-    files = {"SystemStructure.ssd": ssp.ssd_document(order, list(PLANT_SETS))}
+    files = {ssp.SSD: ssp.ssd_document([first_controller_set], [DEFAULT_PLANT_SET])}
+    for name in CONTROLLER_SETS:
+        if name != first_controller_set:
+            files[f"{name}.ssd"] = ssp.ssd_document([name], [DEFAULT_PLANT_SET])
+    for name in PLANT_SETS:
+        if name != DEFAULT_PLANT_SET:
+            files[f"{name}.ssd"] = ssp.ssd_document(
+                [first_controller_set], [name], stop_time=default_stop_time(name) or ssp.STOP)
     for name, values in CONTROLLER_SETS.items():
         files[f"{name}.ssv"] = ssp.ssv_document(name, values, CONTROLLER_VARIABLES)
     for name, values in PLANT_SETS.items():
@@ -76,10 +93,11 @@ def write_ssp_dir(folder: Path) -> list[Path]:
 
 def pack_ssp(ssp_dir: Path, fmus: dict[str, Path], out: Path,
              first_controller_set: str | None = None) -> Path:
-    """:func:`lanekeep.system.ssp.pack_ssp` with, optionally, another default controller set."""
-    ssd = None if first_controller_set is None else \
-        ssp_files(first_controller_set)["SystemStructure.ssd"]
-    return ssp.pack_ssp(ssp_dir, fmus, out, ssd=ssd)
+    """:func:`lanekeep.system.ssp.pack_ssp` with, optionally, another default controller set
+    (the SSDs of :func:`ssp_files` for it)."""
+    ssds = None if first_controller_set is None else \
+        {n: d for n, d in ssp_files(first_controller_set).items() if n.endswith(".ssd")}
+    return ssp.pack_ssp(ssp_dir, fmus, out, ssds=ssds)
 
 
 def default_stop_time(plant_parameter_set: str | None) -> float | None:

@@ -95,9 +95,36 @@ def plots(df: pd.DataFrame, out: Path) -> list[Path]:
     return files
 
 
+#: the columns :func:`summary`, :func:`plots` and :func:`report` read
+REQUIRED_COLUMNS = ("controller", "scenario", "sample", "peak_e_y", "rms_e_y", "bound_violated",
+                    "min_h_true", "barrier_time", "peak_steer_rate", "peak_lateral_jerk")
+
+
+def read_results(results: Path) -> pd.DataFrame:
+    """A sweep's Parquet file, or FileFormatError naming the file and what is wrong (not
+    Parquet, columns missing, no rows): refused before anything is written."""
+    from lanekeep.errors import FileFormatError
+
+    results = Path(results)
+    if not results.is_file():
+        raise FileFormatError(f"{results}: no such file")
+    try:
+        df = pd.read_parquet(results)
+    except Exception as exc:     # noqa: BLE001 - pyarrow's ArrowInvalid, OSError, ...
+        raise FileFormatError(f"{results.name}: not a readable Parquet file "
+                              f"({type(exc).__name__})") from None
+    missing = [c for c in REQUIRED_COLUMNS if c not in df.columns]
+    if missing:
+        raise FileFormatError(f"{results.name}: not a sweep's results, columns missing: "
+                              f"{', '.join(missing)}")
+    if len(df) == 0:
+        raise FileFormatError(f"{results.name}: no rows (an empty sweep)")
+    return df
+
+
 def report(results: Path, out: Path) -> Path:
     """Write plots and report.md for the sweep in ``results`` (Parquet)."""
-    df = pd.read_parquet(results)
+    df = read_results(results)
     out = Path(out)
     files = plots(df, out)
     table = summary(df)

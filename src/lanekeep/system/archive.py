@@ -16,6 +16,7 @@ import shutil
 import stat
 import tempfile
 import zipfile
+import zlib
 from contextlib import contextmanager
 from pathlib import Path, PurePosixPath
 
@@ -25,8 +26,16 @@ from lanekeep.errors import ArchiveError
 
 MAX_ENTRIES = 20_000
 MAX_TOTAL_BYTES = 1 << 30          # 1 GiB uncompressed
-MAX_RATIO = 200                    # uncompressed / compressed, per entry (> 1 MiB)
+MAX_RATIO = 200                    # uncompressed / compressed, per entry and in total
+RATIO_FLOOR = 64 << 10             # entries (and totals) below this are not ratio-checked
+MAX_ENTRY_BYTES = 256 << 20        # uncompressed, one entry
+MAX_NAME_CHARS = 1024              # a path of an entry
+MAX_NAME_DEPTH = 64                # components of such a path
 MAX_XML_BYTES = 64 << 20
+#: what reading a zip can raise besides BadZipFile (bad CRC, corrupt deflate data, the
+#: encrypted flag, an unknown method, a lying size, a local/central header mismatch)
+ZIP_READ_ERRORS = (zipfile.BadZipFile, zlib.error, RuntimeError, NotImplementedError,
+                   EOFError, OSError, ValueError, OverflowError, RecursionError)
 
 
 def check_members(zf: zipfile.ZipFile, what: str) -> list[zipfile.ZipInfo]:
@@ -34,9 +43,19 @@ def check_members(zf: zipfile.ZipFile, what: str) -> list[zipfile.ZipInfo]:
     infos = zf.infolist()
     if len(infos) > MAX_ENTRIES:
         raise ArchiveError(f"{what}: {len(infos)} entries, more than {MAX_ENTRIES}")
-    seen, total = set(), 0
+    seen, total, packed = set(), 0, 0
     for info in infos:
         name = info.filename
+        if len(name) > MAX_NAME_CHARS or name.count("/") + name.count("\\") >= MAX_NAME_DEPTH:
+            raise ArchiveError(f"{what}: an entry name of {len(name)} characters is too long "
+                               f"or deeper than {MAX_NAME_DEPTH} folders")
+        if "\0" in name or any(ord(ch) < 32 for ch in name):
+            raise ArchiveError(f"{what}: entry {name!r} has control characters in its name")
+        if info.flag_bits & 0x1:
+            raise ArchiveError(f"{what}: entry {name!r} is encrypted")
+        if info.compress_type not in (zipfile.ZIP_STORED, zipfile.ZIP_DEFLATED):
+            raise ArchiveError(f"{what}: entry {name!r} uses compression method "
+                               f"{info.compress_type} (only stored and deflated are read)")
         p = PurePosixPath(name.replace("\\", "/"))
         if name.startswith(("/", "\\")) or (len(name) > 1 and name[1] == ":") or p.is_absolute():
             raise ArchiveError(f"{what}: entry {name!r} has an absolute path")
@@ -49,13 +68,40 @@ def check_members(zf: zipfile.ZipFile, what: str) -> list[zipfile.ZipInfo]:
         if key in seen:
             raise ArchiveError(f"{what}: entry {name!r} occurs twice")
         seen.add(key)
+        if info.file_size > MAX_ENTRY_BYTES:
+            raise ArchiveError(f"{what}: entry {name!r} declares {info.file_size} bytes, more "
+                               f"than {MAX_ENTRY_BYTES}")
         total += info.file_size
+        packed += info.compress_size
         if total > MAX_TOTAL_BYTES:
             raise ArchiveError(f"{what}: uncompressed size exceeds {MAX_TOTAL_BYTES} bytes")
-        if info.file_size > (1 << 20) and info.file_size > MAX_RATIO * max(info.compress_size, 1):
+        if info.file_size > RATIO_FLOOR and info.file_size > MAX_RATIO * max(info.compress_size, 1):
             raise ArchiveError(f"{what}: entry {name!r} expands {info.file_size} bytes from "
                                f"{info.compress_size} (ratio above {MAX_RATIO})")
+    # many small entries, each below the per-entry floor, are bounded by the total ratio
+    if total > RATIO_FLOOR and total > MAX_RATIO * max(packed, 1):
+        raise ArchiveError(f"{what}: {len(infos)} entries expand {total} bytes from {packed} "
+                           f"(ratio above {MAX_RATIO})")
     return infos
+
+
+def read_member(zf: zipfile.ZipFile, info: zipfile.ZipInfo | str, what: str,
+                limit: int = MAX_ENTRY_BYTES) -> bytes:
+    """The bytes of one entry, at most ``limit`` (and its declared size), or ArchiveError."""
+    name = info if isinstance(info, str) else info.filename
+    try:
+        zi = zf.getinfo(name) if isinstance(info, str) else info
+        with zf.open(zi) as src:
+            data = src.read(min(limit, zi.file_size) + 1)
+    except KeyError:
+        raise ArchiveError(f"{what}: no entry {name!r}") from None
+    except ZIP_READ_ERRORS as exc:
+        raise ArchiveError(f"{what}: entry {name!r} cannot be read "
+                           f"({type(exc).__name__}: {exc})") from None
+    if len(data) > min(limit, zi.file_size):
+        raise ArchiveError(f"{what}: entry {name!r} is larger than declared or than "
+                           f"{limit} bytes")
+    return data
 
 
 def safe_extract(archive: Path, dest: Path) -> Path:
@@ -64,8 +110,10 @@ def safe_extract(archive: Path, dest: Path) -> Path:
     what = archive.name
     try:
         zf = zipfile.ZipFile(archive)
-    except (zipfile.BadZipFile, OSError) as exc:
-        raise ArchiveError(f"{what}: not a readable zip archive ({exc})") from None
+    except FileNotFoundError:
+        raise ArchiveError(f"{archive}: no such file") from None
+    except ZIP_READ_ERRORS as exc:
+        raise ArchiveError(f"{what}: not a readable zip archive ({type(exc).__name__})") from None
     with zf:
         infos = check_members(zf, what)
         dest.mkdir(parents=True, exist_ok=False)
@@ -90,7 +138,14 @@ def safe_extract(archive: Path, dest: Path) -> Path:
                             raise ArchiveError(f"{what}: entry {info.filename!r} is larger "
                                                "than declared")
                         out.write(chunk)
-        except Exception:
+        except ArchiveError:
+            shutil.rmtree(dest, ignore_errors=True)
+            raise
+        except ZIP_READ_ERRORS as exc:
+            shutil.rmtree(dest, ignore_errors=True)
+            raise ArchiveError(f"{what}: entry {info.filename!r} cannot be read "
+                               f"({type(exc).__name__}: {exc})") from None
+        except BaseException:
             shutil.rmtree(dest, ignore_errors=True)
             raise
     return dest
@@ -132,12 +187,18 @@ def check_fmu(path: Path) -> etree._Element:
     path = Path(path)
     try:
         zf = zipfile.ZipFile(path)
-    except (zipfile.BadZipFile, OSError) as exc:
-        raise ArchiveError(f"{path.name}: not a readable FMU ({exc})") from None
+    except FileNotFoundError:
+        raise ArchiveError(f"{path}: no such FMU") from None
+    except ZIP_READ_ERRORS as exc:
+        raise ArchiveError(f"{path.name}: not a readable FMU ({type(exc).__name__})") from None
     with zf:
-        check_members(zf, path.name)
-        try:
-            data = zf.read("modelDescription.xml")
-        except KeyError:
-            raise ArchiveError(f"{path.name}: no modelDescription.xml") from None
-    return parse_xml(data, f"{path.name}/modelDescription.xml")
+        infos = check_members(zf, path.name)
+        names = {i.filename: i for i in infos}
+        if "modelDescription.xml" not in names:
+            raise ArchiveError(f"{path.name}: no modelDescription.xml")
+        data = read_member(zf, names["modelDescription.xml"], path.name, MAX_XML_BYTES)
+        root = parse_xml(data, f"{path.name}/modelDescription.xml")
+        from lanekeep.system.fmu_checks import check_content_guid, check_model_description
+        check_model_description(root, names, path.name)
+        check_content_guid(zf, root, path.name)
+    return root

@@ -21,6 +21,7 @@ Three levels, as in FMPy: :class:`FMUInstance` (an FMU2Slave with names),
 from __future__ import annotations
 
 import logging
+import math
 import shutil
 import tempfile
 from collections.abc import Iterable, Mapping
@@ -29,9 +30,11 @@ from pathlib import Path
 
 import pandas as pd
 
-from lanekeep.errors import CosimError
+from lanekeep.errors import ArchiveError, CosimError, Interrupted, check_time, one_line
 from lanekeep.sim.loop import COLUMNS
 from lanekeep.system.archive import check_fmu, safe_extract
+from lanekeep.system.fmu_checks import check_extracted_binary
+from lanekeep.system.interrupt import deferred_sigint
 
 log = logging.getLogger(__name__)
 
@@ -49,22 +52,38 @@ class FMUInstance:
         from fmpy.fmi2 import FMU2Slave
 
         self.path = Path(self.path)
-        check_fmu(self.path)          # hostile archives and XML are refused here
+        root = check_fmu(self.path)    # hostile archives, XML, identifiers refused here
+        if root.find("CoSimulation") is None:
+            raise CosimError(f"{self.path.name} has no co-simulation interface")
         self._tmp = tempfile.mkdtemp(prefix=f"lanekeep_{self.name}_")
+        self.slave = None
         try:
             self._dir = str(safe_extract(self.path, Path(self._tmp) / "fmu"))
-            self.md = read_model_description(self._dir)
-        except Exception:
+            try:
+                self.md = read_model_description(self._dir, validate=False)
+            except Exception as exc:   # noqa: BLE001 - FMPy's AttributeError/KeyError/...
+                raise ArchiveError(f"{self.path.name}/modelDescription.xml cannot be read: "
+                                   f"{type(exc).__name__}: {one_line(exc)[:200]}") from None
+            if self.md.coSimulation is None:
+                raise CosimError(f"{self.path.name} has no co-simulation interface")
+            ident = self.md.coSimulation.modelIdentifier
+            check_extracted_binary(Path(self._dir), ident)
+            self.vars = {v.name: v for v in self.md.modelVariables}
+            try:
+                self.slave = FMU2Slave(guid=self.md.guid, unzipDirectory=self._dir,
+                                       modelIdentifier=ident, instanceName=self.name)
+            except Exception as exc:   # noqa: BLE001 - OSError of dlopen, a missing symbol
+                raise ArchiveError(f"{self.path.name}: its binary cannot be loaded "
+                                   f"({type(exc).__name__}: {one_line(exc)[:200]})") from None
+            try:
+                self.slave.instantiate(loggingOn=True, callbacks=self._callbacks())
+            except Exception as exc:   # noqa: BLE001 - FMICallException: NULL instance
+                why = "; ".join(m for _, m in self.messages) or one_line(exc)
+                self.slave = None
+                raise CosimError(f"{self.path.name}: fmi2Instantiate failed: {why}") from None
+        except BaseException:
             shutil.rmtree(self._tmp, ignore_errors=True)
             raise
-        if self.md.coSimulation is None:
-            shutil.rmtree(self._tmp, ignore_errors=True)
-            raise CosimError(f"{self.path} has no co-simulation interface")
-        self.vars = {v.name: v for v in self.md.modelVariables}
-        self.slave = FMU2Slave(guid=self.md.guid, unzipDirectory=self._dir,
-                               modelIdentifier=self.md.coSimulation.modelIdentifier,
-                               instanceName=self.name)
-        self.slave.instantiate(loggingOn=True, callbacks=self._callbacks())
 
     def _callbacks(self):
         """A callback struct of this instance's own.
@@ -122,14 +141,16 @@ class FMUInstance:
         for t, (vrs, vals) in groups.items():
             seen = len(self.messages)
             try:
+                vals = [_strict(self.name, n, t, v) for n, v in zip(
+                    [k for k in values if self.vars[k].type == t], vals)]
                 if t == "Real":
-                    self.slave.setReal(vrs, [float(v) for v in vals])
+                    self.slave.setReal(vrs, vals)
                 elif t in ("Integer", "Enumeration"):
-                    self.slave.setInteger(vrs, [int(v) for v in vals])
+                    self.slave.setInteger(vrs, vals)
                 elif t == "Boolean":
-                    self.slave.setBoolean(vrs, [bool(v) for v in vals])
+                    self.slave.setBoolean(vrs, vals)
                 else:
-                    self.slave.setString(vrs, [str(v) for v in vals])
+                    self.slave.setString(vrs, vals)
             except FMICallException as exc:
                 why = "; ".join(m for _, m in self.messages[seen:]) or str(exc)
                 raise CosimError(f"{self.name} refused a value: {why}") from None
@@ -152,14 +173,51 @@ class FMUInstance:
         return out
 
     def close(self) -> None:
+        slave, self.slave = self.slave, None
         try:
-            self.slave.terminate()
-        except Exception:          # noqa: BLE001 - already failed; free regardless
-            pass
-        try:
-            self.slave.freeInstance()
+            if slave is not None:
+                with deferred_sigint():
+                    try:
+                        slave.terminate()
+                    except Exception:      # noqa: BLE001 - already failed; free regardless
+                        pass
+                    slave.freeInstance()
         finally:
             shutil.rmtree(self._tmp, ignore_errors=True)
+
+
+def _strict(fmu: str, name: str, type_: str, value):
+    """``value`` as the FMI type ``type_``, refusing what would be silently converted:
+    a non-integral or Boolean number for an Integer, anything but a bool (or 0/1) for a
+    Boolean, a non-number for a Real, a non-str for a String."""
+    import math
+    import numbers
+
+    bad = CosimError(f"{fmu}: {name} is {type_}, got {type(value).__name__} {value!r}"[:300])
+    if type_ == "Real":
+        if isinstance(value, bool) or not isinstance(value, numbers.Real):
+            raise bad
+        return float(value)
+    if type_ in ("Integer", "Enumeration"):
+        if isinstance(value, bool) or not isinstance(value, numbers.Real):
+            raise bad
+        if isinstance(value, numbers.Integral):
+            v = int(value)
+        elif math.isfinite(float(value)) and float(value).is_integer():
+            raise CosimError(f"{fmu}: {name} is Integer, got the Real {value!r} (an Integer "
+                             "is not read from a Real)")
+        else:
+            raise bad
+        if not -2**31 <= v < 2**31:
+            raise CosimError(f"{fmu}: {name} = {v} does not fit a 32-bit fmi2Integer")
+        return v
+    if type_ == "Boolean":
+        if isinstance(value, bool) or (isinstance(value, numbers.Integral) and value in (0, 1)):
+            return bool(value)
+        raise bad
+    if not isinstance(value, str):
+        raise bad
+    return value
 
 
 class RealTransfer:
@@ -191,6 +249,23 @@ class RealTransfer:
 
 
 ALGORITHMS = ("gauss-seidel", "jacobi")
+#: communication steps of one run at most (20 s at 0.04 s is 500)
+MAX_STEPS = 10_000_000
+
+
+def check_connections(connections) -> None:
+    """One source per input; each connection four names of two distinct elements."""
+    into: dict[tuple[str, str], tuple[str, str]] = {}
+    for c in connections:
+        if not (isinstance(c, (tuple, list)) and len(c) == 4
+                and all(isinstance(x, str) for x in c)):
+            raise CosimError(f"a connection must be four names (start element, connector, "
+                             f"end element, connector), got {c!r}"[:300])
+        a, sa, e, se = c
+        if (e, se) in into:
+            raise CosimError(f"input {e}.{se} is fed twice: from {'.'.join(into[(e, se)])} "
+                             f"and from {a}.{sa} (one source per input)")
+        into[(e, se)] = (a, sa)
 
 
 class CoSimulation:
@@ -224,7 +299,12 @@ class CoSimulation:
         if algorithm not in ALGORITHMS:
             raise CosimError(f"algorithm must be one of {ALGORITHMS}, got {algorithm!r}")
         self.algorithm = algorithm
-        self.dt, self.t0 = float(dt), float(start_time)
+        self.dt = check_time("dt", dt)
+        self.t0 = float(start_time)
+        if not math.isfinite(self.t0) or abs(self.t0) > 1e9:
+            raise CosimError(f"start_time must be finite, got {start_time!r}")
+        if connections is not None:
+            check_connections(connections)
         self.ctrl = FMUInstance(Path(controller), "controller")
         try:
             self.plant = FMUInstance(Path(plant), "plant")
@@ -268,12 +348,21 @@ class CoSimulation:
             raise
 
     def _initialise(self, controller_parameters, plant_parameters) -> None:
-        for fmu, params in ((self.ctrl, controller_parameters), (self.plant, plant_parameters)):
-            fmu.slave.setupExperiment(startTime=self.t0)
-            fmu.slave.enterInitializationMode()
-            if params:
-                fmu.set(dict(params))
-            fmu.slave.exitInitializationMode()
+        from fmpy.fmi1 import FMICallException
+
+        with deferred_sigint():
+            for fmu, params in ((self.ctrl, controller_parameters),
+                                (self.plant, plant_parameters)):
+                seen = len(fmu.messages)
+                try:
+                    fmu.slave.setupExperiment(startTime=self.t0)
+                    fmu.slave.enterInitializationMode()
+                    if params:
+                        fmu.set(dict(params))
+                    fmu.slave.exitInitializationMode()
+                except FMICallException as exc:
+                    why = "; ".join(m for st, m in fmu.messages[seen:] if st >= 1) or str(exc)
+                    raise CosimError(f"{fmu.name} refused its initialisation: {why}") from None
         self.k = 0
 
     def reset(self, controller_parameters: Mapping | None = None,
@@ -325,7 +414,13 @@ class CoSimulation:
 
     def run(self, stop_time: float, progress: bool = False) -> pd.DataFrame:
         """Run to ``stop_time`` and return the record, one row per step (t_k, k = 0..n)."""
+        stop_time = check_time("stop_time", stop_time)
+        if stop_time < self.t0:
+            raise CosimError(f"stop_time {stop_time!r} s lies before the start {self.t0!r} s")
         n = int(round((stop_time - self.t0) / self.dt))
+        if n > MAX_STEPS:
+            raise CosimError(f"stop_time {stop_time!r} s is {n} steps of {self.dt!r} s, more "
+                             f"than {MAX_STEPS}")
         rng = range(n + 1)
         if progress:
             from tqdm import tqdm
@@ -334,8 +429,12 @@ class CoSimulation:
 
         rows = []
         try:
-            for k in rng:
-                rows.append(self._advance(True, step_plant=k < n))
+            with deferred_sigint() as ctrl_c:
+                for k in rng:
+                    rows.append(self._advance(True, step_plant=k < n))
+                    if ctrl_c.pending:
+                        raise Interrupted(f"interrupted at t = {self.t0 + self.k * self.dt:.2f}"
+                                          " s", self._frame(rows))
         except FMICallException as exc:
             why = "; ".join(m for fmu in (self.ctrl, self.plant) for st, m in fmu.messages[-3:]
                             if st >= 2) or str(exc)
@@ -370,7 +469,12 @@ def simulate_system(controller, plant, stop_time: float = 20.0, *, dt: float = 0
                     plant_parameters: Mapping | None = None, record: list[str] | None = None,
                     connections=None, algorithm: str = "gauss-seidel",
                     progress: bool = False) -> pd.DataFrame:
-    """One call, in the style of ``fmpy.simulate_fmu``: couple, run, return the record."""
+    """One call, in the style of ``fmpy.simulate_fmu``: couple, run, return the record.
+
+    ``stop_time`` and ``dt`` must be finite and positive (ParameterError naming them).
+    """
+    check_time("stop_time", stop_time)
+    check_time("dt", dt)
     with CoSimulation(controller, plant, controller_parameters=controller_parameters,
                       plant_parameters=plant_parameters, dt=dt, record=record,
                       connections=connections, algorithm=algorithm) as sim:

@@ -3,18 +3,25 @@
 The package ``LaneKeeping.ssp`` holds ``SystemStructure.ssd`` (canonical prefixes
 ``ssd:``, ``ssc:``, ``ssv:``; components, connectors with units, connections, units,
 DefaultExperiment with the OSP fixed-step annotation) and, under ``resources/``, the
-two FMUs and one ``.ssv`` parameter set per case. Parameter sets are bound to their
-component (names relative to it), as libcosim reads them; each component's first
-binding is the default (libcosim applies the first).
+two FMUs and one ``.ssv`` parameter set per case. Each SSD binds one set per component
+(names relative to it): SSP 1.0 applies all bindings of a component, in order, later
+ones taking priority, so a conforming importer runs exactly the case the SSD names.
+``SystemStructure.ssd`` is the default case; every other case has its own SSD at the
+package root (``pd.ssd``, ``open_road.ssd``, ...), and :func:`run_ssp` picks one by the
+name of the parameter set it binds.
 
-Reading treats the package as hostile (:mod:`lanekeep.system.archive`), validates the SSD
-and SSVs against the SSP 1.0 schemas FMPy ships, and checks every connector and
-parameter name against the FMUs' model descriptions: importers silently ignore a
-name that matches nothing.
+Reading treats the package as hostile (:mod:`lanekeep.system.archive`), validates every
+SSD and SSV against the SSP 1.0 schemas FMPy ships, reads values by the XML Schema rules
+of their type, checks the structure (unique names, one source per input, matching
+kinds, types and units) and every connector and parameter against the FMUs' model
+descriptions (name, causality, type, range, file-valued Strings): importers silently
+ignore a name that matches nothing.
 """
 
 from __future__ import annotations
 
+import math
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -34,10 +41,16 @@ COMPONENTS = {"controller": ("LaneKeepingController", CONTROLLER_VARIABLES),
 STEP = 0.04
 STOP = 20.0
 
+SSD = "SystemStructure.ssd"
+
+
 @dataclass(frozen=True)
 class ParameterSet:
+    """One ``ssv:ParameterSet``: values by name and, from the SSV element, their types."""
+
     name: str
     values: dict
+    types: dict = field(default_factory=dict)
 
 
 @dataclass
@@ -58,18 +71,21 @@ class SystemSpec:
     start_time: float = 0.0
     stop_time: float | None = None
     step_size: float | None = None
+    #: structure problems found by ``read_ssd(..., strict=False)``
+    problems: list = field(default_factory=list)
 
-    def parameter_set(self, component: str, name: str | None) -> ParameterSet | None:
+    def bound(self, component: str) -> ParameterSet | None:
+        """What SSP 1.0 (5.3.2) applies to ``component``: all its bindings, in order, a
+        later value of a name replacing an earlier one; named after the last binding."""
         sets = self.components[component].parameter_sets
-        if name is None:
-            return sets[0] if sets else None
-        for s in sets:
-            if s.name == name:
-                return s
-        return None
-
-    def parameter_set_names(self, component: str) -> list[str]:
-        return [s.name for s in self.components[component].parameter_sets]
+        if not sets:
+            return None
+        values: dict = {}
+        types: dict = {}
+        for ps in sets:
+            values.update(ps.values)
+            types.update(ps.types)
+        return ParameterSet(sets[-1].name, values, types)
 
 
 # ------------------------------------------------------------------------ writing
@@ -115,8 +131,10 @@ def _unit(parent, name: str) -> None:
     etree.SubElement(u, _q("ssc", "BaseUnit"), **{k: str(e) for k, e in UNITS[name].items()})
 
 
-def ssd_document(controller_sets: list[str], plant_sets: list[str]) -> bytes:
-    """``SystemStructure.ssd`` of the LaneKeeping system (sets bound in the given order)."""
+def ssd_document(controller_sets: list[str], plant_sets: list[str],
+                 stop_time: float = STOP) -> bytes:
+    """An SSD of the LaneKeeping system (sets bound in the given order: SSP 1.0 applies
+    all of them, later ones taking priority, so one set per component names one case)."""
     root = etree.Element(_q("ssd", "SystemStructureDescription"),
                          nsmap=dict(NS), version="1.0",
                          name=SYSTEM, generationTool="lanekeep")
@@ -153,7 +171,7 @@ def ssd_document(controller_sets: list[str], plant_sets: list[str]) -> bytes:
     for name in sorted(used_units):
         _unit(units, name)
     de = etree.SubElement(root, _q("ssd", "DefaultExperiment"), startTime="0.0",
-                          stopTime=repr(STOP))
+                          stopTime=repr(float(stop_time)))
     ann = etree.SubElement(de, _q("ssd", "Annotations"))
     a = etree.SubElement(ann, _q("ssc", "Annotation"), type="com.opensimulationplatform")
     # the osp prefix is declared on the root: libcosim's reader takes an xmlns attribute
@@ -171,10 +189,12 @@ def default_connections() -> list[tuple[str, str, str, str]]:
     return conns + [("controller", "delta", "plant", "delta")]
 
 
-def pack_ssp(ssp_dir: Path, fmus: dict[str, Path], out: Path, ssd: bytes | None = None) -> Path:
-    """``LaneKeeping.ssp``: the SSD at the root, FMUs and SSVs under resources/.
+def pack_ssp(ssp_dir: Path, fmus: dict[str, Path], out: Path, ssd: bytes | None = None,
+             ssds: dict[str, bytes] | None = None) -> Path:
+    """``LaneKeeping.ssp``: the SSDs at the root, FMUs and SSVs under resources/.
 
-    ``ssd`` replaces ``ssp_dir``'s ``SystemStructure.ssd`` when given.
+    ``ssds`` replaces every ``.ssd`` of ``ssp_dir`` when given; ``ssd`` then replaces
+    ``SystemStructure.ssd`` alone.
 
     The package is checked (schema, names against the FMUs) before it is written.
     """
@@ -184,8 +204,11 @@ def pack_ssp(ssp_dir: Path, fmus: dict[str, Path], out: Path, ssd: bytes | None 
     entries = {}
     for f in sorted(ssp_dir.glob("*.ssv")):
         entries[f"resources/{f.name}"] = f.read_bytes()
-    entries["SystemStructure.ssd"] = ssd if ssd is not None else \
-        (ssp_dir / "SystemStructure.ssd").read_bytes()
+    if ssds is None:
+        ssds = {f.name: f.read_bytes() for f in sorted(ssp_dir.glob("*.ssd"))}
+    entries.update(ssds)
+    if ssd is not None:
+        entries[SSD] = ssd
     for comp, (model, _) in COMPONENTS.items():
         entries[f"resources/{model}.fmu"] = Path(fmus[comp]).read_bytes()
     out = Path(out)
@@ -217,92 +240,274 @@ def schema_errors(root: etree._Element, schema: str) -> list[str]:
     return [f"line {e.line}: {e.message}" for e in xsd.error_log]
 
 
+def _elements(node) -> list:
+    """The child elements of ``node`` (no comments, no processing instructions)."""
+    return [e for e in node if isinstance(e.tag, str)]
+
+
+_XS_INT = re.compile(r"[+-]?[0-9]+")
+_XS_DOUBLE = re.compile(r"[+-]?([0-9]+(\.[0-9]*)?|\.[0-9]+)([eE][+-]?[0-9]+)?|[+-]?INF|NaN")
+
+
+def xs_value(tag: str, raw: str | None, where: str):
+    """An SSV value by the XML Schema rules of its type (``xs:boolean`` is true/false/1/0;
+    ``xs:int``, ``xs:double``), leading and trailing blanks collapsed as the schema does.
+
+    Raises
+    ------
+    SSPError
+        Naming ``where`` (file and parameter) and the value.
+    """
+    if raw is None:
+        raise SSPError(f"{where}: no value")
+    text = raw.strip(" \t\r\n")
+    shown = text[:60]
+    if tag == "Boolean":
+        if text in ("true", "1"):
+            return True
+        if text in ("false", "0"):
+            return False
+        raise SSPError(f"{where}: Boolean value {shown!r} is not true, false, 1 or 0")
+    if tag in ("Integer", "Enumeration"):
+        if not _XS_INT.fullmatch(text):
+            raise SSPError(f"{where}: {tag} value {shown!r} is not an integer")
+        v = int(text)
+        if not -2**31 <= v < 2**31:
+            raise SSPError(f"{where}: {tag} value {shown!r} does not fit 32 bits")
+        return v
+    if tag == "Real":
+        if not _XS_DOUBLE.fullmatch(text):
+            raise SSPError(f"{where}: Real value {shown!r} is not a number")
+        v = float(text.replace("INF", "inf"))
+        if not math.isfinite(v):
+            raise SSPError(f"{where}: Real value {shown!r} is not finite")
+        return v
+    if tag == "String":
+        return raw
+    raise SSPError(f"{where}: values of type {tag} are not read")
+
+
 def parse_ssv(data: bytes, what: str) -> ParameterSet:
+    """Read an ``ssv:ParameterSet`` (schema-checked; values typed by the XML Schema rules;
+    a name set twice refused)."""
     root = parse_xml(data, what)
     errs = schema_errors(root, "SystemStructureParameterValues.xsd")
     if errs:
         raise SSPError(f"{what} does not validate: " + "; ".join(errs))
-    values = {}
+    values: dict = {}
+    types: dict = {}
     for p in root.findall("ssv:Parameters/ssv:Parameter", NS):
-        typ = p[0]
-        tag = etree.QName(typ).localname
-        raw = typ.get("value")
-        values[p.get("name")] = (raw == "true" if tag == "Boolean" else int(raw)
-                                 if tag in ("Integer", "Enumeration") else float(raw)
-                                 if tag == "Real" else raw)
-    return ParameterSet(root.get("name"), values)
+        name = p.get("name")
+        where = f"{what}: parameter {name[:80]!r}"
+        kids = _elements(p)
+        if not kids:
+            raise SSPError(f"{where} has no value element")
+        tag = etree.QName(kids[0]).localname
+        if name in values:
+            raise SSPError(f"{where} is set twice")
+        values[name] = xs_value(tag, kids[0].get("value"), where)
+        types[name] = tag
+    return ParameterSet(root.get("name"), values, types)
 
 
-def read_ssd(folder: Path) -> SystemSpec:
-    """Parse and validate an extracted SSP folder (``SystemStructure.ssd`` + sources)."""
+def ssd_names(folder: Path) -> list[str]:
+    """The SSDs at the package root: ``SystemStructure.ssd`` first, then by name."""
+    others = sorted(p.name for p in Path(folder).glob("*.ssd") if p.name != SSD)
+    return ([SSD] if (Path(folder) / SSD).is_file() else []) + others
+
+
+def read_ssd(folder: Path, name: str = SSD, strict: bool = True) -> SystemSpec:
+    """Parse and validate one SSD of an extracted SSP folder (and the SSVs it binds).
+
+    The structure is checked as well as the schema: component names and each
+    component's parameter-set names unique, connections between existing connectors, an
+    output (or parameter) to an input of the same type, one source per input. Problems
+    of the connections raise SSPError, or with ``strict=False`` are listed in
+    ``problems``.
+    """
     folder = Path(folder)
-    ssd_path = folder / "SystemStructure.ssd"
+    ssd_path = folder / name
     if not ssd_path.is_file():
-        raise SSPError("the package has no SystemStructure.ssd")
-    root = parse_xml(ssd_path.read_bytes(), "SystemStructure.ssd")
+        raise SSPError(f"the package has no {name}")
+    root = parse_xml(ssd_path.read_bytes(), name)
     errs = schema_errors(root, "SystemStructureDescription.xsd")
     if errs:
-        raise SSPError("SystemStructure.ssd does not validate against the SSP 1.0 schema:\n  "
+        raise SSPError(f"{name} does not validate against the SSP 1.0 schema:\n  "
                        + "\n  ".join(errs))
     system = root.find("ssd:System", NS)
-    comps = {}
+    comps: dict[str, Component] = {}
     for c in system.findall("ssd:Elements/ssd:Component", NS):
-        comp = Component(c.get("name"), c.get("source"))
+        cname = c.get("name")
+        if cname in comps:
+            raise SSPError(f"{name}: two components are named {cname[:80]!r}")
+        if not c.get("source"):
+            raise SSPError(f"{name}: component {cname[:80]!r} has no source")
+        comp = Component(cname, c.get("source"))
         for k in c.findall("ssd:Connectors/ssd:Connector", NS):
-            typ = k[0] if len(k) else None
-            comp.connectors[k.get("name")] = (k.get("kind"),
-                                              etree.QName(typ).localname if typ is not None
-                                              else "", typ.get("unit") if typ is not None
-                                              else None)
+            kname = k.get("name")
+            if kname in comp.connectors:
+                raise SSPError(f"{name}: {cname}.{kname[:80]} is declared twice")
+            kids = _elements(k)
+            typ = kids[0] if kids else None
+            tag = etree.QName(typ).localname if typ is not None else ""
+            if tag not in ("", "Real", "Integer", "Boolean", "String", "Enumeration"):
+                tag = ""                       # e.g. ssd:ConnectorGeometry first: no type
+                for e in kids:
+                    if etree.QName(e).localname in ("Real", "Integer", "Boolean", "String",
+                                                    "Enumeration"):
+                        typ, tag = e, etree.QName(e).localname
+                        break
+            comp.connectors[kname] = (k.get("kind"), tag,
+                                      typ.get("unit") if tag == "Real" else None)
         for b in c.findall("ssd:ParameterBindings/ssd:ParameterBinding", NS):
             src = b.get("source")
             if src is None:
                 inline = b.find("ssd:ParameterValues/ssv:ParameterSet", NS)
                 if inline is not None:
-                    comp.parameter_sets.append(parse_ssv(etree.tostring(inline),
-                                                         f"{comp.name} inline set"))
+                    ps = parse_ssv(etree.tostring(inline), f"{name}: {cname} inline set")
+                    comp.parameter_sets.append(ps)
                 continue
             path = _inside(folder, src)
             comp.parameter_sets.append(parse_ssv(path.read_bytes(), src))
-        comps[comp.name] = comp
+        seen = [ps.name for ps in comp.parameter_sets]
+        dup = sorted({n for n in seen if seen.count(n) > 1})
+        if dup:
+            raise SSPError(f"{name}: component {cname!r} binds two parameter sets named "
+                           f"{dup[0][:80]!r}")
+        comps[cname] = comp
     conns = [(x.get("startElement"), x.get("startConnector"), x.get("endElement"),
               x.get("endConnector")) for x in system.findall("ssd:Connections/ssd:Connection",
                                                               NS)]
+    problems = structure_problems(comps, conns)
+    if problems and strict:
+        raise SSPError(f"{name}: " + "; ".join(problems))
     de = root.find("ssd:DefaultExperiment", NS)
-    step = None
+    step = start = stop = None
     if de is not None:
+        start = _seconds(de.get("startTime"), f"{name}: DefaultExperiment startTime",
+                         allow_zero=True)
+        stop = _seconds(de.get("stopTime"), f"{name}: DefaultExperiment stopTime")
         fs = de.find(".//osp:FixedStepAlgorithm", NS)
         if fs is not None:
-            step = float(fs.get("baseStepSize"))
-    return SystemSpec(system.get("name"), comps, conns,
-                      float(de.get("startTime", 0.0)) if de is not None else 0.0,
-                      float(de.get("stopTime")) if de is not None and de.get("stopTime")
-                      else None, step)
+            step = _seconds(fs.get("baseStepSize"), f"{name}: baseStepSize")
+            if step is None:
+                raise SSPError(f"{name}: baseStepSize is missing")
+    return SystemSpec(system.get("name"), comps, conns, start or 0.0, stop, step,
+                      [f"{name}: {p}" for p in problems])
+
+
+def _seconds(raw: str | None, where: str, allow_zero: bool = False) -> float | None:
+    """A time attribute: None if absent, else a finite number > 0 (>= 0 for a start)."""
+    if raw is None:
+        return None
+    text = raw.strip()
+    if not _XS_DOUBLE.fullmatch(text):
+        raise SSPError(f"{where} = {text[:40]!r} is not a number of seconds")
+    v = float(text.replace("INF", "inf"))
+    if not math.isfinite(v) or v < 0 or (v == 0 and not allow_zero) or v > 1e9:
+        raise SSPError(f"{where} = {text[:40]!r} must be finite and "
+                       f"{'>= 0' if allow_zero else '> 0'} s")
+    return v
+
+
+def structure_problems(comps: dict[str, Component], conns) -> list[str]:
+    """What is wrong with the connections of an SSD (empty when nothing)."""
+    problems = []
+    into: dict[tuple[str, str], tuple[str, str]] = {}
+    for a, sa, e, se in conns:
+        text = f"connection {a}.{sa} -> {e}.{se}"
+        ends = []
+        for el, con in ((a, sa), (e, se)):
+            comp = comps.get(el)
+            if comp is None or con not in comp.connectors:
+                problems.append(f"{text}: no connector {el}.{con}")
+            else:
+                ends.append(comp.connectors[con])
+        if len(ends) == 2:
+            (ka, ta, ua), (ke, te, ue) = ends
+            if ka not in ("output", "parameter", "calculatedParameter"):
+                problems.append(f"{text}: the start is a {ka}, not an output")
+            if ke != "input":
+                problems.append(f"{text}: the end is a {ke}, not an input")
+            if ta and te and ta != te:
+                problems.append(f"{text}: a {ta} connected to a {te}")
+            elif ua and ue and ua != ue:
+                problems.append(f"{text}: unit {ua} connected to unit {ue}")
+        if (e, se) in into:
+            problems.append(f"input {e}.{se} has two sources, {'.'.join(into[(e, se)])} and "
+                            f"{a}.{sa} (one source per input)")
+        into.setdefault((e, se), (a, sa))
+    return problems
+
+
+def read_package(folder: Path, strict: bool = True) -> dict[str, SystemSpec]:
+    """Every SSD of an extracted SSP folder, ``SystemStructure.ssd`` first."""
+    names = ssd_names(folder)
+    if SSD not in names:
+        raise SSPError("the package has no SystemStructure.ssd")
+    return {n: read_ssd(folder, n, strict) for n in names}
 
 
 def _inside(folder: Path, rel: str) -> Path:
-    p = (folder / rel).resolve()
-    if folder.resolve() not in p.parents:
-        raise SSPError(f"{rel!r} points outside the package")
+    if not rel or "\0" in rel or "\\" in rel or rel.startswith("/") or ":" in rel[:3]:
+        raise SSPError(f"{rel[:80]!r} is not a relative path inside the package")
+    if ".." in Path(rel).parts:
+        raise SSPError(f"{rel[:80]!r} points outside the package ('..')")
+    root = folder.resolve()
+    cur = root
+    for part in Path(rel).parts:
+        cur = cur / part
+        if cur.is_symlink():
+            raise SSPError(f"{rel[:80]!r} goes through a symbolic link")
+    p = (root / rel).resolve()
+    if root not in p.parents:
+        raise SSPError(f"{rel[:80]!r} points outside the package")
     if not p.is_file():
-        raise SSPError(f"{rel!r} is referenced but not in the package")
+        raise SSPError(f"{rel[:80]!r} is referenced but not in the package")
     return p
 
 
+def file_parameter_problem(value: str) -> str | None:
+    """Why a file-valued String parameter is refused (None if it is a plain relative path
+    inside the FMU's resources): absolute, a drive, '..', a backslash, control characters."""
+    if value == "":
+        return None
+    if len(value.encode("utf-8", "surrogatepass")) > 255:
+        return "longer than 255 bytes"
+    if any(ord(ch) < 32 for ch in value) or "\\" in value:
+        return "control characters or backslashes"
+    if value.startswith("/") or (len(value) > 1 and value[1] == ":"):
+        return "an absolute path (only files inside the FMU's resources are read)"
+    if ".." in value.split("/"):
+        return "it leaves the FMU's resources ('..')"
+    return None
+
+
+def _number(x) -> float | None:
+    try:
+        return None if x is None else float(x)
+    except (TypeError, ValueError):
+        return None
+
+
 def check_against_fmus(spec: SystemSpec, folder: Path) -> list[str]:
-    """Problems of ``spec`` against the FMUs' model descriptions (empty when none)."""
+    """Problems of ``spec`` against the FMUs' model descriptions (empty when none):
+    connector and parameter names, causalities, types, units, parameter ranges,
+    file-valued parameters."""
     from fmpy import read_model_description
 
     from lanekeep.system.archive import check_fmu
 
     problems = []
-    mds = {}
     for name, comp in spec.components.items():
         fmu = _inside(folder, comp.source)
         check_fmu(fmu)
-        md = read_model_description(str(fmu), validate=False)
+        try:
+            md = read_model_description(str(fmu), validate=False)
+        except Exception as exc:       # noqa: BLE001 - FMPy's own errors on a broken FMU
+            raise SSPError(f"{comp.source}: the modelDescription cannot be read "
+                           f"({type(exc).__name__})") from None
         vars_ = {v.name: v for v in md.modelVariables}
-        mds[name] = vars_
         for cname, (kind, typ, unit) in comp.connectors.items():
             v = vars_.get(cname)
             if v is None:
@@ -315,28 +520,69 @@ def check_against_fmus(spec: SystemSpec, folder: Path) -> list[str]:
                 problems.append(f"{name}: connector {cname!r} unit {unit!r}, the FMU "
                                 f"{v.unit!r}")
         for ps in comp.parameter_sets:
-            for pname in ps.values:
+            for pname, value in ps.values.items():
+                where = f"{name}: parameter set {ps.name!r} sets {pname!r}"
                 v = vars_.get(pname)
                 if v is None:
-                    problems.append(f"{name}: parameter set {ps.name!r} sets {pname!r}, which "
-                                    f"matches no variable of {Path(comp.source).name}")
-                elif v.causality != "parameter":
-                    problems.append(f"{name}: parameter set {ps.name!r} sets {pname!r}, a "
-                                    f"{v.causality}, not a parameter")
-    for a, sa, e, se in spec.connections:
-        for el, con in ((a, sa), (e, se)):
-            if el not in spec.components or con not in spec.components[el].connectors:
-                problems.append(f"connection {a}.{sa} -> {e}.{se}: no connector {el}.{con}")
+                    problems.append(f"{where}, which matches no variable of "
+                                    f"{Path(comp.source).name}")
+                    continue
+                if v.causality != "parameter":
+                    problems.append(f"{where}, a {v.causality}, not a parameter")
+                    continue
+                typ = ps.types.get(pname)
+                if typ is not None and typ != v.type and not (
+                        {typ, v.type} <= {"Integer", "Enumeration"}):
+                    problems.append(f"{where} as a {typ}, the FMU's is a {v.type}"
+                                    + (" (an Integer is not read from a Real)"
+                                       if v.type == "Integer" and typ == "Real" else ""))
+                    continue
+                if v.type in ("Real", "Integer"):
+                    lo, hi = _number(v.min), _number(v.max)
+                    if (lo is not None and value < lo) or (hi is not None and value > hi):
+                        problems.append(f"{where} = {value!r}, outside the FMU's range "
+                                        f"[{v.min}, {v.max}]")
+                elif v.type == "String":
+                    why = file_parameter_problem(value)
+                    if why:
+                        problems.append(f"{where}: the value is refused: {why}")
     return problems
 
 
 def check_package(path: Path) -> list[str]:
-    """All problems of an ``.ssp`` package (archive, schema, names); empty when valid."""
+    """All problems of an ``.ssp`` package (archive, schema and structure of every SSD,
+    names, types and ranges against the FMUs); empty when valid."""
     try:
         with extracted(Path(path), "lanekeep_ssp_") as folder:
-            return check_against_fmus(read_ssd(folder), folder)
+            problems: list[str] = []
+            for name, spec in read_package(folder, strict=False).items():
+                problems += spec.problems
+                problems += [p if p.startswith(name) else f"{name}: {p}"
+                             for p in check_against_fmus(spec, folder)]
+            return list(dict.fromkeys(problems))
     except (ArchiveError, SSPError) as exc:
         return [str(exc)]
+
+
+def _select(specs: dict[str, SystemSpec], comp: str, name: str | None
+            ) -> tuple[ParameterSet | None, SystemSpec]:
+    """The parameter set of ``comp`` named ``name`` (that of SystemStructure.ssd when None):
+    the one an SSD of the package binds (SSP 1.0 semantics, :meth:`SystemSpec.bound`)."""
+    base = specs[SSD]
+    if comp not in base.components:
+        raise SSPError(f"{SSD} has no component {comp!r}")
+    if name is None:
+        return base.bound(comp), base
+    valid = []
+    for spec in specs.values():
+        ps = spec.bound(comp) if comp in spec.components else None
+        if ps is None:
+            continue
+        if ps.name == name:
+            return ps, spec
+        valid.append(ps.name)
+    raise SSPError(f"no {comp} parameter set {name!r}; valid: "
+                   f"{', '.join(dict.fromkeys(valid))}")
 
 
 # ------------------------------------------------------------------------ running
@@ -345,30 +591,41 @@ def run_ssp(path: Path, parameter_set: str | None = None, stop_time: float | Non
             algorithm: str = "gauss-seidel", progress: bool = False):
     """Run an SSP with the orchestrator; returns the record as a DataFrame.
 
+    The system is ``SystemStructure.ssd``'s; ``parameter_set`` (``plant_parameter_set``)
+    picks the controller (plant) values an SSD of the package binds under that name,
+    all its bindings applied in order (SSP 1.0). The stop time, when not given, is that
+    of the SSD the plant set comes from.
+
     Raises
     ------
     SSPError
         If the package is invalid or a parameter set does not exist (the message lists
         the valid ones).
+    ParameterError
+        If ``stop_time`` is not finite and positive.
     """
+    from lanekeep.errors import check_time
     from lanekeep.system.cosim import CoSimulation
 
+    check_time("stop_time", stop_time, allow_none=True)
     with extracted(Path(path), "lanekeep_ssp_") as folder:
-        spec = read_ssd(folder)
-        problems = check_against_fmus(spec, folder)
+        specs = read_package(folder)
+        spec = specs[SSD]
+        problems = [p for s in specs.values() for p in check_against_fmus(s, folder)]
         if problems:
-            raise SSPError(f"{Path(path).name} is not valid:\n  " + "\n  ".join(problems))
+            raise SSPError(f"{Path(path).name} is not valid:\n  " +
+                           "\n  ".join(dict.fromkeys(problems)))
         if set(spec.components) != set(COMPONENTS):
             raise SSPError(f"the system must have components {sorted(COMPONENTS)}, got "
                            f"{sorted(spec.components)}")
         chosen = {}
+        stop = spec.stop_time
         for comp, name in (("controller", parameter_set), ("plant", plant_parameter_set)):
-            ps = spec.parameter_set(comp, name)
-            if name is not None and ps is None:
-                raise SSPError(f"no {comp} parameter set {name!r}; valid: "
-                               f"{', '.join(spec.parameter_set_names(comp))}")
+            ps, origin = _select(specs, comp, name)
             chosen[comp] = ps.values if ps else {}
-        stop = stop_time if stop_time is not None else (spec.stop_time or STOP)
+            if comp == "plant" and origin.stop_time is not None:
+                stop = origin.stop_time
+        stop = stop_time if stop_time is not None else (stop or STOP)
         with CoSimulation(_inside(folder, spec.components["controller"].source),
                           _inside(folder, spec.components["plant"].source),
                           controller_parameters=chosen["controller"],
