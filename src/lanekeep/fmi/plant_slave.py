@@ -9,6 +9,7 @@ at t0 are published in ``fmi2ExitInitializationMode``. See
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 from pythonfmu.enums import Fmi2Status
@@ -33,8 +34,9 @@ def read_table(path, columns: tuple[str, ...]) -> tuple[np.ndarray, ...]:
     try:
         data = np.loadtxt(path, delimiter=",", comments="#", ndmin=2,
                           skiprows=1 if header else 0)
-    except (OSError, ValueError) as exc:
-        raise FileFormatError(f"cannot read {','.join(columns)} table {path}: {exc}") from None
+    except (OSError, ValueError) as exc:      # the message of exc may quote a line: not shown
+        raise FileFormatError(f"cannot read {','.join(columns)} table {Path(path).name}: "
+                              f"not numeric CSV ({type(exc).__name__})") from None
     if data.shape[1] != len(columns) or data.shape[0] < 1 or not np.all(np.isfinite(data)):
         raise FileFormatError(f"{path} must hold finite rows '{','.join(columns)}', got shape "
                          f"{data.shape}")
@@ -43,8 +45,11 @@ def read_table(path, columns: tuple[str, ...]) -> tuple[np.ndarray, ...]:
 
 def _header(path) -> list[str] | None:
     """The header line's names, or None when the first line is data."""
-    with open(path, encoding="utf-8") as f:
-        first = f.readline()
+    try:
+        with open(path, encoding="utf-8") as f:
+            first = f.readline(4096)
+    except (OSError, UnicodeDecodeError) as exc:
+        raise FileFormatError(f"cannot read {Path(path).name} ({type(exc).__name__})") from None
     try:
         [float(x) for x in first.split(",")]
         return None

@@ -53,6 +53,40 @@ LOG_CATEGORIES = {
 }
 
 
+MAX_STRING_BYTES = 255     # a file name of the resources; longer is refused
+
+
+def resource_file_problem(resources: str | None, value: str) -> tuple[str | None, Path | None]:
+    """(why ``value`` is not a file inside ``resources``, None) or (None, its path)."""
+    import os
+    import stat
+
+    if len(value.encode("utf-8", "surrogatepass")) > MAX_STRING_BYTES:
+        return f"longer than {MAX_STRING_BYTES} bytes", None
+    if any(ord(ch) < 32 or 0xD800 <= ord(ch) < 0xE000 for ch in value) or "\\" in value:
+        return "control characters, surrogates or backslashes in the path", None
+    if value.startswith("/") or (len(value) > 1 and value[1] == ":"):
+        return "an absolute path: only files inside the FMU's resources are read", None
+    parts = value.split("/")
+    if ".." in parts:
+        return "a path may not contain '..'", None
+    if not resources:
+        return "the FMU has no resources folder", None
+    root = Path(resources).resolve()
+    cur = root
+    for part in [p for p in parts if p not in ("", ".")]:
+        cur = cur / part
+        try:
+            st = os.lstat(cur)
+        except OSError:
+            return "no such file in the FMU's resources", None
+        if stat.S_ISLNK(st.st_mode):
+            return "the path goes through a symbolic link", None
+    if not stat.S_ISREG(os.lstat(cur).st_mode) or root not in cur.resolve().parents:
+        return "not a regular file inside the FMU's resources", None
+    return None, cur
+
+
 class SpecSlave(Fmi2Slave):
     """Base slave: variables from ``VARIABLES``, validated writes, counted steps."""
 
@@ -162,20 +196,20 @@ class SpecSlave(Fmi2Slave):
             self.tuning_dirty = True
 
     def check_string(self, spec: VarSpec, value: str) -> str | None:
-        """A String parameter names a CSV file: relative to resources, no '..'."""
+        """A String parameter names a CSV file inside the FMU's resources: a relative path
+        of at most 255 bytes, no '..', no absolute path, no backslash or control
+        character, no symbolic link on the way, a regular file. The message names the
+        rule broken, never anything of a file's content."""
         if value == "":
             return None
-        p = Path(value)
-        if ".." in p.parts:
-            return "a path may not contain '..'"
-        full = p if p.is_absolute() else Path(self.resources or ".") / p
-        if not full.is_file():
-            return f"no such file {full}"
-        return None
+        return resource_file_problem(self.resources, value)[0]
 
     def resolve(self, value: str) -> Path:
-        p = Path(value)
-        return p if p.is_absolute() else Path(self.resources or ".") / p
+        """The file a String parameter names (checked by :meth:`check_string`)."""
+        problem, path = resource_file_problem(self.resources, value)
+        if problem:
+            raise FileNotFoundError(f"{value[:80]!r}: {problem}")
+        return path
 
     def input(self, name: str) -> float:
         """The current value of the Real input ``name``."""

@@ -198,7 +198,12 @@ def check_fmu(path: Path) -> etree._Element:
             raise ArchiveError(f"{path.name}: no modelDescription.xml")
         data = read_member(zf, names["modelDescription.xml"], path.name, MAX_XML_BYTES)
         root = parse_xml(data, f"{path.name}/modelDescription.xml")
-        from lanekeep.system.fmu_checks import check_content_guid, check_model_description
-        check_model_description(root, names, path.name)
+        from lanekeep.system.fmu_checks import (
+            check_binary_header,
+            check_content_guid,
+            check_model_description,
+        )
+        ident = check_model_description(root, names, path.name)
+        check_binary_header(zf, ident, path.name)
         check_content_guid(zf, root, path.name)
     return root

@@ -217,6 +217,10 @@ def _strict(fmu: str, name: str, type_: str, value):
         raise bad
     if not isinstance(value, str):
         raise bad
+    try:
+        value.encode("utf-8")
+    except UnicodeEncodeError:
+        raise CosimError(f"{fmu}: {name} is not encodable as UTF-8") from None
     return value
 
 

@@ -126,6 +126,32 @@ def check_model_description(root: etree._Element, members: dict[str, zipfile.Zip
     return ident
 
 
+#: ELF e_machine of the platforms lanekeep runs on
+_ELF_MACHINE = {"x86_64": 62, "amd64": 62, "aarch64": 183, "arm64": 183}
+
+
+def check_binary_header(zf: zipfile.ZipFile, model_identifier: str, what: str) -> None:
+    """On Linux, the binary must be a 64-bit little-endian ELF shared object for this
+    machine (its header read from the archive, nothing loaded)."""
+    import platform
+
+    if not sys.platform.startswith("linux"):
+        return
+    entry = binary_entry(model_identifier)
+    try:
+        with zf.open(entry) as f:
+            head = f.read(20)
+    except Exception as exc:       # noqa: BLE001 - any read failure of the entry
+        raise ArchiveError(f"{what}: {entry} cannot be read ({type(exc).__name__})") from None
+    machine = _ELF_MACHINE.get(platform.machine().lower())
+    ok = (len(head) == 20 and head[:4] == b"\x7fELF" and head[4] == 2 and head[5] == 1
+          and int.from_bytes(head[16:18], "little") == 3
+          and (machine is None or int.from_bytes(head[18:20], "little") == machine))
+    if not ok:
+        raise ArchiveError(f"{what}: {entry} is not a 64-bit ELF shared library for "
+                           f"{platform.machine()}")
+
+
 def check_extracted_binary(folder: Path, model_identifier: str) -> Path:
     """The extracted binary, after checking it is a regular file inside ``folder``."""
     folder = Path(folder).resolve()
