@@ -13,12 +13,15 @@ import sys
 if "lanekeep" in sys.modules:
     sys.modules["lanekeep"].__path__.append(os.path.join(os.path.dirname(__file__), "lanekeep"))
 
+# pythonfmu 0.7 workarounds: lanekeep.fmi._pythonfmu_compat (the defects and why)
+from lanekeep.fmi import _pythonfmu_compat  # noqa: E402
+
+# numpy/scipy reachable (only the recorded site-packages in a C host), else a logged reason
+_pythonfmu_compat.preflight(os.path.dirname(os.path.abspath(__file__)), "LaneKeepingController")
+
 from lanekeep.fmi.controller_slave import ControllerSlave  # noqa: E402
 
-# pythonfmu 0.7 releases, at each instantiation, one reference to this module's globals
-# that it does not own; the lanekeep loader gives it back after each fmi2Instantiate, and
-# this reserve keeps the count above zero in between (and covers hosts without the loader).
-_PYTHONFMU_GLOBALS_RESERVE = (globals(),) * 1024
+_PYTHONFMU_GLOBALS_RESERVE = _pythonfmu_compat.reserve_globals(globals())
 
 
 class LaneKeepingController(ControllerSlave):

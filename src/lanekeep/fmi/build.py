@@ -60,7 +60,7 @@ def compile_loader(out: Path, cc: str = "cc") -> Path:
     if shutil.which(cc) is None:
         raise BuildError(f"no C compiler '{cc}' on PATH: the native loader cannot be built")
     cmd = [cc, "-std=c11", "-O2", "-Wall", "-Wextra", "-fPIC", "-shared", "-fvisibility=hidden",
-           "-I", str(fmi_headers()), "-o", str(out), str(LOADER_SRC), "-ldl", "-lpthread"]
+           "-I", str(fmi_headers()), "-o", str(out), str(LOADER_SRC), "-ldl", "-lpthread", "-lm"]
     res = subprocess.run(cmd, capture_output=True, text=True)
     if res.returncode != 0:
         raise BuildError(f"compiling the loader failed:\n{res.stderr}")
@@ -76,9 +76,13 @@ def python_config() -> str:
         cand = Path(libdir) / soname
         lib = str(cand) if cand.exists() else ""
     paths = [p for p in site.getsitepackages() if Path(p).is_dir()]
+    import numpy
+    import scipy
     return ("# lanekeep native loader: the Python this FMU runs in when the host is not Python.\n"
             "# Override with LANEKEEP_LIBPYTHON, LANEKEEP_PYTHONHOME, LANEKEEP_PYTHONPATH.\n"
-            f"libpython={lib}\nhome={sys.base_prefix}\npath={':'.join(paths)}\n")
+            f"libpython={lib}\nhome={sys.base_prefix}\npath={':'.join(paths)}\n"
+            f"python={sys.version_info[0]}.{sys.version_info[1]}\n"
+            f"numpy={numpy.__version__}\nscipy={scipy.__version__}\n")
 
 
 def _fmt(v) -> str:
@@ -246,7 +250,10 @@ def build_fmu(slave_dir: Path, out_dir: Path, slave_class, *, stop_time: float =
             continuous_outputs=slave_class.continuous_outputs(), stop_time=stop_time,
             step_size=step_size)
         entries["modelDescription.xml"] = md("{00000000-0000-0000-0000-000000000000}")
-        entries["modelDescription.xml"] = md(content_guid(entries))
+        guid = content_guid(entries)
+        entries["modelDescription.xml"] = md(guid)
+        # the loader refuses an fmi2Instantiate with another GUID (FMI 2.0, 2.1.5)
+        entries["resources/lanekeep_python.cfg"] += f"guid={guid}\n".encode()
         return write_zip(out_dir / f"{name}.fmu", entries)
 
 

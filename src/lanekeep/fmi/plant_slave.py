@@ -61,6 +61,7 @@ class PlantSlave(SpecSlave):
     """Bicycle plant (model 0 or 1) with road, speed profile and camera."""
 
     VARIABLES = PLANT_VARIABLES
+    OUT_OF_RANGE = "clamp"          # delta beyond +-1.5 rad: the steering saturates
     description = ("Vehicle plant for lane keeping: linear error dynamics (Eq. 6) or dynamic "
                    "bicycle in the global frame, with roads, speed profiles and a camera model")
 

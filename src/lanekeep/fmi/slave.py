@@ -38,6 +38,7 @@ from pythonfmu.variables import Boolean, Integer, Real, String
 
 from lanekeep import __version__
 from lanekeep.control.vehicle import VehicleParams
+from lanekeep.fmi import _pythonfmu_compat as compat
 from lanekeep.fmi.shared import SharedBlock
 from lanekeep.fmi.variables import VarSpec, from_values
 
@@ -54,6 +55,7 @@ LOG_CATEGORIES = {
 
 
 MAX_STRING_BYTES = 255     # a file name of the resources; longer is refused
+MAX_SUBSTEPS = 100_000     # model samples in one fmi2DoStep (4000 s at 0.04 s): bounded time
 
 
 def resource_file_problem(resources: str | None, value: str) -> tuple[str | None, Path | None]:
@@ -113,6 +115,13 @@ class SpecSlave(Fmi2Slave):
         for spec in self.VARIABLES:
             self._register(spec)
         self._input_lists: dict[tuple, list[int]] = {}
+        import numpy as np
+        order = sorted(self.slot, key=self.slot.get)
+        self._in_names = order
+        self._in_lo = np.array([-math.inf if self.specs[n].min is None else self.specs[n].min
+                                for n in order])
+        self._in_hi = np.array([math.inf if self.specs[n].max is None else self.specs[n].max
+                                for n in order])
         self.shared.attach(self.resources, type(self).__name__)
 
     # ------------------------------------------------------------ registration
@@ -151,8 +160,8 @@ class SpecSlave(Fmi2Slave):
         self._emit(msg, status, cat)
 
     def _emit(self, msg: str, status: Fmi2Status, category: str) -> None:
-        # pythonfmu hands the text to the host logger as its printf format: escape '%'
-        self.log(f"[{self.instance_name}] {msg}".replace("%", "%%"), status, category)
+        # pythonfmu hands the text to the host logger as its printf format (compat)
+        self.log(compat.escape_log(f"[{self.instance_name}] {msg}"), status, category)
 
     def _write(self, spec: VarSpec, value: Any) -> None:
         name = spec.name
@@ -260,13 +269,65 @@ class SpecSlave(Fmi2Slave):
             self.config_error = f"initialisation failed: {type(exc).__name__}: {exc}"
             self.refuse(self.config_error)
 
+    #: what a finite input outside its declared [min, max] becomes: "invalid" (NaN, which
+    #: the model treats as a missing measurement) or "clamp" (saturated to the range)
+    OUT_OF_RANGE = "invalid"
+
+    def check_inputs(self) -> bool:
+        """Inputs outside their declared [min, max] (the variable table), as
+        :attr:`OUT_OF_RANGE` says: marked invalid (NaN, the model's missing measurement)
+        or clamped, with a warning logged and fmi2Warning returned. With "clamp" a
+        non-finite input refuses the step (fmi2Discard), nothing changed. So no finite
+        input, however absurd, reaches the model outside the range it was designed for."""
+        import numpy as np
+
+        u = self.inputs
+        inside = (u >= self._in_lo) & (u <= self._in_hi)
+        if inside.all():
+            return True
+        finite = np.isfinite(u)
+        if self.OUT_OF_RANGE == "clamp" and not finite.all():
+            names = [self._in_names[i] for i in np.flatnonzero(~finite)[:5]]
+            self.refuse(f"step refused: input {', '.join(names)} is not finite; nothing "
+                        "changed")
+            return False
+        bad = np.flatnonzero(~inside & finite)
+        if not bad.size:
+            return True                   # NaN/inf only: the model's own treatment
+        text = ", ".join(f"{self._in_names[i]} = {u[i]!r}" for i in bad[:5])
+        if self.OUT_OF_RANGE == "clamp":
+            np.clip(u, self._in_lo, self._in_hi, out=u)
+            what = "clamped to their declared range"
+        else:
+            u[bad] = np.nan
+            what = "outside their declared range, taken as invalid (not measured)"
+        self.refuse(f"inputs {what}: {text}", Fmi2Status.warning)
+        return True
+
     def do_step(self, current_time: float, step_size: float) -> bool:
+        try:
+            return self._do_step(current_time, step_size)
+        except BaseException as exc:     # noqa: BLE001 - KeyboardInterrupt too (compat)
+            self.refuse(f"step at t = {current_time!r} s interrupted "
+                        f"({type(exc).__name__}); nothing more computed")
+            return False
+
+    def _do_step(self, current_time: float, step_size: float) -> bool:
         self.shared.refused = 0
         if self.config_error:
             self.refuse(self.config_error)
             return False
         dt = self.model_dt()
-        n = round(step_size / dt)
+        if not (math.isfinite(step_size) and math.isfinite(current_time) and step_size > 0):
+            self.refuse(f"communication step {step_size!r} s at t = {current_time!r} s "
+                        "refused: both must be finite, the step > 0", Fmi2Status.error)
+            return False
+        ratio = step_size / dt
+        if not ratio <= MAX_SUBSTEPS + 0.5:
+            self.refuse(f"communication step {step_size!r} s refused: more than "
+                        f"{MAX_SUBSTEPS} samples of dt = {dt!r} s in one step")
+            return False
+        n = round(ratio)
         if n < 1 or abs(n * dt - step_size) > 1e-9 * max(1.0, step_size):
             self.refuse(f"communication step {step_size!r} s refused: must be a whole "
                         f"multiple of dt = {dt!r} s")
@@ -275,6 +336,9 @@ class SpecSlave(Fmi2Slave):
         if abs(current_time - expected) > 1e-6 * max(1.0, abs(expected)):
             self.note(f"step starts at t = {current_time!r} s, {self.k} steps counted give "
                       f"{expected!r} s; using the counted time", Fmi2Status.warning)
+        if not self.check_inputs():
+            return False
+        clamped = self.shared.refused
         try:
             if self.tuning_dirty:
                 self.tuning_dirty = False
@@ -286,6 +350,7 @@ class SpecSlave(Fmi2Slave):
                                  f"continue: {type(exc).__name__}: {exc}")
             self.refuse(self.config_error)
             return False
+        self.shared.refused = self.shared.refused or clamped
         self.k += n
         return True
 
@@ -299,54 +364,100 @@ class SpecSlave(Fmi2Slave):
                 else None}
 
     def _state_problem(self, state: Any) -> str | None:
-        """Why ``state`` is not a state of this FMU (None if it is one)."""
+        """Why ``state`` is not a state of this FMU (None if it is one): every key, type
+        and range is checked before anything is changed."""
         if not isinstance(state, dict):
             return f"not a state object ({type(state).__name__})"
         if "invalid" in state:
             return str(state["invalid"])
-        missing = {"values", "inputs", "mode", "k", "t0", "tuning_dirty", "config_error",
-                   "model"} - set(state)
-        if missing:
-            return f"keys missing: {sorted(missing)}"
-        if not isinstance(state["values"], dict) or set(state["values"]) != set(self.values):
+        keys = {"values", "inputs", "mode", "k", "t0", "tuning_dirty", "config_error", "model"}
+        if set(state) != keys:
+            return f"keys differ: missing {sorted(keys - set(state))}, extra " \
+                   f"{sorted(map(str, set(state) - keys))[:5]}"
+        values = state["values"]
+        if not isinstance(values, dict) or set(values) != set(self.values):
             return "its variables are not this FMU's"
-        if not isinstance(state["inputs"], list) or len(state["inputs"]) != self.inputs.size:
+        for name, v in values.items():
+            spec = self.specs[name]
+            fixed = spec.kind in ("parameter", "tunable")
+            if spec.type == "Real":
+                ok = (isinstance(v, float) or (isinstance(v, int) and not isinstance(v, bool))) \
+                    and (math.isfinite(v) or not fixed)
+            else:
+                ok = isinstance(v, {"Integer": int, "Boolean": bool, "String": str}[spec.type]) \
+                    and (spec.type == "Boolean" or not isinstance(v, bool))
+            if not ok:
+                return f"{name} = {v!r:.60} is not a{' finite' if fixed else ''} {spec.type}"
+            if spec.type in ("Real", "Integer") and spec.kind in ("parameter", "tunable") and (
+                    (spec.min is not None and v < spec.min) or
+                    (spec.max is not None and v > spec.max)):
+                return f"{name} = {v!r} lies outside [{spec.min}, {spec.max}]"
+            if spec.type == "String" and spec.kind in ("parameter", "tunable") and v and \
+                    resource_file_problem(self.resources, v)[0]:
+                return f"{name}: {resource_file_problem(self.resources, v)[0]}"
+        inputs = state["inputs"]
+        if not isinstance(inputs, list) or len(inputs) != self.inputs.size or not all(
+                isinstance(x, (float, int)) and not isinstance(x, bool) for x in inputs):
             return f"{self.inputs.size} Real inputs expected"
         if state["mode"] not in ("instantiated", "init", "step"):
-            return f"unknown mode {state['mode']!r}"
+            return f"unknown mode {state['mode']!r:.40}"
+        if not isinstance(state["k"], int) or isinstance(state["k"], bool) or \
+                not 0 <= state["k"] < 2**53:
+            return "the step count k is not a non-negative integer"
+        if not isinstance(state["t0"], (int, float)) or isinstance(state["t0"], bool) or \
+                not math.isfinite(state["t0"]):
+            return "the start time t0 is not a finite number"
+        if not isinstance(state["tuning_dirty"], bool):
+            return "tuning_dirty is not a bool"
+        if not (state["config_error"] is None or isinstance(state["config_error"], str)):
+            return "config_error is neither None nor a text"
+        model = state["model"]
+        if state["mode"] == "step" and state["config_error"] is None:
+            if not isinstance(model, dict):
+                return "a state in step mode without its model state"
+        elif model is not None:
+            return "a model state outside step mode"
         return None
 
     def _set_fmu_state(self, state: dict) -> None:
-        """Restore a state of :meth:`_get_fmu_state`; a malformed or foreign one is refused
-        (fmi2Error from the loader) and changes nothing."""
+        """Restore a state of :meth:`_get_fmu_state`. A malformed or foreign one is refused
+        (fmi2Error from the loader) and changes nothing: it is checked completely first,
+        and should the restore still fail part-way the previous state is put back."""
         self.shared.refused = 0
         problem = self._state_problem(state)
         if problem:
             return self.refuse(f"fmi2SetFMUstate refused: {problem}; the state is unchanged",
                                Fmi2Status.error)
+        before = self._get_fmu_state()
         try:
-            self.values = copy.deepcopy(state["values"])
-            self.inputs[:] = state["inputs"]      # in place: the loader holds this buffer
-            if state["model"] is not None:
-                self.build_model()                 # from the restored parameters...
-                self.restore_model_state(state["model"])
-                self.values = copy.deepcopy(state["values"])   # ...and the restored outputs
-            self.mode, self.k, self.t0 = state["mode"], int(state["k"]), float(state["t0"])
-            self.tuning_dirty = bool(state["tuning_dirty"])
-            self.config_error = state["config_error"]
+            self._restore(state)
         except Exception as exc:    # noqa: BLE001 - pythonfmu would make it fmi2Fatal
-            self.config_error = (f"fmi2SetFMUstate failed part-way, the instance cannot "
-                                 f"continue: {type(exc).__name__}: {exc}")
-            self.refuse(self.config_error, Fmi2Status.error)
+            try:
+                self._restore(before)
+                why = "the state is unchanged"
+            except Exception:       # noqa: BLE001
+                self.config_error = "fmi2SetFMUstate failed and the previous state could not " \
+                                    "be put back: the instance cannot continue"
+                why = "the instance cannot continue"
+            self.refuse(f"fmi2SetFMUstate refused: {type(exc).__name__}: {exc}; {why}",
+                        Fmi2Status.error)
+
+    def _restore(self, state: dict) -> None:
+        self.values = copy.deepcopy(state["values"])
+        self.inputs[:] = state["inputs"]      # in place: the loader holds this buffer
+        if state["model"] is not None:
+            self.build_model()                 # from the restored parameters...
+            self.restore_model_state(state["model"])
+            self.values = copy.deepcopy(state["values"])   # ...and the restored outputs
+        self.mode, self.k, self.t0 = state["mode"], int(state["k"]), float(state["t0"])
+        self.tuning_dirty = bool(state["tuning_dirty"])
+        self.config_error = state["config_error"]
 
     @staticmethod
     def _fmu_state_from_bytes(state: bytes) -> dict:
         """Deserialise without raising (pythonfmu would return fmi2Fatal): bytes that are
         not a state become one that :meth:`_set_fmu_state` refuses with the reason."""
-        try:
-            return Fmi2Slave._fmu_state_from_bytes(state)
-        except Exception as exc:    # noqa: BLE001
-            return {"invalid": f"the serialised state cannot be read ({type(exc).__name__})"}
+        return compat.state_from_bytes(Fmi2Slave._fmu_state_from_bytes, state)
 
     # ------------------------------------------------------------ hooks
     def vehicle_params(self) -> VehicleParams:

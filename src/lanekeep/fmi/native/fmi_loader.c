@@ -38,6 +38,8 @@
 #define _GNU_SOURCE
 #include <dlfcn.h>
 #include <limits.h>
+#include <math.h>
+#include <sys/stat.h>
 #include <pthread.h>
 #include <stdarg.h>
 #include <stdint.h>
@@ -53,7 +55,9 @@ static pthread_once_t once = PTHREAD_ONCE_INIT;
 static void *impl = NULL;
 static char load_error[CFG_LINE + 256] = "";
 static int own_python = 0;                    /* 1: we loaded libpython ourselves */
-static char cfg_home[CFG_LINE], cfg_path[CFG_LINE], cfg_lib[CFG_LINE];
+static char cfg_home[CFG_LINE], cfg_path[CFG_LINE], cfg_lib[CFG_LINE], cfg_guid[CFG_LINE];
+static char res_dir[PATH_MAX] = "";
+static char cfg_pyver[32] = "";               /* X.Y of the recorded Python */           /* realpath of this FMU's resources folder */
 static char model_id[256] = "";               /* basename of this library = slave module */
 
 /* every fmi2 function pythonfmu's library exports, once: declared and bound from here */
@@ -88,13 +92,64 @@ typedef struct {
     uint32_t n_slots;           /* length of real[] */
 } lanekeep_shared;
 
+/* FMI 2.0 co-simulation states (FMI 2.0, 4.2.4): the loader enforces the state machine */
+enum { ST_INSTANTIATED = 1, ST_INIT = 2, ST_STEP = 4, ST_TERMINATED = 8, ST_ERROR = 16 };
+#define ST_ANY (ST_INSTANTIATED | ST_INIT | ST_STEP | ST_TERMINATED | ST_ERROR)
+
 typedef struct {
     fmi2Component inner;        /* pythonfmu's component */
     lanekeep_shared *sh;        /* NULL: forward everything */
     fmi2CallbackLogger logger;  /* the host's, for the loader's own refusals */
     fmi2ComponentEnvironment env;
+    fmi2CallbackFunctions cb;   /* what pythonfmu is given: our logger, the host's memory */
+    int state;                  /* ST_* */
+    int logging_on;             /* the host's loggingOn / fmi2SetDebugLogging */
     char name[256];             /* instance name */
 } lk_comp;
+
+/* pythonfmu 0.7 forwards its slaves' messages only while logging is on, so errors vanish
+   with loggingOn = false. pythonfmu is always given logging on and this logger, which
+   passes warnings and errors to the host whatever loggingOn says, and the rest only when
+   the host asked for them. The message is the format, with no arguments (pythonfmu's
+   convention; the slaves escape '%'): forwarded unchanged. */
+static void lk_logger(fmi2ComponentEnvironment env, fmi2String name, fmi2Status st,
+                      fmi2String cat, fmi2String msg, ...)
+{
+    lk_comp *w = (lk_comp *)env;
+    if (!w || !w->logger || !msg) return;
+    if (st == fmi2OK && !w->logging_on) return;
+    w->logger(w->env, name ? name : w->name, st, cat ? cat : "logAll", msg);
+}
+
+/* a refusal of the loader itself: always logged (the text must hold no '%') */
+static void say(lk_comp *w, fmi2Status st, const char *msg)
+{
+    if (w && w->logger)
+        w->logger(w->env, w->name, st, st >= fmi2Error ? "logStatusError" : "logStatusWarning",
+                  msg);
+}
+
+static const char *state_name(int st)
+{
+    switch (st) {
+    case ST_INSTANTIATED: return "instantiated";
+    case ST_INIT: return "initialization mode";
+    case ST_STEP: return "step mode";
+    case ST_TERMINATED: return "terminated";
+    default: return "error";
+    }
+}
+
+/* 0 if `fn` may be called in the instance's state, else logs why and returns 1 */
+static int wrong_state(lk_comp *w, const char *fn, int allowed)
+{
+    if (w->state & allowed) return 0;
+    char msg[200];
+    snprintf(msg, sizeof msg, "%s refused: not allowed in the state %s (FMI 2.0, 4.2.4)", fn,
+             state_name(w->state));
+    say(w, fmi2Error, msg);
+    return 1;
+}
 
 static _Thread_local lanekeep_shared *pending = NULL;   /* attached during this thread's call */
 
@@ -144,6 +199,8 @@ static void read_cfg(const char *root)
         if (!strcmp(line, "libpython")) snprintf(cfg_lib, sizeof cfg_lib, "%s", val);
         else if (!strcmp(line, "home")) snprintf(cfg_home, sizeof cfg_home, "%s", val);
         else if (!strcmp(line, "path")) snprintf(cfg_path, sizeof cfg_path, "%s", val);
+        else if (!strcmp(line, "guid")) snprintf(cfg_guid, sizeof cfg_guid, "%s", val);
+        else if (!strcmp(line, "python")) snprintf(cfg_pyver, sizeof cfg_pyver, "%s", val);
     }
     fclose(f);
 }
@@ -174,6 +231,10 @@ static void load(void)
         return;
     }
     read_cfg(root);
+    {
+        char res[PATH_MAX];
+        if (join(res, sizeof res, root, "/resources") && !realpath(res, res_dir)) res_dir[0] = 0;
+    }
     override(cfg_lib, sizeof cfg_lib, "LANEKEEP_LIBPYTHON");
     override(cfg_home, sizeof cfg_home, "LANEKEEP_PYTHONHOME");
     override(cfg_path, sizeof cfg_path, "LANEKEEP_PYTHONPATH");
@@ -232,6 +293,41 @@ static pthread_mutex_t start_lock = PTHREAD_MUTEX_INITIALIZER;
  * extension modules' libraries are gone, which crashes the host. A Python started
  * here is never finalised (the process exit reclaims it). Only stable-ABI calls.
  */
+/* The Python home must hold the standard library of the libpython loaded (its version
+   from the library's name, else the recorded one): Py_InitializeEx with a wrong home ends
+   the process (init_fs_encoding), so it is checked first. */
+static int check_home(void)
+{
+    char ver[32] = "";
+    const char *b = strstr(cfg_lib, "libpython");
+    if (b) {
+        b += 9;
+        size_t k = 0;
+        while (k + 1 < sizeof ver && ((b[k] >= '0' && b[k] <= '9') || b[k] == '.')) {
+            ver[k] = b[k];
+            k++;
+        }
+        ver[k] = 0;
+        while (k && ver[k - 1] == '.') ver[--k] = 0;     /* "3.12." of libpython3.12.so */
+    }
+    if (!ver[0]) snprintf(ver, sizeof ver, "%s", cfg_pyver);
+    if (!cfg_home[0]) {
+        snprintf(load_error, sizeof load_error, "lanekeep loader: no Python home recorded in "
+                 "resources/lanekeep_python.cfg and LANEKEEP_PYTHONHOME is not set");
+        return -1;
+    }
+    char enc[PATH_MAX];
+    struct stat st;
+    int n = snprintf(enc, sizeof enc, "%s/lib/python%s/encodings/__init__.py", cfg_home, ver);
+    if (!ver[0] || n < 0 || (size_t)n >= sizeof enc || stat(enc, &st) || !S_ISREG(st.st_mode)) {
+        snprintf(load_error, sizeof load_error, "lanekeep loader: the Python home %.1000s has "
+                 "no standard library of Python %s (no %.1200s); set LANEKEEP_PYTHONHOME to the "
+                 "prefix of the Python of %.1000s", cfg_home, ver[0] ? ver : "?", enc, cfg_lib);
+        return -1;
+    }
+    return 0;
+}
+
 static int start_python(void)
 {
     int (*is_init)(void) = (int (*)(void))dlsym(RTLD_DEFAULT, "Py_IsInitialized");
@@ -243,7 +339,12 @@ static int start_python(void)
         return -1;
     }
     pthread_mutex_lock(&start_lock);
+    if (!is_init() && check_home() != 0) {
+        pthread_mutex_unlock(&start_lock);
+        return -1;
+    }
     if (!is_init()) {
+        setenv("LANEKEEP_EMBEDDED", "1", 1);   /* read by _pythonfmu_compat.preflight */
         char *s_home = NULL, *s_path = NULL, *s_pyc = NULL;
         swap_env("PYTHONHOME", cfg_home, &s_home);
         swap_env("PYTHONPATH", cfg_path, &s_path);
@@ -296,42 +397,127 @@ static void compensate_findclass_decref(void)
     release(g);
 }
 
+/* The reason the slave module gave for failing (lanekeep_report), logged by fmi2Instantiate */
+static _Thread_local char slave_report[1024] = "";
+
+/* Called by the slave module (lanekeep.fmi._pythonfmu_compat, through ctypes) when it
+   cannot run, e.g. numpy missing: pythonfmu would only print a traceback to stderr. */
+FMI2_Export int lanekeep_report(const char *msg)
+{
+    if (!msg) return -1;
+    snprintf(slave_report, sizeof slave_report, "%s", msg);
+    for (char *p = slave_report; *p; p++)
+        if (*p == '%') *p = ' ';                 /* the text becomes a printf format */
+    return 0;
+}
+
+static int hexval(int c)
+{
+    if (c >= '0' && c <= '9') return c - '0';
+    if (c >= 'a' && c <= 'f') return c - 'a' + 10;
+    if (c >= 'A' && c <= 'F') return c - 'A' + 10;
+    return -1;
+}
+
+/* The folder a file: URI names (file:///p, file:/p, file://localhost/p; %XX decoded) into
+   out, or 0 when it is not such a URI */
+static int uri_path(const char *uri, char *out, size_t n)
+{
+    const char *p;
+    if (!uri || strncmp(uri, "file:", 5)) return 0;
+    p = uri + 5;
+    if (!strncmp(p, "///", 3)) p += 2;
+    else if (!strncmp(p, "//localhost/", 12)) p += 11;
+    else if (p[0] == '/' && p[1] != '/') { /* file:/p */ }
+    else return 0;
+    size_t k = 0;
+    for (; *p; p++) {
+        int c = (unsigned char)*p;
+        if (c == '%') {
+            int hi = hexval(p[1]), lo = hi < 0 ? -1 : hexval(p[2]);
+            if (hi < 0 || lo < 0) return 0;
+            c = hi * 16 + lo;
+            p += 2;
+        }
+        if (c == 0 || k + 1 >= n) return 0;
+        out[k++] = (char)c;
+    }
+    while (k > 1 && out[k - 1] == '/') k--;   /* a trailing slash names the same folder */
+    out[k] = 0;
+    return 1;
+}
+
+static void fail(const fmi2CallbackFunctions *functions, fmi2String instanceName,
+                 const char *msg)
+{
+    if (functions && functions->logger)
+        functions->logger(functions->componentEnvironment, instanceName ? instanceName : "",
+                          fmi2Error, "logStatusError", "%s", msg);
+    else
+        fprintf(stderr, "%s\n", msg);
+}
+
 FMI2_Export fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType,
                                           fmi2String guid, fmi2String resourceLocation,
                                           const fmi2CallbackFunctions *functions,
                                           fmi2Boolean visible, fmi2Boolean loggingOn)
 {
-    if (!ready()) {
-        if (functions && functions->logger)
-            functions->logger(functions->componentEnvironment, instanceName, fmi2Fatal,
-                              "logStatusFatal", "%s", load_error);
-        else
-            fprintf(stderr, "%s\n", load_error);
+    char msg[CFG_LINE + 400];
+    if (!ready()) { fail(functions, instanceName, load_error); return NULL; }
+    if (!functions || !functions->logger || !instanceName || !instanceName[0]) {
+        fail(functions, instanceName, "lanekeep loader: fmi2Instantiate refused: the instance "
+             "name and the logger callback are required (FMI 2.0, 2.1.5)");
         return NULL;
     }
-    if (own_python && start_python() != 0) {
-        if (functions && functions->logger)
-            functions->logger(functions->componentEnvironment, instanceName, fmi2Fatal,
-                              "logStatusFatal", "%s", load_error);
+    if (fmuType != fmi2CoSimulation) {
+        fail(functions, instanceName, "lanekeep loader: fmi2Instantiate refused: this FMU "
+             "implements co-simulation only, not Model Exchange");
         return NULL;
     }
+    if (!guid || (cfg_guid[0] && strcmp(guid, cfg_guid))) {
+        snprintf(msg, sizeof msg, "lanekeep loader: fmi2Instantiate refused: the GUID %.80s is "
+                 "not this FMU's (%.80s)", guid ? guid : "(null)", cfg_guid);
+        fail(functions, instanceName, msg);
+        return NULL;
+    }
+    char given[PATH_MAX], real[PATH_MAX];
+    if (!uri_path(resourceLocation, given, sizeof given) || !realpath(given, real) ||
+        !res_dir[0] || strcmp(real, res_dir)) {
+        snprintf(msg, sizeof msg, "lanekeep loader: fmi2Instantiate refused: the resource "
+                 "location %.300s is not a file: URI of this FMU's resources folder %.300s",
+                 resourceLocation ? resourceLocation : "(null)", res_dir);
+        fail(functions, instanceName, msg);
+        return NULL;
+    }
+    if (own_python && start_python() != 0) { fail(functions, instanceName, load_error); return NULL; }
     lk_comp *w = (lk_comp *)calloc(1, sizeof *w);
-    if (!w) {
-        if (functions && functions->logger)
-            functions->logger(functions->componentEnvironment, instanceName, fmi2Fatal,
-                              "logStatusFatal", "lanekeep loader: out of memory");
-        return NULL;
-    }
-    if (functions) { w->logger = functions->logger; w->env = functions->componentEnvironment; }
-    snprintf(w->name, sizeof w->name, "%s", instanceName ? instanceName : "");
+    if (!w) { fail(functions, instanceName, "lanekeep loader: out of memory"); return NULL; }
+    w->logger = functions->logger;
+    w->env = functions->componentEnvironment;
+    w->logging_on = loggingOn != 0;
+    w->cb = *functions;
+    w->cb.logger = lk_logger;
+    w->cb.componentEnvironment = w;
+    snprintf(w->name, sizeof w->name, "%s", instanceName);
+    char uri[PATH_MAX + 16];
+    snprintf(uri, sizeof uri, "file://%s", res_dir);   /* the form pythonfmu reads */
     pending = NULL;
-    fmi2Component c = p_fmi2Instantiate(instanceName, fmuType, guid, resourceLocation,
-                                        functions, visible, loggingOn);
+    slave_report[0] = 0;
+    fmi2Component c = p_fmi2Instantiate(instanceName, fmuType, guid, uri, &w->cb, visible,
+                                        fmi2True);
     w->sh = pending;
     pending = NULL;
-    if (!c) { free(w); return NULL; }
+    if (!c) {
+        snprintf(msg, sizeof msg, "lanekeep loader: the Python slave could not be created: %s",
+                 slave_report[0] ? slave_report : "pythonfmu gave no reason (its traceback, if "
+                 "any, is on stderr)");
+        fail(functions, instanceName, msg);
+        free(w);
+        return NULL;
+    }
     compensate_findclass_decref();
     w->inner = c;
+    w->state = ST_INSTANTIATED;
     return (fmi2Component)w;
 }
 
@@ -345,6 +531,7 @@ FMI2_Export fmi2Status fmi2Reset(fmi2Component c)
     fmi2Status st = p_fmi2Reset(w->inner);
     w->sh = pending;
     pending = NULL;
+    w->state = st <= fmi2Warning ? ST_INSTANTIATED : ST_ERROR;
     return st;
 }
 
@@ -399,6 +586,7 @@ FMI2_Export fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[
 {
     if (!ready() || !c) return fmi2Error;
     lk_comp *w = (lk_comp *)c;
+    if (wrong_state(w, "fmi2SetReal", ST_INSTANTIATED | ST_INIT | ST_STEP)) return fmi2Error;
     lanekeep_shared *sh = w->sh;
     if (sh) {
         if (bad_call(w, "fmi2SetReal", vr, nvr, value, VT_REAL)) return fmi2Error;
@@ -413,13 +601,49 @@ FMI2_Export fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[
     return refused(w, p_fmi2SetReal(w->inner, vr, nvr, value), fmi2Discard);
 }
 
+/* 0 if every string is non-NULL, at most MAX_STRING bytes and valid UTF-8, else logs why
+   (pythonfmu 0.7 decodes with PyUnicode_FromString: a failure there is fmi2Fatal) */
+#define MAX_STRING 4096
+static int bad_strings(lk_comp *w, const fmi2String value[], size_t n)
+{
+    for (size_t i = 0; i < n; i++) {
+        const unsigned char *p = (const unsigned char *)value[i];
+        const char *why = NULL;
+        if (!p) why = "a NULL string";
+        else if (strnlen((const char *)p, MAX_STRING + 1) > MAX_STRING)
+            why = "a string longer than 4096 bytes";
+        else
+            while (*p && !why) {
+                int len = *p < 0x80 ? 1 : (*p >> 5) == 6 ? 2 : (*p >> 4) == 14 ? 3
+                          : (*p >> 3) == 30 ? 4 : 0;
+                if (!len) { why = "a string that is not UTF-8"; break; }
+                for (int k = 1; k < len; k++)
+                    if ((p[k] & 0xC0) != 0x80) { why = "a string that is not UTF-8"; break; }
+                if (len == 2 && *p < 0xC2) why = "a string that is not UTF-8";
+                p += why ? 0 : len;
+            }
+        if (why) {
+            char msg[160];
+            snprintf(msg, sizeof msg, "fmi2SetString refused: value %u is %s", (unsigned)i, why);
+            say(w, fmi2Error, msg);
+            return 1;
+        }
+    }
+    return 0;
+}
+#define CHECK_STRINGS_fmi2SetString(w, v, n) if (bad_strings(w, v, n)) return fmi2Error;
+#define CHECK_STRINGS_fmi2SetInteger(w, v, n)
+#define CHECK_STRINGS_fmi2SetBoolean(w, v, n)
+
 #define SETTER(name, T, VT)                                                                 \
     FMI2_Export fmi2Status name(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, \
                                 const T value[])                                            \
     {                                                                                       \
         if (!ready() || !c) return fmi2Error;                                               \
         lk_comp *w = (lk_comp *)c;                                                          \
+        if (wrong_state(w, #name, ST_INSTANTIATED | ST_INIT | ST_STEP)) return fmi2Error;   \
         if (bad_call(w, #name, vr, nvr, value, VT)) return fmi2Error;                       \
+        CHECK_STRINGS_##name(w, value, nvr)                                                 \
         return refused(w, p_##name(w->inner, vr, nvr, value), fmi2Discard);                 \
     }
 SETTER(fmi2SetInteger, fmi2Integer, VT_INTEGER)
@@ -432,6 +656,8 @@ SETTER(fmi2SetString, fmi2String, VT_STRING)
     {                                                                                       \
         if (!ready() || !c) return fmi2Error;                                               \
         lk_comp *w = (lk_comp *)c;                                                          \
+        if (wrong_state(w, #name, ST_INIT | ST_STEP | ST_TERMINATED | ST_ERROR))            \
+            return fmi2Error;                                                               \
         if (bad_call(w, #name, vr, nvr, value, VT)) return fmi2Error;                       \
         return p_##name(w->inner, vr, nvr, value);                                          \
     }
@@ -444,62 +670,278 @@ FMI2_Export fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2B
 {
     if (!ready() || !c) return fmi2Error;
     lk_comp *w = (lk_comp *)c;
+    if (wrong_state(w, "fmi2DoStep", ST_STEP)) return fmi2Error;
+    if (!isfinite(t) || !isfinite(h) || !(h > 0.0) || fabs(t) > 1e15 || h > 1e15) {
+        char msg[200];
+        snprintf(msg, sizeof msg, "fmi2DoStep refused: the communication point %g s and step "
+                 "size %g s must be finite, the step > 0", t, h);
+        say(w, fmi2Error, msg);
+        return fmi2Error;
+    }
     fmi2Status st = p_fmi2DoStep(w->inner, t, h, noSet);
-    if (st != fmi2OK) return st;
+    if (st != fmi2OK) return st > fmi2Discard ? fmi2Error : st;
     return refused(w, st, fmi2Warning);
 }
 
-/* ---- plain forwards ----------------------------------------------------------- */
+/* ---- life cycle, states, forwards ------------------------------------------------ */
 
 /* `args` name the component `c`: it is pythonfmu's inside the body */
-#define FWD(ret, name, params, args)                                                         \
+#define FWD(ret, name, allowed, params, args)                                                \
     FMI2_Export ret name params                                                              \
     {                                                                                        \
         if (!ready() || !p_##name || !c) return (ret)fmi2Error;                              \
+        if (wrong_state((lk_comp *)c, #name, allowed)) return (ret)fmi2Error;                \
         c = inner(c);                                                                        \
         return p_##name args;                                                                \
     }
 
-FWD(fmi2Status, fmi2SetDebugLogging,
-    (fmi2Component c, fmi2Boolean on, size_t n, const fmi2String cat[]), (c, on, n, cat))
-FWD(fmi2Status, fmi2SetupExperiment,
-    (fmi2Component c, fmi2Boolean tolDef, fmi2Real tol, fmi2Real t0, fmi2Boolean stopDef,
-     fmi2Real t1), (c, tolDef, tol, t0, stopDef, t1))
-FWD(fmi2Status, fmi2EnterInitializationMode, (fmi2Component c), (c))
-FWD(fmi2Status, fmi2ExitInitializationMode, (fmi2Component c), (c))
-FWD(fmi2Status, fmi2Terminate, (fmi2Component c), (c))
-FWD(fmi2Status, fmi2GetFMUstate, (fmi2Component c, fmi2FMUstate *s), (c, s))
-/* a malformed or foreign state is refused by the slave (flag raised): fmi2Error */
+/* the host's choice is kept here; pythonfmu always logs to lk_logger, which filters */
+FMI2_Export fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean on, size_t n,
+                                           const fmi2String cat[])
+{
+    if (!ready() || !c) return fmi2Error;
+    lk_comp *w = (lk_comp *)c;
+    if (n && !cat) { say(w, fmi2Error, "fmi2SetDebugLogging refused: categories NULL"); return fmi2Error; }
+    for (size_t i = 0; i < n; i++)
+        if (!cat[i]) { say(w, fmi2Error, "fmi2SetDebugLogging refused: a NULL category"); return fmi2Error; }
+    w->logging_on = on != 0;
+    return fmi2OK;
+}
+
+FMI2_Export fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean tolDef, fmi2Real tol,
+                                           fmi2Real t0, fmi2Boolean stopDef, fmi2Real t1)
+{
+    if (!ready() || !c) return fmi2Error;
+    lk_comp *w = (lk_comp *)c;
+    if (wrong_state(w, "fmi2SetupExperiment", ST_INSTANTIATED)) return fmi2Error;
+    if (!isfinite(t0) || fabs(t0) > 1e15 || (stopDef && (!isfinite(t1) || t1 < t0)) ||
+        (tolDef && !(tol > 0.0 && isfinite(tol)))) {
+        say(w, fmi2Error, "fmi2SetupExperiment refused: the start time must be finite, a "
+            "defined stop time finite and not before it, a defined tolerance finite and > 0");
+        return fmi2Error;
+    }
+    return p_fmi2SetupExperiment(w->inner, tolDef, tol, t0, stopDef, t1);
+}
+
+FMI2_Export fmi2Status fmi2EnterInitializationMode(fmi2Component c)
+{
+    if (!ready() || !c) return fmi2Error;
+    lk_comp *w = (lk_comp *)c;
+    if (wrong_state(w, "fmi2EnterInitializationMode", ST_INSTANTIATED)) return fmi2Error;
+    fmi2Status st = p_fmi2EnterInitializationMode(w->inner);
+    if (st <= fmi2Warning) w->state = ST_INIT;
+    return st;
+}
+
+/* a refused initialisation (inconsistent parameters) is fmi2Error, not OK with a log */
+FMI2_Export fmi2Status fmi2ExitInitializationMode(fmi2Component c)
+{
+    if (!ready() || !c) return fmi2Error;
+    lk_comp *w = (lk_comp *)c;
+    if (wrong_state(w, "fmi2ExitInitializationMode", ST_INIT)) return fmi2Error;
+    fmi2Status st = refused(w, p_fmi2ExitInitializationMode(w->inner), fmi2Error);
+    w->state = st <= fmi2Warning ? ST_STEP : ST_ERROR;
+    return st;
+}
+
+FMI2_Export fmi2Status fmi2Terminate(fmi2Component c)
+{
+    if (!ready() || !c) return fmi2Error;
+    lk_comp *w = (lk_comp *)c;
+    if (wrong_state(w, "fmi2Terminate", ST_STEP | ST_ERROR)) return fmi2Error;
+    fmi2Status st = p_fmi2Terminate(w->inner);
+    w->state = ST_TERMINATED;
+    return st;
+}
+
+/* A state handed to the host: pythonfmu's, with the loader's FMI state beside it, so a
+   restore puts both back. A serialised state carries the same in an 8-byte header. */
+#define LK_STATE_MAGIC 0x4c4b5354u               /* "LKST" */
+typedef struct { uint32_t magic; int32_t state; fmi2FMUstate inner; } lk_state;
+static const unsigned char SER_MAGIC[4] = {'L', 'K', 'S', '1'};
+
+static lk_state *own_state(lk_comp *w, const char *fn, fmi2FMUstate s)
+{
+    lk_state *x = (lk_state *)s;
+    if (!x || x->magic != LK_STATE_MAGIC) {
+        char msg[160];
+        snprintf(msg, sizeof msg, "%s refused: %s", fn, x ? "not a state of this FMU" :
+                 "the state is NULL");
+        say(w, fmi2Error, msg);
+        return NULL;
+    }
+    return x;
+}
+
+FMI2_Export fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *s)
+{
+    if (!ready() || !c) return fmi2Error;
+    lk_comp *w = (lk_comp *)c;
+    if (wrong_state(w, "fmi2GetFMUstate", ST_ANY)) return fmi2Error;
+    if (!s) { say(w, fmi2Error, "fmi2GetFMUstate refused: the state pointer is NULL"); return fmi2Error; }
+    lk_state *x = (lk_state *)*s;
+    if (x && x->magic != LK_STATE_MAGIC) {
+        say(w, fmi2Error, "fmi2GetFMUstate refused: *state is neither NULL nor a state of "
+            "this FMU");
+        return fmi2Error;
+    }
+    fmi2FMUstate in = x ? x->inner : NULL;
+    fmi2Status st = p_fmi2GetFMUstate(w->inner, &in);
+    if (st > fmi2Warning) return st;
+    if (!x) {
+        x = (lk_state *)calloc(1, sizeof *x);
+        if (!x) { say(w, fmi2Error, "fmi2GetFMUstate: out of memory"); return fmi2Error; }
+        x->magic = LK_STATE_MAGIC;
+    }
+    x->inner = in;
+    x->state = w->state;
+    *s = x;
+    return st;
+}
+
 FMI2_Export fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate s)
 {
     if (!ready() || !p_fmi2SetFMUstate || !c) return fmi2Error;
     lk_comp *w = (lk_comp *)c;
-    return refused(w, p_fmi2SetFMUstate(w->inner, s), fmi2Error);
+    if (wrong_state(w, "fmi2SetFMUstate", ST_ANY)) return fmi2Error;
+    lk_state *x = own_state(w, "fmi2SetFMUstate", s);
+    if (!x) return fmi2Error;
+    if (!x->inner) {
+        say(w, fmi2Error, "fmi2SetFMUstate refused: the bytes it was deserialised from are not "
+            "a serialised state of this FMU; the state is unchanged");
+        return fmi2Error;
+    }
+    fmi2Status st = refused(w, p_fmi2SetFMUstate(w->inner, x->inner), fmi2Error);
+    if (st <= fmi2Warning) w->state = x->state;
+    return st;
 }
-FWD(fmi2Status, fmi2FreeFMUstate, (fmi2Component c, fmi2FMUstate *s), (c, s))
-FWD(fmi2Status, fmi2SerializedFMUstateSize, (fmi2Component c, fmi2FMUstate s, size_t *n),
-    (c, s, n))
-FWD(fmi2Status, fmi2SerializeFMUstate, (fmi2Component c, fmi2FMUstate s, fmi2Byte b[],
-                                        size_t n), (c, s, b, n))
-FWD(fmi2Status, fmi2DeSerializeFMUstate, (fmi2Component c, const fmi2Byte b[], size_t n,
-                                          fmi2FMUstate *s), (c, b, n, s))
-FWD(fmi2Status, fmi2GetDirectionalDerivative,
-    (fmi2Component c, const fmi2ValueReference u[], size_t nu, const fmi2ValueReference z[],
-     size_t nz, const fmi2Real dv[], fmi2Real dz[]), (c, u, nu, z, nz, dv, dz))
-FWD(fmi2Status, fmi2SetRealInputDerivatives,
-    (fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Integer o[],
-     const fmi2Real v[]), (c, vr, n, o, v))
-FWD(fmi2Status, fmi2GetRealOutputDerivatives,
-    (fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Integer o[],
-     fmi2Real v[]), (c, vr, n, o, v))
-FWD(fmi2Status, fmi2CancelStep, (fmi2Component c), (c))
-FWD(fmi2Status, fmi2GetStatus, (fmi2Component c, const fmi2StatusKind k, fmi2Status *v),
-    (c, k, v))
-FWD(fmi2Status, fmi2GetRealStatus, (fmi2Component c, const fmi2StatusKind k, fmi2Real *v),
-    (c, k, v))
-FWD(fmi2Status, fmi2GetIntegerStatus, (fmi2Component c, const fmi2StatusKind k,
-                                       fmi2Integer *v), (c, k, v))
-FWD(fmi2Status, fmi2GetBooleanStatus, (fmi2Component c, const fmi2StatusKind k,
-                                       fmi2Boolean *v), (c, k, v))
-FWD(fmi2Status, fmi2GetStringStatus, (fmi2Component c, const fmi2StatusKind k, fmi2String *v),
-    (c, k, v))
+
+FMI2_Export fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *s)
+{
+    if (!ready() || !c) return fmi2Error;
+    lk_comp *w = (lk_comp *)c;
+    if (!s) { say(w, fmi2Error, "fmi2FreeFMUstate refused: the state pointer is NULL"); return fmi2Error; }
+    if (!*s) return fmi2OK;                        /* freeing nothing is allowed */
+    lk_state *x = own_state(w, "fmi2FreeFMUstate", *s);
+    if (!x) return fmi2Error;
+    fmi2Status st = x->inner ? p_fmi2FreeFMUstate(w->inner, &x->inner) : fmi2OK;
+    x->magic = 0;
+    free(x);
+    *s = NULL;
+    return st;
+}
+
+FMI2_Export fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate s, size_t *n)
+{
+    if (!ready() || !c) return fmi2Error;
+    lk_comp *w = (lk_comp *)c;
+    if (!n) { say(w, fmi2Error, "fmi2SerializedFMUstateSize refused: size pointer NULL"); return fmi2Error; }
+    lk_state *x = own_state(w, "fmi2SerializedFMUstateSize", s);
+    if (!x) return fmi2Error;
+    if (!x->inner) { say(w, fmi2Error, "fmi2SerializedFMUstateSize refused: a foreign state"); return fmi2Error; }
+    size_t k = 0;
+    fmi2Status st = p_fmi2SerializedFMUstateSize(w->inner, x->inner, &k);
+    if (st <= fmi2Warning) *n = k + 8;
+    return st;
+}
+
+/* only the state's own bytes are written (pythonfmu 0.7 copies `n` bytes from a buffer of
+   the state's size: an over-read when the host's buffer is larger, as FMI allows) */
+FMI2_Export fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate s, fmi2Byte b[],
+                                             size_t n)
+{
+    if (!ready() || !c) return fmi2Error;
+    lk_comp *w = (lk_comp *)c;
+    lk_state *x = own_state(w, "fmi2SerializeFMUstate", s);
+    if (!x) return fmi2Error;
+    if (!x->inner) { say(w, fmi2Error, "fmi2SerializeFMUstate refused: a foreign state"); return fmi2Error; }
+    size_t k = 0;
+    if (!b) { say(w, fmi2Error, "fmi2SerializeFMUstate refused: the buffer is NULL"); return fmi2Error; }
+    fmi2Status st = p_fmi2SerializedFMUstateSize(w->inner, x->inner, &k);
+    if (st > fmi2Warning) return st;
+    if (n < k + 8) {
+        say(w, fmi2Error, "fmi2SerializeFMUstate refused: the buffer is smaller than "
+            "fmi2SerializedFMUstateSize");
+        return fmi2Error;
+    }
+    memcpy(b, SER_MAGIC, 4);
+    int32_t fs = x->state;
+    memcpy(b + 4, &fs, 4);
+    return p_fmi2SerializeFMUstate(w->inner, x->inner, b + 8, k);
+}
+
+FMI2_Export fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte b[], size_t n,
+                                               fmi2FMUstate *s)
+{
+    if (!ready() || !c) return fmi2Error;
+    lk_comp *w = (lk_comp *)c;
+    int32_t fs = 0;
+    if (!b || !s) {
+        say(w, fmi2Error, "fmi2DeSerializeFMUstate refused: a NULL buffer or state pointer");
+        return fmi2Error;
+    }
+    if (n < 8 || memcmp(b, SER_MAGIC, 4) ||
+        (memcpy(&fs, b + 4, 4), fs != ST_INSTANTIATED && fs != ST_INIT && fs != ST_STEP &&
+         fs != ST_TERMINATED && fs != ST_ERROR)) {
+        /* only read here: a state fmi2SetFMUstate refuses (and fmi2FreeFMUstate frees) */
+        lk_state *f = (lk_state *)calloc(1, sizeof *f);
+        if (!f) { say(w, fmi2Error, "fmi2DeSerializeFMUstate: out of memory"); return fmi2Error; }
+        f->magic = LK_STATE_MAGIC;
+        *s = f;
+        return fmi2OK;
+    }
+    lk_state *x = (lk_state *)calloc(1, sizeof *x);
+    if (!x) { say(w, fmi2Error, "fmi2DeSerializeFMUstate: out of memory"); return fmi2Error; }
+    fmi2Status st = p_fmi2DeSerializeFMUstate(w->inner, b + 8, n - 8, &x->inner);
+    if (st > fmi2Warning || !x->inner) { free(x); return st > fmi2Warning ? st : fmi2Error; }
+    x->magic = LK_STATE_MAGIC;
+    x->state = fs;
+    *s = x;
+    return st;
+}
+
+/* not provided (modelDescription: providesDirectionalDerivative false, no input
+   derivatives, maxOutputDerivativeOrder 0) */
+static fmi2Status unsupported(fmi2Component c, const char *msg)
+{
+    if (c) say((lk_comp *)c, fmi2Error, msg);
+    return fmi2Error;
+}
+FMI2_Export fmi2Status fmi2GetDirectionalDerivative(
+    fmi2Component c, const fmi2ValueReference u[], size_t nu, const fmi2ValueReference z[],
+    size_t nz, const fmi2Real dv[], fmi2Real dz[])
+{
+    (void)u; (void)nu; (void)z; (void)nz; (void)dv; (void)dz;
+    return unsupported(c, "fmi2GetDirectionalDerivative refused: not provided by this FMU");
+}
+FMI2_Export fmi2Status fmi2SetRealInputDerivatives(
+    fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Integer o[],
+    const fmi2Real v[])
+{
+    (void)vr; (void)n; (void)o; (void)v;
+    return unsupported(c, "fmi2SetRealInputDerivatives refused: not provided by this FMU");
+}
+FMI2_Export fmi2Status fmi2GetRealOutputDerivatives(
+    fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Integer o[],
+    fmi2Real v[])
+{
+    (void)vr; (void)n; (void)o; (void)v;
+    return unsupported(c, "fmi2GetRealOutputDerivatives refused: not provided by this FMU");
+}
+
+FWD(fmi2Status, fmi2CancelStep, ST_STEP, (fmi2Component c), (c))
+#define STATUS_FWD(name, T)                                                                  \
+    FMI2_Export fmi2Status name(fmi2Component c, const fmi2StatusKind k, T *v)               \
+    {                                                                                        \
+        if (!ready() || !p_##name || !c) return fmi2Error;                                   \
+        if (wrong_state((lk_comp *)c, #name, ST_STEP | ST_TERMINATED | ST_ERROR))            \
+            return fmi2Error;                                                                \
+        if (!v) { say((lk_comp *)c, fmi2Error, #name " refused: value pointer NULL");        \
+                  return fmi2Error; }                                                        \
+        return p_##name(inner(c), k, v);                                                     \
+    }
+STATUS_FWD(fmi2GetStatus, fmi2Status)
+STATUS_FWD(fmi2GetRealStatus, fmi2Real)
+STATUS_FWD(fmi2GetIntegerStatus, fmi2Integer)
+STATUS_FWD(fmi2GetBooleanStatus, fmi2Boolean)
+STATUS_FWD(fmi2GetStringStatus, fmi2String)
