@@ -31,6 +31,7 @@ from pathlib import Path
 import pandas as pd
 
 from lanekeep.errors import ArchiveError, CosimError, Interrupted, check_time, one_line
+from lanekeep.fmi._pythonfmu_compat import unescape_log
 from lanekeep.sim.loop import COLUMNS
 from lanekeep.system.archive import check_fmu, safe_extract
 from lanekeep.system.fmu_checks import check_extracted_binary
@@ -103,7 +104,7 @@ class FMUInstance:
 
         def logger(env, instance, status, category, message):
             text = message.decode("utf-8", "replace") if isinstance(message, bytes) else message
-            text = str(text).replace("%%", "%")      # the slaves escape % for printf hosts
+            text = unescape_log(str(text))           # the slaves escape % for printf hosts
             self.messages.append((int(status), text))
             out.log(logging.INFO if status == 0 else logging.WARNING if status == 1
                     else logging.ERROR, text)
