@@ -107,6 +107,7 @@ int main(int argc, char **argv)
     for (int k = 0; k <= steps; k++) {
         double t = k * dt;
         for (int to = 0; to < 2; to++) {            /* inputs of slot `to`, then its step */
+            if (!f[to].c) continue;                 /* a configuration with one FMU */
             for (int i = 0; i < nlink; i++) {
                 if (link[i][2] != to) continue;
                 fmi2ValueReference a = (fmi2ValueReference)link[i][1];
@@ -133,6 +134,7 @@ int main(int argc, char **argv)
         }
     }
     for (int s = 0; s < 2; s++) {
+        if (!f[s].c) continue;
         f[s].terminate(f[s].c);
         f[s].free_(f[s].c);
     }

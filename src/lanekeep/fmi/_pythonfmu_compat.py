@@ -153,17 +153,18 @@ def preflight(resources: str | os.PathLike, model_identifier: str) -> None:
     cfg = _cfg(resources)
     if embedded():
         sys.path[:] = list(dict.fromkeys(allowed_path(cfg, resources)))
+        searched = os.environ.get("LANEKEEP_PYTHONPATH") or cfg.get("path", "")
     else:
         extra = [p for p in os.environ.get("LANEKEEP_PYTHONPATH", "").split(":") if p]
         sys.path.extend(p for p in extra if p not in sys.path)
+        searched = ":".join(p for p in sys.path if p) or "an empty sys.path"
     problems = []
     for name in ("numpy", "scipy"):
         try:
             mod = __import__(name)
         except ImportError as exc:
-            where = ":".join(p for p in sys.path if "site-packages" in p) or "no site-packages"
             problems.append(f"{name} cannot be imported ({exc.__class__.__name__}: {exc}); "
-                            f"searched {where}; set LANEKEEP_PYTHONPATH to a site-packages "
+                            f"searched {searched or 'no site-packages'}; set LANEKEEP_PYTHONPATH to a site-packages "
                             f"with {name} {cfg.get(name, '')}".rstrip())
             continue
         want = cfg.get(name)

@@ -118,6 +118,9 @@ static void lk_logger(fmi2ComponentEnvironment env, fmi2String name, fmi2Status 
     lk_comp *w = (lk_comp *)env;
     if (!w || !w->logger || !msg) return;
     if (st == fmi2OK && !w->logging_on) return;
+    /* pythonfmu reports a failed slave construction as "Fatal": the loader returns NULL
+       (an error the host can handle), so the message says fmi2Error */
+    if (st == fmi2Fatal) st = fmi2Error;
     w->logger(w->env, name ? name : w->name, st, cat ? cat : "logAll", msg);
 }
 
@@ -211,6 +214,24 @@ static void override(char *dst, size_t n, const char *env)
     if (v && *v) snprintf(dst, n, "%s", v);
 }
 
+/*
+ * pythonfmu 0.7 keeps its interpreter state in a static std::shared_ptr (pyState) and
+ * also resets it from finalizePythonInterpreter, a destructor run by _dl_fini. At exit
+ * the shared_ptr's own static destructor runs first (__run_exit_handlers) and frees the
+ * state without clearing the pointer; finalizePythonInterpreter then decrements and
+ * destroys it a second time: a double free, found as an abort in libgfortran's
+ * close_units (the next free in _dl_fini) with the controller alone in a C host.
+ * Calling finalizePythonInterpreter ourselves from a handler registered after
+ * pythonfmu's library is loaded (so it runs before that static destructor) clears the
+ * pointer once, properly; both later calls then see NULL.
+ */
+static void (*p_finalize_pythonfmu)(void) = NULL;
+static void release_pythonfmu_state(void)
+{
+    if (p_finalize_pythonfmu) p_finalize_pythonfmu();
+    p_finalize_pythonfmu = NULL;
+}
+
 static void load(void)
 {
     Dl_info info;
@@ -269,7 +290,10 @@ static void load(void)
     if (!p_fmi2Instantiate || !p_fmi2DoStep || !p_fmi2GetInteger) {
         snprintf(load_error, sizeof load_error, "lanekeep loader: %s lacks fmi2 functions", lib);
         impl = NULL;
+        return;
     }
+    *(void **)(&p_finalize_pythonfmu) = dlsym(impl, "finalizePythonInterpreter");
+    if (p_finalize_pythonfmu) atexit(release_pythonfmu_state);
 }
 
 static int ready(void)
@@ -447,12 +471,21 @@ static int uri_path(const char *uri, char *out, size_t n)
     return 1;
 }
 
+/* A refusal of fmi2Instantiate, always logged. The text is the format, with '%' escaped
+   (pythonfmu's convention: a Python host receives the format alone). */
 static void fail(const fmi2CallbackFunctions *functions, fmi2String instanceName,
                  const char *msg)
 {
+    char text[2 * (CFG_LINE + 400)];
+    size_t k = 0;
+    for (const char *p = msg; *p && k + 2 < sizeof text; p++) {
+        if (*p == '%') text[k++] = '%';
+        text[k++] = *p;
+    }
+    text[k] = 0;
     if (functions && functions->logger)
         functions->logger(functions->componentEnvironment, instanceName ? instanceName : "",
-                          fmi2Error, "logStatusError", "%s", msg);
+                          fmi2Error, "logStatusError", text);
     else
         fprintf(stderr, "%s\n", msg);
 }
