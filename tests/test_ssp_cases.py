@@ -128,3 +128,13 @@ def test_ssd_runs_in_libcosim_and_the_orchestrator(ssp_package, tmp_path, ssd):
                       algorithm="jacobi")
     # same FMUs, same calls in the same order (libcosim observes after each step): exact
     np.testing.assert_array_equal(lc, jac["true_e_y"].to_numpy()[1:n + 1])
+
+
+def test_import_guide_says_what_a_host_needs():
+    """IMPORTING.md: numpy and scipy (not python-control), both kinds of host, one SSD per
+    case."""
+    from lanekeep.study.export import GUIDE
+    text = GUIDE.format(sets="a, b", first="preview", python="3.11", numpy="2.0", scipy="1.1")
+    assert "control installed" not in text and "python-control is not used" in text
+    assert "In a Python host" in text and "In a host that is not Python" in text
+    assert "LANEKEEP_PYTHONHOME" in text and "pd_barrier.ssd" in text

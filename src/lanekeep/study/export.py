@@ -17,13 +17,32 @@ Files: `LaneKeepingController.fmu` and `BicyclePlant.fmu` (FMI 2.0 co-simulation
 {sets}), `ssp/` (the same SSD and SSV files unpacked), `reference/` (each FMU's input
 and expected output, FMI cross-check layout, and its readme).
 
-The FMUs embed Python: the machine needs the Python they were built with, or another
-CPython >= 3.10 with numpy, scipy and control installed. In a host that is not Python,
-the FMU's loader starts the interpreter recorded in `resources/lanekeep_python.cfg`;
-point it elsewhere with `LANEKEEP_LIBPYTHON`, `LANEKEEP_PYTHONHOME` and
-`LANEKEEP_PYTHONPATH`. Binaries: linux64 (with the loader), win64 (pythonfmu's own).
-Use a communication step of 0.04 s (or a multiple): the controller samples at
-`dt = 0.04` s and refuses other steps.
+The package holds one SSD per case. `SystemStructure.ssd` (what an importer runs by
+default) is the `{first}` controller on the paper's road; every other case has its own
+SSD at the package root (`pd.ssd`, `pd_barrier.ssd`, ..., `open_road.ssd`,
+`test_track.ssd`), each binding exactly one parameter set per component, so SSP 1.0's
+rule (all bindings of a component apply, in order, later ones win) gives that case.
+
+The FMUs embed Python. They need CPython {python} with numpy {numpy} and scipy {scipy}
+(the same major versions); nothing else (python-control is not used by the FMUs).
+
+* **In a host that is not Python** (Simulink, OMSimulator, libcosim, a C program) the
+  FMU's loader starts the interpreter recorded in `resources/lanekeep_python.cfg`:
+  `libpython` (override: `LANEKEEP_LIBPYTHON`), its prefix `home`
+  (`LANEKEEP_PYTHONHOME`; checked before the interpreter starts: a home without the
+  standard library of that libpython's version is an fmi2Error, never a host exit) and
+  the site-packages `path` (`LANEKEEP_PYTHONPATH`). Only those site-packages are on
+  `sys.path` (no user or system site-packages). If numpy or scipy is missing there, or
+  of another major version, `fmi2Instantiate` returns NULL and logs why (with
+  `loggingOn` false too).
+* **In a Python host** (FMPy, or libcosimpy in Python) the FMU uses the host's
+  interpreter and its `sys.path`; `LANEKEEP_PYTHONPATH`, if set, is appended. The host
+  process must be able to import numpy and scipy; if it cannot, `fmi2Instantiate`
+  returns NULL with an error naming the missing module and the paths searched.
+
+Binaries: linux64 (with the loader), win64 (pythonfmu's own). Co-simulation only (Model
+Exchange is refused). Use a communication step of 0.04 s (or a multiple): the
+controller samples at `dt = 0.04` s and refuses other steps.
 
 ## Simulink (FMU Import block)
 
@@ -65,9 +84,11 @@ ex = CosimExecution.from_ssp_file("LaneKeeping.ssp", step_size=40_000_000)  # ns
 obs = CosimObserver.create_last_value(); ex.add_observer(obs)
 ex.simulate_until(int(20e9))
 ```
-libcosim applies each component's first parameter binding (here `{first}` and
-`paper_road`); to run another case, reorder the bindings in the SSD (`lanekeep
-export --default-set NAME` writes the package that way). Its fixed-step algorithm is
+libcosim runs `SystemStructure.ssd` (here `{first}` on `paper_road`). To run another
+case, unpack the package, copy that case's SSD (e.g. `pd_barrier.ssd`) over
+`SystemStructure.ssd` and give libcosim the folder, or write the package with it as the
+default (`lanekeep export --default-set NAME`). Its fixed-step
+algorithm is
 Jacobi: `delta` reaches the plant one step later than with lanekeep's orchestrator
 (`lanekeep simulate --algorithm jacobi` reproduces libcosim's run exactly).
 
@@ -104,7 +125,13 @@ def export(out: Path, project_root: Path, default_set: str = "preview") -> list[
             files.append(Path(shutil.copy2(f, ref / f.name)))
         files.append(Path(shutil.copy2(folder / "readme.md", ref / f"{folder.name}.readme.md")))
     guide = out / "IMPORTING.md"
+    import sys
+
+    import numpy
+    import scipy
     guide.write_text(GUIDE.format(sets=", ".join(list(CONTROLLER_SETS) + list(PLANT_SETS)),
-                                  first=default_set))
+                                  first=default_set,
+                                  python=f"{sys.version_info[0]}.{sys.version_info[1]}",
+                                  numpy=numpy.__version__, scipy=scipy.__version__))
     files.append(guide)
     return files
