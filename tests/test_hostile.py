@@ -411,3 +411,35 @@ def test_report_refuses_before_writing(tmp_path, watch_tmp, capsys, kind):
 def test_kinds_are_at_least_forty():
     kinds = (len(SSP_KINDS) + len(FMU_KINDS) + len(BAD_VALUES) + len(BAD_TIMES) + 5)
     assert kinds >= 40, kinds
+
+
+def test_ctrl_c_during_a_run_ends_cleanly(world, tmp_path):
+    """SIGINT while the FMUs step: deferred out of the FMI calls, the run stops at the
+    next communication point, what was computed is written, exit 130, no fmi2Fatal, no
+    crash (it reached the slave's doStep as KeyboardInterrupt: fmi2Fatal, then SIGSEGV)."""
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    out = tmp_path / "out"
+    proc = subprocess.Popen([sys.executable, "-m", "lanekeep.cli", "simulate", str(world["ssp"]),
+                             "--parameter-set", "pd", "--stop-time", "2000", "--out", str(out)],
+                            stderr=subprocess.PIPE, stdout=subprocess.PIPE, cwd=tmp_path)
+    seen = b""
+    deadline = time.monotonic() + 120
+    while b"co-simulation" not in seen and time.monotonic() < deadline:
+        ch = proc.stderr.read(1)            # tqdm's bar appears once the loop runs
+        if not ch:
+            break
+        seen += ch
+    assert b"co-simulation" in seen, seen
+    time.sleep(1.0)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    err = (seen + err).decode(errors="replace")
+    assert proc.returncode == 130, err[-2000:]
+    assert "Traceback" not in err and "Fatal" not in err and "fatal" not in err, err[-2000:]
+    assert "lanekeep: interrupted" in err
+    partial = pd.read_csv(out / "pd.partial.csv")
+    assert 1 < len(partial) < 50_001 and partial["time"].is_monotonic_increasing

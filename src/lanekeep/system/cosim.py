@@ -310,12 +310,16 @@ class CoSimulation:
             raise CosimError(f"start_time must be finite, got {start_time!r}")
         if connections is not None:
             check_connections(connections)
-        self.ctrl = FMUInstance(Path(controller), "controller")
-        try:
-            self.plant = FMUInstance(Path(plant), "plant")
-        except Exception:
-            self.ctrl.close()
-            raise
+        with deferred_sigint() as ctrl_c:     # no Ctrl-C inside the FMUs' construction
+            self.ctrl = FMUInstance(Path(controller), "controller")
+            try:
+                self.plant = FMUInstance(Path(plant), "plant")
+            except BaseException:
+                self.ctrl.close()
+                raise
+        if ctrl_c.pending:
+            self.close()
+            raise Interrupted("interrupted while the FMUs were instantiated")
         try:
             self.connections = connections or self.default_connections()
             self._into = {}
