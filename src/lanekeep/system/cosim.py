@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import logging
 import math
+import os
 import shutil
 import tempfile
 from collections.abc import Iterable, Mapping
@@ -70,12 +71,15 @@ class FMUInstance:
             ident = self.md.coSimulation.modelIdentifier
             check_extracted_binary(Path(self._dir), ident)
             self.vars = {v.name: v for v in self.md.modelVariables}
+            cwd = os.getcwd()
             try:
                 self.slave = FMU2Slave(guid=self.md.guid, unzipDirectory=self._dir,
                                        modelIdentifier=ident, instanceName=self.name)
             except Exception as exc:   # noqa: BLE001 - OSError of dlopen, a missing symbol
                 raise ArchiveError(f"{self.path.name}: its binary cannot be loaded "
                                    f"({type(exc).__name__}: {one_line(exc)[:200]})") from None
+            finally:
+                os.chdir(cwd)          # FMPy leaves the binary's folder as cwd on a failure
             try:
                 self.slave.instantiate(loggingOn=True, callbacks=self._callbacks())
             except Exception as exc:   # noqa: BLE001 - FMICallException: NULL instance
