@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import ctypes as C
 import os
-import shutil
 import subprocess
 import sys
 import zipfile
@@ -17,42 +16,19 @@ from pathlib import Path
 
 import pytest
 from fmpy import read_model_description
-from fmu_helpers import ROOT
 
 import fmi_fuzz as FZ
-from lanekeep.errors import CosimError
-from lanekeep.fmi.build import fmi_headers
+from test_fmi_fuzz import extracted  # noqa: F401 - the FMUs extracted (fixture)
+from test_native_host import host  # noqa: F401 - the C host, compiled (fixture)
 
-HOST_SRC = ROOT / "tests" / "native" / "fmi_host.c"
+from lanekeep.errors import CosimError
 CLEAN = {"PATH": "/usr/bin:/bin"}          # no PYTHONPATH, PYTHONHOME or LD_PRELOAD
 
 
-@pytest.fixture(scope="module")
-def host(tmp_path_factory):
-    cc = shutil.which("cc") or shutil.which("gcc")
-    if cc is None:
-        pytest.fail("no C compiler: the native-host tests need cc (the FMU build needs it too)")
-    exe = tmp_path_factory.mktemp("host1") / "fmi_host"
-    subprocess.run([cc, "-std=c11", "-O2", "-Wall", "-Werror", "-I", str(fmi_headers()), "-o",
-                    str(exe), str(HOST_SRC), "-ldl"], check=True)
-    return exe
-
-
-@pytest.fixture(scope="module")
-def unpacked(fmus, tmp_path_factory):
-    out = {}
-    for key, path in fmus.items():
-        d = tmp_path_factory.mktemp(f"flavor_{key}")
-        with zipfile.ZipFile(path) as z:
-            z.extractall(d)
-        out[key] = d
-    return out
-
-
-def controller_alone(fmus, unpacked, work: Path) -> Path:
+def controller_alone(fmus, extracted, work: Path) -> Path:
     md = read_model_description(str(fmus["controller"]))
     cfg = work / "alone.cfg"
-    cfg.write_text(f"fmu 0 {unpacked['controller']} {md.coSimulation.modelIdentifier} "
+    cfg.write_text(f"fmu 0 {extracted['controller']} {md.coSimulation.modelIdentifier} "
                    f"{md.guid}\n")
     return cfg
 
@@ -62,21 +38,21 @@ def run_host(host, cfg, env, steps="5"):
                           text=True, timeout=300)
 
 
-def test_controller_alone_in_a_c_host_exits_0(fmus, unpacked, host, tmp_path):
+def test_controller_alone_in_a_c_host_exits_0(fmus, extracted, host, tmp_path):
     """It aborted at exit: pythonfmu 0.7 freed its interpreter state twice (the static
     shared_ptr's destructor, then finalizePythonInterpreter), seen in libgfortran's
     close_units during _dl_fini. Three runs: the abort depended on the heap layout."""
-    cfg = controller_alone(fmus, unpacked, tmp_path)
+    cfg = controller_alone(fmus, extracted, tmp_path)
     for _ in range(3):
         res = run_host(host, cfg, CLEAN)
         assert res.returncode == 0, res.stderr[-2000:]
 
 
-def test_numpy_missing_is_logged_with_logging_off(fmus, unpacked, host, tmp_path):
+def test_numpy_missing_is_logged_with_logging_off(fmus, extracted, host, tmp_path):
     """Only the configured site-packages are on sys.path in a C host: pointed at an empty
     folder, numpy is missing; the reason is logged (loggingOn is false) and
     fmi2Instantiate returns NULL, no crash."""
-    cfg = controller_alone(fmus, unpacked, tmp_path)
+    cfg = controller_alone(fmus, extracted, tmp_path)
     empty = tmp_path / "empty_site"
     empty.mkdir()
     res = run_host(host, cfg, dict(CLEAN, LANEKEEP_PYTHONPATH=str(empty)))
@@ -85,15 +61,15 @@ def test_numpy_missing_is_logged_with_logging_off(fmus, unpacked, host, tmp_path
     assert str(empty) in res.stderr and "LANEKEEP_PYTHONPATH" in res.stderr
 
 
-def test_wrong_python_home_is_an_error_not_a_host_exit(fmus, unpacked, host, tmp_path):
-    cfg = controller_alone(fmus, unpacked, tmp_path)
+def test_wrong_python_home_is_an_error_not_a_host_exit(fmus, extracted, host, tmp_path):
+    cfg = controller_alone(fmus, extracted, tmp_path)
     res = run_host(host, cfg, dict(CLEAN, LANEKEEP_PYTHONHOME=str(tmp_path)))
     assert res.returncode == 4, res.stderr[-2000:]        # the host ran on and reported
     assert "has no standard library of Python" in res.stderr, res.stderr[-2000:]
     assert "instantiate LaneKeepingController failed" in res.stderr
 
 
-def test_only_libpython_of_another_version_is_an_error(fmus, unpacked, host, tmp_path):
+def test_only_libpython_of_another_version_is_an_error(fmus, extracted, host, tmp_path):
     """LANEKEEP_LIBPYTHON alone, naming another Python: the recorded home is not that
     Python's, which is said before the interpreter starts (it ended the host in
     init_fs_encoding)."""
@@ -102,13 +78,13 @@ def test_only_libpython_of_another_version_is_an_error(fmus, unpacked, host, tmp
               if f"libpython{here}." not in p.name] if Path("/root/.pyenv").is_dir() else []
     if not others:
         pytest.skip("no libpython of another version on this machine")
-    cfg = controller_alone(fmus, unpacked, tmp_path)
+    cfg = controller_alone(fmus, extracted, tmp_path)
     res = run_host(host, cfg, dict(CLEAN, LANEKEEP_LIBPYTHON=str(others[0])))
     assert res.returncode == 4, res.stderr[-2000:]
     assert "has no standard library of Python" in res.stderr, res.stderr[-2000:]
 
 
-def test_python_host_without_numpy_names_what_is_missing(unpacked, tmp_path):
+def test_python_host_without_numpy_names_what_is_missing(extracted, tmp_path):
     """A Python host whose sys.path has no site-packages (python -S -I): the slave cannot
     import numpy; fmi2Instantiate returns NULL with an error that says so, although
     loggingOn is false."""
@@ -118,7 +94,7 @@ def test_python_host_without_numpy_names_what_is_missing(unpacked, tmp_path):
         f"sys.path.insert(0, {str(Path(__file__).parent)!r})\n"
         "import fmi_fuzz as F\n"
         "from pathlib import Path\n"
-        f"f = F.FMU(Path({str(unpacked['controller'])!r}))\n"
+        f"f = F.FMU(Path({str(extracted['controller'])!r}))\n"
         "c = f.lib.fmi2Instantiate(b'x', 1, f.guid, f.uri, C.byref(F.CB), 0, 0)\n"
         "print('NULL' if not c else 'instance')\n"
         "for st, m in F.MESSAGES: print(st, m.decode())\n"
@@ -134,8 +110,8 @@ def test_python_host_without_numpy_names_what_is_missing(unpacked, tmp_path):
 
 # ---------------------------------------------------------------- in this process (ctypes)
 @pytest.fixture(scope="module")
-def ctl(unpacked):
-    return FZ.FMU(unpacked["controller"])
+def ctl(extracted):
+    return FZ.FMU(extracted["controller"])
 
 
 def _instantiate(f, uri=None, kind=1, guid=None):
@@ -250,8 +226,8 @@ def test_plant_clamps_an_absurd_steering_angle(fmus):
 
 
 @pytest.mark.parametrize("value", [b"\xff\xfe", b"a" * 5000])
-def test_bad_strings_are_refused_before_python(unpacked, value):
-    plant = FZ.FMU(unpacked["plant"])
+def test_bad_strings_are_refused_before_python(extracted, value):
+    plant = FZ.FMU(extracted["plant"])
     c = _instantiate(plant)
     assert c
     try:
@@ -263,8 +239,8 @@ def test_bad_strings_are_refused_before_python(unpacked, value):
         plant.lib.fmi2FreeInstance(c)
 
 
-def test_long_string_within_the_c_limit_is_a_discard(unpacked):
-    plant = FZ.FMU(unpacked["plant"])
+def test_long_string_within_the_c_limit_is_a_discard(extracted):
+    plant = FZ.FMU(extracted["plant"])
     c = _instantiate(plant)
     try:
         vr = next(v["vr"] for v in plant.vars if v["name"] == "road_table")

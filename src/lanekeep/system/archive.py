@@ -8,6 +8,12 @@ Everything from outside is treated as hostile until checked:
   writes only below the destination folder, which it removes again if it refuses.
 * :func:`parse_xml` refuses a document that carries a DTD (so no entity can be
   declared, expanded or fetched), reads nothing from the network, and bounds size.
+* bombs are bounded per entry (size, and ratio above :data:`RATIO_FLOOR`) and in total
+  (size, and ratio: many small entries); encrypted entries, unknown methods, names too
+  long or too deep are refused before extraction, and every read-time failure of the
+  zip module (bad CRC, corrupt data, lying sizes, header mismatches) is an ArchiveError;
+* :func:`check_fmu` also checks the modelDescription and the binary before anything is
+  loaded (:mod:`lanekeep.system.fmu_checks`).
 """
 
 from __future__ import annotations
@@ -104,16 +110,22 @@ def read_member(zf: zipfile.ZipFile, info: zipfile.ZipInfo | str, what: str,
     return data
 
 
+def open_zip(path: Path, kind: str) -> zipfile.ZipFile:
+    """``path`` opened as a zip, or ArchiveError naming it (missing, unreadable)."""
+    path = Path(path)
+    try:
+        return zipfile.ZipFile(path)
+    except FileNotFoundError:
+        raise ArchiveError(f"{path}: no such file") from None
+    except ZIP_READ_ERRORS as exc:
+        raise ArchiveError(f"{path.name}: not a readable {kind} ({type(exc).__name__})") from None
+
+
 def safe_extract(archive: Path, dest: Path) -> Path:
     """Extract ``archive`` into the new folder ``dest`` after :func:`check_members`."""
     archive, dest = Path(archive), Path(dest)
     what = archive.name
-    try:
-        zf = zipfile.ZipFile(archive)
-    except FileNotFoundError:
-        raise ArchiveError(f"{archive}: no such file") from None
-    except ZIP_READ_ERRORS as exc:
-        raise ArchiveError(f"{what}: not a readable zip archive ({type(exc).__name__})") from None
+    zf = open_zip(archive, "zip archive")
     with zf:
         infos = check_members(zf, what)
         dest.mkdir(parents=True, exist_ok=False)
@@ -185,12 +197,7 @@ def parse_xml(data: bytes, what: str) -> etree._Element:
 def check_fmu(path: Path) -> etree._Element:
     """Check an FMU archive's members and its modelDescription.xml; return the XML root."""
     path = Path(path)
-    try:
-        zf = zipfile.ZipFile(path)
-    except FileNotFoundError:
-        raise ArchiveError(f"{path}: no such FMU") from None
-    except ZIP_READ_ERRORS as exc:
-        raise ArchiveError(f"{path.name}: not a readable FMU ({type(exc).__name__})") from None
+    zf = open_zip(path, "FMU")
     with zf:
         infos = check_members(zf, path.name)
         names = {i.filename: i for i in infos}
