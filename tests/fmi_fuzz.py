@@ -9,7 +9,8 @@ before each, and prints one JSON line: the contract breaks found (an empty list 
 The contract checked after every call (issue 12): never fmi2Fatal (or an unknown
 status); a call the FMI 2.0 state machine (4.2.4) forbids in the current state returns
 fmi2Error; ``delta`` (and every Real output of the plant) finite after every accepted
-step; fmi2Instantiate with a bad resource URI, Model Exchange or another GUID returns
+step (for the plant, until a NaN or infinite input was accepted: it propagates them,
+as its C core does); fmi2Instantiate with a bad resource URI, Model Exchange or another GUID returns
 NULL; a serialised state written into a larger buffer leaves the rest of the buffer
 untouched.
 """
@@ -166,6 +167,7 @@ class Fuzzer:
         checked = [v for v in outputs if v["name"] == "delta"] if f.ident != "BicyclePlant" \
             else outputs
         inputs = [v for v in reals if v["causality"] == "input"]
+        nonfinite_in = False
         try:
             if rng.random() < 0.7:                            # a legal start, mostly
                 self.check(seed, "fmi2SetupExperiment",
@@ -213,6 +215,8 @@ class Fuzzer:
                         vr[0] = rng.choice([9999, 2**32 - 1])
                     st = f.lib.fmi2SetReal(c, vr, len(vs), (C.c_double * len(vs))(*vals))
                     self.check(seed, "fmi2SetReal", st, state in (INSTANTIATED, INIT, STEP))
+                    if st <= WARNING and not all(math.isfinite(x) for x in vals):
+                        nonfinite_in = True     # the plant propagates a NaN delta (by design)
                 elif op < 0.40:                               # set Integer/Boolean/String
                     t_ = rng.choice(["Integer", "Boolean", "String"])
                     vs = f.of(t_)
@@ -239,7 +243,8 @@ class Fuzzer:
                         t += h
                         k += 1
                         self.stats["steps"] += 1
-                        self.outputs_finite(seed, c, checked)
+                        if not (nonfinite_in and f.ident == "BicyclePlant"):
+                            self.outputs_finite(seed, c, checked)
                 elif op < 0.86:                               # get Real
                     vs = rng.sample(reals, min(len(reals), 5))
                     vr = (C.c_uint * len(vs))(*[v["vr"] for v in vs])

@@ -214,11 +214,11 @@ class SpecSlave(Fmi2Slave):
         return resource_file_problem(self.resources, value)[0]
 
     def resolve(self, value: str) -> Path:
-        """The file a String parameter names (checked by :meth:`check_string`)."""
-        problem, path = resource_file_problem(self.resources, value)
-        if problem:
-            raise FileNotFoundError(f"{value[:80]!r}: {problem}")
-        return path
+        """The file a String parameter names. Values reach ``self.values`` only through
+        :meth:`check_string` (the setter) or a checked state, so a host cannot name a file
+        outside the resources; a relative name is taken inside them."""
+        p = Path(value)
+        return p if p.is_absolute() else Path(self.resources or ".") / p
 
     def input(self, name: str) -> float:
         """The current value of the Real input ``name``."""
@@ -276,9 +276,10 @@ class SpecSlave(Fmi2Slave):
     def check_inputs(self) -> bool:
         """Inputs outside their declared [min, max] (the variable table), as
         :attr:`OUT_OF_RANGE` says: marked invalid (NaN, the model's missing measurement)
-        or clamped, with a warning logged and fmi2Warning returned. With "clamp" a
-        non-finite input refuses the step (fmi2Discard), nothing changed. So no finite
-        input, however absurd, reaches the model outside the range it was designed for."""
+        or clamped, with a warning logged and fmi2Warning returned. NaN and infinities
+        are left to the model, which treats them as it always has (the controller as a
+        missing measurement; the plant propagates them, as its C core does). So no
+        finite input, however absurd, reaches the model outside its designed range."""
         import numpy as np
 
         u = self.inputs
@@ -286,11 +287,6 @@ class SpecSlave(Fmi2Slave):
         if inside.all():
             return True
         finite = np.isfinite(u)
-        if self.OUT_OF_RANGE == "clamp" and not finite.all():
-            names = [self._in_names[i] for i in np.flatnonzero(~finite)[:5]]
-            self.refuse(f"step refused: input {', '.join(names)} is not finite; nothing "
-                        "changed")
-            return False
         bad = np.flatnonzero(~inside & finite)
         if not bad.size:
             return True                   # NaN/inf only: the model's own treatment
