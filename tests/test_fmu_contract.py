@@ -2,9 +2,9 @@
 
 Each test drives the FMUs through FMPy's low-level FMI 2.0 API (native_fmu_helpers.Instance,
 a logger that records every message) or through the orchestrator; ``flavor_fmus`` builds
-both flavors once per session. Where the pythonfmu flavor does not meet the contract today
-and the hardening issue (12) fixes it, the case is an xfail naming what is missing (not
-strict: it passes once that work is merged).
+both flavors once per session; every case holds on both (the pythonfmu flavor's gaps,
+refusals logged only with loggingOn and calls in the wrong FMI state, were closed by the
+hardening work of issue 12).
 
 The status rules both flavors follow (FMI 2.0, section 2.1.3 and the call-state table of
 2.2.7/4.2.4):
@@ -30,7 +30,6 @@ from native_fmu_helpers import DISCARD, ERROR, OK, WARNING, Instance, Unpacked, 
 from lanekeep.fmi.flavors import FLAVORS
 
 STEP = 0.04
-ISSUE12 = "pythonfmu flavor: fixed by the hardening issue (12)"
 
 
 @pytest.fixture(params=FLAVORS)
@@ -48,12 +47,6 @@ def unpacked(flavor_fmus, flavor, tmp_path_factory):
         _UNPACKED[flavor] = {c: Unpacked(p, tmp_path_factory.mktemp(f"{flavor}_{c}"))
                              for c, p in flavor_fmus[flavor].items()}
     return _UNPACKED[flavor]
-
-
-def xfail_python(request, flavor, why=ISSUE12):
-    """Mark the python case xfail (not strict): it still runs, and passes once fixed."""
-    if flavor == "python":
-        request.applymarker(pytest.mark.xfail(reason=why, strict=False))
 
 
 def drive(ey=0.1, c=0.002, vx=20.0) -> dict:
@@ -114,9 +107,6 @@ REFUSALS = [          # name, value, status, what the message must say
                          ids=[f"{n}={v}" for n, v, _, _ in REFUSALS])
 def test_refused_write_is_logged_and_harmless(request, unpacked, flavor, logging_on, name,
                                               value, status, pattern):
-    if not logging_on:
-        xfail_python(request, flavor, "pythonfmu flavor: refusals are logged only with loggingOn "
-                     "(pythonfmu filters its log queue; hardening issue 12)")
     f = controller(unpacked, logging_on)
     try:
         put(f, drive())
@@ -314,8 +304,6 @@ def test_many_instances_in_one_process(unpacked, flavor):
 
 # ---------------------------------------------------------------- FMI states
 def test_wrong_state_calls_are_errors(request, unpacked, flavor):
-    xfail_python(request, flavor, "pythonfmu flavor: calls in the wrong FMI state are accepted "
-                 "(hardening issue 12)")
     f = Instance(unpacked["controller"], "states", logging_on=True)
     try:
         s = f.slave

@@ -1026,6 +1026,50 @@ fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReferenc
     return fmi2Error;
 }
 
+/* A finite input outside its declared [min, max] (the variable table) becomes what the
+ * model's configuration says, as the pythonfmu flavor's SpecSlave.check_inputs does:
+ * FW_INPUT_INVALID (NaN, the model's missing measurement; the default) or FW_INPUT_CLAMP
+ * (saturated to the range). NaN and infinities are left to the model. Returns 1 when an
+ * input was changed, with a warning logged naming the first five. */
+#ifndef FW_INPUT_POLICY
+#define FW_INPUT_POLICY FW_INPUT_INVALID
+#endif
+static int check_inputs(FwInstance *inst)
+{
+    const FwVar *table = fw_var_table();
+    char text[FW_MSG_MAX];
+    size_t used = 0;
+    int bad = 0;
+    unsigned vr;
+    text[0] = '\0';
+    for (vr = 0; vr < FW_NVARS; vr++) {
+        const FwVar *var = &table[vr];
+        fmi2Real *x;
+        if (var->kind != FW_INPUT || var->type != FW_REAL)
+            continue;
+        x = &inst->v.r[var->slot];
+        if (!isfinite(*x) || ((!var->has_min || *x >= var->min) &&
+                              (!var->has_max || *x <= var->max)))
+            continue;
+        if (bad < 5 && used < sizeof text) {
+            int n = snprintf(text + used, sizeof text - used, "%s%s = %.17g", bad ? ", " : "",
+                             var->name, *x);
+            if (n > 0)
+                used += (size_t)n;
+        }
+        bad++;
+        if (FW_INPUT_POLICY == FW_INPUT_CLAMP)
+            *x = (var->has_min && *x < var->min) ? var->min : var->max;
+        else
+            *x = NAN;
+    }
+    if (bad)
+        logmsg(inst, fmi2Warning, "inputs %s: %s", FW_INPUT_POLICY == FW_INPUT_CLAMP
+               ? "clamped to their declared range"
+               : "outside their declared range, taken as invalid (not measured)", text);
+    return bad != 0;
+}
+
 fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
                       fmi2Real communicationStepSize, fmi2Boolean noSetFMUStatePriorToCurrentPoint)
 {
@@ -1085,6 +1129,8 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
             worst = fmi2Warning;
         }
     }
+    if (check_inputs(inst))
+        worst = fmi2Warning;
     if (inst->clock.tuning_dirty) {
         why[0] = '\0';
         inst->clock.tuning_dirty = 0;

@@ -105,6 +105,10 @@ typedef struct FwInstance {
 #endif
 } FwInstance;
 
+/* What a finite input outside its declared range becomes (FW_INPUT_POLICY in the model's
+ * model_config.h): NaN (the default) or the nearest bound. */
+enum { FW_INPUT_INVALID = 0, FW_INPUT_CLAMP = 1 };
+
 /* Log levels of the model cores' lk_log_fn convention. */
 enum { FW_LOG_INFO = 0, FW_LOG_WARNING = 1, FW_LOG_ERROR = 2 };
 

@@ -7,6 +7,9 @@
 
 #include "bp_plant.h"
 
+/* delta beyond its declared +-1.5 rad: the steering saturates (as PlantSlave.OUT_OF_RANGE) */
+#define FW_INPUT_POLICY FW_INPUT_CLAMP
+
 typedef struct {
     bp_params p;
     bp_model m;

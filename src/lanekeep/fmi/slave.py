@@ -38,6 +38,7 @@ from pythonfmu.variables import Boolean, Integer, Real, String
 
 from lanekeep import __version__
 from lanekeep.control.vehicle import VehicleParams
+from lanekeep.fmi import _pythonfmu_compat as compat
 from lanekeep.fmi.shared import SharedBlock
 from lanekeep.fmi.variables import VarSpec, from_values
 
@@ -51,6 +52,41 @@ LOG_CATEGORIES = {
     "logStatusFatal": "Messages with fmi2Fatal status.",
     "logAll": "All messages, including status changes of the model.",
 }
+
+
+MAX_STRING_BYTES = 255     # a file name of the resources; longer is refused
+MAX_SUBSTEPS = 100_000     # model samples in one fmi2DoStep (4000 s at 0.04 s): bounded time
+
+
+def resource_file_problem(resources: str | None, value: str) -> tuple[str | None, Path | None]:
+    """(why ``value`` is not a file inside ``resources``, None) or (None, its path)."""
+    import os
+    import stat
+
+    if len(value.encode("utf-8", "surrogatepass")) > MAX_STRING_BYTES:
+        return f"longer than {MAX_STRING_BYTES} bytes", None
+    if any(ord(ch) < 32 or 0xD800 <= ord(ch) < 0xE000 for ch in value) or "\\" in value:
+        return "control characters, surrogates or backslashes in the path", None
+    if value.startswith("/") or (len(value) > 1 and value[1] == ":"):
+        return "an absolute path: only files inside the FMU's resources are read", None
+    parts = value.split("/")
+    if ".." in parts:
+        return "a path may not contain '..'", None
+    if not resources:
+        return "the FMU has no resources folder", None
+    root = Path(resources).resolve()
+    cur = root
+    for part in [p for p in parts if p not in ("", ".")]:
+        cur = cur / part
+        try:
+            st = os.lstat(cur)
+        except OSError:
+            return "no such file in the FMU's resources", None
+        if stat.S_ISLNK(st.st_mode):
+            return "the path goes through a symbolic link", None
+    if not stat.S_ISREG(os.lstat(cur).st_mode) or root not in cur.resolve().parents:
+        return "not a regular file inside the FMU's resources", None
+    return None, cur
 
 
 class SpecSlave(Fmi2Slave):
@@ -79,6 +115,13 @@ class SpecSlave(Fmi2Slave):
         for spec in self.VARIABLES:
             self._register(spec)
         self._input_lists: dict[tuple, list[int]] = {}
+        import numpy as np
+        order = sorted(self.slot, key=self.slot.get)
+        self._in_names = order
+        self._in_lo = np.array([-math.inf if self.specs[n].min is None else self.specs[n].min
+                                for n in order])
+        self._in_hi = np.array([math.inf if self.specs[n].max is None else self.specs[n].max
+                                for n in order])
         self.shared.attach(self.resources, type(self).__name__)
 
     # ------------------------------------------------------------ registration
@@ -118,8 +161,8 @@ class SpecSlave(Fmi2Slave):
         self._emit(msg, status, cat)
 
     def _emit(self, msg: str, status: Fmi2Status, category: str) -> None:
-        # pythonfmu hands the text to the host logger as its printf format: escape '%'
-        self.log(f"[{self.instance_name}] {msg}".replace("%", "%%"), status, category)
+        # pythonfmu hands the text to the host logger as its printf format (compat)
+        self.log(compat.escape_log(f"[{self.instance_name}] {msg}"), status, category)
 
     def _write(self, spec: VarSpec, value: Any) -> None:
         name = spec.name
@@ -163,18 +206,18 @@ class SpecSlave(Fmi2Slave):
             self.tuning_dirty = True
 
     def check_string(self, spec: VarSpec, value: str) -> str | None:
-        """A String parameter names a CSV file: relative to resources, no '..'."""
+        """A String parameter names a CSV file inside the FMU's resources: a relative path
+        of at most 255 bytes, no '..', no absolute path, no backslash or control
+        character, no symbolic link on the way, a regular file. The message names the
+        rule broken, never anything of a file's content."""
         if value == "":
             return None
-        p = Path(value)
-        if ".." in p.parts:
-            return "a path may not contain '..'"
-        full = p if p.is_absolute() else Path(self.resources or ".") / p
-        if not full.is_file():
-            return f"no such file {full}"
-        return None
+        return resource_file_problem(self.resources, value)[0]
 
     def resolve(self, value: str) -> Path:
+        """The file a String parameter names. Values reach ``self.values`` only through
+        :meth:`check_string` (the setter) or a checked state, so a host cannot name a file
+        outside the resources; a relative name is taken inside them."""
         p = Path(value)
         return p if p.is_absolute() else Path(self.resources or ".") / p
 
@@ -227,13 +270,61 @@ class SpecSlave(Fmi2Slave):
             self.config_error = f"initialisation failed: {type(exc).__name__}: {exc}"
             self.refuse(self.config_error)
 
+    #: what a finite input outside its declared [min, max] becomes: "invalid" (NaN, which
+    #: the model treats as a missing measurement) or "clamp" (saturated to the range)
+    OUT_OF_RANGE = "invalid"
+
+    def check_inputs(self) -> bool:
+        """Inputs outside their declared [min, max] (the variable table), as
+        :attr:`OUT_OF_RANGE` says: marked invalid (NaN, the model's missing measurement)
+        or clamped, with a warning logged and fmi2Warning returned. NaN and infinities
+        are left to the model, which treats them as it always has (the controller as a
+        missing measurement; the plant propagates them, as its C core does). So no
+        finite input, however absurd, reaches the model outside its designed range."""
+        import numpy as np
+
+        u = self.inputs
+        inside = (u >= self._in_lo) & (u <= self._in_hi)
+        if inside.all():
+            return True
+        finite = np.isfinite(u)
+        bad = np.flatnonzero(~inside & finite)
+        if not bad.size:
+            return True                   # NaN/inf only: the model's own treatment
+        text = ", ".join(f"{self._in_names[i]} = {u[i]!r}" for i in bad[:5])
+        if self.OUT_OF_RANGE == "clamp":
+            np.clip(u, self._in_lo, self._in_hi, out=u)
+            what = "clamped to their declared range"
+        else:
+            u[bad] = np.nan
+            what = "outside their declared range, taken as invalid (not measured)"
+        self.refuse(f"inputs {what}: {text}", Fmi2Status.warning)
+        return True
+
     def do_step(self, current_time: float, step_size: float) -> bool:
+        try:
+            return self._do_step(current_time, step_size)
+        except BaseException as exc:     # noqa: BLE001 - KeyboardInterrupt too (compat)
+            self.refuse(f"step at t = {current_time!r} s interrupted "
+                        f"({type(exc).__name__}); nothing more computed")
+            return False
+
+    def _do_step(self, current_time: float, step_size: float) -> bool:
         self.shared.refused = 0
         if self.config_error:
             self.refuse(self.config_error)
             return False
         dt = self.model_dt()
-        n = round(step_size / dt)
+        if not (math.isfinite(step_size) and math.isfinite(current_time) and step_size > 0):
+            self.refuse(f"communication step {step_size!r} s at t = {current_time!r} s "
+                        "refused: both must be finite, the step > 0", Fmi2Status.error)
+            return False
+        ratio = step_size / dt
+        if not ratio <= MAX_SUBSTEPS + 0.5:
+            self.refuse(f"communication step {step_size!r} s refused: more than "
+                        f"{MAX_SUBSTEPS} samples of dt = {dt!r} s in one step")
+            return False
+        n = round(ratio)
         if n < 1 or abs(n * dt - step_size) > 1e-9 * max(1.0, step_size):
             self.refuse(f"communication step {step_size!r} s refused: must be a whole "
                         f"multiple of dt = {dt!r} s (canHandleVariableCommunicationStepSize="
@@ -243,6 +334,9 @@ class SpecSlave(Fmi2Slave):
         if abs(current_time - expected) > 1e-6 * max(1.0, abs(expected)):
             self.note(f"step starts at t = {current_time!r} s, {self.k} steps counted give "
                       f"{expected!r} s; using the counted time", Fmi2Status.warning)
+        if not self.check_inputs():
+            return False
+        clamped = self.shared.refused
         try:
             if self.tuning_dirty:
                 self.tuning_dirty = False
@@ -254,6 +348,7 @@ class SpecSlave(Fmi2Slave):
                                  f"continue: {type(exc).__name__}: {exc}")
             self.refuse(self.config_error)
             return False
+        self.shared.refused = self.shared.refused or clamped
         self.k += n
         return True
 
@@ -267,54 +362,100 @@ class SpecSlave(Fmi2Slave):
                 else None}
 
     def _state_problem(self, state: Any) -> str | None:
-        """Why ``state`` is not a state of this FMU (None if it is one)."""
+        """Why ``state`` is not a state of this FMU (None if it is one): every key, type
+        and range is checked before anything is changed."""
         if not isinstance(state, dict):
             return f"not a state object ({type(state).__name__})"
         if "invalid" in state:
             return str(state["invalid"])
-        missing = {"values", "inputs", "mode", "k", "t0", "tuning_dirty", "config_error",
-                   "model"} - set(state)
-        if missing:
-            return f"keys missing: {sorted(missing)}"
-        if not isinstance(state["values"], dict) or set(state["values"]) != set(self.values):
+        keys = {"values", "inputs", "mode", "k", "t0", "tuning_dirty", "config_error", "model"}
+        if set(state) != keys:
+            return f"keys differ: missing {sorted(keys - set(state))}, extra " \
+                   f"{sorted(map(str, set(state) - keys))[:5]}"
+        values = state["values"]
+        if not isinstance(values, dict) or set(values) != set(self.values):
             return "its variables are not this FMU's"
-        if not isinstance(state["inputs"], list) or len(state["inputs"]) != self.inputs.size:
+        for name, v in values.items():
+            spec = self.specs[name]
+            fixed = spec.kind in ("parameter", "tunable")
+            if spec.type == "Real":
+                ok = (isinstance(v, float) or (isinstance(v, int) and not isinstance(v, bool))) \
+                    and (math.isfinite(v) or not fixed)
+            else:
+                ok = isinstance(v, {"Integer": int, "Boolean": bool, "String": str}[spec.type]) \
+                    and (spec.type == "Boolean" or not isinstance(v, bool))
+            if not ok:
+                return f"{name} = {v!r:.60} is not a{' finite' if fixed else ''} {spec.type}"
+            if spec.type in ("Real", "Integer") and spec.kind in ("parameter", "tunable") and (
+                    (spec.min is not None and v < spec.min) or
+                    (spec.max is not None and v > spec.max)):
+                return f"{name} = {v!r} lies outside [{spec.min}, {spec.max}]"
+            if spec.type == "String" and spec.kind in ("parameter", "tunable") and v and \
+                    resource_file_problem(self.resources, v)[0]:
+                return f"{name}: {resource_file_problem(self.resources, v)[0]}"
+        inputs = state["inputs"]
+        if not isinstance(inputs, list) or len(inputs) != self.inputs.size or not all(
+                isinstance(x, (float, int)) and not isinstance(x, bool) for x in inputs):
             return f"{self.inputs.size} Real inputs expected"
         if state["mode"] not in ("instantiated", "init", "step"):
-            return f"unknown mode {state['mode']!r}"
+            return f"unknown mode {state['mode']!r:.40}"
+        if not isinstance(state["k"], int) or isinstance(state["k"], bool) or \
+                not 0 <= state["k"] < 2**53:
+            return "the step count k is not a non-negative integer"
+        if not isinstance(state["t0"], (int, float)) or isinstance(state["t0"], bool) or \
+                not math.isfinite(state["t0"]):
+            return "the start time t0 is not a finite number"
+        if not isinstance(state["tuning_dirty"], bool):
+            return "tuning_dirty is not a bool"
+        if not (state["config_error"] is None or isinstance(state["config_error"], str)):
+            return "config_error is neither None nor a text"
+        model = state["model"]
+        if state["mode"] == "step" and state["config_error"] is None:
+            if not isinstance(model, dict):
+                return "a state in step mode without its model state"
+        elif model is not None:
+            return "a model state outside step mode"
         return None
 
     def _set_fmu_state(self, state: dict) -> None:
-        """Restore a state of :meth:`_get_fmu_state`; a malformed or foreign one is refused
-        (fmi2Error from the loader) and changes nothing."""
+        """Restore a state of :meth:`_get_fmu_state`. A malformed or foreign one is refused
+        (fmi2Error from the loader) and changes nothing: it is checked completely first,
+        and should the restore still fail part-way the previous state is put back."""
         self.shared.refused = 0
         problem = self._state_problem(state)
         if problem:
             return self.refuse(f"fmi2SetFMUstate refused: {problem}; the state is unchanged",
                                Fmi2Status.error)
+        before = self._get_fmu_state()
         try:
-            self.values = copy.deepcopy(state["values"])
-            self.inputs[:] = state["inputs"]      # in place: the loader holds this buffer
-            if state["model"] is not None:
-                self.build_model()                 # from the restored parameters...
-                self.restore_model_state(state["model"])
-                self.values = copy.deepcopy(state["values"])   # ...and the restored outputs
-            self.mode, self.k, self.t0 = state["mode"], int(state["k"]), float(state["t0"])
-            self.tuning_dirty = bool(state["tuning_dirty"])
-            self.config_error = state["config_error"]
+            self._restore(state)
         except Exception as exc:    # noqa: BLE001 - pythonfmu would make it fmi2Fatal
-            self.config_error = (f"fmi2SetFMUstate failed part-way, the instance cannot "
-                                 f"continue: {type(exc).__name__}: {exc}")
-            self.refuse(self.config_error, Fmi2Status.error)
+            try:
+                self._restore(before)
+                why = "the state is unchanged"
+            except Exception:       # noqa: BLE001
+                self.config_error = "fmi2SetFMUstate failed and the previous state could not " \
+                                    "be put back: the instance cannot continue"
+                why = "the instance cannot continue"
+            self.refuse(f"fmi2SetFMUstate refused: {type(exc).__name__}: {exc}; {why}",
+                        Fmi2Status.error)
+
+    def _restore(self, state: dict) -> None:
+        self.values = copy.deepcopy(state["values"])
+        self.inputs[:] = state["inputs"]      # in place: the loader holds this buffer
+        if state["model"] is not None:
+            self.build_model()                 # from the restored parameters...
+            self.restore_model_state(state["model"])
+            self.values = copy.deepcopy(state["values"])   # ...and the restored outputs
+        self.mode, self.k, self.t0 = state["mode"], int(state["k"]), float(state["t0"])
+        self.tuning_dirty = bool(state["tuning_dirty"])
+        self.config_error = state["config_error"]
 
     @staticmethod
     def _fmu_state_from_bytes(state: bytes) -> dict:
         """Deserialise without raising (pythonfmu would return fmi2Fatal): bytes that are
         not a state become one that :meth:`_set_fmu_state` refuses with the reason."""
-        try:
-            return Fmi2Slave._fmu_state_from_bytes(state)
-        except Exception as exc:    # noqa: BLE001
-            return {"invalid": f"the serialised state cannot be read ({type(exc).__name__})"}
+        return compat.state_from_bytes(Fmi2Slave._fmu_state_from_bytes, state)
 
     # ------------------------------------------------------------ hooks
     def vehicle_params(self) -> VehicleParams:
