@@ -14,6 +14,7 @@ artificial delay beyond the camera's own latency.
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -22,6 +23,7 @@ import pandas as pd
 from .controller import LaneKeepingController, Measurement, Setup, Tuning
 from .plant import BicyclePlant, Camera, CameraParams, LinearErrorPlant, SpeedProfile
 from .road import Road, straight_then_arc
+from .vehicle import VehicleParams
 
 #: Columns of a closed-loop record, in order.
 COLUMNS = ("time", "s", "curvature", "true_e_y", "true_e_phi", "vx", "yaw_rate", "vy", "X", "Y",
@@ -49,6 +51,13 @@ class Scenario:
     tuning : Tuning
     lateral_force : float
         Constant lateral disturbance force at the c.g., N (both models).
+    controller : callable, optional
+        ``controller(setup, tuning)`` builds the controller (e.g. a subclass such as
+        :class:`~lanekeep.robust_barrier.RobustBarrierController`); default
+        :class:`~lanekeep.controller.LaneKeepingController`.
+    plant_vehicle : VehicleParams, optional
+        The plant's vehicle when it differs from the controller's (model mismatch);
+        default ``setup.vehicle``.
     """
 
     road: Road = field(default_factory=straight_then_arc)
@@ -61,17 +70,20 @@ class Scenario:
     setup: Setup = Setup()
     tuning: Tuning = Tuning()
     lateral_force: float = 0.0
+    controller: Callable[[Setup, Tuning], LaneKeepingController] | None = None
+    plant_vehicle: VehicleParams | None = None
 
     def with_tuning(self, **changes) -> "Scenario":
         return replace(self, tuning=replace(self.tuning, **changes))
 
     def make_plant(self):
         dt = self.setup.dt
+        vehicle = self.plant_vehicle or self.setup.vehicle
         if self.model == 0:
-            return LinearErrorPlant(self.setup.vehicle, self.road, self.speed, dt, self.ey0,
+            return LinearErrorPlant(vehicle, self.road, self.speed, dt, self.ey0,
                                     self.ephi0, self.lateral_force)
         if self.model == 1:
-            return BicyclePlant(self.setup.vehicle, self.road, self.speed, dt, self.ey0,
+            return BicyclePlant(vehicle, self.road, self.speed, dt, self.ey0,
                                 self.ephi0, self.lateral_force)
         raise ValueError(f"model must be 0 (linear error) or 1 (dynamic bicycle), got "
                          f"{self.model!r}")
@@ -116,7 +128,7 @@ def run_closed_loop(controller: LaneKeepingController, plant, camera: Camera, n_
 
 def simulate(scenario: Scenario, progress: bool = False) -> pd.DataFrame:
     """One call: build controller, plant and camera from ``scenario`` and run it."""
-    ctrl = LaneKeepingController(scenario.setup, scenario.tuning)
+    ctrl = (scenario.controller or LaneKeepingController)(scenario.setup, scenario.tuning)
     plant = scenario.make_plant()
     camera = Camera(scenario.camera, scenario.setup.dt)
     n = int(round(scenario.stop_time / scenario.setup.dt))

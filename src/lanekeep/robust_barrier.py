@@ -1,0 +1,471 @@
+r"""A robust safeguard: a discrete-time, rate-aware, disturbance-robust barrier.
+
+The paper's safeguard (:mod:`lanekeep.barrier`, Eq. 25-35) keeps the ellipse
+:math:`h(x) = 1 - e_y^2/e_{ym}^2 - e_\varphi^2/e_{\varphi m}^2 \ge 0` for the model it is
+derived on, with exact measurements and an actuator that follows any command. This
+module keeps the same safe set and the same tunables (:math:`e_{ym}, e_{\varphi m},
+\gamma, \varepsilon`) and changes the condition, so that it accounts for what the
+paper's ignores.
+
+1. The sampled condition
+------------------------
+Eq. (33) enforces :math:`\dot h + \tfrac{\Delta\tau}{2}\ddot h \ge -\gamma(h-\varepsilon)`,
+i.e. :math:`\ddot h + \tfrac{2}{\Delta\tau}\dot h + \tfrac{2\gamma}{\Delta\tau}(h-\varepsilon)
+\ge 0`: its characteristic roots are near :math:`-\gamma` and :math:`-2/\Delta\tau`
+(-50 1/s). Pressed continuously, a loop with a root that fast cannot tolerate a sample
+of delay. Here the condition is the discrete-time CBF condition on the *prediction*
+of the sampled model (Eq. 8) over a horizon of :math:`H` steps
+(:math:`H\Delta\tau = T_p`, default 0.5 s):
+
+.. math::
+    h(\hat x_{k+j}) - \varepsilon \ge \lambda^j\,(h(x_k) - \varepsilon),\qquad
+    \lambda = 1 - \gamma\Delta\tau,\qquad j = 1, \dots, H,                    \qquad (R1)
+
+where :math:`\hat x_{k+j}` is the state reached when the candidate command
+:math:`u = \delta_k` is applied and then *held* (:math:`\delta_{k+j} = u`). For
+:math:`j = 1` this is the standard discrete CBF condition
+:math:`h(x_{k+1}) - \varepsilon \ge (1-\gamma\Delta\tau)(h(x_k) - \varepsilon)`; the later
+steps ask that the held command keeps doing so. Because :math:`h` has relative degree
+two in :math:`\delta`, a one-step condition alone is myopic (the command moves
+:math:`e_y(k+1)` by :math:`\approx \tfrac12\Delta\tau^2\, 2C_{\alpha f}/m` = 6 cm/rad);
+over :math:`T_p` the command's effect is :math:`\approx T_p^2/\Delta\tau^2` times larger, so
+the correction the condition demands per unit of predicted violation is that much
+smaller — the gain is of order :math:`1/T_p^2` rather than :math:`1/\Delta\tau^2`.
+
+2. The actuator
+---------------
+The steering angle is a state and its rate the decision: the admissible commands at
+step :math:`k` are
+
+.. math::
+    \mathcal U_k = [\max(-\delta_{max}, \delta_{k-1} - \dot\delta_{max}\Delta\tau),\;
+                    \min(\delta_{max}, \delta_{k-1} + \dot\delta_{max}\Delta\tau)],
+                    \qquad (R2)
+
+so the safeguard never asks for what the actuator cannot do, and the limits stage of the
+controller leaves its command unchanged. The continuation "hold :math:`u`" has zero
+rate, so it is admissible whatever the rate limit: (R1) is a condition on a trajectory
+the actuator can really fly. A state from which no admissible :math:`u` satisfies (R1)
+lies outside the *effective* safe set — the part of the ellipse the rate-limited
+actuator can still hold over the horizon; since (R1) looks :math:`T_p` ahead, the
+safeguard starts correcting while there is still time to do so at the rate limit.
+
+3. Latency
+----------
+The camera's known latency (``Setup.sensor_latency``) is compensated by the estimator
+(:class:`~lanekeep.controller.LaneKeepingController`): the markers are carried forward
+over the last :math:`n = \mathrm{round}(\tau_s/\Delta\tau)` samples with the measured,
+current rates :math:`\dot e_y = v_y + v_x e_\varphi`, :math:`\dot e_\varphi = r - v_x c_R`,
+so :math:`x_k` is the predicted present state and (R1) predicts from it. (An
+uncompensated latency is an estimation error the margin below does not cover; what the
+safeguard does then is measured in ``bench/robust_findings.py``.)
+
+4. Model mismatch and lateral force
+-----------------------------------
+The prediction is affine in the command and the force for a given model:
+
+.. math::
+    \hat x_{k+j} = A^j x_k + S_j B\,u + \sum_{l=0}^{j-1} A^{j-1-l} D\, c_R(k+l)
+                   + S_j E\, F,\qquad S_j = \sum_{l=0}^{j-1} A^l,             \qquad (R3)
+
+with :math:`(A, B, D)` the ZOH model of Eq. (8), :math:`E` the ZOH column of a lateral
+force at the c.g. (continuous :math:`[0, 1/m, 0, 0]^T`) and :math:`c_R(k+l)` the previewed
+curvature samples (the current curvature held when there are none). The plant's
+cornering stiffness and mass are declared to lie in
+:math:`C_{\alpha f,r} \in C^0_{\alpha f,r}[c_-, c_+]`, :math:`(m, I_z) \in (m^0, I_z^0)[m_-,
+m_+]` and the force in :math:`|F| \le \bar F` (defaults: the sweep's ranges, ±30 %,
+±20 %, 1500 N). (R1) is imposed for every model of the set
+:math:`\mathcal M = \{\text{nominal}\} \cup \{c_-, c_+\}\times\{m_-, m_+\}` and for
+:math:`F = \pm\bar F`. Since :math:`h` is concave in :math:`x` and :math:`\hat x` is affine in
+:math:`F`, the worst :math:`F \in [-\bar F, \bar F]` is one of the two ends: the force is
+covered exactly. The parameters enter :math:`A, B` non-linearly; their vertices (and the
+nominal model) are a sampled cover of the box, not a proof — measured on the sweep's
+draws in ``bench/robust_findings.py``.
+
+5. Closed form
+--------------
+For one row :math:`r` = (model, force sign, step :math:`j`) the predicted errors are
+:math:`e_y = a_y + g_y u`, :math:`e_\varphi = a_\varphi + g_\varphi u`, so (R1) reads
+
+.. math::
+    \alpha_r u^2 + 2\beta_r u + \kappa_r \le 0,\quad
+    \alpha_r = \frac{g_y^2}{e_{ym}^2} + \frac{g_\varphi^2}{e_{\varphi m}^2},\;
+    \beta_r = \frac{a_y g_y}{e_{ym}^2} + \frac{a_\varphi g_\varphi}{e_{\varphi m}^2},\;
+    \kappa_r = \frac{a_y^2}{e_{ym}^2} + \frac{a_\varphi^2}{e_{\varphi m}^2} - 1 + t_j,
+    \qquad (R4)
+
+:math:`t_j = \varepsilon + \lambda^j(h(x_k) - \varepsilon)`: a convex quadratic, true on the
+interval :math:`[(-\beta_r - \sqrt{\Delta_r})/\alpha_r, (-\beta_r + \sqrt{\Delta_r})/\alpha_r]`,
+:math:`\Delta_r = \beta_r^2 - \alpha_r\kappa_r` (empty if :math:`\Delta_r < 0`; for
+:math:`\alpha_r = 0` the row does not depend on :math:`u` and holds or fails for every
+:math:`u`). The admissible safe commands are the intersection :math:`[u_-, u_+]` of all
+rows' intervals with :math:`\mathcal U_k` (R2), and the supervised command is the exact
+solution of :math:`\min (u - \delta^*)^2` over it: :math:`\mathrm{clip}(\delta^*, u_-, u_+)`.
+
+6. Do no harm
+-------------
+If :math:`[u_-, u_+]` is empty, no admissible command keeps (R1) for every model. The
+safeguard then applies the least-violating admissible command,
+
+.. math::
+    u = \arg\min_{u\in\mathcal U_k} V(u),\quad
+    V(u) = \sum_r \max\bigl(0,\ \alpha_r u^2 + 2\beta_r u + \kappa_r\bigr),          \qquad (R5)
+
+a convex function of one variable (a sum of hinges of convex quadratics), minimised on a
+grid of ``grid`` points over :math:`\mathcal U_k` refined once around the best point
+(resolution :math:`|\mathcal U_k|/(\text{grid}-1)^2`, ≤ 0.04 mrad at the defaults); ties,
+e.g. when no row depends on :math:`u`, go to the command nearest :math:`\delta^*`. The step
+reports it (:attr:`RobustResult.feasible` False and a message). Rows that no admissible
+command can satisfy add the same constant to every :math:`V(u)`, so they do not steer the
+choice: the command does what it still can for the rows it can fix.
+
+Costs: the prediction rows (R3) are computed once per speed on a grid of ``v_step`` and
+interpolated linearly in :math:`v_x` (like the gain table); a step is one small
+matrix-vector product and the interval arithmetic of (R4), in NumPy.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+from typing import NamedTuple
+
+import numpy as np
+import scipy.linalg
+
+from .errors import ParameterError, check_int, check_range
+from .vehicle import VehicleParams, continuous_error_model
+
+
+@dataclass(frozen=True)
+class RobustBounds:
+    """Declared uncertainty and the prediction of the robust safeguard.
+
+    Attributes
+    ----------
+    stiffness : (float, float)
+        Range of the plant's cornering stiffness as a factor on the design's
+        (``Caf`` and ``Car`` together); the sweep's ``cornering_stiffness`` range.
+    mass : (float, float)
+        Range of the plant's mass and yaw inertia as a factor (``m`` and ``Iz``
+        together); the sweep's ``mass_inertia`` range.
+    lateral_force : float
+        Bound on a lateral force at the c.g., N, >= 0; the sweep's
+        ``lateral_disturbance`` range.
+    horizon : float
+        Prediction horizon :math:`T_p` of (R1), s.
+    v_step : float
+        Speed grid of the cached prediction rows, m/s.
+    grid : int
+        Points of the least-violating search (R5), >= 3.
+    """
+
+    stiffness: tuple[float, float] = (0.7, 1.3)
+    mass: tuple[float, float] = (0.8, 1.2)
+    lateral_force: float = 1500.0
+    horizon: float = 0.5
+    v_step: float = 0.25
+    grid: int = 21
+
+    def __post_init__(self) -> None:
+        for name in ("stiffness", "mass"):
+            lo, hi = getattr(self, name)
+            check_range(f"{name}[0]", lo, 0.05, 1.0)
+            check_range(f"{name}[1]", hi, 1.0, 20.0)
+        check_range("lateral_force", self.lateral_force, 0.0, 1e5)
+        check_range("horizon", self.horizon, 0.0, 5.0, low_open=True)
+        check_range("v_step", self.v_step, 0.01, 10.0)
+        check_int("grid", self.grid, 3, 1001)
+
+    def models(self, vehicle: VehicleParams) -> list[VehicleParams]:
+        """The model set :math:`\\mathcal M`: nominal, then the four (stiffness, mass)
+        vertices (a vertex equal to the nominal is not repeated)."""
+        out = [vehicle]
+        for c in self.stiffness:
+            for m in self.mass:
+                if c == 1.0 and m == 1.0:
+                    continue
+                out.append(replace(vehicle, Caf=vehicle.Caf * c, Car=vehicle.Car * c,
+                                   m=vehicle.m * m, Iz=vehicle.Iz * m))
+        return out
+
+
+class RobustResult(NamedTuple):
+    """Outcome of one robust supervision step (immutable).
+
+    Attributes
+    ----------
+    delta : float
+        Supervised command, rad, inside the admissible interval (R2).
+    h : float
+        :math:`h(x_k)`.
+    lower, upper : float
+        The admissible safe interval :math:`[u_-, u_+]` (NaN when empty).
+    feasible : bool
+        False when no admissible command satisfies (R1) for every model: ``delta`` is
+        then the least-violating one (R5).
+    active : bool
+        True when the safeguard changed the command beyond what the limits would
+        (:math:`\\delta \\ne \\mathrm{clip}(\\delta^*, \\mathcal U_k)`).
+    violation : float
+        :math:`V(\\delta)` of (R5): 0 when feasible.
+    """
+
+    delta: float
+    h: float
+    lower: float
+    upper: float
+    feasible: bool
+    active: bool
+    violation: float
+
+
+def _prediction_rows(vehicle: VehicleParams, vx: float, dt: float, H: int
+                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Rows of (R3) for one model: e_y and e_phi at j = 1..H, as
+
+    ``X`` (2H, 4 + H): on ``[x_k, c_0..c_{H-1}]``; ``g`` (2H,): on u; ``e`` (2H,): on F.
+    Row ``2(j-1)`` is e_y(k+j), row ``2(j-1)+1`` is e_phi(k+j).
+    """
+    Ao, Bo, Do = continuous_error_model(vehicle, vx)
+    M = np.zeros((7, 7))
+    M[:4, :4], M[:4, 4], M[:4, 5] = Ao, Bo, Do
+    M[1, 6] = 1.0 / vehicle.m
+    Ed = scipy.linalg.expm(M * dt)
+    A, B, D, E = Ed[:4, :4], Ed[:4, 4], Ed[:4, 5], Ed[:4, 6]
+    X = np.zeros((2 * H, 4 + H))
+    g = np.zeros(2 * H)
+    e = np.zeros(2 * H)
+    Phi = np.eye(4)
+    S = np.zeros((4, 4))
+    W = np.zeros((4, H))
+    for j in range(1, H + 1):
+        S = A @ S + np.eye(4)          # S_j = sum_{l<j} A^l
+        Phi = A @ Phi                  # A^j
+        W = A @ W
+        W[:, j - 1] = D                # column l holds A^{j-1-l} D
+        for r, i in ((0, 0), (1, 2)):
+            X[2 * (j - 1) + r, :4] = Phi[i]
+            X[2 * (j - 1) + r, 4:] = W[i]
+            g[2 * (j - 1) + r] = S[i] @ B
+            e[2 * (j - 1) + r] = S[i] @ E
+    return X, g, e
+
+
+class RobustBarrier:
+    """The robust safeguard of this module, for one nominal vehicle and sample time.
+
+    Parameters
+    ----------
+    vehicle : VehicleParams
+        The design (nominal) vehicle.
+    dt : float
+        Sample time, s.
+    bounds : RobustBounds
+    """
+
+    def __init__(self, vehicle: VehicleParams, dt: float,
+                 bounds: RobustBounds = RobustBounds()) -> None:
+        self.vehicle = vehicle
+        self.dt = check_range("dt", dt, 1e-4, 1.0)
+        self.bounds = bounds
+        self.H = max(1, int(round(bounds.horizon / dt)))
+        self.models = bounds.models(vehicle)
+        self._rows: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+        self._last = (None, None)
+        H = self.H
+        self._pow = np.arange(1, H + 1, dtype=float)          # j of each step
+
+    # ------------------------------------------------------------------ rows
+    def _rows_at_index(self, i: int):
+        hit = self._rows.get(i)
+        if hit is None:
+            vx = i * self.bounds.v_step
+            Xs, gs, es = zip(*(_prediction_rows(m, vx, self.dt, self.H) for m in self.models))
+            F = self.bounds.lateral_force
+            X, g, e = np.vstack(Xs), np.concatenate(gs), np.concatenate(es)
+            # both force signs: (model, sign, step, e_y/e_phi)
+            hit = self._rows[i] = (np.vstack([X, X]), np.concatenate([g, g]),
+                                   np.concatenate([e * F, -e * F]))
+        return hit
+
+    def rows(self, vx: float):
+        """``(X, g, f)`` of all rows at ``vx``: predicted errors are ``X @ [x, c] + g u + f``
+        (``f`` the force term), linearly interpolated between grid speeds."""
+        if vx == self._last[0]:
+            return self._last[1]
+        if not vx > 0.0 or not math.isfinite(vx):
+            raise ParameterError(f"vx must lie in (0, inf), got {vx!r}")
+        q = vx / self.bounds.v_step
+        i = max(int(math.floor(q)), 1)
+        w = q - i
+        a = self._rows_at_index(i)
+        if w == 0.0:
+            out = a
+        else:
+            b = self._rows_at_index(i + 1)
+            out = tuple((1.0 - w) * p + w * r for p, r in zip(a, b))
+        self._last = (vx, out)
+        return out
+
+    # ------------------------------------------------------------------ step
+    def quadratics(self, x, vx: float, c_future, e_ym: float, e_phim: float, gamma: float,
+                   epsilon: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
+        """Coefficients ``(alpha, beta, kappa)`` of (R4) for every row, and ``h(x_k)``.
+
+        ``c_future`` holds the curvature samples c_R(k), c_R(k+1), ...; fewer than H are
+        extended with the last one.
+        """
+        H = self.H
+        c = np.asarray(c_future, dtype=float).ravel()
+        if c.size == 0:
+            raise ParameterError("c_future must hold at least one curvature sample")
+        if c.size < H:
+            c = np.concatenate([c, np.full(H - c.size, c[-1])])
+        z = np.concatenate([np.asarray(x, dtype=float).ravel(), c[:H]])
+        if z.size != 4 + H:
+            raise ParameterError(f"x must have 4 entries, got {z.size - H}")
+        X, g, f = self.rows(vx)
+        a = X @ z + f
+        ay, ap = a[0::2], a[1::2]
+        gy, gp = g[0::2], g[1::2]
+        wy, wp = 1.0 / e_ym ** 2, 1.0 / e_phim ** 2
+        h = 1.0 - wy * float(x[0]) ** 2 - wp * float(x[2]) ** 2
+        lam = 1.0 - gamma * self.dt
+        t = epsilon + np.sign(lam) * np.abs(lam) ** self._pow * (h - epsilon)
+        t = np.tile(t, ay.size // H)
+        alpha = wy * gy * gy + wp * gp * gp
+        beta = wy * ay * gy + wp * ap * gp
+        kappa = wy * ay * ay + wp * ap * ap - 1.0 + t
+        return alpha, beta, kappa, h
+
+    def supervise(self, delta_star: float, x, vx: float, c_future, delta_prev: float,
+                  delta_max: float, rate_max: float, e_ym: float, e_phim: float,
+                  gamma: float, epsilon: float = 0.0) -> RobustResult:
+        """Supervise ``delta_star``: (R2)-(R5) of the module docstring.
+
+        Parameters
+        ----------
+        delta_star : float
+            Nominal command, rad.
+        x : (4,) array_like
+            State estimate (e_y, de_y, e_phi, de_phi) at step k (latency compensated by
+            the estimator when the latency is known).
+        vx : float
+            Speed, m/s, > 0.
+        c_future : array_like
+            Curvature samples c_R(k), c_R(k+1), ... (at least one), 1/m.
+        delta_prev : float
+            The previous command (the actuator's state), rad.
+        delta_max, rate_max : float
+            Steering angle (rad) and rate (rad/s) limits.
+        e_ym, e_phim, gamma, epsilon : float
+            The safe set and decay rate (the tuning's barrier parameters).
+        """
+        alpha, beta, kappa, h = self.quadratics(x, vx, c_future, e_ym, e_phim, gamma, epsilon)
+        step = rate_max * self.dt
+        lo = max(-delta_max, delta_prev - step)
+        hi = min(delta_max, delta_prev + step)
+        if lo > hi:                      # previous command outside the angle limit
+            lo = hi = max(-delta_max, min(delta_max, delta_prev))
+        d_star = float(delta_star)
+        d_lim = hi if d_star > hi else (lo if d_star < lo else d_star)
+        # (R4): the interval of each row
+        tiny = 1e-18
+        dep = alpha > tiny
+        lower, upper = lo, hi
+        ok = bool(np.all(kappa[~dep] <= 0.0))
+        if ok and dep.any():
+            al, be, ka = alpha[dep], beta[dep], kappa[dep]
+            disc = be * be - al * ka
+            if disc.min() < 0.0:
+                ok = False
+            else:
+                sq = np.sqrt(disc)
+                lower = max(lo, float(((-be - sq) / al).max()))
+                upper = min(hi, float(((-be + sq) / al).min()))
+                ok = lower <= upper
+        if ok:
+            d = upper if d_lim > upper else (lower if d_lim < lower else d_lim)
+            return RobustResult(d, h, lower, upper, True, d != d_lim, 0.0)
+        d, v = self._least_violating(alpha, beta, kappa, lo, hi, d_lim)
+        return RobustResult(d, h, math.nan, math.nan, False, d != d_lim, v)
+
+    def _least_violating(self, alpha, beta, kappa, lo, hi, d_lim) -> tuple[float, float]:
+        """(R5) on a grid over [lo, hi], refined once; ties go to the point nearest d_lim."""
+        n = self.bounds.grid
+        best_u, best_v = d_lim, self._violation(alpha, beta, kappa, np.array([d_lim]))[0]
+        a, b = lo, hi
+        for _ in range(2):
+            u = np.linspace(a, b, n)
+            v = self._violation(alpha, beta, kappa, u)
+            i = int(np.argmin(v + 1e-12 * np.abs(u - d_lim)))
+            if v[i] < best_v - 1e-12 or (abs(v[i] - best_v) <= 1e-12
+                                         and abs(u[i] - d_lim) < abs(best_u - d_lim)):
+                best_u, best_v = float(u[i]), float(v[i])
+            w = (b - a) / (n - 1)
+            a, b = max(lo, best_u - w), min(hi, best_u + w)
+            if b <= a:
+                break
+        return best_u, float(best_v)
+
+    @staticmethod
+    def _violation(alpha, beta, kappa, u: np.ndarray) -> np.ndarray:
+        q = alpha[:, None] * u[None, :] ** 2 + 2.0 * beta[:, None] * u[None, :] + kappa[:, None]
+        return np.maximum(q, 0.0).sum(axis=0)
+
+
+# ---------------------------------------------------------------------- controller
+from .controller import LaneKeepingController, Setup, Tuning   # noqa: E402  (no cycle)
+
+
+class RobustBarrierController(LaneKeepingController):
+    """The lane-keeping controller with the robust safeguard in place of Eq. (33)-(35).
+
+    Same law, estimator and limits; the tuning's ``e_ym, e_phim, gamma, epsilon`` and
+    ``barrier_enabled`` mean what they mean for the paper's barrier. The previewed
+    curvature samples (when valid; else the camera's polynomial, else the current
+    curvature) feed the prediction (R3), for the PD law as well.
+
+    Attributes
+    ----------
+    safeguard_mode : str
+        ``"robust"`` (the base controller's barrier is the ``"paper"`` mode).
+    last : RobustResult or None
+        The last supervision step's outcome.
+    """
+
+    safeguard_mode = "robust"
+
+    def __init__(self, setup: Setup = Setup(), tuning: Tuning = Tuning(),
+                 bounds: RobustBounds = RobustBounds()) -> None:
+        self.robust = RobustBarrier(setup.vehicle, setup.dt, bounds)
+        self._c_future: np.ndarray | None = None
+        self.last: RobustResult | None = None
+        super().__init__(setup, tuning)
+
+    def _nominal(self, x, vx, samples, ff_samples, path, lost_long, gains, msgs):
+        H = self.robust.H
+        if samples is not None:
+            self._c_future = samples[:H]
+        elif path is not None:       # Eq. (2): the camera's curvature, linear in distance
+            self._c_future = path.c + path.dc * vx * self.setup.dt * np.arange(H)
+        else:
+            self._c_future = None
+        return super()._nominal(x, vx, samples, ff_samples, path, lost_long, gains, msgs)
+
+    def _supervise(self, d_star, x, vx, c_now, msgs):
+        s, t = self.setup, self.tuning
+        c = self._c_future if self._c_future is not None else (c_now,)
+        res = self.last = self.robust.supervise(d_star, x, vx, c, self.delta_prev, s.delta_max,
+                                                s.delta_rate_max, t.e_ym, t.e_phim, t.gamma,
+                                                t.epsilon)
+        if not res.feasible:
+            msgs.append(f"robust safeguard: no admissible command keeps the barrier condition "
+                        f"(h={res.h:.4f}); least-violating command {res.delta:.5f} rad "
+                        f"(violation {res.violation:.3g})")
+        if not res.active:
+            bound = math.inf
+        else:
+            bound = res.delta
+        return res.h, bound, res.active, res.delta
