@@ -32,6 +32,35 @@ from .sweep import RunSpec, duration, metrics
 from .vehicle import VehicleParams
 
 LAWS = ("preview", "pd")
+_TABLES: dict = {}          # gain tables and robust predictions shared by the runs
+_ROBUST: dict = {}
+
+
+def _shared(cls):
+    """``cls`` with its gain table (and robust prediction rows) shared across runs: they
+    depend on the design vehicle, dt and tuning only, and are the bulk of a short run."""
+    hit = _TABLES.get(cls)
+    if hit is not None:
+        return hit
+
+    class Shared(cls):
+        def _gain_table(self, tuning):
+            key = (cls, self.setup.vehicle, self.setup.dt, tuple(self.setup.speed_grid()),
+                   tuple(tuning.q), tuning.R, tuning.N)
+            table = _TABLES.get(key)
+            if table is None:
+                table = _TABLES[key] = super()._gain_table(tuning)
+            return table
+
+        def __init__(self, setup, tuning):
+            super().__init__(setup, tuning)
+            if hasattr(self, "robust"):
+                key = (setup.vehicle, setup.dt, self.robust.bounds)
+                self.robust = _ROBUST.setdefault(key, self.robust)
+
+    Shared.__name__ = Shared.__qualname__ = cls.__name__
+    _TABLES[cls] = Shared
+    return Shared
 SAFEGUARDS = ("none", "paper", "robust")
 
 
@@ -85,7 +114,7 @@ def scenario_for(spec: RunSpec, variant: str = "preview_none") -> Scenario:
     tuning = replace(PAPER_TUNING, preview_enabled=preview, barrier_enabled=barrier)
     return Scenario(road=road, speed=speed, stop_time=duration(spec), model=sc.model,
                     camera=camera, setup=setup, tuning=tuning,
-                    lateral_force=f.get("lateral_disturbance", 0.0), controller=cls,
+                    lateral_force=f.get("lateral_disturbance", 0.0), controller=_shared(cls),
                     plant_vehicle=plant_vehicle)
 
 

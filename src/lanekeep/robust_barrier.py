@@ -127,6 +127,7 @@ matrix-vector product and the interval arithmetic of (R4), in NumPy.
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import dataclass, replace
 from typing import NamedTuple
 
@@ -154,6 +155,10 @@ class RobustBounds:
         ``lateral_disturbance`` range.
     horizon : float
         Prediction horizon :math:`T_p` of (R1), s.
+    latency : float
+        Bound on camera latency the estimator does *not* compensate (beyond
+        ``Setup.sensor_latency``), s; the sweep's ``latency`` range. (R1) is imposed for
+        every hypothesis of it in whole samples (see the module docstring, item 3).
     v_step : float
         Speed grid of the cached prediction rows, m/s.
     grid : int
@@ -164,6 +169,7 @@ class RobustBounds:
     mass: tuple[float, float] = (0.8, 1.2)
     lateral_force: float = 1500.0
     horizon: float = 0.5
+    latency: float = 0.2
     v_step: float = 0.25
     grid: int = 21
 
@@ -174,6 +180,7 @@ class RobustBounds:
             check_range(f"{name}[1]", hi, 1.0, 20.0)
         check_range("lateral_force", self.lateral_force, 0.0, 1e5)
         check_range("horizon", self.horizon, 0.0, 5.0, low_open=True)
+        check_range("latency", self.latency, 0.0, 1.0)
         check_range("v_step", self.v_step, 0.01, 10.0)
         check_int("grid", self.grid, 3, 1001)
 
@@ -313,8 +320,10 @@ class RobustBarrier:
                    epsilon: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
         """Coefficients ``(alpha, beta, kappa)`` of (R4) for every row, and ``h(x_k)``.
 
-        ``c_future`` holds the curvature samples c_R(k), c_R(k+1), ...; fewer than H are
-        extended with the last one.
+        ``x`` is one state (4,) or several hypotheses of it (n, 4) (the rows of every
+        hypothesis are imposed; the returned ``h`` is the first one's). ``c_future`` holds
+        the curvature samples c_R(k), c_R(k+1), ...; fewer than H are extended with the
+        last one.
         """
         H = self.H
         c = np.asarray(c_future, dtype=float).ravel()
@@ -322,22 +331,27 @@ class RobustBarrier:
             raise ParameterError("c_future must hold at least one curvature sample")
         if c.size < H:
             c = np.concatenate([c, np.full(H - c.size, c[-1])])
-        z = np.concatenate([np.asarray(x, dtype=float).ravel(), c[:H]])
-        if z.size != 4 + H:
-            raise ParameterError(f"x must have 4 entries, got {z.size - H}")
+        xs = np.asarray(x, dtype=float)
+        xs = xs.reshape(1, -1) if xs.ndim == 1 else xs
+        if xs.ndim != 2 or xs.shape[1] != 4:
+            raise ParameterError(f"x must have 4 entries per hypothesis, got shape {xs.shape}")
+        n = xs.shape[0]
+        Z = np.empty((4 + H, n))
+        Z[:4] = xs.T
+        Z[4:] = c[:H, None]
         X, g, f = self.rows(vx)
-        a = X @ z + f
+        a = X @ Z + f[:, None]                       # (rows, n)
         ay, ap = a[0::2], a[1::2]
-        gy, gp = g[0::2], g[1::2]
+        gy, gp = g[0::2, None], g[1::2, None]
         wy, wp = 1.0 / e_ym ** 2, 1.0 / e_phim ** 2
-        h = 1.0 - wy * float(x[0]) ** 2 - wp * float(x[2]) ** 2
+        h = 1.0 - wy * xs[:, 0] ** 2 - wp * xs[:, 2] ** 2          # (n,)
         lam = 1.0 - gamma * self.dt
-        t = epsilon + np.sign(lam) * np.abs(lam) ** self._pow * (h - epsilon)
-        t = np.tile(t, ay.size // H)
-        alpha = wy * gy * gy + wp * gp * gp
-        beta = wy * ay * gy + wp * ap * gp
-        kappa = wy * ay * ay + wp * ap * ap - 1.0 + t
-        return alpha, beta, kappa, h
+        t = epsilon + (np.sign(lam) * np.abs(lam) ** self._pow)[:, None] * (h - epsilon)
+        t = np.tile(t, (ay.shape[0] // H, 1))
+        alpha = np.broadcast_to(wy * gy * gy + wp * gp * gp, ay.shape).ravel()
+        beta = (wy * ay * gy + wp * ap * gp).ravel()
+        kappa = (wy * ay * ay + wp * ap * ap - 1.0 + t).ravel()
+        return alpha, beta, kappa, float(h[0])
 
     def supervise(self, delta_star: float, x, vx: float, c_future, delta_prev: float,
                   delta_max: float, rate_max: float, e_ym: float, e_phim: float,
@@ -441,11 +455,36 @@ class RobustBarrierController(LaneKeepingController):
                  bounds: RobustBounds = RobustBounds()) -> None:
         self.robust = RobustBarrier(setup.vehicle, setup.dt, bounds)
         self._c_future: np.ndarray | None = None
+        self._xs: np.ndarray | None = None
         self.last: RobustResult | None = None
         super().__init__(setup, tuning)
 
+    def reset(self) -> None:
+        super().reset()
+        n = int(round(self.robust.bounds.latency / self.setup.dt))
+        self._hist: deque = deque(maxlen=max(n, 1))
+        self._n_lat = n
+
+    def _hypotheses(self, x, vx: float) -> np.ndarray:
+        """The present state if the markers are d = 0..n samples older than the estimator
+        assumed: offset and heading carried forward over the last d samples' rates (oldest
+        first, as the estimator does), :math:`\dot e_y = v_y + v_x e_\varphi` re-formed."""
+        dt = self.setup.dt
+        vy = x[1] - vx * x[2]
+        out = [x]
+        hist = list(self._hist)
+        for d in range(1, min(self._n_lat, len(hist)) + 1):
+            e_y, e_phi = x[0], x[2]
+            for vy_j, vx_j, dphi_j in hist[-d:]:
+                e_y += dt * (vy_j + vx_j * e_phi)
+                e_phi += dt * dphi_j
+            out.append((e_y, vy + vx * e_phi, e_phi, x[3]))
+        self._hist.append((vy, vx, x[3]))
+        return np.array(out)
+
     def _nominal(self, x, vx, samples, ff_samples, path, lost_long, gains, msgs):
         H = self.robust.H
+        self._xs = self._hypotheses(x, vx) if self._n_lat else None
         if samples is not None:
             self._c_future = samples[:H]
         elif path is not None:       # Eq. (2): the camera's curvature, linear in distance
@@ -457,7 +496,8 @@ class RobustBarrierController(LaneKeepingController):
     def _supervise(self, d_star, x, vx, c_now, msgs):
         s, t = self.setup, self.tuning
         c = self._c_future if self._c_future is not None else (c_now,)
-        res = self.last = self.robust.supervise(d_star, x, vx, c, self.delta_prev, s.delta_max,
+        xs = self._xs if self._xs is not None else x
+        res = self.last = self.robust.supervise(d_star, xs, vx, c, self.delta_prev, s.delta_max,
                                                 s.delta_rate_max, t.e_ym, t.e_phim, t.gamma,
                                                 t.epsilon)
         if not res.feasible:

@@ -1,0 +1,194 @@
+"""Measurements of the robust safeguard and the tracking design (issue 13), in-process.
+
+Run:  PYTHONPATH=src nice -n 10 .venv/bin/python bench/robust_findings.py [--paper 100]
+      [--open-road 20] [--track 10] [--parts 0,1,2,3,4,5] [--csv out.csv]
+
+Every perturbed run is a draw of ``lanekeep.sweep.plan`` (seed 2026, all factors), mapped
+onto the in-process loop by ``lanekeep.inprocess_sweep.scenario_for`` (the plant FMU's
+values), and every variant runs on the same draws (paired).
+
+0. Nominal model, delay-free: peak |e_y| of PD and preview with the paper's and the
+   robust safeguard on the three roads at e_ym 0.3 and 0.1 m.
+1. Paper's road, latency compensated: preview, preview + robust, PD + robust (and PD +
+   paper barrier on the same draws for reference).
+2. The same draws, latency not compensated.
+3. Open road, not compensated: preview and preview + robust (and + paper barrier).
+4. Test track: the tracking design (nominal and perturbed, compensated).
+5. Step cost: controller.step wall time on the paper's road, nominal.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from dataclasses import replace
+
+import numpy as np
+import pandas as pd
+
+from lanekeep.inprocess_sweep import run
+from lanekeep.controller import LaneKeepingController
+from lanekeep.loop import run_closed_loop, simulate
+from lanekeep.paper import PAPER_TUNING, paper_scenario
+from lanekeep.plant import Camera
+from lanekeep.robust_barrier import RobustBarrierController
+from lanekeep.scenarios import get
+from lanekeep.sweep import plan
+from lanekeep.tracking import TrackingController
+
+SEED = 2026
+
+
+def nominal(name: str):
+    return paper_scenario() if name == "paper" else get(name).library_scenario(
+        tuning=PAPER_TUNING)
+
+
+def part0() -> None:
+    print("## 0. Nominal model, delay-free: peak |e_y| [m] (safeguard active steps)\n")
+    print("| road | e_ym [m] | PD + paper | PD + robust | preview + paper | preview + robust |")
+    print("| --- | --- | --- | --- | --- | --- |")
+    for name in ("paper", "open_road", "test_track"):
+        base = nominal(name)
+        for eym in (0.3, 0.1):
+            cells = []
+            for prev in (False, True):
+                for cls in (None, RobustBarrierController):
+                    df = simulate(replace(base, controller=cls).with_tuning(
+                        preview_enabled=prev, barrier_enabled=True, e_ym=eym))
+                    cells.append(f"{df['true_e_y'].abs().max():.4f} "
+                                 f"({int(df['barrier_active'].sum())})")
+            print(f"| {name} | {eym:g} | " + " | ".join(cells) + " |")
+    print()
+
+
+def campaign(scenario: str, samples: int, variants, compensate: bool) -> pd.DataFrame:
+    specs = plan(scenario, samples, seed=SEED, controllers=["preview"],
+                 compensate_latency=compensate)
+    rows = []
+    for s in specs:
+        for v in variants:
+            rows.append(run(s, v))
+    return pd.DataFrame(rows)
+
+
+def table(df: pd.DataFrame, ref: str | None = "preview_none") -> None:
+    print("| variant | runs | peak e_y mean [m] | p95 [m] | max [m] | ellipse broken [%] | "
+          "broken beyond 2 cm [%] | runs >= 0.5 m | runs >= 1.0 m | worse than preview "
+          "by > 1 cm | largest excess over preview [m] | peak rate max [rad/s] |")
+    print("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |")
+    base = df[df.variant == ref].set_index("sample")["peak_e_y"] if ref else None
+    for v, g in df.groupby("variant", sort=False):
+        pk = g["peak_e_y"]
+        if base is not None and v != ref and v.split("_")[0] == ref.split("_")[0]:
+            d = g.set_index("sample")["peak_e_y"] - base
+            worse, excess = f"{int((d > 0.01).sum())}", f"{d.max():.4f}"
+        else:
+            worse = excess = "-"
+        print(f"| {v} | {len(g)} | {pk.mean():.3f} | {pk.quantile(0.95):.3f} | {pk.max():.3f} | "
+              f"{100 * g['bound_violated'].mean():.1f} | {100 * g['violated_2cm'].mean():.1f} | "
+              f"{int((pk >= 0.5).sum())} | {int((pk >= 1.0).sum())} | {worse} | {excess} | "
+              f"{g['peak_steer_rate'].max():.3f} |")
+    print()
+
+
+def worst(df: pd.DataFrame, variant: str, n: int = 3) -> None:
+    g = df[df.variant == variant].nlargest(n, "peak_e_y")
+    cols = ["sample", "peak_e_y", "cornering_stiffness", "mass_inertia", "speed", "road_radius",
+            "camera_noise", "latency", "lateral_disturbance", "dropout"]
+    print(f"Worst {variant} runs:\n")
+    print("| " + " | ".join(cols) + " |")
+    print("| " + " | ".join("---" for _ in cols) + " |")
+    for _, r in g.iterrows():
+        print("| " + " | ".join(f"{r[c]:.3g}" for c in cols) + " |")
+    print()
+
+
+def part4(samples: int) -> pd.DataFrame:
+    print("## 4. Test track, tracking design\n")
+    rows = []
+    for cls, name in ((None, "preview (paper design)"), (TrackingController, "preview, tracking")):
+        df = simulate(replace(nominal("test_track"), controller=cls).with_tuning(
+            barrier_enabled=False))
+        rate = df["delta"].diff().abs().max() / 0.04
+        rows.append(f"| {name} | nominal | {df['true_e_y'].abs().max():.3f} | {rate:.3f} |")
+    print("| design | run | peak abs(e_y) [m] | peak rate [rad/s] |")
+    print("| --- | --- | --- | --- |")
+    print("\n".join(rows))
+    out = campaign("test_track", samples, ["preview_none", "preview_none_tracking"], True) \
+        if samples else pd.DataFrame()
+    if samples:
+        for v, g in out.groupby("variant", sort=False):
+            print(f"| {v} | {len(g)} draws, compensated: mean / max | {g.peak_e_y.mean():.3f} / "
+                  f"{g.peak_e_y.max():.3f} | {g.peak_steer_rate.max():.3f} |")
+    print()
+    return out
+
+
+def part5() -> None:
+    print("## 5. Step cost, paper's road, nominal (wall time of controller.step)\n")
+    print("| law + safeguard | median [us] | p99 [us] | median / preview |")
+    print("| --- | --- | --- | --- |")
+    base = paper_scenario()
+    ref = None
+    for label, cls, prev, bar in (("preview", None, True, False),
+                                  ("preview + paper", None, True, True),
+                                  ("preview + robust", RobustBarrierController, True, True),
+                                  ("pd + robust", RobustBarrierController, False, True)):
+        sc = replace(base, controller=cls).with_tuning(preview_enabled=prev, barrier_enabled=bar)
+        times: list = []
+        for _ in range(3):
+            ctrl = (cls or LaneKeepingController)(sc.setup, sc.tuning)
+            run_closed_loop(ctrl, sc.make_plant(), Camera(sc.camera, sc.setup.dt), 500,
+                            step_times=times)
+        t = np.array(times) * 1e6
+        med = float(np.median(t))
+        ref = ref or med
+        print(f"| {label} | {med:.0f} | {np.percentile(t, 99):.0f} | {med / ref:.1f} |")
+    print()
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--paper", type=int, default=100)
+    ap.add_argument("--open-road", type=int, default=20)
+    ap.add_argument("--track", type=int, default=10)
+    ap.add_argument("--parts", default="0,1,2,3,4,5")
+    ap.add_argument("--csv", default="")
+    a = ap.parse_args()
+    parts = {int(p) for p in a.parts.split(",")}
+    frames = []
+    t0 = time.process_time()
+    if 0 in parts:
+        part0()
+    if 1 in parts:
+        print(f"## 1. Paper's road, {a.paper} draws, all factors, latency compensated\n")
+        df = campaign("paper", a.paper, ["preview_none", "preview_robust", "pd_robust",
+                                         "pd_paper"], True)
+        table(df)
+        worst(df, "pd_robust")
+        frames.append(df)
+    if 2 in parts:
+        print(f"## 2. Paper's road, the same {a.paper} draws, latency not compensated\n")
+        df = campaign("paper", a.paper, ["preview_none", "preview_robust", "pd_robust",
+                                         "preview_paper"], False)
+        table(df)
+        worst(df, "pd_robust")
+        frames.append(df)
+    if 3 in parts and a.open_road:
+        print(f"## 3. Open road, {a.open_road} draws, latency not compensated\n")
+        df = campaign("open_road", a.open_road, ["preview_none", "preview_robust",
+                                                 "preview_paper"], False)
+        table(df)
+        frames.append(df)
+    if 4 in parts:
+        frames.append(part4(a.track))
+    if 5 in parts:
+        part5()
+    print(f"(CPU {time.process_time() - t0:.0f} s)")
+    if a.csv and frames:
+        pd.concat(frames).to_csv(a.csv, index=False)
+
+
+if __name__ == "__main__":
+    main()
