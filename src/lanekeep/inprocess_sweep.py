@@ -17,6 +17,7 @@ Controller variants are named ``<law>_<safeguard>[_tracking]`` with law ``previe
 
 from __future__ import annotations
 
+import functools
 from dataclasses import replace
 
 import numpy as np
@@ -52,8 +53,8 @@ def _shared(cls):
                 table = _TABLES[key] = super()._gain_table(tuning)
             return table
 
-        def __init__(self, setup, tuning):
-            super().__init__(setup, tuning)
+        def __init__(self, setup, tuning, **kwargs):
+            super().__init__(setup, tuning, **kwargs)
             if hasattr(self, "robust"):
                 key = (setup.vehicle, setup.dt, self.robust.bounds)
                 self.robust = _ROBUST.setdefault(key, self.robust)
@@ -86,9 +87,13 @@ def controller_for(variant: str):
     return law == "preview", guard != "none", cls
 
 
-def scenario_for(spec: RunSpec, variant: str = "preview_none") -> Scenario:
-    """The in-process scenario of ``spec`` (see the module docstring)."""
+def scenario_for(spec: RunSpec, variant: str = "preview_none", bounds=None) -> Scenario:
+    """The in-process scenario of ``spec`` (see the module docstring); ``bounds`` (a
+    :class:`~lanekeep.robust_barrier.RobustBounds`) for the robust variants."""
     preview, barrier, cls = controller_for(variant)
+    factory = _shared(cls)
+    if bounds is not None and variant.split("_")[1] == "robust":
+        factory = functools.partial(factory, bounds=bounds)
     sc = SCENARIOS[spec.scenario]
     f = dict(spec.factors)
     v = VehicleParams()
@@ -114,15 +119,15 @@ def scenario_for(spec: RunSpec, variant: str = "preview_none") -> Scenario:
     tuning = replace(PAPER_TUNING, preview_enabled=preview, barrier_enabled=barrier)
     return Scenario(road=road, speed=speed, stop_time=duration(spec), model=sc.model,
                     camera=camera, setup=setup, tuning=tuning,
-                    lateral_force=f.get("lateral_disturbance", 0.0), controller=_shared(cls),
+                    lateral_force=f.get("lateral_disturbance", 0.0), controller=factory,
                     plant_vehicle=plant_vehicle)
 
 
-def run(spec: RunSpec, variant: str) -> dict:
+def run(spec: RunSpec, variant: str, bounds=None) -> dict:
     """One row: the sweep's :func:`~lanekeep.sweep.metrics` of ``spec`` run in-process
     with ``variant``, plus the run's factors and the peak |e_y| where h < 0 on the truth
     with 2 cm of tolerance on e_y (``violated_2cm``)."""
-    sc = scenario_for(spec, variant)
+    sc = scenario_for(spec, variant, bounds)
     df = simulate(sc)
     t = sc.tuning
     row = {"sample": spec.sample, "scenario": spec.scenario, "variant": variant,

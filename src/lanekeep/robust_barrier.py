@@ -159,6 +159,9 @@ class RobustBounds:
         Bound on camera latency the estimator does *not* compensate (beyond
         ``Setup.sensor_latency``), s; the sweep's ``latency`` range. (R1) is imposed for
         every hypothesis of it in whole samples (see the module docstring, item 3).
+    heading_error : float
+        Bound on the heading estimate's error beyond the camera geometry's
+        :math:`d_s |c_R|` (item 3), rad.
     v_step : float
         Speed grid of the cached prediction rows, m/s.
     grid : int
@@ -170,6 +173,7 @@ class RobustBounds:
     lateral_force: float = 1500.0
     horizon: float = 0.5
     latency: float = 0.2
+    heading_error: float = 0.0
     v_step: float = 0.25
     grid: int = 21
 
@@ -181,6 +185,7 @@ class RobustBounds:
         check_range("lateral_force", self.lateral_force, 0.0, 1e5)
         check_range("horizon", self.horizon, 0.0, 5.0, low_open=True)
         check_range("latency", self.latency, 0.0, 1.0)
+        check_range("heading_error", self.heading_error, 0.0, 0.5)
         check_range("v_step", self.v_step, 0.01, 10.0)
         check_int("grid", self.grid, 3, 1001)
 
@@ -466,12 +471,14 @@ class RobustBarrierController(LaneKeepingController):
         self._n_lat = n
 
     def _hypotheses(self, x, vx: float) -> np.ndarray:
-        """The present state if the markers are d = 0..n samples older than the estimator
+        r"""The present state if the markers are d = 0..n samples older than the estimator
         assumed: offset and heading carried forward over the last d samples' rates (oldest
         first, as the estimator does), :math:`\dot e_y = v_y + v_x e_\varphi` re-formed."""
         dt = self.setup.dt
         vy = x[1] - vx * x[2]
         out = [x]
+        if not self._n_lat:
+            return np.array(out, dtype=float)
         hist = list(self._hist)
         for d in range(1, min(self._n_lat, len(hist)) + 1):
             e_y, e_phi = x[0], x[2]
@@ -484,19 +491,31 @@ class RobustBarrierController(LaneKeepingController):
 
     def _nominal(self, x, vx, samples, ff_samples, path, lost_long, gains, msgs):
         H = self.robust.H
-        self._xs = self._hypotheses(x, vx) if self._n_lat else None
         if samples is not None:
             self._c_future = samples[:H]
         elif path is not None:       # Eq. (2): the camera's curvature, linear in distance
             self._c_future = path.c + path.dc * vx * self.setup.dt * np.arange(H)
         else:
             self._c_future = None
+        xs = self._hypotheses(x, vx)
+        c0 = self._c_future[0] if self._c_future is not None else self._c_last
+        # heading hypotheses: the camera's geometry (the marker's heading is the path's at
+        # d_s ahead, d_s c_R off the c.g.'s) and a declared +-bound; dead reckoning
+        # integrates a heading error into the offset over the time the lane is lost
+        e = self.robust.bounds.heading_error
+        shifts = [self.setup.fusion.d_s * c0] + ([e, -e] if e > 0.0 else [])
+        T = self._lost_time if path is None else 0.0
+        x0 = xs[0]
+        extra = [x0 + np.array([vx * T * g, vx * g, g, 0.0]) for g in shifts if g != 0.0]
+        if extra:
+            xs = np.vstack([xs, extra])
+        self._xs = xs
         return super()._nominal(x, vx, samples, ff_samples, path, lost_long, gains, msgs)
 
     def _supervise(self, d_star, x, vx, c_now, msgs):
         s, t = self.setup, self.tuning
         c = self._c_future if self._c_future is not None else (c_now,)
-        xs = self._xs if self._xs is not None else x
+        xs = self._xs if self._xs is not None else x      # (hypotheses: see _nominal)
         res = self.last = self.robust.supervise(d_star, xs, vx, c, self.delta_prev, s.delta_max,
                                                 s.delta_rate_max, t.e_ym, t.e_phim, t.gamma,
                                                 t.epsilon)
