@@ -1,5 +1,5 @@
-"""Head-to-head: preview, PD and MPC, each bare, with the closed-form barrier, or with
-the CBF-QP, on the same plants and scenarios, in one process.
+"""Head-to-head: preview, PD and MPC, each bare, with the closed-form barrier, with
+the CBF-QP, or with the robust safeguard (lanekeep.robust_barrier), on the same plants and scenarios, in one process.
 
 Run:  .venv/bin/python bench/compare.py
 
@@ -21,15 +21,19 @@ import numpy as np
 from lanekeep.baselines import make_controller
 from lanekeep.loop import run_closed_loop
 from lanekeep.plant import Camera
+from lanekeep.robust_barrier import make_robust_controller
 from lanekeep.scenarios import SCENARIOS
 
 LAWS = ("preview", "pd", "mpc")
-GUARDS = ("none", "closed_form", "qp")
+GUARDS = ("none", "closed_form", "qp", "robust")
 
 
 def run(spec, law, guard):
     sc = spec.library_scenario()
-    ctrl = make_controller(law, guard, sc.setup, sc.tuning)
+    if guard == "robust":                      # lanekeep.robust_barrier (issue 13)
+        ctrl = make_robust_controller(law, sc.setup, sc.tuning)
+    else:
+        ctrl = make_controller(law, guard, sc.setup, sc.tuning)
     times: list[float] = []
     n = int(round(sc.stop_time / sc.setup.dt))
     df = run_closed_loop(ctrl, sc.make_plant(), Camera(sc.camera, sc.setup.dt), n,

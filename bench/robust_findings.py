@@ -125,10 +125,26 @@ def part4(samples: int) -> pd.DataFrame:
     return out
 
 
+class Timed:
+    """A controller whose step records wall time (perf_counter) and this thread's CPU time
+    (thread_time: what the step itself costs, without the preemption a loaded machine adds)."""
+
+    def __init__(self, ctrl) -> None:
+        self.ctrl, self.setup, self.wall, self.cpu = ctrl, ctrl.setup, [], []
+
+    def step(self, meas):
+        w, c = time.perf_counter(), time.thread_time()
+        out = self.ctrl.step(meas)
+        self.cpu.append(time.thread_time() - c)
+        self.wall.append(time.perf_counter() - w)
+        return out
+
+
 def part5() -> None:
-    print("## 5. Step cost, paper's road, nominal (wall time of controller.step)\n")
-    print("| law + safeguard | median [us] | p99 [us] | median / preview |")
-    print("| --- | --- | --- | --- |")
+    print("## 5. Step cost, paper's road, nominal: controller.step, 4 runs of 500 steps\n")
+    print("| law + safeguard | wall median [us] | wall p99 [us] | CPU median [us] | "
+          "CPU p99 [us] | median / preview |")
+    print("| --- | --- | --- | --- | --- | --- |")
     base = paper_scenario()
     ref = None
     for label, cls, prev, bar in (("preview", None, True, False),
@@ -136,15 +152,15 @@ def part5() -> None:
                                   ("preview + robust", RobustBarrierController, True, True),
                                   ("pd + robust", RobustBarrierController, False, True)):
         sc = replace(base, controller=cls).with_tuning(preview_enabled=prev, barrier_enabled=bar)
-        times: list = []
-        for _ in range(3):
-            ctrl = (cls or LaneKeepingController)(sc.setup, sc.tuning)
-            run_closed_loop(ctrl, sc.make_plant(), Camera(sc.camera, sc.setup.dt), 500,
-                            step_times=times)
-        t = np.array(times) * 1e6
-        med = float(np.median(t))
+        ctrl = Timed((cls or LaneKeepingController)(sc.setup, sc.tuning))
+        for _ in range(4):
+            ctrl.ctrl.reset()
+            run_closed_loop(ctrl, sc.make_plant(), Camera(sc.camera, sc.setup.dt), 500)
+        w, c = np.array(ctrl.wall) * 1e6, np.array(ctrl.cpu) * 1e6
+        med = float(np.median(w))
         ref = ref or med
-        print(f"| {label} | {med:.0f} | {np.percentile(t, 99):.0f} | {med / ref:.1f} |")
+        print(f"| {label} | {med:.0f} | {np.percentile(w, 99):.0f} | {np.median(c):.0f} | "
+              f"{np.percentile(c, 99):.0f} | {med / ref:.1f} |")
     print()
 
 

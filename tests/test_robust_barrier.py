@@ -126,9 +126,10 @@ def test_least_violating_when_infeasible(small, rng):
         a, b, k, _ = rob.quadratics(x, 20.0, c, E_YM, E_PHIM, GAMMA, 0.0)
         grid = np.linspace(-0.02, 0.02, 4001)
         V = np.maximum(a[:, None] * grid ** 2 + 2 * b[:, None] * grid + k[:, None], 0).sum(0)
-        # the search resolution is 0.04/20/20 rad = 0.1 mrad; V's slope is bounded by
-        # sum |2 alpha u + 2 beta| so a relative 1e-3 covers the grid gap
-        assert res.violation <= V.min() * (1 + 1e-3) + 1e-9
+        # the search resolution is 2*0.04/20/20 rad = 0.2 mrad: the found V may exceed the
+        # minimum by at most the largest slope of V (from the fine grid) times 0.2 mrad
+        slope = np.abs(np.diff(V) / np.diff(grid)).max()
+        assert res.violation <= V.min() + slope * 2e-4 + 1e-12
         assert math.isnan(res.lower)
     assert seen >= 5
 

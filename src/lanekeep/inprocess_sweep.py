@@ -40,9 +40,12 @@ _ROBUST: dict = {}
 def _shared(cls):
     """``cls`` with its gain table (and robust prediction rows) shared across runs: they
     depend on the design vehicle, dt and tuning only, and are the bulk of a short run."""
+    from .robust_barrier import RobustBarrierController
+
     hit = _TABLES.get(cls)
     if hit is not None:
         return hit
+    robust = issubclass(cls, RobustBarrierController)
 
     class Shared(cls):
         def _gain_table(self, tuning):
@@ -54,10 +57,14 @@ def _shared(cls):
             return table
 
         def __init__(self, setup, tuning, **kwargs):
+            if robust:
+                from .robust_barrier import RobustBounds
+                key = (setup.vehicle, setup.dt, kwargs.get("bounds", RobustBounds()))
+                if key in _ROBUST:
+                    kwargs["barrier"] = _ROBUST[key]
             super().__init__(setup, tuning, **kwargs)
-            if hasattr(self, "robust"):
-                key = (setup.vehicle, setup.dt, self.robust.bounds)
-                self.robust = _ROBUST.setdefault(key, self.robust)
+            if robust:
+                _ROBUST.setdefault(key, self.robust)
 
     Shared.__name__ = Shared.__qualname__ = cls.__name__
     _TABLES[cls] = Shared

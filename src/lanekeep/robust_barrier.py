@@ -50,15 +50,31 @@ lies outside the *effective* safe set — the part of the ellipse the rate-limit
 actuator can still hold over the horizon; since (R1) looks :math:`T_p` ahead, the
 safeguard starts correcting while there is still time to do so at the rate limit.
 
-3. Latency
-----------
-The camera's known latency (``Setup.sensor_latency``) is compensated by the estimator
+3. Latency and the estimate
+---------------------------
+The camera's *known* latency (``Setup.sensor_latency``) is compensated by the estimator
 (:class:`~lanekeep.controller.LaneKeepingController`): the markers are carried forward
 over the last :math:`n = \mathrm{round}(\tau_s/\Delta\tau)` samples with the measured,
 current rates :math:`\dot e_y = v_y + v_x e_\varphi`, :math:`\dot e_\varphi = r - v_x c_R`,
-so :math:`x_k` is the predicted present state and (R1) predicts from it. (An
-uncompensated latency is an estimation error the margin below does not cover; what the
-safeguard does then is measured in ``bench/robust_findings.py``.)
+so :math:`x_k` is the predicted present state. A latency the estimator does not know
+(declared bound :math:`\bar\tau`, default 0.2 s, the sweep's range) makes :math:`x_k` the
+state of up to :math:`\bar n = \mathrm{round}(\bar\tau/\Delta\tau)` samples ago. The
+safeguard then imposes (R1) for every hypothesis :math:`d = 0, \dots, \bar n`: the
+present state if the markers are :math:`d` samples older than assumed,
+
+.. math::
+    e_\varphi^{(d)} = e_\varphi + \Delta\tau\sum_{i=k-d}^{k-1}\dot e_{\varphi,i},\quad
+    e_y^{(d)} = e_y + \Delta\tau\sum_{i=k-d}^{k-1}\big(v_{y,i} + v_{x,i}e_{\varphi,i}\big),\quad
+    \dot e_y^{(d)} = v_y + v_x e_\varphi^{(d)}                              \qquad (R6)
+
+(the estimator's own carry-forward, over the rates of the last :math:`d` samples). The
+true present state is one of them (to the sample), so the safeguard acts as if it knew
+it, conservatively. Two heading hypotheses are added: the marker heading a camera
+reports is the path's at the lens, :math:`d_s` ahead of the c.g., which differs from the
+c.g.'s by :math:`d_s c_R` (0.016 rad in a 25 m turn, where Eq. 3 moves the offset but
+not the heading); and a declared bound :math:`\pm\bar e_\varphi` (default 0). While the
+lane is lost (dead reckoning for :math:`T` s) a heading error :math:`g` has moved the offset
+by :math:`v_x T g`, so the hypothesis is :math:`x + (v_x T g,\ v_x g,\ g,\ 0)`.
 
 4. Model mismatch and lateral force
 -----------------------------------
@@ -113,7 +129,7 @@ safeguard then applies the least-violating admissible command,
 
 a convex function of one variable (a sum of hinges of convex quadratics), minimised on a
 grid of ``grid`` points over :math:`\mathcal U_k` refined once around the best point
-(resolution :math:`|\mathcal U_k|/(\text{grid}-1)^2`, ≤ 0.04 mrad at the defaults); ties,
+(resolution :math:`2|\mathcal U_k|/(\text{grid}-1)^2`, 0.2 mrad at the defaults); ties,
 e.g. when no row depends on :math:`u`, go to the command nearest :math:`\delta^*`. The step
 reports it (:attr:`RobustResult.feasible` False and a message). Rows that no admissible
 command can satisfy add the same constant to every :math:`V(u)`, so they do not steer the
@@ -163,7 +179,7 @@ class RobustBounds:
         Bound on the heading estimate's error beyond the camera geometry's
         :math:`d_s |c_R|` (item 3), rad.
     v_step : float
-        Speed grid of the cached prediction rows, m/s.
+        Speed grid of the prediction rows, m/s (the gain table's default spacing).
     grid : int
         Points of the least-violating search (R5), >= 3.
     """
@@ -174,7 +190,7 @@ class RobustBounds:
     horizon: float = 0.5
     latency: float = 0.2
     heading_error: float = 0.0
-    v_step: float = 0.25
+    v_step: float = 0.5
     grid: int = 21
 
     def __post_init__(self) -> None:
@@ -287,8 +303,16 @@ class RobustBarrier:
         self._last = (None, None)
         H = self.H
         self._pow = np.arange(1, H + 1, dtype=float)          # j of each step
+        self._lam = (None, None)                              # (lambda, lambda^j)
 
     # ------------------------------------------------------------------ rows
+    def prepare(self, v_low: float, v_high: float) -> None:
+        """Compute the rows of every grid speed in [v_low, v_high] now (about 11 ms
+        each), so that no step pays for them."""
+        q = self.bounds.v_step
+        for i in range(max(int(math.floor(v_low / q)), 1), int(math.floor(v_high / q)) + 2):
+            self._rows_at_index(i)
+
     def _rows_at_index(self, i: int):
         hit = self._rows.get(i)
         if hit is None:
@@ -351,11 +375,13 @@ class RobustBarrier:
         wy, wp = 1.0 / e_ym ** 2, 1.0 / e_phim ** 2
         h = 1.0 - wy * xs[:, 0] ** 2 - wp * xs[:, 2] ** 2          # (n,)
         lam = 1.0 - gamma * self.dt
-        t = epsilon + (np.sign(lam) * np.abs(lam) ** self._pow)[:, None] * (h - epsilon)
-        t = np.tile(t, (ay.shape[0] // H, 1))
+        if self._lam[0] != lam:
+            self._lam = (lam, np.sign(lam) * np.abs(lam) ** self._pow)
+        t = epsilon + self._lam[1][:, None] * (h - epsilon)             # (H, n)
+        blocks = ay.shape[0] // H
         alpha = np.broadcast_to(wy * gy * gy + wp * gp * gp, ay.shape).ravel()
         beta = (wy * ay * gy + wp * ap * gp).ravel()
-        kappa = (wy * ay * ay + wp * ap * ap - 1.0 + t).ravel()
+        kappa = ((wy * ay * ay + wp * ap * ap - 1.0).reshape(blocks, H, n) + t).ravel()
         return alpha, beta, kappa, float(h[0])
 
     def supervise(self, delta_star: float, x, vx: float, c_future, delta_prev: float,
@@ -367,9 +393,9 @@ class RobustBarrier:
         ----------
         delta_star : float
             Nominal command, rad.
-        x : (4,) array_like
-            State estimate (e_y, de_y, e_phi, de_phi) at step k (latency compensated by
-            the estimator when the latency is known).
+        x : (4,) or (n, 4) array_like
+            State estimate (e_y, de_y, e_phi, de_phi) at step k, or hypotheses of it
+            (R6); (R1) is imposed for each.
         vx : float
             Speed, m/s, > 0.
         c_future : array_like
@@ -441,7 +467,10 @@ from .controller import LaneKeepingController, Setup, Tuning   # noqa: E402  (no
 class RobustBarrierController(LaneKeepingController):
     """The lane-keeping controller with the robust safeguard in place of Eq. (33)-(35).
 
-    Same law, estimator and limits; the tuning's ``e_ym, e_phim, gamma, epsilon`` and
+    Same law, estimator and limits; the hypotheses (R6) of the present state are formed
+    from a history of the last rates (not part of :meth:`get_state`: a restored
+    controller starts with none, i.e. without the latency hypotheses for
+    :math:`\bar n` steps); the tuning's ``e_ym, e_phim, gamma, epsilon`` and
     ``barrier_enabled`` mean what they mean for the paper's barrier. The previewed
     curvature samples (when valid; else the camera's polynomial, else the current
     curvature) feed the prediction (R3), for the PD law as well.
@@ -457,8 +486,15 @@ class RobustBarrierController(LaneKeepingController):
     safeguard_mode = "robust"
 
     def __init__(self, setup: Setup = Setup(), tuning: Tuning = Tuning(),
-                 bounds: RobustBounds = RobustBounds()) -> None:
-        self.robust = RobustBarrier(setup.vehicle, setup.dt, bounds)
+                 bounds: RobustBounds = RobustBounds(),
+                 barrier: RobustBarrier | None = None) -> None:
+        if barrier is not None and (barrier.vehicle != setup.vehicle or barrier.dt != setup.dt
+                                    or barrier.bounds != bounds):
+            raise ParameterError("barrier was built for another vehicle, dt or bounds")
+        if barrier is None:          # (one RobustBarrier may serve many controllers)
+            barrier = RobustBarrier(setup.vehicle, setup.dt, bounds)
+            barrier.prepare(setup.v_min, setup.v_max)
+        self.robust = barrier
         self._c_future: np.ndarray | None = None
         self._xs: np.ndarray | None = None
         self.last: RobustResult | None = None
@@ -528,3 +564,23 @@ class RobustBarrierController(LaneKeepingController):
         else:
             bound = res.delta
         return res.h, bound, res.active, res.delta
+
+
+def make_robust_controller(law: str = "preview", setup: Setup = Setup(),
+                           tuning: Tuning = Tuning(),
+                           bounds: RobustBounds = RobustBounds()) -> LaneKeepingController:
+    """A controller of ``law`` ("preview", "pd" or "mpc") with the robust safeguard on."""
+    from dataclasses import replace as _replace
+
+    if law not in ("preview", "pd", "mpc"):
+        raise ParameterError(f"law must be one of ('preview', 'pd', 'mpc'), got {law!r}")
+    tuning = _replace(tuning, preview_enabled=law != "pd", barrier_enabled=True)
+    if law == "mpc":
+        from .baselines import MPCController
+
+        cls = type("MPCRobustController", (MPCController, RobustBarrierController), {})
+        ctrl = cls.__new__(cls)
+        RobustBarrierController.__init__(ctrl, setup, tuning, bounds)   # the safeguard's
+        ctrl._qp, ctrl.last_solver = {}, ""                             # MPC's own state
+        return ctrl
+    return RobustBarrierController(setup, tuning, bounds)
