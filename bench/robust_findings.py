@@ -1,7 +1,11 @@
 """Measurements of the robust safeguard and the tracking design (issue 13), in-process.
 
 Run:  PYTHONPATH=src nice -n 10 .venv/bin/python bench/robust_findings.py [--paper 100]
-      [--open-road 20] [--track 10] [--parts 0,1,2,3,4,5] [--csv out.csv]
+      [--open-road 20] [--open-road-variants preview_none,preview_robust,preview_paper]
+      [--track 10] [--parts 0,1,2,3,4,5] [--csv out.csv]
+
+The README's figures: ``--paper 120 --open-road 12 --track 5`` (about 7 minutes of CPU),
+and ``--parts 3 --open-road 32 --open-road-variants preview_robust`` (about 3).
 
 Every perturbed run is a draw of ``lanekeep.sweep.plan`` (seed 2026, all factors), mapped
 onto the in-process loop by ``lanekeep.inprocess_sweep.scenario_for`` (the plant FMU's
@@ -168,6 +172,7 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--paper", type=int, default=100)
     ap.add_argument("--open-road", type=int, default=20)
+    ap.add_argument("--open-road-variants", default="preview_none,preview_robust,preview_paper")
     ap.add_argument("--track", type=int, default=10)
     ap.add_argument("--parts", default="0,1,2,3,4,5")
     ap.add_argument("--csv", default="")
@@ -193,8 +198,7 @@ def main() -> None:
         frames.append(df)
     if 3 in parts and a.open_road:
         print(f"## 3. Open road, {a.open_road} draws, latency not compensated\n")
-        df = campaign("open_road", a.open_road, ["preview_none", "preview_robust",
-                                                 "preview_paper"], False)
+        df = campaign("open_road", a.open_road, a.open_road_variants.split(","), False)
         table(df)
         frames.append(df)
     if 4 in parts:
