@@ -215,3 +215,18 @@ def test_uncompensated_latency_draws():
         row = run(s, "pd_robust")
         assert not row["violated_2cm"], (s.sample, row["peak_e_y"])
         assert not row["peak_rate_over"]
+
+
+@pytest.mark.parametrize("vx", [3.25, 20.25, 35.25])
+def test_speed_interpolation_of_rows(vehicle, vx):
+    """Rows interpolated between the 0.5 m/s grid speeds against rows built at vx: the
+    predicted offset of a state near the edge (on a 100 m curve) differs by < 0.5 mm,
+    far below the declared mismatch's tube (centimetres)."""
+    rob = RobustBarrier(vehicle, DT)
+    X, g, f = rob.rows(vx)
+    Xe, ge, ee = _prediction_rows(vehicle, vx, DT, rob.H)
+    n = Xe.shape[0]                       # the nominal model's rows come first
+    z = np.concatenate([[0.2, 0.3, 0.02, 0.05], np.full(rob.H, 0.01)])
+    assert np.abs(X[:n] @ z - Xe @ z).max() < 5e-4
+    assert np.abs(g[:n] - ge).max() * 0.02 < 5e-4          # a 0.02 rad command
+    assert np.abs(f[:n] - ee * 1500.0).max() < 5e-4

@@ -1,0 +1,49 @@
+"""lanekeep.inprocess_sweep: a sweep RunSpec as an in-process Scenario."""
+
+import pytest
+
+from lanekeep.errors import ParameterError
+from lanekeep.inprocess_sweep import controller_for, scenario_for
+from lanekeep.robust_barrier import RobustBarrierController
+from lanekeep.sweep import plan, plant_parameters
+from lanekeep.tracking import RobustTrackingController, TrackingController
+from lanekeep.vehicle import VehicleParams
+
+
+@pytest.mark.parametrize("scenario", ["paper", "open_road", "test_track"])
+@pytest.mark.parametrize("compensate", [False, True])
+def test_scenario_carries_the_plant_fmu_values(scenario, compensate):
+    """Each factor reaches the in-process plant and camera as plant_parameters gives it to
+    the plant FMU (the same draws, so the same runs)."""
+    for spec in plan(scenario, 3, seed=7, controllers=["preview"],
+                     compensate_latency=compensate):
+        p = plant_parameters(spec)
+        sc = scenario_for(spec, "pd_robust")
+        v = sc.plant_vehicle
+        assert (v.Caf, v.Car, v.m, v.Iz) == (p["Caf"], p["Car"], p["m"], p["Iz"])
+        assert sc.setup.vehicle == VehicleParams()             # the controller keeps Table 2
+        assert sc.speed.scale == p["speed_scale"]
+        assert sc.lateral_force == p["lateral_force"]
+        cam = sc.camera
+        assert (cam.noise_ey, cam.noise_ephi, cam.noise_c) == (p["noise_ey"], p["noise_ephi"],
+                                                               p["noise_c"])
+        assert (cam.latency, cam.dropout, cam.seed) == (p["latency"], p["dropout"], p["seed"])
+        assert sc.setup.sensor_latency == (p["latency"] if compensate else 0.0)
+        # every curvature divided by the road_radius factor (the FMU's curvature_scale)
+        s_probe = 150.0 if scenario != "test_track" else 180.0
+        base = scenario_for(plan(scenario, 1, factors=["latency"], seed=7,
+                                 controllers=["preview"])[0]).road
+        assert sc.road.curvature(s_probe) == pytest.approx(
+            base.curvature(s_probe) * p["curvature_scale"], rel=1e-12)
+        assert not sc.tuning.preview_enabled and sc.tuning.barrier_enabled
+
+
+def test_variants():
+    assert controller_for("preview_none")[:2] == (True, False)
+    assert controller_for("pd_paper")[:2] == (False, True)
+    assert controller_for("preview_robust")[2] is RobustBarrierController
+    assert controller_for("preview_none_tracking")[2] is TrackingController
+    assert controller_for("pd_robust_tracking")[2] is RobustTrackingController
+    for bad in ("mpc_none", "preview", "preview_qp", "preview_none_x"):
+        with pytest.raises(ParameterError):
+            controller_for(bad)
