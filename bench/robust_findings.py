@@ -5,7 +5,10 @@ Run:  PYTHONPATH=src nice -n 10 .venv/bin/python bench/robust_findings.py [--pap
       [--track 10] [--parts 0,1,2,3,4,5] [--csv out.csv]
 
 The README's figures: ``--paper 120 --open-road 12 --track 5`` (about 7 minutes of CPU),
-and ``--parts 3 --open-road 32 --open-road-variants preview_robust`` (about 3).
+``--parts 3 --open-road 32 --open-road-variants preview_robust`` (about 3), and 200 draws
+of the paper's road: ``--parts 1 --paper 200 --comp-variants
+preview_none,preview_robust,pd_robust`` and ``--parts 2 --paper 200 --uncomp-variants
+preview_robust,pd_robust`` (about 3.5 and 2.5).
 
 Every perturbed run is a draw of ``lanekeep.sweep.plan`` (seed 2026, all factors), mapped
 onto the in-process loop by ``lanekeep.inprocess_sweep.scenario_for`` (the plant FMU's
@@ -172,6 +175,9 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--paper", type=int, default=100)
     ap.add_argument("--open-road", type=int, default=20)
+    ap.add_argument("--comp-variants", default="preview_none,preview_robust,pd_robust,pd_paper")
+    ap.add_argument("--uncomp-variants",
+                    default="preview_none,preview_robust,pd_robust,preview_paper")
     ap.add_argument("--open-road-variants", default="preview_none,preview_robust,preview_paper")
     ap.add_argument("--track", type=int, default=10)
     ap.add_argument("--parts", default="0,1,2,3,4,5")
@@ -184,15 +190,13 @@ def main() -> None:
         part0()
     if 1 in parts:
         print(f"## 1. Paper's road, {a.paper} draws, all factors, latency compensated\n")
-        df = campaign("paper", a.paper, ["preview_none", "preview_robust", "pd_robust",
-                                         "pd_paper"], True)
+        df = campaign("paper", a.paper, a.comp_variants.split(","), True)
         table(df)
         worst(df, "pd_robust")
         frames.append(df)
     if 2 in parts:
         print(f"## 2. Paper's road, the same {a.paper} draws, latency not compensated\n")
-        df = campaign("paper", a.paper, ["preview_none", "preview_robust", "pd_robust",
-                                         "preview_paper"], False)
+        df = campaign("paper", a.paper, a.uncomp_variants.split(","), False)
         table(df)
         worst(df, "pd_robust")
         frames.append(df)

@@ -230,3 +230,17 @@ def test_speed_interpolation_of_rows(vehicle, vx):
     assert np.abs(X[:n] @ z - Xe @ z).max() < 5e-4
     assert np.abs(g[:n] - ge).max() * 0.02 < 5e-4          # a 0.02 rad command
     assert np.abs(f[:n] - ee * 1500.0).max() < 5e-4
+
+
+def test_make_robust_controller():
+    from lanekeep.baselines import MPCController
+    from lanekeep.robust_barrier import make_robust_controller
+
+    sc = paper_scenario()
+    for law in ("preview", "pd", "mpc"):
+        c = make_robust_controller(law, sc.setup, sc.tuning)
+        assert c.safeguard_mode == "robust" and c.tuning.barrier_enabled
+        assert c.tuning.preview_enabled == (law != "pd")
+        assert isinstance(c, MPCController) == (law == "mpc")
+    with pytest.raises(ParameterError):
+        make_robust_controller("lqr")

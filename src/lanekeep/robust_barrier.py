@@ -578,9 +578,12 @@ def make_robust_controller(law: str = "preview", setup: Setup = Setup(),
     if law == "mpc":
         from .baselines import MPCController
 
-        cls = type("MPCRobustController", (MPCController, RobustBarrierController), {})
-        ctrl = cls.__new__(cls)
-        RobustBarrierController.__init__(ctrl, setup, tuning, bounds)   # the safeguard's
-        ctrl._qp, ctrl.last_solver = {}, ""                             # MPC's own state
-        return ctrl
+        class MPCRobustController(MPCController, RobustBarrierController):
+            """MPC supervised by the robust safeguard."""
+
+            def __init__(self, setup, tuning, bounds):
+                RobustBarrierController.__init__(self, setup, tuning, bounds)
+                self._qp, self.last_solver = {}, ""          # MPCController's own state
+
+        return MPCRobustController(setup, tuning, bounds)
     return RobustBarrierController(setup, tuning, bounds)
