@@ -85,6 +85,8 @@ def table(df: pd.DataFrame, ref: str | None = "preview_none") -> None:
           "by > 1 cm | largest excess over preview [m] | peak rate max [rad/s] |")
     print("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |")
     base = df[df.variant == ref].set_index("sample")["peak_e_y"] if ref else None
+    if base is not None and base.empty:
+        base = None
     for v, g in df.groupby("variant", sort=False):
         pk = g["peak_e_y"]
         if base is not None and v != ref and v.split("_")[0] == ref.split("_")[0]:
