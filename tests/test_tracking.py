@@ -1,6 +1,5 @@
 """The tracking design (lanekeep.tracking): steady arc, augmented DARE, zero steady error."""
 
-import math
 from dataclasses import replace
 
 import numpy as np

@@ -135,9 +135,10 @@ reports it (:attr:`RobustResult.feasible` False and a message). Rows that no adm
 command can satisfy add the same constant to every :math:`V(u)`, so they do not steer the
 choice: the command does what it still can for the rows it can fix.
 
-Costs: the prediction rows (R3) are computed once per speed on a grid of ``v_step`` and
-interpolated linearly in :math:`v_x` (like the gain table); a step is one small
-matrix-vector product and the interval arithmetic of (R4), in NumPy.
+Costs: the prediction rows (R3) of every model are computed at construction for a grid
+of speeds (``v_step``, over the setup's speed range) and interpolated linearly in
+:math:`v_x`, like the gain table; a step is one small matrix product over the
+hypotheses and the interval arithmetic of (R4), in NumPy.
 """
 
 from __future__ import annotations
@@ -461,7 +462,7 @@ class RobustBarrier:
 
 
 # ---------------------------------------------------------------------- controller
-from .controller import LaneKeepingController, Setup, Tuning   # noqa: E402  (no cycle)
+from .controller import LaneKeepingController, Setup, Tuning  # (controller imports no robust)
 
 
 class RobustBarrierController(LaneKeepingController):

@@ -112,7 +112,7 @@ def design_tracking(vehicle: VehicleParams, vx: float, Q=np.diag(DEFAULT_Q),
     """
     g0 = design_preview(vehicle, vx, Q, R, 0, dt)
     N = check_int("N", N, 0)
-    A, B, D = discrete_error_model(vehicle, vx, dt)
+    _, B, _ = discrete_error_model(vehicle, vx, dt)
     b, s = steady_arc(vehicle, vx)
     P, Kb, zeta = g0.P, g0.Kb, g0.zeta
     gg = R + float(B @ P @ B)
