@@ -158,8 +158,13 @@ class CBFQPSafeguard:
         self._closed = ClosedFormBarrier()
         self.last_slack = 0.0
 
+    safeguard_mode = "qp"
+
     def reset(self) -> None:
         self.last_slack = 0.0
+
+    def observe(self, ctx: StepContext) -> None:
+        """Memoryless."""
 
     def __call__(self, delta_star: float, ctx: StepContext) -> SafeguardResult:
         s = ctx.setup

@@ -272,6 +272,11 @@ class LaneKeepingController:
     def gain_table(self) -> GainTable:
         return self._table
 
+    @property
+    def safeguard_mode(self) -> str:
+        """The safeguard's name: ``"paper"`` (Eq. 34-35), ``"robust"``, ``"qp"``, ..."""
+        return str(getattr(self.safeguard, "safeguard_mode", type(self.safeguard).__name__))
+
     # ------------------------------------------------------------------ state
     def reset(self) -> None:
         """Forget all memory (estimator, rate limiter, lane width, timers)."""
@@ -347,8 +352,9 @@ class LaneKeepingController:
         x, status = self._estimate(path, c_now, vx, r, vy, status, msgs)   # 3. estimate
         s, tun = self.setup, self.tuning
         lost_long = path is None and self._lost_time > s.lost_timeout
-        ctx = StepContext(x, vx, c_now, samples, ff_samples, path, lost_long, gains,
-                          self._delta_prev, s, tun, self._barrier, msgs)
+        ctx = StepContext(x, vx, c_now, samples, ff_samples, path, lost_long, self._lost_time,
+                          gains, self._delta_prev, s, tun, self._barrier, msgs)
+        self.safeguard.observe(ctx)
         d_fb, d_ff = self.law(ctx)                                     # 4. law
         if lost_long:
             msgs.append("lane lost beyond lost_timeout: feedback off, feedforward only; "

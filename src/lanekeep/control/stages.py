@@ -50,6 +50,8 @@ class StepContext(NamedTuple):
         The fused reference path (None: no usable marker).
     lost_long : bool
         The markers have been lost for longer than ``lost_timeout``.
+    lost_time : float
+        How long the markers have been lost, s (0 while a marker is usable).
     gains : tuple
         ``(K_b as 4 floats, K_f, K_c, K_cd)`` at ``vx``.
     delta_prev : float
@@ -69,6 +71,7 @@ class StepContext(NamedTuple):
     ff_samples: float | None
     path: LanePath | None
     lost_long: bool
+    lost_time: float
     gains: tuple
     delta_prev: float
     setup: Setup
@@ -96,7 +99,14 @@ class NominalLaw(Protocol):
 
 
 class Safeguard(Protocol):
-    """Stage 5 of the step: supervise the nominal command ``delta_star``."""
+    """Stage 5 of the step: supervise the nominal command ``delta_star``.
+
+    ``observe(ctx)`` is called on every computed step, before the law, whether or not the
+    safeguard then supervises (a safeguard with memory, such as the robust one, keeps its
+    history there); ``__call__`` only while ``barrier_enabled``.
+    """
+
+    def observe(self, ctx: StepContext) -> None: ...
 
     def __call__(self, delta_star: float, ctx: StepContext) -> SafeguardResult: ...
 
@@ -133,6 +143,11 @@ class PaperLaw:
 
 class ClosedFormBarrier:
     """The paper's safeguard: the closed form of Eq. (34)-(35) on ``ctx.barrier``."""
+
+    safeguard_mode = "paper"
+
+    def observe(self, ctx: StepContext) -> None:
+        """Memoryless."""
 
     def __call__(self, delta_star: float, ctx: StepContext) -> SafeguardResult:
         s = ctx.setup
