@@ -151,11 +151,13 @@ def _compare_sweeps(flavor_fmus, samples: int):
     return nat, py, specs, diff
 
 
+@pytest.mark.slow
 def test_sweep_draws_same_rows_on_both_flavors(flavor_fmus):
     """6 draws of every factor x 4 controllers = 24 runs, through study.sweep.run_one."""
     _compare_sweeps(flavor_fmus, 6)
 
 
+@pytest.mark.slow
 def test_sweep_divergence_starts_at_rounding(flavor_fmus):
     """The sweep run whose metrics differ most: the two flavors' traces agree to rounding
     (1e-12) and then part gradually, never by a jump (a modelling difference would show as

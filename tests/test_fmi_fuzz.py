@@ -56,6 +56,7 @@ def fuzz(folder: Path, first: int, count: int, tmp: Path) -> list[str]:
     return breaks
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("fmu", ["controller", "plant"])
 def test_fuzz_200_sequences(extracted, tmp_path, fmu):
     assert fuzz(extracted[fmu], 0, 200, tmp_path) == []

@@ -21,6 +21,9 @@ import hostile_inputs as H
 import pandas as pd
 import pytest
 
+#: ~90 kinds of hostile input through every entry point: the slow suite (CI runs it)
+pytestmark = pytest.mark.slow
+
 from lanekeep import cli
 from lanekeep.errors import LanekeepError
 from lanekeep.system import archive, cosim, ssp

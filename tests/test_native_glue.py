@@ -199,7 +199,8 @@ def _library_trace(values: dict, resources: Path, deltas: list[float], tmp: Path
     return np.load(out)
 
 
-@pytest.mark.parametrize("case", sorted(CASES))
+@pytest.mark.parametrize("case", [c if c.startswith("model0") else pytest.param(c, marks=pytest.mark.slow)
+                                  for c in sorted(CASES)])    # model 1 cases: slow suite
 def test_plant_equals_the_library(plant, case, tmp_path):
     params = CASES[case]
     values = {v.name: v.start for v in PLANT_VARIABLES if v.start is not None}

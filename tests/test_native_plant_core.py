@@ -244,10 +244,11 @@ def _cases():
             {"double_steps": True}
 
 
-CASES = list(_cases())
+CASES = [c if c[0].startswith("paper") else pytest.param(*c, marks=pytest.mark.slow)
+         for c in _cases()]       # the long roads in the slow suite
 
 
-@pytest.mark.parametrize("label,values,duration,kw", CASES, ids=[c[0] for c in CASES])
+@pytest.mark.parametrize("label,values,duration,kw", CASES, ids=[c[0] for c in _cases()])
 def test_every_output_equals_the_library(lib, label, values, duration, kw):
     worst = compare(lib, values, duration, **kw)
     # the comparison must exercise the camera: markers seen in most steps

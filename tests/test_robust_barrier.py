@@ -184,7 +184,8 @@ def nominal(name):
         tuning=PAPER_TUNING)
 
 
-@pytest.mark.parametrize("name", ROADS)
+@pytest.mark.parametrize("name", [pytest.param(n, marks=[] if n == "paper" else [pytest.mark.slow])
+                                  for n in ROADS])                # long roads: slow suite
 @pytest.mark.parametrize("e_ym", [0.3, 0.1])
 def test_nominal_pd_holds_the_ellipse(name, e_ym):
     """Issue 13: nominal model, delay-free, PD + robust within e_ym + 1 mm on all roads."""

@@ -43,6 +43,7 @@ def test_open_road_matches_its_description():
     assert {q for _, _, q in spec.outages} == {0.35, 0.0}   # faded, then none
 
 
+@pytest.mark.slow                       # whole roads through the FMUs
 @pytest.mark.parametrize("name", ["open_road", "test_track"])
 def test_scenario_through_ssp_equals_library(ssp_package, name):
     fmu = ssp.run_ssp(ssp_package, "preview_barrier", 30.0, plant_parameter_set=name)

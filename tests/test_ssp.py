@@ -105,7 +105,7 @@ def _libcosim_run(package, steps):
     return np.array(rows)
 
 
-@pytest.mark.parametrize("case", ["preview", "pd_barrier"])
+@pytest.mark.parametrize("case", ["preview", pytest.param("pd_barrier", marks=pytest.mark.slow)])
 def test_libcosim_matches_orchestrator(fmus, tmp_path, case):
     pkg = cases.pack_ssp(ROOT / "ssp", fmus, tmp_path / f"{case}.ssp", first_controller_set=case)
     n = 400

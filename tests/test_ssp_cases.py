@@ -112,7 +112,8 @@ def _libcosim(ssd_path: Path, steps: int) -> np.ndarray:
     return np.array(rows)
 
 
-@pytest.mark.parametrize("ssd", SSDS)
+@pytest.mark.parametrize("ssd", [s if s == "SystemStructure.ssd" else pytest.param(s, marks=pytest.mark.slow)
+                                 for s in SSDS])              # the other SSDs: slow suite
 def test_ssd_runs_in_libcosim_and_the_orchestrator(ssp_package, tmp_path, ssd):
     """libcosim reads one SSD (the one given, or SystemStructure.ssd of a folder): run the
     unpacked package through each SSD; its Jacobi run equals the orchestrator's."""
