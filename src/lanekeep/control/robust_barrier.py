@@ -146,7 +146,7 @@ from __future__ import annotations
 import math
 from collections import deque
 from dataclasses import dataclass, replace
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 import scipy.linalg
@@ -303,10 +303,10 @@ class RobustBarrier:
         self.H = max(1, int(round(bounds.horizon / dt)))
         self.models = bounds.models(vehicle)
         self._rows: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
-        self._last = (None, None)
+        self._last: tuple[float | None, Any] = (None, None)
         H = self.H
         self._pow = np.arange(1, H + 1, dtype=float)          # j of each step
-        self._lam = (None, None)                              # (lambda, lambda^j)
+        self._lam: tuple[float | None, Any] = (None, None)    # (lambda, lambda^j)
 
     # ------------------------------------------------------------------ rows
     def prepare(self, v_low: float, v_high: float) -> None:

@@ -185,7 +185,8 @@ class TrackingGainTable(GainTable):
         check_range("dt", dt, 0.0, None, low_open=True)
         self.speeds = speeds
         self._speed_list = speeds.tolist()
-        self._last_vx, self._last = None, None
+        self._last_vx: float | None = None
+        self._last: tuple = ()          # valid once _last_vx is set
         self.designs = [design_tracking(vehicle, v, Q, R, N, dt) for v in speeds]
         self.Kb = np.array([g.Kb for g in self.designs])
         self.Kf = np.array([g.Kf for g in self.designs])

@@ -36,8 +36,9 @@ class ControllerSlave(SpecSlave):
 
     def __init__(self, **kwargs) -> None:
         super().__init__(**kwargs)
-        self.ctrl: LaneKeepingController | None = None
-        self._last_status = STATUS_OK
+        # built at initialisation (build_model); no FMI call reaches the model before
+        self.ctrl: LaneKeepingController = None  # type: ignore[assignment]
+        self._last_status: int = STATUS_OK
         self._last_active = False
         sl = self.slot
         # the scalar inputs in the order of a Measurement: left marker, right, vx, r, vy
@@ -85,7 +86,7 @@ class ControllerSlave(SpecSlave):
     def build_model(self) -> None:
         self.ctrl = LaneKeepingController(self.setup(), self.tuning())
         self._ratio = self.ctrl.setup.vehicle.steering_ratio
-        self._last_status, self._last_active = STATUS_OK, False
+        self._last_status, self._last_active = int(STATUS_OK), False
         v = self.values
         for name in ("delta", "steering_wheel_angle", "delta_star", "delta_feedback",
                      "delta_feedforward", "e_y", "de_y", "e_phi", "de_phi"):

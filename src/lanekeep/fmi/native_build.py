@@ -117,7 +117,9 @@ def generate_variable_table(variables, model_identifier: str, guid: str) -> dict
     if len(guid.encode()) >= 64 or '"' in guid or "\\" in guid:
         raise NativeBuildError(f"GUID {guid!r} must be shorter than 64 bytes, no quotes")
     counts = {t: 0 for t in _TYPES}
-    rows, defines, seen = [], [], {}
+    rows: list[str] = []
+    defines: list[str] = []
+    seen: dict[str, int] = {}
     arrays: dict[str, list[tuple[int, str, int]]] = {}
     for vr, var in enumerate(variables):
         if var.type not in _TYPES or var.kind not in _KINDS:
@@ -202,8 +204,8 @@ def compile_linux64(sources: dict[str, bytes], out: Path, cc: str = "cc",
 
     if shutil.which(cc) is None:
         raise NativeBuildError(f"no C compiler '{cc}' on PATH")
-    with tempfile.TemporaryDirectory(prefix="lanekeep_native_") as tmp:
-        tmp = Path(tmp)
+    with tempfile.TemporaryDirectory(prefix="lanekeep_native_") as tmp_name:
+        tmp = Path(tmp_name)
         for name, data in sources.items():
             (tmp / name).write_bytes(data)
         cmd = [cc, *CFLAGS, *extra_flags, "-shared", "-I", str(fmi_headers()), "-I", ".",
@@ -230,6 +232,8 @@ def native_model_description(model_identifier: str, guid: str, description: str,
     root = ET.fromstring(raw)
     root.set("generationTool", f"lanekeep {__version__} (native C99)")
     cs = root.find("CoSimulation")
+    if cs is None:
+        raise NativeBuildError("the modelDescription has no CoSimulation element")
     cs.set("needsExecutionTool", "false")
     cs.set("canHandleVariableCommunicationStepSize", "false")
     cs.set("canNotUseMemoryManagementFunctions", "true")
@@ -282,8 +286,8 @@ def build_native_fmu(model_files, variables, model_identifier: str, out_dir: Pat
         guid = default_guid(model_identifier, variables, model_files, description)
     sources = stage_sources(model_files, variables, model_identifier, guid)
     entries: dict[str, bytes] = {f"sources/{n}": d for n, d in sources.items()}
-    with tempfile.TemporaryDirectory(prefix="lanekeep_native_") as tmp:
-        tmp = Path(tmp)
+    with tempfile.TemporaryDirectory(prefix="lanekeep_native_") as tmp_name:
+        tmp = Path(tmp_name)
         if cross:
             from lanekeep.fmi.native_cross import build_all_platforms
 

@@ -18,7 +18,7 @@ from lanekeep.errors import FileFormatError, ParameterError
 from lanekeep.fmi.slave import SpecSlave
 from lanekeep.fmi.variables import N_MAX, PLANT_VARIABLES
 from lanekeep.world.camera import Camera, CameraParams
-from lanekeep.world.plant import BicyclePlant, LinearErrorPlant, PlantModel
+from lanekeep.world.plant import BicyclePlant, LinearErrorPlant, Plant, PlantModel
 from lanekeep.world.road import RoadType, clothoid, straight_then_arc, tabulated
 from lanekeep.world.speed import SpeedProfile
 
@@ -62,8 +62,9 @@ class PlantSlave(SpecSlave):
 
     def __init__(self, **kwargs) -> None:
         super().__init__(**kwargs)
-        self.plant = None
-        self.camera: Camera | None = None
+        # built at initialisation (build_model); no FMI call reaches the model before
+        self.plant: Plant = None  # type: ignore[assignment]
+        self.camera: Camera = None  # type: ignore[assignment]
         self._delta = 0.0
 
     @classmethod

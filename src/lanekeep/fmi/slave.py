@@ -116,7 +116,7 @@ class SpecSlave(Fmi2Slave):
             self._register(spec)
         self._input_lists: dict[tuple, list[int]] = {}
         import numpy as np
-        order = sorted(self.slot, key=self.slot.get)
+        order = sorted(self.slot, key=lambda name: self.slot[name])
         self._in_names = order
         self._in_lo = np.array([-math.inf if self.specs[n].min is None else self.specs[n].min
                                 for n in order])
@@ -129,11 +129,13 @@ class SpecSlave(Fmi2Slave):
         cls = _TYPES[spec.type]
         getter: Callable[[], Any]
         if spec.name in self.slot:
-            getter = (lambda i=self.slot[spec.name]: self.inputs[i])
+            i = self.slot[spec.name]
+            getter = (lambda: self.inputs[i])
         elif spec.name == "last_set_refused":
             getter = (lambda: min(self.shared.refused, 1))
         else:
-            getter = (lambda n=spec.name: self.values[n])
+            n = spec.name
+            getter = (lambda: self.values[n])
         kw = dict(causality=Fmi2Causality[spec.causality],
                   variability=Fmi2Variability[spec.variability(self.continuous_outputs())],
                   description=spec.description, getter=getter,

@@ -88,6 +88,7 @@ def controller_for(variant: str):
                              f"and safeguard in {SAFEGUARDS}, got {variant!r}")
     law, guard = parts
     robust = guard == "robust"
+    cls: type[LaneKeepingController]
     if tracking:
         cls = RobustTrackingController if robust else TrackingController
     else:
@@ -112,6 +113,7 @@ def scenario_for(spec: RunSpec, variant: str = "preview_none", bounds=None) -> S
     if sc.straight_then_arc:
         s0, radius = sc.straight_then_arc
         road = straight_then_arc(s0, radius / k)
+        assert sc.vx is not None              # a straight-then-arc scenario has a speed
         speed = SpeedProfile(sc.vx, scale=scale)
     else:
         s, kap = sc.road_table()

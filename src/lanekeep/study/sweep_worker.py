@@ -221,6 +221,6 @@ def run_task(task: dict, bundle: str) -> dict:
     from distributed import get_worker
 
     plugin = get_worker().plugins.get(bundle)
-    if plugin is None:
+    if not isinstance(plugin, FMUBundle):
         raise BundleError(f"no FMU bundle {bundle!r} on this worker (was it registered?)")
     return plugin.run(task)

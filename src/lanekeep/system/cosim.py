@@ -28,6 +28,7 @@ import tempfile
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import pandas as pd
 
@@ -58,7 +59,7 @@ class FMUInstance:
         if root.find("CoSimulation") is None:
             raise CosimError(f"{self.path.name} has no co-simulation interface")
         self._tmp = tempfile.mkdtemp(prefix=f"lanekeep_{self.name}_")
-        self.slave = None
+        self.slave: Any = None      # FMPy's FMU2Slave once instantiated (FMPy is untyped)
         try:
             self._dir = str(safe_extract(self.path, Path(self._tmp) / "fmu"))
             try:

@@ -281,10 +281,10 @@ def xs_value(tag: str, raw: str | None, where: str):
     if tag == "Real":
         if not _XS_DOUBLE.fullmatch(text):
             raise SSPError(f"{where}: Real value {shown!r} is not a number")
-        v = float(text.replace("INF", "inf"))
-        if not math.isfinite(v):
+        r = float(text.replace("INF", "inf"))
+        if not math.isfinite(r):
             raise SSPError(f"{where}: Real value {shown!r} is not finite")
-        return v
+        return r
     if tag == "String":
         return raw
     raise SSPError(f"{where}: values of type {tag} are not read")
@@ -361,7 +361,8 @@ def read_ssd(folder: Path, name: str = SSD, strict: bool = True) -> SystemSpec:
                         typ, tag = e, etree.QName(e).localname
                         break
             comp.connectors[kname] = (k.get("kind"), tag,
-                                      typ.get("unit") if tag == "Real" else None)
+                                      typ.get("unit") if tag == "Real" and typ is not None
+                                      else None)
         for b in c.findall("ssd:ParameterBindings/ssd:ParameterBinding", NS):
             src = b.get("source")
             if src is None:
@@ -533,12 +534,12 @@ def check_against_fmus(spec: SystemSpec, folder: Path) -> list[str]:
                 if v.causality != "parameter":
                     problems.append(f"{where}, a {v.causality}, not a parameter")
                     continue
-                typ = ps.types.get(pname)
-                if typ is not None and typ != v.type and not (
-                        {typ, v.type} <= {"Integer", "Enumeration"}):
-                    problems.append(f"{where} as a {typ}, the FMU's is a {v.type}"
+                declared = ps.types.get(pname)
+                if declared is not None and declared != v.type and not (
+                        {declared, v.type} <= {"Integer", "Enumeration"}):
+                    problems.append(f"{where} as a {declared}, the FMU's is a {v.type}"
                                     + (" (an Integer is not read from a Real)"
-                                       if v.type == "Integer" and typ == "Real" else ""))
+                                       if v.type == "Integer" and declared == "Real" else ""))
                     continue
                 if v.type in ("Real", "Integer"):
                     lo, hi = _number(v.min), _number(v.max)

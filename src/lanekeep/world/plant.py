@@ -77,6 +77,18 @@ class Plant:
         """The plant's outputs now (each model implements it)."""
         raise NotImplementedError
 
+    def step(self, delta: float) -> None:
+        """Advance one sample with the steering angle ``delta`` held (each model)."""
+        raise NotImplementedError
+
+    def get_state(self) -> dict:
+        """All internal memory as plain values (each model)."""
+        raise NotImplementedError
+
+    def set_state(self, st: dict) -> None:
+        """Restore what :meth:`get_state` returned (each model)."""
+        raise NotImplementedError
+
     def curvature_preview(self, n: int, dt: float | None = None,
                           out: PlantOutputs | None = None) -> np.ndarray:
         """Curvature samples :math:`\\kappa(s + v_x\\Delta\\tau j)`, j = 0 ... n-1 (``out``:
