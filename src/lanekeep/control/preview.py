@@ -299,6 +299,10 @@ class GainTable:
         Strictly increasing design speeds, m/s, all > 0.
     """
 
+    #: The design at one speed, ``(vehicle, vx, Q, R, N, dt) -> PreviewGains``; a subclass
+    #: names another design (e.g. :class:`lanekeep.control.tracking.TrackingGainTable`).
+    design = staticmethod(design_preview)
+
     def __init__(self, vehicle: VehicleParams, Q, R: float, N: int, dt: float,
                  speeds) -> None:
         speeds = np.asarray(speeds, dtype=float)
@@ -310,7 +314,7 @@ class GainTable:
         self._last_vx: float | None = None
         self._last: tuple[np.ndarray, np.ndarray, float, float] = (
             np.zeros(4), np.zeros(N + 1), 0.0, 0.0)       # valid once _last_vx is set
-        self.designs = [design_preview(vehicle, v, Q, R, N, dt) for v in speeds]
+        self.designs = [self.design(vehicle, v, Q, R, N, dt) for v in speeds]
         self.Kb = np.array([g.Kb for g in self.designs])
         self.Kf = np.array([g.Kf for g in self.designs])
         self.Kc = np.array([g.Kc for g in self.designs])

@@ -93,7 +93,7 @@ from lanekeep.control.preview import (
 )
 from lanekeep.control.robust_barrier import RobustBarrierController
 from lanekeep.control.vehicle import VehicleParams, continuous_error_model, discrete_error_model
-from lanekeep.errors import ParameterError, check_int, check_range
+from lanekeep.errors import check_int, check_range
 
 
 def steady_arc(vehicle: VehicleParams, vx: float) -> tuple[float, np.ndarray]:
@@ -178,20 +178,10 @@ class TrackingGainTable(GainTable):
 
     def __init__(self, vehicle: VehicleParams, Q, R: float, N: int, dt: float,
                  speeds) -> None:
-        speeds = np.asarray(speeds, dtype=float)
-        if speeds.ndim != 1 or speeds.size < 2 or np.any(np.diff(speeds) <= 0) or speeds[0] <= 0:
-            raise ParameterError("speeds must be a strictly increasing 1-D grid of at least two "
-                                 f"positive speeds, got {speeds.tolist()}")
         check_range("dt", dt, 0.0, None, low_open=True)
-        self.speeds = speeds
-        self._speed_list = speeds.tolist()
-        self._last_vx: float | None = None
-        self._last: tuple = ()          # valid once _last_vx is set
-        self.designs = [design_tracking(vehicle, v, Q, R, N, dt) for v in speeds]
-        self.Kb = np.array([g.Kb for g in self.designs])
-        self.Kf = np.array([g.Kf for g in self.designs])
-        self.Kc = np.array([g.Kc for g in self.designs])
-        self.Kcd = np.array([g.Kcd for g in self.designs])
+        super().__init__(vehicle, Q, R, N, dt, speeds)
+
+    design = staticmethod(design_tracking)
 
 
 @functools.lru_cache(maxsize=16)
