@@ -332,8 +332,8 @@ PLANT_VARIABLES: tuple[VarSpec, ...] = with_defaults([
     VarSpec("vx0", "Real", "parameter", 20.0, "constant speed, or the speed before the table",
             "m/s", 0.0, 100.0),
     VarSpec("speed_table", "String", "parameter", "",
-            "CSV of speed over time (header t,vx) or over distance (header s,vx), in the FMU "
-            "resources or an absolute path; empty = constant vx0"),
+            "CSV of speed over time (header t,vx) or over distance (header s,vx), a path "
+            "inside the FMU's resources; empty = constant vx0"),
     VarSpec("speed_scale", "Real", "parameter", 1.0, "factor on every speed (vx0 or table)",
             "1", 0.1, 3.0),
     VarSpec("road_type", "Integer", "parameter", 0,
@@ -346,7 +346,7 @@ PLANT_VARIABLES: tuple[VarSpec, ...] = with_defaults([
     VarSpec("clothoid_length", "Real", "parameter", 50.0,
             "length of the linear-curvature transition (road_type 1)", "m", 0.1, 1e4),
     VarSpec("road_table", "String", "parameter", "",
-            "CSV (s [m], curvature [1/m]) in the FMU resources or an absolute path (road_type 2)"),
+            "CSV (s [m], curvature [1/m]), a path inside the FMU's resources (road_type 2)"),
     VarSpec("curvature_scale", "Real", "parameter", 1.0,
             "factor on the road curvature (1/scale on road_radius)", "1", 0.1, 3.0),
     VarSpec("road_length", "Real", "parameter", 3000.0, "length of the tabulated road geometry",
