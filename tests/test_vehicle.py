@@ -64,3 +64,20 @@ def test_bad_speed_refused(vehicle, vx):
 def test_bad_vehicle_refused():
     with pytest.raises(ParameterError, match="m must lie in"):
         VehicleParams(m=0.0)
+
+
+@pytest.mark.parametrize("vx", [0.0, 5e-324, 1e-300, 5e-4])
+def test_linear_plant_at_a_tiny_speed_stays_finite(vx):
+    """Eq. (6) is singular at vx = 0 and its 1/vx entries overflow at a denormal speed: below
+    V_MOVING the error state holds, and every output stays finite."""
+    import math
+
+    from lanekeep.world.plant import LinearErrorPlant
+    from lanekeep.world.speed import SpeedProfile
+    plant = LinearErrorPlant(VehicleParams(), straight_then_arc(10.0, 200.0), SpeedProfile(vx),
+                             0.04, 0.1, 0.01)
+    for _ in range(5):
+        plant.step(0.1)
+    out = plant.outputs()
+    assert all(math.isfinite(v) for v in out.__dict__.values() if isinstance(v, float))
+    assert out.e_y == 0.1 and out.e_phi == 0.01          # held

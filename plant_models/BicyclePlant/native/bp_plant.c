@@ -529,7 +529,7 @@ int bp_plant_step(bp_model *m, bp_state *st, double delta)
     vx = bp_speed_at(&m->speed, t, st->s);
     if (m->p.model == 0) {
         double c = bp_road_curvature(&m->road, st->s), x[4];
-        if (vx > 0) {
+        if (vx > BP_V_MOVING) {
             zoh(m, vx);
             for (i = 0; i < 4; i++) {
                 double acc = 0.0;
@@ -581,7 +581,7 @@ int bp_plant_outputs(const bp_model *m, const bp_state *st, bp_truth *po)
         double c = bp_road_curvature(&m->road, st->s);
         double e_y = st->x[0], de_y = st->x[1], e_phi = st->x[2], de_phi = st->x[3];
         double a_y = 0.0, X, Y, th, sp;
-        if (vx > 0) {
+        if (vx > BP_V_MOVING) {
             double Ao[4][4], Bo[4], Do[4], acc = 0.0;
             int j;
             error_model(&m->p, vx, Ao, Bo, Do);

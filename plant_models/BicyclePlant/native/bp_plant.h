@@ -27,6 +27,8 @@
 #define BP_PREVIEW (BP_N_MAX + 1)
 #define BP_LATENCY_MAX 256          /* camera latency, whole samples */
 #define BP_CAM_MAX 420              /* camera sample points per side (camera_range <= 200 m) */
+/* below this speed (m/s) model 0's state does not move (lanekeep.world.plant.V_MOVING) */
+#define BP_V_MOVING 1e-3
 #define BP_RK4_MAX_SUBSTEPS 100000  /* model 1 sub-steps per dt, at the slowest vx > 0.5 m/s */
 
 /* Message sink, the same signature as the controller core's lk_log_fn:

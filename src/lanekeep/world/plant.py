@@ -36,6 +36,11 @@ from lanekeep.world.road import Road
 from lanekeep.world.speed import SpeedProfile
 
 
+#: Below this speed (m/s) the linear error model's state does not move: Eq. (6) is singular
+#: at vx = 0, and at a denormal speed such as 5e-324 its 1/vx entries overflow to inf.
+V_MOVING = 1e-3
+
+
 class PlantModel(IntEnum):
     """The plant's ``model``."""
 
@@ -139,7 +144,7 @@ class LinearErrorPlant(Plant):
         t = self.k * self.dt
         vx = self.speed.at(t, self.s)
         c = float(self.road.curvature(self.s))
-        if vx > 0:
+        if vx > V_MOVING:
             A, B, D, E = self._model(vx)
             self.x = A @ self.x + B * delta + D * c
             if self.lateral_force:
@@ -154,7 +159,7 @@ class LinearErrorPlant(Plant):
         c = float(self.road.curvature(self.s))
         e_y, de_y, e_phi, de_phi = (float(v) for v in self.x)
         a_y = 0.0
-        if vx > 0:
+        if vx > V_MOVING:
             Ao, Bo, Do = continuous_error_model(self.vehicle, vx)
             a_y = float((Ao @ self.x + Bo * self._delta + Do * c)[1]) + vx * vx * c \
                 + self.lateral_force / self.vehicle.m
