@@ -35,7 +35,6 @@ from lanekeep.errors import ParameterError, check_range
 from lanekeep.world.road import Road
 from lanekeep.world.speed import SpeedProfile
 
-
 #: Below this speed (m/s) the linear error model's state does not move: Eq. (6) is singular
 #: at vx = 0, and at a denormal speed such as 5e-324 its 1/vx entries overflow to inf.
 V_MOVING = 1e-3
