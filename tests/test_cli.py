@@ -75,6 +75,7 @@ def test_bad_stop_time_is_refused_by_the_parser(value, capsys):
     assert "Traceback" not in err and "--stop-time" in err
 
 
+@pytest.mark.slow                       # a fresh interpreter: about 1.5 s
 def test_error_in_a_subprocess_has_no_traceback(tmp_path):
     proc = subprocess.run([sys.executable, "-m", "lanekeep.cli", "simulate",
                            str(tmp_path / "missing.ssp"), "--quiet"], capture_output=True,

@@ -1,8 +1,9 @@
-"""Randomised FMI call sequences against the pythonfmu flavor (issue 12), in child
+"""Randomised FMI call sequences against both flavors (issues 11 and 12), in child
 processes in batches: a crash or a hang is caught with the seed being run.
 
-The fast suite runs 200 sequences per FMU; ``-m slow`` runs 2,000 per FMU. What each
-sequence does and the contract checked: tests/fmi_fuzz.py.
+The slow suite runs 200 and 2,000 sequences per FMU and flavor. What each sequence does
+and the contract checked: tests/fmi_fuzz.py (the same driver for both flavors: it speaks
+FMI 2.0 only).
 """
 
 from __future__ import annotations
@@ -56,13 +57,28 @@ def fuzz(folder: Path, first: int, count: int, tmp: Path) -> list[str]:
     return breaks
 
 
-@pytest.mark.slow
-@pytest.mark.parametrize("fmu", ["controller", "plant"])
-def test_fuzz_200_sequences(extracted, tmp_path, fmu):
-    assert fuzz(extracted[fmu], 0, 200, tmp_path) == []
+@pytest.fixture(scope="module")
+def extracted_flavors(flavor_fmus, tmp_path_factory):
+    """flavor -> {"controller", "plant"} -> the extracted FMU folder."""
+    out: dict = {}
+    for flavor, pair in flavor_fmus.items():
+        for name, path in pair.items():
+            folder = tmp_path_factory.mktemp(f"fuzz_{flavor}_{name}")
+            with zipfile.ZipFile(path) as z:
+                z.extractall(folder)
+            out.setdefault(flavor, {})[name] = folder
+    return out
 
 
 @pytest.mark.slow
+@pytest.mark.parametrize("flavor", ["python", "native"])
 @pytest.mark.parametrize("fmu", ["controller", "plant"])
-def test_fuzz_2000_sequences(extracted, tmp_path, fmu):
-    assert fuzz(extracted[fmu], 10_000, 2000, tmp_path) == []
+def test_fuzz_200_sequences(extracted_flavors, tmp_path, flavor, fmu):
+    assert fuzz(extracted_flavors[flavor][fmu], 0, 200, tmp_path) == []
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("flavor", ["python", "native"])
+@pytest.mark.parametrize("fmu", ["controller", "plant"])
+def test_fuzz_2000_sequences(extracted_flavors, tmp_path, flavor, fmu):
+    assert fuzz(extracted_flavors[flavor][fmu], 10_000, 2000, tmp_path) == []

@@ -236,14 +236,17 @@ def test_instantiate_refusals_are_logged(plus, tmp_path):
 
 def test_resource_uri_forms_accepted(plus, tmp_path):
     probe = Instance(plus, instantiate=False)
-    spaced = tmp_path / "a dir"
-    spaced.mkdir()
+    spaced = tmp_path / "a dir" / "resources"
+    spaced.mkdir(parents=True)
     for uri in [f"file:{plus.dir / 'resources'}".encode(),            # file:/path
                 f"file://localhost{plus.dir / 'resources'}/".encode(),
                 spaced.as_uri().encode()]:                              # %20 decoded
         c = probe.raw_instantiate(uri=uri)
         assert c is not None, (uri, probe.log)
         probe.slave.fmi2FreeInstance(c)
+    # a folder that is not a resources folder (the FMU root, say) is refused and logged
+    assert probe.raw_instantiate(uri=plus.dir.as_uri().encode()) is None
+    assert any("not an FMU's resources folder" in m for _, _, m in probe.log), probe.log
     probe.slave.freeLibrary()
 
 

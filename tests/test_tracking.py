@@ -90,6 +90,7 @@ def test_steady_arc_gives_zero_steady_error(vehicle):
     assert paper.iloc[-25:]["true_e_y"].abs().min() > 0.01    # the paper's design: steady e_y
 
 
+@pytest.mark.slow                       # the whole test track
 def test_test_track_peak_and_rate():
     """Issue 13: with the tracking option the preview law stays below 0.4 m on the test
     track (R = 25-40 m turns, dynamic bicycle), with the steering rate inside 0.5 rad/s."""

@@ -443,6 +443,18 @@ static int resource_folder(const char *uri, char *out, size_t outsize, char *why
                  out);
         return 1;
     }
+    {   /* the FMU's resources folder is named resources (FMPy extracts only binaries/ and
+         * resources/ for simulate_fmu, so nothing beside it can be required) */
+        const char *base = strrchr(out, '/'), *back = strrchr(out, '\\');
+        if (back != NULL && (base == NULL || back > base))
+            base = back;
+        base = base != NULL ? base + 1 : out;
+        if (strcmp(base, "resources") != 0) {
+            snprintf(why, n, "resource location '%.300s' refused: not an FMU's resources "
+                     "folder (a folder named resources)", uri);
+            return 1;
+        }
+    }
     return 0;
 }
 
