@@ -277,6 +277,7 @@ def test_fmi2_reset_restarts(unpacked, flavor):
         f.free()
 
 
+@pytest.mark.slow                       # 8 instances of each FMU
 def test_many_instances_in_one_process(unpacked, flavor):
     """12 controllers with different tunings, stepped interleaved, each equal to the same
     tuning run alone; then 30 plant instances created and freed in turn."""

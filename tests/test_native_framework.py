@@ -638,6 +638,7 @@ print("done")
 '''
 
 
+@pytest.mark.slow                       # an instrumented build
 def test_address_and_undefined_sanitizers(plus, tmp_path):
     """The trivial FMU built with -fsanitize=address,undefined, driven by the C host (also
     instrumented) and by FMPy (libasan preloaded into Python): no report."""

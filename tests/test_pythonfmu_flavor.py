@@ -37,6 +37,7 @@ def run_host(host, cfg, env, steps="5"):
                           text=True, timeout=300)
 
 
+@pytest.mark.slow                       # a C host starting its own Python
 def test_controller_alone_in_a_c_host_exits_0(fmus, extracted, host, tmp_path):
     """It aborted at exit: pythonfmu 0.7 freed its interpreter state twice (the static
     shared_ptr's destructor, then finalizePythonInterpreter), seen in libgfortran's

@@ -105,7 +105,8 @@ def _libcosim_run(package, steps):
     return np.array(rows)
 
 
-@pytest.mark.parametrize("case", ["preview", pytest.param("pd_barrier", marks=pytest.mark.slow)])
+@pytest.mark.slow             # libcosim on the default SSD stays fast in test_ssp_cases
+@pytest.mark.parametrize("case", ["preview", "pd_barrier"])
 def test_libcosim_matches_orchestrator(fmus, tmp_path, case):
     pkg = cases.pack_ssp(ROOT / "ssp", fmus, tmp_path / f"{case}.ssp", first_controller_set=case)
     n = 400
