@@ -392,6 +392,19 @@ int bp_road_init(bp_road *road, const double *s, const double *kappa, int n, dou
     return BP_OK;
 }
 
+/* The arc's signed curvature direction / radius, or BP_ERANGE when direction is not +-1. */
+static int arc_curvature(int direction, double radius, double *kap, char *why, size_t nwhy)
+{
+    if (direction != 1 && direction != -1) {
+        if (why != NULL && nwhy > 0) {
+            snprintf(why, nwhy, "direction must be +1 (left) or -1 (right), got %d", direction);
+        }
+        return BP_ERANGE;
+    }
+    *kap = (double)direction / radius;
+    return BP_OK;
+}
+
 int bp_road_straight_then_arc(bp_road *road, double s0, double radius, int direction,
                               double length, char *why, size_t nwhy)
 {
@@ -403,13 +416,10 @@ int bp_road_straight_then_arc(bp_road *road, double s0, double radius, int direc
     if (rc) {
         return rc;
     }
-    if (direction != 1 && direction != -1) {
-        if (why != NULL && nwhy > 0) {
-            snprintf(why, nwhy, "direction must be +1 (left) or -1 (right), got %d", direction);
-        }
-        return BP_ERANGE;
+    rc = arc_curvature(direction, radius, &kap, why, nwhy);
+    if (rc) {
+        return rc;
     }
-    kap = (double)direction / radius;
     if (s0 == 0.0) {
         return bp_road_init(road, &s0, &kap, 1, length, why, nwhy);
     }
@@ -432,13 +442,10 @@ int bp_road_clothoid(bp_road *road, double s0, double transition, double radius,
     if (rc) {
         return rc;
     }
-    if (direction != 1 && direction != -1) {
-        if (why != NULL && nwhy > 0) {
-            snprintf(why, nwhy, "direction must be +1 (left) or -1 (right), got %d", direction);
-        }
-        return BP_ERANGE;
+    rc = arc_curvature(direction, radius, &kap, why, nwhy);
+    if (rc) {
+        return rc;
     }
-    kap = (double)direction / radius;
     if (s0 == 0.0) {
         s[0] = 0.0; s[1] = transition;
         k[0] = 0.0; k[1] = kap;

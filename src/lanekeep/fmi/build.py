@@ -201,13 +201,13 @@ def write_zip(path: Path, entries: dict[str, bytes]) -> Path:
     return path
 
 
-def stage_package(dest: Path, layers, exclude=()) -> Path:
+def stage_package(dest: Path, layers) -> Path:
     """Copy the part of lanekeep an FMU needs into ``dest``: the base modules and ``layers``
-    (less the build-only modules and ``exclude``)."""
+    (less the build-only modules)."""
     dest.mkdir(parents=True)
     for module in SHIPPED_MODULES:
         shutil.copy2(PACKAGE_DIR / module, dest / module)
-    skip = shutil.ignore_patterns("__pycache__", "*.pyc", *BUILD_ONLY, *exclude)
+    skip = shutil.ignore_patterns("__pycache__", "*.pyc", *BUILD_ONLY)
     for layer in layers:
         shutil.copytree(PACKAGE_DIR / layer, dest / layer, ignore=skip)
     return dest
