@@ -105,3 +105,17 @@ def test_draws_depend_only_on_the_seed():
     a, b = plan("paper", 4, seed=9), plan("paper", 4, seed=9)
     assert a == b and plan("paper", 4, seed=10) != a
     assert plan("paper", 2, seed=9) == a[:8]           # a longer sweep extends a shorter one
+
+
+@pytest.mark.slow
+def test_a_sweep_leaves_no_folder_behind(fmus, tmp_path, monkeypatch):
+    """The workers' FMU pairs are extracted into their bundle's folder, which the plugin's
+    teardown removes; the workers inherit TMPDIR, so everything they write is here."""
+    import tempfile
+
+    monkeypatch.setenv("TMPDIR", str(tmp_path))
+    monkeypatch.setattr(tempfile, "tempdir", None)      # this process re-reads TMPDIR
+    specs = plan("paper", 1, factors=["speed"], seed=3)
+    run_sweep(specs, fmus["controller"], fmus["plant"], workers=1, progress=False)
+    left = [p for p in tmp_path.rglob("lanekeep_*")]
+    assert left == []

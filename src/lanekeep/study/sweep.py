@@ -203,8 +203,11 @@ def local_cluster(workers: int):
     no dashboards."""
     from distributed import Client, LocalCluster
 
+    from lanekeep.system.syspath import drop_shadows
+
     if not isinstance(workers, int) or workers < 1:
         raise ParameterError(f"workers must be a positive integer, got {workers!r}")
+    drop_shadows()                 # the workers are spawned with this process's sys.path
     cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
                            host="127.0.0.1", dashboard_address=None,
                            worker_dashboard_address=None, silence_logs=logging.ERROR)

@@ -101,8 +101,10 @@ class Simulations:
             self._local.sims = {}
         return self._local.sims
 
-    def run(self, task: dict, controller_fmu: str, plant_fmu: str) -> dict:
-        """Run ``task`` (see :func:`lanekeep.study.sweep.task_of`) and return its row."""
+    def run(self, task: dict, controller_fmu: str, plant_fmu: str,
+            workdir: str | None = None) -> dict:
+        """Run ``task`` (see :func:`lanekeep.study.sweep.task_of`) and return its row; a
+        new pair is extracted into ``workdir`` (default: the system's temporary folder)."""
         from lanekeep.system.cosim import CosimError, CoSimulation
 
         # the FMUs' status messages stay in the instance (sim.ctrl.messages), not on stderr
@@ -120,7 +122,8 @@ class Simulations:
         if sim is None:
             sim = sims[key] = CoSimulation(controller_fmu, plant_fmu,
                                            controller_parameters=ctrl,
-                                           plant_parameters=plant, record=RECORD)
+                                           plant_parameters=plant, record=RECORD,
+                                           workdir=workdir)
         else:
             sim.reset(ctrl, plant)
         error = ""
@@ -206,7 +209,8 @@ class FMUBundle(WorkerPlugin):
         """Run ``task`` on this worker's copy of the FMUs."""
         if not self.paths:
             raise BundleError(f"{self.name} is not set up on this worker")
-        return self.sims.run(task, self.paths["controller"], self.paths["plant"])
+        return self.sims.run(task, self.paths["controller"], self.paths["plant"],
+                             workdir=self.folder)
 
 
 def bundle_from_files(controller_fmu, plant_fmu) -> FMUBundle:

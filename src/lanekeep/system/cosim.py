@@ -25,6 +25,7 @@ import math
 import os
 import shutil
 import tempfile
+import weakref
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -38,6 +39,7 @@ from lanekeep.sim.signals import COLUMNS
 from lanekeep.system.archive import check_fmu, safe_extract
 from lanekeep.system.fmu_checks import check_extracted_binary
 from lanekeep.system.interrupt import deferred_sigint
+from lanekeep.system.syspath import forget_resources
 
 log = logging.getLogger(__name__)
 
@@ -49,6 +51,8 @@ class FMUInstance:
     path: Path
     name: str
     messages: list[tuple[int, str]] = field(default_factory=list)
+    #: folder for the extraction (default: the system's temporary folder)
+    workdir: str | None = None
 
     def __post_init__(self) -> None:
         from fmpy import read_model_description
@@ -58,7 +62,10 @@ class FMUInstance:
         root = check_fmu(self.path)    # hostile archives, XML, identifiers refused here
         if root.find("CoSimulation") is None:
             raise CosimError(f"{self.path.name} has no co-simulation interface")
-        self._tmp = tempfile.mkdtemp(prefix=f"lanekeep_{self.name}_")
+        self._tmp = tempfile.mkdtemp(prefix=f"lanekeep_{self.name}_", dir=self.workdir)
+        # removed by close(); the finalizer is the backstop when close() is never called
+        # (garbage collection, interpreter exit)
+        self._cleanup = weakref.finalize(self, shutil.rmtree, self._tmp, ignore_errors=True)
         self.slave: Any = None      # FMPy's FMU2Slave once instantiated (FMPy is untyped)
         try:
             self._dir = str(safe_extract(self.path, Path(self._tmp) / "fmu"))
@@ -88,7 +95,8 @@ class FMUInstance:
                 self.slave = None
                 raise CosimError(f"{self.path.name}: fmi2Instantiate failed: {why}") from None
         except BaseException:
-            shutil.rmtree(self._tmp, ignore_errors=True)
+            forget_resources(Path(self._tmp) / "fmu")
+            self._cleanup()
             raise
 
     def _callbacks(self):
@@ -189,7 +197,8 @@ class FMUInstance:
                         pass
                     slave.freeInstance()
         finally:
-            shutil.rmtree(self._tmp, ignore_errors=True)
+            forget_resources(Path(self._tmp) / "fmu")   # pythonfmu's sys.path entry
+            self._cleanup()
 
 
 def _strict(fmu: str, name: str, type_: str, value):
@@ -299,13 +308,16 @@ class CoSimulation:
         Gauss-Seidel (default, see the module docstring) adds no delay; Jacobi steps both
         FMUs on the outputs of the previous communication point (as libcosim's fixed-step
         algorithm does), which delays the command by one step.
+    workdir : str, optional
+        Folder for the FMUs' extraction (default: the system's temporary folder); a
+        sweep's worker extracts into its bundle's folder, which its teardown removes.
     """
 
     def __init__(self, controller, plant, *, controller_parameters: Mapping | None = None,
                  plant_parameters: Mapping | None = None, dt: float = 0.04,
                  record: list[str] | None = None, start_time: float = 0.0,
                  connections: list[tuple[str, str, str, str]] | None = None,
-                 algorithm: str = "gauss-seidel") -> None:
+                 algorithm: str = "gauss-seidel", workdir: str | None = None) -> None:
         if algorithm not in ALGORITHMS:
             raise CosimError(f"algorithm must be one of {ALGORITHMS}, got {algorithm!r}")
         self.algorithm = algorithm
@@ -316,9 +328,9 @@ class CoSimulation:
         if connections is not None:
             check_connections(connections)
         with deferred_sigint() as ctrl_c:     # no Ctrl-C inside the FMUs' construction
-            self.ctrl = FMUInstance(Path(controller), "controller")
+            self.ctrl = FMUInstance(Path(controller), "controller", workdir=workdir)
             try:
-                self.plant = FMUInstance(Path(plant), "plant")
+                self.plant = FMUInstance(Path(plant), "plant", workdir=workdir)
             except BaseException:
                 self.ctrl.close()
                 raise
