@@ -23,6 +23,7 @@ import stat
 import tempfile
 import zipfile
 import zlib
+from collections.abc import Callable
 from contextlib import contextmanager
 from pathlib import Path, PurePosixPath
 
@@ -121,13 +122,17 @@ def open_zip(path: Path, kind: str) -> zipfile.ZipFile:
         raise ArchiveError(f"{path.name}: not a readable {kind} ({type(exc).__name__})") from None
 
 
-def safe_extract(archive: Path, dest: Path) -> Path:
-    """Extract ``archive`` into the new folder ``dest`` after :func:`check_members`."""
+def safe_extract(archive: Path, dest: Path,
+                 keep: Callable[[str], bool] | None = None) -> Path:
+    """Extract ``archive`` into the new folder ``dest`` after :func:`check_members`
+    (every member is checked; only those whose name ``keep`` accepts are written)."""
     archive, dest = Path(archive), Path(dest)
     what = archive.name
     zf = open_zip(archive, "zip archive")
     with zf:
         infos = check_members(zf, what)
+        if keep is not None:
+            infos = [i for i in infos if keep(i.filename)]
         dest.mkdir(parents=True, exist_ok=False)
         root = dest.resolve()
         try:

@@ -68,7 +68,8 @@ class FMUInstance:
         self._cleanup = weakref.finalize(self, shutil.rmtree, self._tmp, ignore_errors=True)
         self.slave: Any = None      # FMPy's FMU2Slave once instantiated (FMPy is untyped)
         try:
-            self._dir = str(safe_extract(self.path, Path(self._tmp) / "fmu"))
+            self._dir = str(safe_extract(self.path, Path(self._tmp) / "fmu",
+                                         keep=_runtime_member))
             try:
                 self.md = read_model_description(self._dir, validate=False)
             except Exception as exc:   # noqa: BLE001 - FMPy's AttributeError/KeyError/...
@@ -201,6 +202,16 @@ class FMUInstance:
             self._cleanup()
 
 
+def _runtime_member(name: str) -> bool:
+    """What an instance on this platform reads: modelDescription.xml, resources/ and
+    binaries/<this platform>/ (not sources/, documentation/ or other platforms'
+    binaries; every member is checked all the same)."""
+    from fmpy import platform
+
+    return (name == "modelDescription.xml" or name.startswith("resources/")
+            or name.startswith(f"binaries/{platform}/"))
+
+
 def _strict(fmu: str, name: str, type_: str, value):
     """``value`` as the FMI type ``type_``, refusing what would be silently converted:
     a non-integral or Boolean number for an Integer, anything but a bool (or 0/1) for a
@@ -253,6 +264,13 @@ class RealTransfer:
         self.vr_src = (fmi2ValueReference * n)(*src.vr(src_names))
         self.vr_dst = (fmi2ValueReference * n)(*dst.vr(dst_names))
         self.buf = (fmi2Real * n)()
+
+    def raw(self) -> tuple:
+        """``(source component, its value references, n, buffer, fmi2GetReal, destination
+        component, its value references, fmi2SetReal)``: the ctypes functions themselves,
+        for a stepping loop without FMPy's wrappers (the caller checks the status)."""
+        return (self.src.component, self.vr_src, self.n, self.buf, self.src.dll.fmi2GetReal,
+                self.dst.component, self.vr_dst, self.dst.dll.fmi2SetReal)
 
     def get(self) -> None:
         """fmi2GetReal of the source outputs into the buffer."""
@@ -452,6 +470,86 @@ class CoSimulation:
         if n > MAX_STEPS:
             raise CosimError(f"stop_time {stop_time!r} s is {n} steps of {self.dt!r} s, more "
                              f"than {MAX_STEPS}")
+        from fmpy.fmi1 import FMICallException
+
+        rec = self._recorder
+        if rec.slow:                      # String variables: the row-by-row path
+            return self._run_rows(n, progress)
+        rec.allocate(n + 1)
+        count = 0
+        try:
+            with deferred_sigint() as ctrl_c:
+                count = self._run_table(n, ctrl_c, progress)
+                if count < n + 1:
+                    raise self._interrupted(self._table_frame(count))
+        except FMICallException as exc:
+            raise self._stopped(exc, self._table_frame(self._written)) from None
+        return self._table_frame(count)
+
+    def _run_table(self, n: int, ctrl_c, progress: bool) -> int:
+        """Records ``self.k`` .. ``self.k + n`` into the recorder's table, as :meth:`_advance`
+        does step by step, with FMPy's call wrappers left out: each FMI function is called
+        through its ctypes function with its arguments prepared once (a native master's
+        loop, in Python); a status above fmi2Warning raises FMPy's ``FMICallException``
+        as its wrappers do. Returns the records written (fewer than n + 1 after Ctrl-C)."""
+        from fmpy.fmi1 import FMICallException
+
+        into_c, into_p = self._into["controller"], self._into["plant"]
+        c_src, c_vrs, c_n, c_buf, c_get, c_dst, c_vrd, c_set = into_c.raw()
+        p_src, p_vrs, p_n, p_buf, p_get, p_dst, p_vrd, p_set = into_p.raw()
+        c_do, c_comp = self.ctrl.slave.dll.fmi2DoStep, self.ctrl.slave.component
+        p_do, p_comp = self.plant.slave.dll.fmi2DoStep, self.plant.slave.component
+        record, t0, dt, k0 = self._recorder.record, self.t0, self.dt, self.k
+        gauss_seidel = self.algorithm == "gauss-seidel"
+        bar = None
+        if progress:
+            from tqdm import tqdm
+            bar = tqdm(total=n + 1, desc="co-simulation", unit="step")
+
+        def check(status: int, function: str) -> None:
+            if status > 1:
+                raise FMICallException(function=function, status=status)
+
+        self._written = 0
+        try:
+            for i in range(n + 1):
+                t = t0 + (k0 + i) * dt
+                if gauss_seidel:
+                    check(c_get(c_src, c_vrs, c_n, c_buf), "fmi2GetReal")
+                    check(c_set(c_dst, c_vrd, c_n, c_buf), "fmi2SetReal")
+                    check(c_do(c_comp, t, dt, 1), "fmi2DoStep")
+                    check(p_get(p_src, p_vrs, p_n, p_buf), "fmi2GetReal")
+                    check(p_set(p_dst, p_vrd, p_n, p_buf), "fmi2SetReal")
+                    record(i, t)
+                else:                           # jacobi: both from the values at t_k
+                    check(c_get(c_src, c_vrs, c_n, c_buf), "fmi2GetReal")
+                    check(p_get(p_src, p_vrs, p_n, p_buf), "fmi2GetReal")
+                    check(c_set(c_dst, c_vrd, c_n, c_buf), "fmi2SetReal")
+                    check(p_set(p_dst, p_vrd, p_n, p_buf), "fmi2SetReal")
+                    record(i, t)
+                    check(c_do(c_comp, t, dt, 1), "fmi2DoStep")
+                self._written = i + 1
+                if i < n:
+                    check(p_do(p_comp, t, dt, 1), "fmi2DoStep")
+                    self.k += 1
+                if bar is not None:
+                    bar.update()
+                if ctrl_c.pending:
+                    return i + 1
+        finally:
+            if bar is not None:
+                bar.close()
+        return n + 1
+
+    def _table_frame(self, count: int) -> pd.DataFrame:
+        cols = self._recorder.columns(count)
+        df = pd.DataFrame({name: cols[i] for i, name in enumerate(["time"] + self.record)})
+        if "status" in df:
+            df["status"] = df["status"].astype(int)
+        return df
+
+    def _run_rows(self, n: int, progress: bool) -> pd.DataFrame:
+        """:meth:`run` record by record through :meth:`step` (String variables recorded)."""
         rng = range(n + 1)
         if progress:
             from tqdm import tqdm
@@ -464,15 +562,22 @@ class CoSimulation:
                 for k in rng:
                     rows.append(self._advance(True, step_plant=k < n))
                     if ctrl_c.pending:
-                        raise Interrupted(f"interrupted at t = {self.t0 + self.k * self.dt:.2f}"
-                                          " s", self._frame(rows))
+                        raise self._interrupted(self._frame(rows))
         except FMICallException as exc:
-            why = "; ".join(m for fmu in (self.ctrl, self.plant) for st, m in fmu.messages[-3:]
-                            if st >= 2) or str(exc)
-            err = CosimError(f"the run stopped at t = {self.t0 + self.k * self.dt:.2f} s: {why}")
-            err.partial = self._frame(rows)
-            raise err from None
+            raise self._stopped(exc, self._frame(rows)) from None
         return self._frame(rows)
+
+    def _interrupted(self, partial: pd.DataFrame) -> Interrupted:
+        return Interrupted(f"interrupted at t = {self.t0 + self.k * self.dt:.2f} s", partial)
+
+    def _stopped(self, exc: Exception, partial: pd.DataFrame) -> CosimError:
+        """The error of a refused FMI call, with the FMUs' last error messages and the
+        record so far (``partial``)."""
+        why = "; ".join(m for fmu in (self.ctrl, self.plant) for st, m in fmu.messages[-3:]
+                        if st >= 2) or str(exc)
+        err = CosimError(f"the run stopped at t = {self.t0 + self.k * self.dt:.2f} s: {why}")
+        err.partial = partial
+        return err
 
     def _frame(self, rows: list) -> pd.DataFrame:
         df = pd.DataFrame(rows, columns=["time"] + self.record)

@@ -45,6 +45,49 @@ class Recorder:
                                 (fmi2ValueReference * n)(*vrs), n, (ctype[t] * n)(), cols,
                                 fname[t]))
 
+    # -- a whole run: a preallocated table, one FMI call per group and step -------
+    def allocate(self, rows: int) -> None:
+        """Preallocate the table of a run of ``rows`` records (see :meth:`record`)."""
+        import ctypes
+
+        import numpy as np
+
+        if self.slow:
+            raise ValueError("String variables are recorded through FMPy only")
+        self.rows = rows
+        self.times = np.empty(rows)
+        self.table = []
+        for fn, comp, vr, n, buf, cols, name in self.groups:
+            ctype = buf._type_
+            arr = np.zeros((rows, n), dtype=np.float64 if ctype is ctypes.c_double
+                           else np.int32)
+            ptr = ctypes.POINTER(ctype)()               # the output argument; its address
+            slot = ctypes.c_void_p.from_buffer(ptr)     # is moved to row k in place
+            self.table.append((fn, comp, vr, n, ptr, slot, arr.ctypes.data,
+                               ctypes.sizeof(ctype) * n, arr, cols, name))
+
+    def record(self, k: int, t: float) -> None:
+        """Read record ``k`` (time ``t``) straight into row ``k`` of the table."""
+        self.times[k] = t
+        for fn, comp, vr, n, ptr, slot, base, stride, _, _, name in self.table:
+            slot.value = base + k * stride
+            status = fn(comp, vr, n, ptr)
+            if status > 1:
+                from fmpy.fmi1 import FMICallException
+                raise FMICallException(function=name, status=status)
+
+    def columns(self, count: int) -> dict:
+        """The first ``count`` records as columns in the record's order (``"time"`` first;
+        Integer and Boolean as int64, the values FMPy's getters return)."""
+        import numpy as np
+
+        out: dict[int, np.ndarray] = {0: self.times[:count].copy()}
+        for *_, arr, cols, _ in self.table:
+            for j, col in enumerate(cols):
+                c = arr[:count, j]
+                out[col] = c.copy() if arr.dtype == np.float64 else c.astype(np.int64)
+        return {k: out[k] for k in sorted(out)}
+
     def row(self, t: float) -> list:
         """``[t, value, ...]`` in the record's order."""
         row: list = [None] * self.n
