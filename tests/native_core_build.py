@@ -21,7 +21,7 @@ from lanekeep.control.controller import Command, Measurement, Setup, Tuning
 from lanekeep.control.vehicle import VehicleParams
 
 NATIVE = Path(__file__).resolve().parents[1] / "fmu_src" / "LaneKeepingController" / "native"
-SOURCES = ("lk_linalg.c", "lk_util.c", "lk_design.c", "lk_controller.c")
+SOURCES = ("lk_linalg.c", "lk_util.c", "lk_design.c", "lk_tracking.c", "lk_controller.c")
 CFLAGS = ("-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", "-O2", "-fPIC")
 N_MAX, GRID_MAX, LAG_MAX = 100, 256, 256
 
@@ -47,7 +47,8 @@ class SetupC(C.Structure):
 class TuningC(C.Structure):
     _fields_ = [("q", D * 4), ("R", D), ("N", C.c_int), ("e_ym", D), ("e_phim", D),
                 ("gamma", D), ("epsilon", D), ("preview_enabled", C.c_int),
-                ("barrier_enabled", C.c_int), ("preview_source", C.c_int)]
+                ("barrier_enabled", C.c_int), ("preview_source", C.c_int),
+                ("tracking", C.c_int)]
 
 
 class Marker(C.Structure):
@@ -167,7 +168,8 @@ def setup_c(s: Setup) -> SetupC:
 
 def tuning_c(t: Tuning) -> TuningC:
     return TuningC((D * 4)(*t.q), t.R, t.N, t.e_ym, t.e_phim, t.gamma, t.epsilon,
-                   int(t.preview_enabled), int(t.barrier_enabled), t.preview_source)
+                   int(t.preview_enabled), int(t.barrier_enabled), t.preview_source,
+                   int(t.tracking))
 
 
 class Core:

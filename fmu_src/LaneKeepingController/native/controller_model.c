@@ -71,6 +71,7 @@ static void tuning_from(const FwValues *v, lk_tuning *t)
     t->preview_enabled = v->b[FW_B_preview_enabled] ? 1 : 0;
     t->barrier_enabled = v->b[FW_B_barrier_enabled] ? 1 : 0;
     t->preview_source = v->i[FW_I_preview_source];
+    t->tracking = v->b[FW_B_tracking] ? 1 : 0;
 }
 
 static void tuning_to(FwValues *v, const lk_tuning *t)
@@ -88,6 +89,7 @@ static void tuning_to(FwValues *v, const lk_tuning *t)
     v->b[FW_B_preview_enabled] = t->preview_enabled ? fmi2True : fmi2False;
     v->b[FW_B_barrier_enabled] = t->barrier_enabled ? fmi2True : fmi2False;
     v->i[FW_I_preview_source] = t->preview_source;
+    v->b[FW_B_tracking] = t->tracking ? fmi2True : fmi2False;
 }
 
 double model_dt(const FwInstance *inst)

@@ -3,6 +3,7 @@
  * LaneKeepingController.step line by line, in its order of floating-point operations.
  */
 #include "lk_controller.h"
+#include "lk_tracking.h"
 
 #include <math.h>
 #include <stdio.h>
@@ -147,6 +148,10 @@ int lk_tuning_check(const lk_tuning *t, int N_max, char *err, size_t errlen)
         lk_copy_text(err, errlen, "barrier_enabled must be 0 or 1");
         return LK_ERANGE;
     }
+    if (t->tracking != 0 && t->tracking != 1) {
+        lk_copy_text(err, errlen, "tracking must be 0 or 1");
+        return LK_ERANGE;
+    }
     return LK_OK;
 }
 
@@ -164,7 +169,7 @@ int lk_tuning_needs_redesign(const lk_tuning *a, const lk_tuning *b)
     if (!a || !b) return 1;
     for (i = 0; i < 4; ++i)
         if (!(a->q[i] == b->q[i])) return 1;
-    return !(a->R == b->R) || a->N != b->N;
+    return !(a->R == b->R) || a->N != b->N || a->tracking != b->tracking;
 }
 
 /* ------------------------------------------------------------------ instance */
@@ -176,7 +181,8 @@ static int lk_design_for(const lk_setup *s, const lk_tuning *t, lk_gain_table *t
     int n, rc;
     rc = lk_speed_grid(s->v_min, s->v_max, s->v_step, grid, LK_GRID_MAX, &n, err, errlen);
     if (rc) return rc;
-    return lk_table_design(table, &s->vehicle, t->q, t->R, t->N, s->dt, grid, n, err, errlen);
+    return lk_table_design_with(table, t->tracking ? lk_design_tracking : lk_design_preview,
+                                &s->vehicle, t->q, t->R, t->N, s->dt, grid, n, err, errlen);
 }
 
 int lk_controller_reset(lk_controller *c)

@@ -36,8 +36,8 @@
 #define LK_PREVIEW_SAMPLES 1
 
 /** Tags telling a valid instance / state from foreign bytes (bump on layout change). */
-#define LK_CONTROLLER_MAGIC 0x4C4B4331u   /* "LKC1" */
-#define LK_STATE_MAGIC 0x4C4B5331u        /* "LKS1" */
+#define LK_CONTROLLER_MAGIC 0x4C4B4332u   /* "LKC2" */
+#define LK_STATE_MAGIC 0x4C4B5332u        /* "LKS2" */
 
 /** lanekeep.lane.FusionParams. */
 typedef struct {
@@ -54,13 +54,15 @@ typedef struct {
     double lost_timeout, sensor_latency;
 } lk_setup;
 
-/** lanekeep.controller.Tuning (may change between steps). Booleans are 0 / 1. */
+/** lanekeep.controller.Tuning (may change between steps). Booleans are 0 / 1.
+ *  tracking: 0 the paper's design, 1 the tracking design (lk_tracking.h). */
 typedef struct {
     double q[4];
     double R;
     int N;
     double e_ym, e_phim, gamma, epsilon;
     int preview_enabled, barrier_enabled, preview_source;
+    int tracking;
 } lk_tuning;
 
 /** lanekeep.lane.MarkerObservation. */
@@ -129,7 +131,7 @@ int lk_tuning_check(const lk_tuning *t, int N_max, char *err, size_t errlen);
 /** The native-plan convention's *_check_params: lk_setup_check, then lk_tuning_check
  *  against s->N_max (what LaneKeepingController(setup, tuning) checks before designing). */
 int lk_controller_check_params(const lk_setup *s, const lk_tuning *t, char *err, size_t errlen);
-/** 1 when going from tuning a to b needs new gains (q, R or N changed), else 0. */
+/** 1 when going from tuning a to b needs new gains (q, R, N or tracking changed), else 0. */
 int lk_tuning_needs_redesign(const lk_tuning *a, const lk_tuning *b);
 
 /** LaneKeepingController(setup, tuning): checks, designs the gain table, resets. */

@@ -228,11 +228,12 @@ int lk_dare(const double A[16], const double B[4], const double Q[16], double R,
 
 /* ------------------------------------------------------------------ preview gains */
 
-/* numpy.linalg.matrix_power for n >= 0, in its order of products. */
-static void lk_matrix_power(const double a[16], int n, double out[16])
+/* numpy.linalg.matrix_power for n >= 0, in its order of products (see lk_design.h). */
+void lk_matrix_power(const double a[16], int n, double out[16])
 {
     double z[16], result[16], tmp[16];
     int have_z = 0, have_r = 0;
+    if (!a || !out || n < 0) return;
     if (n == 0) { lk_mat_identity(4, out); return; }
     if (n == 1) { memcpy(out, a, 16 * sizeof(double)); return; }
     if (n == 2) { lk_mat_mul(4, a, a, out); return; }
@@ -416,9 +417,17 @@ int lk_table_design(lk_gain_table *t, const lk_vehicle_params *v, const double q
                     int N, double dt, const double *speeds, int n_speeds, char *err,
                     size_t errlen)
 {
+    return lk_table_design_with(t, lk_design_preview, v, q, R, N, dt, speeds, n_speeds, err,
+                                errlen);
+}
+
+int lk_table_design_with(lk_gain_table *t, lk_design_fn design, const lk_vehicle_params *v,
+                         const double q[4], double R, int N, double dt, const double *speeds,
+                         int n_speeds, char *err, size_t errlen)
+{
     lk_gains gk;
     int i, rc;
-    if (!t || !v || !q || !speeds) return LK_EARG;
+    if (!t || !design || !v || !q || !speeds) return LK_EARG;
     if (n_speeds < 2 || n_speeds > LK_GRID_MAX || !(speeds[0] > 0.0)) {
         lk_copy_text(err, errlen, "speeds must be a strictly increasing 1-D grid of at least "
                                   "two positive speeds");
@@ -432,7 +441,7 @@ int lk_table_design(lk_gain_table *t, const lk_vehicle_params *v, const double q
         }
     t->n_speeds = 0;
     for (i = 0; i < n_speeds; ++i) {
-        rc = lk_design_preview(v, speeds[i], q, R, N, dt, &gk, err, errlen);
+        rc = design(v, speeds[i], q, R, N, dt, &gk, err, errlen);
         if (rc) return rc;
         t->speeds[i] = speeds[i];
         memcpy(t->Kb[i], gk.Kb, sizeof t->Kb[i]);

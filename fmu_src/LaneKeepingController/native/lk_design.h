@@ -108,6 +108,20 @@ int lk_table_design(lk_gain_table *t, const lk_vehicle_params *v, const double q
                     int N, double dt, const double *speeds, int n_speeds, char *err,
                     size_t errlen);
 
+/** A design at one speed with lk_design_preview's signature (e.g. lk_design_tracking of
+ *  lk_tracking.h: TrackingGainTable's design). */
+typedef int (*lk_design_fn)(const lk_vehicle_params *v, double vx, const double q[4], double R,
+                            int N, double dt, lk_gains *out, char *err, size_t errlen);
+
+/** lk_table_design with another design per grid speed (GainTable.design). */
+int lk_table_design_with(lk_gain_table *t, lk_design_fn design, const lk_vehicle_params *v,
+                         const double q[4], double R, int N, double dt, const double *speeds,
+                         int n_speeds, char *err, size_t errlen);
+
+/** numpy.linalg.matrix_power(a, n) of a 4 x 4, n >= 0, in numpy's order of products
+ *  (out untouched for a NULL pointer or n < 0). */
+void lk_matrix_power(const double a[16], int n, double out[16]);
+
 /**
  * GainTable.at(vx): interpolated (K_b, K_f[0..N], K_c, K_cd); no extrapolation
  * (LK_ERANGE outside [speeds[0], speeds[n-1]] or NaN). Kf must hold t->N + 1.

@@ -57,6 +57,7 @@ from lanekeep.control.preview import (
     check_weights,
 )
 from lanekeep.control.stages import ClosedFormBarrier, NominalLaw, PaperLaw, Safeguard, StepContext
+from lanekeep.control.tracking_design import cached_tracking_table
 from lanekeep.control.vehicle import VehicleParams
 from lanekeep.errors import ParameterError, check_int, check_range
 
@@ -83,6 +84,10 @@ class Tuning:
     barrier_enabled : bool
     preview_source : int
         0: camera polynomial (Eq. 22); 1: curvature samples (Eq. 20).
+    tracking : bool
+        False: the paper's design (cost Eq. 9 on absolute delta); True: the tracking design
+        of :mod:`lanekeep.control.tracking_design` (cost measured from the steady arc of
+        the previewed curvature, (T1)-(T5)). Changing it redesigns the gains, as q, R, N.
     """
 
     q: tuple[float, float, float, float] = DEFAULT_Q
@@ -95,6 +100,7 @@ class Tuning:
     preview_enabled: bool = True
     barrier_enabled: bool = True
     preview_source: int = PREVIEW_SAMPLES
+    tracking: bool = False
 
     def validate(self, N_max: int) -> Tuning:
         """Return self, or raise ParameterError naming the offending parameter."""
@@ -106,6 +112,8 @@ class Tuning:
         check_int("N", self.N, 0, N_max)
         SafetyBarrier(self.gamma, self.e_ym, self.e_phim, self.epsilon)
         check_int("preview_source", self.preview_source, 0, 1)
+        if self.tracking not in (False, True):
+            raise ParameterError(f"tracking must be a bool, got {self.tracking!r}")
         return self
 
 
@@ -251,8 +259,9 @@ class LaneKeepingController:
     # ------------------------------------------------------------------ tuning
     def _gain_table(self, tuning: Tuning) -> GainTable:
         s = self.setup
-        return cached_gain_table(s.vehicle, tuple(float(q) for q in tuning.q), float(tuning.R),
-                                 int(tuning.N), float(s.dt), self._speeds)
+        table = cached_tracking_table if tuning.tracking else cached_gain_table
+        return table(s.vehicle, tuple(float(q) for q in tuning.q), float(tuning.R),
+                     int(tuning.N), float(s.dt), self._speeds)
 
     def retune(self, tuning: Tuning) -> None:
         """Switch to new tunable parameters; gains are redesigned before the next step.

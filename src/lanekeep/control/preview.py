@@ -300,7 +300,7 @@ class GainTable:
     """
 
     #: The design at one speed, ``(vehicle, vx, Q, R, N, dt) -> PreviewGains``; a subclass
-    #: names another design (e.g. :class:`lanekeep.control.tracking.TrackingGainTable`).
+    #: names another design (e.g. :class:`lanekeep.control.tracking_design.TrackingGainTable`).
     design = staticmethod(design_preview)
 
     def __init__(self, vehicle: VehicleParams, Q, R: float, N: int, dt: float,

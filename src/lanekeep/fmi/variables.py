@@ -260,6 +260,10 @@ CONTROLLER_VARIABLES: tuple[VarSpec, ...] = with_defaults([
     _F("tuning.preview_source", "preview_source", "Integer", "tunable",
             "feedforward source: 0 camera polynomial (Eq. 22), 1 curvature samples (Eq. 20)",
             min=0, max=1),
+    _F("tuning.tracking", "tracking", "Boolean", "tunable",
+       "false: the paper's design (Eq. 9 penalises delta); true: the tracking design, its cost "
+       "measured from the steady arc of the previewed curvature (zero steady error on an arc; "
+       "readme, T1-T4); a change redesigns the gains"),
     # fixed
     *_vehicle(),
     _F("setup.dt", "dt", "Real", "parameter",
