@@ -109,6 +109,7 @@ def test_tracking_gains_equal_library(lib):
     rng = np.random.default_rng(1301)
     v = VehicleParams()
     worst: dict[str, float] = {}
+    plain = 0
     for _ in range(100):
         vx, q, R, N = random_design(rng)
         g = c_tracking(lib, v, vx, q, R, N)
@@ -125,7 +126,9 @@ def test_tracking_gains_equal_library(lib):
         assert d["Kcd"] <= max(1e-12, 1e-14 * kappa), (vx, q, R, N, d, kappa)
         assert d["Kcd_inf"] <= max(1e-12, 1e-14 * kappa), (vx, q, R, N, d, kappa)
         assert np.all(np.array(g.Kf[N + 1:]) == 0.0)
-    print(f"\ntracking gains, worst relative C vs library: {worst}")
+        plain += all(x <= 1e-12 for x in d.values())
+    print(f"\ntracking gains, worst relative C vs library: {worst}; {plain}/100 designs "
+          "within 1e-12 on every gain")
 
 
 @pytest.mark.parametrize("vx,q,R,N", [(5.0, (1.0, 0.0, 1.0, 0.0), 1000.0, 1),
@@ -170,8 +173,8 @@ def test_tracking_gain_table_and_interpolation(lib):
     for i in range(speeds.size):
         assert rel(t.Kb[i], ref.Kb[i]) <= 1e-12
         assert rel(np.array(t.Kf[i][:N + 1]), ref.Kf[i]) <= 1e-12
-        # K_c = K_b s + b exactly; K_cd: eps kappa with kappa <= 1e3 on this grid
-        assert rel(t.Kc[i], ref.Kc[i]) <= 1e-12 and rel(t.Kcd[i], ref.Kcd[i]) <= 1e-11
+        # the default tuning's I - zeta is well conditioned: K_cd within 1e-12 as well
+        assert rel(t.Kc[i], ref.Kc[i]) <= 1e-12 and rel(t.Kcd[i], ref.Kcd[i]) <= 1e-12
     rng = np.random.default_rng(5)
     Kb, Kf, Kc, Kcd = np.zeros(4), np.zeros(N + 1), C.c_double(), C.c_double()
     lib.lk_table_at.argtypes = [C.POINTER(nb.GainTableC), C.c_double, nb.PD, nb.PD,
@@ -182,7 +185,7 @@ def test_tracking_gain_table_and_interpolation(lib):
                                C.byref(Kcd), e, len(e)) == 0
         rb, rf, rc, rcd = ref.at(float(vx))
         assert rel(Kb, rb) <= 1e-12 and rel(Kf, rf) <= 1e-12
-        assert rel(Kc.value, rc) <= 1e-12 and rel(Kcd.value, rcd) <= 1e-11
+        assert rel(Kc.value, rc) <= 1e-12 and rel(Kcd.value, rcd) <= 1e-12
 
 
 def test_tracking_in_tuning_checks_and_redesign(lib):
