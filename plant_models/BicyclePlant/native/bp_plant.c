@@ -443,12 +443,13 @@ static void zoh(bp_model *m, double vx)
 }
 
 /* ------------------------------------------------------------------ model 1 */
-static void rhs(const bp_params *p, const double z[5], double delta, double vx, double f[5])
+/* cd = cos(delta), computed once per step by the caller (delta is held over the step) */
+static void rhs(const bp_params *p, const double z[5], double delta, double cd, double vx,
+                double f[5])
 {
     double vy = z[3], r = z[4], psi = z[2];
     double Fyf = 2.0 * p->Caf * (delta - (vy + p->lf * r) / vx);
     double Fyr = -2.0 * p->Car * (vy - p->lr * r) / vx;
-    double cd = cos(delta);
     f[0] = vx * cos(psi) - vy * sin(psi);
     f[1] = vx * sin(psi) + vy * cos(psi);
     f[2] = r;
@@ -461,20 +462,21 @@ static void rk4(const bp_params *p, double z[5], double delta, double vx)
     int n = bp_rk4_substeps(p, vx), it, i;
     double h = p->dt / (double)n, h2 = 0.5 * h, h6 = h / 6.0;
     double k1[5], k2[5], k3[5], k4[5], w[5];
+    const double cd = cos(delta);
     for (it = 0; it < n; it++) {
-        rhs(p, z, delta, vx, k1);
+        rhs(p, z, delta, cd, vx, k1);
         for (i = 0; i < 5; i++) {
             w[i] = z[i] + h2 * k1[i];
         }
-        rhs(p, w, delta, vx, k2);
+        rhs(p, w, delta, cd, vx, k2);
         for (i = 0; i < 5; i++) {
             w[i] = z[i] + h2 * k2[i];
         }
-        rhs(p, w, delta, vx, k3);
+        rhs(p, w, delta, cd, vx, k3);
         for (i = 0; i < 5; i++) {
             w[i] = z[i] + h * k3[i];
         }
-        rhs(p, w, delta, vx, k4);
+        rhs(p, w, delta, cd, vx, k4);
         for (i = 0; i < 5; i++) {
             z[i] = z[i] + h6 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
         }
@@ -608,7 +610,7 @@ int bp_plant_outputs(const bp_model *m, const bp_state *st, bp_truth *po)
         double f[5];
         po->a_y = 0.0;
         if (vx > 0.5) {
-            rhs(&m->p, st->z, st->delta, vx, f);
+            rhs(&m->p, st->z, st->delta, cos(st->delta), vx, f);
             po->a_y = f[3] + vx * st->z[4];
         }
         po->e_y = st->e_y;
