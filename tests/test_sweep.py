@@ -119,3 +119,21 @@ def test_a_sweep_leaves_no_folder_behind(fmus, tmp_path, monkeypatch):
     run_sweep(specs, fmus["controller"], fmus["plant"], workers=1, progress=False)
     left = [p for p in tmp_path.rglob("lanekeep_*")]
     assert left == []
+
+
+def test_the_tolerant_bound_takes_two_centimetres_off_e_y():
+    import pandas as pd
+
+    from lanekeep.study.sweep_worker import E_Y_TOLERANCE, metrics
+
+    def row(ey):
+        df = pd.DataFrame({"true_e_y": [0.0, ey], "true_e_phi": [0.0, 0.0],
+                           "delta": [0.0, 0.0], "a_y": [0.0, 0.0], "h": [1.0, 1.0],
+                           "barrier_active": [0, 0], "status": [0, 0]})
+        return metrics(df, 0.04, 0.3, 0.26)
+
+    assert E_Y_TOLERANCE == 0.02
+    just_out = row(0.31)                      # 1 cm beyond e_ym: broken, within tolerance
+    assert just_out["bound_violated"] and just_out["min_h_true"] < 0.0
+    assert just_out["min_h_true_tol"] == pytest.approx(1.0 - (0.29 / 0.3) ** 2, rel=1e-12)
+    assert row(0.33)["min_h_true_tol"] < 0.0  # 3 cm beyond: outside the tolerance too

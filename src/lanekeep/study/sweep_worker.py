@@ -35,6 +35,8 @@ from distributed.diagnostics.plugin import WorkerPlugin
 
 #: The variables recorded for a run's metrics.
 RECORD = ["true_e_y", "true_e_phi", "delta", "a_y", "h", "barrier_active", "status"]
+#: Tolerance on |e_y| of ``min_h_true_tol`` (issue 13's criterion), m.
+E_Y_TOLERANCE = 0.02
 #: Roles of the two archives in a bundle, and their file names on the worker.
 ROLES = {"controller": "LaneKeepingController.fmu", "plant": "BicyclePlant.fmu"}
 
@@ -57,10 +59,14 @@ def metrics(df: pd.DataFrame, dt: float, e_ym: float, e_phim: float) -> dict:
 
     ``min_h_true`` is the barrier function of Eq. (25) on the true errors,
     :math:`h = 1 - (e_y/e_{ym})^2 - (e_\\varphi/e_{\\varphi m})^2`; the bound is violated
-    when it is negative at any step. Rates are first differences over ``dt``.
+    when it is negative at any step. ``min_h_true_tol`` is the same with
+    :data:`E_Y_TOLERANCE` taken off :math:`|e_y|` (issue 13's "inside the ellipse with a
+    2 cm tolerance on e_y"). Rates are first differences over ``dt``.
     """
     ey, ephi = df["true_e_y"].to_numpy(), df["true_e_phi"].to_numpy()
     h_true = 1.0 - (ey / e_ym) ** 2 - (ephi / e_phim) ** 2
+    ey_tol = np.maximum(np.abs(ey) - E_Y_TOLERANCE, 0.0)
+    h_tol = 1.0 - (ey_tol / e_ym) ** 2 - (ephi / e_phim) ** 2
     d, ay = df["delta"].to_numpy(), df["a_y"].to_numpy()
     return {
         "peak_e_y": float(np.abs(ey).max()), "rms_e_y": float(np.sqrt(np.mean(ey ** 2))),
@@ -70,6 +76,7 @@ def metrics(df: pd.DataFrame, dt: float, e_ym: float, e_phim: float) -> dict:
         "peak_lateral_jerk": float(np.abs(np.diff(ay)).max() / dt) if len(ay) > 1 else 0.0,
         "barrier_time": float(df["barrier_active"].sum() * dt),
         "min_h": float(df["h"].min()), "min_h_true": float(h_true.min()),
+        "min_h_true_tol": float(h_tol.min()),
         "bound_violated": bool(h_true.min() < 0.0),
         "lane_lost_time": float((df["status"] == 2).sum() * dt),
         "steps": len(df),
