@@ -51,6 +51,9 @@ def _child_imports_study() -> bool:
 @pytest.fixture
 def restore_path():
     saved = list(sys.path)
+    # start from a path without shadows: earlier tests of the session may hold pythonfmu
+    # instances whose resources folders are still on sys.path (restored afterwards)
+    sys.path[:] = [p for p in sys.path if p not in syspath.shadows()]
     yield
     sys.path[:] = saved
 
