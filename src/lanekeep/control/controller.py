@@ -13,7 +13,8 @@ Pipeline of a step (DESIGN.md, "Data flow"):
    polynomial); with preview off the PD law :math:`-K_b x` (Eq. 24). Gains come
    from a speed-scheduled :class:`~lanekeep.control.preview.GainTable`.
 5. **Safeguard** — by default :class:`~lanekeep.control.barrier.SafetyBarrier`'s closed
-   form supervises :math:`\delta^*` (Eq. 33-35).
+   form supervises :math:`\delta^*` (Eq. 33-35); with ``Setup.safeguard_mode`` "robust"
+   the robust safeguard (R1-R6 of :mod:`lanekeep.control.robust_barrier`).
 
 The law (4) and the safeguard (5) are objects given to the controller
 (:mod:`lanekeep.control.stages`): the baselines and new safeguards plug in there.
@@ -46,7 +47,7 @@ import numpy as np
 
 from lanekeep.control.barrier import SafetyBarrier
 from lanekeep.control.lane import FusionParams, LaneFusion, LanePath, MarkerObservation
-from lanekeep.control.modes import PreviewSource, Status
+from lanekeep.control.modes import PreviewSource, SafeguardMode, Status
 from lanekeep.control.preview import (
     DEFAULT_DT,
     DEFAULT_N,
@@ -56,6 +57,8 @@ from lanekeep.control.preview import (
     cached_gain_table,
     check_weights,
 )
+from lanekeep.control.robust_bounds import RobustBounds
+from lanekeep.control.robust_safeguard import RobustSafeguard
 from lanekeep.control.stages import ClosedFormBarrier, NominalLaw, PaperLaw, Safeguard, StepContext
 from lanekeep.control.vehicle import VehicleParams
 from lanekeep.errors import ParameterError, check_int, check_range
@@ -136,6 +139,13 @@ class Setup:
         Known age of the camera's markers, s (0: none). The estimator carries the
         measured offset and heading forward over the last round(latency / dt) samples
         with the current-time rates, so the law and the barrier act on the present state.
+    safeguard_mode : SafeguardMode
+        Stage 5's safeguard when the controller is given none: ``PAPER`` (0, Eq. 33-35) or
+        ``ROBUST`` (1, R1-R6 of :mod:`lanekeep.control.robust_barrier`, its prediction rows
+        computed over the speed range at construction). A name ("paper", "robust") or the
+        number is accepted and stored as the member.
+    robust : RobustBounds
+        The robust safeguard's declared bounds (used in robust mode).
     """
 
     vehicle: VehicleParams = VehicleParams()
@@ -149,6 +159,8 @@ class Setup:
     N_max: int = 100
     lost_timeout: float = 2.0
     sensor_latency: float = 0.0
+    safeguard_mode: SafeguardMode = SafeguardMode.PAPER
+    robust: RobustBounds = RobustBounds()
 
     def __post_init__(self) -> None:
         check_range("dt", self.dt, 1e-4, 1.0)
@@ -160,6 +172,9 @@ class Setup:
         check_int("N_max", self.N_max, 0, 1000)
         check_range("lost_timeout", self.lost_timeout, 0.0, 60.0)
         check_range("sensor_latency", self.sensor_latency, 0.0, 1.0)
+        object.__setattr__(self, "safeguard_mode", SafeguardMode.of(self.safeguard_mode))
+        if not isinstance(self.robust, RobustBounds):
+            raise ParameterError(f"robust must be a RobustBounds, got {self.robust!r}")
 
     @property
     def latency_steps(self) -> int:
@@ -228,8 +243,9 @@ class LaneKeepingController:
         Stage 4 of the step (default :class:`~lanekeep.control.stages.PaperLaw`: preview
         Eq. 20/22, or PD Eq. 24 with ``preview_enabled`` false).
     safeguard : Safeguard, optional
-        Stage 5, used while ``barrier_enabled`` (default
-        :class:`~lanekeep.control.stages.ClosedFormBarrier`, Eq. 34-35).
+        Stage 5, used while ``barrier_enabled`` (default by ``setup.safeguard_mode``:
+        :class:`~lanekeep.control.stages.ClosedFormBarrier`, Eq. 34-35, or
+        :class:`~lanekeep.control.robust_safeguard.RobustSafeguard` with ``setup.robust``).
 
     Raises
     ------
@@ -241,7 +257,10 @@ class LaneKeepingController:
                  law: NominalLaw | None = None, safeguard: Safeguard | None = None) -> None:
         self.setup = setup
         self.law: NominalLaw = PaperLaw() if law is None else law
-        self.safeguard: Safeguard = ClosedFormBarrier() if safeguard is None else safeguard
+        if safeguard is None:
+            safeguard = (RobustSafeguard(setup, setup.robust)
+                         if setup.safeguard_mode == SafeguardMode.ROBUST else ClosedFormBarrier())
+        self.safeguard: Safeguard = safeguard
         self._speeds = tuple(setup.speed_grid().tolist())
         self.tuning = tuning
         self._table = self._gain_table(tuning.validate(setup.N_max))
@@ -297,7 +316,9 @@ class LaneKeepingController:
         return {"tuning": asdict(self.tuning), "delta_prev": self._delta_prev,
                 "x": list(self._x), "c_last": self._c_last, "lost_time": self._lost_time,
                 "width": self._fusion.width,
-                "rates": [list(r) for r in self._rates]}
+                "rates": [list(r) for r in self._rates],
+                **({"safeguard": self.safeguard.get_state()}      # a safeguard with memory
+                   if hasattr(self.safeguard, "get_state") else {})}
 
     def set_state(self, state: dict) -> None:
         """Restore what :meth:`get_state` returned (the gain table is redesigned or reused)."""
@@ -312,6 +333,8 @@ class LaneKeepingController:
         self._fusion.width = float(state["width"])
         self._rates.clear()
         self._rates.extend(tuple(r) for r in state.get("rates", []))
+        if hasattr(self.safeguard, "set_state"):
+            self.safeguard.set_state(state.get("safeguard", {}))
 
     def steering_wheel_angle(self, command: Command) -> float:
         """Steering-wheel angle kappa_s * delta, rad."""

@@ -1,8 +1,10 @@
-"""The controller's enumerations: operating status and feedforward source."""
+"""The controller's enumerations: operating status, feedforward source, safeguard mode."""
 
 from __future__ import annotations
 
 from enum import IntEnum
+
+from lanekeep.errors import ParameterError
 
 
 class Status(IntEnum):
@@ -29,3 +31,33 @@ class PreviewSource(IntEnum):
 
     CAMERA = 0       #: the camera's marker polynomial, Eq. (22)
     SAMPLES = 1      #: the previewed curvature samples, Eq. (20)
+
+
+class SafeguardMode(IntEnum):
+    """Which safeguard supervises the law (fixed parameter ``safeguard_mode``, FMU Integer).
+
+    ``Setup(safeguard_mode=...)`` takes a member, its value (0/1) or its name
+    ("paper"/"robust").
+    """
+
+    PAPER = 0        #: the paper's closed-form barrier, Eq. (33)-(35)
+    ROBUST = 1       #: the robust safeguard, (R1)-(R6) of lanekeep.control.robust_barrier
+
+    @property
+    def text(self) -> str:
+        """"paper" or "robust"."""
+        return self.name.lower()
+
+    @classmethod
+    def of(cls, value: object) -> SafeguardMode:
+        """The member named or numbered by ``value``; ValueError (ParameterError) otherwise."""
+        if isinstance(value, str):
+            for m in cls:
+                if value == m.text:
+                    return m
+        elif isinstance(value, (int, IntEnum)) and not isinstance(value, bool):
+            for m in cls:
+                if value == m.value:
+                    return m
+        raise ParameterError(f"safeguard_mode must be one of ('paper', 'robust') or 0/1, "
+                             f"got {value!r}")

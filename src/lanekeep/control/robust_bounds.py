@@ -1,0 +1,80 @@
+r"""The declared uncertainty of the robust safeguard (:mod:`lanekeep.control.robust_barrier`).
+
+A parameter set of its own, so that :class:`~lanekeep.control.controller.Setup` can carry it
+(``Setup.robust``, with ``Setup.safeguard_mode``) without importing the safeguard: the
+bounds enter the prediction (R3) through the model set :math:`\mathcal M` (stiffness and
+mass vertices), the force term :math:`\pm\bar F`, the horizon :math:`H = T_p/\Delta\tau`
+of (R1) and the latency hypotheses (R6) of the derivation in that module's docstring.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+from lanekeep.control.vehicle import VehicleParams
+from lanekeep.errors import check_int, check_range
+
+
+@dataclass(frozen=True)
+class RobustBounds:
+    """Declared uncertainty and the prediction of the robust safeguard.
+
+    Attributes
+    ----------
+    stiffness : (float, float)
+        Range of the plant's cornering stiffness as a factor on the design's
+        (``Caf`` and ``Car`` together); the sweep's ``cornering_stiffness`` range.
+    mass : (float, float)
+        Range of the plant's mass and yaw inertia as a factor (``m`` and ``Iz``
+        together); the sweep's ``mass_inertia`` range.
+    lateral_force : float
+        Bound on a lateral force at the c.g., N, >= 0; the sweep's
+        ``lateral_disturbance`` range.
+    horizon : float
+        Prediction horizon :math:`T_p` of (R1), s.
+    latency : float
+        Bound on camera latency the estimator does *not* compensate (beyond
+        ``Setup.sensor_latency``), s; the sweep's ``latency`` range. (R1) is imposed for
+        every hypothesis of it in whole samples (see the module docstring, item 3).
+    heading_error : float
+        Bound on the heading estimate's error beyond the camera geometry's
+        :math:`d_s |c_R|` (item 3), rad.
+    v_step : float
+        Speed grid of the prediction rows, m/s (the gain table's default spacing).
+    grid : int
+        Points of the least-violating search (R5), >= 3.
+    """
+
+    stiffness: tuple[float, float] = (0.7, 1.3)
+    mass: tuple[float, float] = (0.8, 1.2)
+    lateral_force: float = 1500.0
+    horizon: float = 0.5
+    latency: float = 0.2
+    heading_error: float = 0.0
+    v_step: float = 0.5
+    grid: int = 21
+
+    def __post_init__(self) -> None:
+        for name in ("stiffness", "mass"):
+            lo, hi = getattr(self, name)
+            check_range(f"{name}[0]", lo, 0.05, 1.0)
+            check_range(f"{name}[1]", hi, 1.0, 20.0)
+        check_range("lateral_force", self.lateral_force, 0.0, 1e5)
+        check_range("horizon", self.horizon, 0.0, 5.0, low_open=True)
+        check_range("latency", self.latency, 0.0, 1.0)
+        check_range("heading_error", self.heading_error, 0.0, 0.5)
+        check_range("v_step", self.v_step, 0.01, 10.0)
+        check_int("grid", self.grid, 3, 1001)
+
+    def models(self, vehicle: VehicleParams) -> list[VehicleParams]:
+        """The model set :math:`\\mathcal M`: nominal, then the four (stiffness, mass)
+        vertices (a vertex equal to the nominal is not repeated)."""
+        out = [vehicle]
+        for c in self.stiffness:
+            for m in self.mass:
+                if c == 1.0 and m == 1.0:
+                    continue
+                out.append(replace(vehicle, Caf=vehicle.Caf * c, Car=vehicle.Car * c,
+                                   m=vehicle.m * m, Iz=vehicle.Iz * m))
+        return out
+
