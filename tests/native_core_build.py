@@ -21,9 +21,10 @@ from lanekeep.control.controller import Command, Measurement, Setup, Tuning
 from lanekeep.control.vehicle import VehicleParams
 
 NATIVE = Path(__file__).resolve().parents[1] / "fmu_src" / "LaneKeepingController" / "native"
-SOURCES = ("lk_linalg.c", "lk_util.c", "lk_design.c", "lk_controller.c")
+SOURCES = ("lk_linalg.c", "lk_util.c", "lk_design.c", "lk_controller.c", "lk_robust.c")
 CFLAGS = ("-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", "-O2", "-fPIC")
 N_MAX, GRID_MAX, LAG_MAX = 100, 256, 256
+ROBUST_LAT_MAX = 64          # LK_ROBUST_LAT_MAX (lk_robust.h)
 
 D = C.c_double
 PD = C.POINTER(C.c_double)
@@ -38,10 +39,16 @@ class Fusion(C.Structure):
     _fields_ = [(n, D) for n in ("d_s", "d_o", "lane_width", "quality_min", "range_min")]
 
 
+class RobustBoundsC(C.Structure):
+    _fields_ = [("stiffness", D * 2), ("mass", D * 2), ("lateral_force", D), ("horizon", D),
+                ("latency", D), ("heading_error", D), ("v_step", D), ("grid", C.c_int)]
+
+
 class SetupC(C.Structure):
     _fields_ = [("vehicle", Vehicle), ("dt", D), ("fusion", Fusion), ("delta_max", D),
                 ("delta_rate_max", D), ("v_min", D), ("v_max", D), ("v_step", D),
-                ("N_max", C.c_int), ("lost_timeout", D), ("sensor_latency", D)]
+                ("N_max", C.c_int), ("lost_timeout", D), ("sensor_latency", D),
+                ("safeguard_mode", C.c_int), ("robust", RobustBoundsC)]
 
 
 class TuningC(C.Structure):
@@ -70,7 +77,8 @@ class Outputs(C.Structure):
 class State(C.Structure):
     _fields_ = [("magic", C.c_uint), ("tuning", TuningC), ("delta_prev", D), ("x", D * 4),
                 ("c_last", D), ("lost_time", D), ("width", D), ("n_rates", C.c_int),
-                ("rates", (D * 3) * LAG_MAX)]
+                ("rates", (D * 3) * LAG_MAX), ("n_hist", C.c_int),
+                ("hist", (D * 3) * ROBUST_LAT_MAX)]
 
 
 class Gains(C.Structure):
@@ -138,6 +146,12 @@ def _declare(lib: C.CDLL) -> None:
                                            C.POINTER(GainTableC), *err]),
         "lk_controller_step": (C.c_int, [C.c_void_p, C.POINTER(Inputs), C.POINTER(Outputs),
                                          LOG_FN, C.c_void_p]),
+        "lk_controller_step_rows": (C.c_int, [C.c_void_p, C.c_void_p, C.POINTER(Inputs),
+                                              C.POINTER(Outputs), LOG_FN, C.c_void_p]),
+        "lk_robust_prepare": (C.c_int, [C.c_void_p, C.POINTER(Vehicle), D,
+                                        C.POINTER(RobustBoundsC), D, D, *err]),
+        "lk_robust_prediction_rows": (C.c_int, [C.POINTER(Vehicle), D, D, C.c_int, PD, PD, PD]),
+        "lk_robust_struct_size": (C.c_size_t, [C.c_int]),
         "lk_controller_get_state": (C.c_int, [C.c_void_p, C.POINTER(State)]),
         "lk_controller_set_state": (C.c_int, [C.c_void_p, C.POINTER(State),
                                               C.POINTER(GainTableC), *err]),
@@ -157,12 +171,18 @@ def vehicle_c(v: VehicleParams) -> Vehicle:
     return Vehicle(v.m, v.Iz, v.lf, v.lr, v.Caf, v.Car, v.steering_ratio)
 
 
+def robust_c(b) -> RobustBoundsC:
+    """A :class:`~lanekeep.control.robust_bounds.RobustBounds` as the C struct."""
+    return RobustBoundsC((D * 2)(*b.stiffness), (D * 2)(*b.mass), b.lateral_force, b.horizon,
+                         b.latency, b.heading_error, b.v_step, b.grid)
+
+
 def setup_c(s: Setup) -> SetupC:
     f = s.fusion
     return SetupC(vehicle_c(s.vehicle), s.dt,
                   Fusion(f.d_s, f.d_o, f.lane_width, f.quality_min, f.range_min), s.delta_max,
                   s.delta_rate_max, s.v_min, s.v_max, s.v_step, s.N_max, s.lost_timeout,
-                  s.sensor_latency)
+                  s.sensor_latency, int(s.safeguard_mode), robust_c(s.robust))
 
 
 def tuning_c(t: Tuning) -> TuningC:
@@ -184,6 +204,14 @@ class Core:
                                     self.err, len(self.err))
         if rc:
             raise ValueError(self.err.value.decode())
+        self.rows = None               # the robust safeguard's prediction rows (robust mode)
+        if int(setup.safeguard_mode):
+            self.rows = C.create_string_buffer(lib.lk_robust_struct_size(0))
+            sc = self._setup_c
+            rc = lib.lk_robust_prepare(self.rows, C.byref(sc.vehicle), sc.dt, C.byref(sc.robust),
+                                       sc.v_min, sc.v_max, self.err, len(self.err))
+            if rc:
+                raise ValueError(self.err.value.decode())
         self.messages: list[tuple[int, str]] = []
         self._log = LOG_FN(lambda env, level, msg: self.messages.append((level, msg.decode())))
         self._inp, self._out = Inputs(), Outputs()
@@ -213,8 +241,8 @@ class Core:
             inp.c_preview, inp.n_preview = ptr(self._cp), self._cp.size
         inp.vx, inp.yaw_rate, inp.vy = vx, r, vy
         self.messages = []
-        rc = self.lib.lk_controller_step(self.buf, C.byref(inp), C.byref(self._out), self._log,
-                                         None)
+        rc = self.lib.lk_controller_step_rows(self.buf, self.rows, C.byref(inp),
+                                              C.byref(self._out), self._log, None)
         if rc:
             raise RuntimeError(f"lk_controller_step returned {rc}")
         o = self._out

@@ -33,6 +33,8 @@ void lk_setup_defaults(lk_setup *s)
     s->N_max = 100;
     s->lost_timeout = 2.0;
     s->sensor_latency = 0.0;
+    s->safeguard_mode = LK_SAFEGUARD_PAPER;
+    lk_robust_bounds_defaults(&s->robust);
 }
 
 void lk_tuning_defaults(lk_tuning *t)
@@ -100,6 +102,14 @@ int lk_setup_check(const lk_setup *s, char *err, size_t errlen)
     if ((rc = lk_check_range("sensor_latency", s->sensor_latency, 1, 0.0, 1, 1.0, 0, 0, err,
                              errlen)))
         return rc;
+    if ((rc = lk_robust_bounds_check(&s->robust, err, errlen))) return rc;
+    if (s->safeguard_mode != LK_SAFEGUARD_PAPER && s->safeguard_mode != LK_SAFEGUARD_ROBUST) {
+        char msg[160];
+        snprintf(msg, sizeof msg, "safeguard_mode must be one of ('paper', 'robust') or 0/1, "
+                 "got %d", s->safeguard_mode);
+        lk_copy_text(err, errlen, msg);
+        return LK_ERANGE;
+    }
     /* this build's fixed sizes */
     if (s->N_max > LK_N_MAX) {
         char msg[160];
@@ -118,6 +128,10 @@ int lk_setup_check(const lk_setup *s, char *err, size_t errlen)
         lk_copy_text(err, errlen, msg);
         return LK_ERANGE;
     }
+    if (s->safeguard_mode == LK_SAFEGUARD_ROBUST
+        && (rc = lk_robust_size_check(&s->vehicle, s->dt, &s->robust, s->v_min, s->v_max, err,
+                                      errlen)))
+        return rc;
     return LK_OK;
 }
 
@@ -192,6 +206,8 @@ int lk_controller_reset(lk_controller *c)
     c->rate_head = 0;
     memset(c->rates, 0, sizeof c->rates);
     c->cache_valid = 0;
+    lk_robust_memory_reset(&c->robust_mem, c->setup.safeguard_mode == LK_SAFEGUARD_ROBUST
+                           ? lk_robust_latency_steps(&c->setup.robust, c->setup.dt) : 0);
     return LK_OK;
 }
 
@@ -233,6 +249,18 @@ int lk_controller_validate(const lk_controller *c, char *err, size_t errlen)
         || c->table.n_speeds < 2 || c->table.n_speeds > LK_GRID_MAX) {
         lk_copy_text(err, errlen, "controller instance with inconsistent sizes");
         return LK_ESTATE;
+    }
+    {
+        const lk_robust_memory *m = &c->robust_mem;
+        int n_lat = c->setup.safeguard_mode == LK_SAFEGUARD_ROBUST
+                    ? lk_robust_latency_steps(&c->setup.robust, c->setup.dt) : 0;
+        if (m->n_lat != n_lat || m->n_hist < 0 || m->n_hist > n_lat || m->head < 0
+            || (n_lat > 0 && m->head >= n_lat) || (n_lat == 0 && m->head != 0)
+            || !lk_finite_n(&m->hist[0][0], 3 * LK_ROBUST_LAT_MAX)) {
+            lk_copy_text(err, errlen, "controller instance with an inconsistent robust "
+                                      "safeguard history");
+            return LK_ESTATE;
+        }
     }
     if (!isfinite(c->delta_prev) || !lk_finite_n(c->x, 4) || !isfinite(c->c_last)
         || !isfinite(c->lost_time) || !isfinite(c->width)
@@ -277,6 +305,10 @@ int lk_controller_get_state(const lk_controller *c, lk_state *st)
     st->n_rates = c->n_rates;
     for (k = 0; k < c->n_rates; ++k)
         memcpy(st->rates[k], c->rates[(c->rate_head + k) % c->lag], sizeof st->rates[k]);
+    st->n_hist = c->robust_mem.n_hist;
+    for (k = 0; k < c->robust_mem.n_hist; ++k)
+        memcpy(st->hist[k], c->robust_mem.hist[(c->robust_mem.head + k) % c->robust_mem.n_lat],
+               sizeof st->hist[k]);
     return LK_OK;
 }
 
@@ -296,6 +328,17 @@ int lk_controller_set_state(lk_controller *c, const lk_state *st, lk_gain_table 
         lk_copy_text(err, errlen, msg);
         return LK_ESTATE;
     }
+    if (st->n_hist < 0 || st->n_hist > c->robust_mem.n_lat) {
+        char msg[160];
+        snprintf(msg, sizeof msg, "the state holds %d robust safeguard history entries, the "
+                 "safeguard at most %d", st->n_hist, c->robust_mem.n_lat);
+        lk_copy_text(err, errlen, msg);
+        return LK_ESTATE;
+    }
+    if (!lk_finite_n(&st->hist[0][0], 3 * st->n_hist)) {
+        lk_copy_text(err, errlen, "the state holds non-finite values");
+        return LK_ESTATE;
+    }
     if (!isfinite(st->delta_prev) || !lk_finite_n(st->x, 4) || !isfinite(st->c_last)
         || !isfinite(st->lost_time) || !isfinite(st->width)
         || !lk_finite_n(&st->rates[0][0], 3 * st->n_rates)) {
@@ -312,6 +355,11 @@ int lk_controller_set_state(lk_controller *c, const lk_state *st, lk_gain_table 
     for (k = 0; k < st->n_rates; ++k) memcpy(c->rates[k], st->rates[k], sizeof c->rates[k]);
     c->n_rates = st->n_rates;
     c->rate_head = 0;
+    memset(c->robust_mem.hist, 0, sizeof c->robust_mem.hist);
+    for (k = 0; k < st->n_hist; ++k)
+        memcpy(c->robust_mem.hist[k], st->hist[k], sizeof c->robust_mem.hist[k]);
+    c->robust_mem.n_hist = st->n_hist;
+    c->robust_mem.head = 0;
     return LK_OK;
 }
 
@@ -326,6 +374,7 @@ size_t lk_struct_size(int which)
     case 5: return sizeof(lk_controller);
     case 6: return sizeof(lk_gain_table);
     case 7: return sizeof(lk_gains);
+    case 8: return sizeof(lk_robust_rows);
     default: return 0;
     }
 }
@@ -430,6 +479,13 @@ static int lk_fuse(lk_controller *c, const lk_marker *left, const lk_marker *rig
 int lk_controller_step(lk_controller *c, const lk_inputs *in, lk_outputs *out, lk_log_fn log,
                        void *env)
 {
+    return lk_controller_step_rows(c, NULL, in, out, log, env);
+}
+
+int lk_controller_step_rows(lk_controller *c, lk_robust_rows *rows, const lk_inputs *in,
+                            lk_outputs *out, lk_log_fn log, void *env)
+{
+    lk_robust_step rws;                      /* the robust safeguard's view of the step */
     const lk_setup *s;
     const lk_tuning *tun;
     lk_msgs msgs;
@@ -440,6 +496,10 @@ int lk_controller_step(lk_controller *c, const lk_inputs *in, lk_outputs *out, l
     const double *samples = NULL;
     int status = LK_STATUS_OK, sides, lost_long, active, k;
     if (!c || !in || !out || c->magic != LK_CONTROLLER_MAGIC) return LK_EARG;
+    if (c->setup.safeguard_mode == LK_SAFEGUARD_ROBUST
+        && !lk_robust_ready(rows, &c->setup.vehicle, c->setup.dt, &c->setup.robust,
+                            c->setup.v_min, c->setup.v_max))
+        return LK_EARG;                      /* robust mode without its prediction rows */
     s = &c->setup;
     tun = &c->tuning;
     msgs.log = log;
@@ -583,6 +643,10 @@ int lk_controller_step(lk_controller *c, const lk_inputs *in, lk_outputs *out, l
 
     /* control law: Eq. (20) / (22), or PD (24) */
     lost_long = !sides && c->lost_time > s->lost_timeout;
+    if (s->safeguard_mode == LK_SAFEGUARD_ROBUST)          /* RobustSafeguard.observe */
+        lk_robust_observe(&c->robust_mem, &s->robust, rows->H, s->dt, s->fusion.d_s, c->x, vx,
+                          samples, samples ? tun->N + 1 : 0, sides ? &path[2] : NULL,
+                          c->lost_time, c_now, &rws);
     {
         const double *Kb = c->cache_Kb, *x = c->x;
         d_fb = lost_long ? 0.0 : -(Kb[0] * x[0] + Kb[1] * x[1] + Kb[2] * x[2] + Kb[3] * x[3]);
@@ -598,7 +662,36 @@ int lk_controller_step(lk_controller *c, const lk_inputs *in, lk_outputs *out, l
     d_star = d_fb + d_ff;
 
     /* safeguard, Eq. (33)-(35) */
-    if (tun->barrier_enabled && !lost_long) {
+    if (tun->barrier_enabled && !lost_long && s->safeguard_mode == LK_SAFEGUARD_ROBUST) {
+        lk_robust_result rr;                 /* (R1)-(R6), lk_robust.c */
+        if (lk_robust_supervise(rows, &rws, d_star, vx, c->delta_prev, s->delta_max,
+                                s->delta_rate_max, tun->e_ym, tun->e_phim, tun->gamma,
+                                tun->epsilon, &rr)) {
+            lk_emit(&msgs, 2, "robust safeguard: the prediction rows failed");
+            lk_hold(c, LK_STATUS_REJECTED, out);
+            out->n_messages = msgs.count;
+            return LK_ERANGE;
+        }
+        if (!rr.feasible) {
+            char t4[LK_NUM_MAX];
+            snprintf(msg, sizeof msg, "robust safeguard: no admissible command keeps the "
+                     "barrier condition (h=%s); least-violating command %s rad (violation "
+                     "%.3g)", lk_fmt_f(t1, sizeof t1, 4, rr.h),
+                     lk_fmt_f(t4, sizeof t4, 5, rr.delta), rr.violation);
+            lk_emit(&msgs, 1, msg);
+        }
+        h = rr.h;
+        active = rr.active;
+        d_sup = rr.delta;
+        d_bar = active ? rr.delta : INFINITY;
+        if (active) {
+            char t4[LK_NUM_MAX];
+            snprintf(msg, sizeof msg, "barrier intervened: h=%s, delta*=%s -> %s rad",
+                     lk_fmt_f(t1, sizeof t1, 4, h), lk_fmt_f(t2, sizeof t2, 5, d_star),
+                     lk_fmt_f(t4, sizeof t4, 5, d_sup));
+            lk_emit(&msgs, 0, msg);
+        }
+    } else if (tun->barrier_enabled && !lost_long) {
         const lk_vehicle_params *veh = &s->vehicle;
         const double *x = c->x;
         double sg[3], m = veh->m, Iz = veh->Iz, dt = s->dt;

@@ -19,6 +19,7 @@
 #include <stddef.h>
 
 #include "lk_design.h"
+#include "lk_robust.h"
 #include "lk_util.h"
 
 /** Longest sensor latency in samples held by the estimator's ring of rates. */
@@ -52,6 +53,8 @@ typedef struct {
     double delta_max, delta_rate_max, v_min, v_max, v_step;
     int N_max;
     double lost_timeout, sensor_latency;
+    int safeguard_mode;           /* LK_SAFEGUARD_PAPER / LK_SAFEGUARD_ROBUST (lk_robust.h) */
+    lk_robust_bounds robust;      /* Setup.robust */
 } lk_setup;
 
 /** lanekeep.controller.Tuning (may change between steps). Booleans are 0 / 1. */
@@ -98,6 +101,8 @@ typedef struct {
     double c_last, lost_time, width;
     int n_rates;
     double rates[LK_LAG_MAX][3];
+    int n_hist;                   /* the robust safeguard's history (R6), oldest first */
+    double hist[LK_ROBUST_LAT_MAX][3];
 } lk_state;
 
 /** A whole controller instance. Treat as opaque; plain data. */
@@ -114,6 +119,7 @@ typedef struct {
     int cache_valid;
     double cache_vx, cache_Kb[4], cache_Kf[LK_N_MAX + 1], cache_Kc, cache_Kcd;
     lk_gain_table table;
+    lk_robust_memory robust_mem;  /* the robust safeguard's history (robust mode) */
 } lk_controller;
 
 /** Library defaults: Setup() and Tuning(). */
@@ -148,9 +154,14 @@ int lk_controller_validate(const lk_controller *c, char *err, size_t errlen);
 int lk_controller_retune(lk_controller *c, const lk_tuning *t, lk_gain_table *work, char *err,
                          size_t errlen);
 
-/** One sample: LaneKeepingController.step. log may be NULL. */
+/** One sample: LaneKeepingController.step. log may be NULL. In robust safeguard mode it
+ *  needs the prediction rows: use lk_controller_step_rows (this one then fails, LK_EARG). */
 int lk_controller_step(lk_controller *c, const lk_inputs *in, lk_outputs *out, lk_log_fn log,
                        void *env);
+/** lk_controller_step with the robust safeguard's rows (lk_robust_prepare for this setup's
+ *  vehicle, dt, robust bounds, v_min and v_max); rows may be NULL in paper mode. */
+int lk_controller_step_rows(lk_controller *c, lk_robust_rows *rows, const lk_inputs *in,
+                            lk_outputs *out, lk_log_fn log, void *env);
 
 /** get_state: the memory, rates oldest first. */
 int lk_controller_get_state(const lk_controller *c, lk_state *st);
@@ -161,7 +172,7 @@ int lk_controller_set_state(lk_controller *c, const lk_state *st, lk_gain_table 
 
 /** sizeof of the public structs, for bindings that mirror them: which = 0 lk_setup,
  *  1 lk_tuning, 2 lk_inputs, 3 lk_outputs, 4 lk_state, 5 lk_controller, 6 lk_gain_table,
- *  7 lk_gains; 0 for another value. */
+ *  7 lk_gains, 8 lk_robust_rows; 0 for another value. */
 size_t lk_struct_size(int which);
 
 /** Barrier value h = 1 - (x0 / e_ym)^2 - (x2 / e_phim)^2 (SafetyBarrier.h). */

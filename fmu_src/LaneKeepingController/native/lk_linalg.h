@@ -1,7 +1,7 @@
 /*
  * lk_linalg.h - small dense linear algebra for the lane-keeping controller core.
  *
- * Square matrices of order n <= LK_LA_MAX (4, 5 or 6 here) are stored row-major in
+ * Square matrices of order n <= LK_LA_MAX (4, 5, 6 or 7 here) are stored row-major in
  * plain double arrays: element (i, j) of an n x n matrix M is M[i * n + j]. No
  * allocation, no globals; every function works on caller-owned storage.
  *
@@ -16,8 +16,8 @@
 #pragma STDC FP_CONTRACT OFF
 #endif
 
-/** Largest matrix order handled (the 6 x 6 zero-order-hold matrix). */
-#define LK_LA_MAX 6
+/** Largest matrix order handled (the 7 x 7 zero-order-hold matrix of lk_robust.c). */
+#define LK_LA_MAX 7
 
 /** Error codes shared by the core (0 is success). */
 #define LK_OK 0

@@ -230,6 +230,41 @@ def _motion(kind: str, what: str) -> list[VarSpec]:
     ]
 
 
+def _robust() -> list[VarSpec]:
+    """The safeguard mode and the robust safeguard's declared bounds (``Setup.robust``,
+    lanekeep.control.robust_bounds.RobustBounds; derivation R1-R6 in
+    lanekeep.control.robust_barrier). Ranges: the RobustBounds checks."""
+    return [
+        _F("setup.safeguard_mode", "safeguard_mode", "Integer", "parameter",
+           "safeguard while barrier_enabled: 0 the paper's barrier (Eq. 33-35), 1 the robust "
+           "safeguard (R1-R6: prediction over robust_horizon, rate-limit aware, every model of "
+           "the stiffness x mass box, force +-robust_lateral_force, latency hypotheses)",
+           min=0, max=1),
+        _F("setup.robust.latency", "robust_latency", "Real", "parameter",
+           "robust mode: bound on camera latency beyond sensor_latency (hypotheses R6)", "s",
+           0.0, 1.0),
+        _F("setup.robust.horizon", "robust_horizon", "Real", "parameter",
+           "robust mode: prediction horizon T_p of (R1), round(T_p / dt) steps", "s",
+           0.001, 5.0),
+        _F("setup.robust.lateral_force", "robust_lateral_force", "Real", "parameter",
+           "robust mode: bound on a lateral force at the c.g. (R3)", "N", 0.0, 1e5),
+        _F("setup.robust.stiffness[0]", "robust_stiffness_min", "Real", "parameter",
+           "robust mode: lowest cornering stiffness, factor on Caf and Car (R3)", "1",
+           0.05, 1.0),
+        _F("setup.robust.stiffness[1]", "robust_stiffness_max", "Real", "parameter",
+           "robust mode: highest cornering stiffness, factor on Caf and Car (R3)", "1",
+           1.0, 20.0),
+        _F("setup.robust.mass[0]", "robust_mass_min", "Real", "parameter",
+           "robust mode: lowest mass and yaw inertia, factor on m and Iz (R3)", "1", 0.05, 1.0),
+        _F("setup.robust.mass[1]", "robust_mass_max", "Real", "parameter",
+           "robust mode: highest mass and yaw inertia, factor on m and Iz (R3)", "1",
+           1.0, 20.0),
+        _F("setup.robust.heading_error", "robust_heading_error", "Real", "parameter",
+           "robust mode: bound on the heading estimate's error (hypotheses R6)", "rad",
+           0.0, 0.5),
+    ]
+
+
 CONTROLLER_VARIABLES: tuple[VarSpec, ...] = with_defaults([
     _refused(),
     VarSpec("N_max", "Integer", "constant", N_MAX,
@@ -318,6 +353,8 @@ CONTROLLER_VARIABLES: tuple[VarSpec, ...] = with_defaults([
     VarSpec("de_y", "Real", "output", None, "estimated lateral error rate", "m/s"),
     VarSpec("e_phi", "Real", "output", None, "estimated heading error", "rad"),
     VarSpec("de_phi", "Real", "output", None, "estimated heading error rate", "rad/s"),
+    # fixed, the safeguard mode (appended: the value references above are unchanged)
+    *_robust(),
 ])
 
 PLANT_VARIABLES: tuple[VarSpec, ...] = with_defaults([
