@@ -11,7 +11,10 @@
  *   lk_controller_step, the outputs published (delta_bar reported within +-10 rad); a change
  *   of status or a newly active barrier is logged as "t = ... s: status k (text): messages";
  * - an FMU state is the whole lk_controller: checked with lk_controller_validate and against
- *   the fixed parameters of the restored values.
+ *   the fixed parameters of the restored values;
+ * - safeguard_mode 1 (robust, lk_robust.h): the prediction rows are computed at
+ *   initialisation into the instance's scratch (derived from fixed parameters, not part of an
+ *   FMU state; recomputed before the next step if a restored state finds them missing).
  */
 #include "model.h"
 
@@ -53,6 +56,27 @@ static void setup_from(const FwValues *v, lk_setup *s)
     s->N_max = v->i[FW_I_N_max];
     s->lost_timeout = v->r[FW_R_lost_timeout];
     s->sensor_latency = v->r[FW_R_sensor_latency];
+    s->safeguard_mode = v->i[FW_I_safeguard_mode];
+    s->robust.latency = v->r[FW_R_robust_latency];
+    s->robust.horizon = v->r[FW_R_robust_horizon];
+    s->robust.lateral_force = v->r[FW_R_robust_lateral_force];
+    s->robust.stiffness[0] = v->r[FW_R_robust_stiffness_min];
+    s->robust.stiffness[1] = v->r[FW_R_robust_stiffness_max];
+    s->robust.mass[0] = v->r[FW_R_robust_mass_min];
+    s->robust.mass[1] = v->r[FW_R_robust_mass_max];
+    s->robust.heading_error = v->r[FW_R_robust_heading_error];
+}
+
+/* The robust safeguard's rows for the controller's setup, computed if missing. */
+static int robust_rows(FwInstance *inst, char *why, size_t n)
+{
+    const lk_setup *s = &inst->state.ctrl.setup;
+    if (s->safeguard_mode != LK_SAFEGUARD_ROBUST
+        || lk_robust_ready(&inst->scratch.robust, &s->vehicle, s->dt, &s->robust, s->v_min,
+                           s->v_max))
+        return 0;
+    return lk_robust_prepare(&inst->scratch.robust, &s->vehicle, s->dt, &s->robust, s->v_min,
+                             s->v_max, why, n);
 }
 
 static void tuning_from(const FwValues *v, lk_tuning *t)
@@ -109,6 +133,10 @@ fmi2Status model_setup(FwInstance *inst, char *why, size_t n)
     tuning_from(v, &t);
     if (lk_controller_init(&inst->state.ctrl, &s, &t, why, n) != 0)
         return fmi2Error;
+    if (robust_rows(inst, why, n) != 0) {
+        inst->state.ctrl.magic = 0;          /* no controller without its safeguard */
+        return fmi2Error;
+    }
     v->r[FW_R_delta] = v->r[FW_R_steering_wheel_angle] = v->r[FW_R_delta_star] = 0.0;
     v->r[FW_R_delta_feedback] = v->r[FW_R_delta_feedforward] = 0.0;
     v->r[FW_R_e_y] = v->r[FW_R_de_y] = v->r[FW_R_e_phi] = v->r[FW_R_de_phi] = 0.0;
@@ -195,7 +223,9 @@ fmi2Status model_step(FwInstance *inst, char *why, size_t n)
     in.vx = v->r[FW_R_vx];
     in.yaw_rate = v->r[FW_R_yaw_rate];
     in.vy = v->r[FW_R_vy];
-    rc = lk_controller_step(c, &in, &out, collect, &msgs);
+    if (robust_rows(inst, why, n) != 0)
+        return fmi2Error;
+    rc = lk_controller_step_rows(c, &inst->scratch.robust, &in, &out, collect, &msgs);
     if (rc != 0) {
         snprintf(why, n, "controller step failed (code %d)%s%s", rc, msgs.len ? ": " : "",
                  msgs.text);
@@ -250,7 +280,13 @@ static int same_setup(const lk_setup *a, const lk_setup *b)
         && a->fusion.lane_width == b->fusion.lane_width && a->delta_max == b->delta_max
         && a->delta_rate_max == b->delta_rate_max && a->v_min == b->v_min
         && a->v_max == b->v_max && a->N_max == b->N_max && a->lost_timeout == b->lost_timeout
-        && a->sensor_latency == b->sensor_latency;
+        && a->sensor_latency == b->sensor_latency && a->safeguard_mode == b->safeguard_mode
+        && a->robust.latency == b->robust.latency && a->robust.horizon == b->robust.horizon
+        && a->robust.lateral_force == b->robust.lateral_force
+        && a->robust.stiffness[0] == b->robust.stiffness[0]
+        && a->robust.stiffness[1] == b->robust.stiffness[1]
+        && a->robust.mass[0] == b->robust.mass[0] && a->robust.mass[1] == b->robust.mass[1]
+        && a->robust.heading_error == b->robust.heading_error;
 }
 
 int model_check_state(const FwInstance *inst, const FwClock *clock, const FwValues *values,

@@ -12,10 +12,12 @@ typedef struct {
     int last_active;        /* barrier_active of the last step */
 } ModelState;
 
-/* Work space of a redesign (lk_controller_retune), not part of an FMU state. */
+/* Work space of a redesign (lk_controller_retune) and the robust safeguard's rows (derived
+ * from fixed parameters), not part of an FMU state. */
 #define MODEL_HAS_SCRATCH 1
 typedef struct {
     lk_gain_table work;
+    lk_robust_rows robust;  /* the robust safeguard's prediction rows (safeguard_mode 1) */
 } ModelScratch;
 
 #endif
