@@ -161,12 +161,14 @@ from lanekeep.control.robust_safeguard import (
     RobustResult,
     RobustSafeguard,
     _prediction_rows,
+    cached_robust_barrier,
 )
 from lanekeep.control.stages import NominalLaw
 from lanekeep.errors import ParameterError
 
 __all__ = ["RobustBounds", "RobustResult", "RobustBarrier", "RobustSafeguard",
-           "RobustBarrierController", "make_robust_controller", "_prediction_rows"]
+           "RobustBarrierController", "make_robust_controller", "_prediction_rows",
+           "cached_robust_barrier"]
 
 
 class RobustBarrierController(LaneKeepingController):

@@ -10,6 +10,7 @@ pipeline itself (``Setup(safeguard_mode="robust")``) with no import cycle. The C
 
 from __future__ import annotations
 
+import functools
 import math
 from collections import deque
 from typing import TYPE_CHECKING, Any, NamedTuple
@@ -268,6 +269,19 @@ class RobustBarrier:
         return np.maximum(q, 0.0).sum(axis=0)
 
 
+@functools.lru_cache(maxsize=8)
+def cached_robust_barrier(vehicle: VehicleParams, dt: float, bounds: RobustBounds,
+                          v_low: float, v_high: float) -> RobustBarrier:
+    """A :class:`RobustBarrier` prepared over [v_low, v_high], shared per process (as
+    :func:`~lanekeep.control.preview.cached_gain_table`): its rows depend on these
+    arguments only and cost about 11 ms per grid speed, the bulk of a controller's
+    construction in robust mode. Its caches (the rows, the last speed's interpolation)
+    are pure functions of their keys, so controllers may share it."""
+    barrier = RobustBarrier(vehicle, dt, bounds)
+    barrier.prepare(v_low, v_high)
+    return barrier
+
+
 # ---------------------------------------------------------------------- safeguard
 class RobustSafeguard:
     r"""The robust safeguard as a :class:`~lanekeep.control.stages.Safeguard` plug-in.
@@ -297,8 +311,8 @@ class RobustSafeguard:
                                     or barrier.bounds != bounds):
             raise ParameterError("barrier was built for another vehicle, dt or bounds")
         if barrier is None:
-            barrier = RobustBarrier(setup.vehicle, setup.dt, bounds)
-            barrier.prepare(setup.v_min, setup.v_max)
+            barrier = cached_robust_barrier(setup.vehicle, setup.dt, bounds, setup.v_min,
+                                            setup.v_max)
         self.robust = barrier
         self._dt, self._d_s = setup.dt, setup.fusion.d_s
         self.reset()
