@@ -500,32 +500,35 @@ int lk_robust_supervise(lk_robust_rows *t, const lk_robust_step *ws, double delt
         double sg = lam > 0.0 ? 1.0 : (lam < 0.0 ? -1.0 : 0.0);
         lamj[j] = sg * pow(fabs(lam), (double)(j + 1));
     }
-    /* rows in the library's order: sign, model, step, hypothesis */
-    for (sign = 0; sign < 2; ++sign)
-        for (m = 0; m < t->n_models; ++m) {
-            const double *X = lk_slot(t, slot, m), *g = X + 2 * H * (4 + H), *f = g + 2 * H;
-            int cols = 4 + H;
-            for (j = 0; j < H; ++j) {
-                const double *Xy = X + (2 * j) * cols, *Xp = X + (2 * j + 1) * cols;
-                double gy = g[2 * j], gp = g[2 * j + 1];
-                double fy = sign ? -f[2 * j] : f[2 * j], fp = sign ? -f[2 * j + 1] : f[2 * j + 1];
-                double al = wy * gy * gy + wp * gp * gp;
-                for (k = 0; k < n_x; ++k) {
-                    const double *x = ws->x[k];
-                    double ay = 0.0, ap = 0.0, tj;
-                    int c;
-                    for (c = 0; c < 4; ++c) { ay += Xy[c] * x[c]; ap += Xp[c] * x[c]; }
-                    for (c = 0; c < H; ++c) { ay += Xy[4 + c] * cz[c]; ap += Xp[4 + c] * cz[c]; }
-                    ay = ay + fy;
-                    ap = ap + fp;
-                    tj = epsilon + lamj[j] * (hk[k] - epsilon);
-                    t->alpha[n] = al;
-                    t->beta[n] = wy * ay * gy + wp * ap * gp;
-                    t->kappa[n] = (wy * ay * ay + wp * ap * ap - 1.0) + tj;
-                    ++n;
+    /* rows in the library's order: sign, model, step, hypothesis. a = X [x; c] + f: the
+     * curvature part is the same for every hypothesis and the state part for both force
+     * signs, so each is summed once (the library's BLAS product sums them in its own
+     * order: the same to rounding) */
+    n = 2 * t->n_models * H * n_x;
+    for (m = 0; m < t->n_models; ++m) {
+        const double *X = lk_slot(t, slot, m), *g = X + 2 * H * (4 + H), *f = g + 2 * H;
+        int cols = 4 + H;
+        for (j = 0; j < H; ++j) {
+            const double *Xy = X + (2 * j) * cols, *Xp = X + (2 * j + 1) * cols;
+            double gy = g[2 * j], gp = g[2 * j + 1], fy = f[2 * j], fp = f[2 * j + 1];
+            double al = wy * gy * gy + wp * gp * gp, cy = 0.0, cp = 0.0;
+            int c, i0 = (m * H + j) * n_x, i1 = ((t->n_models + m) * H + j) * n_x;
+            for (c = 0; c < H; ++c) { cy += Xy[4 + c] * cz[c]; cp += Xp[4 + c] * cz[c]; }
+            for (k = 0; k < n_x; ++k) {
+                const double *x = ws->x[k];
+                double sy = Xy[0] * x[0] + Xy[1] * x[1] + Xy[2] * x[2] + Xy[3] * x[3] + cy;
+                double sp = Xp[0] * x[0] + Xp[1] * x[1] + Xp[2] * x[2] + Xp[3] * x[3] + cp;
+                double tj = epsilon + lamj[j] * (hk[k] - epsilon);
+                for (sign = 0; sign < 2; ++sign) {
+                    double ay = sign ? sy + -fy : sy + fy, ap = sign ? sp + -fp : sp + fp;
+                    int i = (sign ? i1 : i0) + k;
+                    t->alpha[i] = al;
+                    t->beta[i] = wy * ay * gy + wp * ap * gp;
+                    t->kappa[i] = (wy * ay * ay + wp * ap * ap - 1.0) + tj;
                 }
             }
         }
+    }
     /* (R2) */
     step = rate_max * t->dt;
     lo = -delta_max > delta_prev - step ? -delta_max : delta_prev - step;
