@@ -323,3 +323,63 @@ def test_native_refuses_rows_beyond_its_cap(flavor_fmus, tmp_path_factory):
 def test_fmpy_validate_is_clean(flavor_fmus, flavor):
     from fmpy.validation import validate_fmu
     assert validate_fmu(str(flavor_fmus[flavor]["controller"])) == []
+
+
+# ---------------------------------------------------------------- library: one source of truth
+def test_setup_mode_is_the_wrappers_pipeline():
+    """LaneKeepingController(Setup(safeguard_mode="robust")) is the robust pipeline that
+    RobustBarrierController and make_robust_controller build: the same commands."""
+    from lanekeep.control.robust_barrier import RobustBarrierController, make_robust_controller
+    from lanekeep.sim.loop import simulate
+
+    sc = replace(paper_scenario(4.0), camera=core_tests.NOISY, ey0=0.25, ephi0=0.02,
+                 setup=Setup(**PAPER_SPEEDS))
+    sc = sc.with_tuning(preview_enabled=False)
+    a = simulate(_robust(sc))
+    b = simulate(replace(sc, controller=RobustBarrierController))
+    c = simulate(replace(sc, controller=lambda s, t: make_robust_controller("pd", s, t)))
+    assert a.equals(b) and a.equals(c)
+    assert a["barrier_active"].any()
+    assert LaneKeepingController(ROBUST).safeguard_mode == "robust"
+    assert LaneKeepingController(Setup()).safeguard_mode == "paper"
+    assert Setup(safeguard_mode=1) == Setup(safeguard_mode="robust") == ROBUST
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("flavor", ["native", "python"])
+def test_fmu_state_restores_the_history(flavor_fmus, flavor, tmp_path_factory):
+    """An FMU state in robust mode (its history included) restores exactly, and the two
+    flavors agree on the continuation."""
+    from native_fmu_helpers import OK, Instance
+    from test_fmu_contract import drive
+    u = _unpacked(flavor_fmus, flavor, tmp_path_factory)
+    f = Instance(u, "state", logging_on=False)
+    try:
+        f.init({"safeguard_mode": 1, "preview_enabled": False})
+        t = 0.0
+
+        def run(n, t):
+            out = []
+            for k in range(n):
+                for name, v in drive(ey=0.25 * math.sin(0.3 * k), c=0.004).items():
+                    assert f.set(name, v) == OK
+                assert f.step(t, 0.04) == OK
+                t += 0.04
+                out.append((f.get("delta"), f.get("barrier_active")))
+            return out, t
+
+        _, t = run(40, t)
+        s = f.slave.getFMUstate()
+        first, _ = run(30, t)
+        f.slave.setFMUstate(s)
+        again, _ = run(30, t)
+        assert first == again and any(a for _, a in first)
+        _STATE_RUNS[flavor] = first
+        if len(_STATE_RUNS) == 2:
+            (d1, a1), (d2, a2) = zip(*_STATE_RUNS["native"]), zip(*_STATE_RUNS["python"])
+            assert a1 == a2 and max(abs(x - y) for x, y in zip(d1, d2)) <= ATOL
+    finally:
+        f.free()
+
+
+_STATE_RUNS: dict = {}
