@@ -79,6 +79,70 @@ def test_prediction_rows_match_library(lib):
     assert worst < 1e-12, worst
 
 
+# ---------------------------------------------------------------- one supervision, (R2)-(R5)
+class RobustStepC(C.Structure):
+    _fields_ = [("n_x", C.c_int), ("x", (C.c_double * 4) * 68), ("n_c", C.c_int),
+                ("c", C.c_double * 128)]
+
+
+class RobustResultC(C.Structure):
+    _fields_ = [("delta", C.c_double), ("h", C.c_double), ("lower", C.c_double),
+                ("upper", C.c_double), ("feasible", C.c_int), ("active", C.c_int),
+                ("violation", C.c_double)]
+
+
+def test_supervise_matches_library_on_random_states(lib):
+    """RobustBarrier.supervise against lk_robust_supervise on 400 random situations (states
+    and hypotheses near and outside the ellipse, previous commands near the angle limit,
+    short and long curvature windows, off-grid speeds): every field of RobustResult. Half
+    of them are infeasible, so the least-violating search (R5) and its tie rule are
+    compared as often as the interval (R4)."""
+    from lanekeep.control.robust_safeguard import RobustBarrier
+
+    assert lib.lk_robust_struct_size(3) == C.sizeof(RobustStepC)
+    assert lib.lk_robust_struct_size(4) == C.sizeof(RobustResultC)
+    lib.lk_robust_supervise.restype = C.c_int
+    lib.lk_robust_supervise.argtypes = [C.c_void_p, C.POINTER(RobustStepC)] + \
+        [C.c_double] * 9 + [C.POINTER(RobustResultC)]
+    veh, dt, bounds = VehicleParams(), 0.04, RobustBounds(heading_error=0.01)
+    ref = RobustBarrier(veh, dt, bounds)
+    ref.prepare(15.0, 25.0)
+    rows = C.create_string_buffer(lib.lk_robust_struct_size(0))
+    e = err_buf()
+    assert lib.lk_robust_prepare(rows, C.byref(nb.vehicle_c(veh)), dt,
+                                 C.byref(nb.robust_c(bounds)), 15.0, 25.0, e, len(e)) == 0, \
+        e.value
+    rng = np.random.default_rng(2026)
+    n_infeasible = worst = 0
+    for _ in range(400):
+        n = int(rng.integers(1, 8))
+        x0 = rng.normal(size=4) * (0.1, 0.15, 0.01, 0.03)
+        xs = x0 + rng.normal(size=(n, 4)) * (0.02, 0.02, 0.003, 0.0) * (np.arange(n) > 0)[:, None]
+        c = rng.normal(size=int(rng.integers(1, 20))) * 0.005
+        vx = float(rng.uniform(15.0, 25.0))
+        d_star, d_prev = rng.normal(size=2) * (0.1, 0.02)
+        args = (float(d_star), vx, float(d_prev), 0.5, 0.5,
+                float(rng.choice([0.3, 0.1])), math.radians(15.0), 4.0,
+                float(rng.choice([0.0, 0.1])))
+        a = ref.supervise(args[0], xs, vx, c, *args[2:])
+        ws = RobustStepC()
+        ws.n_x, ws.n_c = n, c.size
+        for i in range(n):
+            ws.x[i][:] = xs[i].tolist()
+        ws.c[:c.size] = c.tolist()
+        b = RobustResultC()
+        assert lib.lk_robust_supervise(rows, C.byref(ws), *args, C.byref(b)) == 0
+        assert (a.feasible, a.active) == (bool(b.feasible), bool(b.active)), (a, b.delta)
+        for u, v in ((a.delta, b.delta), (a.h, b.h), (a.lower, b.lower), (a.upper, b.upper)):
+            assert (math.isnan(u) and math.isnan(v)) or abs(u - v) <= ATOL, (a, u, v)
+            worst = max(worst, 0.0 if math.isnan(u) else abs(u - v))
+        assert abs(a.violation - b.violation) <= ATOL * max(1.0, a.violation)
+        n_infeasible += not a.feasible
+    print(f"\n{n_infeasible} of 400 infeasible, worst |difference| {worst:.3g}")
+    assert 100 < n_infeasible < 300, n_infeasible
+    assert worst < 1e-12, worst
+
+
 # ---------------------------------------------------------------- the step, closed loop
 def test_paper_road_noisy_every_degraded_mode(lib):
     """Paper's road, camera noise, dropout and outages, every degraded mode and rejected

@@ -413,7 +413,8 @@ int lk_robust_observe(lk_robust_memory *mem, const lk_robust_bounds *b, int H, d
     return LK_OK;
 }
 
-/* V(u) of (R5) over the n quadratics. */
+/* V(u) of (R5) over the n quadratics, rows added in order (the library's grid of points:
+ * a (rows, grid) array summed over its rows). */
 static double lk_violation(const double *al, const double *be, const double *ka, int n,
                            double u)
 {
@@ -424,6 +425,46 @@ static double lk_violation(const double *al, const double *be, const double *ka,
         s += q > 0.0 ? q : 0.0;
     }
     return s;
+}
+
+/* NumPy's pairwise summation (what np.sum does along a contiguous axis): blocks of at
+ * most 128 summed with 8 accumulators, longer arrays split in halves (a multiple of 8). */
+static double lk_pairwise_sum(const double *a, long n)
+{
+    if (n < 8) {
+        double res = 0.0;
+        long i;
+        for (i = 0; i < n; ++i) res += a[i];
+        return res;
+    }
+    if (n <= 128) {
+        double r[8], res;
+        long i;
+        int j;
+        for (j = 0; j < 8; ++j) r[j] = a[j];
+        for (i = 8; i < n - (n % 8); i += 8)
+            for (j = 0; j < 8; ++j) r[j] += a[i + j];
+        res = ((r[0] + r[1]) + (r[2] + r[3])) + ((r[4] + r[5]) + (r[6] + r[7]));
+        for (; i < n; ++i) res += a[i];
+        return res;
+    } else {
+        long n2 = n / 2;
+        n2 -= n2 % 8;
+        return lk_pairwise_sum(a, n2) + lk_pairwise_sum(a + n2, n - n2);
+    }
+}
+
+/* V(u) at one point as the library evaluates it there (a (rows, 1) array summed over its
+ * rows: NumPy sums that contiguous axis pairwise; on a grid it adds row by row). */
+static double lk_violation_at(lk_robust_rows *t, int n, double u)
+{
+    double u2 = u * u;
+    int r;
+    for (r = 0; r < n; ++r) {
+        double q = t->alpha[r] * u2 + 2.0 * t->beta[r] * u + t->kappa[r];
+        t->hinge[r] = q > 0.0 ? q : 0.0;
+    }
+    return lk_pairwise_sum(t->hinge, n);
 }
 
 /* numpy.linspace(a, b, n), n >= 2. */
@@ -440,12 +481,12 @@ static void lk_linspace(double a, double b, int n, double *y)
 
 /* _least_violating: (R5) on a grid over [lo, hi], refined once; ties to the point nearest
  * d_lim. */
-static void lk_least_violating(const lk_robust_rows *t, int n, double lo, double hi,
+static void lk_least_violating(lk_robust_rows *t, int n, double lo, double hi,
                                double d_lim, double *u_out, double *v_out)
 {
     double u[1001], best_u = d_lim, best_v, a = lo, b = hi;
     int pass, k, n_g = t->bounds.grid;
-    best_v = lk_violation(t->alpha, t->beta, t->kappa, n, d_lim);
+    best_v = lk_violation_at(t, n, d_lim);
     for (pass = 0; pass < 2; ++pass) {
         double best_key = 0.0, vi = 0.0, w;
         int i = -1;

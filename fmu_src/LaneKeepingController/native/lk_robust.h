@@ -96,6 +96,7 @@ typedef struct {
     int interp_valid;
     double interp_vx;
     double alpha[LK_ROBUST_Q_MAX], beta[LK_ROBUST_Q_MAX], kappa[LK_ROBUST_Q_MAX];
+    double hinge[LK_ROBUST_Q_MAX];            /* V's terms at one point (pairwise sum) */
     /* slot s, model m: X (2H x (4+H)), g (2H), f = e F (2H) at data + (s M + m) stride */
     double data[LK_ROBUST_ROWS_MAX];
 } lk_robust_rows;
