@@ -288,9 +288,8 @@ class RobustSafeguard:
 
     It sees every computed step (:meth:`observe`, before the law) and supervises when the
     barrier is enabled (:meth:`__call__`). The hypotheses (R6) of the present state are
-    formed from a history of the last rates (not part of the controller's ``get_state``: a
-    restored controller starts with none, i.e. without the latency hypotheses for
-    :math:`\bar n` steps); the tuning's ``e_ym, e_phim, gamma, epsilon`` and
+    formed from a history of the last rates (part of the controller's ``get_state`` under
+    ``"safeguard"``, :meth:`get_state`); the tuning's ``e_ym, e_phim, gamma, epsilon`` and
     ``barrier_enabled`` mean what they mean for the paper's barrier. The previewed
     curvature samples (when valid; else the camera's polynomial, else the current
     curvature) feed the prediction (R3), for the PD law as well.
