@@ -38,6 +38,8 @@ _EXPORTS: dict[str, str] = {
     "Tuning": "lanekeep.control.controller",
     "Status": "lanekeep.control.controller",
     "PreviewSource": "lanekeep.control.controller",
+    "SafeguardMode": "lanekeep.control.controller",
+    "RobustBounds": "lanekeep.control.robust_bounds",
     "Scenario": "lanekeep.sim.loop",
     "simulate": "lanekeep.sim.loop",
     "simulate_system": "lanekeep.system.cosim",
