@@ -16,6 +16,7 @@ import re
 import shutil
 import subprocess
 import tempfile
+import time
 from dataclasses import replace
 from pathlib import Path
 
@@ -55,6 +56,21 @@ def record(preview: bool, steps: int = 500) -> np.ndarray:
     return rows
 
 
+def library_step_us(data: np.ndarray, preview: bool, mode: str) -> float:
+    """The library's step on the same inputs (one pass, after construction), us."""
+    from lanekeep.control.controller import Setup, Tuning
+    from lanekeep.control.lane import MarkerObservation
+    ctrl = LaneKeepingController(Setup(safeguard_mode=mode),
+                                 Tuning(preview_enabled=preview, barrier_enabled=True))
+    meas = [Measurement(MarkerObservation(*r[1:7]) if r[0] else None,
+                        MarkerObservation(*r[8:14]) if r[7] else None, r[17:].copy(),
+                        float(r[14]), float(r[15]), float(r[16])) for r in data]
+    t0 = time.perf_counter()
+    for m in meas:
+        ctrl.step(m)
+    return 1e6 * (time.perf_counter() - t0) / len(meas)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--reps", type=int, default=40)
@@ -89,6 +105,9 @@ def main() -> None:
                   f"{float(r['median_us']) / float(p['median_us']):.1f} (median), "
                   f"{float(r['min_us']) / float(p['min_us']):.1f} (min); rows prepared in "
                   f"{float(prep.group(1)):.1f} ms")
+            lp, lr = (library_step_us(data, preview, m) for m in ("paper", "robust"))
+            print(f"{'':7s} library (NumPy): paper {lp:.1f} us/step, robust {lr:.1f} us/step; "
+                  f"C robust is {lr / float(r['median_us']):.0f}x faster than the library's")
 
 
 if __name__ == "__main__":
