@@ -180,6 +180,27 @@ def test_open_road_latency_mismatch_force(lib):
     assert n_active > 0 and "robust safeguard" in kinds, kinds      # (R5) was reached
 
 
+@pytest.mark.slow
+def test_test_track_retunes_and_long_outages(lib):
+    """Test track (model 1, R = 25-40 m turns, outages), the full speed range and a speed
+    table (rows interpolated anew every step), latency uncompensated, lost_timeout short
+    (the lane lost beyond it: observed, not supervised), retunes of the barrier's tunables
+    and of the law: every output and message equal."""
+    spec = SCENARIOS["test_track"]
+    cam = CameraParams(outages=spec.outages, noise_ey=0.01, noise_ephi=0.001, dropout=0.05,
+                       latency=0.16, seed=9)
+    sc = spec.library_scenario(stop_time=40.0, camera=cam, lateral_force=-900.0,
+                               setup=Setup(lost_timeout=0.2))
+    sc = _robust(sc, latency=0.24, heading_error=0.002)
+    retunes = {150: dict(e_ym=0.15, gamma=2.0), 300: dict(barrier_enabled=False),
+               350: dict(barrier_enabled=True, epsilon=0.05),
+               500: dict(preview_enabled=False, N=20), 650: dict(preview_source=0)}
+    statuses, n_active, _, kinds = core_tests.record_and_compare(
+        lib, sc, 1000, perturb=lambda k, m: m, retunes=retunes, name="robust test track")
+    assert n_active > 0 and {0, 1, 2} <= statuses
+    assert "lane lost beyond" in kinds and "robust safeguard" in kinds, kinds
+
+
 def test_state_carries_the_history(lib):
     """get/set state: the C state holds the rate history of (R6) as the library's
     get_state does; a restore continues bit for bit, and both continue alike."""
