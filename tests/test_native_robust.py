@@ -6,7 +6,7 @@ measurements (the closed loop is the library's; the C core is fed the same input
 number copied from the C code. Tolerance: 1e-9 absolute on every output (issue 11's
 contract). What differs is the rounding of NumPy's BLAS products (X @ Z, A @ S) against
 C's sums in index order and of scipy's 7 x 7 matrix exponential against lk_expm, a few
-1e-16 per step (measured: at most 6e-16 on these runs), far inside it; a branch of (R4)/(R5)
+1e-16 per step (measured: below 1e-15 on every run here), far inside it; a branch of (R4)/(R5)
 that such a rounding could flip (a row's interval end equal to the command to the last bit,
 a tie in the least-violating search) would show as a difference far above 1e-9 and fail.
 
