@@ -28,10 +28,7 @@ NOISE = {"noise_ey": 0.02, "noise_ephi": 0.002, "noise_c": 5e-5, "dropout": 0.15
 
 
 def _library(scenario, case: str):
-    return scenario.with_tuning(**{f: getattr(cases.CONTROLLER_CASES[case], f)
-                                   for f in ("q", "R", "N", "e_ym", "e_phim", "gamma",
-                                             "epsilon", "preview_enabled", "barrier_enabled",
-                                             "preview_source")})
+    return cases.case_scenario(scenario, case)
 
 
 def _worst(fmu: pd.DataFrame, lib: pd.DataFrame) -> tuple[float, str]:
@@ -54,7 +51,8 @@ def test_ssp_cases_native_equal_library(flavor_fmus, case):
     lib = simulate(_library(paper_scenario(20.0), case))
     worst, name = _worst(fmu, lib[fmu.columns])
     assert worst <= ATOL, (name, worst)
-    assert fmu["true_e_y"].abs().max() > 0.05                  # it drove the curve
+    # it drove the curve: the steady steering of R = 200 m is (lf + lr)/R = 0.014 rad
+    assert fmu["delta"].abs().max() > 0.01
 
 
 @pytest.mark.parametrize("name", list(SCENARIOS))

@@ -3,7 +3,9 @@
 * :data:`PAPER_TUNING` is :class:`~lanekeep.control.controller.Tuning`'s defaults: Q =
   diag(1, 0, 1, 0), R = 1000, N = 50 (the paper does not give Q and R; README, "Tuning
   used"), barrier γ = 4, e_ym = 0.3 m, e_φm = 15°, ε = 0, curvature-sample preview.
-* :data:`CONTROLLER_CASES`: the four cases of Fig. 6 and two more, as tunings.
+* :data:`CONTROLLER_CASES`: the four cases of Fig. 6 and six more, as tunings (with
+  :data:`CASE_SETUPS` for the robust safeguard's cases; :func:`case_scenario` applies
+  both to a library scenario).
 * :data:`CONTROLLER_SETS` / :data:`PLANT_SETS`: the same as FMU parameter values (names of
   the FMUs' variables, mapped through their fields), which the SSP package carries.
 """
@@ -13,8 +15,11 @@ from __future__ import annotations
 from dataclasses import replace
 from pathlib import Path
 
-from lanekeep.control.controller import PreviewSource, Tuning
+from lanekeep.control.controller import PreviewSource, Setup, Tuning
+from lanekeep.control.modes import SafeguardMode
+from lanekeep.errors import ParameterError
 from lanekeep.fmi.variables import CONTROLLER_VARIABLES, PLANT_VARIABLES, values_of
+from lanekeep.sim.loop import Scenario
 from lanekeep.study.scenarios import SCENARIOS
 from lanekeep.system import ssp
 
@@ -23,7 +28,8 @@ PAPER_TUNING = Tuning()
 #: The four cases of Fig. 6, in the paper's order.
 FIG6_CASES: tuple[str, ...] = ("preview", "pd", "pd_barrier", "preview_barrier")
 
-#: Controller cases: Fig. 6, the tight bound (e_ym = 0.1 m) and Eq. (22) from the camera.
+#: Controller cases: Fig. 6, the tight bound (e_ym = 0.1 m), Eq. (22) from the camera, the
+#: robust safeguard behind preview and PD, and the tracking design alone and with it.
 CONTROLLER_CASES: dict[str, Tuning] = {
     "preview": replace(PAPER_TUNING, preview_enabled=True, barrier_enabled=False),
     "pd": replace(PAPER_TUNING, preview_enabled=False, barrier_enabled=False),
@@ -32,11 +38,44 @@ CONTROLLER_CASES: dict[str, Tuning] = {
     "tight_bound": replace(PAPER_TUNING, preview_enabled=True, barrier_enabled=True, e_ym=0.1),
     "preview_camera": replace(PAPER_TUNING, preview_enabled=True, barrier_enabled=False,
                               preview_source=PreviewSource.CAMERA),
+    # issue 13: the robust safeguard (its mode in CASE_SETUPS) and the tracking design
+    "preview_robust": replace(PAPER_TUNING, preview_enabled=True, barrier_enabled=True),
+    "pd_robust": replace(PAPER_TUNING, preview_enabled=False, barrier_enabled=True),
+    "tracking": replace(PAPER_TUNING, preview_enabled=True, barrier_enabled=False,
+                        tracking=True),
+    "tracking_robust": replace(PAPER_TUNING, preview_enabled=True, barrier_enabled=True,
+                               tracking=True),
 }
+
+#: Setup fields of the cases whose fixed parameters differ from the paper's setup: the
+#: robust safeguard (lanekeep.control.robust_barrier) at its default bounds.
+CASE_SETUPS: dict[str, dict] = {name: {"safeguard_mode": SafeguardMode.ROBUST}
+                                for name in ("preview_robust", "pd_robust", "tracking_robust")}
+
+
+def _setup_values(name: str) -> dict:
+    """FMU values of the setup fields ``CASE_SETUPS[name]`` changes (none for most)."""
+    changed = CASE_SETUPS.get(name, {})
+    setup = replace(Setup(), **changed)
+    specs = [v for v in CONTROLLER_VARIABLES
+             if v.field is not None and v.field.split(".")[1] in changed]
+    return {k: int(v) if isinstance(v, SafeguardMode) else v
+            for k, v in values_of(specs, {"setup": setup}).items()}
+
+
+def case_scenario(scenario: Scenario, name: str) -> Scenario:
+    """``scenario`` (the library's) run by controller case ``name``: its tuning and, for
+    the robust cases, its setup fields."""
+    if name not in CONTROLLER_CASES:
+        raise ParameterError(f"no controller case {name!r}; valid: {', '.join(CONTROLLER_CASES)}")
+    return replace(scenario, tuning=CONTROLLER_CASES[name],
+                   setup=replace(scenario.setup, **CASE_SETUPS.get(name, {})))
+
 
 #: The controller cases as FMU parameter values.
 CONTROLLER_SETS: dict[str, dict] = {
-    name: values_of(CONTROLLER_VARIABLES, {"tuning": t}) for name, t in CONTROLLER_CASES.items()}
+    name: {**values_of(CONTROLLER_VARIABLES, {"tuning": t}), **_setup_values(name)}
+    for name, t in CONTROLLER_CASES.items()}
 
 #: Plant parameter sets: the paper's road (Section 5.B) and the scenario library's roads.
 PLANT_SETS: dict[str, dict] = {
