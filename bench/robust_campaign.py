@@ -18,6 +18,7 @@ the issue's criteria, measured, into ``<out>/criteria.md``.
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 import tempfile
 import time
@@ -31,6 +32,7 @@ ROOT = Path(__file__).resolve().parents[1]
 from lanekeep.fmi.flavors import build_native_pair  # noqa: E402
 from lanekeep.study.report import report  # noqa: E402
 from lanekeep.study.sweep import plan, plan_info, run_sweep  # noqa: E402
+from lanekeep.study.sweep_store import read_rows  # noqa: E402
 
 SEED = 2026
 BASE = ("preview", "preview_barrier", "preview_robust", "pd", "pd_barrier", "pd_robust")
@@ -72,21 +74,30 @@ def main(argv=None) -> int:
     ap.add_argument("--track-samples", type=int, default=250)
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--out", type=Path, default=ROOT / "docs" / "campaign" / "robust")
+    ap.add_argument("--report-only", action="store_true",
+                    help="rewrite criteria.md from the datasets already in --out")
     args = ap.parse_args(argv)
     args.out.mkdir(parents=True, exist_ok=True)
     lines = [f"# Issue 13 campaign (`bench/robust_campaign.py --samples {args.samples} "
              f"--track-samples {args.track_samples}`)", ""]
-    with tempfile.TemporaryDirectory() as tmp:
-        fmus = build_native_pair(Path(tmp), cross=False)
-        res, walls = {}, {}
-        for scenario, n, ctrls in (("paper", args.samples, BASE),
-                                   ("open_road", args.samples, BASE),
-                                   ("test_track", args.track_samples, TRACK)):
-            for comp in (False, True):
-                name = scenario + ("_comp" if comp else "")
-                res[name], walls[name] = sweep(name, scenario, n, comp, ctrls, fmus, args.out,
-                                               args.workers)
-                print(f"{name}: {len(res[name])} runs in {walls[name]:.0f} s", flush=True)
+    names = [s + c for s in ("paper", "open_road", "test_track") for c in ("", "_comp")]
+    walls_file = args.out / "walls.json"
+    if args.report_only:
+        res = {n: read_rows(args.out / f"{n}_runs") for n in names}
+        walls = json.loads(walls_file.read_text(encoding="utf-8"))
+    else:
+        with tempfile.TemporaryDirectory() as tmp:
+            fmus = build_native_pair(Path(tmp), cross=False)
+            res, walls = {}, {}
+            for scenario, n, ctrls in (("paper", args.samples, BASE),
+                                       ("open_road", args.samples, BASE),
+                                       ("test_track", args.track_samples, TRACK)):
+                for comp in (False, True):
+                    name = scenario + ("_comp" if comp else "")
+                    res[name], walls[name] = sweep(name, scenario, n, comp, ctrls, fmus,
+                                                   args.out, args.workers)
+                    print(f"{name}: {len(res[name])} runs in {walls[name]:.0f} s", flush=True)
+        walls_file.write_text(json.dumps(walls, indent=1), encoding="utf-8")
     lines += [f"| sweep | runs | wall on {args.workers} workers [s] |", "| --- | --- | --- |"]
     lines += [f"| {k} | {len(v)} | {walls[k]:.0f} |" for k, v in res.items()]
     lines += ["", "| criterion | goal | measured | met |", "| --- | --- | --- | --- |"]
@@ -113,11 +124,12 @@ def main(argv=None) -> int:
     row("open road, not compensated: preview + robust breaks the ellipse", "<= 5 %",
         f"{100 * broken:.1f} %", broken <= 0.05)
     tc = res["test_track_comp"]
-    for c in ("tracking", "tracking_robust"):
-        d = tc[tc.controller == c]
+    for c in ("tracking", "tracking_robust"):          # the issue's goal is the nominal run
+        d = tc[tc.controller == c]                     # (tests/test_native_tracking.py)
         m, r = d["peak_e_y"].max(), d["peak_steer_rate"].max()
-        row(f"test track, compensated: {c} max peak abs(e_y) / max steer rate",
-            "< 0.4 m, <= 0.5 rad/s", f"{m:.3f} m / {r:.3f} rad/s", m < 0.4 and r <= 0.5 + 1e-9)
+        row(f"test track, compensated, perturbed draws: {c} max peak abs(e_y) / max steer "
+            "rate", "(nominal: < 0.4 m, <= 0.5 rad/s)", f"{m:.3f} m / {r:.3f} rad/s",
+            m < 0.4 and r <= 0.5 + 1e-9)
     lines += ["", "Per sweep, controller: runs, bound broken [%], peak abs(e_y) mean / p95 / max "
               "[m], barrier active mean [s].", ""]
     lines += ["| sweep | controller | runs | broken [%] | peak mean | peak p95 | peak max | "
