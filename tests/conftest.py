@@ -56,3 +56,12 @@ def flavor_ssp(flavor_fmus, tmp_path_factory):
 
     return pack_flavors(ROOT / "ssp", flavor_fmus,
                         tmp_path_factory.mktemp("flavor_ssp") / "LaneKeeping.ssp")
+
+
+@pytest.fixture(scope="session")
+def lk_core_path(tmp_path_factory):
+    """The controller core (fmu_src/LaneKeepingController/native/lk_*.c) compiled once per
+    session with the system cc; each test module loads it with native_core_build.load."""
+    import native_core_build as nb
+
+    return nb.compile_core(tmp_path_factory.mktemp("lkcore"))

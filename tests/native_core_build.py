@@ -97,7 +97,12 @@ class GainTableC(C.Structure):
 
 
 def build(folder: Path) -> C.CDLL:
-    """Compile the core with the system ``cc`` into ``folder``/liblkcore.so and load it.
+    """Compile the core with the system ``cc`` into ``folder``/liblkcore.so and load it."""
+    return load(compile_core(folder))
+
+
+def compile_core(folder: Path) -> Path:
+    """Compile the core with the system ``cc`` into ``folder``/liblkcore.so; its path.
 
     ``LK_CORE_CC`` (a command, split on spaces) replaces ``cc`` and ``LK_CORE_CFLAGS``
     adds flags, e.g. ``LK_CORE_CC="python -m ziglang cc"`` to check clang's build or
@@ -113,7 +118,14 @@ def build(folder: Path) -> C.CDLL:
                           text=True, check=False)
     if proc.returncode:
         raise RuntimeError(f"compiling the core failed:\n{proc.stderr}")
-    lib = C.CDLL(str(out))
+    return out
+
+
+def load(path: Path) -> C.CDLL:
+    """Load a compiled core, its functions declared and its struct sizes checked against
+    the ctypes mirrors. (Each call gives a CDLL object of its own, so modules that
+    declare more functions do not share their declarations.)"""
+    lib = C.CDLL(str(path))
     _declare(lib)
     for which, cls in enumerate((SetupC, TuningC, Inputs, Outputs, State)):
         assert lib.lk_struct_size(which) == C.sizeof(cls), cls.__name__

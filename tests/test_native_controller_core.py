@@ -39,8 +39,8 @@ WORST: dict[str, float] = {}
 
 
 @pytest.fixture(scope="module")
-def lib(tmp_path_factory):
-    return nb.build(tmp_path_factory.mktemp("lkcore"))
+def lib(lk_core_path):
+    return nb.load(lk_core_path)
 
 
 @pytest.fixture(scope="module")

@@ -29,10 +29,13 @@ CTRL_CORE = Path(os.environ.get("LANEKEEP_CTRL_CORE",
 
 
 @pytest.fixture(scope="module")
-def controller(tmp_path_factory):
+def controller(tmp_path_factory, flavor_fmus):
     if not list(CTRL_CORE.glob("lk_*.c")):
         pytest.fail(f"no controller core (lk_*.c) in {CTRL_CORE}")
-    fmu = build_native_controller(tmp_path_factory.mktemp("ctrl"), core_dir=CTRL_CORE)
+    if "LANEKEEP_CTRL_CORE" in os.environ:          # another core: build it
+        fmu = build_native_controller(tmp_path_factory.mktemp("ctrl"), core_dir=CTRL_CORE)
+    else:                                           # the session's native build of it
+        fmu = flavor_fmus["native"]["controller"]
     return Unpacked(fmu, tmp_path_factory.mktemp("ctrl_x"))
 
 
@@ -146,10 +149,13 @@ CASES = {
 
 
 @pytest.fixture(scope="module")
-def plant(tmp_path_factory):
+def plant(tmp_path_factory, flavor_fmus):
     if not list(PLANT_CORE.glob("bp_*.c")):
         pytest.fail(f"no plant core (bp_*.c) in {PLANT_CORE}")
-    fmu = build_native_plant(tmp_path_factory.mktemp("plant"), core_dir=PLANT_CORE)
+    if "LANEKEEP_PLANT_CORE" in os.environ:         # another core: build it
+        fmu = build_native_plant(tmp_path_factory.mktemp("plant"), core_dir=PLANT_CORE)
+    else:                                           # the session's native build of it
+        fmu = flavor_fmus["native"]["plant"]
     return Unpacked(fmu, tmp_path_factory.mktemp("plant_x"))
 
 

@@ -44,8 +44,8 @@ OPEN_SPEEDS = dict(v_min=7.0, v_max=15.0)
 
 
 @pytest.fixture(scope="module")
-def lib(tmp_path_factory):
-    return nb.build(tmp_path_factory.mktemp("lkrobust"))
+def lib(lk_core_path):
+    return nb.load(lk_core_path)
 
 
 def err_buf():

@@ -37,8 +37,8 @@ TRACK_TUNING = replace(PAPER_TUNING, barrier_enabled=False, tracking=True)
 
 
 @pytest.fixture(scope="module")
-def lib(tmp_path_factory):
-    lib = nb.build(tmp_path_factory.mktemp("lkcore_tracking"))
+def lib(lk_core_path):
+    lib = nb.load(lk_core_path)
     err = (C.c_char_p, C.c_size_t)
     lib.lk_steady_arc.restype = C.c_int
     lib.lk_steady_arc.argtypes = [C.POINTER(nb.Vehicle), C.c_double, nb.PD, nb.PD, *err]
