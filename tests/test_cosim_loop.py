@@ -15,7 +15,8 @@ STOP = 4.0          # 100 communication steps: the curve starts at 2 s on the pa
 
 @pytest.mark.parametrize("flavor, algorithm", [("native", "gauss-seidel"),
                                                ("native", "jacobi"),
-                                               ("python", "gauss-seidel")])
+                                               pytest.param("python", "gauss-seidel",
+                                                            marks=pytest.mark.slow)])
 def test_run_equals_step_by_step(flavor_fmus, flavor, algorithm):
     pair = flavor_fmus[flavor]
     params = {"model": 1, "noise_ey": 0.02, "noise_ephi": 0.002, "seed": 7}

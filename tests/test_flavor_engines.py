@@ -61,6 +61,7 @@ def test_run_ssp_python_flavor_missing_is_refused(flavor_fmus, tmp_path):
         ssp.run_ssp(only_native, None, 1.0, flavor="python")
 
 
+@pytest.mark.slow                      # test_run_ssp_either_flavor covers it fast
 def test_cli_simulate_flavor(flavor_ssp, tmp_path):
     from lanekeep.cli import main
     for flavor in FLAVORS:
@@ -73,7 +74,7 @@ def test_cli_simulate_flavor(flavor_ssp, tmp_path):
     np.testing.assert_allclose(a.to_numpy(float), b.to_numpy(float), rtol=0, atol=1e-9)
 
 
-@pytest.mark.parametrize("case", ["preview", "pd_barrier"])
+@pytest.mark.parametrize("case", ["preview", pytest.param("pd_barrier", marks=pytest.mark.slow)])
 def test_libcosim_runs_the_native_pair_as_jacobi(flavor_fmus, tmp_path, case):
     from test_ssp import _libcosim_run
 

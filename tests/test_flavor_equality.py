@@ -41,7 +41,12 @@ def _worst(fmu: pd.DataFrame, lib: pd.DataFrame) -> tuple[float, str]:
     return diffs[name], name
 
 
-@pytest.mark.parametrize("case", list(cases.CONTROLLER_SETS))
+#: The cases the fast suite runs here (every other one is in the slow suite).
+FAST_CASES = ("preview", "pd_barrier", "preview_barrier", "preview_robust", "tracking")
+
+
+@pytest.mark.parametrize("case", [c if c in FAST_CASES else pytest.param(c, marks=pytest.mark.slow)
+                                  for c in cases.CONTROLLER_SETS])
 def test_ssp_cases_native_equal_library(flavor_fmus, case):
     pair = flavor_fmus["native"]
     fmu = simulate_system(pair["controller"], pair["plant"], 20.0,
@@ -55,7 +60,8 @@ def test_ssp_cases_native_equal_library(flavor_fmus, case):
     assert fmu["delta"].abs().max() > 0.01
 
 
-@pytest.mark.parametrize("name", list(SCENARIOS))
+@pytest.mark.parametrize("name", [n if n == "paper" else pytest.param(n, marks=pytest.mark.slow)
+                                  for n in SCENARIOS])
 def test_noisy_scenarios_native_equal_library(flavor_fmus, name):
     """Camera noise, dropout and 80 ms latency on the paper's road (model 0) and the two
     tabulated roads (model 1, with outages), 30 s each: the counter-based generator gives

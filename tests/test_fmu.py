@@ -298,6 +298,7 @@ def test_refused_step_ends_the_run_with_the_reason(fmus):
     assert exc.value.partial.empty           # the record so far comes with the error
 
 
+@pytest.mark.slow                      # two coupled runs; the library test covers it fast
 def test_sensor_latency_parameter_through_the_fmus(fmus):
     """80 ms of camera latency with noise and dropout: PD + barrier leaves the road unless
     the controller FMU is told the latency (sensor_latency)."""

@@ -92,6 +92,7 @@ def test_model_description_and_validation(fmus):
         assert listed == shipped and "fmi2_framework.c" in listed
 
 
+@pytest.mark.slow                      # builds twice; test_fmu.py checks the pythonfmu build
 def test_same_sources_same_bytes(tmp_path):
     a = build_trivial(tmp_path / "a").read_bytes()
     b = build_trivial(tmp_path / "b").read_bytes()

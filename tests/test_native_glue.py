@@ -128,6 +128,39 @@ def test_controller_state_round_trip(controller):
     fmu.free()
 
 
+def test_a_state_with_an_edited_gain_table_is_refused(controller):
+    """A checksum protects a state against corruption, not against an edit resealed with
+    the checksum recomputed; the model checks that the gain table is its tuning's design."""
+    import struct
+
+    from native_fmu_helpers import ERROR, HEADER, reseal
+
+    from lanekeep.control.controller import Setup
+
+    fmu = Instance(controller)
+    fmu.init()
+    fmu.step(0.0, 0.04)
+    good = fmu.serialize(fmu.slave.getFMUstate())
+    # the table's speed grid (numpy's linspace, which the C grid equals bit for bit) locates
+    # the table in the payload; Kb[0][0] follows the LK_GRID_MAX = 256 speeds
+    grid = Setup().speed_grid()
+    at = good.find(struct.pack("<3d", *grid[:3]), HEADER.size)
+    assert at > 0 and good.find(struct.pack("<3d", *grid[:3]), at + 1) < 0
+    kb = at + 256 * 8
+    (k0,) = struct.unpack_from("<d", good, kb)
+    assert k0 != 0.0
+    for edited_value in (k0 * (1 + 1e-12), -k0):
+        edited = bytearray(good)
+        struct.pack_into("<d", edited, kb, edited_value)
+        fmu.clear()
+        st, _ = fmu.deserialize(reseal(bytes(edited)))
+        assert st == ERROR
+        assert any("gain table is not the design" in m for m in fmu.messages(ERROR)), fmu.log
+    st, restored = fmu.deserialize(good)                   # the genuine one still restores
+    assert st == OK
+    fmu.free()
+
+
 # ---------------------------------------------------------------- plant
 
 from lanekeep.fmi.native_build import build_native_plant

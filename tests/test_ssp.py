@@ -71,7 +71,9 @@ def test_unknown_parameter_set_lists_valid_ones(ssp_package):
         ssp.run_ssp(ssp_package, "no_such_case", 0.2)
 
 
-@pytest.mark.parametrize("case", list(FIG6_CASES) + ["tight_bound"])
+@pytest.mark.parametrize("case", [c if c in ("preview", "pd_barrier") else
+                                  pytest.param(c, marks=pytest.mark.slow)
+                                  for c in list(FIG6_CASES) + ["tight_bound"]])
 def test_paper_cases_through_fmus_equal_library(ssp_package, case):
     fmu = ssp.run_ssp(ssp_package, case, 20.0, plant_parameter_set="paper_road")
     v = cases.CONTROLLER_SETS[case]
@@ -128,6 +130,7 @@ def test_libcosim_matches_orchestrator(fmus, tmp_path, case):
         assert diff < 0.03
 
 
+@pytest.mark.slow                      # test_flavor_engines runs simulate_ssp fast
 def test_fmpy_simulate_ssp_runs_the_package(ssp_package):
     from fmpy.ssp.simulation import simulate_ssp
     r = simulate_ssp(str(ssp_package), stop_time=8.0, step_size=0.04)

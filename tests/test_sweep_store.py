@@ -187,6 +187,7 @@ def test_a_failing_task_is_retried_then_lost_without_a_row():
     assert (p.retried, p.lost, p.done) == (2, 1, 3)
 
 
+@pytest.mark.slow                      # a child interpreter: about 1 s
 def test_worker_module_imports_no_study_code():
     code = ("import sys, lanekeep.study.sweep_worker; "
             "print(sorted(m for m in sys.modules if m.split('.')[0] in "

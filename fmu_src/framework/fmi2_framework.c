@@ -754,7 +754,7 @@ static void fill_snapshot(FwSnapshot *s, const FwInstance *inst)
 }
 
 /* Is s a complete, consistent state of this FMU? 0 yes, else the reason. Reads only s. */
-static int check_snapshot(const FwInstance *inst, const FwSnapshot *s, char *why, size_t n)
+static int check_snapshot(FwInstance *inst, const FwSnapshot *s, char *why, size_t n)
 {
     const FwVar *t = fw_var_table();
     unsigned vr;

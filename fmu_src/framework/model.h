@@ -47,8 +47,10 @@ int model_check_write(const FwInstance *inst, fmi2ValueReference vr, const void 
 
 /* Is `state` (from a saved or deserialised FMU state, restored with `clock` and `values`) a
  * state this model can continue from? 0 yes, nonzero no with the reason. Nothing has been
- * changed yet; the framework has checked the clock and every value against the table. */
-int model_check_state(const FwInstance *inst, const FwClock *clock, const FwValues *values,
+ * changed yet; the framework has checked the clock and every value against the table. The
+ * check may use the instance's scratch (MODEL_HAS_SCRATCH) as work space, never its state or
+ * values. */
+int model_check_state(FwInstance *inst, const FwClock *clock, const FwValues *values,
                       const ModelState *state, char *why, size_t n);
 
 #endif

@@ -58,7 +58,7 @@ int model_check_write(const FwInstance *inst, fmi2ValueReference vr, const void 
     return 0;                                /* the table's checks are all it needs */
 }
 
-int model_check_state(const FwInstance *inst, const FwClock *clock, const FwValues *values,
+int model_check_state(FwInstance *inst, const FwClock *clock, const FwValues *values,
                       const ModelState *state, char *why, size_t n)
 {
     (void)inst;

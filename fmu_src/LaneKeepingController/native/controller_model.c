@@ -291,11 +291,10 @@ static int same_setup(const lk_setup *a, const lk_setup *b)
         && a->robust.heading_error == b->robust.heading_error;
 }
 
-int model_check_state(const FwInstance *inst, const FwClock *clock, const FwValues *values,
+int model_check_state(FwInstance *inst, const FwClock *clock, const FwValues *values,
                       const ModelState *state, char *why, size_t n)
 {
     lk_setup s;
-    (void)inst;
     if (clock->mode == FW_MODE_INSTANTIATED || clock->mode == FW_MODE_INIT) {
         if (state->ctrl.magic != 0) {
             snprintf(why, n, "a controller before initialisation");
@@ -313,6 +312,8 @@ int model_check_state(const FwInstance *inst, const FwClock *clock, const FwValu
         return 1;
     }
     if (lk_tuning_check(&state->ctrl.tuning, state->ctrl.setup.N_max, why, n) != 0)
+        return 1;
+    if (lk_controller_check_table(&state->ctrl, &inst->scratch.work, why, n) != 0)
         return 1;
     if (state->last_status < LK_STATUS_OK || state->last_status > LK_STATUS_REJECTED
         || (state->last_active != 0 && state->last_active != 1)) {

@@ -277,6 +277,39 @@ int lk_controller_validate(const lk_controller *c, char *err, size_t errlen)
     return LK_OK;
 }
 
+static int same_doubles(const double *a, const double *b, int n)
+{
+    int i;
+    for (i = 0; i < n; ++i)
+        if (memcmp(&a[i], &b[i], sizeof a[i]) != 0) return 0;
+    return 1;
+}
+
+int lk_controller_check_table(const lk_controller *c, lk_gain_table *work, char *err,
+                              size_t errlen)
+{
+    const lk_gain_table *t;
+    int rc, k, n, ok;
+    if (!c || !work || work == &c->table || c->magic != LK_CONTROLLER_MAGIC) return LK_EARG;
+    if ((rc = lk_design_for(&c->setup, &c->tuning, work, err, errlen))) return rc;
+    t = &c->table;
+    n = work->n_speeds;
+    ok = t->n_speeds == n && t->N == work->N && same_doubles(t->q, work->q, 4)
+         && same_doubles(&t->R, &work->R, 1) && same_doubles(&t->dt, &work->dt, 1)
+         && memcmp(&t->vehicle, &work->vehicle, sizeof t->vehicle) == 0
+         && same_doubles(t->speeds, work->speeds, n) && same_doubles(t->Kc, work->Kc, n)
+         && same_doubles(t->Kcd, work->Kcd, n);
+    for (k = 0; ok && k < n; ++k)
+        ok = same_doubles(t->Kb[k], work->Kb[k], 4)
+             && same_doubles(t->Kf[k], work->Kf[k], work->N + 1);
+    if (!ok) {
+        lk_copy_text(err, errlen, "the gain table is not the design of the controller's "
+                                  "setup and tuning (edited?)");
+        return LK_ESTATE;
+    }
+    return LK_OK;
+}
+
 int lk_controller_retune(lk_controller *c, const lk_tuning *t, lk_gain_table *work, char *err,
                          size_t errlen)
 {

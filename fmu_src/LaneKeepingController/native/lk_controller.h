@@ -148,6 +148,14 @@ int lk_controller_reset(lk_controller *c);
 /** 0 if c looks like an initialised instance (tag, sizes, finite memory). */
 int lk_controller_validate(const lk_controller *c, char *err, size_t errlen);
 
+/* Does c's gain table equal the design of its setup and tuning (lanekeep's GainTable for
+ * them), bit for bit over the designed speeds? A state's checksum protects it against
+ * corruption, not against an edit with the checksum recomputed: restoring a state checks
+ * this too. `work` (not c->table) receives the redesign. LK_OK, else LK_ESTATE with the
+ * reason (or the design's error). */
+int lk_controller_check_table(const lk_controller *c, lk_gain_table *work, char *err,
+                              size_t errlen);
+
 /**
  * LaneKeepingController.retune: checks the tuning and, if q, R or N changed, designs
  * the new gains into *work (caller-owned scratch, may be NULL when no redesign is

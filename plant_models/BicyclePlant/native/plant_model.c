@@ -173,7 +173,7 @@ fmi2Status model_step(FwInstance *inst, char *why, size_t n)
     return fmi2OK;
 }
 
-int model_check_state(const FwInstance *inst, const FwClock *clock, const FwValues *values,
+int model_check_state(FwInstance *inst, const FwClock *clock, const FwValues *values,
                       const ModelState *state, char *why, size_t n)
 {
     (void)inst;
