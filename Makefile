@@ -1,5 +1,5 @@
 # make demo : build the FMUs and SSP, run the paper's scenario, write plots and a summary
-# make test : run the test suite (fast: under a minute)
+# make test : run the test suite (the fast one: about a minute)
 # make test-slow / test-all / lint : the slow end-to-end tests / everything / ruff + mypy
 # Each target bootstraps .venv from nothing with the pinned versions of requirements.lock.
 
