@@ -276,16 +276,23 @@ def test_mode_and_build_caps_refused(lib):
     assert _c_setup_message(lib, sc) == str(exc.value)
     with pytest.raises(ParameterError):
         Setup(safeguard_mode="qp")
-    # this build's caps (C only, documented in lk_robust.h): the library accepts them
+    # the native build's caps (lk_robust.h): the library accepts them; the pythonfmu slave
+    # refuses the same setups with the same message (fmi.controller_slave.robust_caps_check)
+    from lanekeep.fmi.controller_slave import robust_caps_check
     cases = [(dict(horizon=5.0), {}, "LK_ROBUST_ROWS_MAX"),
              (dict(horizon=5.0), dict(dt=0.02), "LK_ROBUST_H_MAX"),
              (dict(latency=1.0), dict(dt=0.01), "LK_ROBUST_LAT_MAX")]
     for bounds, setup, cap in cases:
         s = replace(ROBUST, robust=RobustBounds(**bounds), **setup)
-        assert cap in _c_setup_message(lib, nb.setup_c(s))
+        message = _c_setup_message(lib, nb.setup_c(s))
+        assert cap in message
+        with pytest.raises(ParameterError) as exc:
+            robust_caps_check(s)
+        assert str(exc.value) == message
         e = err_buf()                                         # paper mode: no rows, no cap
         assert lib.lk_setup_check(C.byref(nb.setup_c(replace(s, safeguard_mode="paper"))), e,
                                   len(e)) == 0
+    robust_caps_check(ROBUST)                                # the defaults fit
 
 
 def test_robust_step_needs_its_rows(lib):
@@ -383,13 +390,14 @@ def test_new_parameters_refused_with_a_logged_reason(flavor_fmus, flavor, tmp_pa
 
 
 @pytest.mark.slow
-def test_native_refuses_rows_beyond_its_cap(flavor_fmus, tmp_path_factory):
-    """robust_horizon = 5 s (in range) needs more rows than LK_ROBUST_ROWS_MAX: the native
-    flavor refuses the initialisation (fmi2Error) with the reason logged; the pythonfmu one,
-    which has no fixed memory, accepts it."""
+@pytest.mark.parametrize("flavor", ["native", "python"])
+def test_both_flavors_refuse_rows_beyond_the_cap(flavor_fmus, tmp_path_factory, flavor):
+    """robust_horizon = 5 s (in range) needs more rows than LK_ROBUST_ROWS_MAX: both
+    flavors refuse the initialisation (fmi2Error) with the reason logged (the pythonfmu
+    one, which has no fixed memory, applies the native flavor's caps)."""
     from fmpy.fmi1 import FMICallException
     from native_fmu_helpers import Instance
-    u = _unpacked(flavor_fmus, "native", tmp_path_factory)
+    u = _unpacked(flavor_fmus, flavor, tmp_path_factory)
     f = Instance(u, "cap", logging_on=False)
     try:
         f.slave.setupExperiment(startTime=0.0)

@@ -7,6 +7,8 @@ master applies over [t_k, t_k + h]. See ``fmu_src/LaneKeepingController/readme.m
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from pythonfmu.enums import Fmi2Status
 
@@ -20,11 +22,52 @@ from lanekeep.control.controller import (
     Tuning,
 )
 from lanekeep.control.lane import MarkerObservation
-from lanekeep.errors import BuildError
+from lanekeep.control.modes import SafeguardMode
+from lanekeep.errors import BuildError, ParameterError
 from lanekeep.fmi.slave import SpecSlave
 from lanekeep.fmi.variables import CONTROLLER_VARIABLES, N_MAX, from_values, values_of
 
 BOUND_REPORT = 10.0      # |delta_bar| reported at most; "no effective bound"
+
+
+#: The native flavor's fixed memory for the robust safeguard (lk_robust.h): prediction
+#: steps, latency hypotheses and doubles of prediction rows. The pythonfmu flavor refuses
+#: the same setups, so both flavors of the one variable table accept the same values.
+ROBUST_H_MAX, ROBUST_LAT_MAX, ROBUST_ROWS_MAX = 128, 64, 1 << 20
+
+
+def robust_caps_check(setup: Setup) -> None:
+    """Refuse a robust-mode ``setup`` beyond the native flavor's caps, with its message
+    (lk_robust_size_check in lk_robust.c).
+
+    Raises
+    ------
+    ParameterError
+        ``robust_horizon / dt`` above :data:`ROBUST_H_MAX` steps, ``robust_latency / dt``
+        above :data:`ROBUST_LAT_MAX`, or prediction rows over the speed grid
+        (:meth:`lanekeep.control.robust_barrier.RobustBarrier.prepare`, 3 spare speeds)
+        above :data:`ROBUST_ROWS_MAX` doubles.
+    """
+    b, dt = setup.robust, setup.dt
+    H = max(1, int(round(b.horizon / dt)))
+    n_lat = int(round(b.latency / dt))
+    if H > ROBUST_H_MAX:
+        raise ParameterError(f"robust safeguard: robust_horizon / dt gives {H} prediction "
+                             f"steps; this build holds at most {ROBUST_H_MAX} (LK_ROBUST_H_MAX)")
+    if n_lat > ROBUST_LAT_MAX:
+        raise ParameterError(f"robust safeguard: robust_latency / dt gives {n_lat} latency "
+                             f"hypotheses; this build holds at most {ROBUST_LAT_MAX} "
+                             "(LK_ROBUST_LAT_MAX)")
+    n_models = len(b.models(setup.vehicle))
+    lo = max(math.floor(setup.v_min / b.v_step), 1)
+    hi = math.floor(setup.v_max / b.v_step) + 1
+    n_grid = hi - lo + 1 if hi >= lo else 0
+    need = (n_grid + 3) * n_models * (2 * H * (4 + H) + 4 * H)
+    if need > ROBUST_ROWS_MAX:
+        raise ParameterError(f"robust safeguard: the prediction rows need {need} doubles "
+                             f"({n_grid} grid speeds + 3 spare, {n_models} models, {H} steps); "
+                             f"this build holds at most {ROBUST_ROWS_MAX} (LK_ROBUST_ROWS_MAX): "
+                             "shorten robust_horizon or narrow v_min..v_max")
 
 
 class ControllerSlave(SpecSlave):
@@ -84,7 +127,10 @@ class ControllerSlave(SpecSlave):
 
     # -------------------------------------------------------------- hooks
     def build_model(self) -> None:
-        self.ctrl = LaneKeepingController(self.setup(), self.tuning())
+        setup = self.setup()
+        if setup.safeguard_mode == SafeguardMode.ROBUST:
+            robust_caps_check(setup)             # the same setups as the native flavor
+        self.ctrl = LaneKeepingController(setup, self.tuning())
         self._ratio = self.ctrl.setup.vehicle.steering_ratio
         self._last_status, self._last_active = int(STATUS_OK), False
         v = self.values
