@@ -723,13 +723,6 @@ int lk_controller_step_rows(lk_controller *c, lk_robust_rows *rows, const lk_inp
         active = rr.active;
         d_sup = rr.delta;
         d_bar = active ? rr.delta : INFINITY;
-        if (active) {
-            char t4[LK_NUM_MAX];
-            snprintf(msg, sizeof msg, "barrier intervened: h=%s, delta*=%s -> %s rad",
-                     lk_fmt_f(t1, sizeof t1, 4, h), lk_fmt_f(t2, sizeof t2, 5, d_star),
-                     lk_fmt_f(t4, sizeof t4, 5, d_sup));
-            lk_emit(&msgs, 0, msg);
-        }
     } else if (tun->barrier_enabled && !lost_long) {
         const lk_vehicle_params *veh = &s->vehicle;
         const double *x = c->x;
@@ -759,18 +752,18 @@ int lk_controller_step_rows(lk_controller *c, lk_robust_rows *rows, const lk_inp
             else d_sup = d_bar > d_star ? d_bar : d_star;
             active = d_sup != d_star;
         }
-        if (active) {
-            char t4[LK_NUM_MAX];
-            snprintf(msg, sizeof msg, "barrier intervened: h=%s, delta*=%s -> %s rad",
-                     lk_fmt_f(t1, sizeof t1, 4, h), lk_fmt_f(t2, sizeof t2, 5, d_star),
-                     lk_fmt_f(t4, sizeof t4, 5, d_sup));
-            lk_emit(&msgs, 0, msg);
-        }
     } else {
         h = lk_barrier_h(tun, c->x);
         d_bar = INFINITY;
         active = 0;
         d_sup = d_star;
+    }
+    if (active) {                         /* either safeguard: the same message */
+        char t4[LK_NUM_MAX];
+        snprintf(msg, sizeof msg, "barrier intervened: h=%s, delta*=%s -> %s rad",
+                 lk_fmt_f(t1, sizeof t1, 4, h), lk_fmt_f(t2, sizeof t2, 5, d_star),
+                 lk_fmt_f(t4, sizeof t4, 5, d_sup));
+        lk_emit(&msgs, 0, msg);
     }
 
     /* limits */
