@@ -16,25 +16,13 @@
 #include <string.h>
 #include <time.h>
 
+#include "bench_clock.h"
 #include "lk_controller.h"
 
 #define REC 118
 
 static lk_controller ctrl;        /* large: static, not on the stack */
 static lk_robust_rows rows;
-
-static double now(void)
-{
-    struct timespec t;
-    clock_gettime(CLOCK_MONOTONIC, &t);
-    return (double)t.tv_sec + 1e-9 * (double)t.tv_nsec;
-}
-
-static int cmp(const void *a, const void *b)
-{
-    double x = *(const double *)a, y = *(const double *)b;
-    return (x > y) - (x < y);
-}
 
 static void inputs_of(const double *r, lk_inputs *in)
 {
