@@ -367,6 +367,16 @@ def _float_marker(m):
     return None if m is None else MarkerObservation(*(float(v) for v in m))
 
 
+def _measure(plant, camera, n_prev: int = 101) -> Measurement:
+    """What the controller is given this step: the camera's markers of the plant, the
+    plant's curvature preview and motion, as plain floats."""
+    out = plant.outputs()
+    left, right = camera.measure(plant, out)
+    return Measurement(_float_marker(left), _float_marker(right),
+                       np.array(plant.curvature_preview(n_prev, out=out), dtype=float),
+                       float(out.vx), float(out.yaw_rate), float(out.vy))
+
+
 def default_perturb(k: int, m: Measurement) -> Measurement:
     """Rejected and degraded inputs at fixed steps (applied alike to both controllers)."""
     left, right, cp, vx, r, vy = m
@@ -418,12 +428,7 @@ def record_and_compare(lib, scenario: Scenario, n_steps: int, perturb=default_pe
             new = replace(ctrl.tuning, **retunes[k])
             ctrl.retune(new)
             core.retune(new)
-        out = plant.outputs()
-        left, right = camera.measure(plant, out)
-        meas = Measurement(_float_marker(left), _float_marker(right),
-                           np.array(plant.curvature_preview(n_prev, out=out), dtype=float),
-                           float(out.vx), float(out.yaw_rate), float(out.vy))
-        meas = perturb(k, meas)
+        meas = perturb(k, _measure(plant, camera, n_prev))
         a = ctrl.step(meas)
         b = core.step(meas)
         for fa, fb in zip((a.delta, a.delta_star, a.delta_feedback, a.delta_feedforward,
@@ -541,11 +546,7 @@ def test_state_round_trip_and_refusals(lib):
     core = nb.Core(lib, sc.setup, sc.tuning)
     meas = []
     for k in range(250):
-        out = plant.outputs()
-        left, right = camera.measure(plant, out)
-        m = Measurement(_float_marker(left), _float_marker(right),
-                        np.array(plant.curvature_preview(101, out=out)), float(out.vx),
-                        float(out.yaw_rate), float(out.vy))
+        m = _measure(plant, camera)
         meas.append(m)
         plant.step(core.step(m).delta if k < 150 else 0.0)
     core = nb.Core(lib, sc.setup, sc.tuning)
@@ -580,11 +581,7 @@ def test_library_matches_its_python_state(lib):
     core = nb.Core(lib, sc.setup, sc.tuning)
     plant, camera = sc.make_plant(), Camera(sc.camera, sc.setup.dt)
     for _ in range(100):
-        out = plant.outputs()
-        left, right = camera.measure(plant, out)
-        m = Measurement(_float_marker(left), _float_marker(right),
-                        np.array(plant.curvature_preview(101, out=out)), float(out.vx),
-                        float(out.yaw_rate), float(out.vy))
+        m = _measure(plant, camera)
         plant.step(ctrl.step(m).delta)
         core.step(m)
     py, st = ctrl.get_state(), core.get_state()

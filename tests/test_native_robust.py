@@ -26,7 +26,7 @@ import numpy as np
 import pytest
 import test_native_controller_core as core_tests
 
-from lanekeep.control.controller import LaneKeepingController, Measurement, Setup
+from lanekeep.control.controller import LaneKeepingController, Setup
 from lanekeep.control.robust_barrier import RobustBounds, _prediction_rows
 from lanekeep.control.vehicle import VehicleParams
 from lanekeep.errors import ParameterError
@@ -212,11 +212,7 @@ def test_state_carries_the_history(lib):
     core = nb.Core(lib, sc.setup, sc.tuning)
     meas = []
     for k in range(130):
-        out = plant.outputs()
-        left, right = camera.measure(plant, out)
-        m = Measurement(core_tests._float_marker(left), core_tests._float_marker(right),
-                        np.array(plant.curvature_preview(101, out=out)), float(out.vx),
-                        float(out.yaw_rate), float(out.vy))
+        m = core_tests._measure(plant, camera)
         meas.append(m)
         a = ctrl.step(m)
         if k < 100:
