@@ -9,6 +9,7 @@ of (R1) and the latency hypotheses (R6) of the derivation in that module's docst
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, replace
 
 from lanekeep.control.vehicle import VehicleParams
@@ -65,6 +66,22 @@ class RobustBounds:
         check_range("heading_error", self.heading_error, 0.0, 0.5)
         check_range("v_step", self.v_step, 0.01, 10.0)
         check_int("grid", self.grid, 3, 1001)
+
+    def horizon_steps(self, dt: float) -> int:
+        """:math:`H = \\mathrm{round}(T_p/\\Delta\\tau)`, at least 1: the steps of (R1)."""
+        return max(1, int(round(self.horizon / dt)))
+
+    def latency_steps(self, dt: float) -> int:
+        """:math:`\\bar n = \\mathrm{round}(\\bar\\tau/\\Delta\\tau)`: the latency
+        hypotheses of (R6) beyond the present state."""
+        return int(round(self.latency / dt))
+
+    def grid_indices(self, v_low: float, v_high: float) -> range:
+        """Indices i of the grid speeds i * v_step whose prediction rows cover
+        [v_low, v_high] (from the one at or below v_low, at least 1, to the one above
+        v_high)."""
+        q = self.v_step
+        return range(max(int(math.floor(v_low / q)), 1), int(math.floor(v_high / q)) + 2)
 
     def models(self, vehicle: VehicleParams) -> list[VehicleParams]:
         """The model set :math:`\\mathcal M`: nominal, then the four (stiffness, mass)

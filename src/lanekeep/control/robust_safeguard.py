@@ -106,7 +106,7 @@ class RobustBarrier:
         self.vehicle = vehicle
         self.dt = check_range("dt", dt, 1e-4, 1.0)
         self.bounds = bounds
-        self.H = max(1, int(round(bounds.horizon / dt)))
+        self.H = bounds.horizon_steps(dt)
         self.models = bounds.models(vehicle)
         self._rows: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
         self._last: tuple[float | None, Any] = (None, None)
@@ -118,8 +118,7 @@ class RobustBarrier:
     def prepare(self, v_low: float, v_high: float) -> None:
         """Compute the rows of every grid speed in [v_low, v_high] now (about 11 ms
         each), so that no step pays for them."""
-        q = self.bounds.v_step
-        for i in range(max(int(math.floor(v_low / q)), 1), int(math.floor(v_high / q)) + 2):
+        for i in self.bounds.grid_indices(v_low, v_high):
             self._rows_at_index(i)
 
     def _rows_at_index(self, i: int):
@@ -317,7 +316,7 @@ class RobustSafeguard:
         self.reset()
 
     def reset(self) -> None:
-        n = int(round(self.robust.bounds.latency / self._dt))
+        n = self.robust.bounds.latency_steps(self._dt)
         self._hist: deque = deque(maxlen=max(n, 1))
         self._n_lat = n
         self._c_future: np.ndarray | None = None

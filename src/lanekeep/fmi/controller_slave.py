@@ -7,8 +7,6 @@ master applies over [t_k, t_k + h]. See ``fmu_src/LaneKeepingController/readme.m
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 from pythonfmu.enums import Fmi2Status
 
@@ -49,8 +47,7 @@ def robust_caps_check(setup: Setup) -> None:
         above :data:`ROBUST_ROWS_MAX` doubles.
     """
     b, dt = setup.robust, setup.dt
-    H = max(1, int(round(b.horizon / dt)))
-    n_lat = int(round(b.latency / dt))
+    H, n_lat = b.horizon_steps(dt), b.latency_steps(dt)
     if H > ROBUST_H_MAX:
         raise ParameterError(f"robust safeguard: robust_horizon / dt gives {H} prediction "
                              f"steps; this build holds at most {ROBUST_H_MAX} (LK_ROBUST_H_MAX)")
@@ -59,9 +56,7 @@ def robust_caps_check(setup: Setup) -> None:
                              f"hypotheses; this build holds at most {ROBUST_LAT_MAX} "
                              "(LK_ROBUST_LAT_MAX)")
     n_models = len(b.models(setup.vehicle))
-    lo = max(math.floor(setup.v_min / b.v_step), 1)
-    hi = math.floor(setup.v_max / b.v_step) + 1
-    n_grid = hi - lo + 1 if hi >= lo else 0
+    n_grid = len(b.grid_indices(setup.v_min, setup.v_max))
     need = (n_grid + 3) * n_models * (2 * H * (4 + H) + 4 * H)
     if need > ROBUST_ROWS_MAX:
         raise ParameterError(f"robust safeguard: the prediction rows need {need} doubles "
