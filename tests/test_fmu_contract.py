@@ -332,3 +332,20 @@ def test_step_not_a_multiple_of_dt_is_refused(unpacked, flavor, h):
             assert f.step(0.0, 2 * STEP) == OK                  # two samples in one step
         finally:
             f.free()
+
+
+# ---------------------------------------------------------------- log messages
+@pytest.mark.parametrize("value, reason", [(-1.0, "e_ym"), (float("nan"), "e_ym")])
+def test_a_host_reading_only_the_format_string_gets_the_reason(flavor_fmus, flavor, value,
+                                                               reason):
+    """The orchestrator's logger is a ctypes callback: it sees the message argument, not C
+    varargs. Both flavors pass the whole text there ('%' doubled), so a refusal's reason
+    reaches it (the native framework used to pass "%s" plus the text as an argument)."""
+    from lanekeep.errors import CosimError
+    from lanekeep.system.cosim import CoSimulation
+
+    fmus = flavor_fmus[flavor]
+    with pytest.raises(CosimError) as err:
+        CoSimulation(fmus["controller"], fmus["plant"], controller_parameters={"e_ym": value})
+    text = str(err.value)
+    assert reason in text and "%s" not in text, text

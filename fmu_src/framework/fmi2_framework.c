@@ -67,8 +67,27 @@ static int status_category(fmi2Status st)
     }
 }
 
+/* Hand `text` to the host's logger as its format string, every '%' doubled and no
+ * variadic argument: a host that formats it (printf-style, as FMI 2.0 section 2.1.5 says
+ * the message is) prints `text`, and a host that cannot read C varargs (a ctypes or JNA
+ * callback, FMPy without its C proxy) still receives the whole message, not "%s". The
+ * pythonfmu flavor escapes its messages the same way. */
+static void emit(const fmi2CallbackFunctions *cb, fmi2String name, fmi2Status st,
+                 fmi2String category, const char *text)
+{
+    char esc[2 * FW_MSG_MAX + 1];
+    size_t i = 0;
+    for (; *text != '\0' && i + 2 < sizeof esc; text++) {
+        if (*text == '%')
+            esc[i++] = '%';
+        esc[i++] = *text;
+    }
+    esc[i] = '\0';
+    cb->logger(cb->componentEnvironment, name, st, category, esc);
+}
+
 /* Log through the host's logger: warnings, discards and errors always, the rest only with
- * loggingOn and the logAll category enabled. The message is passed as "%s" data. */
+ * loggingOn and the logAll category enabled. */
 static void logmsg(FwInstance *inst, fmi2Status st, const char *fmt, ...)
 {
     char buf[FW_MSG_MAX];
@@ -81,8 +100,7 @@ static void logmsg(FwInstance *inst, fmi2Status st, const char *fmt, ...)
     va_start(ap, fmt);
     vsnprintf(buf, sizeof buf, fmt, ap);
     va_end(ap);
-    inst->cb.logger(inst->cb.componentEnvironment, inst->name, st, category_name(cat), "%s",
-                    buf);
+    emit(&inst->cb, inst->name, st, category_name(cat), buf);
 }
 
 void fw_log(void *env, int level, const char *msg)
@@ -523,8 +541,7 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
         return NULL;                        /* nobody to tell why */
 #define REFUSE_INSTANTIATE(...) do { \
         snprintf(msg, sizeof msg, __VA_ARGS__); \
-        functions->logger(functions->componentEnvironment, name, fmi2Error, "logStatusError", \
-                          "%s", msg); \
+        emit(functions, name, fmi2Error, "logStatusError", msg); \
         return NULL; } while (0)
     if (instanceName == NULL)
         REFUSE_INSTANTIATE("fmi2Instantiate refused: NULL instance name");
