@@ -20,6 +20,7 @@ Three levels, as in FMPy: :class:`FMUInstance` (an FMU2Slave with names),
 
 from __future__ import annotations
 
+import ctypes
 import logging
 import math
 import os
@@ -46,18 +47,48 @@ log = logging.getLogger(__name__)
 
 @dataclass
 class FMUInstance:
-    """One FMU (extracted to a temporary folder) with access by variable name."""
+    """One FMU (extracted to a temporary folder) with access by variable name.
+
+    Its messages (``(status, text)``, :attr:`messages`) also go to the logger
+    ``lanekeep.fmu.<name>``. With ``c_logger`` (the default) the FMU's logger is
+    ``lk_log`` of :mod:`lanekeep.system.native_loop`, which formats them in C as they come
+    and hands them over when :attr:`messages` is read (or the instance is reset or closed);
+    without it, or where that library is not available, a Python callback takes each one as
+    it comes.
+    """
 
     path: Path
     name: str
-    messages: list[tuple[int, str]] = field(default_factory=list)
     #: folder for the extraction (default: the system's temporary folder)
     workdir: str | None = None
+    c_logger: bool = True
+    _messages: list[tuple[int, str]] = field(default_factory=list, init=False, repr=False)
+
+    @property
+    def messages(self) -> list[tuple[int, str]]:
+        """The FMU's messages so far, ``(status, text)`` each (a list the caller may clear)."""
+        self._drain()
+        return self._messages
+
+    def _drain(self) -> None:
+        clog = getattr(self, "_clog", None)
+        if clog is None:
+            return
+        new = clog.take()
+        if new:
+            self._messages.extend(new)
+            out = logging.getLogger(f"lanekeep.fmu.{self.name}")
+            for st, text in new:
+                level = logging.INFO if st == 0 else logging.WARNING if st == 1 \
+                    else logging.ERROR
+                if out.isEnabledFor(level):
+                    out.log(level, text)
 
     def __post_init__(self) -> None:
         from fmpy import read_model_description
         from fmpy.fmi2 import FMU2Slave
 
+        self._clog = None
         self.path = Path(self.path)
         root = check_fmu(self.path)    # hostile archives, XML, identifiers refused here
         if root.find("CoSimulation") is None:
@@ -96,6 +127,8 @@ class FMUInstance:
                 self.slave = None
                 raise CosimError(f"{self.path.name}: fmi2Instantiate failed: {why}") from None
         except BaseException:
+            if self._clog is not None:         # no instance logs into it
+                self._clog.free()
             forget_resources(Path(self._tmp) / "fmu")
             self._cleanup()
             raise
@@ -119,12 +152,21 @@ class FMUInstance:
         def logger(env, instance, status, category, message):
             text = message.decode("utf-8", "replace") if isinstance(message, bytes) else message
             text = unescape_log(str(text))           # the slaves escape % for printf hosts
-            self.messages.append((int(status), text))
+            self._messages.append((int(status), text))
             out.log(logging.INFO if status == 0 else logging.WARNING if status == 1
                     else logging.ERROR, text)
 
         cb = fmi2CallbackFunctions()
-        cb.logger = fmi2CallbackLoggerTYPE(logger)
+        lib = None
+        if self.c_logger:
+            from lanekeep.system.native_loop import MessageLog, library
+            lib = library()
+        if lib is not None:
+            self._clog = MessageLog(lib)
+            cb.logger = ctypes.cast(self._clog.logger, fmi2CallbackLoggerTYPE)
+            cb.componentEnvironment = self._clog.environment
+        else:
+            cb.logger = fmi2CallbackLoggerTYPE(logger)
         cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
         cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
         self._cb = cb                  # keep alive while the FMU may call it
@@ -198,6 +240,9 @@ class FMUInstance:
                         pass
                     slave.freeInstance()
         finally:
+            if self._clog is not None:         # the instance is freed: it logs no more
+                self._drain()
+                self._clog.free()
             forget_resources(Path(self._tmp) / "fmu")   # pythonfmu's sys.path entry
             self._cleanup()
 
@@ -286,6 +331,9 @@ class RealTransfer:
 
 
 ALGORITHMS = ("gauss-seidel", "jacobi")
+LOOPS = ("auto", "native", "python")
+#: communication steps per call of the C loop (Ctrl-C and the progress bar between calls)
+CHUNK = 256
 #: communication steps of one run at most (20 s at 0.04 s is 500)
 MAX_STEPS = 10_000_000
 
@@ -329,16 +377,32 @@ class CoSimulation:
     workdir : str, optional
         Folder for the FMUs' extraction (default: the system's temporary folder); a
         sweep's worker extracts into its bundle's folder, which its teardown removes.
+    loop : {"auto", "native", "python"}
+        The loop of :meth:`run`: the C loop of :mod:`lanekeep.system.native_loop`
+        ("native"; refused with CosimError where it cannot be compiled), the Python loop
+        ("python"), or the C loop where it is available and else, with a warning logged
+        once, the Python loop ("auto", the default). Both make the same FMI calls in the
+        same order and give the same record bit for bit.
     """
 
     def __init__(self, controller, plant, *, controller_parameters: Mapping | None = None,
                  plant_parameters: Mapping | None = None, dt: float = 0.04,
                  record: list[str] | None = None, start_time: float = 0.0,
                  connections: list[tuple[str, str, str, str]] | None = None,
-                 algorithm: str = "gauss-seidel", workdir: str | None = None) -> None:
+                 algorithm: str = "gauss-seidel", workdir: str | None = None,
+                 loop: str = "auto") -> None:
         if algorithm not in ALGORITHMS:
             raise CosimError(f"algorithm must be one of {ALGORITHMS}, got {algorithm!r}")
+        if loop not in LOOPS:
+            raise CosimError(f"loop must be one of {LOOPS}, got {loop!r}")
         self.algorithm = algorithm
+        self._loop_lib = None
+        if loop != "python":
+            from lanekeep.system.native_loop import library, unavailable_reason
+            self._loop_lib = library()
+            if self._loop_lib is None and loop == "native":
+                raise CosimError(f"the C step loop is not available: {unavailable_reason()}")
+        self.loop = "native" if self._loop_lib is not None else "python"
         self.dt = check_time("dt", dt)
         self.t0 = float(start_time)
         if not math.isfinite(self.t0) or abs(self.t0) > 1e9:
@@ -346,9 +410,12 @@ class CoSimulation:
         if connections is not None:
             check_connections(connections)
         with deferred_sigint() as ctrl_c:     # no Ctrl-C inside the FMUs' construction
-            self.ctrl = FMUInstance(Path(controller), "controller", workdir=workdir)
+            c_logger = loop != "python"
+            self.ctrl = FMUInstance(Path(controller), "controller", workdir=workdir,
+                                    c_logger=c_logger)
             try:
-                self.plant = FMUInstance(Path(plant), "plant", workdir=workdir)
+                self.plant = FMUInstance(Path(plant), "plant", workdir=workdir,
+                                         c_logger=c_logger)
             except BaseException:
                 self.ctrl.close()
                 raise
@@ -463,6 +530,20 @@ class CoSimulation:
 
     def run(self, stop_time: float, progress: bool = False) -> pd.DataFrame:
         """Run to ``stop_time`` and return the record, one row per step (t_k, k = 0..n)."""
+        cols = self._run(stop_time, progress)
+        return cols if isinstance(cols, pd.DataFrame) else self._frame_of(cols)
+
+    def run_columns(self, stop_time: float) -> dict:
+        """:meth:`run` with the record as ``{name: numpy array}`` ("time" first, "status"
+        as int64: the DataFrame's columns), without building a DataFrame (a sweep's worker
+        reduces each run to a row). A refused step raises as :meth:`run` does."""
+        cols = self._run(stop_time, False)
+        if isinstance(cols, pd.DataFrame):
+            return {c: cols[c].to_numpy() for c in cols.columns}
+        return cols
+
+    def _run(self, stop_time: float, progress: bool):
+        """The record of :meth:`run` as columns (a DataFrame on the row-by-row path)."""
         stop_time = check_time("stop_time", stop_time)
         if stop_time < self.t0:
             raise CosimError(f"stop_time {stop_time!r} s lies before the start {self.t0!r} s")
@@ -484,9 +565,57 @@ class CoSimulation:
                     raise self._interrupted(self._table_frame(count))
         except FMICallException as exc:
             raise self._stopped(exc, self._table_frame(self._written)) from None
-        return self._table_frame(count)
+        return self._table_columns(count)
 
     def _run_table(self, n: int, ctrl_c, progress: bool) -> int:
+        """Records ``self.k`` .. ``self.k + n`` into the recorder's table, in C or in Python
+        (see ``loop``); returns the records written (fewer than n + 1 after Ctrl-C)."""
+        if self._loop_lib is not None:
+            return self._run_table_c(n, ctrl_c, progress)
+        return self._run_table_py(n, ctrl_c, progress)
+
+    def _run_table_c(self, n: int, ctrl_c, progress: bool) -> int:
+        """:meth:`_run_table_py` in C (:mod:`lanekeep.system.native_loop`), :data:`CHUNK`
+        steps a call; a status above fmi2Warning raises FMPy's ``FMICallException`` with the
+        function's name, as the Python loop does."""
+
+        from fmpy.fmi1 import FMICallException
+
+        from lanekeep.system.native_loop import CALLS, RECORD_CALL, make_loop
+
+        lib = self._loop_lib
+        assert lib is not None                  # _run_table's choice
+        loop, names, keep = make_loop(self, n)
+        bar = None
+        if progress:
+            from tqdm import tqdm
+            bar = tqdm(total=n + 1, desc="co-simulation", unit="step")
+        self._written = 0
+        ref, run = ctypes.byref(loop), lib.lk_run
+        try:
+            first = 0
+            while first <= n:
+                count = min(CHUNK, n + 1 - first)
+                run(ref, first, count)
+                self.k += loop.plant_steps
+                loop.plant_steps = 0
+                self._written = loop.written
+                if loop.failed_call:
+                    name = names[loop.failed_group] if loop.failed_call == RECORD_CALL \
+                        else CALLS[loop.failed_call]
+                    raise FMICallException(function=name, status=loop.status)
+                first += count
+                if bar is not None:
+                    bar.update(count)
+                if ctrl_c.pending:
+                    return first
+        finally:
+            del keep
+            if bar is not None:
+                bar.close()
+        return n + 1
+
+    def _run_table_py(self, n: int, ctrl_c, progress: bool) -> int:
         """Records ``self.k`` .. ``self.k + n`` into the recorder's table, as :meth:`_advance`
         does step by step, with FMPy's call wrappers left out: each FMI function is called
         through its ctypes function with its arguments prepared once (a native master's
@@ -541,12 +670,19 @@ class CoSimulation:
                 bar.close()
         return n + 1
 
-    def _table_frame(self, count: int) -> pd.DataFrame:
+    def _table_columns(self, count: int) -> dict:
         cols = self._recorder.columns(count)
-        df = pd.DataFrame({name: cols[i] for i, name in enumerate(["time"] + self.record)})
-        if "status" in df:
-            df["status"] = df["status"].astype(int)
-        return df
+        out = {name: cols[i] for i, name in enumerate(["time"] + self.record)}
+        if "status" in out:
+            out["status"] = out["status"].astype(int)
+        return out
+
+    @staticmethod
+    def _frame_of(cols: dict) -> pd.DataFrame:
+        return pd.DataFrame(cols)
+
+    def _table_frame(self, count: int) -> pd.DataFrame:
+        return self._frame_of(self._table_columns(count))
 
     def _run_rows(self, n: int, progress: bool) -> pd.DataFrame:
         """:meth:`run` record by record through :meth:`step` (String variables recorded)."""
