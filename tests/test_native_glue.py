@@ -356,3 +356,65 @@ def test_product_fmus_cross_compile(tmp_path):
                     extra = MACHO_LINKER_SYMBOLS if info.format == "Mach-O" else frozenset()
                     assert info.exports - extra == FMI2_CS, (name, info.arch)
                     assert all(C_RUNTIME[info.format](lib) for lib in info.imports), info
+
+
+# ------------------------------------------------------------ fmi2Reset, then again
+def _controller_state(fmu, params: dict, steps: int = 15) -> bytes:
+    fmu.init(params)
+    for k in range(steps):
+        for name, x in _inputs(k + 45).items():
+            fmu.set(name, x)
+        assert fmu.step(k * 0.04, 0.04) == OK
+    return fmu.serialize(fmu.slave.getFMUstate())
+
+
+def test_the_gain_table_is_reused_over_reset_only_for_its_design(controller):
+    """After fmi2Reset, an initialisation whose design inputs (vehicle, dt, speed grid, Q, R,
+    N, tracking) equal the last one's copies that table instead of designing it again; any
+    other designs anew. Either way the FMU state is bit for bit a fresh instance's with the
+    same parameters (the state holds the gain table), and the log says when it reused."""
+    runs = [({}, False), ({}, True), ({"q_ey": 20.0}, False), ({"q_ey": 20.0}, True),
+            ({"q_ey": 20.0, "e_ym": 0.5, "gamma": 2.0}, True), ({"N": 30}, False),
+            ({"N": 30, "m": 1700.0}, False), ({}, False)]
+    fresh = {}
+    for params, _ in runs:
+        key = tuple(sorted(params.items()))
+        if key not in fresh:
+            f = Instance(controller)
+            fresh[key] = _controller_state(f, params)
+            f.free()
+    fmu = Instance(controller, logging_on=True)
+    for i, (params, reused) in enumerate(runs):
+        if i:
+            fmu.slave.reset()
+        fmu.clear()
+        state = _controller_state(fmu, params)
+        assert state == fresh[tuple(sorted(params.items()))], (i, params)
+        said = any("gain table of the last initialisation reused" in m
+                   for m in fmu.messages(0))
+        assert said == reused, (i, params, fmu.messages())
+    fmu.free()
+
+
+def test_a_reset_plant_state_equals_a_fresh_one(plant):
+    """fmi2Reset zeroes only the road grid points the last road used (model_reset): a plant
+    reset after a long road and run on a short one has the fresh instance's state, byte for
+    byte (the grid past the short road's end included)."""
+    def state(fmu, params):
+        fmu.init(params)
+        for k in range(10):
+            assert fmu.set("delta", 0.01) == OK
+            assert fmu.step(k * 0.04, 0.04) == OK
+        return fmu.serialize(fmu.slave.getFMUstate())
+
+    short, long_ = {"road_length": 300.0, "seed": 5}, {"road_length": 9000.0, "seed": 9}
+    f = Instance(plant)
+    fresh = state(f, short)
+    f.free()
+    f = Instance(plant)
+    state(f, long_)
+    f.slave.reset()
+    assert state(f, short) == fresh
+    f.slave.reset()
+    state(f, long_)
+    f.free()

@@ -131,10 +131,24 @@ fmi2Status model_setup(FwInstance *inst, char *why, size_t n)
     lk_setup s;
     lk_tuning t;
     FwValues *v = &inst->v;
+    ModelScratch *sc = &inst->scratch;
     setup_from(v, &s);
     tuning_from(v, &t);
-    if (lk_controller_init(&inst->state.ctrl, &s, &t, why, n) != 0)
-        return fmi2Error;
+    if (sc->designed_valid
+        && lk_design_inputs_equal(&s, &t, &sc->designed_setup, &sc->designed_tuning)) {
+        if (lk_controller_init_with_table(&inst->state.ctrl, &s, &t, &sc->designed, why, n))
+            return fmi2Error;
+        fw_log(inst, FW_LOG_INFO, "gain table of the last initialisation reused (the same "
+                                  "vehicle, dt, speed grid, Q, R, N and design)");
+    } else {
+        sc->designed_valid = 0;
+        if (lk_controller_init(&inst->state.ctrl, &s, &t, why, n) != 0)
+            return fmi2Error;
+        memcpy(&sc->designed, &inst->state.ctrl.table, sizeof sc->designed);
+        sc->designed_setup = s;
+        sc->designed_tuning = t;
+        sc->designed_valid = 1;
+    }
     if (robust_rows(inst, why, n) != 0) {
         inst->state.ctrl.magic = 0;          /* no controller without its safeguard */
         return fmi2Error;

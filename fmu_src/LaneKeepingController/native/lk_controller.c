@@ -231,6 +231,39 @@ int lk_controller_init(lk_controller *c, const lk_setup *s, const lk_tuning *t, 
     return lk_controller_reset(c);
 }
 
+static int same_bits(double a, double b)
+{
+    return memcmp(&a, &b, sizeof a) == 0;
+}
+
+int lk_design_inputs_equal(const lk_setup *sa, const lk_tuning *ta, const lk_setup *sb,
+                           const lk_tuning *tb)
+{
+    const lk_vehicle_params *a, *b;
+    if (!sa || !ta || !sb || !tb) return 0;
+    a = &sa->vehicle;
+    b = &sb->vehicle;
+    return same_bits(a->m, b->m) && same_bits(a->Iz, b->Iz) && same_bits(a->lf, b->lf)
+        && same_bits(a->lr, b->lr) && same_bits(a->Caf, b->Caf) && same_bits(a->Car, b->Car)
+        && same_bits(a->steering_ratio, b->steering_ratio) && same_bits(sa->dt, sb->dt)
+        && same_bits(sa->v_min, sb->v_min) && same_bits(sa->v_max, sb->v_max)
+        && same_bits(sa->v_step, sb->v_step) && !lk_tuning_needs_redesign(ta, tb);
+}
+
+int lk_controller_init_with_table(lk_controller *c, const lk_setup *s, const lk_tuning *t,
+                                  const lk_gain_table *table, char *err, size_t errlen)
+{
+    int rc;
+    if (!c || !s || !t || !table || table == &c->table) return LK_EARG;
+    c->magic = 0;
+    if ((rc = lk_controller_check_params(s, t, err, errlen))) return rc;
+    memcpy(&c->table, table, sizeof c->table);
+    c->setup = *s;
+    c->tuning = *t;
+    c->magic = LK_CONTROLLER_MAGIC;
+    return lk_controller_reset(c);
+}
+
 static int lk_finite_n(const double *a, int n)
 {
     int i;

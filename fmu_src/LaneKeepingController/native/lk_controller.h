@@ -143,6 +143,15 @@ int lk_tuning_needs_redesign(const lk_tuning *a, const lk_tuning *b);
 /** LaneKeepingController(setup, tuning): checks, designs the gain table, resets. */
 int lk_controller_init(lk_controller *c, const lk_setup *s, const lk_tuning *t, char *err,
                        size_t errlen);
+/** 1 when (sa, ta) and (sb, tb) have the same gain design, bit for bit: the design's
+ *  inputs (vehicle, dt, speed grid v_min/v_max/v_step; q, R, N, tracking) are equal. */
+int lk_design_inputs_equal(const lk_setup *sa, const lk_tuning *ta, const lk_setup *sb,
+                           const lk_tuning *tb);
+/** lk_controller_init with the gain table copied from `table` instead of designed; the
+ *  caller holds that `table` is the design of (s, t) (lk_design_inputs_equal with the
+ *  setup and tuning it was designed for: the design is a deterministic function of them). */
+int lk_controller_init_with_table(lk_controller *c, const lk_setup *s, const lk_tuning *t,
+                                  const lk_gain_table *table, char *err, size_t errlen);
 /** LaneKeepingController.reset: forgets the memory, keeps setup, tuning and gains. */
 int lk_controller_reset(lk_controller *c);
 /** 0 if c looks like an initialised instance (tag, sizes, finite memory). */
