@@ -682,3 +682,18 @@ def test_report_worst_differences():
     print("\nworst differences:", {k: f"{v:.3g}" for k, v in WORST.items()})
     print(f"messages equal to the printed precision but not character for character: "
           f"{len(INEXACT_MESSAGES)}", INEXACT_MESSAGES[:3])
+
+
+def test_repr_is_pythons(lib):
+    """The controller's messages print numbers as the library's f-strings do (repr): the
+    shortest digits that read back, found by a binary search away from powers of two."""
+    from test_native_plant_core import repr_cases
+
+    rng = np.random.default_rng(7)
+    fn = lib.lk_repr
+    fn.argtypes, fn.restype = [C.c_char_p, C.c_size_t, C.c_double], C.c_char_p
+    buf = C.create_string_buffer(64)
+    vals = [0.0, -0.0, 0.04, 1e16, 5e-324, math.nan, math.inf, -math.inf] + repr_cases(rng)
+    for v in vals:
+        fn(buf, 64, float(v))
+        assert buf.value.decode() == repr(float(v)), v

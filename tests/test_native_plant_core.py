@@ -355,10 +355,24 @@ def test_repr_is_pythons(lib):
     vals = [0.0, -0.0, 1.0, 0.1, 5000.0, 1e16, 1.5e16, 1e-5, 1.234e-4, 123456789012345.6,
             2.0 ** 60, -7e-300, 5e-324, math.nan, math.inf, -math.inf]
     vals += list(rng.standard_normal(200) * 10.0 ** rng.integers(-8, 18, 200))
+    vals += repr_cases(rng)
     buf = ctypes.create_string_buffer(64)
     for v in vals:
         lib.bp_repr(float(v), buf, 64)
         assert buf.value.decode() == repr(float(v))
+
+
+def repr_cases(rng) -> list[float]:
+    """Where a shortest-digits search can go wrong: powers of two (their rounding interval is
+    narrower below: the C searches those digit by digit) and their neighbours, subnormals,
+    the extremes, and random doubles over the whole exponent range (the binary search)."""
+    out = []
+    for k in list(range(-1074, 1024, 7)) + [-1074, -1022, -1, 0, 1, 52, 53, 1023]:
+        p = math.ldexp(1.0, k)
+        out += [p, -p, math.nextafter(p, math.inf), math.nextafter(p, 0.0)]
+    out += [2.2250738585072014e-308, 1.7976931348623157e308, 0.1 + 0.2, 1 / 3, 2 / 3]
+    out += list(np.frombuffer(rng.bytes(8 * 2000), dtype=np.float64))
+    return [v for v in out if math.isfinite(v)]
 
 
 @pytest.mark.parametrize("values,reason", [
