@@ -214,8 +214,7 @@ static void reset_instance(FwInstance *inst)
     values_to_start(&inst->v);
     memset(&inst->clock, 0, sizeof inst->clock);
     inst->clock.mode = FW_MODE_INSTANTIATED;
-    memset(&inst->state, 0, sizeof inst->state);
-    model_reset(inst);
+    model_reset(inst);                      /* the model zeroes its state (model.h) */
 }
 
 /* Is the value acceptable for the variable by the table (range, finiteness)? 0 yes, else the

@@ -24,8 +24,10 @@
 /* The model's sample time in seconds (from its fixed parameters; finite and > 0). */
 double model_dt(const FwInstance *inst);
 
-/* Put inst->state at rest; called at fmi2Instantiate and fmi2Reset after every value is set
- * to its start. Must not fail. */
+/* Put inst->state at rest, every byte of it as a zeroed state would have it (the framework
+ * does not clear it: a model with a large state may know which parts a run wrote); called at
+ * fmi2Instantiate (on a zeroed instance) and fmi2Reset after every value is set to its
+ * start. Must not fail. */
 void model_reset(FwInstance *inst);
 
 /* fmi2ExitInitializationMode: check the parameter combination, design, compute the initial

@@ -7,6 +7,7 @@
 
 #include <math.h>
 #include <stdio.h>
+#include <string.h>
 
 double model_dt(const FwInstance *inst)
 {
@@ -15,8 +16,7 @@ double model_dt(const FwInstance *inst)
 
 void model_reset(FwInstance *inst)
 {
-    inst->state.last_u = 0.0;
-    inst->state.steps = 0;
+    memset(&inst->state, 0, sizeof inst->state);
 }
 
 fmi2Status model_setup(FwInstance *inst, char *why, size_t n)

@@ -14,6 +14,7 @@
  */
 #include "model.h"
 
+#include <stddef.h>
 #include <stdio.h>
 #include <string.h>
 
@@ -27,9 +28,25 @@ double model_dt(const FwInstance *inst)
     return inst->v.r[FW_R_dt];
 }
 
+/* The state zeroed, but of the road grid (3.2 MB, most of the state) only the points the last
+ * road used: the points past grid_n are zero from calloc and are never written (bp_road_init
+ * writes 0 .. grid_n) nor read, so this is the whole memset's result in a fraction of its
+ * time (a sweep resets an instance for every run). */
+typedef char bp_grid_is_contiguous[offsetof(bp_road, Y) == offsetof(bp_road, X)
+                                   + BP_GRID_MAX * sizeof(double) ? 1 : -1];
+
 void model_reset(FwInstance *inst)
 {
-    memset(&inst->state, 0, sizeof inst->state);
+    ModelState *s = &inst->state;
+    bp_road *road = &s->m.road;
+    char *base = (char *)s;
+    char *grid = (char *)road->X, *grid_end = (char *)(road->Y + BP_GRID_MAX);
+    size_t used = road->grid_n >= 0 && road->grid_n < BP_GRID_MAX
+                  ? (size_t)road->grid_n + 1 : (size_t)BP_GRID_MAX;
+    memset(road->X, 0, used * sizeof road->X[0]);
+    memset(road->Y, 0, used * sizeof road->Y[0]);
+    memset(base, 0, (size_t)(grid - base));
+    memset(grid_end, 0, (size_t)(base + sizeof *s - grid_end));
 }
 
 /* resources/<name>, refusing what could leave the folder. 0 ok, else the reason. */
