@@ -32,8 +32,11 @@ def test_same_rows_with_one_and_two_workers(fmus):
                                       "dropout"], seed=11)
     one = run_sweep(specs, fmus["controller"], fmus["plant"], workers=1, progress=False)
     two = run_sweep(specs, fmus["controller"], fmus["plant"], workers=2, progress=False)
+    fives = run_sweep(specs, fmus["controller"], fmus["plant"], workers=2, progress=False,
+                      batch=5)                        # tasks of 5, 5 and 2 runs
     assert len(one) == len(specs) == 12
     assert _rows(one).equals(_rows(two))
+    assert _rows(one).equals(_rows(fives))
     assert two["worker_pid"].nunique() == 2          # both workers did share the work
     # the paired draws: all four controllers saw the same plant
     assert (one.groupby("sample")["speed"].nunique() == 1).all()
@@ -137,3 +140,24 @@ def test_the_tolerant_bound_takes_two_centimetres_off_e_y():
     assert just_out["bound_violated"] and just_out["min_h_true"] < 0.0
     assert just_out["min_h_true_tol"] == pytest.approx(1.0 - (0.29 / 0.3) ** 2, rel=1e-12)
     assert row(0.33)["min_h_true_tol"] < 0.0  # 3 cm beyond: outside the tolerance too
+
+
+def test_the_sweeps_shorter_road_gives_the_same_rows(flavor_fmus):
+    """A sweep tabulates the paper's road only as far as a run drives (plant_parameters'
+    road_length, sweep.road_length); the rows equal those on the plant's default 3000 m."""
+    from lanekeep.study.sweep import task_of
+    from lanekeep.study.sweep_worker import Simulations
+
+    pair = flavor_fmus["native"]
+    sims = Simulations()
+    try:
+        for spec in plan("paper", 2, seed=21):
+            task = task_of(spec)
+            assert 500.0 < task["plant_parameters"]["road_length"] < 1000.0
+            default = {**task, "plant_parameters": {
+                k: v for k, v in task["plant_parameters"].items() if k != "road_length"}}
+            rows = [sims.run(t, str(pair["controller"]), str(pair["plant"]))
+                    for t in (task, default)]
+            assert rows[0] == rows[1], spec
+    finally:
+        sims.close()

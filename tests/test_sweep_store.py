@@ -187,6 +187,32 @@ def test_a_failing_task_is_retried_then_lost_without_a_row():
     assert (p.retried, p.lost, p.done) == (2, 1, 3)
 
 
+def test_a_failing_batch_is_retried_run_by_run():
+    """Runs travel in batches; a batch that raised has each run resubmitted alone, so the
+    bad run is lost and its batch-mates are not."""
+    from distributed import Client
+
+    tasks = [{"row": {"run_id": i}} for i in range(6)]
+    rows: list = []
+    p = Progress(6, stream=None)
+    with Client(processes=False, n_workers=1, threads_per_worker=1,
+                dashboard_address=None) as client, \
+            pytest.raises(SweepError, match="1 runs failed .* run 1: OSError"):
+        drive(client, tasks, FlakyBundle({"controller": b"c", "plant": b"p"}),
+              Sink(rows.extend, rows=10), p, retries=2, batch=4)
+    assert sorted(r["run_id"] for r in rows) == [0, 2, 3, 4, 5]
+    # batch [0..3] raised: 4 runs resubmitted alone, run 1 once more, then lost
+    assert (p.retried, p.lost, p.done) == (5, 1, 5)
+
+
+@pytest.mark.parametrize("runs, threads, size", [(1, 1, 1), (24, 1, 6), (24, 2, 3),
+                                                 (1200, 2, 16), (10_000, 64, 16), (0, 2, 1)])
+def test_batch_size_gives_each_thread_about_four_tasks(runs, threads, size):
+    from lanekeep.study.sweep_driver import batch_size
+
+    assert batch_size(runs, threads) == size
+
+
 @pytest.mark.slow                      # a child interpreter: about 1 s
 def test_worker_module_imports_no_study_code():
     code = ("import sys, lanekeep.study.sweep_worker; "

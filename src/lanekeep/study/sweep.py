@@ -158,7 +158,28 @@ def plant_parameters(spec: RunSpec) -> dict:
     p["latency"] = f.get("latency", 0.0)
     p["lateral_force"] = f.get("lateral_disturbance", 0.0)
     p["dropout"] = f.get("dropout", 0.0)
+    if sc.straight_then_arc and sc.vx is not None:
+        p["road_length"] = road_length(sc.vx * p["speed_scale"], duration(spec))
     return p
+
+
+#: Road tabulated past the distance a run drives: the camera's reach (camera_range at most
+#: 200 m, plus the 5 m the fit samples beyond it) and a margin for the last step.
+ROAD_MARGIN = 250.0
+
+
+def road_length(vx: float, duration: float) -> float:
+    """The tabulated length (the plant's ``road_length``) of a run at constant ``vx`` for
+    ``duration`` s: its distance plus :data:`ROAD_MARGIN`, in whole metres, at most the
+    plant's default 3000 m.
+
+    The plant builds its road grid (0.05 m steps, cumulative Simpson integration of the
+    heading) over the whole tabulated length at every initialisation; a 20 s run drives
+    about 400 m of the default 3000 m. Every grid value short of the last interval is the
+    same whatever the length (the integration runs forward), so the records do not change
+    (tests/test_sweep.py checks the rows against the default length).
+    """
+    return float(min(3000.0, math.ceil(vx * duration + ROAD_MARGIN)))
 
 
 def duration(spec: RunSpec) -> float:
@@ -173,7 +194,7 @@ def duration(spec: RunSpec) -> float:
 
 # ---------------------------------------------------------------------- workers
 def task_of(spec: RunSpec) -> dict:
-    """The worker's task for ``spec`` (:func:`lanekeep.study.sweep_worker.run_task`): start
+    """The worker's task for ``spec`` (run by :func:`lanekeep.study.sweep_worker.run_batch`): start
     values of both FMUs, stop time and the row's identifying fields, as plain data, so
     a worker needs neither the scenarios nor the gain design."""
     from lanekeep.study.cases import CONTROLLER_SETS
@@ -218,7 +239,7 @@ def run_sweep(specs: list[RunSpec], controller_fmu, plant_fmu, *, workers: int =
               scheduler: str | None = None, progress: bool = True,
               client=None, out=None, resume: bool = False, plan_info: dict | None = None,
               part_rows: int = 500, part_seconds: float = 30.0,
-              retries: int = 2) -> pd.DataFrame:
+              retries: int = 2, batch: int | None = None) -> pd.DataFrame:
     """Run ``specs`` on Dask; one row per run, sorted by run id.
 
     Parameters
@@ -242,8 +263,11 @@ def run_sweep(specs: list[RunSpec], controller_fmu, plant_fmu, *, workers: int =
         The plan's arguments, recorded in the manifest (see
         :func:`lanekeep.study.sweep_store.manifest_of`).
     retries : int
-        Resubmissions of a task that raised before it counts as lost
+        Resubmissions of a run whose task raised before it counts as lost
         (:class:`~lanekeep.errors.SweepError` at the end; its rows are missing).
+    batch : int, optional
+        Runs per Dask task (default: :func:`lanekeep.study.sweep_driver.batch_size`, at
+        most 16); the rows do not depend on it.
 
     An interrupt (``KeyboardInterrupt``) writes the rows received so far before it
     propagates.
@@ -289,7 +313,7 @@ def run_sweep(specs: list[RunSpec], controller_fmu, plant_fmu, *, workers: int =
             tag = sha256((specs_digest(specs) + bundle.name).encode())[:12]
             drive(client, [task_of(s) for s in todo], bundle,
                   Sink(flush, part_rows, part_seconds), prog, retries=retries,
-                  key_prefix=f"lanekeep-run-{tag}")
+                  key_prefix=f"lanekeep-run-{tag}", batch=batch)
         finally:
             for obj in own:
                 obj.close()

@@ -1,15 +1,18 @@
 """The client side of a sweep on Dask: ship the FMUs, feed the runs, stream the rows.
 
-:func:`drive` submits the runs' tasks (:func:`lanekeep.study.sweep_worker.run_task`) in a
-bounded window (a few per worker thread, so a 100,000-run sweep does not put 100,000
-tasks on the scheduler at once, and an interrupted client has little to cancel), hands
-each finished row to a sink as it arrives, and reports :class:`Progress`.
+:func:`drive` submits the runs in Dask tasks of a few runs each
+(:func:`lanekeep.study.sweep_worker.run_batch`; :func:`batch_size`: a native run costs
+about what Dask spends on a task, so one run per task would halve the throughput) in a
+bounded window (a few tasks per worker thread, so a 100,000-run sweep does not put
+100,000 tasks on the scheduler at once, and an interrupted client has little to cancel),
+hands each finished row to a sink as it arrives, and reports :class:`Progress`.
 
 Failures: a run whose step the FMUs refused is a row (``completed`` false, ``error``
 its reason), written as any other. A *task* that raised (a worker without the FMUs'
 run-time, a broken archive) or that the scheduler gave up on (``KilledWorker``: its
-workers died repeatedly) is resubmitted under a new key up to ``retries`` times
-(counted as *retried*); after that it is *lost*: no row, the sweep ends with
+workers died repeatedly) has each of its runs resubmitted alone under a new key (so
+one bad run does not take its batch with it), up to ``retries`` times (each resubmitted
+task counted as *retried*); after that the run is *lost*: no row, the sweep ends with
 :class:`~lanekeep.errors.SweepError` naming the first reasons, and a resumed sweep
 reruns it. A task whose worker died once is rerun by the scheduler under the same key,
 invisibly to the client; the progress line counts the workers that left instead.
@@ -226,21 +229,41 @@ def register(client, bundle, attempts: int = 3, pause: float = 1.0) -> None:
             time.sleep(pause)
 
 
+#: Most runs in one Dask task.
+MAX_BATCH = 16
+
+
+def batch_size(runs: int, threads: int, cap: int = MAX_BATCH) -> int:
+    """Runs per Dask task: ``ceil(runs / (4 threads))`` within ``[1, cap]``.
+
+    Dask spends about 4 ms on a task (scheduling, two messages, the result's
+    serialisation), as much as a 20 s run of the native pair; a batch of ``cap`` runs
+    brings that to a few per cent. The batch is smaller for a short sweep, so that every
+    worker thread still gets about four tasks and none waits at the end.
+    """
+    if runs < 1:
+        return 1
+    return max(1, min(cap, math.ceil(runs / (4 * max(1, threads)))))
+
+
 def drive(client, tasks: list[dict], bundle, sink: Sink, progress: Progress, *,
           retries: int = 2, window: int | None = None, key_prefix: str = "lanekeep",
-          max_lost: int = 20) -> None:
+          max_lost: int = 20, batch: int | None = None) -> None:
     """Run ``tasks`` on ``client``'s cluster with the FMUs of ``bundle``.
 
     Registers ``bundle`` (a :class:`~lanekeep.study.sweep_worker.FMUBundle`) as a worker
-    plugin, keeps at most ``window`` tasks in flight (default: 4 per worker thread, at
-    least 16, updated every 5 s as workers come and go), and gives every row to ``sink`` as
-    it arrives. The sink is flushed and the unfinished tasks cancelled however this returns
-    (an interrupt included).
+    plugin, submits the runs ``batch`` to a Dask task (default: :func:`batch_size` of the
+    cluster when this starts), keeps at most ``window`` tasks in flight (default: 4 per
+    worker thread, at least 16, updated every 5 s as workers come and go), and gives every
+    row to ``sink`` as it arrives. The sink is flushed and the unfinished tasks cancelled
+    however this returns (an interrupt included).
     """
     from distributed import as_completed
 
-    from lanekeep.study.sweep_worker import run_task
+    from lanekeep.study.sweep_worker import run_batch
 
+    if batch is not None and (not isinstance(batch, int) or batch < 1):
+        raise ValueError(f"batch must be a positive integer, got {batch!r}")
     register(client, bundle)
     limit = [window or 16]
     todo = collections.deque(tasks)
@@ -249,17 +272,19 @@ def drive(client, tasks: list[dict], bundle, sink: Sink, progress: Progress, *,
     ac = as_completed()
     seen_workers: set = set()
     last_info = [0.0]
+    threads = [1]
 
-    def submit(task: dict, attempt: int) -> None:
-        rid = task["row"]["run_id"]
-        key = f"{key_prefix}-{rid}" + (f"-retry{attempt}" if attempt else "")
-        fut = client.submit(run_task, task, bundle.name, key=key, pure=False)
-        inflight[fut.key] = (fut, task, attempt)
+    def submit(group: list[dict], attempt: int) -> None:
+        rid = group[0]["row"]["run_id"]
+        key = f"{key_prefix}-{rid}" + (f"+{len(group) - 1}" if len(group) > 1 else "") \
+            + (f"-retry{attempt}" if attempt else "")
+        fut = client.submit(run_batch, group, bundle.name, key=key, pure=False)
+        inflight[fut.key] = (fut, group, attempt)
         ac.add(fut)
 
     def refill() -> None:
         while todo and len(inflight) < limit[0]:
-            submit(todo.popleft(), 0)
+            submit([todo.popleft() for _ in range(min(size, len(todo)))], 0)
 
     def workers() -> None:
         if time.monotonic() - last_info[0] < 5.0:
@@ -267,8 +292,9 @@ def drive(client, tasks: list[dict], bundle, sink: Sink, progress: Progress, *,
         last_info[0] = time.monotonic()
         info = client.scheduler_info(n_workers=-1).get("workers", {})
         now = set(info)
+        threads[0] = sum(w.get("nthreads", 1) for w in info.values())
         if window is None:                    # the window follows the cluster's size
-            limit[0] = max(16, 4 * sum(w.get("nthreads", 1) for w in info.values()))
+            limit[0] = max(16, 4 * threads[0])
         progress.workers_lost += len(seen_workers - now)
         seen_workers.clear()
         seen_workers.update(now)
@@ -277,23 +303,25 @@ def drive(client, tasks: list[dict], bundle, sink: Sink, progress: Progress, *,
     try:
         sink.start()
         workers()
+        size = batch or batch_size(len(tasks), threads[0])
         refill()
         for fut in ac:
-            _, task, attempt = inflight.pop(fut.key)
+            _, group, attempt = inflight.pop(fut.key)
             if fut.status == "finished":
-                row = fut.result()
-                sink.add(row)
-                progress.row(row)
+                for row in fut.result():
+                    sink.add(row)
+                    progress.row(row)
             else:
                 try:
                     exc = fut.exception() if fut.status == "error" else None
                     why = f"{type(exc).__name__}: {exc}" if exc is not None else fut.status
                 except Exception as e:                    # noqa: BLE001 - cancelled
                     why = f"{type(e).__name__}: {e}"
-                if attempt < retries:
-                    progress.retry()
-                    submit(task, attempt + 1)
-                else:
+                for task in group:                        # each run alone from here
+                    if attempt < retries:
+                        progress.retry()
+                        submit([task], attempt + 1)
+                        continue
                     progress.lose()
                     reasons.append(f"run {task['row']['run_id']}: {why}")
                     if len(reasons) >= max_lost:

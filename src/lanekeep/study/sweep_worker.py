@@ -1,4 +1,4 @@
-"""What a Dask worker runs for a sweep: the FMUs shipped as bytes, one task per run.
+"""What a Dask worker runs for a sweep: the FMUs shipped as bytes, a few runs per task.
 
 This module is the whole worker side of :mod:`lanekeep.study.sweep`; it imports the standard
 library, numpy, pandas, ``distributed`` and, at the first run, :mod:`lanekeep.system.cosim`
@@ -30,7 +30,6 @@ import threading
 from pathlib import Path
 
 import numpy as np
-import pandas as pd
 from distributed.diagnostics.plugin import WorkerPlugin
 
 #: The variables recorded for a run's metrics.
@@ -54,32 +53,39 @@ def sha256(data: bytes) -> str:
     return hashlib.sha256(data).hexdigest()
 
 
-def metrics(df: pd.DataFrame, dt: float, e_ym: float, e_phim: float) -> dict:
+def _min(a: np.ndarray) -> float:
+    """``Series.min()``: NaN skipped, NaN when nothing is left."""
+    finite = a[~np.isnan(a)]
+    return float(finite.min()) if finite.size else float("nan")
+
+
+def metrics(df, dt: float, e_ym: float, e_phim: float) -> dict:
     """The row of a run: errors, steering rate, jerk, barrier activity, bound.
 
     ``min_h_true`` is the barrier function of Eq. (25) on the true errors,
     :math:`h = 1 - (e_y/e_{ym})^2 - (e_\\varphi/e_{\\varphi m})^2`; the bound is violated
     when it is negative at any step. ``min_h_true_tol`` is the same with
     :data:`E_Y_TOLERANCE` taken off :math:`|e_y|` (issue 13's "inside the ellipse with a
-    2 cm tolerance on e_y"). Rates are first differences over ``dt``.
+    2 cm tolerance on e_y"). Rates are first differences over ``dt``. ``df`` is the record,
+    a DataFrame or a mapping of numpy columns (:meth:`CoSimulation.run_columns`).
     """
-    ey, ephi = df["true_e_y"].to_numpy(), df["true_e_phi"].to_numpy()
+    ey, ephi = np.asarray(df["true_e_y"]), np.asarray(df["true_e_phi"])
     h_true = 1.0 - (ey / e_ym) ** 2 - (ephi / e_phim) ** 2
     ey_tol = np.maximum(np.abs(ey) - E_Y_TOLERANCE, 0.0)
     h_tol = 1.0 - (ey_tol / e_ym) ** 2 - (ephi / e_phim) ** 2
-    d, ay = df["delta"].to_numpy(), df["a_y"].to_numpy()
+    d, ay = np.asarray(df["delta"]), np.asarray(df["a_y"])
     return {
         "peak_e_y": float(np.abs(ey).max()), "rms_e_y": float(np.sqrt(np.mean(ey ** 2))),
         "peak_e_phi": float(np.abs(ephi).max()),
         "rms_e_phi": float(np.sqrt(np.mean(ephi ** 2))),
         "peak_steer_rate": float(np.abs(np.diff(d)).max() / dt) if len(d) > 1 else 0.0,
         "peak_lateral_jerk": float(np.abs(np.diff(ay)).max() / dt) if len(ay) > 1 else 0.0,
-        "barrier_time": float(df["barrier_active"].sum() * dt),
-        "min_h": float(df["h"].min()), "min_h_true": float(h_true.min()),
+        "barrier_time": float(np.asarray(df["barrier_active"]).sum() * dt),
+        "min_h": _min(np.asarray(df["h"], dtype=float)), "min_h_true": float(h_true.min()),
         "min_h_true_tol": float(h_tol.min()),
         "bound_violated": bool(h_true.min() < 0.0),
-        "lane_lost_time": float((df["status"] == 2).sum() * dt),
-        "steps": len(df),
+        "lane_lost_time": float((np.asarray(df["status"]) == 2).sum() * dt),
+        "steps": len(ey),
     }
 
 
@@ -135,7 +141,7 @@ class Simulations:
             sim.reset(ctrl, plant)
         error = ""
         try:
-            df = sim.run(task["stop_time"])
+            df = sim.run_columns(task["stop_time"])
         except CosimError as exc:             # a refused step ends the run, not the sweep
             df, error = exc.partial, str(exc)
             sims.pop(key).close()
@@ -227,11 +233,12 @@ def bundle_from_files(controller_fmu, plant_fmu) -> FMUBundle:
     return FMUBundle(archives)
 
 
-def run_task(task: dict, bundle: str) -> dict:
-    """The Dask task of one run: ``task`` on the worker's plugin named ``bundle``."""
+def run_batch(tasks: list[dict], bundle: str) -> list[dict]:
+    """The Dask task of a few runs: each of ``tasks`` on the worker's plugin named
+    ``bundle``, in order; their rows."""
     from distributed import get_worker
 
     plugin = get_worker().plugins.get(bundle)
     if not isinstance(plugin, FMUBundle):
         raise BundleError(f"no FMU bundle {bundle!r} on this worker (was it registered?)")
-    return plugin.run(task)
+    return [plugin.run(task) for task in tasks]
