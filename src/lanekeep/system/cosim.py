@@ -600,6 +600,8 @@ class CoSimulation:
                 self.k += loop.plant_steps
                 loop.plant_steps = 0
                 self._written = loop.written
+                for fmu in (self.ctrl, self.plant):   # messages to the logger as they come,
+                    fmu._drain()                      # and C memory bounded by a chunk's
                 if loop.failed_call:
                     name = names[loop.failed_group] if loop.failed_call == RECORD_CALL \
                         else CALLS[loop.failed_call]
