@@ -349,3 +349,35 @@ def test_a_host_reading_only_the_format_string_gets_the_reason(flavor_fmus, flav
         CoSimulation(fmus["controller"], fmus["plant"], controller_parameters={"e_ym": value})
     text = str(err.value)
     assert reason in text and "%s" not in text, text
+
+
+def test_inputs_out_of_range_are_said_once_an_episode(unpacked, flavor):
+    """An input outside its declared range makes every step fmi2Warning, but its warning is
+    logged when the set of such inputs changes (an episode starts, changes or ends), not
+    at each step: a car off the road for 10 s would otherwise log 250 of them."""
+    f = controller(unpacked)
+    try:
+        def steps(k0, n, ey):
+            sts = []
+            for k in range(k0, k0 + n):
+                put(f, {**drive(), "left_ey": ey})
+                sts.append(f.step(k * STEP, STEP))
+            return sts
+
+        def said(text):
+            return sum(text in m for m in f.messages(WARNING) + f.messages(OK))
+
+        assert steps(0, 3, 1.7) == [OK] * 3
+        assert steps(3, 4, 50.0) == [WARNING] * 4                  # left_ey: max 10 m
+        assert said("outside their declared range") == 1
+        text = " ".join(f.messages(WARNING))
+        assert "left_ey = 50" in text and "np.float64" not in text, text
+        put(f, {**drive(), "left_ey": 50.0, "right_ey": -50.0})     # the set grows: said
+        assert f.step(7 * STEP, STEP) == WARNING
+        assert said("outside their declared range") == 2
+        assert steps(8, 2, 1.7) == [OK] * 2
+        assert said("back inside their declared range") == 1
+        assert steps(10, 2, 50.0) == [WARNING] * 2                 # a new episode: said
+        assert said("outside their declared range") == 3
+    finally:
+        f.free()

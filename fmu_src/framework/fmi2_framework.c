@@ -214,6 +214,7 @@ static void reset_instance(FwInstance *inst)
     values_to_start(&inst->v);
     memset(&inst->clock, 0, sizeof inst->clock);
     inst->clock.mode = FW_MODE_INSTANTIATED;
+    inst->range_bad_n = 0;
     model_reset(inst);                      /* the model zeroes its state (model.h) */
 }
 
@@ -1058,7 +1059,8 @@ fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReferenc
  * model's configuration says, as the pythonfmu flavor's SpecSlave.check_inputs does:
  * FW_INPUT_INVALID (NaN, the model's missing measurement; the default) or FW_INPUT_CLAMP
  * (saturated to the range). NaN and infinities are left to the model. Returns 1 when an
- * input was changed, with a warning logged naming the first five. */
+ * input was changed; a warning naming the first five is logged when the set of such inputs
+ * changes (not at each step of an episode), and an info line when the episode ends. */
 #ifndef FW_INPUT_POLICY
 #define FW_INPUT_POLICY FW_INPUT_INVALID
 #endif
@@ -1067,9 +1069,9 @@ static int check_inputs(FwInstance *inst)
     const FwVar *table = fw_var_table();
     char text[FW_MSG_MAX];
     size_t used = 0;
-    int bad = 0;
-    unsigned vr;
-    text[0] = '\0';
+    unsigned bad = 0, vr, first[5] = {0, 0, 0, 0, 0};
+    double value[5] = {0.0, 0.0, 0.0, 0.0, 0.0};
+    int changed;
     for (vr = 0; vr < FW_NVARS; vr++) {
         const FwVar *var = &table[vr];
         fmi2Real *x;
@@ -1079,11 +1081,9 @@ static int check_inputs(FwInstance *inst)
         if (!isfinite(*x) || ((!var->has_min || *x >= var->min) &&
                               (!var->has_max || *x <= var->max)))
             continue;
-        if (bad < 5 && used < sizeof text) {
-            int n = snprintf(text + used, sizeof text - used, "%s%s = %.17g", bad ? ", " : "",
-                             var->name, *x);
-            if (n > 0)
-                used += (size_t)n;
+        if (bad < 5) {
+            first[bad] = vr;
+            value[bad] = *x;
         }
         bad++;
         if (FW_INPUT_POLICY == FW_INPUT_CLAMP)
@@ -1091,10 +1091,28 @@ static int check_inputs(FwInstance *inst)
         else
             *x = NAN;
     }
-    if (bad)
-        logmsg(inst, fmi2Warning, "inputs %s: %s", FW_INPUT_POLICY == FW_INPUT_CLAMP
+    /* said when the set of such inputs changes (an episode starts, grows, shrinks or ends),
+     * not at every step of it: the step's fmi2Warning tells the host each time */
+    changed = bad != inst->range_bad_n
+              || memcmp(first, inst->range_bad_vr, (bad < 5 ? bad : 5) * sizeof first[0]) != 0;
+    if (changed && bad) {
+        unsigned k;
+        text[0] = '\0';
+        for (k = 0; k < bad && k < 5 && used < sizeof text; k++) {
+            int n = snprintf(text + used, sizeof text - used, "%s%s = %.17g", k ? ", " : "",
+                             table[first[k]].name, value[k]);
+            if (n > 0)
+                used += (size_t)n;
+        }
+        logmsg(inst, fmi2Warning, "inputs %s: %s%s", FW_INPUT_POLICY == FW_INPUT_CLAMP
                ? "clamped to their declared range"
-               : "outside their declared range, taken as invalid (not measured)", text);
+               : "outside their declared range, taken as invalid (not measured)", text,
+               bad > 5 ? ", ..." : "");
+    } else if (changed) {
+        logmsg(inst, fmi2OK, "inputs back inside their declared range");
+    }
+    inst->range_bad_n = bad;
+    memcpy(inst->range_bad_vr, first, (bad < 5 ? bad : 5) * sizeof first[0]);
     return bad != 0;
 }
 

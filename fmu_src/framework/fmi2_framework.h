@@ -99,6 +99,9 @@ typedef struct FwInstance {
     unsigned log_mask;                      /* enabled categories (bit per category) */
     FwClock clock;
     FwValues v;
+    /* the inputs outside their declared range at the last step (count, first value
+     * references): the warning is logged when this changes, not at every step */
+    unsigned range_bad_n, range_bad_vr[5];
     ModelState state;                       /* the model's own state */
 #ifdef MODEL_HAS_SCRATCH
     ModelScratch scratch;                   /* the model's work space, not in FMU states */

@@ -112,6 +112,8 @@ class SpecSlave(Fmi2Slave):
         self.config_error: str | None = None
         self.k = 0
         self.t0 = 0.0
+        #: the inputs outside their range at the last step (first five indices, count)
+        self._range_bad: tuple[int, ...] = ()
         for spec in self.VARIABLES:
             self._register(spec)
         self._input_lists: dict[tuple, list[int]] = {}
@@ -279,7 +281,9 @@ class SpecSlave(Fmi2Slave):
     def check_inputs(self) -> bool:
         """Inputs outside their declared [min, max] (the variable table), as
         :attr:`OUT_OF_RANGE` says: marked invalid (NaN, the model's missing measurement)
-        or clamped, with a warning logged and fmi2Warning returned. NaN and infinities
+        or clamped, and fmi2Warning returned; the warning naming them is logged when the
+        set of such inputs changes (an episode starts, changes or ends: an info line then),
+        not at every step of an episode, as the native framework does. NaN and infinities
         are left to the model, which treats them as it always has (the controller as a
         missing measurement; the plant propagates them, as its C core does). So no
         finite input, however absurd, reaches the model outside its designed range."""
@@ -287,20 +291,25 @@ class SpecSlave(Fmi2Slave):
 
         u = self.inputs
         inside = (u >= self._in_lo) & (u <= self._in_hi)
-        if inside.all():
+        bad = np.flatnonzero(~inside & np.isfinite(u)) if not inside.all() else inside[:0]
+        key = tuple(int(i) for i in bad[:5]) + (bad.size,)
+        said, self._range_bad = self._range_bad, key
+        if not bad.size:                  # NaN/inf only: the model's own treatment
+            if len(said) > 1:
+                self.note("inputs back inside their declared range")
             return True
-        finite = np.isfinite(u)
-        bad = np.flatnonzero(~inside & finite)
-        if not bad.size:
-            return True                   # NaN/inf only: the model's own treatment
-        text = ", ".join(f"{self._in_names[i]} = {u[i]!r}" for i in bad[:5])
+        text = ", ".join(f"{self._in_names[i]} = {float(u[i])!r}" for i in bad[:5]) + \
+            (", ..." if bad.size > 5 else "") if key != said else ""
         if self.OUT_OF_RANGE == "clamp":
             np.clip(u, self._in_lo, self._in_hi, out=u)
             what = "clamped to their declared range"
         else:
             u[bad] = np.nan
             what = "outside their declared range, taken as invalid (not measured)"
-        self.refuse(f"inputs {what}: {text}", Fmi2Status.warning)
+        if key == said:                   # the same episode: fmi2Warning again, said once
+            self.shared.refused = max(self.shared.refused, 1)
+        else:
+            self.refuse(f"inputs {what}: {text}", Fmi2Status.warning)
         return True
 
     def do_step(self, current_time: float, step_size: float) -> bool:
