@@ -206,7 +206,7 @@ def test_a_failing_batch_is_retried_run_by_run():
 
 
 @pytest.mark.parametrize("runs, threads, size", [(1, 1, 1), (24, 1, 6), (24, 2, 3),
-                                                 (1200, 2, 16), (10_000, 64, 16), (0, 2, 1)])
+                                                 (1200, 2, 32), (10_000, 64, 32), (0, 2, 1)])
 def test_batch_size_gives_each_thread_about_four_tasks(runs, threads, size):
     from lanekeep.study.sweep_driver import batch_size
 

@@ -267,7 +267,7 @@ def run_sweep(specs: list[RunSpec], controller_fmu, plant_fmu, *, workers: int =
         (:class:`~lanekeep.errors.SweepError` at the end; its rows are missing).
     batch : int, optional
         Runs per Dask task (default: :func:`lanekeep.study.sweep_driver.batch_size`, at
-        most 16); the rows do not depend on it.
+        most 32); the rows do not depend on it.
 
     An interrupt (``KeyboardInterrupt``) writes the rows received so far before it
     propagates.

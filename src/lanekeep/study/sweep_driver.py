@@ -230,7 +230,7 @@ def register(client, bundle, attempts: int = 3, pause: float = 1.0) -> None:
 
 
 #: Most runs in one Dask task.
-MAX_BATCH = 16
+MAX_BATCH = 32
 
 
 def batch_size(runs: int, threads: int, cap: int = MAX_BATCH) -> int:
@@ -238,7 +238,7 @@ def batch_size(runs: int, threads: int, cap: int = MAX_BATCH) -> int:
 
     Dask spends about 4 ms on a task (scheduling, two messages, the result's
     serialisation), as much as a 20 s run of the native pair; a batch of ``cap`` runs
-    brings that to a few per cent. The batch is smaller for a short sweep, so that every
+    brings that to about one per cent. The batch is smaller for a short sweep, so that every
     worker thread still gets about four tasks and none waits at the end.
     """
     if runs < 1:

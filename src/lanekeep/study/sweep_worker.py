@@ -121,7 +121,9 @@ class Simulations:
         from lanekeep.system.cosim import CosimError, CoSimulation
 
         # the FMUs' status messages stay in the instance (sim.ctrl.messages), not on stderr
-        logging.getLogger("lanekeep.fmu").setLevel(logging.ERROR)
+        quiet = logging.getLogger("lanekeep.fmu")
+        if quiet.level != logging.ERROR:      # setLevel clears every logger's cache: once
+            quiet.setLevel(logging.ERROR)
         last = getattr(_CURRENT, "sims", None)
         if last is not self:
             if last is not None:
