@@ -418,3 +418,27 @@ def test_a_reset_plant_state_equals_a_fresh_one(plant):
     f.slave.reset()
     state(f, long_)
     f.free()
+
+
+def test_the_status_messages_equal_the_pythonfmu_flavors(flavor_fmus):
+    """The native controller steps without formatting its messages and steps again from the
+    same memory with them when they are logged (a status change, the barrier switching
+    on): its log equals the pythonfmu flavor's (the library's messages) message for
+    message, on a run with dropouts, lane loss, the barrier and the rate limit."""
+    from lanekeep.system.cosim import CoSimulation
+
+    from lanekeep.study.cases import CONTROLLER_SETS
+
+    ctrl = {**CONTROLLER_SETS["pd_barrier"], "e_ym": 0.1}
+    plant = {"dropout": 0.2, "seed": 11, "noise_ey": 0.03}
+    logs = {}
+    for flavor in ("native", "python"):
+        pair = flavor_fmus[flavor]
+        with CoSimulation(pair["controller"], pair["plant"], controller_parameters=ctrl,
+                          plant_parameters=plant) as sim:
+            df = sim.run(8.0)                   # the curve starts at 5 s
+            logs[flavor] = [m.split("] ", 1)[-1] for st, m in sim.ctrl.messages
+                            if m.split("] ", 1)[-1].startswith("t = ")]
+        assert df["barrier_active"].any() and (df["status"] == 2).any(), flavor
+    assert len(logs["native"]) > 20
+    assert logs["native"] == logs["python"]

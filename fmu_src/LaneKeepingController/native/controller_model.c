@@ -19,6 +19,7 @@
 #include "model.h"
 
 #include <math.h>
+#include <stddef.h>
 #include <stdio.h>
 #include <string.h>
 
@@ -211,6 +212,29 @@ static void collect(void *env, int level, const char *msg)
     m->text[m->len] = '\0';
 }
 
+/* A step's memory (lk_controller from delta_prev to the gain table, and the robust
+ * safeguard's history): what lk_controller_step changes. */
+typedef struct {
+    unsigned char memory[offsetof(lk_controller, table) - offsetof(lk_controller, delta_prev)];
+    lk_robust_memory robust_mem;
+} StepMemory;
+
+static void memory_save(const lk_controller *c, StepMemory *m)
+{
+    memcpy(m->memory, &c->delta_prev, sizeof m->memory);
+    m->robust_mem = c->robust_mem;
+}
+
+static void memory_restore(lk_controller *c, const StepMemory *m)
+{
+    memcpy(&c->delta_prev, m->memory, sizeof m->memory);
+    c->robust_mem = m->robust_mem;
+}
+
+/* The step runs without its messages' text (the core formats nothing then: in degraded
+ * modes or behind an active barrier that was most of a step's time), and again from the
+ * same memory with them when they are to be logged (a change of status, the barrier
+ * switching on, a failure): the same inputs and memory give the same numbers. */
 fmi2Status model_step(FwInstance *inst, char *why, size_t n)
 {
     FwValues *v = &inst->v;
@@ -218,6 +242,7 @@ fmi2Status model_step(FwInstance *inst, char *why, size_t n)
     lk_inputs in;
     lk_outputs out;
     Messages msgs;
+    StepMemory saved;
     int rc;
     msgs.len = 0;
     msgs.text[0] = '\0';
@@ -241,7 +266,13 @@ fmi2Status model_step(FwInstance *inst, char *why, size_t n)
     in.vy = v->r[FW_R_vy];
     if (robust_rows(inst, why, n) != 0)
         return fmi2Error;
-    rc = lk_controller_step_rows(c, &inst->scratch.robust, &in, &out, collect, &msgs);
+    memory_save(c, &saved);
+    rc = lk_controller_step_rows(c, &inst->scratch.robust, &in, &out, NULL, NULL);
+    if (rc != 0 || out.status != inst->state.last_status
+        || (out.barrier_active && !inst->state.last_active)) {
+        memory_restore(c, &saved);
+        rc = lk_controller_step_rows(c, &inst->scratch.robust, &in, &out, collect, &msgs);
+    }
     if (rc != 0) {
         snprintf(why, n, "controller step failed (code %d)%s%s", rc, msgs.len ? ": " : "",
                  msgs.text);

@@ -465,6 +465,10 @@ typedef struct {
     int count;
 } lk_msgs;
 
+/* A step's messages are formatted only when somebody listens (log set); the count is kept
+ * either way (Command.messages' length). */
+#define LK_LISTENING(m) ((m)->log != NULL)
+
 static void lk_emit(lk_msgs *m, int level, const char *text)
 {
     ++m->count;
@@ -582,27 +586,39 @@ int lk_controller_step_rows(lk_controller *c, lk_robust_rows *rows, const lk_inp
     r = in->yaw_rate;
     vy = in->vy;
     if (!isfinite(vx + r + vy)) {
-        snprintf(msg, sizeof msg, "rejected vehicle inputs vx=%s, yaw_rate=%s, vy=%s: holding "
-                 "the last command", lk_repr(t1, sizeof t1, vx), lk_repr(t2, sizeof t2, r),
-                 lk_repr(t3, sizeof t3, vy));
-        lk_emit(&msgs, 1, msg);
+        if (LK_LISTENING(&msgs)) {        /* formatted only for a listener */
+            snprintf(msg, sizeof msg, "rejected vehicle inputs vx=%s, yaw_rate=%s, vy=%s: holding "
+                     "the last command", lk_repr(t1, sizeof t1, vx), lk_repr(t2, sizeof t2, r),
+                     lk_repr(t3, sizeof t3, vy));
+            lk_emit(&msgs, 1, msg);
+        } else {
+            ++msgs.count;
+        }
         lk_hold(c, LK_STATUS_REJECTED, out);
         out->n_messages = msgs.count;
         return LK_OK;
     }
     if (vx < s->v_min) {
-        snprintf(msg, sizeof msg, "vx=%s m/s below v_min=%s m/s: holding the last command",
-                 lk_fmt_g(t1, sizeof t1, vx), lk_fmt_g(t2, sizeof t2, s->v_min));
-        lk_emit(&msgs, 1, msg);
+        if (LK_LISTENING(&msgs)) {        /* formatted only for a listener */
+            snprintf(msg, sizeof msg, "vx=%s m/s below v_min=%s m/s: holding the last command",
+                     lk_fmt_g(t1, sizeof t1, vx), lk_fmt_g(t2, sizeof t2, s->v_min));
+            lk_emit(&msgs, 1, msg);
+        } else {
+            ++msgs.count;
+        }
         lk_hold(c, LK_STATUS_LOW_SPEED, out);
         out->n_messages = msgs.count;
         return LK_OK;
     }
     if (vx > s->v_max) {
-        snprintf(msg, sizeof msg, "vx=%s m/s above v_max=%s m/s of the gain table: using the "
-                 "design at %s m/s", lk_fmt_g(t1, sizeof t1, vx), lk_fmt_g(t2, sizeof t2, s->v_max),
-                 lk_fmt_g(t3, sizeof t3, s->v_max));
-        lk_emit(&msgs, 1, msg);
+        if (LK_LISTENING(&msgs)) {        /* formatted only for a listener */
+            snprintf(msg, sizeof msg, "vx=%s m/s above v_max=%s m/s of the gain table: using the "
+                     "design at %s m/s", lk_fmt_g(t1, sizeof t1, vx), lk_fmt_g(t2, sizeof t2, s->v_max),
+                     lk_fmt_g(t3, sizeof t3, s->v_max));
+            lk_emit(&msgs, 1, msg);
+        } else {
+            ++msgs.count;
+        }
         status = LK_STATUS_REJECTED;
     }
     {
@@ -623,17 +639,25 @@ int lk_controller_step_rows(lk_controller *c, lk_robust_rows *rows, const lk_inp
     left = in->has_left ? &in->left : NULL;
     right = in->has_right ? &in->right : NULL;
     if (left && !isfinite(lk_marker_sum(left))) {
-        lk_marker_text(mk, sizeof mk, left);
-        snprintf(msg, sizeof msg, "rejected non-finite left marker %s: side treated as lost", mk);
-        lk_emit(&msgs, 1, msg);
+        if (LK_LISTENING(&msgs)) {        /* formatted only for a listener */
+            lk_marker_text(mk, sizeof mk, left);
+            snprintf(msg, sizeof msg, "rejected non-finite left marker %s: side treated as lost", mk);
+            lk_emit(&msgs, 1, msg);
+        } else {
+            ++msgs.count;
+        }
         status = LK_STATUS_REJECTED;
         left = NULL;
     }
     if (right && !isfinite(lk_marker_sum(right))) {
-        lk_marker_text(mk, sizeof mk, right);
-        snprintf(msg, sizeof msg, "rejected non-finite right marker %s: side treated as lost",
-                 mk);
-        lk_emit(&msgs, 1, msg);
+        if (LK_LISTENING(&msgs)) {        /* formatted only for a listener */
+            lk_marker_text(mk, sizeof mk, right);
+            snprintf(msg, sizeof msg, "rejected non-finite right marker %s: side treated as lost",
+                     mk);
+            lk_emit(&msgs, 1, msg);
+        } else {
+            ++msgs.count;
+        }
         status = LK_STATUS_REJECTED;
         right = NULL;
     }
@@ -642,9 +666,13 @@ int lk_controller_step_rows(lk_controller *c, lk_robust_rows *rows, const lk_inp
     if (in->c_preview && in->n_preview >= 0) {
         int need = tun->N + 1;
         if (in->n_preview < need) {
-            snprintf(msg, sizeof msg, "c_preview holds %d samples, N+1=%d needed: ignored",
-                     in->n_preview, need);
-            lk_emit(&msgs, 1, msg);
+            if (LK_LISTENING(&msgs)) {        /* formatted only for a listener */
+                snprintf(msg, sizeof msg, "c_preview holds %d samples, N+1=%d needed: ignored",
+                         in->n_preview, need);
+                lk_emit(&msgs, 1, msg);
+            } else {
+                ++msgs.count;
+            }
             status = LK_STATUS_REJECTED;
         } else {
             samples = in->c_preview;
@@ -689,9 +717,13 @@ int lk_controller_step_rows(lk_controller *c, lk_robust_rows *rows, const lk_inp
         e_phi = c->x[2] + dt * c->x[3];         /* dead reckoning from the last rates */
         e_y = c->x[0] + dt * c->x[1];
         c->lost_time += dt;
-        snprintf(msg, sizeof msg, "no usable lane marker for %s s: dead reckoning",
-                 lk_fmt_f(t1, sizeof t1, 2, c->lost_time));
-        lk_emit(&msgs, 1, msg);
+        if (LK_LISTENING(&msgs)) {        /* formatted only for a listener */
+            snprintf(msg, sizeof msg, "no usable lane marker for %s s: dead reckoning",
+                     lk_fmt_f(t1, sizeof t1, 2, c->lost_time));
+            lk_emit(&msgs, 1, msg);
+        } else {
+            ++msgs.count;
+        }
     }
     de_y = vy + vx * e_phi;
     de_phi = r - vx * c_now;
@@ -793,10 +825,14 @@ int lk_controller_step_rows(lk_controller *c, lk_robust_rows *rows, const lk_inp
     }
     if (active) {                         /* either safeguard: the same message */
         char t4[LK_NUM_MAX];
-        snprintf(msg, sizeof msg, "barrier intervened: h=%s, delta*=%s -> %s rad",
-                 lk_fmt_f(t1, sizeof t1, 4, h), lk_fmt_f(t2, sizeof t2, 5, d_star),
-                 lk_fmt_f(t4, sizeof t4, 5, d_sup));
-        lk_emit(&msgs, 0, msg);
+        if (LK_LISTENING(&msgs)) {        /* formatted only for a listener */
+            snprintf(msg, sizeof msg, "barrier intervened: h=%s, delta*=%s -> %s rad",
+                     lk_fmt_f(t1, sizeof t1, 4, h), lk_fmt_f(t2, sizeof t2, 5, d_star),
+                     lk_fmt_f(t4, sizeof t4, 5, d_sup));
+            lk_emit(&msgs, 0, msg);
+        } else {
+            ++msgs.count;
+        }
     }
 
     /* limits */
@@ -818,9 +854,13 @@ int lk_controller_step_rows(lk_controller *c, lk_robust_rows *rows, const lk_inp
     }
     out->saturated = d != d_sup;
     if (out->saturated) {
-        snprintf(msg, sizeof msg, "steering limited: requested %s rad, commanded %s rad",
-                 lk_fmt_f(t1, sizeof t1, 5, d_sup), lk_fmt_f(t2, sizeof t2, 5, d));
-        lk_emit(&msgs, 0, msg);
+        if (LK_LISTENING(&msgs)) {        /* formatted only for a listener */
+            snprintf(msg, sizeof msg, "steering limited: requested %s rad, commanded %s rad",
+                     lk_fmt_f(t1, sizeof t1, 5, d_sup), lk_fmt_f(t2, sizeof t2, 5, d));
+            lk_emit(&msgs, 0, msg);
+        } else {
+            ++msgs.count;
+        }
     }
     c->delta_prev = d;
     out->delta = d;
