@@ -425,9 +425,8 @@ def test_the_status_messages_equal_the_pythonfmu_flavors(flavor_fmus):
     same memory with them when they are logged (a status change, the barrier switching
     on): its log equals the pythonfmu flavor's (the library's messages) message for
     message, on a run with dropouts, lane loss, the barrier and the rate limit."""
-    from lanekeep.system.cosim import CoSimulation
-
     from lanekeep.study.cases import CONTROLLER_SETS
+    from lanekeep.system.cosim import CoSimulation
 
     ctrl = {**CONTROLLER_SETS["pd_barrier"], "e_ym": 0.1}
     plant = {"dropout": 0.2, "seed": 11, "noise_ey": 0.03}
