@@ -428,8 +428,8 @@ def test_the_status_messages_equal_the_pythonfmu_flavors(flavor_fmus):
     from lanekeep.study.cases import CONTROLLER_SETS
     from lanekeep.system.cosim import CoSimulation
 
-    ctrl = {**CONTROLLER_SETS["pd_barrier"], "e_ym": 0.1}
-    plant = {"dropout": 0.2, "seed": 11, "noise_ey": 0.03}
+    ctrl = {**CONTROLLER_SETS["pd_barrier"], "e_ym": 0.1, "sensor_latency": 0.08}
+    plant = {"dropout": 0.2, "seed": 11, "noise_ey": 0.03, "latency": 0.08}  # a rate ring
     logs = {}
     for flavor in ("native", "python"):
         pair = flavor_fmus[flavor]

@@ -212,22 +212,35 @@ static void collect(void *env, int level, const char *msg)
     m->text[m->len] = '\0';
 }
 
-/* A step's memory (lk_controller from delta_prev to the gain table, and the robust
- * safeguard's history): what lk_controller_step changes. */
+/* A step's memory: what lk_controller_step changes (lk_controller from delta_prev to the
+ * gain table, of the rate ring only the lag entries in use, and the robust safeguard's
+ * history). */
 typedef struct {
-    unsigned char memory[offsetof(lk_controller, table) - offsetof(lk_controller, delta_prev)];
+    unsigned char head[offsetof(lk_controller, rates) - offsetof(lk_controller, delta_prev)];
+    double rates[LK_LAG_MAX][3];
+    unsigned char cache[offsetof(lk_controller, table) - offsetof(lk_controller, cache_valid)];
     lk_robust_memory robust_mem;
 } StepMemory;
 
+static size_t rates_in_use(const lk_controller *c)
+{
+    int lag = c->lag < 0 ? 0 : c->lag > LK_LAG_MAX ? LK_LAG_MAX : c->lag;
+    return (size_t)lag * sizeof c->rates[0];
+}
+
 static void memory_save(const lk_controller *c, StepMemory *m)
 {
-    memcpy(m->memory, &c->delta_prev, sizeof m->memory);
+    memcpy(m->head, &c->delta_prev, sizeof m->head);
+    memcpy(m->rates, c->rates, rates_in_use(c));
+    memcpy(m->cache, &c->cache_valid, sizeof m->cache);
     m->robust_mem = c->robust_mem;
 }
 
 static void memory_restore(lk_controller *c, const StepMemory *m)
 {
-    memcpy(&c->delta_prev, m->memory, sizeof m->memory);
+    memcpy(&c->delta_prev, m->head, sizeof m->head);
+    memcpy(c->rates, m->rates, rates_in_use(c));
+    memcpy(&c->cache_valid, m->cache, sizeof m->cache);
     c->robust_mem = m->robust_mem;
 }
 
