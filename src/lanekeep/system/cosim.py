@@ -63,6 +63,7 @@ class FMUInstance:
     workdir: str | None = None
     c_logger: bool = True
     _messages: list[tuple[int, str]] = field(default_factory=list, init=False, repr=False)
+    _clog: Any = field(default=None, init=False, repr=False)   # native_loop.MessageLog
 
     @property
     def messages(self) -> list[tuple[int, str]]:
@@ -71,16 +72,14 @@ class FMUInstance:
         return self._messages
 
     def _drain(self) -> None:
-        clog = getattr(self, "_clog", None)
-        if clog is None:
+        if self._clog is None:
             return
-        new = clog.take()
+        new = self._clog.take()
         if new:
             self._messages.extend(new)
             out = logging.getLogger(f"lanekeep.fmu.{self.name}")
             for st, text in new:
-                level = logging.INFO if st == 0 else logging.WARNING if st == 1 \
-                    else logging.ERROR
+                level = _log_level(st)
                 if out.isEnabledFor(level):
                     out.log(level, text)
 
@@ -88,7 +87,6 @@ class FMUInstance:
         from fmpy import read_model_description
         from fmpy.fmi2 import FMU2Slave
 
-        self._clog = None
         self.path = Path(self.path)
         root = check_fmu(self.path)    # hostile archives, XML, identifiers refused here
         if root.find("CoSimulation") is None:
@@ -153,8 +151,7 @@ class FMUInstance:
             text = message.decode("utf-8", "replace") if isinstance(message, bytes) else message
             text = unescape_log(str(text))           # the slaves escape % for printf hosts
             self._messages.append((int(status), text))
-            out.log(logging.INFO if status == 0 else logging.WARNING if status == 1
-                    else logging.ERROR, text)
+            out.log(_log_level(status), text)
 
         cb = fmi2CallbackFunctions()
         lib = None
@@ -245,6 +242,11 @@ class FMUInstance:
                 self._clog.free()
             forget_resources(Path(self._tmp) / "fmu")   # pythonfmu's sys.path entry
             self._cleanup()
+
+
+def _log_level(status: int) -> int:
+    """The logging level of an FMU message of this fmi2Status."""
+    return logging.INFO if status == 0 else logging.WARNING if status == 1 else logging.ERROR
 
 
 def _runtime_member(name: str) -> bool:
@@ -410,7 +412,7 @@ class CoSimulation:
         if connections is not None:
             check_connections(connections)
         with deferred_sigint() as ctrl_c:     # no Ctrl-C inside the FMUs' construction
-            c_logger = loop != "python"
+            c_logger = self._loop_lib is not None
             self.ctrl = FMUInstance(Path(controller), "controller", workdir=workdir,
                                     c_logger=c_logger)
             try:
@@ -531,7 +533,7 @@ class CoSimulation:
     def run(self, stop_time: float, progress: bool = False) -> pd.DataFrame:
         """Run to ``stop_time`` and return the record, one row per step (t_k, k = 0..n)."""
         cols = self._run(stop_time, progress)
-        return cols if isinstance(cols, pd.DataFrame) else self._frame_of(cols)
+        return cols if isinstance(cols, pd.DataFrame) else pd.DataFrame(cols)
 
     def run_columns(self, stop_time: float) -> dict:
         """:meth:`run` with the record as ``{name: numpy array}`` ("time" first, "status"
@@ -578,14 +580,13 @@ class CoSimulation:
         """:meth:`_run_table_py` in C (:mod:`lanekeep.system.native_loop`), :data:`CHUNK`
         steps a call; a status above fmi2Warning raises FMPy's ``FMICallException`` with the
         function's name, as the Python loop does."""
-
         from fmpy.fmi1 import FMICallException
 
         from lanekeep.system.native_loop import CALLS, RECORD_CALL, make_loop
 
         lib = self._loop_lib
         assert lib is not None                  # _run_table's choice
-        loop, names, keep = make_loop(self, n)
+        loop, names = make_loop(self, n)
         bar = None
         if progress:
             from tqdm import tqdm
@@ -612,7 +613,6 @@ class CoSimulation:
                 if ctrl_c.pending:
                     return first
         finally:
-            del keep
             if bar is not None:
                 bar.close()
         return n + 1
@@ -679,12 +679,8 @@ class CoSimulation:
             out["status"] = out["status"].astype(int)
         return out
 
-    @staticmethod
-    def _frame_of(cols: dict) -> pd.DataFrame:
-        return pd.DataFrame(cols)
-
     def _table_frame(self, count: int) -> pd.DataFrame:
-        return self._frame_of(self._table_columns(count))
+        return pd.DataFrame(self._table_columns(count))
 
     def _run_rows(self, n: int, progress: bool) -> pd.DataFrame:
         """:meth:`run` record by record through :meth:`step` (String variables recorded)."""

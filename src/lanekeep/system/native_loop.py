@@ -26,10 +26,11 @@ import logging
 import os
 import shutil
 import subprocess
-import sys
 import tempfile
 import threading
 from pathlib import Path
+
+from lanekeep.system.fmu_checks import shared_library_suffix
 
 log = logging.getLogger(__name__)
 
@@ -85,7 +86,7 @@ class MessageLog:
         self._lib = lib
         self._log = LkLog()
         self.environment = ctypes.cast(ctypes.pointer(self._log), ctypes.c_void_p)
-        self.logger = ctypes.cast(lib.lk_log, ctypes.c_void_p).value
+        self.logger = _address(lib.lk_log)
 
     def take(self) -> list[tuple[int, str]]:
         """The messages since the last call, ``(status, text)`` each, oldest first (one more,
@@ -120,16 +121,11 @@ def compiler() -> list[str] | None:
     cc = os.environ.get("CC") or "cc"
     if shutil.which(cc):
         return [cc]
+    from lanekeep.fmi.native_cross import NativeBuildError, zig_cc
     try:
-        from lanekeep.fmi.native_cross import zig_cc
         return zig_cc()
-    except Exception:              # noqa: BLE001 - no ziglang: no compiler
+    except NativeBuildError:       # no ziglang: no compiler
         return None
-
-
-def _suffix() -> str:
-    return ".dll" if sys.platform == "win32" else ".dylib" if sys.platform == "darwin" \
-        else ".so"
 
 
 def _build() -> ctypes.CDLL:
@@ -138,7 +134,7 @@ def _build() -> ctypes.CDLL:
         raise OSError("no C compiler ($CC, cc or the ziglang package)")
     tmp = tempfile.mkdtemp(prefix="lanekeep_loop_")
     try:
-        out = os.path.join(tmp, "lanekeep_step_loop" + _suffix())
+        out = os.path.join(tmp, "lanekeep_step_loop" + shared_library_suffix())
         res = subprocess.run([*cmd, *CFLAGS, "-shared", "-o", out, str(SOURCE)],
                              capture_output=True, text=True, timeout=300)
         if res.returncode != 0:
@@ -185,10 +181,11 @@ def _transfer(raw: tuple) -> LkTransfer:
                           ctypes.c_double)))
 
 
-def make_loop(sim, n: int) -> tuple[LkLoop, list[str], object]:
+def make_loop(sim, n: int) -> tuple[LkLoop, list[str]]:
     """The C loop's arguments for the next ``n`` plant steps of ``sim`` (a
     :class:`~lanekeep.system.cosim.CoSimulation` whose recorder holds a table of n + 1
-    records): ``(loop, the record groups' FMI function names, what must stay alive)``."""
+    records): ``(loop, the record groups' FMI function names)``. The loop holds its group
+    array (ctypes keeps what a pointer field is given)."""
     rec = sim._recorder
     groups = (LkGroup * max(1, len(rec.table)))()
     names = []
@@ -207,4 +204,4 @@ def make_loop(sim, n: int) -> tuple[LkLoop, list[str], object]:
     loop.times = rec.times.ctypes.data
     loop.t0, loop.dt, loop.k0, loop.n = sim.t0, sim.dt, sim.k, n
     loop.gauss_seidel = int(sim.algorithm == "gauss-seidel")
-    return loop, names, groups
+    return loop, names
