@@ -217,51 +217,52 @@ int lk_controller_reset(lk_controller *c)
     return LK_OK;
 }
 
-int lk_controller_init(lk_controller *c, const lk_setup *s, const lk_tuning *t, char *err,
-                       size_t errlen)
+static int same_doubles(const double *a, const double *b, int n)
 {
-    int rc;
-    if (!c || !s || !t) return LK_EARG;
-    c->magic = 0;
-    if ((rc = lk_controller_check_params(s, t, err, errlen))) return rc;
-    if ((rc = lk_design_for(s, t, &c->table, err, errlen))) return rc;
-    c->setup = *s;
-    c->tuning = *t;
-    c->magic = LK_CONTROLLER_MAGIC;
-    return lk_controller_reset(c);
-}
-
-static int same_bits(double a, double b)
-{
-    return memcmp(&a, &b, sizeof a) == 0;
+    int i;
+    for (i = 0; i < n; ++i)
+        if (memcmp(&a[i], &b[i], sizeof a[i]) != 0) return 0;
+    return 1;
 }
 
 int lk_design_inputs_equal(const lk_setup *sa, const lk_tuning *ta, const lk_setup *sb,
                            const lk_tuning *tb)
 {
-    const lk_vehicle_params *a, *b;
     if (!sa || !ta || !sb || !tb) return 0;
-    a = &sa->vehicle;
-    b = &sb->vehicle;
-    return same_bits(a->m, b->m) && same_bits(a->Iz, b->Iz) && same_bits(a->lf, b->lf)
-        && same_bits(a->lr, b->lr) && same_bits(a->Caf, b->Caf) && same_bits(a->Car, b->Car)
-        && same_bits(a->steering_ratio, b->steering_ratio) && same_bits(sa->dt, sb->dt)
-        && same_bits(sa->v_min, sb->v_min) && same_bits(sa->v_max, sb->v_max)
-        && same_bits(sa->v_step, sb->v_step) && !lk_tuning_needs_redesign(ta, tb);
+    return memcmp(&sa->vehicle, &sb->vehicle, sizeof sa->vehicle) == 0
+        && same_doubles(&sa->dt, &sb->dt, 1) && same_doubles(&sa->v_min, &sb->v_min, 1)
+        && same_doubles(&sa->v_max, &sb->v_max, 1) && same_doubles(&sa->v_step, &sb->v_step, 1)
+        && !lk_tuning_needs_redesign(ta, tb);
+}
+
+/* lk_controller_init, with the gain table copied from `table` when it is not NULL, else
+ * designed. */
+static int lk_controller_init_from(lk_controller *c, const lk_setup *s, const lk_tuning *t,
+                                   const lk_gain_table *table, char *err, size_t errlen)
+{
+    int rc;
+    c->magic = 0;
+    if ((rc = lk_controller_check_params(s, t, err, errlen))) return rc;
+    if (table) memcpy(&c->table, table, sizeof c->table);
+    else if ((rc = lk_design_for(s, t, &c->table, err, errlen))) return rc;
+    c->setup = *s;
+    c->tuning = *t;
+    c->magic = LK_CONTROLLER_MAGIC;
+    return lk_controller_reset(c);
+}
+
+int lk_controller_init(lk_controller *c, const lk_setup *s, const lk_tuning *t, char *err,
+                       size_t errlen)
+{
+    if (!c || !s || !t) return LK_EARG;
+    return lk_controller_init_from(c, s, t, NULL, err, errlen);
 }
 
 int lk_controller_init_with_table(lk_controller *c, const lk_setup *s, const lk_tuning *t,
                                   const lk_gain_table *table, char *err, size_t errlen)
 {
-    int rc;
     if (!c || !s || !t || !table || table == &c->table) return LK_EARG;
-    c->magic = 0;
-    if ((rc = lk_controller_check_params(s, t, err, errlen))) return rc;
-    memcpy(&c->table, table, sizeof c->table);
-    c->setup = *s;
-    c->tuning = *t;
-    c->magic = LK_CONTROLLER_MAGIC;
-    return lk_controller_reset(c);
+    return lk_controller_init_from(c, s, t, table, err, errlen);
 }
 
 static int lk_finite_n(const double *a, int n)
@@ -308,14 +309,6 @@ int lk_controller_validate(const lk_controller *c, char *err, size_t errlen)
         return LK_ESTATE;
     }
     return LK_OK;
-}
-
-static int same_doubles(const double *a, const double *b, int n)
-{
-    int i;
-    for (i = 0; i < n; ++i)
-        if (memcmp(&a[i], &b[i], sizeof a[i]) != 0) return 0;
-    return 1;
 }
 
 int lk_controller_check_table(const lk_controller *c, lk_gain_table *work, char *err,
