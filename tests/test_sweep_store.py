@@ -172,17 +172,24 @@ class FlakyBundle(FMUBundle):
         return _row(task["row"]["run_id"])
 
 
-def test_a_failing_task_is_retried_then_lost_without_a_row():
+def _drive_flaky(runs: int, **kwargs) -> tuple[list, Progress]:
+    """``drive`` over ``runs`` tasks of a FlakyBundle (run 1 always raises), on an
+    in-process cluster of one worker; the rows written and the progress."""
     from distributed import Client
 
-    tasks = [{"row": {"run_id": i}} for i in range(4)]
+    tasks = [{"row": {"run_id": i}} for i in range(runs)]
     rows: list = []
-    p = Progress(4, stream=None)
+    p = Progress(runs, stream=None)
     with Client(processes=False, n_workers=1, threads_per_worker=1,
                 dashboard_address=None) as client, \
             pytest.raises(SweepError, match="1 runs failed .* run 1: OSError: no FMU run-time"):
         drive(client, tasks, FlakyBundle({"controller": b"c", "plant": b"p"}),
-              Sink(rows.extend, rows=10), p, retries=2)
+              Sink(rows.extend, rows=10), p, retries=2, **kwargs)
+    return rows, p
+
+
+def test_a_failing_task_is_retried_then_lost_without_a_row():
+    rows, p = _drive_flaky(4)
     assert sorted(r["run_id"] for r in rows) == [0, 2, 3]      # the others are kept
     assert (p.retried, p.lost, p.done) == (2, 1, 3)
 
@@ -190,16 +197,7 @@ def test_a_failing_task_is_retried_then_lost_without_a_row():
 def test_a_failing_batch_is_retried_run_by_run():
     """Runs travel in batches; a batch that raised has each run resubmitted alone, so the
     bad run is lost and its batch-mates are not."""
-    from distributed import Client
-
-    tasks = [{"row": {"run_id": i}} for i in range(6)]
-    rows: list = []
-    p = Progress(6, stream=None)
-    with Client(processes=False, n_workers=1, threads_per_worker=1,
-                dashboard_address=None) as client, \
-            pytest.raises(SweepError, match="1 runs failed .* run 1: OSError"):
-        drive(client, tasks, FlakyBundle({"controller": b"c", "plant": b"p"}),
-              Sink(rows.extend, rows=10), p, retries=2, batch=4)
+    rows, p = _drive_flaky(6, batch=4)
     assert sorted(r["run_id"] for r in rows) == [0, 2, 3, 4, 5]
     # batch [0..3] raised: 4 runs resubmitted alone, run 1 once more, then lost
     assert (p.retried, p.lost, p.done) == (5, 1, 5)
