@@ -381,3 +381,74 @@ def test_inputs_out_of_range_are_said_once_an_episode(unpacked, flavor):
         assert said("outside their declared range") == 3
     finally:
         f.free()
+
+
+@pytest.mark.parametrize("comp, name, bad", [("controller", "e_ym", -1.0),
+                                             ("plant", "road_radius", -1.0)])
+def test_a_refused_set_in_initialisation_does_not_poison_it(unpacked, flavor, comp, name, bad):
+    """A write refused in initialisation mode (fmi2Discard, the previous value kept) leaves
+    the next fmi2ExitInitializationMode and the steps alone: the pythonfmu loader's refusal
+    flag was never cleared, so the exit returned fmi2Error and every step was refused."""
+    f = Instance(unpacked[comp], comp, logging_on=True)
+    try:
+        s = f.slave
+        s.setupExperiment(startTime=0.0)
+        s.enterInitializationMode()
+        before = f.get(name)
+        assert f.set(name, bad) == DISCARD
+        assert f.get(name) == before
+        assert status_of(lambda: s.exitInitializationMode()) == OK, f.log
+        assert f.step(0.0, STEP) == OK, f.log
+        assert f.step(STEP, STEP) == OK, f.log
+    finally:
+        f.free()
+
+
+@pytest.mark.parametrize("what", ["fifo", "directory"])
+@pytest.mark.parametrize("table", ["road_table", "speed_table", "outage_table"])
+def test_a_table_that_is_not_a_regular_file_is_refused_at_set_time(unpacked, flavor, what,
+                                                                   table):
+    """A FIFO or a directory inside resources/ named as a table: refused when set
+    (fmi2Discard, "not a regular file"), without blocking. The native plant opened a FIFO
+    with fopen, which waits for a writer (for ever); a watchdog opens the FIFO's write end
+    after 3 s, so that the old behaviour fails this test instead of hanging it."""
+    import os
+    import threading
+    import uuid
+
+    res = unpacked["plant"].dir / "resources"
+    name = f"{what}_{uuid.uuid4().hex[:8]}.csv"
+    node = res / name
+    if what == "fifo":
+        os.mkfifo(node)
+    else:
+        node.mkdir()
+    hung = []
+
+    def watchdog():
+        if done.wait(3.0):
+            return
+        try:                      # succeeds only while a reader blocks in open()
+            fd = os.open(node, os.O_WRONLY | os.O_NONBLOCK)
+        except OSError:
+            return
+        hung.append(True)
+        os.write(fd, b"0,0\n")
+        os.close(fd)
+
+    done = threading.Event()
+    dog = threading.Thread(target=watchdog, daemon=True)
+    f = Instance(unpacked["plant"], "tables", logging_on=True)
+    try:
+        dog.start() if what == "fifo" else None
+        assert f.set(table, name) == DISCARD, f.log
+        done.set()
+        assert not hung, "the FMU blocked opening the FIFO"
+        assert any("not a regular file" in m for m in f.messages(DISCARD)), f.log
+        f.init()
+        assert f.get(table) == ""                     # the previous value kept
+        assert f.step(0.0, STEP) == OK, f.log
+    finally:
+        done.set()
+        f.free()
+        node.rmdir() if what == "directory" else node.unlink()

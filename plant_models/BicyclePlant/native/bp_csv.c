@@ -1,4 +1,7 @@
 /* Strict CSV reader (see bp_csv.h). */
+#if !defined(_WIN32) && !defined(_POSIX_C_SOURCE)
+#define _POSIX_C_SOURCE 200809L     /* open, fstat, fcntl, fdopen under -std=c99 */
+#endif
 #include "bp_csv.h"
 
 #include <errno.h>
@@ -6,6 +9,14 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/stat.h>
+#if !defined(_WIN32)
+#include <fcntl.h>
+#include <unistd.h>
+#endif
+#ifndef S_ISREG
+#define S_ISREG(m) (((m) & S_IFMT) == S_IFREG)
+#endif
 
 typedef struct {
     int ncols, max_rows, lineno, seen_first;
@@ -217,11 +228,73 @@ int bp_csv_parse(const char *text, size_t len, int ncols, double *out, int max_r
     return finish(&r);
 }
 
+static int say_io(const char *path, const char *what, char *why, size_t nwhy, int code)
+{
+    if (why != NULL && nwhy > 0) {
+        snprintf(why, nwhy, "cannot open %s: %s", path, what);
+    }
+    return code;
+}
+
+/* Opens `path` for reading only if it is a regular file, never blocking: on POSIX the
+ * descriptor is opened O_NONBLOCK (a FIFO opens at once instead of waiting for a writer)
+ * and checked with fstat on that descriptor, so nothing can replace the file between the
+ * check and the read; Windows has no FIFO a relative resource path can name. */
+static int open_regular(const char *path, FILE **f, char *why, size_t nwhy)
+{
+#if defined(_WIN32)
+    struct stat st;
+    if (stat(path, &st) != 0) {
+        return say_io(path, strerror(errno), why, nwhy, BP_CSV_EIO);
+    }
+    if (!S_ISREG(st.st_mode)) {
+        return say_io(path, "not a regular file", why, nwhy, BP_CSV_ENOTREG);
+    }
+    *f = fopen(path, "rb");
+#else
+    struct stat st;
+    int flags, fd = open(path, O_RDONLY | O_NONBLOCK);
+    if (fd < 0) {
+        return say_io(path, strerror(errno), why, nwhy, BP_CSV_EIO);
+    }
+    if (fstat(fd, &st) != 0 || !S_ISREG(st.st_mode)) {
+        close(fd);
+        return say_io(path, "not a regular file", why, nwhy, BP_CSV_ENOTREG);
+    }
+    flags = fcntl(fd, F_GETFL);
+    if (flags != -1) {
+        (void)fcntl(fd, F_SETFL, flags & ~O_NONBLOCK);
+    }
+    *f = fdopen(fd, "rb");
+    if (*f == NULL) {
+        close(fd);
+    }
+#endif
+    if (*f == NULL) {
+        return say_io(path, strerror(errno), why, nwhy, BP_CSV_EIO);
+    }
+    return BP_CSV_OK;
+}
+
+int bp_csv_check_file(const char *path, char *why, size_t nwhy)
+{
+    FILE *f = NULL;
+    int rc;
+    if (path == NULL) {
+        return BP_CSV_EARG;
+    }
+    rc = open_regular(path, &f, why, nwhy);
+    if (rc == BP_CSV_OK) {
+        fclose(f);
+    }
+    return rc;
+}
+
 int bp_csv_read(const char *path, int ncols, double *out, int max_rows, bp_csv_info *info,
                 char *why, size_t nwhy)
 {
     reader r;
-    FILE *f;
+    FILE *f = NULL;
     char line[BP_CSV_LINE_MAX];
     size_t n = 0;
     int rc = start(&r, ncols, out, max_rows, info, why, nwhy), c, any = 0;
@@ -231,12 +304,9 @@ int bp_csv_read(const char *path, int ncols, double *out, int max_rows, bp_csv_i
     if (path == NULL) {
         return fail(&r, BP_CSV_EARG, "NULL path");
     }
-    f = fopen(path, "rb");
-    if (f == NULL) {
-        if (why != NULL && nwhy > 0) {
-            snprintf(why, nwhy, "cannot open %s: %s", path, strerror(errno));
-        }
-        return BP_CSV_EIO;
+    rc = open_regular(path, &f, why, nwhy);
+    if (rc) {
+        return rc;
     }
     for (;;) {
         c = getc(f);

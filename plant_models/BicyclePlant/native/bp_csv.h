@@ -26,6 +26,7 @@
 #define BP_CSV_EFORMAT 2    /* the text is not such a table (why says where and why) */
 #define BP_CSV_ECAP 3       /* more rows than max_rows */
 #define BP_CSV_EIO 4        /* the file cannot be opened or read */
+#define BP_CSV_ENOTREG 5    /* not a regular file (a FIFO, a directory, a device) */
 
 typedef struct {
     int nrows;                                      /* data rows read */
@@ -36,8 +37,12 @@ typedef struct {
 /* Parse text[0 .. len-1] into out[row * ncols + col] (capacity max_rows rows). */
 int bp_csv_parse(const char *text, size_t len, int ncols, double *out, int max_rows,
                  bp_csv_info *info, char *why, size_t nwhy);
-/* The same for a file. */
+/* The same for a file; only a regular file is opened (never blocks on a FIFO). */
 int bp_csv_read(const char *path, int ncols, double *out, int max_rows, bp_csv_info *info,
                 char *why, size_t nwhy);
+
+/* BP_CSV_OK if `path` is a regular file that opens for reading, else why (not opened
+   for longer than the check; a FIFO, a directory or a device is BP_CSV_ENOTREG). */
+int bp_csv_check_file(const char *path, char *why, size_t nwhy);
 
 #endif

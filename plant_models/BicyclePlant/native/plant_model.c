@@ -54,7 +54,6 @@ static int resource_file(const FwInstance *inst, const char *name, char *path, s
                          char *why, size_t n)
 {
     const char *p;
-    FILE *f;
     if (name[0] == '/' || name[0] == '\\' || (name[0] != '\0' && name[1] == ':')) {
         snprintf(why, n, "'%.300s' refused: a table must be a relative path inside the FMU's "
                  "resources folder", name);
@@ -75,13 +74,17 @@ static int resource_file(const FwInstance *inst, const char *name, char *path, s
         snprintf(why, n, "'%.300s' refused: the path is too long", name);
         return 1;
     }
-    f = fopen(path, "rb");
-    if (f == NULL) {
+    switch (bp_csv_check_file(path, NULL, 0)) {
+    case BP_CSV_OK:
+        return 0;
+    case BP_CSV_ENOTREG:
+        snprintf(why, n, "'%.300s' refused: not a regular file inside the FMU's resources",
+                 name);
+        return 1;
+    default:
         snprintf(why, n, "'%.300s' refused: no such file in the FMU's resources", name);
         return 1;
     }
-    fclose(f);
-    return 0;
 }
 
 int model_check_write(const FwInstance *inst, fmi2ValueReference vr, const void *value,

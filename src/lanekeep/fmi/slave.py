@@ -262,6 +262,9 @@ class SpecSlave(Fmi2Slave):
         self.mode = "init"
 
     def exit_initialization_mode(self) -> None:
+        # the flag speaks of this call only: a write refused earlier in initialisation
+        # mode (fmi2Discard, the previous value kept) must not turn the exit into fmi2Error
+        self.shared.refused = 0
         self.mode = "step"
         self.k = 0
         try:
