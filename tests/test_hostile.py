@@ -338,6 +338,26 @@ def test_bad_times(world, watch_tmp, value):
             ssp.run_ssp(world["ssp"], "pd", value)
 
 
+@pytest.mark.parametrize("value", BAD_TIMES + [1e12, 5e8],
+                         ids=[repr(v) for v in BAD_TIMES + [1e12, 5e8]])
+def test_bad_scenario_stop_time(watch_tmp, value):
+    """The library's entry points check a run's length as the CLI does: a ParameterError
+    naming the field, the value and the range (inf raised OverflowError, NaN and -1 numpy
+    errors, 1e12 a MemoryError for 4.6 PiB); 5e8 s lies in the range but its record would
+    not fit in memory: refused before anything is allocated, with the longest that fits."""
+    from lanekeep.errors import ParameterError
+    from lanekeep.sim.loop import Scenario, simulate
+    from lanekeep.study.scenarios import ScenarioSpec
+
+    with pytest.raises(ParameterError, match=r"Scenario\.stop_time") as exc:
+        simulate(Scenario(stop_time=value))
+    assert repr(value) in str(exc.value) or "must be a" in str(exc.value)
+    if value is not None:
+        with pytest.raises(ParameterError, match=r"stop_time"):
+            ScenarioSpec("x", "hostile", 0, vx=20.0, straight_then_arc=(100.0, 200.0),
+                         stop_time=value) if value != 5e8 else simulate(Scenario(stop_time=value))
+
+
 BAD_VALUES = {
     "integer_from_real": ({"N": 50.5}, {}),
     "integer_from_integral_real": ({"N": 50.0}, {}),

@@ -24,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-from lanekeep.errors import ParameterError
+from lanekeep.errors import ParameterError, check_time
 from lanekeep.world.road import RoadType
 
 
@@ -44,6 +44,10 @@ class ScenarioSpec:
     vx: float | None = None                              # constant speed (no table)
     straight_then_arc: tuple[float, float] | None = None  # (s0, radius) of road_type 0
     stop_time: float | None = None
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "stop_time", check_time(f"ScenarioSpec({self.name!r}).stop_time",
+                                                         self.stop_time, allow_none=True))
 
     # ------------------------------------------------------------------ tables
     def road_table(self) -> tuple[np.ndarray, np.ndarray]:
