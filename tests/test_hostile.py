@@ -75,7 +75,8 @@ CONN_VX = (b'<ssd:Connection startElement="plant" startConnector="vx" endElement
 
 # ------------------------------------------------------------------ SSP-level kinds
 # name -> (builder(world, dst) -> .ssp, layer): layer "archive" (refused while unpacking),
-# "ssd" (refused by read_ssd / parse_ssv), "fmu" (refused against the FMUs' descriptions)
+# "ssd" (refused by read_ssd / parse_ssv), "fmu" (refused against the FMUs' descriptions),
+# "package" (refused for the SSDs taken together: ssp.package_problems)
 SSP_KINDS = {
     # archive attacks
     "dotdot_entry": (lambda w, d: H.variant(w["ssp"], d, extra={"../../evil.txt": b"x"}),
@@ -181,6 +182,16 @@ SSP_KINDS = {
     "component_source_missing": (lambda w, d: H.variant(w["ssp"], d, drop=[H.PLANT]), "fmu"),
     "bad_second_ssd": (lambda w, d: H.variant(w["ssp"], d, replace=_ssd_edit(
         b'kind="input"', b'kind="sideways"', name="pd.ssd")), "ssd"),
+    # the SSDs together: each one is valid alone
+    "parameter_set_name_clash": (lambda w, d: H.variant(w["ssp"], d, replace=_ssv_edit(
+        "pd_barrier.ssv", b'version="1.0" name="pd_barrier"', b'version="1.0" name="pd"')),
+        "package"),
+    "third_component": (lambda w, d: H.variant(w["ssp"], d, replace=_ssd_edit(
+        b'<ssd:Elements>', b'<ssd:Elements><ssd:Component name="spare" '
+        b'source="resources/BicyclePlant.fmu"/>')), "package"),
+    "third_component_in_a_case": (lambda w, d: H.variant(w["ssp"], d, replace=_ssd_edit(
+        b'<ssd:Elements>', b'<ssd:Elements><ssd:Component name="spare" '
+        b'source="resources/BicyclePlant.fmu"/>', name="pd.ssd")), "package"),
 }
 
 
@@ -271,6 +282,8 @@ def _ssp_entry_points(path: Path, layer: str, tmp: Path, capsys):
     _cli_refuses(capsys, "simulate", str(path), "--stop-time", "0.2", "--quiet",
                  "--out", str(tmp / "out"))
     assert not (tmp / "out").exists()             # nothing written on a refusal
+    if layer == "package":                        # no SSD alone is wrong: nothing more to try
+        return
     if layer == "archive":
         with pytest.raises(LanekeepError):
             archive.safe_extract(path, tmp / "x")

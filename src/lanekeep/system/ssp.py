@@ -553,16 +553,49 @@ def check_against_fmus(spec: SystemSpec, folder: Path) -> list[str]:
     return problems
 
 
+def package_problems(specs: dict[str, SystemSpec]) -> list[str]:
+    """What is wrong with a package's SSDs taken together (empty when nothing).
+
+    * every SSD's system holds exactly the components ``controller`` and ``plant`` (the
+      orchestrator runs that pair, and a case chosen from an SSD must be the system that
+      SSD describes);
+    * a parameter-set name chosen by ``--parameter-set`` means one set: two SSDs may bind
+      the same set (the same values, e.g. one SSV file), but not two different sets under
+      one name for one component (``run_ssp`` would silently run the first).
+    """
+    problems = []
+    for name, spec in specs.items():
+        if set(spec.components) != set(COMPONENTS):
+            problems.append(f"{name}: the system must have components {sorted(COMPONENTS)}, "
+                            f"got {sorted(spec.components)}")
+    for comp in COMPONENTS:
+        first: dict[str, tuple[str, ParameterSet]] = {}
+        for name, spec in specs.items():
+            ps = spec.bound(comp) if comp in spec.components else None
+            if ps is None:
+                continue
+            seen = first.setdefault(ps.name, (name, ps))
+            if seen[0] != name and (seen[1].values != ps.values or seen[1].types != ps.types):
+                problems.append(f"{name}: its {comp} parameter set {ps.name[:80]!r} has the "
+                                f"name of {seen[0]}'s, with other values: a parameter-set "
+                                "name must choose one set in the package")
+    return problems
+
+
 def check_package(path: Path) -> list[str]:
     """All problems of an ``.ssp`` package (archive, schema and structure of every SSD,
-    names, types and ranges against the FMUs); empty when valid."""
+    the SSDs together (:func:`package_problems`), names, types and ranges against the
+    FMUs); empty when valid. Whatever :func:`run_ssp` refuses about a package is listed
+    here."""
     try:
         with extracted(Path(path), "lanekeep_ssp_") as folder:
             problems: list[str] = []
-            for name, spec in read_package(folder, strict=False).items():
+            specs = read_package(folder, strict=False)
+            for name, spec in specs.items():
                 problems += spec.problems
                 problems += [p if p.startswith(name) else f"{name}: {p}"
                              for p in check_against_fmus(spec, folder)]
+            problems += package_problems(specs)
             return list(dict.fromkeys(problems))
     except (ArchiveError, SSPError) as exc:
         return [str(exc)]
@@ -621,12 +654,10 @@ def run_ssp(path: Path, parameter_set: str | None = None, stop_time: float | Non
         specs = read_package(folder)
         spec = specs[SSD]
         problems = [p for s in specs.values() for p in check_against_fmus(s, folder)]
+        problems += package_problems(specs)
         if problems:
             raise SSPError(f"{Path(path).name} is not valid:\n  " +
                            "\n  ".join(dict.fromkeys(problems)))
-        if set(spec.components) != set(COMPONENTS):
-            raise SSPError(f"the system must have components {sorted(COMPONENTS)}, got "
-                           f"{sorted(spec.components)}")
         chosen = {}
         stop = spec.stop_time
         for comp, name in (("controller", parameter_set), ("plant", plant_parameter_set)):
