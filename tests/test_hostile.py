@@ -479,3 +479,55 @@ def test_ctrl_c_during_a_run_ends_cleanly(world, tmp_path):
     assert "lanekeep: interrupted" in err
     partial = pd.read_csv(out / "pd.partial.csv")
     assert 1 < len(partial) < 50_001 and partial["time"].is_monotonic_increasing
+
+
+def _interrupted_run(monkeypatch, rows: int, second_sigint_after: float | None):
+    """``ssp.run_ssp`` replaced by one that stops as Ctrl-C does, with a record of ``rows``
+    rows as partial; a real SIGINT is sent ``second_sigint_after`` s later (while the CLI
+    writes the partial record), as a user pressing Ctrl-C again would."""
+    import signal
+    import threading
+
+    import numpy as np
+
+    from lanekeep.errors import Interrupted
+
+    rng = np.random.default_rng(7)
+    partial = pd.DataFrame(rng.standard_normal((rows, 24)), columns=[f"c{i}" for i in range(24)])
+    partial.insert(0, "time", np.arange(rows) * 0.04)
+    partial["barrier_active"] = rng.random(rows) < 0.5
+    partial.loc[3, "c1"] = np.nan
+
+    def fake_run(*args, **kwargs):
+        if second_sigint_after is not None:
+            threading.Timer(second_sigint_after,
+                            lambda: os.kill(os.getpid(), signal.SIGINT)).start()
+        raise Interrupted("interrupted at t = 1 s", partial)
+
+    monkeypatch.setattr(ssp, "run_ssp", fake_run)
+    return partial
+
+
+def test_ctrl_c_twice_leaves_no_truncated_partial_record(world, tmp_path, monkeypatch, capsys):
+    """A second Ctrl-C while the partial record is written: the file is whole or absent,
+    and the message says which (it left a truncated *.partial.csv with no message)."""
+    _interrupted_run(monkeypatch, 1_000_000, second_sigint_after=0.2)
+    out = tmp_path / "out"
+    code = cli.main(["simulate", str(world["ssp"]), "--parameter-set", "pd", "--quiet",
+                     "--out", str(out)])
+    err = capsys.readouterr().err
+    assert code == 130, err
+    assert "interrupted again" in err and "was not written" in err, err
+    assert sorted(p.name for p in out.iterdir()) == [], "a partial file was left"
+
+
+def test_partial_record_is_written_whole_and_exact(world, tmp_path, monkeypatch, capsys):
+    partial = _interrupted_run(monkeypatch, 5000, second_sigint_after=None)
+    out = tmp_path / "out"
+    code = cli.main(["simulate", str(world["ssp"]), "--parameter-set", "pd", "--quiet",
+                     "--out", str(out)])
+    assert code == 130
+    assert sorted(p.name for p in out.iterdir()) == ["pd.partial.csv"]
+    back = pd.read_csv(out / "pd.partial.csv")
+    pd.testing.assert_frame_equal(back, partial, check_exact=True)
+    assert "wrote" in capsys.readouterr().err

@@ -36,6 +36,7 @@ def _cmd_simulate(args) -> int:
     from lanekeep.errors import Interrupted
     from lanekeep.study.cases import default_stop_time
     from lanekeep.study.plots import plot_run
+    from lanekeep.system.csv_out import write_csv
     from lanekeep.system.ssp import run_ssp
 
     out = Path(args.out)
@@ -49,13 +50,12 @@ def _cmd_simulate(args) -> int:
     except Interrupted as exc:        # Ctrl-C at a communication point: keep what was done
         if exc.partial is not None and len(exc.partial):
             out.mkdir(parents=True, exist_ok=True)
-            exc.partial.to_csv(out / f"{name}.partial.csv", index=False)
-            print(f"wrote {out / f'{name}.partial.csv'} ({len(exc.partial)} steps)",
-                  file=sys.stderr)
+            # a second Ctrl-C while this is written removes it (WriteInterrupted): whole or none
+            part = write_csv(exc.partial, out / f"{name}.partial.csv")
+            print(f"wrote {part} ({len(exc.partial)} steps)", file=sys.stderr)
         raise
     out.mkdir(parents=True, exist_ok=True)
-    csv = out / f"{name}.csv"
-    df.to_csv(csv, index=False)
+    csv = write_csv(df, out / f"{name}.csv")
     png = plot_run(df, out / f"{name}.png", title=f"{Path(args.ssp).name}: {name}")
     print(f"wrote {csv} and {png}: peak |e_y| {df['true_e_y'].abs().max():.3f} m, "
           f"min h {df['h'].min():.3g}, barrier active {int(df['barrier_active'].sum())} steps")
@@ -287,7 +287,10 @@ def main(argv: list[str] | None = None) -> int:
     except (LanekeepError, OSError, ValueError) as exc:   # ValueError: numpy/pandas on bad data
         print(f"lanekeep: error: {one_line(exc)}", file=sys.stderr)
         return 2
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as exc:
+        from lanekeep.system.csv_out import WriteInterrupted
+        if isinstance(exc, WriteInterrupted):
+            print(f"lanekeep: interrupted again: {exc}", file=sys.stderr)
         print("lanekeep: interrupted", file=sys.stderr)
         return 130
 
