@@ -3,7 +3,8 @@
  * initialisation (checks + the 87-speed gain table of the default Setup) and one step.
  *
  *   D=fmu_src/LaneKeepingController/native
- *   cc -O2 -std=c99 -D_POSIX_C_SOURCE=199309L -I$D bench/native_ctrl_core.c $D/lk_*.c -lm \
+ *   cc -O2 -std=c99 -D_POSIX_C_SOURCE=199309L -I$D -Ifmu_src/common bench/native_ctrl_core.c \
+ *      $D/lk_*.c fmu_src/common/lk_repr.c -lm \
  *      -o /tmp/lk_bench && nice -n 10 /tmp/lk_bench
  *
  * Prints the median and the minimum over repetitions (the machine is shared).

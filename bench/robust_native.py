@@ -23,6 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from lanekeep.control.controller import LaneKeepingController, Measurement
+from lanekeep.fmi.native_build import COMMON_DIR, common_c_files
 from lanekeep.study.paper import paper_scenario
 from lanekeep.world.camera import Camera, CameraParams
 
@@ -81,8 +82,9 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         exe = Path(tmp) / "robust_native"
         subprocess.run(["nice", "-n", "10", cc, "-O2", "-std=c99", "-D_POSIX_C_SOURCE=199309L",
-                        f"-I{NATIVE}", str(ROOT / "bench" / "robust_native.c"),
-                        *sorted(str(p) for p in NATIVE.glob("lk_*.c")), "-lm", "-o", str(exe)],
+                        f"-I{NATIVE}", f"-I{COMMON_DIR}", str(ROOT / "bench" / "robust_native.c"),
+                        *sorted(str(p) for p in NATIVE.glob("lk_*.c")),
+                        *map(str, common_c_files()), "-lm", "-o", str(exe)],
                        check=True)
         for preview in (False, True):
             data = record(preview)

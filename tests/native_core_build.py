@@ -113,8 +113,11 @@ def compile_core(folder: Path) -> Path:
         raise RuntimeError("no C compiler (cc) on PATH")
     out = Path(folder) / "liblkcore.so"
     extra = os.environ.get("LK_CORE_CFLAGS", "").split()
-    proc = subprocess.run(["nice", "-n", "10", *cc, *CFLAGS, *extra, "-shared", "-o", str(out),
-                           *(str(NATIVE / s) for s in SOURCES), "-lm"], capture_output=True,
+    from lanekeep.fmi.native_build import COMMON_DIR, common_c_files
+
+    proc = subprocess.run(["nice", "-n", "10", *cc, *CFLAGS, *extra, "-shared", "-I",
+                           str(COMMON_DIR), "-o", str(out), *(str(NATIVE / s) for s in SOURCES),
+                           *map(str, common_c_files()), "-lm"], capture_output=True,
                           text=True, check=False)
     if proc.returncode:
         raise RuntimeError(f"compiling the core failed:\n{proc.stderr}")

@@ -328,7 +328,10 @@ def test_step_not_a_multiple_of_dt_is_refused(unpacked, flavor, h):
         f.init()
         try:
             assert f.step(0.0, h) == ERROR
-            assert any("multiple" in m for m in f.messages(ERROR)), f.log
+            # numbers printed as Python's repr in both flavors (the native one printed
+            # "0.029999999999999999 s" and "dt = 0.040000000000000001 s")
+            assert any(f"communication step {h!r} s" in m and "multiple" in m
+                       and f"dt = {STEP!r} s" in m for m in f.messages(ERROR)), f.log
             assert f.step(0.0, 2 * STEP) == OK                  # two samples in one step
         finally:
             f.free()

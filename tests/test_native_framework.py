@@ -350,11 +350,12 @@ def test_value_reference_refusals(inst):
 
 
 @pytest.mark.parametrize("name,value,text", [
-    ("dt", 2.0, "dt = 2 refused: must be finite in [0.001, 1] s"),
-    ("dt", math.nan, "dt = nan refused"),
-    ("dt", math.inf, "dt = inf refused"),
-    ("dt", 0.0, "dt = 0 refused"),
-    ("gain", 10.1, "gain = %.17g refused" % 10.1),       # printed with %.17g: not rounded
+    # numbers as the pythonfmu flavor prints them: the value's repr, the range's format g
+    ("dt", 2.0, f"dt = {2.0!r} refused: must be finite in [{0.001:g}, {1.0:g}] s"),
+    ("dt", math.nan, f"dt = {math.nan!r} refused"),
+    ("dt", math.inf, f"dt = {math.inf!r} refused"),
+    ("dt", 0.0, f"dt = {0.0!r} refused"),
+    ("gain", 10.1, f"gain = {10.1!r} refused"),       # the shortest repr, not 17 digits
     ("n", 6, "n = 6 refused: must be an integer in [1, 5]"),
     ("label", "x" * 256, "at most 255 bytes"),
 ])
@@ -562,7 +563,7 @@ def test_truncated_foreign_and_edited_states_are_refused(plus, triv):
     last = payload.rfind(struct.pack("<d", DT))
     edited = bytearray(good)
     struct.pack_into("<d", edited, HEADER.size + last, 5.0)
-    _refused_state(i, reseal(bytes(edited)), "dt = 5 refused")
+    _refused_state(i, reseal(bytes(edited)), f"dt = {5.0!r} refused")
     edited = bytearray(good)
     struct.pack_into("<i", edited, HEADER.size, 3)        # clock.mode = 3 is no FMI state
     _refused_state(i, reseal(bytes(edited)), "unknown FMI state 3")

@@ -39,8 +39,11 @@ def build(folder: Path) -> Path:
     if cc is None:
         pytest.fail("no system C compiler (cc): the native flavor needs one")
     out = folder / "libbp.so"
-    srcs = sorted(str(p) for p in NATIVE.glob("bp_*.c"))
-    subprocess.run(["nice", "-n", "10", cc, *CFLAGS, "-o", str(out), *srcs, "-lm"], check=True,
+    from lanekeep.fmi.native_build import COMMON_DIR, common_c_files
+
+    srcs = sorted(str(p) for p in NATIVE.glob("bp_*.c")) + [str(p) for p in common_c_files()]
+    subprocess.run(["nice", "-n", "10", cc, *CFLAGS, "-I", str(COMMON_DIR), "-o", str(out), *srcs,
+                    "-lm"], check=True,
                    capture_output=True, text=True)
     return out
 

@@ -17,6 +17,7 @@
  *   before anything is changed.
  */
 #include "model.h"
+#include "lk_repr.h"
 
 #include <math.h>
 #include <stdarg.h>
@@ -227,8 +228,8 @@ static int check_range(const FwVar *var, const void *value, char *why, size_t n)
         if (var->kind == FW_INPUT || var->kind == FW_OUTPUT || var->kind == FW_LOCAL)
             return 0;               /* inputs are the model's to clamp or reject */
         if (!isfinite(x) || (var->has_min && x < var->min) || (var->has_max && x > var->max)) {
-            snprintf(why, n, "%s = %.17g refused: must be finite in [%.17g, %.17g]%s%s",
-                     var->name, x, var->has_min ? var->min : -HUGE_VAL,
+            snprintf(why, n, "%s = %s refused: must be finite in [%g, %g]%s%s",
+                     var->name, LK_REPR(x), var->has_min ? var->min : -HUGE_VAL,
                      var->has_max ? var->max : HUGE_VAL, var->unit[0] ? " " : "", var->unit);
             return 1;
         }
@@ -237,7 +238,7 @@ static int check_range(const FwVar *var, const void *value, char *why, size_t n)
         if (var->kind == FW_OUTPUT || var->kind == FW_LOCAL)
             return 0;
         if ((var->has_min && x < var->min) || (var->has_max && x > var->max)) {
-            snprintf(why, n, "%s = %d refused: must be an integer in [%.17g, %.17g]", var->name,
+            snprintf(why, n, "%s = %d refused: must be an integer in [%.0f, %.0f]", var->name,
                      (int)*(const fmi2Integer *)value, var->has_min ? var->min : -2147483648.0,
                      var->has_max ? var->max : 2147483647.0);
             return 1;
@@ -592,18 +593,18 @@ fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefined,
     if (inst == NULL)
         return fmi2Error;
     if (toleranceDefined && !(isfinite(tolerance) && tolerance > 0.0)) {
-        logmsg(inst, fmi2Error, "fmi2SetupExperiment refused: tolerance = %.17g must be "
-               "finite and > 0", tolerance);
+        logmsg(inst, fmi2Error, "fmi2SetupExperiment refused: tolerance = %s must be "
+               "finite and > 0", LK_REPR(tolerance));
         return fmi2Error;
     }
     if (!isfinite(startTime)) {
-        logmsg(inst, fmi2Error, "fmi2SetupExperiment refused: startTime = %.17g must be "
-               "finite", startTime);
+        logmsg(inst, fmi2Error, "fmi2SetupExperiment refused: startTime = %s must be "
+               "finite", LK_REPR(startTime));
         return fmi2Error;
     }
     if (stopTimeDefined && !(isfinite(stopTime) && stopTime >= startTime)) {
-        logmsg(inst, fmi2Error, "fmi2SetupExperiment refused: stopTime = %.17g must be finite "
-               "and >= startTime = %.17g", stopTime, startTime);
+        logmsg(inst, fmi2Error, "fmi2SetupExperiment refused: stopTime = %s must be finite "
+               "and >= startTime = %s", LK_REPR(stopTime), LK_REPR(startTime));
         return fmi2Error;
     }
     inst->clock.t0 = startTime;
@@ -629,8 +630,9 @@ fmi2Status fmi2ExitInitializationMode(fmi2Component c)
         return fmi2Error;
     dt = model_dt(inst);
     if (!(isfinite(dt) && dt > 0.0)) {
-        logmsg(inst, fmi2Error, "fmi2ExitInitializationMode: the model's dt = %.17g is not "
-               "finite and > 0; the instance cannot run (fmi2Reset to start again)", dt);
+        logmsg(inst, fmi2Error, "fmi2ExitInitializationMode: the model's dt = %s is not "
+               "finite and > 0; the instance cannot run (fmi2Reset to start again)",
+               LK_REPR(dt));
         inst->clock.mode = FW_MODE_ERROR;
         return fmi2Error;
     }
@@ -813,8 +815,8 @@ static int check_snapshot(FwInstance *inst, const FwSnapshot *s, char *why, size
         || !isfinite(s->clock.t0) || !isfinite(s->clock.dt) || s->clock.dt < 0.0
         || ((mode & (FW_MODE_STEP_COMPLETE | FW_MODE_STEP_FAILED | FW_MODE_TERMINATED))
             && !(s->clock.dt > 0.0))) {
-        snprintf(why, n, "inconsistent clock (k = %lld, t0 = %.17g, dt = %.17g)", s->clock.k,
-                 s->clock.t0, s->clock.dt);
+        snprintf(why, n, "inconsistent clock (k = %lld, t0 = %s, dt = %s)", s->clock.k,
+                 LK_REPR(s->clock.t0), LK_REPR(s->clock.dt));
         return 1;
     }
     for (vr = 0; vr < FW_NVARS; vr++) {
@@ -1099,8 +1101,8 @@ static int check_inputs(FwInstance *inst)
         unsigned k;
         text[0] = '\0';
         for (k = 0; k < bad && k < 5 && used < sizeof text; k++) {
-            int n = snprintf(text + used, sizeof text - used, "%s%s = %.17g", k ? ", " : "",
-                             table[first[k]].name, value[k]);
+            int n = snprintf(text + used, sizeof text - used, "%s%s = %s", k ? ", " : "",
+                             table[first[k]].name, LK_REPR(value[k]));
             if (n > 0)
                 used += (size_t)n;
         }
@@ -1130,21 +1132,22 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
     set_refused(inst, 0);
     dt = inst->clock.dt;
     if (!isfinite(currentCommunicationPoint)) {
-        logmsg(inst, fmi2Error, "fmi2DoStep refused: currentCommunicationPoint = %.17g is not "
-               "finite", currentCommunicationPoint);
+        logmsg(inst, fmi2Error, "fmi2DoStep refused: currentCommunicationPoint = %s is not "
+               "finite", LK_REPR(currentCommunicationPoint));
         set_refused(inst, 1);
         return fmi2Error;
     }
     if (!(isfinite(h) && h > 0.0)) {
-        logmsg(inst, fmi2Error, "fmi2DoStep refused: communication step %.17g s must be finite "
-               "and > 0", h);
+        logmsg(inst, fmi2Error, "fmi2DoStep refused: communication step %s s must be finite "
+               "and > 0", LK_REPR(h));
         set_refused(inst, 1);
         return fmi2Error;
     }
     ratio = h / dt;
     if (!(ratio <= (double)FW_MAX_SUBSTEPS + 0.5)) {
-        logmsg(inst, fmi2Error, "fmi2DoStep refused: communication step %.17g s needs %.17g "
-               "model steps of dt = %.17g s, at most %ld are taken in one call", h, ratio, dt,
+        logmsg(inst, fmi2Error, "fmi2DoStep refused: communication step %s s needs %s "
+               "model steps of dt = %s s, at most %ld are taken in one call", LK_REPR(h),
+               LK_REPR(ratio), LK_REPR(dt),
                (long)FW_MAX_SUBSTEPS);
         set_refused(inst, 1);
         return fmi2Error;
@@ -1155,9 +1158,9 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
         if (miss < 0.0)
             miss = -miss;
         if (nsteps < 1 || miss > 1e-9 * dt) {
-            logmsg(inst, fmi2Error, "fmi2DoStep refused: communication step %.17g s must be a "
-                   "whole multiple of dt = %.17g s (canHandleVariableCommunicationStepSize="
-                   "false)", h, dt);
+            logmsg(inst, fmi2Error, "fmi2DoStep refused: communication step %s s must be a "
+                   "whole multiple of dt = %s s (canHandleVariableCommunicationStepSize="
+                   "false)", LK_REPR(h), LK_REPR(dt));
             set_refused(inst, 1);
             return fmi2Error;
         }
@@ -1169,9 +1172,9 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
         if (miss < 0.0)
             miss = -miss;
         if (miss > 1e-6 * (scale > 1.0 ? scale : 1.0)) {
-            logmsg(inst, fmi2Warning, "fmi2DoStep: the step starts at t = %.17g s, %lld steps "
-                   "of dt counted from t0 give %.17g s; using the counted time",
-                   currentCommunicationPoint, inst->clock.k, expected);
+            logmsg(inst, fmi2Warning, "fmi2DoStep: the step starts at t = %s s, %lld steps "
+                   "of dt counted from t0 give %s s; using the counted time",
+                   LK_REPR(currentCommunicationPoint), inst->clock.k, LK_REPR(expected));
             worst = fmi2Warning;
         }
     }
@@ -1197,8 +1200,8 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
         why[0] = '\0';
         st = model_step(inst, why, sizeof why);
         if (st > fmi2Warning) {
-            logmsg(inst, st, "fmi2DoStep: the model step at t = %.17g s failed: %s",
-                   fw_time(inst), why);
+            logmsg(inst, st, "fmi2DoStep: the model step at t = %s s failed: %s",
+                   LK_REPR(fw_time(inst)), why);
             inst->clock.mode = st == fmi2Discard ? FW_MODE_STEP_FAILED : FW_MODE_ERROR;
             set_refused(inst, 1);
             return st == fmi2Discard ? fmi2Discard : fmi2Error;

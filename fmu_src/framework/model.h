@@ -10,7 +10,8 @@
  * keeps between calls must be inside it. Values (parameters, inputs, outputs) live in
  * inst->v, addressed by the generated slot macros (FW_R_<name>, FW_I_<name>, FW_B_<name>,
  * FW_S_<name>). A hook that refuses writes the reason (naming the parameter, its range and
- * value, values printed with %.17g) into why[0..n-1]; the framework logs it.
+ * value, values printed as Python prints them: LK_REPR of lk_repr.h) into why[0..n-1]; the
+ * framework logs it.
  *
  * Status convention of the hooks returning fmi2Status: fmi2OK / fmi2Warning go on;
  * fmi2Discard refuses (doStep: the step failed, stepFailed state); fmi2Error puts the

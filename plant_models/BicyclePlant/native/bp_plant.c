@@ -1,5 +1,6 @@
 /* The bicycle plant core (see bp_plant.h; the library: src/lanekeep/plant.py, fmi_plant.py). */
 #include "bp_plant.h"
+#include "lk_repr.h"
 
 #include <math.h>
 #include <stdio.h>
@@ -130,8 +131,8 @@ int bp_params_set(bp_params *p, const char *name, double value, char *why, size_
                 int iv;
                 if (fabs(value) > 2147483647.0) {
                     if (why != NULL && nwhy > 0) {
-                        snprintf(why, nwhy, "%s must be a 32-bit integer, got %.17g", name,
-                                 value);
+                        snprintf(why, nwhy, "%s must be a 32-bit integer, got %s", name,
+                                 LK_REPR(value));
                     }
                     return BP_EARG;
                 }

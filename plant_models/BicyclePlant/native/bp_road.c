@@ -1,5 +1,6 @@
 /* Roads and speed profiles (see bp_road.h; the library: src/lanekeep/road.py). */
 #include "bp_road.h"
+#include "lk_repr.h"
 
 #include <math.h>
 #include <stdio.h>
@@ -13,130 +14,11 @@ static void say(char *why, size_t n, const char *msg)
     }
 }
 
-/* "%.{p-1}e" text in tmp made one unit larger in its last digit, away from zero (a carry
- * past the first digit raises the exponent): the next candidate up. Returns 0 when tmp is not
- * such text. */
-static int bump_last_digit(char *tmp, size_t size)
-{
-    char digits[24], *e = strchr(tmp, 'e');
-    int nd = 0, k, exp10, neg = tmp[0] == '-';
-    const char *p;
-    if (e == NULL)
-        return 0;
-    for (p = tmp + neg; p < e; p++)
-        if (*p >= '0' && *p <= '9' && nd < 20)
-            digits[nd++] = *p;
-    exp10 = atoi(e + 1);
-    for (k = nd - 1; k >= 0 && digits[k] == '9'; k--)
-        digits[k] = '0';
-    if (k >= 0) {
-        digits[k]++;
-    } else {                                  /* 99..9 + 1 = 100..0: one more decade */
-        digits[0] = '1';
-        exp10++;
-    }
-    digits[nd] = '\0';
-    snprintf(tmp, size, "%s%c%s%se%+03d", neg ? "-" : "", digits[0], nd > 1 ? "." : "",
-             digits + 1, exp10);
-    return 1;
-}
-
-/* The fewest significant digits p (1 ... 17) whose correctly rounded "%.{p-1}e" reads back as
- * v, written to tmp. Where v is not a power of two its rounding interval is symmetric, so when
- * p digits read back so do p + 1 and a binary search finds p (5 conversions, not up to 17);
- * at a power of two the interval below is half as wide: the digits are tried one by one, and
- * at each count the next decimal up as well (Python's repr takes it when the correctly rounded
- * one, below v, falls outside the narrow side: 2**-808 is 5.858190679279809e-244). */
-static void shortest_e(double v, char *tmp, size_t size)
-{
-    int lo = 1, hi = 17, e2;
-    if (fabs(frexp(v, &e2)) == 0.5) {
-        for (; lo < 17; lo++) {
-            snprintf(tmp, size, "%.*e", lo - 1, v);
-            if (strtod(tmp, NULL) == v || (bump_last_digit(tmp, size) && strtod(tmp, NULL) == v))
-                return;
-        }
-    } else {
-        while (lo < hi) {
-            int mid = (lo + hi) / 2;
-            snprintf(tmp, size, "%.*e", mid - 1, v);
-            if (strtod(tmp, NULL) == v)
-                hi = mid;
-            else
-                lo = mid + 1;
-        }
-    }
-    snprintf(tmp, size, "%.*e", lo - 1, v);
-}
-
 void bp_repr(double v, char *buf, size_t n)
 {
-    char tmp[40], digits[24], out[48];
-    int exp10, nd = 0, neg, k, pos = 0;
-    const char *e;
-    if (buf == NULL || n == 0) {
-        return;
+    if (buf != NULL && n > 0) {
+        lk_shortest_repr(buf, n, v);
     }
-    if (isnan(v)) {
-        snprintf(buf, n, "nan");
-        return;
-    }
-    if (isinf(v)) {
-        snprintf(buf, n, v > 0 ? "inf" : "-inf");
-        return;
-    }
-    /* the shortest %.{p-1}e that reads back as v: its digits and decimal exponent */
-    shortest_e(v, tmp, sizeof tmp);
-    neg = tmp[0] == '-';
-    for (k = neg; tmp[k] != '\0' && tmp[k] != 'e'; k++) {
-        if (tmp[k] >= '0' && tmp[k] <= '9' && nd < (int)sizeof digits - 1) {
-            digits[nd++] = tmp[k];
-        }
-    }
-    while (nd > 1 && digits[nd - 1] == '0') {
-        nd--;
-    }
-    digits[nd] = '\0';
-    e = strchr(tmp, 'e');
-    exp10 = e != NULL ? atoi(e + 1) : 0;
-    if (neg) {
-        out[pos++] = '-';
-    }
-    if (exp10 < -4 || exp10 >= 16) {          /* Python's repr: scientific */
-        out[pos++] = digits[0];
-        if (nd > 1) {
-            out[pos++] = '.';
-            for (k = 1; k < nd; k++) {
-                out[pos++] = digits[k];
-            }
-        }
-        snprintf(out + pos, sizeof out - (size_t)pos, "e%c%02d", exp10 < 0 ? '-' : '+',
-                 exp10 < 0 ? -exp10 : exp10);
-    } else if (exp10 < 0) {                    /* 0.000ddd */
-        out[pos++] = '0';
-        out[pos++] = '.';
-        for (k = 0; k < -exp10 - 1; k++) {
-            out[pos++] = '0';
-        }
-        for (k = 0; k < nd; k++) {
-            out[pos++] = digits[k];
-        }
-        out[pos] = '\0';
-    } else {                                   /* ddd.ddd, at least one decimal */
-        for (k = 0; k <= exp10; k++) {
-            out[pos++] = k < nd ? digits[k] : '0';
-        }
-        out[pos++] = '.';
-        if (nd > exp10 + 1) {
-            for (k = exp10 + 1; k < nd; k++) {
-                out[pos++] = digits[k];
-            }
-        } else {
-            out[pos++] = '0';
-        }
-        out[pos] = '\0';
-    }
-    snprintf(buf, n, "%s", out);
 }
 
 int bp_check_range(const char *name, double v, double low, double high, int low_open,

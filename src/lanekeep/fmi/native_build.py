@@ -47,6 +47,15 @@ def project_root() -> Path:
 
 FRAMEWORK_DIR = project_root() / "fmu_src" / "framework"
 FRAMEWORK_FILES = ("fmi2_framework.c", "fmi2_framework.h", "model.h")
+#: C shared by the framework and both model cores (Python's float repr): in every FMU's sources
+COMMON_DIR = project_root() / "fmu_src" / "common"
+COMMON_FILES = ("lk_repr.c", "lk_repr.h")
+
+
+def common_c_files() -> list[Path]:
+    """The shared compilation units (``fmu_src/common``), for builds of a core alone; the
+    folder is also their include directory (``-I COMMON_DIR``)."""
+    return [COMMON_DIR / n for n in COMMON_FILES if n.endswith(".c")]
 GUID_NAMESPACE = uuid.UUID("1d3b7f0e-8a4c-4e42-9a5e-6c0b7d2f9e11")
 #: -ffp-contract=off: no fused multiply-add contraction (clang contracts by default, and on
 #: arm64 that changes results): the same IEEE operations as the library on every platform.
@@ -179,6 +188,8 @@ def stage_sources(model_files, variables, model_identifier: str, guid: str) -> d
     files: dict[str, bytes] = {}
     for name in FRAMEWORK_FILES:
         files[name] = (FRAMEWORK_DIR / name).read_bytes()
+    for name in COMMON_FILES:
+        files[name] = (COMMON_DIR / name).read_bytes()
     for path in map(Path, model_files):
         if path.name in files:
             raise NativeBuildError(f"model file {path.name} clashes with a framework file")
@@ -250,7 +261,8 @@ def default_guid(model_identifier: str, variables, model_files, description: str
     h = hashlib.sha256()
     h.update(model_identifier.encode() + b"\0" + description.encode() + b"\0")
     h.update(repr(tuple(variables)).encode())
-    for path in [*(FRAMEWORK_DIR / n for n in FRAMEWORK_FILES), *map(Path, model_files)]:
+    for path in [*(FRAMEWORK_DIR / n for n in FRAMEWORK_FILES),
+                 *(COMMON_DIR / n for n in COMMON_FILES), *map(Path, model_files)]:
         h.update(path.name.encode() + b"\0" + hashlib.sha256(path.read_bytes()).digest())
     return "{" + str(uuid.uuid5(GUID_NAMESPACE, h.hexdigest())) + "}"
 
