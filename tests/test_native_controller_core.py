@@ -212,7 +212,17 @@ def test_gains_match_library(lib, veh):
         # kappa = cond_1(I - zeta), in the library as in C (measured <= 2.3e-15 kappa^2)
         assert d["Kc"] <= max(1e-12, 1e-14 * kappa), (vx, q, R, N, d, kappa)
         assert d["Kc_inf"] <= max(1e-12, 1e-14 * kappa), (vx, q, R, N, d, kappa)
-        assert d["Kcd"] <= max(1e-12, 1e-14 * kappa ** 2), (vx, q, R, N, d, kappa)
+        # K_cd is dt vx sum_j j K_f,j (the preview of a curvature rate, Eq. 22); its closed
+        # form (Eq. 23) subtracts terms of the size of K_cd,inf and loses eps kappa^2 of THEIR
+        # size, not of K_cd's: at N = 1, kappa = 4080, K_cd is 1.5e-6 of K_cd,inf and both the
+        # library and C miss it by 1e-6 relative (how much depends on the LAPACK kernels).
+        # Both are checked against the definition, summed exactly (fsum) from K_f, which they
+        # share to 1e-12; measured: at most 0.074 eps kappa^2 |K_cd,inf| over these designs.
+        direct = 0.04 * vx * math.fsum(j * ref.Kf[j] for j in range(N + 1))
+        scale = max(abs(ref.Kcd_inf), abs(direct))
+        for got in (g.Kcd, ref.Kcd):
+            assert abs(got - direct) <= 1e-14 * kappa ** 2 * scale + 1e-12 * abs(direct), \
+                (vx, q, R, N, d, kappa, got, direct)
         assert d["Kcd_inf"] <= max(1e-12, 1e-14 * kappa ** 2), (vx, q, R, N, d, kappa)
     WORST.update({f"gain {k}": v for k, v in worst.items()})
     WORST["designs within 1e-12 on every gain"] = plain / n_cases
