@@ -531,3 +531,24 @@ def test_partial_record_is_written_whole_and_exact(world, tmp_path, monkeypatch,
     back = pd.read_csv(out / "pd.partial.csv")
     pd.testing.assert_frame_equal(back, partial, check_exact=True)
     assert "wrote" in capsys.readouterr().err
+
+
+def test_export_refuses_an_unknown_default_set_before_building(tmp_path, watch_tmp, capsys):
+    """It built and wrote four FMUs, then refused the name."""
+    out = tmp_path / "deep" / "export"
+    _cli_refuses(capsys, "export", "--out", str(out), "--default-set", "bogus",
+                 needle="bogus")
+    assert not (tmp_path / "deep").exists()
+
+
+def test_paper_refuses_a_hostile_package_before_writing(world, tmp_path, watch_tmp, capsys):
+    """It wrote fig3.png and fig4.png, then refused the package (a zip-slip member)."""
+    bad = SSP_KINDS["dotdot_entry"][0](world, tmp_path / "slip.ssp")
+    out = tmp_path / "paper"
+    _cli_refuses(capsys, "paper", "--ssp", str(bad), "--out", str(out))
+    assert not out.exists()
+    out.mkdir()
+    (out / "keep.txt").write_text("mine")
+    _cli_refuses(capsys, "paper", "--ssp", str(bad), "--out", str(out))
+    assert sorted(p.name for p in out.iterdir()) == ["keep.txt"]
+    _assert_clean(world)

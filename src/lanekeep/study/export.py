@@ -113,34 +113,45 @@ at 0, parameter sets must be passed by the caller).
 
 
 def export(out: Path, project_root: Path, default_set: str = "preview") -> list[Path]:
-    """Build and collect the integration package into ``out``; returns the files."""
-    from lanekeep.fmi.flavors import build_flavors
-    from lanekeep.study.cases import CONTROLLER_SETS, PLANT_SETS, pack_flavors, ssp_files
+    """Build and collect the integration package into ``out``; returns every file written.
 
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    built = build_flavors(out, project_root)        # native here, pythonfmu in python/
-    ssp_dir = out / "ssp"
-    ssp_dir.mkdir(exist_ok=True)
-    for name, data in ssp_files(default_set).items():
-        (ssp_dir / name).write_bytes(data)
-    pkg = pack_flavors(ssp_dir, built, out / "LaneKeeping.ssp")
-    ref = out / "reference"
-    ref.mkdir(exist_ok=True)
-    files = [*built["native"].values(), *built["python"].values(), pkg]
-    for folder in (project_root / "fmu_src" / "LaneKeepingController",
-                   project_root / "plant_models" / "BicyclePlant"):
-        for f in sorted(folder.glob("*.csv")):
-            files.append(Path(shutil.copy2(f, ref / f.name)))
-        files.append(Path(shutil.copy2(folder / "readme.md", ref / f"{folder.name}.readme.md")))
-    guide = out / "IMPORTING.md"
+    ``default_set`` is checked before anything is built, and the package is assembled in
+    a staging folder (:func:`~lanekeep.study.output.staged`): on any refusal or failure
+    ``out`` is left as it was.
+
+    Raises
+    ------
+    SSPError
+        ``default_set`` is not a controller parameter set of the package.
+    """
     import sys
 
     import numpy
     import scipy
-    guide.write_text(GUIDE.format(sets=", ".join(list(CONTROLLER_SETS) + list(PLANT_SETS)),
-                                  first=default_set,
-                                  python=f"{sys.version_info[0]}.{sys.version_info[1]}",
-                                  numpy=numpy.__version__, scipy=scipy.__version__))
-    files.append(guide)
-    return files
+
+    from lanekeep.fmi.flavors import build_flavors
+    from lanekeep.study.cases import CONTROLLER_SETS, PLANT_SETS, pack_flavors, ssp_files
+    from lanekeep.study.output import staged
+
+    out = Path(out)
+    ssp_sources = ssp_files(default_set)            # refuses an unknown set: before building
+    with staged(out) as stage:
+        built = build_flavors(stage, project_root)  # native here, pythonfmu in python/
+        ssp_dir = stage / "ssp"
+        ssp_dir.mkdir()
+        for name, data in ssp_sources.items():
+            (ssp_dir / name).write_bytes(data)
+        pack_flavors(ssp_dir, built, stage / "LaneKeeping.ssp")
+        ref = stage / "reference"
+        ref.mkdir()
+        for folder in (project_root / "fmu_src" / "LaneKeepingController",
+                       project_root / "plant_models" / "BicyclePlant"):
+            for f in sorted(folder.glob("*.csv")):
+                shutil.copy2(f, ref / f.name)
+            shutil.copy2(folder / "readme.md", ref / f"{folder.name}.readme.md")
+        (stage / "IMPORTING.md").write_text(GUIDE.format(
+            sets=", ".join(list(CONTROLLER_SETS) + list(PLANT_SETS)), first=default_set,
+            python=f"{sys.version_info[0]}.{sys.version_info[1]}",
+            numpy=numpy.__version__, scipy=scipy.__version__))
+        written = sorted(p.relative_to(stage) for p in stage.rglob("*") if p.is_file())
+    return [out / p for p in written]

@@ -173,14 +173,33 @@ def summary_table(m: dict, decay: dict[float, int], fig4: dict) -> str:
 def reproduce(out_dir, ssp=None) -> dict:
     """Write fig3.png, fig4.png, fig6.png, fig6.csv and summary.md into ``out_dir``.
 
-    With ``ssp`` (a path to LaneKeeping.ssp) the Fig. 6 runs go through the FMUs.
+    With ``ssp`` (a path to LaneKeeping.ssp) the Fig. 6 runs go through the FMUs; the
+    package is checked (:func:`~lanekeep.system.ssp.check_package`) before anything is
+    computed. Everything is written into a staging folder first
+    (:func:`~lanekeep.study.output.staged`): on a refusal ``out_dir`` is as it was.
+
+    Raises
+    ------
+    SSPError
+        ``ssp`` is not a valid package (the message lists its problems).
     """
     from pathlib import Path
 
+    from lanekeep.study.output import staged
+
+    if ssp is not None:
+        from lanekeep.system.ssp import SSPError, check_package
+
+        problems = check_package(Path(ssp))
+        if problems:
+            raise SSPError(f"{Path(ssp).name} is not valid:\n  " + "\n  ".join(problems))
+    with staged(out_dir) as out:
+        return _reproduce_into(out, ssp)
+
+
+def _reproduce_into(out, ssp) -> dict:
     from lanekeep.study import plots
 
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
     gains = fig3_gains()
     decay = {v: kf_decay_step(kf) for v, kf in gains.items()}
     plots.plot_fig3(gains, out / "fig3.png", decay)
