@@ -97,22 +97,27 @@ def _python_m(*args: str) -> list[str]:
     return [sys.executable, "-m", *args]
 
 
+def _start_scheduler(procs: Processes, root: Path) -> str:
+    """A scheduler process on loopback (its files in ``root``); its address."""
+    sched_file = root / "scheduler.json"
+    procs.start(_python_m("dask", "scheduler", "--host", "127.0.0.1", "--port", "0",
+                          "--no-dashboard", "--scheduler-file", str(sched_file)),
+                root, root / "scheduler.log")
+    deadline = time.monotonic() + START_TIMEOUT
+    while not sched_file.exists() or not sched_file.read_text().strip():
+        assert time.monotonic() < deadline, (root / "scheduler.log").read_text()
+        time.sleep(0.1)
+    time.sleep(0.2)                            # the file is written in one go; be safe
+    return json.loads(sched_file.read_text())["address"]
+
+
 @pytest.fixture(scope="module")
 def cluster(tmp_path_factory):
     """``{"address", "folders"}``: a scheduler and two single-threaded workers."""
     root = tmp_path_factory.mktemp("cluster")
     procs = Processes()
     try:
-        sched_file = root / "scheduler.json"
-        procs.start(_python_m("dask", "scheduler", "--host", "127.0.0.1", "--port", "0",
-                              "--no-dashboard", "--scheduler-file", str(sched_file)),
-                    root, root / "scheduler.log")
-        deadline = time.monotonic() + START_TIMEOUT
-        while not sched_file.exists() or not sched_file.read_text().strip():
-            assert time.monotonic() < deadline, (root / "scheduler.log").read_text()
-            time.sleep(0.1)
-        time.sleep(0.2)                        # the file is written in one go; be safe
-        address = json.loads(sched_file.read_text())["address"]
+        address = _start_scheduler(procs, root)
         folders = []
         for i in (1, 2):
             w = root / f"worker{i}"
@@ -301,4 +306,66 @@ def test_killed_worker_on_the_real_scheduler_loses_no_row(cluster, fmu_copy, tmp
     assert killed["at"] < end                        # the worker died while the sweep ran
     assert victim not in after
     assert list(got["run_id"]) == list(range(len(specs)))     # every row, once
+    assert _rows(got).equals(_rows(reference))
+
+
+def _scheduler_and_worker(procs: Processes, root: Path) -> str:
+    """A scheduler of its own (to be killed) and one worker; its address."""
+    address = _start_scheduler(procs, root)
+    w = root / "worker"
+    w.mkdir()
+    procs.start(_python_m("dask", "worker", address, "--nworkers", "1", "--nthreads", "1",
+                          "--no-dashboard", "--host", "127.0.0.1", "--local-directory", str(w),
+                          "--death-timeout", "10"), w, w / "worker.log")
+    return address
+
+
+def test_a_scheduler_killed_mid_sweep_ends_in_one_line_and_resumes(cluster, fmu_copy,
+                                                                   tmp_path):
+    """SIGKILL of the scheduler while the client sweeps: the client ends (once it stops
+    trying to reconnect) with one line naming what is on disk and the resume command, exit
+    75, no traceback (it printed distributed.client.ClosedClientError's traceback); the
+    resume against another scheduler gives every row, equal to an uninterrupted sweep."""
+    samples, seed, stop = 40, 9, 4.0                 # 80 runs: tens of s on one worker
+    specs = _specs(samples, seed, stop)
+    out = tmp_path / "sweep.parquet"
+    fmus = str(fmu_copy["controller"].parent)
+    env = dict(_env(), DASK_DISTRIBUTED__COMM__TIMEOUTS__CONNECT="5s")
+    procs = Processes()
+    try:
+        address = _scheduler_and_worker(procs, tmp_path)
+        with open(tmp_path / "client.log", "wb") as fh:
+            client = subprocess.Popen(
+                _cli("--samples", str(samples), "--seed", str(seed), "--controllers",
+                     "pd,preview", "--stop-time", str(stop), "--scheduler", address,
+                     "--fmus", fmus, "--out", str(out), "--part-rows", "2", "--quiet"),
+                cwd=tmp_path, env=env, stdout=fh, stderr=subprocess.STDOUT)
+        deadline = time.monotonic() + START_TIMEOUT
+        while not list(out.glob("part-*.parquet")):
+            assert client.poll() is None, (tmp_path / "client.log").read_text()
+            assert time.monotonic() < deadline, "no part written"
+            time.sleep(0.05)
+        os.killpg(procs.procs[0].pid, signal.SIGKILL)            # the scheduler
+        rc = client.wait(START_TIMEOUT + 60)
+    finally:
+        procs.stop_all()
+    log = (tmp_path / "client.log").read_text()
+    lines = [x for x in log.splitlines() if x.strip()]
+    assert rc == 75, log
+    assert "Traceback" not in log and len(lines) == 1, log
+    assert lines[0].startswith("lanekeep: the Dask scheduler") and "is gone" in lines[0], log
+    assert f"`lanekeep sweep --resume {out} --scheduler ADDRESS`" in lines[0], log
+    before = len(Dataset(out).done_ids())
+    assert 0 < before < len(specs) and f"{before} of {len(specs)} runs are in" in lines[0]
+
+    res = subprocess.run(_cli("--resume", str(out), "--scheduler", cluster["address"],
+                              "--fmus", fmus, "--quiet"),
+                         cwd=tmp_path, env=_env(), check=False, capture_output=True, text=True,
+                         timeout=START_TIMEOUT + 180)
+    assert res.returncode == 0, res.stderr
+    reference = run_sweep(specs, fmu_copy["controller"], fmu_copy["plant"],
+                          scheduler=cluster["address"], progress=False,
+                          out=tmp_path / "reference.parquet")
+    got = read_rows(out)
+    assert list(got["run_id"]) == list(range(len(specs)))
     assert _rows(got).equals(_rows(reference))

@@ -6,7 +6,11 @@ import argparse
 import logging
 import sys
 
-from lanekeep.errors import LanekeepError, ParameterError, one_line
+from lanekeep.errors import LanekeepError, ParameterError, SchedulerLost, one_line
+
+#: exit status of a sweep whose Dask scheduler went away (sysexits' EX_TEMPFAIL: the rows
+#: received are on disk; try again with --resume against a new scheduler)
+EXIT_SCHEDULER_LOST = 75
 
 
 def _cmd_paper(args) -> int:
@@ -127,12 +131,15 @@ def _cmd_sweep(args) -> int:
             df = run_sweep(specs, c, p, workers=args.workers, scheduler=args.scheduler,
                            progress=not args.quiet, out=out, resume=bool(args.resume),
                            plan_info=info, part_rows=args.part_rows)
-    except KeyboardInterrupt:
+    except (KeyboardInterrupt, SchedulerLost) as exc:
         from lanekeep.study.sweep_store import Dataset
         n = len(Dataset(out).done_ids()) if out.is_dir() else 0
-        print(f"lanekeep: interrupted; {n} of {len(specs)} runs are in {out}: "
-              f"`lanekeep sweep --resume {out}` runs the rest", file=sys.stderr)
-        return 130
+        lost = isinstance(exc, SchedulerLost)
+        print(f"lanekeep: {exc if lost else 'interrupted'}; {n} of {len(specs)} runs are in "
+              f"{out}: `lanekeep sweep --resume {out}"
+              f"{' --scheduler ADDRESS' if lost else ''}` runs the rest"
+              f"{' on a new scheduler' if lost else ''}", file=sys.stderr)
+        return EXIT_SCHEDULER_LOST if lost else 130
     print(f"wrote {out}: {len(df)} runs; bound violated in "
           f"{100 * df['bound_violated'].mean():.1f} % of them")
     return 0
@@ -232,7 +239,10 @@ def build_parser() -> argparse.ArgumentParser:
     sp = sub.add_parser("sweep", help="Monte Carlo sweep of the FMUs on Dask",
                         description="Rows stream into the --out folder (a Parquet dataset "
                         "with a manifest) as runs finish; --resume OUT runs the missing ones, "
-                        "taking the plan options not given from OUT's manifest.")
+                        "taking the plan options not given from OUT's manifest. Exit "
+                        "status 0: done; 130: interrupted (Ctrl-C, SIGTERM, SIGHUP); 75: the "
+                        "scheduler went away; 2: refused. The rows received are on disk in "
+                        "every case.")
     sp.add_argument("--scenario", default=None, help=f"one of {', '.join(SCENARIOS)} "
                     "(default paper)")
     sp.add_argument("--samples", type=int, default=None,

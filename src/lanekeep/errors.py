@@ -142,3 +142,13 @@ class ManifestError(LanekeepError, ValueError):
 
 class SweepError(LanekeepError, RuntimeError):
     """A sweep could not finish: runs failed on the cluster after their retries."""
+
+
+class SchedulerLost(SweepError):
+    """The Dask scheduler of a sweep went away (killed, its machine lost) before the sweep
+    ended. The rows received so far are on disk; ``--resume`` against a new scheduler runs
+    the rest."""
+
+    def __init__(self, message: str, address: str | None = None) -> None:
+        super().__init__(message)
+        self.address = address

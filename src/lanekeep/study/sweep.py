@@ -35,7 +35,7 @@ import numpy as np
 import pandas as pd
 
 from lanekeep.control.vehicle import VehicleParams
-from lanekeep.errors import ParameterError, check_range
+from lanekeep.errors import ParameterError, SchedulerLost, check_range
 from lanekeep.study.scenarios import SCENARIOS, ScenarioSpec, get
 from lanekeep.study.sweep_worker import RECORD, Simulations, metrics  # noqa: F401 - re-exported
 
@@ -237,6 +237,24 @@ def local_cluster(workers: int):
     return Client(cluster), cluster
 
 
+def scheduler_lost(client, exc: BaseException,
+                   address: str | None = None) -> SchedulerLost | None:
+    """``exc`` as a :class:`~lanekeep.errors.SchedulerLost` when it says that ``client``
+    lost its scheduler (the client closed itself after failing to reconnect, or a
+    connection error while it is no longer running), else None: an error of a disk or of
+    a run is not relabelled."""
+    from distributed.client import ClosedClientError
+    from distributed.comm import CommClosedError
+
+    status = getattr(client, "status", "running")
+    if not (isinstance(exc, ClosedClientError) or (
+            isinstance(exc, (CommClosedError, OSError, TimeoutError)) and status != "running")):
+        return None
+    address = address or getattr(getattr(client, "scheduler", None), "address", None)
+    return SchedulerLost(f"the Dask scheduler {address or ''} is gone "
+                         f"({type(exc).__name__})".replace("  ", " "), address)
+
+
 def run_sweep(specs: list[RunSpec], controller_fmu, plant_fmu, *, workers: int = 2,
               scheduler: str | None = None, progress: bool = True,
               client=None, out=None, resume: bool = False, plan_info: dict | None = None,
@@ -283,6 +301,8 @@ def run_sweep(specs: list[RunSpec], controller_fmu, plant_fmu, *, workers: int =
     if resume and out is None:
         raise ParameterError("resume needs out, the folder of the sweep to continue")
     logging.getLogger("distributed").setLevel(logging.ERROR)
+    # its "Failed to reconnect to scheduler ..., closing client": SchedulerLost says it
+    logging.getLogger("distributed.client").setLevel(logging.CRITICAL)
     bundle = bundle_from_files(controller_fmu, plant_fmu)     # the bytes, read once
     held: dict[int, dict] = {}
     done: set[int] = set()
@@ -316,6 +336,11 @@ def run_sweep(specs: list[RunSpec], controller_fmu, plant_fmu, *, workers: int =
             drive(client, [task_of(s) for s in todo], bundle,
                   Sink(flush, part_rows, part_seconds), prog, retries=retries,
                   key_prefix=f"lanekeep-run-{tag}", batch=batch)
+        except Exception as exc:
+            lost = scheduler_lost(client, exc, scheduler)
+            if lost is None:
+                raise
+            raise lost from None
         finally:
             for obj in own:
                 obj.close()
