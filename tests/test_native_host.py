@@ -1,5 +1,6 @@
 """Both FMUs in a plain C host: dlopen(RTLD_LOCAL), clean environment, no preloading."""
 
+import os
 import shutil
 import subprocess
 
@@ -49,7 +50,11 @@ def host_config(fmus, work):
 
 def test_c_host_runs_both_fmus_with_a_clean_environment(fmus, host, tmp_path):
     cfg = host_config(fmus, tmp_path)
-    env = {"PATH": "/usr/bin:/bin"}            # no PYTHONPATH, PYTHONHOME or LD_PRELOAD
+    # no PYTHONPATH, PYTHONHOME or LD_PRELOAD; the OpenBLAS kernel choice of this process
+    # (OPENBLAS_CORETYPE, where the machine sets it) kept, or numpy in the host runs another
+    # kernel and the doubles differ in the last bits
+    env = {"PATH": "/usr/bin:/bin",
+           **{k: v for k, v in os.environ.items() if k.startswith("OPENBLAS_")}}
     res = subprocess.run([str(host), str(cfg), "300", "0.04"], env=env, capture_output=True,
                          text=True, timeout=300)
     assert res.returncode == 0, res.stderr[-2000:]
