@@ -12,7 +12,7 @@ STAMP  := $(VENV)/.installed
 
 venv: $(STAMP)
 
-$(STAMP): requirements.lock pyproject.toml
+$(STAMP): requirements.lock pyproject.toml setup.py
 	$(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --disable-pip-version-check -r requirements.lock
 	$(PY) -m pip install --quiet --disable-pip-version-check --no-deps --no-build-isolation -e .
@@ -22,7 +22,7 @@ demo: $(STAMP)
 	$(PY) build_fmu.py --out dist
 	$(PY) -m lanekeep.cli paper --ssp dist/LaneKeeping.ssp --out out/paper
 	$(PY) -m lanekeep.cli simulate dist/LaneKeeping.ssp --parameter-set tight_bound \
-		--stop-time 20 --out out/simulate --quiet
+		--stop-time 20 --out out/simulate --plot --quiet
 	@echo "demo: see out/paper/summary.md, out/paper/*.png, out/simulate/ and dist/"
 
 test: $(STAMP)
@@ -48,4 +48,4 @@ bench: $(STAMP)
 	$(PY) bench/barrier_findings.py
 
 clean:
-	rm -rf $(VENV) dist out build .pytest_cache
+	rm -rf $(VENV) dist out build .pytest_cache src/lanekeep/system/_step_loop*

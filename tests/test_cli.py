@@ -83,3 +83,41 @@ def test_error_in_a_subprocess_has_no_traceback(tmp_path):
     assert proc.returncode == 2
     assert "Traceback" not in proc.stderr
     assert proc.stderr.startswith("lanekeep: error: ")
+
+
+HEAVY = ("pandas", "pyarrow", "scipy", "matplotlib", "dask", "distributed", "tqdm")
+
+
+def _imported_by(args: list[str], cwd) -> set[str]:
+    """The heavy packages a fresh ``lanekeep <args>`` imports (its exit code must be 0)."""
+    code = ("import sys, runpy; sys.argv = ['lanekeep', *sys.argv[1:]]\n"
+            "try:\n    runpy.run_module('lanekeep.cli', run_name='__main__')\n"
+            "except SystemExit as e:\n    assert e.code in (0, None), e.code\n"
+            f"print('HEAVY:' + ','.join(m for m in {HEAVY!r} if m in sys.modules))")
+    out = subprocess.run([sys.executable, "-c", code, *args], capture_output=True, text=True,
+                         timeout=120, cwd=cwd, check=True).stdout.splitlines()
+    return set(filter(None, out[-1].removeprefix("HEAVY:").split(",")))
+
+
+def test_cold_start_imports_only_what_a_subcommand_needs(flavor_ssp, tmp_path):
+    """`lanekeep --help` imported Dask, pandas and scipy (the help text's names); simulate
+    imported Dask, matplotlib and scipy whatever it did, and pandas for its record: now it
+    writes its CSV from numpy columns, and plots (matplotlib, pandas) only with --plot."""
+    assert _imported_by(["--help"], tmp_path) == set()
+    assert _imported_by(["--version"], tmp_path) == set()
+    out = tmp_path / "out"
+    assert _imported_by(["simulate", str(flavor_ssp), "--parameter-set", "preview",
+                         "--stop-time", "2", "--out", str(out), "--quiet"], tmp_path) == set()
+    assert sorted(p.name for p in out.iterdir()) == ["preview.csv"]
+    plotted = _imported_by(["simulate", str(flavor_ssp), "--parameter-set", "preview",
+                            "--stop-time", "2", "--out", str(out), "--quiet", "--plot"], tmp_path)
+    assert "matplotlib" in plotted and "dask" not in plotted
+    assert sorted(p.name for p in out.iterdir()) == ["preview.csv", "preview.png"]
+
+
+def test_version(capsys):
+    from lanekeep import __version__
+
+    with pytest.raises(SystemExit) as exc:
+        cli.main(["--version"])
+    assert exc.value.code == 0 and capsys.readouterr().out.strip() == f"lanekeep {__version__}"

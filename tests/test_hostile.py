@@ -143,12 +143,13 @@ SSP_KINDS = {
     "ssv_sets_an_input": (lambda w, d: H.variant(w["ssp"], d, replace=_ssv_edit(
         "pd.ssv", b'<ssv:Parameter name="gamma">\n      <ssv:Real value="4.0" unit="1/s"/>',
         b'<ssv:Parameter name="vx">\n      <ssv:Real value="4.0"/>')), "fmu"),
+    # run_ssp checks the SSDs of the case it runs: these run the open road's plant set
     "ssv_absolute_file": (lambda w, d: H.variant(w["ssp"], d, replace=_ssv_edit(
         "open_road.ssv", b'value="scenarios/open_road_road.csv"',
-        f'value="{w["secret"]}"'.encode())), "fmu"),
+        f'value="{w["secret"]}"'.encode())), "fmu", "open_road"),
     "ssv_dotdot_file": (lambda w, d: H.variant(w["ssp"], d, replace=_ssv_edit(
         "open_road.ssv", b'value="scenarios/open_road_road.csv"',
-        b'value="../../../../../../etc/passwd"')), "fmu"),
+        b'value="../../../../../../etc/passwd"')), "fmu", "open_road"),
     # SSD structure
     "input_fed_twice": (lambda w, d: H.variant(w["ssp"], d, replace=_ssd_edit(
         CONN_VX, CONN_VX + b'<ssd:Connection startElement="plant" startConnector="yaw_rate" '
@@ -266,20 +267,23 @@ def _cli_refuses(capsys, *argv, needle=None):
 LOAD_TIME_KINDS = {"binary_garbage"}
 
 
-def _ssp_entry_points(path: Path, layer: str, tmp: Path, capsys):
+def _ssp_entry_points(path: Path, layer: str, tmp: Path, capsys, plant_set: str | None = None):
+    """``plant_set``: the plant parameter set of the case run (run_ssp checks only the SSDs
+    of the case it runs; check_package checks them all)."""
     problems = ssp.check_package(path)
     assert not any(SECRET in p for p in problems)
+    plant = [] if plant_set is None else ["--plant-parameter-set", plant_set]
     if layer == "load":
         assert problems == []
         with pytest.raises(LanekeepError, match="cannot be loaded"):
-            ssp.run_ssp(path, "pd", 0.2)
+            ssp.run_ssp(path, "pd", 0.2, plant_parameter_set=plant_set)
         return _cli_refuses(capsys, "simulate", str(path), "--stop-time", "0.2", "--quiet",
-                            "--out", str(tmp / "out"))
+                            *plant, "--out", str(tmp / "out"))
     assert problems, "check_package accepted it"
     with pytest.raises(LanekeepError) as exc:
-        ssp.run_ssp(path, "pd", 0.2)
+        ssp.run_ssp(path, "pd", 0.2, plant_parameter_set=plant_set)
     assert SECRET not in str(exc.value)
-    _cli_refuses(capsys, "simulate", str(path), "--stop-time", "0.2", "--quiet",
+    _cli_refuses(capsys, "simulate", str(path), "--stop-time", "0.2", "--quiet", *plant,
                  "--out", str(tmp / "out"))
     assert not (tmp / "out").exists()             # nothing written on a refusal
     if layer == "package":                        # no SSD alone is wrong: nothing more to try
@@ -313,9 +317,9 @@ def _ssp_entry_points(path: Path, layer: str, tmp: Path, capsys):
 
 @pytest.mark.parametrize("kind", sorted(SSP_KINDS))
 def test_hostile_package(world, tmp_path, watch_tmp, capsys, kind):
-    build, layer = SSP_KINDS[kind]
+    build, layer, *plant_set = SSP_KINDS[kind]
     path = build(world, tmp_path / f"{kind}.ssp")
-    _ssp_entry_points(path, layer, tmp_path, capsys)
+    _ssp_entry_points(path, layer, tmp_path, capsys, *plant_set)
     _assert_clean(world)
 
 

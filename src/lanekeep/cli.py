@@ -38,19 +38,15 @@ def _cmd_simulate(args) -> int:
     from pathlib import Path
 
     from lanekeep.errors import Interrupted
-    from lanekeep.study.cases import default_stop_time
-    from lanekeep.study.plots import plot_run
     from lanekeep.system.csv_out import write_csv
     from lanekeep.system.ssp import run_ssp
 
     out = Path(args.out)
     name = args.parameter_set or "default"
-    stop = args.stop_time if args.stop_time is not None else \
-        default_stop_time(args.plant_parameter_set)
-    try:
-        df = run_ssp(Path(args.ssp), args.parameter_set, stop,
+    try:                              # no --stop-time: that of the plant set's SSD
+        df = run_ssp(Path(args.ssp), args.parameter_set, args.stop_time,
                      plant_parameter_set=args.plant_parameter_set, algorithm=args.algorithm,
-                     progress=not args.quiet, flavor=args.flavor)
+                     progress=not args.quiet, flavor=args.flavor, columns=not args.plot)
     except Interrupted as exc:        # Ctrl-C at a communication point: keep what was done
         if exc.partial is not None and len(exc.partial):
             out.mkdir(parents=True, exist_ok=True)
@@ -59,10 +55,13 @@ def _cmd_simulate(args) -> int:
             print(f"wrote {part} ({len(exc.partial)} steps)", file=sys.stderr)
         raise
     out.mkdir(parents=True, exist_ok=True)
-    csv = write_csv(df, out / f"{name}.csv")
-    png = plot_run(df, out / f"{name}.png", title=f"{Path(args.ssp).name}: {name}")
-    print(f"wrote {csv} and {png}: peak |e_y| {df['true_e_y'].abs().max():.3f} m, "
-          f"min h {df['h'].min():.3g}, barrier active {int(df['barrier_active'].sum())} steps")
+    written = [write_csv(df, out / f"{name}.csv")]
+    if args.plot:                     # matplotlib only when asked: the CSV comes first
+        from lanekeep.study.plots import plot_run
+        written.append(plot_run(df, out / f"{name}.png", title=f"{Path(args.ssp).name}: {name}"))
+    print(f"wrote {' and '.join(map(str, written))}: peak |e_y| "
+          f"{abs(df['true_e_y']).max():.3f} m, min h {df['h'].min():.3g}, barrier active "
+          f"{int(df['barrier_active'].sum())} steps")
     return 0
 
 
@@ -196,11 +195,27 @@ def _positive_seconds(text: str) -> float:
     return value
 
 
+class _NamesInHelp(argparse.HelpFormatter):
+    """Fills ``{scenarios}`` and ``{factors}`` in a help text when the help is printed, so
+    that building the parser imports no study module (they import pandas, scipy, Dask)."""
+
+    def _expand_help(self, action) -> str:
+        text = super()._expand_help(action)
+        if "{scenarios}" in text or "{factors}" in text:
+            from lanekeep.study.scenarios import SCENARIOS
+            from lanekeep.study.sweep import FACTORS
+            text = text.replace("{scenarios}", ", ".join(SCENARIOS)).replace(
+                "{factors}", ", ".join(FACTORS))
+        return text
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="lanekeep", description="Safeguard-protected preview "
                                 "lane keeping: reproduction, FMUs, co-simulation.")
     p.add_argument("-v", "--verbose", action="store_true",
                    help="also log the FMUs' information messages")
+    from lanekeep import __version__
+    p.add_argument("--version", action="version", version=f"lanekeep {__version__}")
     sub = p.add_subparsers(dest="command", required=True)
     sp = sub.add_parser("paper", help="reproduce the paper's Figs. 3, 4 and 6 in-process")
     sp.add_argument("--out", default="out/paper", help="output folder (default out/paper)")
@@ -230,25 +245,24 @@ def build_parser() -> argparse.ArgumentParser:
                     help="FMUs to run: the native ones the SSD binds (default) or the "
                     "pythonfmu ones the package carries under resources/python/")
     sp.add_argument("--out", default="out/simulate", help="output folder")
+    sp.add_argument("--plot", action="store_true",
+                    help="also plot the run (<set>.png, after the CSV; needs matplotlib)")
     sp.add_argument("--quiet", action="store_true", help="no progress bar")
     sp.set_defaults(func=_cmd_simulate)
 
-    from lanekeep.study.scenarios import SCENARIOS
-    from lanekeep.study.sweep import FACTORS
-
     sp = sub.add_parser("sweep", help="Monte Carlo sweep of the FMUs on Dask",
+                        formatter_class=_NamesInHelp,
                         description="Rows stream into the --out folder (a Parquet dataset "
                         "with a manifest) as runs finish; --resume OUT runs the missing ones, "
                         "taking the plan options not given from OUT's manifest. Exit "
                         "status 0: done; 130: interrupted (Ctrl-C, SIGTERM, SIGHUP); 75: the "
                         "scheduler went away; 2: refused. The rows received are on disk in "
                         "every case.")
-    sp.add_argument("--scenario", default=None, help=f"one of {', '.join(SCENARIOS)} "
-                    "(default paper)")
+    sp.add_argument("--scenario", default=None, help="one of {scenarios} (default paper)")
     sp.add_argument("--samples", type=int, default=None,
                     help="random draws of the factors; each runs every controller (default 25)")
     sp.add_argument("--factors", default=None,
-                    help=f"comma-separated, or 'all' (default): {', '.join(FACTORS)}")
+                    help="comma-separated, or 'all' (default): {factors}")
     sp.add_argument("--controllers", default=None,
                     help="comma-separated parameter sets, or 'all' (default: preview, "
                     "preview_barrier, pd, pd_barrier)")

@@ -7,9 +7,8 @@ in the manner of python-control's ``ControlArgument``/``ControlDimension``.
 from __future__ import annotations
 
 import math
+import numbers
 from typing import Any
-
-import numpy as np
 
 
 class LanekeepError(Exception):
@@ -114,9 +113,10 @@ def check_range(name: str, value: Any, low: float | None = None, high: float | N
 
 def check_int(name: str, value: Any, low: int, high: int | None = None) -> int:
     """Return ``value`` as int, or raise ParameterError naming the allowed range."""
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
-        if isinstance(value, (float, np.floating)) and float(value).is_integer():
-            value = int(value)
+    # numpy's integer and floating scalars register as numbers.Integral / numbers.Real
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral):
+        if isinstance(value, numbers.Real) and float(value).is_integer():
+            value = int(float(value))
         else:
             raise ParameterError(f"{name} must be an integer, got {value!r}")
     v = int(value)
@@ -126,8 +126,10 @@ def check_int(name: str, value: Any, low: int, high: int | None = None) -> int:
     return v
 
 
-def check_shape(name: str, array: Any, shape: tuple[int, ...]) -> np.ndarray:
+def check_shape(name: str, array: Any, shape: tuple[int, ...]):
     """Return ``array`` as a float ndarray of ``shape``, or raise DimensionError."""
+    import numpy as np
+
     a = np.asarray(array, dtype=float)
     if a.shape != shape:
         raise DimensionError(f"{name} must have shape {shape}, got shape {a.shape}")

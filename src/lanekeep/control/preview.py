@@ -26,7 +26,6 @@ import functools
 from dataclasses import dataclass, field
 
 import numpy as np
-import scipy.linalg
 
 from lanekeep.control.vehicle import VehicleParams, discrete_error_model
 from lanekeep.errors import DesignError, ParameterError, check_int, check_range, check_shape
@@ -86,6 +85,8 @@ def _refine_dare(A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: float, P: np.nd
     When the Stein equation is singular (no stabilising P, e.g. Q = 0) P is returned
     unchanged and the closed-loop test of :func:`design_preview` refuses it.
     """
+    import scipy.linalg  # here: importing lanekeep.control stays light
+
     PA = P @ A
     bPA = B @ PA
     g = R + float(B @ P @ B)
@@ -198,6 +199,8 @@ def design_preview(vehicle: VehicleParams, vx: float, Q=np.diag(DEFAULT_Q), R: f
     with :math:`g = R + B^T P B`. Tests check these against the direct solution
     of the (N+5)-state augmented DARE (:func:`design_preview_augmented`).
     """
+    import scipy.linalg  # here: importing lanekeep.control stays light
+
     Q, R = check_weights(Q, R)
     N = check_int("N", N, 0)
     vx = check_range("vx", vx, 0.0, None, low_open=True)
@@ -277,6 +280,8 @@ def design_preview_augmented(vehicle: VehicleParams, vx: float, Q=np.diag(DEFAUL
         With the sign convention of Eq. (20): :math:`\delta = -K_b x + K_f C_R`.
     Pbar : (N+5, N+5) ndarray
     """
+    import scipy.linalg  # here: importing lanekeep.control stays light
+
     Abar, Bbar, Qbar, R = augmented_system(vehicle, vx, Q, R, N, dt)
     Pbar = scipy.linalg.solve_discrete_are(Abar, Bbar.reshape(-1, 1), Qbar, np.array([[R]]))
     Kbar = (Bbar @ Pbar @ Abar) / (R + float(Bbar @ Pbar @ Bbar))

@@ -16,7 +16,6 @@ from collections import deque
 from typing import TYPE_CHECKING, Any, NamedTuple
 
 import numpy as np
-import scipy.linalg
 
 from lanekeep.control.robust_bounds import RobustBounds
 from lanekeep.control.stages import SafeguardResult, StepContext
@@ -64,6 +63,8 @@ def _prediction_rows(vehicle: VehicleParams, vx: float, dt: float, H: int
     ``X`` (2H, 4 + H): on ``[x_k, c_0..c_{H-1}]``; ``g`` (2H,): on u; ``e`` (2H,): on F.
     Row ``2(j-1)`` is e_y(k+j), row ``2(j-1)+1`` is e_phi(k+j).
     """
+    import scipy.linalg  # here: importing lanekeep.control stays light
+
     Ao, Bo, Do = continuous_error_model(vehicle, vx)
     M = np.zeros((7, 7))
     M[:4, :4], M[:4, 4], M[:4, 5] = Ao, Bo, Do

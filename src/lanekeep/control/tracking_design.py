@@ -83,7 +83,6 @@ from __future__ import annotations
 import functools
 
 import numpy as np
-import scipy.linalg
 
 from lanekeep.control.preview import (
     DEFAULT_DT,
@@ -158,6 +157,8 @@ def design_tracking_augmented(vehicle: VehicleParams, vx: float, Q=np.diag(DEFAU
     with a zero fill; returns ``(Kb, Kt)`` with :math:`u = -K_b\\tilde x + \\sum_j \\tilde K_j
     w_{k+j}`.
     """
+    import scipy.linalg  # here: importing lanekeep.control stays light
+
     Q, R = check_weights(Q, R)
     N = check_int("N", N, 1)
     A, B, _ = discrete_error_model(vehicle, vx, dt)

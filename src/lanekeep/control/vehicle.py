@@ -12,7 +12,6 @@ import functools
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.linalg
 
 from lanekeep.errors import check_range
 
@@ -139,6 +138,8 @@ def discrete_error_model(vehicle: VehicleParams, vx: float, dt: float
     B : (4,) ndarray
     D : (4,) ndarray
     """
+    import scipy.linalg  # here: importing lanekeep.control stays light
+
     dt = check_range("dt", dt, 0.0, None, low_open=True)
     Ao, Bo, Do = continuous_error_model(vehicle, vx)
     M = np.zeros((6, 6))

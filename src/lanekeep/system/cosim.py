@@ -30,9 +30,10 @@ import weakref
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-import pandas as pd
+if TYPE_CHECKING:                 # pandas is imported where a DataFrame is built
+    import pandas as pd
 
 from lanekeep.errors import ArchiveError, CosimError, Interrupted, check_time, one_line
 from lanekeep.fmi._pythonfmu_compat import unescape_log
@@ -533,14 +534,17 @@ class CoSimulation:
     def run(self, stop_time: float, progress: bool = False) -> pd.DataFrame:
         """Run to ``stop_time`` and return the record, one row per step (t_k, k = 0..n)."""
         cols = self._run(stop_time, progress)
+        import pandas as pd
+
         return cols if isinstance(cols, pd.DataFrame) else pd.DataFrame(cols)
 
-    def run_columns(self, stop_time: float) -> dict:
+    def run_columns(self, stop_time: float, progress: bool = False) -> dict:
         """:meth:`run` with the record as ``{name: numpy array}`` ("time" first, "status"
         as int64: the DataFrame's columns), without building a DataFrame (a sweep's worker
-        reduces each run to a row). A refused step raises as :meth:`run` does."""
-        cols = self._run(stop_time, False)
-        if isinstance(cols, pd.DataFrame):
+        reduces each run to a row; the CLI writes it without importing pandas). A refused
+        step raises as :meth:`run` does."""
+        cols = self._run(stop_time, progress)
+        if not isinstance(cols, dict):                      # a DataFrame
             return {c: cols[c].to_numpy() for c in cols.columns}
         return cols
 
@@ -680,6 +684,8 @@ class CoSimulation:
         return out
 
     def _table_frame(self, count: int) -> pd.DataFrame:
+        import pandas as pd
+
         return pd.DataFrame(self._table_columns(count))
 
     def _run_rows(self, n: int, progress: bool) -> pd.DataFrame:
@@ -714,6 +720,8 @@ class CoSimulation:
         return err
 
     def _frame(self, rows: list) -> pd.DataFrame:
+        import pandas as pd
+
         df = pd.DataFrame(rows, columns=["time"] + self.record)
         for col in df.columns:
             if len(df) and df[col].map(type).eq(bool).all():

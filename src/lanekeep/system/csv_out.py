@@ -1,10 +1,13 @@
 """Writing a run's record as CSV: fast, whole or not at all.
 
-A long run's record is large (a 65,000 s run has 1.6 M rows): pandas' ``to_csv`` formats
-it row by row in Python (98 s for that run), pyarrow's CSV writer in C++ (about a tenth of
-that, the same text for every number: each float is written in its shortest round-trip
-form by both, NaN as an empty field, booleans as ``True``/``False``). :func:`write_csv`
-uses pyarrow when it is installed and pandas otherwise.
+A record is a table of numpy columns (a DataFrame, or ``{name: array}`` as
+:meth:`~lanekeep.system.cosim.CoSimulation.run_columns` gives). Its text is pandas'
+``to_csv``'s: each float in its shortest round-trip form (``repr``), NaN as an empty
+field, booleans as ``True``/``False``. Up to :data:`LARGE_ROWS` rows it is formatted
+column-wise with ``repr`` (no import; 3-4 times faster than ``to_csv``); a longer record
+(a 65,000 s run has 1.6 M rows: 98 s with pandas) goes through pyarrow's C++ writer when
+pyarrow is installed (about 9 times faster than pandas), which spells the same numbers
+without a trailing ``.0`` (``20`` for 20.0): the values read back are the same doubles.
 
 The file appears under its name only once complete: the rows go to a temporary file
 beside it (``<name>.tmp``), renamed at the end (an atomic replace on POSIX and Windows).
@@ -16,14 +19,16 @@ truncated one.
 
 from __future__ import annotations
 
+import math
 import os
+from collections.abc import Mapping
 from pathlib import Path
+from typing import Any
 
-import numpy as np
-import pandas as pd
-
-#: rows per chunk: about 0.1 s of pyarrow's writing, so a Ctrl-C is answered at once
+#: rows per chunk: at most about 0.1 s of writing, so a Ctrl-C is answered at once
 CHUNK_ROWS = 65536
+#: records longer than this are written by pyarrow when it is installed
+LARGE_ROWS = 100_000
 
 
 class WriteInterrupted(KeyboardInterrupt):
@@ -34,45 +39,56 @@ class WriteInterrupted(KeyboardInterrupt):
         self.path = path
 
 
-def _arrow_chunk(df: pd.DataFrame):
-    import pyarrow as pa
-
-    cols = {}
-    for name in df.columns:
-        col = df[name].to_numpy()
-        if col.dtype == bool:                          # pandas' spelling, not Arrow's
-            cols[str(name)] = pa.array(np.where(col, "True", "False"))
-        else:
-            cols[str(name)] = pa.array(col, from_pandas=True)   # NaN: an empty field
-    return pa.table(cols)
+def _columns(table) -> dict[str, Any]:
+    """``{name: numpy array}`` of a DataFrame or a mapping of columns."""
+    if isinstance(table, Mapping):
+        return dict(table)
+    return {str(c): table[c].to_numpy() for c in table.columns}
 
 
-def _writer(path: Path):
-    """A function writing one chunk (``header``: the first) to ``path``."""
+def _text(col) -> list[str]:
+    """pandas' text of a column's values."""
+    if col.dtype.kind == "f":
+        return ["" if math.isnan(x) else repr(x) for x in col.tolist()]
+    return list(map(repr, col.tolist()))
+
+
+def _write_repr(cols: dict, start: int, stop: int, fh) -> None:
+    text = [_text(c[start:stop]) for c in cols.values()]
+    fh.write("\n".join(map(",".join, zip(*text))) + "\n")
+
+
+def _arrow_writer():
+    """A chunk writer through pyarrow's CSV writer, or None without pyarrow."""
     try:
+        import pyarrow as pa
         import pyarrow.csv as pacsv
     except ImportError:
-        pacsv = None
-    if pacsv is None:
-        def write(chunk: pd.DataFrame, header: bool, fh) -> None:
-            chunk.to_csv(fh, index=False, header=header)
-        return write, "w"
+        return None
+    import numpy as np
 
-    def write_arrow(chunk: pd.DataFrame, header: bool, fh) -> None:
-        opts = pacsv.WriteOptions(include_header=header, quoting_style="none",
-                                  quoting_header="none")
-        pacsv.write_csv(_arrow_chunk(chunk), fh, write_options=opts)
-    return write_arrow, "wb"
+    opts = pacsv.WriteOptions(include_header=False, quoting_style="none")
+
+    def write(cols: dict, start: int, stop: int, fh) -> None:
+        arrays = {}
+        for name, col in cols.items():
+            part = col[start:stop]
+            arrays[name] = (pa.array(np.where(part, "True", "False")) if part.dtype == bool
+                            else pa.array(part, from_pandas=True))    # NaN: an empty field
+        buf = pa.BufferOutputStream()
+        pacsv.write_csv(pa.table(arrays), buf, write_options=opts)
+        fh.write(buf.getvalue().to_pybytes().decode())
+    return write
 
 
-def write_csv(df: pd.DataFrame, path: str | os.PathLike,
-              chunk_rows: int = CHUNK_ROWS) -> Path:
-    """Write ``df`` (no index) to ``path`` as CSV, completely or not at all.
+def write_csv(table, path: str | os.PathLike, chunk_rows: int = CHUNK_ROWS) -> Path:
+    """Write ``table`` (no index) to ``path`` as CSV, completely or not at all.
 
     Parameters
     ----------
-    df : DataFrame
-        The record; column names must not hold a comma, a quote or a line break.
+    table : DataFrame or mapping of str to 1-D numpy arrays
+        The record (columns of one length); names must not hold a comma, a quote or a
+        line break.
     path : path-like
         The file; its folder must exist. Replaced only once the new file is complete.
     chunk_rows : int
@@ -92,16 +108,19 @@ def write_csv(df: pd.DataFrame, path: str | os.PathLike,
     """
     from lanekeep.system.interrupt import deferred_sigint
 
+    cols = _columns(table)
+    rows = len(next(iter(cols.values()))) if cols else 0
+    write = (_arrow_writer() if rows > LARGE_ROWS else None) or _write_repr
     path = Path(path)
     tmp = path.with_name(path.name + ".tmp")
-    write, mode = _writer(path)
     done = False
     try:
-        with deferred_sigint() as sig, open(tmp, mode) as fh:
-            for start in range(0, max(len(df), 1), chunk_rows):
+        with deferred_sigint() as sig, open(tmp, "w", encoding="utf-8", newline="\n") as fh:
+            fh.write(",".join(cols) + "\n")
+            for start in range(0, rows, chunk_rows):
                 if sig.pending:
                     raise WriteInterrupted(path)
-                write(df.iloc[start:start + chunk_rows], start == 0, fh)
+                write(cols, start, min(start + chunk_rows, rows), fh)
             if sig.pending:
                 raise WriteInterrupted(path)
         os.replace(tmp, path)

@@ -494,24 +494,32 @@ def _number(x) -> float | None:
         return None
 
 
-def check_against_fmus(spec: SystemSpec, folder: Path) -> list[str]:
-    """Problems of ``spec`` against the FMUs' model descriptions (empty when none):
-    connector and parameter names, causalities, types, units, parameter ranges,
-    file-valued parameters."""
+def _fmu_variables(fmu: Path, source: str, seen: dict) -> dict:
+    """The variables of a checked FMU by name, read once per path into ``seen``."""
     from fmpy import read_model_description
 
     from lanekeep.system.archive import check_fmu
 
-    problems = []
-    for name, comp in spec.components.items():
-        fmu = _inside(folder, comp.source)
+    if fmu not in seen:
         check_fmu(fmu)
         try:
             md = read_model_description(str(fmu), validate=False)
         except Exception as exc:       # noqa: BLE001 - FMPy's own errors on a broken FMU
-            raise SSPError(f"{comp.source}: the modelDescription cannot be read "
+            raise SSPError(f"{source}: the modelDescription cannot be read "
                            f"({type(exc).__name__})") from None
-        vars_ = {v.name: v for v in md.modelVariables}
+        seen[fmu] = {v.name: v for v in md.modelVariables}
+    return seen[fmu]
+
+
+def check_against_fmus(spec: SystemSpec, folder: Path, seen: dict | None = None) -> list[str]:
+    """Problems of ``spec`` against the FMUs' model descriptions (empty when none):
+    connector and parameter names, causalities, types, units, parameter ranges,
+    file-valued parameters. ``seen`` (a dict) keeps each FMU's checked description for
+    the next call, so several SSDs binding one FMU read it once."""
+    problems = []
+    seen = {} if seen is None else seen
+    for name, comp in spec.components.items():
+        vars_ = _fmu_variables(_inside(folder, comp.source), comp.source, seen)
         for cname, (kind, typ, unit) in comp.connectors.items():
             v = vars_.get(cname)
             if v is None:
@@ -591,10 +599,11 @@ def check_package(path: Path) -> list[str]:
         with extracted(Path(path), "lanekeep_ssp_") as folder:
             problems: list[str] = []
             specs = read_package(folder, strict=False)
+            seen: dict = {}
             for name, spec in specs.items():
                 problems += spec.problems
                 problems += [p if p.startswith(name) else f"{name}: {p}"
-                             for p in check_against_fmus(spec, folder)]
+                             for p in check_against_fmus(spec, folder, seen)]
             problems += package_problems(specs)
             return list(dict.fromkeys(problems))
     except (ArchiveError, SSPError) as exc:
@@ -625,8 +634,10 @@ def _select(specs: dict[str, SystemSpec], comp: str, name: str | None
 # ------------------------------------------------------------------------ running
 def run_ssp(path: Path, parameter_set: str | None = None, stop_time: float | None = None,
             plant_parameter_set: str | None = None, record: list[str] | None = None,
-            algorithm: str = "gauss-seidel", progress: bool = False, flavor: str = "native"):
-    """Run an SSP with the orchestrator; returns the record as a DataFrame.
+            algorithm: str = "gauss-seidel", progress: bool = False, flavor: str = "native",
+            columns: bool = False):
+    """Run an SSP with the orchestrator; returns the record as a DataFrame (with
+    ``columns``: as ``{name: numpy array}``, :meth:`CoSimulation.run_columns`, no pandas).
 
     The system is ``SystemStructure.ssd``'s; ``parameter_set`` (``plant_parameter_set``)
     picks the controller (plant) values an SSD of the package binds under that name,
@@ -653,18 +664,22 @@ def run_ssp(path: Path, parameter_set: str | None = None, stop_time: float | Non
     with extracted(Path(path), "lanekeep_ssp_") as folder:
         specs = read_package(folder)
         spec = specs[SSD]
-        problems = [p for s in specs.values() for p in check_against_fmus(s, folder)]
-        problems += package_problems(specs)
-        if problems:
-            raise SSPError(f"{Path(path).name} is not valid:\n  " +
-                           "\n  ".join(dict.fromkeys(problems)))
+        problems = package_problems(specs)
         chosen = {}
         stop = spec.stop_time
+        used = {SSD: spec}                # the SSDs this run takes something from
         for comp, name in (("controller", parameter_set), ("plant", plant_parameter_set)):
             ps, origin = _select(specs, comp, name)
             chosen[comp] = ps.values if ps else {}
+            used.update((n, s) for n, s in specs.items() if s is origin)
             if comp == "plant" and origin.stop_time is not None:
                 stop = origin.stop_time
+        # against the FMUs: only what this run uses (check_package checks every SSD)
+        seen: dict = {}
+        problems += [p for s in used.values() for p in check_against_fmus(s, folder, seen)]
+        if problems:
+            raise SSPError(f"{Path(path).name} is not valid:\n  " +
+                           "\n  ".join(dict.fromkeys(problems)))
         stop = stop_time if stop_time is not None else (stop or STOP)
         src = {c: _inside(folder, flavor_source(spec.components[c].source, flavor))
                for c in ("controller", "plant")}      # SSPError if that flavor is not there
@@ -673,4 +688,4 @@ def run_ssp(path: Path, parameter_set: str | None = None, stop_time: float | Non
                           plant_parameters=chosen["plant"], dt=spec.step_size or STEP,
                           record=record, start_time=spec.start_time,
                           connections=spec.connections, algorithm=algorithm) as sim:
-            return sim.run(stop, progress=progress)
+            return sim.run_columns(stop, progress) if columns else sim.run(stop, progress)
