@@ -95,6 +95,7 @@ def test_a_refused_call_stops_both_loops_alike(flavor_fmus, which):
 def test_without_a_compiler_the_python_loop_runs_and_says_why(flavor_fmus, monkeypatch,
                                                               caplog):
     monkeypatch.setattr(native_loop, "_STATE", {})
+    monkeypatch.setattr(native_loop, "prebuilt", lambda: None)     # no build from install
     monkeypatch.setattr(native_loop, "compiler", lambda: None)
     pair = flavor_fmus["native"]
     with caplog.at_level(logging.WARNING, logger="lanekeep.system.native_loop"):
@@ -107,6 +108,21 @@ def test_without_a_compiler_the_python_loop_runs_and_says_why(flavor_fmus, monke
         CoSimulation(pair["controller"], pair["plant"], loop="native")
     with pytest.raises(CosimError, match="loop must be one of"):
         CoSimulation(pair["controller"], pair["plant"], loop="fast")
+
+
+def test_the_loop_built_at_install_is_used_while_its_source_is_the_same(monkeypatch, tmp_path):
+    """setup.py builds the loop at install; a process loads it instead of compiling, and
+    compiles when step_loop.c changed since (an edited checkout)."""
+    lib = native_loop.prebuilt()
+    assert lib is not None, "no _step_loop build beside native_loop.py: `make venv` or " \
+        "`pip install -e .` builds it (setup.py)"
+    monkeypatch.setattr(native_loop, "_STATE", {})
+    monkeypatch.setattr(native_loop, "compiler", lambda: None)      # no compiling needed
+    assert native_loop.library() is not None and native_loop.unavailable_reason() == ""
+    edited = tmp_path / "step_loop.c"
+    edited.write_bytes(native_loop.SOURCE.read_bytes() + b"/* edited */\n")
+    monkeypatch.setattr(native_loop, "SOURCE", edited)
+    assert native_loop.prebuilt() is None
 
 
 # ------------------------------------------------------------------ lk_log

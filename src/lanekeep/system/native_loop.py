@@ -128,6 +128,36 @@ def compiler() -> list[str] | None:
         return None
 
 
+def _declare(lib: ctypes.CDLL) -> ctypes.CDLL:
+    lib.lk_run.argtypes = [ctypes.POINTER(LkLoop), ctypes.c_longlong, ctypes.c_longlong]
+    lib.lk_run.restype = ctypes.c_longlong
+    lib.lk_log_free.argtypes = [ctypes.POINTER(LkLog)]
+    lib.lk_log_free.restype = None
+    return lib
+
+
+def prebuilt() -> ctypes.CDLL | None:
+    """The loop built at install (``setup.py``: ``_step_loop<suffix>`` beside this module),
+    if it was built from the source that is here now; else None."""
+    import hashlib
+    from importlib.machinery import EXTENSION_SUFFIXES
+
+    want = hashlib.sha256(SOURCE.read_bytes()).hexdigest().encode()
+    for suffix in EXTENSION_SUFFIXES:
+        path = Path(__file__).with_name("_step_loop" + suffix)
+        if not path.is_file():
+            continue
+        try:
+            lib = ctypes.CDLL(str(path))
+            lib.lk_source_sha256.restype = ctypes.c_char_p
+            if lib.lk_source_sha256() == want:
+                return _declare(lib)
+        except (OSError, AttributeError):
+            pass
+        log.info("%s was built from another step_loop.c: compiling the loop", path.name)
+    return None
+
+
 def _build() -> ctypes.CDLL:
     cmd = compiler()
     if cmd is None:
@@ -139,12 +169,7 @@ def _build() -> ctypes.CDLL:
                              capture_output=True, text=True, timeout=300)
         if res.returncode != 0:
             raise OSError(f"{' '.join(cmd)} failed: {res.stderr.strip()[:300]}")
-        lib = ctypes.CDLL(out)
-        lib.lk_run.argtypes = [ctypes.POINTER(LkLoop), ctypes.c_longlong, ctypes.c_longlong]
-        lib.lk_run.restype = ctypes.c_longlong
-        lib.lk_log_free.argtypes = [ctypes.POINTER(LkLog)]
-        lib.lk_log_free.restype = None
-        return lib
+        return _declare(ctypes.CDLL(out))
     finally:
         # a loaded library stays mapped without its file; Windows keeps the file locked,
         # and the folder is then left to the system's temporary-file cleanup
@@ -152,12 +177,13 @@ def _build() -> ctypes.CDLL:
 
 
 def library() -> ctypes.CDLL | None:
-    """The compiled loop (built at the first call of this process), or None with the reason
-    logged once: the caller then runs the Python loop."""
+    """The compiled loop: the one built at install (:func:`prebuilt`), else compiled at the
+    first call of this process; or None with the reason logged once: the caller then runs
+    the Python loop."""
     with _LOCK:
         if "lib" not in _STATE:
             try:
-                _STATE["lib"], _STATE["why"] = _build(), ""
+                _STATE["lib"], _STATE["why"] = prebuilt() or _build(), ""
             except (OSError, subprocess.SubprocessError) as exc:
                 _STATE["lib"], _STATE["why"] = None, str(exc)
                 log.warning("the C step loop is not available (%s): co-simulations run the "

@@ -225,3 +225,13 @@ LK_EXPORT void lk_log_free(LkLog *L)
     L->buf = NULL;
     L->len = L->cap = 0;
 }
+
+/* The SHA-256 of this file's text when it was built ("" when built without it): a build
+   made at install is used only while the source is the one it was built from. */
+#ifndef LK_SOURCE_SHA256
+#define LK_SOURCE_SHA256 ""
+#endif
+LK_EXPORT const char *lk_source_sha256(void)
+{
+    return LK_SOURCE_SHA256;
+}
