@@ -21,6 +21,7 @@ from lanekeep.fmi.binary_inspect import (
     fat_slices,
     inspect_binary,
     read_elf,
+    read_macho_thin,
     write_fat_macho,
 )
 from lanekeep.fmi.build import fmi_headers
@@ -88,6 +89,30 @@ def test_fat_file_layout(binaries):
         assert off % (1 << align) == 0 and off + size <= len(data)
         assert data[off:off + 4] == b"\xcf\xfa\xed\xfe"              # MH_MAGIC_64
         assert struct.unpack_from("<i", data, off + 4)[0] == cpu
+
+
+def test_darwin64_slices_declare_their_macos_deployment_target(binaries):
+    """Not zig's default (the newest macOS it knows, 15.0 with zig 0.17): 10.15 for x86_64
+    and 11.0, the first macOS of Apple silicon, for arm64 (issue 20)."""
+    assert {i.arch: i.min_os for i in inspect_binary(binaries["darwin64"])} == \
+        {"x86_64": (10, 15, 0), "arm64": (11, 0, 0)}
+
+
+def test_macho_deployment_target_from_either_load_command():
+    """LC_BUILD_VERSION (0x32: platform, minos, sdk, ntools) and the older
+    LC_VERSION_MIN_MACOSX (0x24: version, sdk); versions as xxxx.yy.zz nibbles."""
+    def thin(*cmds):
+        body = b"".join(cmds)
+        return struct.pack("<IiiIIIII", 0xFEEDFACF, 0x01000007, 3, 6, len(cmds), len(body),
+                           0, 0) + body
+
+    build = struct.pack("<IIIIII", 0x32, 24, 1, (10 << 16) | (15 << 8) | 7, 14 << 16, 0)
+    assert read_macho_thin(thin(build)).min_os == (10, 15, 7)
+    old = struct.pack("<IIII", 0x24, 16, (10 << 16) | (13 << 8), 11 << 16)
+    assert read_macho_thin(thin(old)).min_os == (10, 13, 0)
+    ios = struct.pack("<IIIIII", 0x32, 24, 2, 12 << 16, 14 << 16, 0)    # PLATFORM_IOS
+    assert read_macho_thin(thin(ios)).min_os is None
+    assert read_macho_thin(thin()).min_os is None
 
 
 def test_fat_writer_round_trip():

@@ -9,7 +9,10 @@ Only the structures needed are read, from the formats' public specifications:
   DLL names;
 * **Mach-O 64** (``0xfeedfacf``) and **fat** (``0xcafebabe``, big-endian ``fat_arch`` records):
   the dyld export trie (``LC_DYLD_INFO_ONLY`` or ``LC_DYLD_EXPORTS_TRIE``; without one, the
-  ``LC_SYMTAB`` external symbols defined in a section) and the ``LC_LOAD_DYLIB`` family.
+  ``LC_SYMTAB`` external symbols defined in a section), the ``LC_LOAD_DYLIB`` family, and the
+  deployment target: ``LC_BUILD_VERSION`` (``platform``, ``minos``) or, in older files,
+  ``LC_VERSION_MIN_MACOSX`` (``version``), a version ``X.Y.Z`` packed as ``xxxx.yy.zz``
+  nibbles of a 32-bit word (the oldest macOS that loads the file).
 """
 
 from __future__ import annotations
@@ -54,6 +57,8 @@ class BinaryInfo:
     exports: frozenset[str]
     imports: tuple[str, ...]    # needed libraries, in file order
     versions: tuple[str, ...] = ()   # ELF symbol versions needed (e.g. GLIBC_2.14)
+    #: Mach-O: the oldest macOS that loads it, (major, minor, patch); None if not declared
+    min_os: tuple[int, int, int] | None = None
 
 
 def _cstr(data: bytes, off: int) -> str:
@@ -162,6 +167,9 @@ def read_pe(data: bytes) -> BinaryInfo:
 LC_SYMTAB = 0x2
 LC_DYLD_INFO_ONLY = 0x80000022
 LC_DYLD_EXPORTS_TRIE = 0x80000033
+LC_VERSION_MIN_MACOSX = 0x24
+LC_BUILD_VERSION = 0x32
+PLATFORM_MACOS = 1
 LC_DYLIBS = {0xC: "load", 0x80000018: "weak", 0x8000001F: "reexport", 0x20: "lazy",
              0x80000023: "upward"}
 
@@ -202,11 +210,17 @@ def _export_trie(data: bytes, start: int, size: int) -> set[str]:
     return names
 
 
+def macho_version(word: int) -> tuple[int, int, int]:
+    """``xxxx.yy.zz`` of a Mach-O version word: (major, minor, patch)."""
+    return word >> 16, (word >> 8) & 0xFF, word & 0xFF
+
+
 def read_macho_thin(data: bytes) -> BinaryInfo:
     magic, cputype, _, _, ncmds, _, _, _ = _unpack("<IiiIIIII", data, 0)
     if magic != 0xFEEDFACF:
         raise BinaryFormatError("not a 64-bit little-endian Mach-O file")
     pos, exports, imports, trie = 32, set(), [], None
+    min_os: tuple[int, int, int] | None = None
     for _ in range(ncmds):
         cmd, size = _unpack("<II", data, pos)
         if size < 8:
@@ -228,11 +242,17 @@ def read_macho_thin(data: bytes) -> BinaryInfo:
                 trie = _export_trie(data, export_off, export_size)
         elif cmd == LC_DYLD_EXPORTS_TRIE:
             trie = _export_trie(data, *_unpack("<II", data, pos + 8))
+        elif cmd == LC_BUILD_VERSION:
+            platform, minos = _unpack("<II", data, pos + 8)
+            if platform == PLATFORM_MACOS:      # (iOS, tvOS, ... slices: no macOS minimum)
+                min_os = macho_version(minos)
+        elif cmd == LC_VERSION_MIN_MACOSX and min_os is None:
+            min_os = macho_version(_unpack("<I", data, pos + 8)[0])
         pos += size
     if trie is not None:        # the export trie is what dyld exports; the symbol table
         exports = {n.removeprefix("_") for n in trie}   # may list more
     arch = MACHO_CPU.get(cputype & 0xFFFFFFFF, hex(cputype & 0xFFFFFFFF))
-    return BinaryInfo("Mach-O", arch, frozenset(exports), tuple(imports))
+    return BinaryInfo("Mach-O", arch, frozenset(exports), tuple(imports), min_os=min_os)
 
 
 def fat_slices(data: bytes) -> list[tuple[int, int, int, int, int]]:

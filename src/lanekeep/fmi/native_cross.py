@@ -8,9 +8,17 @@ FMU folder   zig target                 what it needs on the target
 ============ ========================== ==============================================
 linux64      ``x86_64-linux-gnu.2.17``  glibc 2.17 or newer (no libstdc++)
 win64        ``x86_64-windows-gnu``     KERNEL32 and the Universal CRT (Windows 10+)
-darwin64     ``x86_64-macos`` and       libSystem; one universal file written here
-             ``aarch64-macos``          (:func:`lanekeep.fmi.binary_inspect.write_fat_macho`)
+darwin64     ``x86_64-macos.10.15`` and libSystem of macOS 10.15 (x86_64) or 11.0
+             ``aarch64-macos.11.0``     (arm64, the first on Apple silicon); one universal
+                                        file written here
+                                        (:func:`lanekeep.fmi.binary_inspect.write_fat_macho`)
 ============ ========================== ==============================================
+
+A macOS target names its deployment target (the ``.10.15`` of ``x86_64-macos.10.15``):
+without one zig writes its own default, the newest macOS it knows (``LC_BUILD_VERSION minos
+15.0`` with zig 0.17), and the binary then refuses to load on any older system.
+:data:`MACOS_MIN` holds the versions; :func:`lanekeep.fmi.binary_inspect.read_macho_thin`
+reads them back (``BinaryInfo.min_os``).
 
 Each compile is cached by the hash of (zig version, target, flags, sources) in
 ``$LANEKEEP_NATIVE_CACHE`` or ``~/.cache/lanekeep/native``; zig keeps its own cache of the
@@ -34,11 +42,16 @@ from lanekeep.fmi.native_build import CFLAGS, NativeBuildError, c_files
 #: The ziglang version this project pins (requirements.lock).
 ZIGLANG_VERSION = "0.17.1"
 
+#: The oldest macOS each darwin64 slice loads on (its deployment target): 10.15 Catalina
+#: for x86_64, 11.0 Big Sur (the first macOS on Apple silicon) for arm64.
+MACOS_MIN: dict[str, tuple[int, int]] = {"x86_64": (10, 15), "arm64": (11, 0)}
+
 #: FMU platform folder -> (zig targets, file suffix).
 PLATFORMS: dict[str, tuple[tuple[str, ...], str]] = {
     "linux64": (("x86_64-linux-gnu.2.17",), ".so"),
     "win64": (("x86_64-windows-gnu",), ".dll"),
-    "darwin64": (("x86_64-macos", "aarch64-macos"), ".dylib"),
+    "darwin64": (("x86_64-macos.{}.{}".format(*MACOS_MIN["x86_64"]),
+                  "aarch64-macos.{}.{}".format(*MACOS_MIN["arm64"])), ".dylib"),
 }
 
 
