@@ -478,10 +478,13 @@ static int resource_folder(const char *uri, char *out, size_t outsize, char *why
 
 /* ------------------------------------------------------------------ common functions */
 
+FMI2_Export
 const char *fmi2GetTypesPlatform(void) { return fmi2TypesPlatform; }
 
+FMI2_Export
 const char *fmi2GetVersion(void) { return fmi2Version; }
 
+FMI2_Export
 fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean loggingOn, size_t nCategories,
                                const fmi2String categories[])
 {
@@ -525,6 +528,7 @@ fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean loggingOn, size_t nC
     return fmi2OK;
 }
 
+FMI2_Export
 fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2String fmuGUID,
                               fmi2String fmuResourceLocation,
                               const fmi2CallbackFunctions *functions, fmi2Boolean visible,
@@ -575,6 +579,7 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     return inst;
 }
 
+FMI2_Export
 void fmi2FreeInstance(fmi2Component c)
 {
     FwInstance *inst = (FwInstance *)c;
@@ -584,6 +589,7 @@ void fmi2FreeInstance(fmi2Component c)
     free(inst);
 }
 
+FMI2_Export
 fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefined,
                                fmi2Real tolerance, fmi2Real startTime,
                                fmi2Boolean stopTimeDefined, fmi2Real stopTime)
@@ -610,6 +616,7 @@ fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefined,
     return fmi2OK;
 }
 
+FMI2_Export
 fmi2Status fmi2EnterInitializationMode(fmi2Component c)
 {
     FwInstance *inst = enter(c, "fmi2EnterInitializationMode", FW_MODE_INSTANTIATED);
@@ -619,6 +626,7 @@ fmi2Status fmi2EnterInitializationMode(fmi2Component c)
     return fmi2OK;
 }
 
+FMI2_Export
 fmi2Status fmi2ExitInitializationMode(fmi2Component c)
 {
     char why[FW_MSG_MAX] = "";
@@ -650,6 +658,7 @@ fmi2Status fmi2ExitInitializationMode(fmi2Component c)
     return st;
 }
 
+FMI2_Export
 fmi2Status fmi2Terminate(fmi2Component c)
 {
     FwInstance *inst = enter(c, "fmi2Terminate", FW_MODE_STEP_COMPLETE | FW_MODE_STEP_FAILED);
@@ -659,6 +668,7 @@ fmi2Status fmi2Terminate(fmi2Component c)
     return fmi2OK;
 }
 
+FMI2_Export
 fmi2Status fmi2Reset(fmi2Component c)
 {
     FwInstance *inst = enter(c, "fmi2Reset", ALL_MODES);
@@ -668,48 +678,56 @@ fmi2Status fmi2Reset(fmi2Component c)
     return fmi2OK;
 }
 
+FMI2_Export
 fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
                        fmi2Real value[])
 {
     return get_values(c, "fmi2GetReal", FW_REAL, vr, nvr, value);
 }
 
+FMI2_Export
 fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
                           fmi2Integer value[])
 {
     return get_values(c, "fmi2GetInteger", FW_INTEGER, vr, nvr, value);
 }
 
+FMI2_Export
 fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
                           fmi2Boolean value[])
 {
     return get_values(c, "fmi2GetBoolean", FW_BOOLEAN, vr, nvr, value);
 }
 
+FMI2_Export
 fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
                          fmi2String value[])
 {
     return get_values(c, "fmi2GetString", FW_STRING, vr, nvr, (void *)value);
 }
 
+FMI2_Export
 fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
                        const fmi2Real value[])
 {
     return set_values(c, "fmi2SetReal", FW_REAL, vr, nvr, value);
 }
 
+FMI2_Export
 fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
                           const fmi2Integer value[])
 {
     return set_values(c, "fmi2SetInteger", FW_INTEGER, vr, nvr, value);
 }
 
+FMI2_Export
 fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
                           const fmi2Boolean value[])
 {
     return set_values(c, "fmi2SetBoolean", FW_BOOLEAN, vr, nvr, value);
 }
 
+FMI2_Export
 fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
                          const fmi2String value[])
 {
@@ -861,6 +879,7 @@ static void restore_snapshot(FwInstance *inst, const FwSnapshot *s)
     memcpy(&inst->state, &s->state, sizeof inst->state);
 }
 
+FMI2_Export
 fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *FMUstate)
 {
     FwInstance *inst = enter(c, "fmi2GetFMUstate", ALL_MODES);
@@ -889,6 +908,7 @@ fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *FMUstate)
     return fmi2OK;
 }
 
+FMI2_Export
 fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate FMUstate)
 {
     char why[FW_MSG_MAX];
@@ -908,6 +928,7 @@ fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate FMUstate)
     return fmi2OK;
 }
 
+FMI2_Export
 fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *FMUstate)
 {
     FwInstance *inst = enter(c, "fmi2FreeFMUstate", ALL_MODES);
@@ -932,6 +953,7 @@ fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *FMUstate)
     return fmi2OK;
 }
 
+FMI2_Export
 fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate FMUstate, size_t *size)
 {
     FwInstance *inst = enter(c, "fmi2SerializedFMUstateSize", ALL_MODES);
@@ -950,6 +972,7 @@ fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate FMUstate, si
     return fmi2OK;
 }
 
+FMI2_Export
 fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate FMUstate, fmi2Byte serializedState[],
                                  size_t size)
 {
@@ -976,6 +999,7 @@ fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate FMUstate, fmi2Byt
     return fmi2OK;
 }
 
+FMI2_Export
 fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte serializedState[],
                                    size_t size, fmi2FMUstate *FMUstate)
 {
@@ -1015,6 +1039,7 @@ fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte serializedSta
     return fmi2OK;
 }
 
+FMI2_Export
 fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReference vUnknown_ref[],
                                         size_t nUnknown, const fmi2ValueReference vKnown_ref[],
                                         size_t nKnown, const fmi2Real dvKnown[],
@@ -1031,6 +1056,7 @@ fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReferenc
 
 /* ------------------------------------------------------------------ co-simulation */
 
+FMI2_Export
 fmi2Status fmi2SetRealInputDerivatives(fmi2Component c, const fmi2ValueReference vr[],
                                        size_t nvr, const fmi2Integer order[],
                                        const fmi2Real value[])
@@ -1043,6 +1069,7 @@ fmi2Status fmi2SetRealInputDerivatives(fmi2Component c, const fmi2ValueReference
     return fmi2Error;
 }
 
+FMI2_Export
 fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReference vr[],
                                         size_t nvr, const fmi2Integer order[],
                                         fmi2Real value[])
@@ -1116,6 +1143,7 @@ static int check_inputs(FwInstance *inst)
     return bad != 0;
 }
 
+FMI2_Export
 fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
                       fmi2Real communicationStepSize, fmi2Boolean noSetFMUStatePriorToCurrentPoint)
 {
@@ -1213,6 +1241,7 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
     return worst;
 }
 
+FMI2_Export
 fmi2Status fmi2CancelStep(fmi2Component c)
 {
     FwInstance *inst = enter(c, "fmi2CancelStep", ALL_MODES);
@@ -1224,6 +1253,7 @@ fmi2Status fmi2CancelStep(fmi2Component c)
 
 #define STATUS_MODES (FW_MODE_STEP_COMPLETE | FW_MODE_STEP_FAILED | FW_MODE_TERMINATED)
 
+FMI2_Export
 fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind s, fmi2Status *value)
 {
     FwInstance *inst = enter(c, "fmi2GetStatus", STATUS_MODES);
@@ -1238,6 +1268,7 @@ fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind s, fmi2Status *va
     return fmi2Discard;
 }
 
+FMI2_Export
 fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind s, fmi2Real *value)
 {
     FwInstance *inst = enter(c, "fmi2GetRealStatus", STATUS_MODES);
@@ -1256,6 +1287,7 @@ fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind s, fmi2Real *
     return fmi2OK;
 }
 
+FMI2_Export
 fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind s, fmi2Integer *value)
 {
     FwInstance *inst = enter(c, "fmi2GetIntegerStatus", STATUS_MODES);
@@ -1266,6 +1298,7 @@ fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind s, fmi2Int
     return fmi2Discard;
 }
 
+FMI2_Export
 fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind s, fmi2Boolean *value)
 {
     FwInstance *inst = enter(c, "fmi2GetBooleanStatus", STATUS_MODES);
@@ -1284,6 +1317,7 @@ fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind s, fmi2Boo
     return fmi2OK;
 }
 
+FMI2_Export
 fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind s, fmi2String *value)
 {
     FwInstance *inst = enter(c, "fmi2GetStringStatus", STATUS_MODES);

@@ -20,6 +20,32 @@
 #include "fw_vars.h"        /* generated from the Python VarSpec table */
 #include "model_config.h"   /* the model's ModelState (POD, fixed size, no pointers) */
 
+/* Sources that combine (FMI 2.0 section 2.1.1): a tool that compiles several source FMUs
+ * into one binary defines FMI2_FUNCTION_PREFIX=<modelIdentifier>_ for each, and every fmi2
+ * function is then named <modelIdentifier>_fmi2... . The standard fmi2Functions.h builds the
+ * names with fmi2FullName; FMPy's copy (what this project compiles against) ignores the macro,
+ * so it is applied here: fmi2FullName is expanded where a name is used, so redefining it
+ * after the header prefixes every fmi2 function the framework defines (each definition is
+ * FMI2_Export itself: the header's declarations may carry the plain names).
+ *
+ * Every other external name of the framework, of the generated table and of the model's
+ * hooks (model.h) carries the model identifier FW_MODEL_ID of fw_vars.h, always:
+ * fw_log is <modelIdentifier>_fw_log, and so on. Everything else in the framework is static,
+ * so each model's copy of this one framework source is distinct from the others. */
+#ifdef FMI2_FUNCTION_PREFIX
+#undef fmi2FullName
+#define FW_PASTE_PREFIX_(a, b) a##b
+#define FW_PASTE_PREFIX(a, b) FW_PASTE_PREFIX_(a, b)
+#define fmi2FullName(name) FW_PASTE_PREFIX(FMI2_FUNCTION_PREFIX, name)
+#endif
+#define FW_PASTE_NAME_(a, b) a##_##b
+#define FW_PASTE_NAME(a, b) FW_PASTE_NAME_(a, b)
+/* FW_NAME(fw_log) is <modelIdentifier>_fw_log */
+#define FW_NAME(name) FW_PASTE_NAME(FW_MODEL_ID, name)
+#define fw_var_table FW_NAME(fw_var_table)
+#define fw_log FW_NAME(fw_log)
+#define fw_time FW_NAME(fw_time)
+
 #ifndef FW_STRING_MAX
 #define FW_STRING_MAX 255         /* longest String value in bytes (longer is refused) */
 #endif

@@ -21,6 +21,16 @@
 
 #include "fmi2_framework.h"
 
+/* The hooks' external names carry the model identifier (fmi2_framework.h, FW_NAME): two
+ * models' sources link into one binary. */
+#define model_dt FW_NAME(model_dt)
+#define model_reset FW_NAME(model_reset)
+#define model_setup FW_NAME(model_setup)
+#define model_tunables_changed FW_NAME(model_tunables_changed)
+#define model_step FW_NAME(model_step)
+#define model_check_write FW_NAME(model_check_write)
+#define model_check_state FW_NAME(model_check_state)
+
 /* The model's sample time in seconds (from its fixed parameters; finite and > 0). */
 double model_dt(const FwInstance *inst);
 
