@@ -148,12 +148,14 @@ class Instance:
     def set(self, name, value) -> int:
         v, vr = self._var(name), [self.u.vr[name]]
         f = {"Real": self.slave.setReal, "Integer": self.slave.setInteger,
+             "Enumeration": self.slave.setInteger,      # FMI 2.0: an Enumeration is set
              "Boolean": self.slave.setBoolean, "String": self.slave.setString}[v.type]
         return status_of(lambda: f(vr, [value]))
 
     def get(self, name):
         v, vr = self._var(name), [self.u.vr[name]]
         f = {"Real": self.slave.getReal, "Integer": self.slave.getInteger,
+             "Enumeration": self.slave.getInteger,      # and read as an fmi2Integer
              "Boolean": self.slave.getBoolean, "String": self.slave.getString}[v.type]
         out = f(vr)[0]
         return out.decode() if isinstance(out, bytes) else out

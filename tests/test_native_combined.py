@@ -135,7 +135,8 @@ def _closed_loop(pair, folder: Path, library: Path | None) -> tuple[list[bytes],
         for name, value in params[comp].items():
             v = variables[name]
             setter = {"Real": slave.setReal, "Integer": slave.setInteger,
-                      "Boolean": slave.setBoolean, "String": slave.setString}[v.type]
+                      "Enumeration": slave.setInteger, "Boolean": slave.setBoolean,
+                      "String": slave.setString}[v.type]
             setter([v.valueReference], [value.encode() if isinstance(value, str) else value])
         slave.exitInitializationMode()
     links = [n for n, v in cv.items() if v.causality == "input"

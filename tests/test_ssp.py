@@ -52,6 +52,30 @@ def test_misspelt_parameter_is_reported(ssp_package, tmp_path):
         ssp.run_ssp(bad, "pd_barrier", 0.2)
 
 
+def test_parameter_that_is_no_item_of_its_enumeration_is_reported(ssp_package, tmp_path):
+    """road_direction = 0 is inside the declared [-1, 1] but no item of RoadDirection."""
+    def edit(d):
+        head, sep, tail = d.partition(b'name="road_direction">')
+        return head + sep + tail.replace(b'value="1"', b'value="0"', 1)
+
+    bad = _rewrite(ssp_package, tmp_path / "bad_enum.ssp", "resources/paper_road.ssv", edit)
+    problems = ssp.check_package(bad)
+    assert any("'road_direction' = 0, not a value of the FMU's enumeration RoadDirection"
+               in p for p in problems), problems
+
+
+def test_integer_connectors_of_enumerations_check_clean(ssp_package):
+    """The SSDs keep <ssc:Integer/> connectors for the FMUs' Enumeration status: accepted."""
+    with zipfile.ZipFile(ssp_package) as z:
+        ssd = z.read("SystemStructure.ssd").decode()
+        with z.open("resources/LaneKeepingController.fmu") as f, \
+                zipfile.ZipFile(f) as fmu:
+            md = fmu.read("modelDescription.xml").decode()
+    assert '<Enumeration declaredType="Status"' in md
+    assert '<ssd:Connector name="status" kind="output"' in ssd
+    assert ssp.check_package(ssp_package) == []
+
+
 def test_connector_that_matches_nothing_is_reported(ssp_package, tmp_path):
     bad = _rewrite(ssp_package, tmp_path / "bad2.ssp", "SystemStructure.ssd",
                    lambda d: d.replace(b'name="yaw_rate" kind="input"',

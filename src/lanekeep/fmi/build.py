@@ -10,9 +10,12 @@ the archive:
 * ``resources/lanekeep_python.cfg`` records the build interpreter (libpython,
   prefix, site-packages) for native hosts;
 * ``modelDescription.xml`` is written from :mod:`lanekeep.fmi.variables`: unit
-  definitions, units, min/max, descriptions, causality/variability/initial,
+  definitions with display units (deg, deg/s, km/h), Enumeration types of the modes and
+  statuses, units, quantities, min/max, descriptions, causality/variability/initial,
   ModelStructure (outputs without direct feedthrough; InitialUnknowns),
-  DefaultExperiment and LogCategories;
+  DefaultExperiment and LogCategories; author, copyright, license and a
+  ``generationDateAndTime`` that is the commit's date (:func:`generation_date`);
+* ``model.png`` is drawn here (:mod:`lanekeep.fmi.icons`);
 * ``documentation/index.html`` is the folder's ``readme.md`` rendered;
 * the GUID is a hash of the content, and the zip has sorted entries and fixed
   timestamps, so the same sources and build environment give the same bytes.
@@ -20,7 +23,9 @@ the archive:
 
 from __future__ import annotations
 
+import datetime
 import hashlib
+import os
 import shutil
 import site
 import subprocess
@@ -34,8 +39,9 @@ from xml.etree import ElementTree as ET
 
 from lanekeep import __version__
 from lanekeep.errors import BuildError
+from lanekeep.fmi.icons import model_icon
 from lanekeep.fmi.slave import LOG_CATEGORIES
-from lanekeep.fmi.variables import UNITS, VarSpec
+from lanekeep.fmi.variables import DISPLAY_UNITS, UNITS, VarSpec
 
 PACKAGE_DIR = Path(__file__).resolve().parents[1]        # src/lanekeep
 LOADER_SRC = Path(__file__).resolve().parent / "native" / "fmi_loader.c"
@@ -48,8 +54,10 @@ SHIPPED_MODULES = ("__init__.py", "errors.py")
 SHIPPED_LAYERS = ("control", "world", "fmi")
 #: Modules of the fmi layer that only the build machine uses.
 BUILD_ONLY = ("build.py", "reference.py", "native", "native_build.py", "native_cross.py",
-              "binary_inspect.py")
+              "binary_inspect.py", "icons.py")
 ZIP_DATE = (1980, 1, 1, 0, 0, 0)
+AUTHOR = "the lanekeep developers"
+LICENSE = "MIT"
 GUID_NAMESPACE = uuid.UUID("6f1c6d2e-2b55-4b7a-9a55-1a2b3c4d5e6f")
 
 
@@ -97,14 +105,55 @@ def _fmt(v) -> str:
     return str(v)
 
 
+def generation_date(checkout: Path | None = None) -> str:
+    """The ``generationDateAndTime`` of a build, in UTC: ``SOURCE_DATE_EPOCH`` when it is set
+    (the reproducible-builds convention), else the date of the checkout's HEAD commit, else
+    (not a git checkout) the zip entries' fixed date; so two builds of one commit give the
+    same bytes."""
+    epoch = os.environ.get("SOURCE_DATE_EPOCH", "").strip()
+    if epoch:
+        if not epoch.isdigit():
+            raise BuildError(f"SOURCE_DATE_EPOCH={epoch!r} is not a number of seconds")
+        seconds = int(epoch)
+    else:
+        try:
+            res = subprocess.run(["git", "-C", str(checkout or PACKAGE_DIR.parents[1]), "log",
+                                  "-1", "--format=%ct"], capture_output=True, text=True,
+                                 timeout=30)
+            seconds = int(res.stdout.strip())
+        except (OSError, ValueError, subprocess.SubprocessError):
+            return "{:04d}-{:02d}-{:02d}T{:02d}:{:02d}:{:02d}Z".format(*ZIP_DATE)
+    when = datetime.datetime.fromtimestamp(seconds, datetime.timezone.utc)
+    return when.strftime("%Y-%m-%dT%H:%M:%SZ")
+
+
+def _type_definitions(root: ET.Element, variables) -> None:
+    """<TypeDefinitions>: one Enumeration per EnumType the variables use, in their order."""
+    enums = list(dict.fromkeys(v.enum for v in variables if v.enum is not None))
+    if not enums:
+        return
+    types = ET.SubElement(root, "TypeDefinitions")
+    for enum in enums:
+        st = ET.SubElement(types, "SimpleType", {"name": enum.name,
+                                                 "description": enum.description})
+        e = ET.SubElement(st, "Enumeration")
+        for name, value, text in enum.items:
+            ET.SubElement(e, "Item", {"name": name, "value": str(value), "description": text})
+
+
 def model_description(model_name: str, guid: str, description: str, variables, *,
                       continuous_outputs: bool, stop_time: float, step_size: float,
-                      author: str = "lanekeep", license: str = "MIT") -> bytes:
-    """modelDescription.xml of a co-simulation FMU from a VarSpec table."""
+                      author: str = AUTHOR, license: str = LICENSE,
+                      generated: str | None = None) -> bytes:
+    """modelDescription.xml of a co-simulation FMU from a VarSpec table (``generated``:
+    the generationDateAndTime, default :func:`generation_date`)."""
+    generated = generated or generation_date()
     root = ET.Element("fmiModelDescription", {
         "fmiVersion": "2.0", "modelName": model_name, "guid": guid,
-        "description": description, "author": author, "license": license,
+        "description": description, "author": author,
+        "copyright": f"Copyright (c) {generated[:4]} {author}", "license": license,
         "version": __version__, "generationTool": f"lanekeep {__version__} (pythonfmu)",
+        "generationDateAndTime": generated,
         "variableNamingConvention": "structured", "numberOfEventIndicators": "0"})
     ET.SubElement(root, "CoSimulation", {
         "modelIdentifier": model_name, "needsExecutionTool": "true",
@@ -119,6 +168,10 @@ def model_description(model_name: str, guid: str, description: str, variables, *
         u = ET.SubElement(units, "Unit", {"name": name})
         if UNITS[name]:
             ET.SubElement(u, "BaseUnit", {k: str(e) for k, e in UNITS[name].items()})
+        if name in DISPLAY_UNITS:
+            shown, factor = DISPLAY_UNITS[name]
+            ET.SubElement(u, "DisplayUnit", {"name": shown, "factor": _fmt(factor)})
+    _type_definitions(root, variables)
     cats = ET.SubElement(root, "LogCategories")
     for name, text in LOG_CATEGORIES.items():
         ET.SubElement(cats, "Category", {"name": name, "description": text})
@@ -134,9 +187,13 @@ def model_description(model_name: str, guid: str, description: str, variables, *
         if var.initial is not None:
             attrs["initial"] = var.initial
         sv = ET.SubElement(mv, "ScalarVariable", attrs)
-        t = {}
+        t = {"declaredType": var.enum.name} if var.enum is not None else {}
+        if var.quantity:
+            t["quantity"] = var.quantity
         if var.unit:
             t["unit"] = var.unit
+        if var.display_unit:
+            t["displayUnit"] = var.display_unit
         if var.type in ("Real", "Integer"):
             if var.min is not None:
                 t["min"] = _fmt(var.min)
@@ -144,7 +201,7 @@ def model_description(model_name: str, guid: str, description: str, variables, *
                 t["max"] = _fmt(var.max)
         if var.start is not None and var.initial != "calculated":
             t["start"] = _fmt(var.start)
-        ET.SubElement(sv, var.type, t)
+        ET.SubElement(sv, "Enumeration" if var.enum is not None else var.type, t)
         if var.causality == "output":
             outputs.append(i + 1)
             if var.initial in ("approx", "calculated"):
@@ -250,6 +307,7 @@ def build_fmu(slave_dir: Path, out_dir: Path, slave_class, *, stop_time: float =
         readme = slave_dir / "readme.md"
         if readme.is_file():
             entries["documentation/index.html"] = render_readme(readme, name)
+        entries["model.png"] = model_icon(name)
         md = lambda guid: model_description(   # noqa: E731
             name, guid, slave_class.description, slave_class.VARIABLES,
             continuous_outputs=slave_class.continuous_outputs(), stop_time=stop_time,

@@ -281,6 +281,7 @@ def build_native_fmu(model_files, variables, model_identifier: str, out_dir: Pat
         ``ziglang`` package (:mod:`lanekeep.fmi.native_cross`); otherwise linux64 only, with ``cc``.
     """
     from lanekeep.fmi.build import write_zip
+    from lanekeep.fmi.icons import model_icon
 
     model_files = [Path(p) for p in model_files]
     if guid is None:
@@ -306,6 +307,7 @@ def build_native_fmu(model_files, variables, model_identifier: str, out_dir: Pat
                                            "(none needed).\n").encode()
     for name, data in (documentation or {}).items():
         entries[f"documentation/{name}"] = data
+    entries["model.png"] = model_icon(model_identifier)
     entries["modelDescription.xml"] = native_model_description(
         model_identifier, guid, description, variables, c_files(sources),
         continuous_outputs=continuous_outputs, stop_time=stop_time, step_size=step_size)

@@ -94,7 +94,7 @@ class SpecSlave(Fmi2Slave):
 
     VARIABLES: tuple[VarSpec, ...] = ()
     log_categories = LOG_CATEGORIES
-    author = "lanekeep"
+    author = "the lanekeep developers"       # lanekeep.fmi.build.AUTHOR (build-only module)
     license = "MIT"
     version = __version__
 

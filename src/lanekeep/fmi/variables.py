@@ -10,6 +10,7 @@ the native loader (``fmi_loader.c``) reads to turn a refused write into
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass
 from typing import Any
 
@@ -34,6 +35,74 @@ UNITS: dict[str, dict[str, int]] = {
     "N/rad": {"kg": 1, "m": 1, "s": -2, "rad": -1},
 }
 
+#: Unit -> (display unit, factor): a tool shows ``factor * value`` in the display unit
+#: (FMI 2.0 <DisplayUnit>), and every variable in that unit names it as its displayUnit.
+DISPLAY_UNITS: dict[str, tuple[str, float]] = {
+    "rad": ("deg", 180.0 / math.pi),
+    "rad/s": ("deg/s", 180.0 / math.pi),
+    "m/s": ("km/h", 3.6),
+}
+
+#: Unit -> the physical quantity of every Real variable in it (FMI 2.0 ``quantity``); the
+#: units of weights and of more than one kind of quantity (1, 1/m2, 1/s, ...) have none.
+QUANTITIES: dict[str, str] = {
+    "m": "Length",
+    "s": "Time",
+    "m/s": "Velocity",
+    "m/s2": "Acceleration",
+    "rad": "Angle",
+    "rad/s": "AngularVelocity",
+    "1/m": "Curvature",
+    "kg": "Mass",
+    "kg.m2": "MomentOfInertia",
+    "N": "Force",
+    "N/rad": "CorneringStiffness",
+}
+
+
+@dataclass(frozen=True)
+class EnumType:
+    """An FMI 2.0 Enumeration (a <SimpleType> of <TypeDefinitions>) of an Integer variable
+    whose values are modes or statuses: ``items`` are (name, value, description). The FMU
+    still reads and writes it with fmi2GetInteger/fmi2SetInteger (FMI 2.0, 2.2.3)."""
+
+    name: str
+    description: str
+    items: tuple[tuple[str, int, str], ...]
+
+
+#: The enumerations; their item names and values are those of the library's IntEnums
+#: (lanekeep.control.modes, lanekeep.world.plant.PlantModel, lanekeep.world.road.RoadType).
+STATUS = EnumType("Status", "the controller's operating status: the highest that applies", (
+    ("ok", 0, "both marker sides usable"),
+    ("one_side", 1, "one marker side: Eq. (4) with the remembered lane width"),
+    ("lane_lost", 2, "no usable marker: dead reckoning for lost_timeout, then feedforward only"),
+    ("low_speed", 3, "vx below v_min: the last command held"),
+    ("rejected", 4, "an input was rejected (NaN/inf, speed above the gain table)"),
+))
+SAFEGUARD_MODE = EnumType("SafeguardMode", "which safeguard supervises the command", (
+    ("paper", 0, "the paper's closed-form barrier, Eq. (33)-(35)"),
+    ("robust", 1, "the robust safeguard, (R1)-(R6)"),
+))
+PREVIEW_SOURCE = EnumType("PreviewSource", "where the feedforward takes the road curvature "
+                          "from", (
+    ("camera", 0, "the camera's marker polynomial, Eq. (22)"),
+    ("samples", 1, "the previewed curvature samples c_preview, Eq. (20)"),
+))
+PLANT_MODEL = EnumType("PlantModel", "the plant's vehicle model", (
+    ("linear_error", 0, "the paper's linear error dynamics, Eq. (6), exact ZOH"),
+    ("bicycle", 1, "dynamic bicycle in the global frame"),
+))
+ROAD_TYPE = EnumType("RoadType", "the road's geometry", (
+    ("straight_then_arc", 0, "a straight of road_s0, then an arc of road_radius"),
+    ("clothoid", 1, "a straight, a linear-curvature transition of clothoid_length, an arc"),
+    ("table", 2, "curvature over distance from the CSV road_table"),
+))
+ROAD_DIRECTION = EnumType("RoadDirection", "the turn of the arc", (
+    ("right", -1, "right-hand arc"),
+    ("left", 1, "left-hand arc"),
+))
+
 
 @dataclass(frozen=True)
 class VarSpec:
@@ -55,6 +124,18 @@ class VarSpec:
     #: ``"setup.vehicle.m"``, ``"setup.fusion.d_s"`` (None: FMU-only). The start value of a
     #: variable with a field is the dataclass default (:func:`with_defaults`).
     field: str | None = None
+    #: An Integer that is a mode or status: its Enumeration (the modelDescription declares
+    #: the variable as an Enumeration of this type; the FMU's C table keeps it Integer).
+    enum: EnumType | None = None
+
+    @property
+    def quantity(self) -> str | None:
+        return QUANTITIES.get(self.unit or "") if self.type == "Real" else None
+
+    @property
+    def display_unit(self) -> str | None:
+        shown = DISPLAY_UNITS.get(self.unit or "") if self.type == "Real" else None
+        return shown[0] if shown else None
 
     @property
     def causality(self) -> str:
@@ -89,9 +170,10 @@ N_MAX = 100
 
 
 def _F(field: str, name: str, type_: str, kind: str, description: str, unit: str | None = None,
-       min: float | int | None = None, max: float | int | None = None) -> VarSpec:
+       min: float | int | None = None, max: float | int | None = None,
+       enum: EnumType | None = None) -> VarSpec:
     """A variable bound to a library field; its start is the field's default."""
-    return VarSpec(name, type_, kind, None, description, unit, min, max, field)
+    return VarSpec(name, type_, kind, None, description, unit, min, max, field, enum)
 
 
 def library_defaults() -> dict[str, Any]:
@@ -239,7 +321,7 @@ def _robust() -> list[VarSpec]:
            "safeguard while barrier_enabled: 0 the paper's barrier (Eq. 33-35), 1 the robust "
            "safeguard (R1-R6: prediction over robust_horizon, rate-limit aware, every model of "
            "the stiffness x mass box, force +-robust_lateral_force, latency hypotheses)",
-           min=0, max=1),
+           min=0, max=1, enum=SAFEGUARD_MODE),
         _F("setup.robust.latency", "robust_latency", "Real", "parameter",
            "robust mode: bound on camera latency beyond sensor_latency (hypotheses R6)", "s",
            0.0, 1.0),
@@ -294,7 +376,7 @@ CONTROLLER_VARIABLES: tuple[VarSpec, ...] = with_defaults([
             "true: the safety barrier supervises the command (Eq. 35)"),
     _F("tuning.preview_source", "preview_source", "Integer", "tunable",
             "feedforward source: 0 camera polynomial (Eq. 22), 1 curvature samples (Eq. 20)",
-            min=0, max=1),
+            min=0, max=1, enum=PREVIEW_SOURCE),
     _F("tuning.tracking", "tracking", "Boolean", "tunable",
        "false: the paper's design (Eq. 9 penalises delta); true: the tracking design, its cost "
        "measured from the steady arc of the previewed curvature (zero steady error on an arc; "
@@ -351,7 +433,7 @@ CONTROLLER_VARIABLES: tuple[VarSpec, ...] = with_defaults([
             "true while the angle or rate limit changes the command"),
     VarSpec("status", "Integer", "output", None,
             "0 ok, 1 one lane side, 2 lane lost, 3 below v_min, 4 input rejected "
-            "(the highest that applies)", min=0, max=4),
+            "(the highest that applies)", min=0, max=4, enum=STATUS),
     VarSpec("e_y", "Real", "output", None, "estimated lateral error, left of the path positive",
             "m"),
     VarSpec("de_y", "Real", "output", None, "estimated lateral error rate", "m/s"),
@@ -366,7 +448,7 @@ PLANT_VARIABLES: tuple[VarSpec, ...] = with_defaults([
     *_vehicle(),
     VarSpec("model", "Integer", "parameter", 0,
             "0: linear error dynamics of Eq. (6), exact ZOH; 1: dynamic bicycle in the "
-            "global frame", min=0, max=1),
+            "global frame", min=0, max=1, enum=PLANT_MODEL),
     VarSpec("dt", "Real", "parameter", 0.04,
             "plant sample time (camera and preview); a communication step must be a whole "
             "multiple", "s", 0.001, 1.0),
@@ -378,12 +460,13 @@ PLANT_VARIABLES: tuple[VarSpec, ...] = with_defaults([
     VarSpec("speed_scale", "Real", "parameter", 1.0, "factor on every speed (vx0 or table)",
             "1", 0.1, 3.0),
     VarSpec("road_type", "Integer", "parameter", 0,
-            "0 straight then arc, 1 straight, clothoid, arc, 2 curvature table", min=0, max=2),
+            "0 straight then arc, 1 straight, clothoid, arc, 2 curvature table", min=0, max=2,
+            enum=ROAD_TYPE),
     VarSpec("road_s0", "Real", "parameter", 100.0, "length of the initial straight", "m",
             0.0, 1e5),
     VarSpec("road_radius", "Real", "parameter", 200.0, "radius of the arc", "m", 1.0, 1e6),
     VarSpec("road_direction", "Integer", "parameter", 1, "+1 left-hand arc, -1 right-hand arc",
-            min=-1, max=1),
+            min=-1, max=1, enum=ROAD_DIRECTION),
     VarSpec("clothoid_length", "Real", "parameter", 50.0,
             "length of the linear-curvature transition (road_type 1)", "m", 0.1, 1e4),
     VarSpec("road_table", "String", "parameter", "",

@@ -494,6 +494,14 @@ def _number(x) -> float | None:
         return None
 
 
+def _integer_pair(connector: str, variable: str) -> bool:
+    """An Integer connector of an FMU's Enumeration variable (or the other way round): SSP
+    1.0 has an Enumeration connector type only with a name of the SSD's own <Enumerations>,
+    and FMI 2.0 exchanges an Enumeration's values as fmi2Integer, so the SSDs keep Integer
+    connectors for the FMUs' enumerations."""
+    return {connector, variable} == {"Integer", "Enumeration"}
+
+
 def check_against_fmus(spec: SystemSpec, folder: Path) -> list[str]:
     """Problems of ``spec`` against the FMUs' model descriptions (empty when none):
     connector and parameter names, causalities, types, units, parameter ranges,
@@ -517,7 +525,7 @@ def check_against_fmus(spec: SystemSpec, folder: Path) -> list[str]:
             if v is None:
                 problems.append(f"{name}: connector {cname!r} matches no variable of "
                                 f"{Path(comp.source).name}")
-            elif v.causality != kind or v.type != typ:
+            elif v.causality != kind or (v.type != typ and not _integer_pair(typ, v.type)):
                 problems.append(f"{name}: connector {cname!r} is {kind} {typ}, the FMU has "
                                 f"{v.causality} {v.type}")
             elif unit and v.declaredType is None and getattr(v, "unit", None) not in (None, unit):
@@ -535,13 +543,19 @@ def check_against_fmus(spec: SystemSpec, folder: Path) -> list[str]:
                     problems.append(f"{where}, a {v.causality}, not a parameter")
                     continue
                 declared = ps.types.get(pname)
-                if declared is not None and declared != v.type and not (
-                        {declared, v.type} <= {"Integer", "Enumeration"}):
+                if declared is not None and declared != v.type and not _integer_pair(declared,
+                                                                                     v.type):
                     problems.append(f"{where} as a {declared}, the FMU's is a {v.type}"
                                     + (" (an Integer is not read from a Real)"
                                        if v.type == "Integer" and declared == "Real" else ""))
                     continue
-                if v.type in ("Real", "Integer"):
+                if v.type == "Enumeration" and v.declaredType is not None and value not in {
+                        int(i.value) for i in v.declaredType.items}:
+                    problems.append(f"{where} = {value!r}, not a value of the FMU's "
+                                    f"enumeration {v.declaredType.name} ("
+                                    + ", ".join(f"{i.value} {i.name}"
+                                                for i in v.declaredType.items) + ")")
+                elif v.type in ("Real", "Integer", "Enumeration"):
                     lo, hi = _number(v.min), _number(v.max)
                     if (lo is not None and value < lo) or (hi is not None and value > hi):
                         problems.append(f"{where} = {value!r}, outside the FMU's range "
