@@ -16,7 +16,9 @@ the archive:
   DefaultExperiment and LogCategories; author, copyright, license and a
   ``generationDateAndTime`` that is the commit's date (:func:`generation_date`);
 * ``model.png`` is drawn here (:mod:`lanekeep.fmi.icons`);
-* ``documentation/index.html`` is the folder's ``readme.md`` rendered;
+* ``documentation/index.html`` is generated for this flavor
+  (:mod:`lanekeep.fmi.documentation`: the folder's ``readme.md`` and the flavor's files,
+  timing, statuses, enumerations and variables);
 * the GUID is a hash of the content, and the zip has sorted entries and fixed
   timestamps, so the same sources and build environment give the same bytes.
 """
@@ -39,6 +41,7 @@ from xml.etree import ElementTree as ET
 
 from lanekeep import __version__
 from lanekeep.errors import BuildError
+from lanekeep.fmi.documentation import documentation_page
 from lanekeep.fmi.icons import model_icon
 from lanekeep.fmi.slave import LOG_CATEGORIES
 from lanekeep.fmi.variables import DISPLAY_UNITS, UNITS, VarSpec
@@ -54,7 +57,7 @@ SHIPPED_MODULES = ("__init__.py", "errors.py")
 SHIPPED_LAYERS = ("control", "world", "fmi")
 #: Modules of the fmi layer that only the build machine uses.
 BUILD_ONLY = ("build.py", "reference.py", "native", "native_build.py", "native_cross.py",
-              "binary_inspect.py", "icons.py")
+              "binary_inspect.py", "icons.py", "documentation.py")
 ZIP_DATE = (1980, 1, 1, 0, 0, 0)
 AUTHOR = "the lanekeep developers"
 LICENSE = "MIT"
@@ -220,19 +223,6 @@ def model_description(model_name: str, guid: str, description: str, variables, *
         + b"\n"
 
 
-def render_readme(readme: Path, title: str) -> bytes:
-    """documentation/index.html from the FMU folder's readme.md."""
-    import markdown
-
-    body = markdown.markdown(readme.read_text(encoding="utf-8"),
-                             extensions=["tables", "fenced_code"])
-    return (f"<!DOCTYPE html>\n<html><head><meta charset=\"utf-8\"><title>{title}</title>"
-            "<style>body{font-family:sans-serif;max-width:60em;margin:2em auto}"
-            "table{border-collapse:collapse}td,th{border:1px solid #999;padding:2px 6px}"
-            "code,pre{background:#f4f4f4}</style></head><body>\n"
-            f"{body}\n</body></html>\n").encode()
-
-
 def content_guid(entries: dict[str, bytes]) -> str:
     """The GUID of an FMU: a hash of every entry but the loader's configuration, with the
     modelDescription as written with the zero GUID (checked by the orchestrator)."""
@@ -304,10 +294,13 @@ def build_fmu(slave_dir: Path, out_dir: Path, slave_class, *, stop_time: float =
         entries["binaries/linux64/pythonfmu-export.so"] = entries.pop(so)
         entries[so] = compile_loader(tmp / "loader.so").read_bytes()
         entries["resources/lanekeep_python.cfg"] = python_config().encode()
+        entries["model.png"] = model_icon(name)
         readme = slave_dir / "readme.md"
         if readme.is_file():
-            entries["documentation/index.html"] = render_readme(readme, name)
-        entries["model.png"] = model_icon(name)
+            entries["documentation/index.html"] = documentation_page(
+                name, "python", slave_class.description, slave_class.VARIABLES, readme,
+                [*entries, "modelDescription.xml"],
+                continuous_outputs=slave_class.continuous_outputs())
         md = lambda guid: model_description(   # noqa: E731
             name, guid, slave_class.description, slave_class.VARIABLES,
             continuous_outputs=slave_class.continuous_outputs(), stop_time=stop_time,

@@ -262,7 +262,7 @@ def build_native_fmu(model_files, variables, model_identifier: str, out_dir: Pat
                      step_size: float = 0.04, resources: dict[str, bytes] | None = None,
                      documentation: dict[str, bytes] | None = None, cc: str = "cc",
                      cross: bool = False, cache_dir: Path | None = None,
-                     fmu_name: str | None = None) -> Path:
+                     fmu_name: str | None = None, readme: Path | None = None) -> Path:
     """Build ``<out_dir>/<fmu_name or model_identifier>.fmu``.
 
     Parameters
@@ -276,6 +276,9 @@ def build_native_fmu(model_files, variables, model_identifier: str, out_dir: Pat
         A plain C identifier: the binary's name.
     guid : str, optional
         Default: :func:`default_guid` (a hash of the content, so stable).
+    readme : Path, optional
+        The model's ``readme.md``: ``documentation/index.html`` is then generated for the
+        native flavor (:func:`lanekeep.fmi.documentation.documentation_page`).
     cross : bool
         Also build win64 and darwin64 and make linux64 the glibc 2.17 baseline, with the
         ``ziglang`` package (:mod:`lanekeep.fmi.native_cross`); otherwise linux64 only, with ``cc``.
@@ -308,6 +311,12 @@ def build_native_fmu(model_files, variables, model_identifier: str, out_dir: Pat
     for name, data in (documentation or {}).items():
         entries[f"documentation/{name}"] = data
     entries["model.png"] = model_icon(model_identifier)
+    if readme is not None:
+        from lanekeep.fmi.documentation import documentation_page
+
+        entries["documentation/index.html"] = documentation_page(
+            model_identifier, "native", description, variables, readme,
+            [*entries, "modelDescription.xml"], continuous_outputs=continuous_outputs)
     entries["modelDescription.xml"] = native_model_description(
         model_identifier, guid, description, variables, c_files(sources),
         continuous_outputs=continuous_outputs, stop_time=stop_time, step_size=step_size)
@@ -332,15 +341,6 @@ def _model_files(glue_dir: Path, core_dir: Path, prefix: str) -> list[Path]:
     return files + [p for p in core if p.name not in {f.name for f in files}]
 
 
-def _documentation(folder: Path, title: str) -> dict[str, bytes]:
-    readme = folder / "readme.md"
-    if not readme.is_file():
-        return {}
-    from lanekeep.fmi.build import render_readme
-
-    return {"index.html": render_readme(readme, title)}
-
-
 def build_native_controller(out_dir: Path, core_dir: Path | None = None, **kwargs) -> Path:
     """The native LaneKeepingController FMU: the glue ``controller_model.c`` and the core
     ``lk_*.c`` (both in ``fmu_src/LaneKeepingController/native`` unless ``core_dir``)."""
@@ -352,7 +352,7 @@ def build_native_controller(out_dir: Path, core_dir: Path | None = None, **kwarg
     return build_native_fmu(files, ControllerSlave.VARIABLES, "LaneKeepingController", out_dir,
                             description=ControllerSlave.description,
                             continuous_outputs=ControllerSlave.continuous_outputs(),
-                            documentation=_documentation(folder, "LaneKeepingController"),
+                            readme=folder / "readme.md",
                             **kwargs)
 
 
@@ -373,4 +373,4 @@ def build_native_plant(out_dir: Path, core_dir: Path | None = None,
                             description=PlantSlave.description,
                             continuous_outputs=PlantSlave.continuous_outputs(),
                             resources=resources,
-                            documentation=_documentation(folder, "BicyclePlant"), **kwargs)
+                            readme=folder / "readme.md", **kwargs)

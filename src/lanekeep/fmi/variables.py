@@ -254,7 +254,7 @@ def values_of(specs, roots: dict[str, Any]) -> dict[str, Any]:
 def _refused() -> VarSpec:
     return VarSpec("last_set_refused", "Integer", "local", None,
                    "1 if the last fmi2Set*/fmi2DoStep call refused a value (reason logged), "
-                   "else 0; the native loader turns it into fmi2Discard/fmi2Warning",
+                   "else 0",
                    min=0, max=1)
 
 

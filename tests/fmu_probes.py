@@ -1,0 +1,175 @@
+"""One probe per documented behaviour of the FMUs (lanekeep.fmi.documentation.BEHAVIOUR):
+each makes the call the documentation describes on a fresh instance and returns what the FMU
+answered, as the documentation names it ("fmi2OK" ... "fmi2Error", or "NULL" for an
+fmi2Instantiate that returns no instance)."""
+
+from __future__ import annotations
+
+import math
+from ctypes import byref, c_int
+
+from fmpy.fmi2 import fmi2ModelExchange, fmi2Real
+from native_fmu_helpers import Instance, Unpacked, status_of
+
+NAMES = ("fmi2OK", "fmi2Warning", "fmi2Discard", "fmi2Error", "fmi2Fatal")
+
+
+def _fresh(unpacked: Unpacked, init: bool = True, params: dict | None = None) -> Instance:
+    inst = Instance(unpacked)
+    if init:
+        inst.init(params)
+    return inst
+
+
+def _status(call) -> str:
+    return NAMES[status_of(call)]
+
+
+def _wrong_state(u):
+    inst = _fresh(u, init=False)
+    return _status(lambda: inst.slave.fmi2DoStep(inst.c, 0.0, 0.04, 1)), inst
+
+
+def _unknown_vr(u):
+    inst = _fresh(u)
+    return _status(lambda: inst.slave.setReal([10 ** 6], [0.0])), inst
+
+
+def _wrong_type(u):
+    inst = _fresh(u)
+    return _status(lambda: inst.slave.setReal([inst.u.vr["last_set_refused"]], [0.0])), inst
+
+
+def _write_output(u):
+    inst = _fresh(u)
+    out = next(v.name for v in inst.u.md.modelVariables
+               if v.causality == "output" and v.type == "Real")
+    return NAMES[inst.set(out, 0.0)], inst
+
+
+def _out_of_range(u):
+    inst = _fresh(u)
+    return NAMES[inst.set("dt", 5.0)], inst        # both models: dt in [0.001, 1] s
+
+
+def _not_finite(u):
+    inst = _fresh(u, init=False)
+    inst.slave.setupExperiment(startTime=0.0)
+    inst.slave.enterInitializationMode()
+    return NAMES[inst.set("dt", math.nan)], inst
+
+
+def _fixed_after_init(u):
+    inst = _fresh(u)
+    return NAMES[inst.set("m", 1500.0)], inst
+
+
+def _off_grid_step(u):
+    inst = _fresh(u)
+    return NAMES[inst.step(0.0, 0.05)], inst       # dt = 0.04 s
+
+
+def _multiple_step(u):
+    inst = _fresh(u)
+    return NAMES[inst.step(0.0, 0.12)], inst
+
+
+def _non_positive_step(u):
+    inst = _fresh(u)
+    return NAMES[inst.step(0.0, 0.0)], inst
+
+
+def _step_time_mismatch(u):
+    inst = _fresh(u)
+    return NAMES[inst.step(1.0, 0.04)], inst
+
+
+def _input_out_of_range(u):
+    inst = _fresh(u)
+    name = "vx" if "vx" in inst.u.vr and inst.u.md.modelVariables[inst.u.vr["vx"]].causality \
+        == "input" else "delta"
+    inst.set(name, 1e3)                              # above its declared max
+    return NAMES[inst.step(0.0, 0.04)], inst
+
+
+def _no_stabilising_design(u):
+    """Tunables that give no stabilising design (every q_* zero): refused at the next step,
+    which runs on the last valid tuning."""
+    inst = _fresh(u)
+    for name in ("q_ey", "q_dey", "q_ephi", "q_dephi"):
+        inst.set(name, 0.0)
+    return NAMES[inst.step(0.0, 0.04)], inst
+
+
+def _get_status(u):
+    inst = _fresh(u)
+    inst.step(0.0, 0.04)
+    return _status(lambda: inst.slave.fmi2GetStatus(inst.c, 0, byref(c_int()))), inst
+
+
+def _last_successful_time(u):
+    inst = _fresh(u)
+    inst.step(0.0, 0.04)
+    value = fmi2Real()
+    st = _status(lambda: inst.slave.fmi2GetRealStatus(inst.c, 2, byref(value)))
+    assert value.value == 0.04
+    return st, inst
+
+
+def _foreign_guid(u):
+    inst = Instance(u, instantiate=False)
+    c = inst.raw_instantiate(guid=b"{00000000-0000-0000-0000-000000000000}")
+    return ("NULL" if not c else "instance"), inst
+
+
+def _model_exchange(u):
+    inst = Instance(u, instantiate=False)
+    c = inst.raw_instantiate(kind=fmi2ModelExchange)
+    return ("NULL" if not c else "instance"), inst
+
+
+def _bad_combination(u):
+    """A combination refused at fmi2ExitInitializationMode: the controller's speed range
+    v_min > v_max, the plant's road_type 2 without a road_table."""
+    inst = Instance(u)
+    inst.slave.setupExperiment(startTime=0.0)
+    inst.slave.enterInitializationMode()
+    if "v_min" in inst.u.vr:
+        inst.set("v_min", 30.0)
+        inst.set("v_max", 10.0)
+    else:
+        inst.set("road_type", 2)
+    return _status(lambda: inst.slave.exitInitializationMode()), inst
+
+
+PROBES = {
+    "wrong_state": _wrong_state,
+    "unknown_vr": _unknown_vr,
+    "wrong_type": _wrong_type,
+    "write_output": _write_output,
+    "out_of_range": _out_of_range,
+    "not_finite": _not_finite,
+    "fixed_after_init": _fixed_after_init,
+    "off_grid_step": _off_grid_step,
+    "multiple_step": _multiple_step,
+    "non_positive_step": _non_positive_step,
+    "step_time_mismatch": _step_time_mismatch,
+    "input_out_of_range": _input_out_of_range,
+    "no_stabilising_design": _no_stabilising_design,
+    "get_status": _get_status,
+    "last_successful_time": _last_successful_time,
+    "foreign_guid": _foreign_guid,
+    "model_exchange": _model_exchange,
+    "bad_combination": _bad_combination,
+}
+
+
+def probe(unpacked: Unpacked, key: str) -> str:
+    """What the FMU answers to the situation ``key``."""
+    answer, inst = PROBES[key](unpacked)
+    if inst.c:
+        try:
+            inst.free()
+        except Exception:   # noqa: BLE001 - an instance in the error state may refuse
+            pass
+    return answer
