@@ -4,7 +4,7 @@
  *
  *   D=fmu_src/LaneKeepingController/native
  *   cc -O2 -std=c99 -D_POSIX_C_SOURCE=199309L -I$D -Ifmu_src/common bench/native_ctrl_core.c \
- *      $D/lk_*.c fmu_src/common/lk_repr.c -lm \
+ *      $D/lk_*.c -lm \
  *      -o /tmp/lk_bench && nice -n 10 /tmp/lk_bench
  *
  * Prints the median and the minimum over repetitions (the machine is shared).

@@ -1,6 +1,6 @@
 /* C step time of the plant core on the test track (models 0 and 1): the figure of the report.
  * cc -std=c99 -O2 -ffp-contract=off -I plant_models/BicyclePlant/native -I fmu_src/common tests/native/bp_bench.c
- *    plant_models/BicyclePlant/native/bp_*.c fmu_src/common/lk_repr.c -lm -o bp_bench
+ *    plant_models/BicyclePlant/native/bp_*.c -lm -o bp_bench
  * ./bp_bench plant_models/BicyclePlant/scenarios      (process CPU time: robust to a loaded machine) */
 #define _POSIX_C_SOURCE 199309L
 #include <stdio.h>
