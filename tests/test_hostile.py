@@ -249,6 +249,7 @@ def _cli_refuses(capsys, *argv, needle=None):
     assert "Traceback" not in err and SECRET not in err
     if needle:
         assert needle in lines[0], err
+    return lines[0]
 
 
 #: refused only when loaded (dlopen fails): a well-formed ELF header over garbage
@@ -393,7 +394,10 @@ def _parquet_kinds(tmp: Path) -> dict[str, Path]:
                          "peak_lateral_jerk": [1.0]})
     out = {}
     for name, df in (("missing_columns", good.drop(columns=["peak_e_y", "controller"])),
-                     ("zero_rows", good.iloc[:0]), ("unrelated_table", pd.DataFrame({"a": [1]}))):
+                     ("zero_rows", good.iloc[:0]), ("unrelated_table", pd.DataFrame({"a": [1]})),
+                     ("peak_as_strings", good.assign(peak_e_y=["0.1"])),
+                     ("controller_as_floats", good.assign(controller=[1.5])),
+                     ("violated_as_strings", good.assign(bound_violated=["no"]))):
         out[name] = tmp / f"{name}.parquet"
         df.to_parquet(out[name])
     out["not_parquet"] = tmp / "text.parquet"
@@ -403,16 +407,25 @@ def _parquet_kinds(tmp: Path) -> dict[str, Path]:
     return out
 
 
+#: the column each wrongly typed kind must name
+TYPED_KINDS = {"peak_as_strings": "peak_e_y", "controller_as_floats": "controller",
+               "violated_as_strings": "bound_violated"}
+
+
 @pytest.mark.parametrize("kind", ["missing_columns", "zero_rows", "unrelated_table",
-                                  "not_parquet", "a_folder"])
+                                  "not_parquet", "a_folder", *TYPED_KINDS])
 def test_report_refuses_before_writing(tmp_path, watch_tmp, capsys, kind):
     path = _parquet_kinds(tmp_path)[kind]
-    _cli_refuses(capsys, "report", str(path), "--out", str(tmp_path / "r"), needle=path.name)
+    line = _cli_refuses(capsys, "report", str(path), "--out", str(tmp_path / "r"),
+                        needle=path.name)
+    if kind in TYPED_KINDS:
+        assert f"'{TYPED_KINDS[kind]}'" in line or f" {TYPED_KINDS[kind]}" in line, line
     assert not (tmp_path / "r").exists()
 
 
 def test_kinds_are_at_least_forty():
-    kinds = (len(SSP_KINDS) + len(FMU_KINDS) + len(BAD_VALUES) + len(BAD_TIMES) + 5)
+    kinds = (len(SSP_KINDS) + len(FMU_KINDS) + len(BAD_VALUES) + len(BAD_TIMES) + 5
+             + len(TYPED_KINDS))
     assert kinds >= 40, kinds
 
 

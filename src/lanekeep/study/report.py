@@ -40,13 +40,25 @@ def markdown(table: pd.DataFrame) -> str:
     return "\n".join(lines)
 
 
-def plots(df: pd.DataFrame, out: Path) -> list[Path]:
+def _png(fig) -> bytes:
+    """``fig`` as PNG bytes; the figure is closed."""
+    import io
+
+    import matplotlib.pyplot as plt
+
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=100)
+    plt.close(fig)
+    return buf.getvalue()
+
+
+def plots(df: pd.DataFrame) -> dict[str, bytes]:
+    """The report's figures as PNG bytes, by file name (nothing is written here)."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    out.mkdir(parents=True, exist_ok=True)
-    files = []
+    files: dict[str, bytes] = {}
     factors = [f for f in FACTORS if f in df.columns and df[f].nunique() > 1]
     ctrls = [c for c in ORDER if c in set(df["controller"])]
     for what, col, agg in (("violation", "bound_violated", "mean"),
@@ -73,10 +85,7 @@ def plots(df: pd.DataFrame, out: Path) -> list[Path]:
         fig.suptitle(f"{'violation rate' if what == 'violation' else 'peak e_y'} against each "
                      f"factor ({len(df)} runs)")
         fig.tight_layout()
-        path = out / f"{what}_by_factor.png"
-        fig.savefig(path, dpi=100)
-        plt.close(fig)
-        files.append(path)
+        files[f"{what}_by_factor.png"] = _png(fig)
     fig, axes = plt.subplots(1, 2, figsize=(11, 4))
     for ax, col, lab in ((axes[0], "peak_e_y", "peak |e_y| [m]"),
                          (axes[1], "min_h_true", "min h (true errors)")):
@@ -88,22 +97,55 @@ def plots(df: pd.DataFrame, out: Path) -> list[Path]:
     axes[1].axhline(0.0, color="r", ls=":", lw=1)
     fig.suptitle("distributions per controller")
     fig.tight_layout()
-    path = out / "distributions.png"
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
-    files.append(path)
+    files["distributions.png"] = _png(fig)
     return files
 
 
-#: the columns :func:`summary`, :func:`plots` and :func:`report` read
-REQUIRED_COLUMNS = ("controller", "scenario", "sample", "peak_e_y", "rms_e_y", "bound_violated",
-                    "min_h_true", "barrier_time", "peak_steer_rate", "peak_lateral_jerk")
+#: the columns :func:`summary`, :func:`plots` and :func:`report` read, and what each holds
+REQUIRED_COLUMNS = {"controller": "text", "scenario": "text", "sample": "integer",
+                    "peak_e_y": "number", "rms_e_y": "number", "bound_violated": "flag",
+                    "min_h_true": "number", "barrier_time": "number",
+                    "peak_steer_rate": "number", "peak_lateral_jerk": "number"}
+#: columns read when present: the run's identity (the replay command) and the factors
+OPTIONAL_COLUMNS = {"run_id": "integer", "seed": "integer", "compensate_latency": "flag",
+                    **{f: "number" for f in FACTORS}}
+_KIND_WORDS = {"text": "text", "integer": "integers", "number": "numbers",
+               "flag": "true/false flags"}
+
+
+def _holds(col: pd.Series, kind: str) -> bool:
+    """Whether ``col`` holds values of ``kind`` (see :data:`REQUIRED_COLUMNS`)."""
+    from pandas.api import types as t
+
+    if kind == "flag":
+        return bool(t.is_bool_dtype(col))
+    if kind in ("integer", "number"):
+        ok = t.is_integer_dtype(col) if kind == "integer" else t.is_numeric_dtype(col)
+        return bool(ok) and not t.is_bool_dtype(col)
+    return bool(t.is_string_dtype(col)) and bool(col.map(lambda v: isinstance(v, str)).all())
+
+
+def check_columns(df: pd.DataFrame, name: str) -> None:
+    """FileFormatError naming the file ``name`` and the first column that is missing or
+    holds values of the wrong kind (strings where numbers belong, numbers for names)."""
+    from lanekeep.errors import FileFormatError
+
+    missing = [c for c in REQUIRED_COLUMNS if c not in df.columns]
+    if missing:
+        raise FileFormatError(f"{name}: not a sweep's results, columns missing: "
+                              f"{', '.join(missing)}")
+    kinds = {**{c: k for c, k in OPTIONAL_COLUMNS.items() if c in df.columns},
+             **REQUIRED_COLUMNS}
+    for col, kind in kinds.items():
+        if not _holds(df[col], kind):
+            raise FileFormatError(f"{name}: column '{col}' holds {df[col].dtype} values, "
+                                  f"expected {_KIND_WORDS[kind]}")
 
 
 def read_results(results: Path) -> pd.DataFrame:
     """A sweep's rows (a dataset folder of :mod:`lanekeep.study.sweep_store`, or one Parquet
     file), or FileFormatError naming the file and what is wrong (not Parquet, columns
-    missing, no rows): refused before anything is written."""
+    missing or of the wrong kind, no rows): refused before anything is written."""
     from lanekeep.errors import FileFormatError
     from lanekeep.study.sweep_store import read_rows
 
@@ -115,10 +157,7 @@ def read_results(results: Path) -> pd.DataFrame:
     except Exception as exc:     # noqa: BLE001 - pyarrow's ArrowInvalid, OSError, ...
         raise FileFormatError(f"{results.name}: not a readable Parquet file "
                               f"({type(exc).__name__})") from None
-    missing = [c for c in REQUIRED_COLUMNS if c not in df.columns]
-    if missing:
-        raise FileFormatError(f"{results.name}: not a sweep's results, columns missing: "
-                              f"{', '.join(missing)}")
+    check_columns(df, results.name)
     if len(df) == 0:
         raise FileFormatError(f"{results.name}: no rows (an empty sweep)")
     return df
@@ -126,10 +165,11 @@ def read_results(results: Path) -> pd.DataFrame:
 
 def report(results: Path, out: Path) -> Path:
     """Write plots and report.md for the sweep in ``results`` (a dataset folder or one
-    Parquet file)."""
+    Parquet file). Nothing is written before the whole report is computed, so a refused
+    input leaves no file behind."""
     df = read_results(results)
     out = Path(out)
-    files = plots(df, out)
+    files = plots(df)
     table = summary(df)
     scen = ", ".join(sorted(set(df["scenario"])))
     varied = [f for f in FACTORS if f in df.columns]
@@ -138,7 +178,11 @@ def report(results: Path, out: Path) -> Path:
             f"{df['controller'].nunique()} controllers) from `{Path(results).name}`; factors "
             f"varied: {', '.join(varied) or 'none'}. The bound is the ellipse of Eq. (25) with "
             "e_ym = 0.3 m, e_phim = 15 deg, judged on the true errors.", "",
-            markdown(table), "", *[f"![{p.stem}]({p.name})" for p in files], ""]
+            markdown(table), "", *[f"![{Path(n).stem}]({n})" for n in files], ""]
+    # everything is computed: only now is anything written
+    out.mkdir(parents=True, exist_ok=True)
+    for name, data in files.items():
+        (out / name).write_bytes(data)
     path = out / "report.md"
     path.write_text("\n".join(text))
     return path
