@@ -1,107 +1,46 @@
-"""``lanekeep report``: plots and a markdown table from a sweep's Parquet file."""
+"""``lanekeep report``: plots, a markdown table and an HTML report from a sweep's rows."""
 
 from __future__ import annotations
 
 from pathlib import Path
 
-import numpy as np
 import pandas as pd
 
+from lanekeep.study import sweep_stats as S
 from lanekeep.study.sweep import FACTORS
-
-ORDER = ["preview", "preview_barrier", "pd", "pd_barrier"]
 
 
 def summary(df: pd.DataFrame) -> pd.DataFrame:
-    """One row per controller: runs, errors, violations, barrier activity."""
+    """One row per controller: runs, the share that left the lane, the errors of those
+    that kept it, violations, barrier activity (see :mod:`lanekeep.study.sweep_stats`)."""
     g = df.groupby("controller")
+    kept = df[~S.left_lane(df)].groupby("controller")
     out = pd.DataFrame({
         "runs": g.size(),
-        "peak e_y mean [m]": g["peak_e_y"].mean(),
-        "peak e_y p95 [m]": g["peak_e_y"].quantile(0.95),
-        "peak e_y max [m]": g["peak_e_y"].max(),
-        "RMS e_y mean [m]": g["rms_e_y"].mean(),
+        f"{S.LEFT_LANE_TEXT} [%]": 100.0 * S.left_lane(df).groupby(df["controller"]).mean(),
+        "in lane: peak e_y median [m]": kept["peak_e_y"].median(),
+        "in lane: peak e_y p95 [m]": kept["peak_e_y"].quantile(0.95),
+        "in lane: RMS e_y median [m]": kept["rms_e_y"].median(),
+        "in lane: min h (truth)": kept["min_h_true"].min(),
         "bound violated [%]": 100.0 * g["bound_violated"].mean(),
-        "min h (truth)": g["min_h_true"].min(),
         "barrier active mean [s]": g["barrier_time"].mean(),
         "peak steer rate p95 [rad/s]": g["peak_steer_rate"].quantile(0.95),
         "peak lateral jerk p95 [m/s3]": g["peak_lateral_jerk"].quantile(0.95),
     })
-    order = [c for c in ORDER if c in out.index] + [c for c in out.index if c not in ORDER]
-    return out.loc[order]
+    return out.loc[S.controllers(df)]
 
 
 def markdown(table: pd.DataFrame) -> str:
-    cols = ["controller"] + list(table.columns)
+    cols = ["controller"] + [c.replace("|", "\\|") for c in table.columns]
     lines = ["| " + " | ".join(cols) + " |", "| " + " | ".join("---" for _ in cols) + " |"]
     for name, row in table.iterrows():
-        cells = [name] + [f"{v:.0f}" if c == "runs" else f"{v:.3g}" for c, v in row.items()]
+        cells = [str(name)] + [f"{v:.0f}" if c == "runs" else
+                               "-" if pd.isna(v) else f"{v:.3g}" for c, v in row.items()]
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
 
-def _png(fig) -> bytes:
-    """``fig`` as PNG bytes; the figure is closed."""
-    import io
-
-    import matplotlib.pyplot as plt
-
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=100)
-    plt.close(fig)
-    return buf.getvalue()
-
-
-def plots(df: pd.DataFrame) -> dict[str, bytes]:
-    """The report's figures as PNG bytes, by file name (nothing is written here)."""
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    files: dict[str, bytes] = {}
-    factors = [f for f in FACTORS if f in df.columns and df[f].nunique() > 1]
-    ctrls = [c for c in ORDER if c in set(df["controller"])]
-    for what, col, agg in (("violation", "bound_violated", "mean"),
-                           ("peak_e_y", "peak_e_y", "mean")):
-        n = max(len(factors), 1)
-        fig, axes = plt.subplots((n + 3) // 4, min(n, 4), figsize=(4.2 * min(n, 4),
-                                                                    3.4 * ((n + 3) // 4)),
-                                 squeeze=False)
-        for ax, f in zip(axes.flat, factors):
-            bins = np.linspace(df[f].min(), df[f].max(), 7)
-            mid = 0.5 * (bins[1:] + bins[:-1])
-            for c in ctrls:
-                d = df[df["controller"] == c]
-                idx = np.clip(np.digitize(d[f], bins) - 1, 0, len(mid) - 1)
-                vals = d.groupby(idx)[col].agg(agg).reindex(range(len(mid)))
-                ax.plot(mid, vals.to_numpy() * (100 if what == "violation" else 1), "o-",
-                        label=c)
-            ax.set_xlabel(f"{f} [{FACTORS[f].unit}]")
-            ax.set_ylabel("bound violated [%]" if what == "violation" else "mean peak |e_y| [m]")
-            ax.grid(alpha=0.3)
-        for ax in list(axes.flat)[len(factors):]:
-            ax.axis("off")
-        axes.flat[0].legend(fontsize=8)
-        fig.suptitle(f"{'violation rate' if what == 'violation' else 'peak e_y'} against each "
-                     f"factor ({len(df)} runs)")
-        fig.tight_layout()
-        files[f"{what}_by_factor.png"] = _png(fig)
-    fig, axes = plt.subplots(1, 2, figsize=(11, 4))
-    for ax, col, lab in ((axes[0], "peak_e_y", "peak |e_y| [m]"),
-                         (axes[1], "min_h_true", "min h (true errors)")):
-        ax.boxplot([df[df["controller"] == c][col] for c in ctrls], tick_labels=ctrls)
-        ax.set_ylabel(lab)
-        ax.grid(alpha=0.3)
-        ax.tick_params(axis="x", rotation=20)
-    axes[0].axhline(0.3, color="r", ls=":", lw=1)
-    axes[1].axhline(0.0, color="r", ls=":", lw=1)
-    fig.suptitle("distributions per controller")
-    fig.tight_layout()
-    files["distributions.png"] = _png(fig)
-    return files
-
-
-#: the columns :func:`summary`, :func:`plots` and :func:`report` read, and what each holds
+#: the columns :func:`summary`, the figures and :func:`report` read, and what each holds
 REQUIRED_COLUMNS = {"controller": "text", "scenario": "text", "sample": "integer",
                     "peak_e_y": "number", "rms_e_y": "number", "bound_violated": "flag",
                     "min_h_true": "number", "barrier_time": "number",
@@ -169,7 +108,9 @@ def report(results: Path, out: Path) -> Path:
     input leaves no file behind."""
     df = read_results(results)
     out = Path(out)
-    files = plots(df)
+    from lanekeep.study.report_plots import pngs
+
+    files = pngs(df)
     table = summary(df)
     scen = ", ".join(sorted(set(df["scenario"])))
     varied = [f for f in FACTORS if f in df.columns]
