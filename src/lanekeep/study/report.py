@@ -103,27 +103,36 @@ def read_results(results: Path) -> pd.DataFrame:
 
 
 def report(results: Path, out: Path) -> Path:
-    """Write plots and report.md for the sweep in ``results`` (a dataset folder or one
-    Parquet file). Nothing is written before the whole report is computed, so a refused
-    input leaves no file behind."""
-    df = read_results(results)
-    out = Path(out)
+    """Write the figures, report.md and report.html for the sweep in ``results`` (a
+    dataset folder or one Parquet file). Nothing is written before the whole report is
+    computed, so a refused input leaves no file behind."""
+    from lanekeep.study.html_report import sweep_page
     from lanekeep.study.report_plots import pngs
 
+    df = read_results(results)
+    out = Path(out)
     files = pngs(df)
     table = summary(df)
     scen = ", ".join(sorted(set(df["scenario"])))
     varied = [f for f in FACTORS if f in df.columns]
-    text = [f"# Robustness sweep: {scen}", "",
-            f"{len(df)} runs ({df['sample'].nunique()} samples x "
-            f"{df['controller'].nunique()} controllers) from `{Path(results).name}`; factors "
-            f"varied: {', '.join(varied) or 'none'}. The bound is the ellipse of Eq. (25) with "
-            "e_ym = 0.3 m, e_phim = 15 deg, judged on the true errors.", "",
-            markdown(table), "", *[f"![{Path(n).stem}]({n})" for n in files], ""]
+    intro = (f"{len(df)} runs ({df['sample'].nunique()} samples x "
+             f"{df['controller'].nunique()} controllers) from {Path(results).name}; factors "
+             f"varied: {', '.join(varied) or 'none'}. The bound is the ellipse of Eq. (25) "
+             "with e_ym = 0.3 m, e_phim = 15 deg, judged on the true errors. A run whose "
+             f"peak |e_y| exceeds {S.LANE_HALF_WIDTH:g} m (half of a 3.7 m lane) has left "
+             "the lane; the peak errors shown are those of the runs that kept it.")
+    title = f"Robustness sweep: {scen}"
+    text = [f"# {title}", "", intro.replace(f"from {Path(results).name};",
+                                            f"from `{Path(results).name}`;"), "",
+            markdown(table), "", *[f"![{Path(n).stem}]({n})" for n in files], "",
+            "The same, interactive (filter by controller, every run with its factors, the "
+            "worst runs and the command that replays each): [report.html](report.html).", ""]
+    page = sweep_page(df, title, intro, table, str(results))
     # everything is computed: only now is anything written
     out.mkdir(parents=True, exist_ok=True)
     for name, data in files.items():
         (out / name).write_bytes(data)
+    (out / "report.html").write_text(page, encoding="utf-8")
     path = out / "report.md"
     path.write_text("\n".join(text))
     return path

@@ -76,9 +76,8 @@ def _by_factor_figure(stats: pd.DataFrame, ctrls: list[str], runs: int, what: st
                 ax.plot(dc["mid"], dc["p95"], "v--", color=colour(ctrls, c), alpha=0.7,
                         ms=4, gid=f"{c}:p95")
             else:             # shares often coincide (0 %): dodged, so each shows
-                width = (d["mid"].max() - d["mid"].min()) or 1.0
-                dodge = (ctrls.index(c) - (len(ctrls) - 1) / 2) * 0.012 * width
-                ax.plot(dc["mid"] + dodge, dc[what], MARKERS[ctrls.index(c) % len(MARKERS)]
+                dx = S.dodge(ctrls, c, d["mid"].max() - d["mid"].min())
+                ax.plot(dc["mid"] + dx, dc[what], MARKERS[ctrls.index(c) % len(MARKERS)]
                         + "-", color=colour(ctrls, c), label=c, gid=f"{c}:{what}", ms=5)
         if what == "peak":
             ax.axhline(E_YM, color="r", ls=":", lw=1)

@@ -100,6 +100,12 @@ def worst_runs(df: pd.DataFrame, per_controller: int = 5) -> pd.DataFrame:
     return pd.concat(parts) if parts else df.iloc[:0]
 
 
+def dodge(ctrls: list[str], c: str, width: float) -> float:
+    """The x offset of controller ``c``'s markers in a panel ``width`` wide: shares that
+    coincide (0 % for several controllers) are drawn side by side, not on top."""
+    return (ctrls.index(c) - (len(ctrls) - 1) / 2) * 0.012 * (width or 1.0)
+
+
 def needs_log(values) -> bool:
     """Whether positive ``values`` spread over more than a factor of 4 (a log axis then)."""
     v = np.asarray(values, dtype=float)
