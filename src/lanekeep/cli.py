@@ -146,6 +146,16 @@ def _cmd_report(args) -> int:
     return 0
 
 
+def _cmd_replay(args) -> int:
+    from lanekeep.study.replay import replay
+
+    r = replay(args.results, args.run_id, args.fmus, args.out)
+    print(f"wrote {r.csv} and {r.png}: peak |e_y| {r.replayed['peak_e_y']:.6g} m, min h "
+          f"{r.replayed['min_h_true']:.6g} ({'as' if r.same else 'NOT as'} in the sweep's row: "
+          f"{r.row['peak_e_y']:.6g} m, {r.row['min_h_true']:.6g})")
+    return 0
+
+
 def _cmd_design(args) -> int:
     from dataclasses import replace
     from pathlib import Path
@@ -268,6 +278,14 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("results", help="the sweep's dataset folder (or a single Parquet file)")
     sp.add_argument("--out", default="out/report", help="output folder")
     sp.set_defaults(func=_cmd_report)
+
+    sp = sub.add_parser("replay", help="run one run of a sweep again and write its record "
+                        "and plot (report.html lists the command for its worst runs)")
+    sp.add_argument("results", help="the sweep's dataset folder (or a single Parquet file)")
+    sp.add_argument("run_id", type=int, help="the run's run_id")
+    sp.add_argument("--fmus", default="dist", help="folder with the two FMUs (default dist)")
+    sp.add_argument("--out", default="out/replay", help="output folder (default out/replay)")
+    sp.set_defaults(func=_cmd_replay)
 
     sp = sub.add_parser("export", help="write FMUs, SSP, reference CSVs and an import guide")
     sp.add_argument("--out", default="out/export", help="output folder")
