@@ -43,3 +43,43 @@ def test_design_command_writes_the_report(tmp_path, capsys):
 def test_design_command_refuses_a_bad_tuning(capsys):
     assert cli.main(["design", "--R", "-1"]) == 2
     assert "R must lie in" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("vx", [10.0, 40.0])
+def test_gain_margins_are_what_the_note_says(vx):
+    """The gain-increase margin is where a pole leaves the unit circle; below the
+    gain-reduction margin the loop is still stable (the note says so)."""
+    setup, tuning = Setup(), Tuning()
+    p = design_point(setup, tuning, vx)
+    A, B, _ = discrete_error_model(setup.vehicle, vx, setup.dt)
+    Kb = np.array(p.Kb)
+
+    def radius(k):
+        return np.abs(np.linalg.eigvals(A - k * np.outer(B, Kb))).max()
+
+    assert 1.0 < p.gain_increase_margin < 100.0
+    assert radius(p.gain_increase_margin * (1 - 1e-6)) < 1.0 <= radius(
+        p.gain_increase_margin * (1 + 1e-6))
+    assert 0.0 < p.gain_margin < 1e-3 and radius(p.gain_margin / 10) < 1.0
+
+
+def test_design_printout_names_the_margins(capsys):
+    assert cli.main(["design", "--speeds", "20"]) == 0
+    out = capsys.readouterr().out
+    assert "gain-reduction margin | gain-increase margin" in out
+    assert "Gain-reduction margin (python-control's gain margin): the factor below 1" in out
+    assert "| gain margin |" not in out
+
+
+def test_design_figure_labels_both_panels():
+    import matplotlib.pyplot as plt
+
+    from lanekeep.study.design import design_report, figure
+
+    fig = figure(design_report(speeds=[10.0, 20.0]))
+    try:
+        for ax in fig.axes:
+            assert ax.get_xlabel() and ax.get_ylabel(), ax.get_title()
+        assert fig.axes[0].get_xlabel() == "Re z" and fig.axes[0].get_ylabel() == "Im z"
+    finally:
+        plt.close(fig)

@@ -10,8 +10,10 @@ discrete loop of Eq. (8) closed by :math:`\delta = -K_b x`:
   :math:`L(z) = K_b (zI - A)^{-1} B` (``control.stability_margins``): gain margin, phase
   margin and the stability margin :math:`\min_\omega |1 + L(e^{j\omega\Delta\tau})|`. The
   open-loop error model has a double pole at :math:`z = 1` (e_y and e_φ integrate), so the
-  gain margin python-control reports is a *gain-reduction* margin (below 1): the factor by
-  which the loop gain can shrink before the loop goes unstable;
+  gain margin python-control reports is a *gain-reduction* margin (below 1), found at a
+  phase crossover of the lowest frequencies (about 7e-4 rad/s at 10 m/s) and so tiny;
+  the report names it so and adds the *gain-increase* margin, the factor above 1 at
+  which a pole of :math:`A - k B K_b` leaves the unit circle (:func:`gain_increase_margin`);
 * the reference design ``control.dlqr(A, B, Q, R)``: :math:`\|K_{dlqr} - K_b\|_\infty` is
   printed as a check of lanekeep's gain formula (python-control calls the same SciPy DARE
   solver here, so it checks the formula, not the solver; the solver is checked against the
@@ -29,6 +31,16 @@ from lanekeep.control.controller import Setup, Tuning
 from lanekeep.control.preview import design_preview
 from lanekeep.control.vehicle import discrete_error_model
 
+#: what the two gain margin columns mean (printed under the table)
+GAIN_REDUCTION_NOTE = (
+    "Gain margins of the loop broken at the steering input, as factors on K_b. "
+    "Gain-reduction margin (python-control's gain margin): the factor below 1 at the "
+    "phase crossover; e_y and e_phi integrate (a double pole at z = 1), so the crossover "
+    "sits at the lowest frequencies and the factor is tiny: the loop stays stable down to "
+    "that fraction of its gain (and, by the eigenvalues, below it too). Gain-increase "
+    "margin: the factor above 1 at which a pole of A - k B K_b first leaves the unit "
+    "circle (eigenvalues, bisection).")
+
 
 @dataclass(frozen=True)
 class DesignPoint:
@@ -40,10 +52,32 @@ class DesignPoint:
     poles: tuple[complex, ...]
     slowest_pole_abs: float        # the largest |z| of the closed loop (1 = marginal)
     min_damping: float
-    gain_margin: float
+    gain_margin: float              # python-control's: a gain-reduction margin (below 1)
     phase_margin_deg: float
     stability_margin: float
     dlqr_difference: float
+    gain_increase_margin: float = float("inf")   # first k > 1 with a pole outside |z| = 1
+
+
+def gain_increase_margin(A: np.ndarray, B: np.ndarray, Kb: np.ndarray,
+                         k_max: float = 1e4) -> float:
+    """The smallest factor :math:`k > 1` at which :math:`A - k B K_b` has a pole on or
+    outside the unit circle (``inf`` if none up to ``k_max``): scanned on a log grid,
+    then bisected to 1e-9 relative."""
+    def unstable(k: float) -> bool:
+        return bool(np.max(np.abs(np.linalg.eigvals(A - k * B @ Kb))) >= 1.0)
+
+    ks = np.geomspace(1.0, k_max, 400)
+    hit = next((i for i, k in enumerate(ks) if unstable(float(k))), None)
+    if hit is None:
+        return float("inf")
+    if hit == 0:
+        return 1.0
+    lo, hi = float(ks[hit - 1]), float(ks[hit])
+    while hi - lo > 1e-9 * hi:
+        mid = 0.5 * (lo + hi)
+        lo, hi = (lo, mid) if unstable(mid) else (mid, hi)
+    return hi
 
 
 def design_point(setup: Setup, tuning: Tuning, vx: float) -> DesignPoint:
@@ -65,7 +99,8 @@ def design_point(setup: Setup, tuning: Tuning, vx: float) -> DesignPoint:
                        slowest_pole_abs=float(np.max(np.abs(poles))),
                        min_damping=float(np.min(zeta)), gain_margin=float(gm),
                        phase_margin_deg=float(pm), stability_margin=float(sm),
-                       dlqr_difference=float(np.max(np.abs(K_ref.ravel() - g.Kb))))
+                       dlqr_difference=float(np.max(np.abs(K_ref.ravel() - g.Kb))),
+                       gain_increase_margin=gain_increase_margin(A, B, Kb))
 
 
 def design_report(setup: Setup = Setup(), tuning: Tuning = Tuning(),
@@ -81,18 +116,33 @@ def markdown(points: list[DesignPoint], tuning: Tuning) -> str:
     lines = [f"Q = diag{tuple(tuning.q)}, R = {tuning.R:g}, N = {tuning.N}",
              "",
              "| vx [m/s] | K_b (e_y, de_y, e_phi, de_phi) | K_c | max abs pole | min damping | "
-             "gain margin | phase margin [deg] | stability margin | abs(K_dlqr - K_b) |",
-             "| --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+             "gain-reduction margin | gain-increase margin | phase margin [deg] | "
+             "stability margin | abs(K_dlqr - K_b) |",
+             "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
     for p in points:
         kb = ", ".join(f"{k:.4g}" for k in p.Kb)
         lines.append(f"| {p.vx:g} | {kb} | {p.Kc:.4g} | {p.slowest_pole_abs:.4f} | "
-                     f"{p.min_damping:.3f} | {p.gain_margin:.3g} | {p.phase_margin_deg:.1f} | "
+                     f"{p.min_damping:.3f} | {p.gain_margin:.3g} | "
+                     f"{p.gain_increase_margin:.4g} | {p.phase_margin_deg:.1f} | "
                      f"{p.stability_margin:.3f} | {p.dlqr_difference:.1e} |")
-    return "\n".join(lines) + "\n"
+    return "\n".join(lines + ["", GAIN_REDUCTION_NOTE]) + "\n"
 
 
 def plot(points: list[DesignPoint], path: Path) -> Path:
-    """Poles in the z-plane and the margins over speed."""
+    """Poles in the z-plane and the margins over speed, written to ``path``."""
+    import matplotlib.pyplot as plt
+
+    fig = figure(points)
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def figure(points: list[DesignPoint]):
+    """The figure of :func:`plot`: closed-loop poles in the z-plane (unit circle dotted),
+    and the stability margin, least damping and phase margin over speed."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -107,17 +157,18 @@ def plot(points: list[DesignPoint], path: Path) -> Path:
     ax1.set_xlim(0.4, 1.05)
     ax1.set_ylim(-0.3, 0.3)
     ax1.set_title("closed-loop poles, A - B K_b")
+    ax1.set_xlabel("Re z")
+    ax1.set_ylabel("Im z")
+    ax1.grid(alpha=0.3)
     ax1.legend(fontsize=7, ncol=2)
     v = [p.vx for p in points]
     ax2.plot(v, [p.stability_margin for p in points], "o-", label="stability margin")
     ax2.plot(v, [p.min_damping for p in points], "s-", label="min damping")
     ax2.plot(v, [p.phase_margin_deg / 90.0 for p in points], "^-", label="phase margin / 90 deg")
     ax2.set_xlabel("vx [m/s]")
+    ax2.set_ylabel("margin, damping (1)")
+    ax2.set_title("margins and damping over speed")
     ax2.legend()
     ax2.grid(True)
     fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return fig

@@ -16,9 +16,13 @@ LABELS = {"preview": "preview", "pd": "PD (Eq. 24)", "pd_barrier": "PD + barrier
           "preview_barrier": "preview + barrier", "preview_camera": "preview, camera (Eq. 22)"}
 
 
+#: the resolution the figures are written at (a layout must hold at it, not only at 100)
+DPI = 110
+
+
 def _save(fig, path: Path) -> Path:
     path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110, metadata={"Software": None})
+    fig.savefig(path, dpi=DPI, metadata={"Software": None})
     plt.close(fig)
     return path
 
@@ -38,12 +42,18 @@ def plot_fig3(gains: dict[float, np.ndarray], path: Path, decay: dict[float, int
 
 
 def plot_fig4(s: dict, path: Path) -> Path:
+    return _save(fig4_figure(s), path)
+
+
+def fig4_figure(s: dict):
+    """Fig. 4's four panels, (a) to (d): delta*, delta_bar and the supervised command over
+    (e_y, e_phi), and a slice at e_phi = 0.08 rad."""
     ey, ephi = s["e_y"], np.degrees(s["e_phi"])
     lim = 20.0
     fig, axes = plt.subplots(1, 4, figsize=(17, 4.2))
     for ax, key, title in zip(axes[:3], ("delta_star", "delta_bar", "delta"),
-                              ("(d) preview delta*", "(d) barrier bound delta_bar",
-                               "(e) supervised (Eq. 35)")):
+                              ("(a) preview delta*", "(b) barrier bound delta_bar",
+                               "(c) supervised (Eq. 35)")):
         z = np.clip(np.degrees(s[key]), -lim, lim)
         im = ax.pcolormesh(ey, ephi, z, shading="auto", cmap="coolwarm", vmin=-lim, vmax=lim)
         ax.set_xlabel("e_y [m]")
@@ -58,13 +68,13 @@ def plot_fig4(s: dict, path: Path) -> Path:
     ax.set_ylim(-lim, lim)
     ax.set_xlabel("e_y [m]")
     ax.set_ylabel("deg")
-    ax.set_title(f"(f) slice at e_phi = {s['e_phi'][i]:.3f} rad")
+    ax.set_title(f"(d) slice at e_phi = {s['e_phi'][i]:.3f} rad")
     ax.legend(fontsize=8)
     ax.grid(alpha=0.3)
     fig.suptitle("Fig. 4: barrier and preview control, vx = 20 m/s, de_y = 0.3 m/s, "
                  "de_phi = -0.1 rad/s, gamma = 2, e_ym = 0.25 m, e_phim = 15 deg")
     fig.tight_layout()
-    return _save(fig, path)
+    return fig
 
 
 def plot_fig6(runs: dict[str, pd.DataFrame], path: Path, e_ym: float | None = None) -> Path:
@@ -104,7 +114,12 @@ def plot_fig6(runs: dict[str, pd.DataFrame], path: Path, e_ym: float | None = No
 
 def plot_run(df: pd.DataFrame, path: Path, title: str = "", e_ym: float | None = None) -> Path:
     """Fig. 6-style plot of one record: e_y, delta with delta* and delta_bar, e_phi, h."""
-    fig, axes = plt.subplots(5, 1, figsize=(10, 12), sharex=True)
+    return _save(run_figure(df, title, e_ym), path)
+
+
+def run_figure(df: pd.DataFrame, title: str = "", e_ym: float | None = None):
+    """The figure of :func:`plot_run` (constrained layout: every axis label inside)."""
+    fig, axes = plt.subplots(5, 1, figsize=(10, 12), sharex=True, layout="constrained")
     t = df["time"]
     axes[0].plot(t, df["true_e_y"], label="true e_y")
     axes[0].plot(t, df["e_y"], "--", label="estimate")
@@ -130,6 +145,6 @@ def plot_run(df: pd.DataFrame, path: Path, title: str = "", e_ym: float | None =
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8, loc="upper right")
     axes[-1].set_xlabel("time [s]")
+    fig.align_ylabels(axes)
     fig.suptitle(title)
-    fig.tight_layout()
-    return _save(fig, path)
+    return fig
