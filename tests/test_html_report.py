@@ -110,3 +110,19 @@ def test_controller_filter_hides_the_other_rows(page):
     rows = re.findall(r'<tr data-controller="([^"]+)"( style="display: none;")?', dom)
     shown = {c for c, hidden in rows if not hidden}
     assert shown == {"pd"} and {c for c, _ in rows} >= {"preview", "pd_barrier"}
+
+
+@pytest.mark.slow
+def test_paper_writes_a_report_html_that_renders(tmp_path):
+    from lanekeep import cli
+
+    assert cli.main(["paper", "--out", str(tmp_path)]) == 0
+    page = tmp_path / "report.html"
+    text = page.read_text(encoding="utf-8")
+    assert EXTERNAL.search(text) is None
+    assert len(re.findall(r'<img alt="Fig. [346]"[^>]* src="data:image/png;base64,', text)) == 3
+    assert "Fig. 6: PD + barrier, min h" in text                  # summary.md's table
+    dom, log, _ = load(page.as_uri(), "--dump-dom")
+    assert [ln for ln in log.splitlines() if "CONSOLE" in ln or "Uncaught" in ln] == []
+    assert re.search(r'<div id="fig6"[^>]*class="[^"]*js-plotly-plot', dom)
+    assert len(re.findall(r'class="trace scatter', dom)) == 5 * 4   # 5 runs x 4 panels

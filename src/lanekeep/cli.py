@@ -13,7 +13,7 @@ def _cmd_paper(args) -> int:
     from lanekeep.study.paper import reproduce
 
     res = reproduce(args.out, ssp=args.ssp)
-    print(f"wrote {args.out}/fig3.png, fig4.png, fig6.png, fig6.csv, summary.md")
+    print(f"wrote {args.out}/fig3.png, fig4.png, fig6.png, fig6.csv, summary.md, report.html")
     m = res["metrics"]
     print(f"preview peak e_y {m['preview.peak_e_y']:.3f} m, PD {m['pd.peak_e_y']:.3f} m, "
           f"PD + barrier {m['pd_barrier.peak_e_y']:.3f} m")

@@ -35,7 +35,8 @@ body { font-family: system-ui, sans-serif; margin: 1.5em auto; max-width: 1400px
        padding: 0 1em; color: #222; }
 table { border-collapse: collapse; margin: 0.8em 0; font-size: 0.9em; }
 th, td { border: 1px solid #ccc; padding: 0.25em 0.55em; text-align: right; }
-th { background: #f2f2f2; } td.text, th.text { text-align: left; }
+th { background: #f2f2f2; } td.text, th.text, td:first-child, th:first-child {
+  text-align: left; }
 code { font-size: 0.85em; background: #f6f6f6; padding: 0.1em 0.3em; }
 .figure { margin: 1em 0 2em 0; } .note { color: #555; font-size: 0.9em; }
 """

@@ -171,7 +171,8 @@ def summary_table(m: dict, decay: dict[float, int], fig4: dict) -> str:
 
 
 def reproduce(out_dir, ssp=None) -> dict:
-    """Write fig3.png, fig4.png, fig6.png, fig6.csv and summary.md into ``out_dir``.
+    """Write fig3.png, fig4.png, fig6.png, fig6.csv, summary.md and report.html (the same,
+    one self-contained page) into ``out_dir``.
 
     With ``ssp`` (a path to LaneKeeping.ssp) the Fig. 6 runs go through the FMUs.
     """
@@ -205,4 +206,8 @@ def reproduce(out_dir, ssp=None) -> dict:
         "Regenerate with `lanekeep paper --out DIR`.", "",
     ]
     (out / "summary.md").write_text("\n".join(text))
+    from lanekeep.study.html_report import paper_page
+    (out / "report.html").write_text(paper_page("\n".join(text), {
+        "Fig. 3": out / "fig3.png", "Fig. 4": out / "fig4.png", "Fig. 6": out / "fig6.png"},
+        runs, plots.LABELS), encoding="utf-8")
     return {"metrics": m, "decay": decay}
