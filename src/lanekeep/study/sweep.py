@@ -223,7 +223,9 @@ def run_one(spec: RunSpec, controller_fmu: str, plant_fmu: str) -> dict:
 # ---------------------------------------------------------------------- driver
 def local_cluster(workers: int):
     """``(client, cluster)``: worker processes with one thread each, on loopback only,
-    no dashboards."""
+    no worker dashboards; the scheduler's HTTP server (which ``distributed`` starts even
+    without a dashboard address, on 8787 by default, warning when that port is taken)
+    on a free loopback port."""
     from distributed import Client, LocalCluster
 
     from lanekeep.system.syspath import drop_shadows
@@ -232,7 +234,7 @@ def local_cluster(workers: int):
         raise ParameterError(f"workers must be a positive integer, got {workers!r}")
     drop_shadows()                 # the workers are spawned with this process's sys.path
     cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                           host="127.0.0.1", dashboard_address=None,
+                           host="127.0.0.1", dashboard_address="127.0.0.1:0",
                            worker_dashboard_address=None, silence_logs=logging.ERROR)
     return Client(cluster), cluster
 

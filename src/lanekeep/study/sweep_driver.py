@@ -229,6 +229,40 @@ def register(client, bundle, attempts: int = 3, pause: float = 1.0) -> None:
             time.sleep(pause)
 
 
+#: Seconds a sweep waits for its scheduler's first worker before it says so.
+NO_WORKER_NOTICE = 5.0
+
+
+def say(message: str) -> None:
+    """``message`` on stderr, above a progress bar if one is drawn (not through it)."""
+    from tqdm import tqdm
+
+    tqdm.write(message, file=sys.stderr)
+
+
+def wait_for_workers(client, notice_after: float = NO_WORKER_NOTICE,
+                     poll: float = 0.5) -> int:
+    """Return the number of workers once ``client``'s scheduler has one; after
+    ``notice_after`` s without any, say on stderr what the sweep waits for (always, a
+    ``--quiet`` sweep too), and say again when one has come."""
+    t0 = time.monotonic()
+    told = False
+    while True:
+        n = len(client.scheduler_info(n_workers=-1).get("workers", {}))
+        if n:
+            break
+        if not told and time.monotonic() - t0 >= notice_after:
+            addr = getattr(client.scheduler, "address", "?")
+            say(f"lanekeep: sweep: no Dask worker is connected to the scheduler at {addr} "
+                f"(waited {notice_after:g} s); the runs wait for one to join (start one "
+                f"with `dask worker {addr}`; Ctrl-C stops)")
+            told = True
+        time.sleep(poll)
+    if told:
+        say(f"lanekeep: sweep: {n} worker{'s' if n > 1 else ''} connected; the runs start")
+    return n
+
+
 #: Most runs in one Dask task.
 MAX_BATCH = 32
 
@@ -248,7 +282,8 @@ def batch_size(runs: int, threads: int, cap: int = MAX_BATCH) -> int:
 
 def drive(client, tasks: list[dict], bundle, sink: Sink, progress: Progress, *,
           retries: int = 2, window: int | None = None, key_prefix: str = "lanekeep",
-          max_lost: int = 20, batch: int | None = None) -> None:
+          max_lost: int = 20, batch: int | None = None,
+          notice_after: float = NO_WORKER_NOTICE) -> None:
     """Run ``tasks`` on ``client``'s cluster with the FMUs of ``bundle``.
 
     Registers ``bundle`` (a :class:`~lanekeep.study.sweep_worker.FMUBundle`) as a worker
@@ -256,7 +291,8 @@ def drive(client, tasks: list[dict], bundle, sink: Sink, progress: Progress, *,
     cluster when this starts), keeps at most ``window`` tasks in flight (default: 4 per
     worker thread, at least 16, updated every 5 s as workers come and go), and gives every
     row to ``sink`` as it arrives. The sink is flushed and the unfinished tasks cancelled
-    however this returns (an interrupt included).
+    however this returns (an interrupt included). A scheduler without a worker is waited
+    for, and said so after ``notice_after`` s (:func:`wait_for_workers`).
     """
     from distributed import as_completed
 
@@ -265,6 +301,7 @@ def drive(client, tasks: list[dict], bundle, sink: Sink, progress: Progress, *,
     if batch is not None and (not isinstance(batch, int) or batch < 1):
         raise ValueError(f"batch must be a positive integer, got {batch!r}")
     register(client, bundle)
+    wait_for_workers(client, notice_after)
     limit = [window or 16]
     todo = collections.deque(tasks)
     inflight: dict = {}
