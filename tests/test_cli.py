@@ -83,3 +83,32 @@ def test_error_in_a_subprocess_has_no_traceback(tmp_path):
     assert proc.returncode == 2
     assert "Traceback" not in proc.stderr
     assert proc.stderr.startswith("lanekeep: error: ")
+
+
+def test_log_lines_do_not_break_a_progress_bar(monkeypatch, capsys):
+    """An FMU's warning during ``simulate``'s bar was written onto the bar's line."""
+    import logging
+    import re
+
+    from tqdm import tqdm
+
+    def command(args):
+        with tqdm(total=3, desc="co-simulation", file=sys.stderr) as bar:
+            bar.update(1)
+            logging.getLogger("lanekeep.fmu.controller").warning("t = 0.04 s: status 1")
+            bar.update(2)
+        return 0
+
+    monkeypatch.setattr(cli, "_cmd_report", command)
+    root = logging.getLogger()
+    plain = logging.StreamHandler(sys.stderr)        # what basicConfig installs, outside pytest
+    plain.setFormatter(logging.Formatter("%(levelname)s %(name)s: %(message)s"))
+    before = list(root.handlers)
+    root.addHandler(plain)
+    try:
+        assert cli.main(["report", "x.parquet"]) == 0
+    finally:
+        root.handlers = before
+    err = capsys.readouterr().err
+    pieces = [p.strip() for p in re.split(r"[\r\n]", err) if "status 1" in p]
+    assert pieces == ["WARNING lanekeep.fmu.controller: t = 0.04 s: status 1"], repr(err)

@@ -295,11 +295,33 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+class _AboveBars(logging.Handler):
+    """Log lines through ``tqdm.write``: above a progress bar, not on its line."""
+
+    def emit(self, record: logging.LogRecord) -> None:
+        try:
+            from tqdm import tqdm
+            tqdm.write(self.format(record), file=sys.stderr)
+        except Exception:                 # noqa: BLE001 - logging's own convention
+            self.handleError(record)
+
+
+def _log_above_bars() -> None:
+    """The root logger's plain stderr handlers (``basicConfig``'s) write through tqdm."""
+    root = logging.getLogger()
+    for i, h in enumerate(root.handlers):
+        if type(h) is logging.StreamHandler and h.stream is sys.stderr:
+            new = _AboveBars(h.level)
+            new.setFormatter(h.formatter)
+            root.handlers[i] = new
+
+
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING,
                         format="%(levelname)s %(name)s: %(message)s")
 
+    _log_above_bars()
     try:
         return args.func(args)
     except (LanekeepError, OSError, ValueError) as exc:   # ValueError: numpy/pandas on bad data
