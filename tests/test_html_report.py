@@ -1,4 +1,4 @@
-"""report.html: self-contained (nothing fetched when it opens), and checked in headless
+"""``lanekeep report``'s files, and report.html: self-contained (nothing fetched when it opens), and checked in headless
 Chromium (Debian's package): it loads with no console message, every figure renders,
 and the controller filter hides the other controllers' rows.
 
@@ -10,14 +10,11 @@ from __future__ import annotations
 
 import os
 import re
-import shutil
-import subprocess
-import tempfile
-import time
 from pathlib import Path
 
 import pytest
 
+from lanekeep.study.browser_check import chromium_path, console_lines, open_page
 from lanekeep.study.report import report
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -46,6 +43,15 @@ def test_report_html_is_self_contained(page):
     assert len(re.findall(r"lanekeep replay \S+ \d+", text)) == 20
 
 
+def test_report_writes_the_figures_it_names(page):
+    text = (page.parent / "report.md").read_text()
+    for name in ("left_lane_by_factor.png", "peak_e_y_by_factor.png", "violation_by_factor.png",
+                 "distributions.png"):
+        assert f"]({name})" in text and (page.parent / name).stat().st_size > 10_000
+    assert "peak \\|e_y\\| > 1.85 m" in text          # the criterion, escaped in the table
+    assert "(report.html)" in text
+
+
 def test_the_pattern_catches_a_cdn_script():
     assert EXTERNAL.search('<script src="https://cdn.plot.ly/plotly.min.js"></script>')
     assert EXTERNAL.search("<link rel=stylesheet href=//example.org/a.css>")
@@ -54,7 +60,7 @@ def test_the_pattern_catches_a_cdn_script():
 
 def chromium() -> str:
     """Chromium's path; skipped when missing, except under CI, where that fails."""
-    path = shutil.which("chromium") or shutil.which("chromium-browser")
+    path = chromium_path()
     if path is None:
         if os.environ.get("CI") == "true":
             pytest.fail("chromium is missing (CI installs it in .ci/run)")
@@ -63,19 +69,9 @@ def chromium() -> str:
 
 
 def load(url: str, *extra: str) -> tuple[str, str, float]:
-    """Open ``url`` in headless Chromium, offline (every host name unresolvable):
-    ``(dumped DOM, log, seconds)``."""
-    with tempfile.TemporaryDirectory(prefix="lanekeep_chromium_") as profile:
-        t0 = time.monotonic()
-        res = subprocess.run(
-            [chromium(), "--headless", "--no-sandbox", "--disable-gpu", "--disable-quic",
-             "--no-first-run", "--disable-background-networking", "--disable-component-update",
-             "--disable-sync", f"--user-data-dir={profile}", "--enable-logging=stderr",
-             "--v=0", "--host-resolver-rules=MAP * ~NOTFOUND", "--window-size=1400,2000",
-             *extra, url], capture_output=True, text=True, timeout=180)
-        took = time.monotonic() - t0
-    assert res.returncode == 0, res.stderr[-3000:]
-    return res.stdout, res.stderr, took
+    """Open ``url`` in headless Chromium, offline: ``(dumped DOM, log, seconds)``."""
+    chromium()
+    return open_page(url, *extra)
 
 
 def test_chromium_reports_a_console_error(tmp_path):
@@ -83,14 +79,13 @@ def test_chromium_reports_a_console_error(tmp_path):
     bad = tmp_path / "bad.html"
     bad.write_text("<html><body><script>console.error('x'); nope();</script></body></html>")
     _, log, _ = load(bad.as_uri(), "--dump-dom")
-    assert "Uncaught ReferenceError" in log
+    assert any("Uncaught ReferenceError" in ln for ln in console_lines(log))
 
 
 @pytest.mark.slow
 def test_report_html_renders_in_chromium(page, tmp_path):
     dom, log, took = load(page.as_uri(), "--dump-dom")
-    console = [ln for ln in log.splitlines() if "CONSOLE" in ln or "Uncaught" in ln]
-    assert console == [], console
+    assert console_lines(log) == [], console_lines(log)
     for fid in FIGURE_IDS:
         m = re.search(rf'<div id="{fid}"[^>]*class="[^"]*js-plotly-plot', dom)
         assert m, f"figure {fid} did not render"
@@ -106,7 +101,7 @@ def test_report_html_renders_in_chromium(page, tmp_path):
 @pytest.mark.slow
 def test_controller_filter_hides_the_other_rows(page):
     dom, log, _ = load(page.as_uri() + "#controller=pd", "--dump-dom")
-    assert [ln for ln in log.splitlines() if "CONSOLE" in ln] == []
+    assert console_lines(log) == []
     rows = re.findall(r'<tr data-controller="([^"]+)"( style="display: none;")?', dom)
     shown = {c for c, hidden in rows if not hidden}
     assert shown == {"pd"} and {c for c, _ in rows} >= {"preview", "pd_barrier"}
@@ -123,6 +118,6 @@ def test_paper_writes_a_report_html_that_renders(tmp_path):
     assert len(re.findall(r'<img alt="Fig. [346]"[^>]* src="data:image/png;base64,', text)) == 3
     assert "Fig. 6: PD + barrier, min h" in text                  # summary.md's table
     dom, log, _ = load(page.as_uri(), "--dump-dom")
-    assert [ln for ln in log.splitlines() if "CONSOLE" in ln or "Uncaught" in ln] == []
+    assert console_lines(log) == []
     assert re.search(r'<div id="fig6"[^>]*class="[^"]*js-plotly-plot', dom)
     assert len(re.findall(r'class="trace scatter', dom)) == 5 * 4   # 5 runs x 4 panels

@@ -38,27 +38,6 @@ def figures(rows):
         plt.close(f)
 
 
-def _tagged(fig) -> dict[tuple[str, str], list]:
-    """``{(controller, statistic): [(axes, line), ...]}`` of the figure's tagged lines."""
-    out: dict = {}
-    for ax in fig.axes:
-        for line in ax.get_lines():
-            gid = line.get_gid()
-            if gid and ":" in gid:
-                out.setdefault(tuple(gid.split(":", 1)), []).append((ax, line))
-    return out
-
-
-def _hundredth_share(ax, values: np.ndarray) -> float:
-    """The largest relative change of ``values`` that one hundredth of ``ax``'s height
-    stands for."""
-    lo, hi = ax.get_ylim()
-    v = np.abs(values[np.isfinite(values)])
-    if ax.get_yscale() == "log":
-        return float(10 ** (0.01 * abs(np.log10(hi / lo))) - 1.0)
-    return float(0.01 * abs(hi - lo) / v.min())
-
-
 def _expected_by_bin(rows: pd.DataFrame, factor: str, ctrl: str, stat: str) -> np.ndarray:
     edges = np.linspace(rows[factor].min(), rows[factor].max(), 7)
     out = []
@@ -86,7 +65,7 @@ def test_the_campaign_has_a_controller_that_leaves_the_road(rows):
 
 @pytest.mark.parametrize("stat", ["median", "p95"])
 def test_peak_by_factor_is_readable_for_every_controller(rows, figures, stat):
-    tagged = _tagged(figures["peak_e_y_by_factor.png"])
+    tagged = report_plots.tagged_lines(figures["peak_e_y_by_factor.png"])
     factors = [a.get_xlabel().split(" [")[0] for a in figures["peak_e_y_by_factor.png"].axes
                if a.get_xlabel()]
     assert len(factors) == 8
@@ -98,7 +77,7 @@ def test_peak_by_factor_is_readable_for_every_controller(rows, figures, stat):
             np.testing.assert_allclose(y, _expected_by_bin(rows, factor, ctrl, stat),
                                        rtol=1e-12, equal_nan=True)
             assert np.isfinite(y).sum() >= 3, (ctrl, factor)
-            share = _hundredth_share(ax, y)
+            share = report_plots.hundredth_share(ax, y)
             assert share <= 0.10, (ctrl, factor, stat, ax.get_ylim(), share)
 
 
@@ -107,7 +86,7 @@ def test_peak_by_factor_is_readable_for_every_controller(rows, figures, stat):
 def test_shares_by_factor_are_the_rows_shares(rows, figures, name, stat):
     fig = figures[name]
     factors = [a.get_xlabel().split(" [")[0] for a in fig.axes if a.get_xlabel()]
-    tagged = _tagged(fig)
+    tagged = report_plots.tagged_lines(fig)
     for ctrl in ("preview", "preview_barrier", "pd", "pd_barrier"):
         for (ax, line), factor in zip(tagged[(ctrl, stat)], factors):
             np.testing.assert_allclose(line.get_ydata(),
@@ -117,7 +96,7 @@ def test_shares_by_factor_are_the_rows_shares(rows, figures, name, stat):
 
 def test_distributions_are_readable_for_every_controller(rows, figures):
     fig = figures["distributions.png"]
-    tagged = _tagged(fig)
+    tagged = report_plots.tagged_lines(fig)
     bars = {p.get_gid(): p.get_height() for p in fig.axes[0].patches}
     for ctrl in ("preview", "preview_barrier", "pd", "pd_barrier"):
         d = rows[rows["controller"] == ctrl]
@@ -126,15 +105,4 @@ def test_distributions_are_readable_for_every_controller(rows, figures):
         for stat, values in (("peak", kept["peak_e_y"]), ("level", 1.0 - kept["min_h_true"])):
             [(ax, line)] = tagged[(ctrl, stat)]
             assert np.asarray(line.get_ydata())[0] == pytest.approx(values.median())
-            assert _hundredth_share(ax, values.quantile([0.05, 0.5]).to_numpy()) <= 0.10
-
-
-def test_report_writes_the_figures_it_names(tmp_path):
-    from lanekeep.study.report import report
-
-    path = report(CAMPAIGN, tmp_path / "r")
-    text = path.read_text()
-    for name in ("left_lane_by_factor.png", "peak_e_y_by_factor.png", "violation_by_factor.png",
-                 "distributions.png"):
-        assert f"]({name})" in text and (tmp_path / "r" / name).stat().st_size > 10_000
-    assert "peak \\|e_y\\| > 1.85 m" in text           # the criterion, escaped in the table
+            assert report_plots.hundredth_share(ax, values.quantile([0.05, 0.5]).to_numpy()) <= 0.10

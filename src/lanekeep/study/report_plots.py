@@ -146,6 +146,31 @@ def distributions(df: pd.DataFrame, ctrls: list[str]):
     return fig
 
 
+def tagged_lines(fig) -> dict[tuple[str, str], list]:
+    """``{(controller, statistic): [(axes, line), ...]}``: the lines of ``fig`` tagged
+    with a gid ``"<controller>:<statistic>"``, in the order of the axes."""
+    out: dict = {}
+    for ax in fig.axes:
+        for line in ax.get_lines():
+            gid = line.get_gid()
+            if gid and ":" in gid:
+                out.setdefault(tuple(gid.split(":", 1)), []).append((ax, line))
+    return out
+
+
+def hundredth_share(ax, values) -> float:
+    """The largest relative change of ``values`` that one hundredth of ``ax``'s height
+    stands for: the readability of a line on its axis (0.1 or less: a step of 10 % of
+    the line's values moves it a hundredth of the panel; a 0.18 m line on a 0-600 m
+    linear axis has about 30, i.e. 3000 %)."""
+    lo, hi = ax.get_ylim()
+    v = np.abs(np.asarray(values, dtype=float))
+    v = v[np.isfinite(v) & (v > 0)]
+    if ax.get_yscale() == "log":
+        return float(10 ** (0.01 * abs(np.log10(hi / lo))) - 1.0)
+    return float(0.01 * abs(hi - lo) / v.min()) if v.size else float("nan")
+
+
 def figures(df: pd.DataFrame) -> dict:
     """The report's matplotlib figures by file name (open; :func:`png` renders one)."""
     ctrls = S.controllers(df)

@@ -62,17 +62,31 @@ def by_factor(df: pd.DataFrame) -> pd.DataFrame:
     one closed). Columns: factor, bin, mid, controller, runs, left_lane, left_lane_pct,
     violated_pct, in_lane, median, p95.
     """
-    rows = []
+    ctrls = controllers(df)
+    out = left_lane(df).to_numpy()
+    peak = np.where(out, np.nan, df["peak_e_y"].to_numpy(dtype=float))
+    frames = []
     for f in varied_factors(df):
         edges = np.linspace(df[f].min(), df[f].max(), BINS + 1)
-        mid = 0.5 * (edges[1:] + edges[:-1])
         idx = np.clip(np.digitize(df[f].to_numpy(dtype=float), edges) - 1, 0, BINS - 1)
-        for c in controllers(df):
-            for b in range(BINS):
-                d = df[(df["controller"] == c).to_numpy() & (idx == b)]
-                rows.append({"factor": f, "bin": b, "mid": float(mid[b]), "controller": c,
-                             **_stats(d)})
-    return pd.DataFrame(rows)
+        g = pd.DataFrame({"controller": df["controller"].to_numpy(), "bin": idx,
+                          "out": out, "violated": df["bound_violated"].to_numpy(dtype=float),
+                          "peak": peak}).groupby(["controller", "bin"])
+        full = pd.MultiIndex.from_product([ctrls, range(BINS)], names=["controller", "bin"])
+        t = pd.DataFrame({"runs": g.size(), "left_lane": g["out"].sum(),
+                          "violated_pct": 100.0 * g["violated"].mean(),
+                          "in_lane": g["peak"].count(), "median": g["peak"].median(),
+                          "p95": g["peak"].quantile(0.95)}).reindex(full)
+        t[["runs", "left_lane", "in_lane"]] = t[["runs", "left_lane", "in_lane"]].fillna(0)
+        t = t.astype({"runs": int, "left_lane": int, "in_lane": int}).reset_index()
+        t["left_lane_pct"] = np.where(t["runs"] > 0, 100.0 * t["left_lane"]
+                                      / t["runs"].clip(lower=1), np.nan)
+        t.insert(0, "factor", f)
+        t.insert(2, "mid", 0.5 * (edges[1:] + edges[:-1])[t["bin"].to_numpy()])
+        frames.append(t)
+    cols = ["factor", "bin", "mid", "controller", "runs", "left_lane", "left_lane_pct",
+            "violated_pct", "in_lane", "median", "p95"]
+    return pd.concat(frames, ignore_index=True)[cols] if frames else pd.DataFrame(columns=cols)
 
 
 def by_controller(df: pd.DataFrame) -> pd.DataFrame:
