@@ -133,7 +133,9 @@ def by_factor_figure(stats: pd.DataFrame, ctrls: list[str], what: str):
             dx = 0.0 if what == "peak" else S.dodge(ctrls, ctrl, d["mid"].max() - d["mid"].min())
             for stat in stat_names:
                 fig.add_trace(go.Scatter(
-                    x=dc["mid"] + dx, y=dc[stat], mode="lines+markers", name=ctrl,
+                    x=dc["mid"] + dx, y=dc[stat], mode="lines+markers",
+                    name=S.peak_label(ctrl, int(dc["in_lane"].sum())) if what == "peak"
+                    else ctrl,
                     marker={"symbol": SYMBOLS[i % len(SYMBOLS)], "size": 7},
                     legendgroup=ctrl, showlegend=k == 0 and stat == stat_names[0],
                     line={"color": COLOURS[i % len(COLOURS)],

@@ -71,8 +71,8 @@ def _by_factor_figure(stats: pd.DataFrame, ctrls: list[str], runs: int, what: st
         for c in ctrls:
             dc = d[d["controller"] == c]
             if what == "peak":
-                ax.plot(dc["mid"], dc["median"], "o-", color=colour(ctrls, c), label=c,
-                        gid=f"{c}:median")
+                ax.plot(dc["mid"], dc["median"], "o-", color=colour(ctrls, c),
+                        label=S.peak_label(c, int(dc["in_lane"].sum())), gid=f"{c}:median")
                 ax.plot(dc["mid"], dc["p95"], "v--", color=colour(ctrls, c), alpha=0.7,
                         ms=4, gid=f"{c}:p95")
             else:             # shares often coincide (0 %): dodged, so each shows

@@ -120,6 +120,12 @@ def dodge(ctrls: list[str], c: str, width: float) -> float:
     return (ctrls.index(c) - (len(ctrls) - 1) / 2) * 0.012 * (width or 1.0)
 
 
+def peak_label(controller: str, in_lane: int) -> str:
+    """A peak figure's legend entry: the controller, marked when none of its runs kept
+    the lane (it has no line there; the share figure shows it)."""
+    return controller if in_lane else f"{controller} (no run kept the lane)"
+
+
 def needs_log(values) -> bool:
     """Whether positive ``values`` spread over more than a factor of 4 (a log axis then)."""
     v = np.asarray(values, dtype=float)
