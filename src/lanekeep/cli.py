@@ -142,7 +142,7 @@ def _cmd_report(args) -> int:
     from lanekeep.study.report import report
 
     path = report(args.results, args.out)
-    print(f"wrote {path}")
+    print(f"wrote {path}, {path.with_name('report.html')} and the figures")
     return 0
 
 
