@@ -17,7 +17,7 @@ def _cmd_paper(args) -> int:
     from lanekeep.study.paper import reproduce
 
     res = reproduce(args.out, ssp=args.ssp)
-    print(f"wrote {args.out}/fig3.png, fig4.png, fig6.png, fig6.csv, summary.md")
+    print(f"wrote {args.out}/fig3.png, fig4.png, fig6.png, fig6.csv, summary.md, report.html")
     m = res["metrics"]
     print(f"preview peak e_y {m['preview.peak_e_y']:.3f} m, PD {m['pd.peak_e_y']:.3f} m, "
           f"PD + barrier {m['pd_barrier.peak_e_y']:.3f} m")
@@ -148,7 +148,17 @@ def _cmd_report(args) -> int:
     from lanekeep.study.report import report
 
     path = report(args.results, args.out)
-    print(f"wrote {path}")
+    print(f"wrote {path}, {path.with_name('report.html')} and the figures")
+    return 0
+
+
+def _cmd_replay(args) -> int:
+    from lanekeep.study.replay import replay
+
+    r = replay(args.results, args.run_id, args.fmus, args.out)
+    print(f"wrote {r.csv} and {r.png}: peak |e_y| {r.replayed['peak_e_y']:.6g} m, min h "
+          f"{r.replayed['min_h_true']:.6g} ({'as' if r.same else 'NOT as'} in the sweep's row: "
+          f"{r.row['peak_e_y']:.6g} m, {r.row['min_h_true']:.6g})")
     return 0
 
 
@@ -293,6 +303,14 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--out", default="out/report", help="output folder")
     sp.set_defaults(func=_cmd_report)
 
+    sp = sub.add_parser("replay", help="run one run of a sweep again and write its record "
+                        "and plot (report.html lists the command for its worst runs)")
+    sp.add_argument("results", help="the sweep's dataset folder (or a single Parquet file)")
+    sp.add_argument("run_id", type=int, help="the run's run_id")
+    sp.add_argument("--fmus", default="dist", help="folder with the two FMUs (default dist)")
+    sp.add_argument("--out", default="out/replay", help="output folder (default out/replay)")
+    sp.set_defaults(func=_cmd_replay)
+
     sp = sub.add_parser("export", help="write FMUs, SSP, reference CSVs and an import guide")
     sp.add_argument("--out", default="out/export", help="output folder")
     sp.add_argument("--default-set", default="preview",
@@ -301,11 +319,33 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+class _AboveBars(logging.Handler):
+    """Log lines through ``tqdm.write``: above a progress bar, not on its line."""
+
+    def emit(self, record: logging.LogRecord) -> None:
+        try:
+            from tqdm import tqdm
+            tqdm.write(self.format(record), file=sys.stderr)
+        except Exception:                 # noqa: BLE001 - logging's own convention
+            self.handleError(record)
+
+
+def _log_above_bars() -> None:
+    """The root logger's plain stderr handlers (``basicConfig``'s) write through tqdm."""
+    root = logging.getLogger()
+    for i, h in enumerate(root.handlers):
+        if type(h) is logging.StreamHandler and h.stream is sys.stderr:
+            new = _AboveBars(h.level)
+            new.setFormatter(h.formatter)
+            root.handlers[i] = new
+
+
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING,
                         format="%(levelname)s %(name)s: %(message)s")
 
+    _log_above_bars()
     try:
         return args.func(args)
     except (LanekeepError, OSError, ValueError) as exc:   # ValueError: numpy/pandas on bad data
