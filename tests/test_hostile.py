@@ -273,7 +273,8 @@ def _ssp_entry_points(path: Path, layer: str, tmp: Path, capsys, plant_set: str 
     of the case it runs; check_package checks them all)."""
     problems = ssp.check_package(path)
     assert not any(SECRET in p for p in problems)
-    plant = [] if plant_set is None else ["--plant-parameter-set", plant_set]
+    plant = ["--parameter-set", "pd"] + ([] if plant_set is None
+                                         else ["--plant-parameter-set", plant_set])
     if layer == "load":
         assert problems == []
         with pytest.raises(LanekeepError, match="cannot be loaded"):
@@ -569,3 +570,14 @@ def test_paper_refuses_a_hostile_package_before_writing(world, tmp_path, watch_t
     _cli_refuses(capsys, "paper", "--ssp", str(bad), "--out", str(out))
     assert sorted(p.name for p in out.iterdir()) == ["keep.txt"]
     _assert_clean(world)
+
+
+def test_run_ssp_checks_the_case_it_runs_and_check_package_all(world, tmp_path, watch_tmp):
+    """A bad value in an SSV that the case run does not bind: check_package reports it,
+    run_ssp runs the other cases (it checked every SSD against the FMUs for any run: 0.5 s
+    of a 0.8 s run) and refuses the case that binds it."""
+    bad = SSP_KINDS["ssv_dotdot_file"][0](world, tmp_path / "bad.ssp")
+    assert any("open_road" in p for p in ssp.check_package(bad))
+    assert len(ssp.run_ssp(bad, "pd", 0.2)) == 6
+    with pytest.raises(LanekeepError, match="open_road"):
+        ssp.run_ssp(bad, "pd", 0.2, plant_parameter_set="open_road")
