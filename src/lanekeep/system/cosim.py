@@ -35,6 +35,8 @@ from typing import TYPE_CHECKING, Any
 if TYPE_CHECKING:                 # pandas is imported where a DataFrame is built
     import pandas as pd
 
+import fmpy.fmi2  # noqa: F401 - the orchestrator's FMI layer, loaded with it (not in a run)
+
 from lanekeep.errors import ArchiveError, CosimError, Interrupted, check_time, one_line
 from lanekeep.fmi._pythonfmu_compat import unescape_log
 from lanekeep.sim.signals import COLUMNS

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import math
 import re
+import threading
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -229,10 +230,19 @@ def pack_ssp(ssp_dir: Path, fmus: dict[str, Path], out: Path, ssd: bytes | None 
 
 
 # ------------------------------------------------------------------------ reading
+_SCHEMAS = threading.local()
+
+
 def _schema(name: str) -> etree.XMLSchema:
-    import fmpy
-    path = Path(fmpy.__file__).parent / "ssp" / "schema" / name
-    return etree.XMLSchema(etree.parse(str(path)))
+    """FMPy's SSP 1.0 schema ``name``, built once per thread (a validator keeps the last
+    validation's error log, so threads do not share one); it was built for every document
+    read, a third of reading a package."""
+    cache = _SCHEMAS.__dict__.setdefault("by_name", {})
+    if name not in cache:
+        import fmpy
+        path = Path(fmpy.__file__).parent / "ssp" / "schema" / name
+        cache[name] = etree.XMLSchema(etree.parse(str(path)))
+    return cache[name]
 
 
 def schema_errors(root: etree._Element, schema: str) -> list[str]:
