@@ -8,6 +8,11 @@ import sys
 
 from lanekeep.errors import LanekeepError, ParameterError, SchedulerLost, one_line
 
+#: the extra (pyproject.toml) that brings a module a subcommand may import
+EXTRA_OF = {"pythonfmu": "fmu", "pandas": "fmu", "markdown": "fmu", "matplotlib": "fmu",
+            "pyarrow": "study", "dask": "study", "distributed": "study", "plotly": "study",
+            "osqp": "baselines"}
+
 #: exit status of a sweep whose Dask scheduler went away (sysexits' EX_TEMPFAIL: the rows
 #: received are on disk; try again with --resume against a new scheduler)
 EXIT_SCHEDULER_LOST = 75
@@ -25,13 +30,15 @@ def _cmd_paper(args) -> int:
 
 
 def _project_root():
-    from pathlib import Path
-    here = Path(__file__).resolve()
-    for parent in here.parents:
-        if (parent / "fmu_src").is_dir() and (parent / "plant_models").is_dir():
-            return parent
-    raise FileNotFoundError("the FMU sources (fmu_src/, plant_models/) are not found: run from a "
-                  "checkout of lanekeep")
+    """The FMUs' sources: the checkout's, or the copy in the installed package."""
+    from lanekeep.fmi.native_build import project_root
+
+    root = project_root()
+    if not ((root / "fmu_src").is_dir() and (root / "plant_models").is_dir()):
+        raise FileNotFoundError(f"the FMU sources (fmu_src/, plant_models/) are not in {root}: "
+                                "this lanekeep was installed without them; reinstall it from "
+                                "its wheel or a checkout")
+    return root
 
 
 def _cmd_simulate(args) -> int:
@@ -348,6 +355,13 @@ def main(argv: list[str] | None = None) -> int:
     _log_above_bars()
     try:
         return args.func(args)
+    except ModuleNotFoundError as exc:
+        extra = EXTRA_OF.get((exc.name or "").split(".")[0])
+        if extra is None:
+            raise
+        print(f"lanekeep: error: `lanekeep {args.command}` needs the '{extra}' extra (no "
+              f"module {exc.name}): pip install 'lanekeep[{extra}]'", file=sys.stderr)
+        return 2
     except (LanekeepError, OSError, ValueError) as exc:   # ValueError: numpy/pandas on bad data
         print(f"lanekeep: error: {one_line(exc)}", file=sys.stderr)
         return 2

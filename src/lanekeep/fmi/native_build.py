@@ -40,9 +40,18 @@ from lanekeep.fmi.variables import VarSpec
 PACKAGE_DIR = Path(__file__).resolve().parents[1]          # src/lanekeep
 
 
+#: where an installed wheel keeps the FMUs' sources (setup.py copies them there)
+INSTALLED_SOURCES = PACKAGE_DIR / "_sources"
+
+
 def project_root() -> Path:
-    """The checkout holding ``fmu_src/framework`` (the package runs from ``src/``)."""
-    return PACKAGE_DIR.parents[1]
+    """The folder holding ``fmu_src/`` and ``plant_models/``: the checkout the package runs
+    from (``src/lanekeep`` of it), else the copy an installed wheel carries
+    (``lanekeep/_sources``)."""
+    checkout = PACKAGE_DIR.parents[1]
+    if (checkout / "fmu_src" / "framework").is_dir():
+        return checkout
+    return INSTALLED_SOURCES
 
 
 FRAMEWORK_DIR = project_root() / "fmu_src" / "framework"

@@ -1,0 +1,136 @@
+"""The extras of pyproject.toml match what each subcommand imports.
+
+Each subcommand runs in a fresh interpreter; the distributions of every module it imported
+(``importlib.metadata.packages_distributions``) must lie in the dependency closure of the
+extras it promises (pyproject.toml, then each distribution's own requirements, as pip would
+resolve them). And with an extra's modules made unimportable, the subcommand says which
+extra to install, in one line, exit 2 (what a user of a smaller install sees).
+"""
+
+from __future__ import annotations
+
+import re
+import subprocess
+import sys
+import tomllib
+from importlib import metadata
+
+import pytest
+from fmu_helpers import ROOT
+from packaging.requirements import Requirement
+
+#: the wrapper: run the CLI, then print the top-level modules imported
+RUN = ("import sys, runpy\nblocked = set(sys.argv[1].split(',')) - {''}\n"
+       "class Block:\n"
+       "    def find_spec(self, name, path=None, target=None):\n"
+       "        if name.split('.')[0] in blocked:\n"
+       "            raise ModuleNotFoundError(f'No module named {name!r}', name=name)\n"
+       "sys.meta_path.insert(0, Block())\n"
+       "sys.argv = ['lanekeep', *sys.argv[2:]]\n"
+       "code = 0\n"
+       "try:\n    runpy.run_module('lanekeep.cli', run_name='__main__')\n"
+       "except SystemExit as e:\n    code = e.code or 0\n"
+       "print('MODULES:' + ','.join(sorted({m.split('.')[0] for m in sys.modules})))\n"
+       "sys.exit(code)\n")
+
+
+def _run(args: list[str], cwd, blocked: tuple[str, ...] = ()):
+    return subprocess.run([sys.executable, "-c", RUN, ",".join(blocked), *args], cwd=cwd,
+                          capture_output=True, text=True, timeout=300)
+
+
+def _closure(extras: tuple[str, ...]) -> set[str]:
+    """Distribution names (normalised) that installing lanekeep[extras] brings."""
+    project = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]
+    todo = [Requirement(r) for r in project["dependencies"]]
+    for extra in extras:
+        todo += [Requirement(r) for r in project["optional-dependencies"][extra]]
+    seen: set[str] = set()
+    while todo:
+        req = todo.pop()
+        name = re.sub(r"[-_.]+", "-", req.name).lower()
+        if name == "lanekeep":                            # lanekeep[fmu] inside an extra
+            for extra in req.extras:
+                todo += [Requirement(r) for r in project["optional-dependencies"][extra]]
+            continue
+        if name in seen:
+            continue
+        seen.add(name)
+        for text in metadata.requires(req.name) or []:
+            sub = Requirement(text)
+            if sub.marker is None or any(sub.marker.evaluate({"extra": e})
+                                         for e in ("", *req.extras)):
+                todo.append(sub)
+    return seen
+
+
+#: modules a dependency imports only because they are installed (it works without them:
+#: the blocked runs below show it), and the environment's own shims
+OPTIONAL = {"pyarrow": "pandas uses it when installed",
+            "cloudpickle": "pandas uses it when installed",
+            "_distutils_hack": "setuptools' shim, loaded by site in every interpreter"}
+
+
+def _imported_distributions(stdout: str) -> set[str]:
+    line = next(x for x in stdout.splitlines() if x.startswith("MODULES:"))
+    dists = metadata.packages_distributions()
+    out = set()
+    for mod in line.removeprefix("MODULES:").split(","):
+        if mod in sys.stdlib_module_names or mod not in dists or mod in OPTIONAL \
+                or mod.startswith("__editable__"):
+            continue
+        out.update(re.sub(r"[-_.]+", "-", d).lower() for d in dists[mod])
+    return out - {"lanekeep"}
+
+
+@pytest.fixture(scope="module")
+def cases(flavor_ssp):
+    return {
+        "help": (["--help"], ()),
+        "simulate": (["simulate", str(flavor_ssp), "--parameter-set", "preview",
+                      "--stop-time", "2", "--out", "out", "--quiet"], ()),
+        "design": (["design", "--N", "20"], ()),
+        "simulate --plot": (["simulate", str(flavor_ssp), "--stop-time", "2", "--out", "out",
+                             "--quiet", "--plot"], ("fmu",)),
+    }
+
+
+@pytest.mark.parametrize("name", ["help", "simulate", "design", "simulate --plot"])
+def test_a_subcommand_imports_only_what_its_extras_install(cases, tmp_path, name):
+    args, extras = cases[name]
+    res = _run(args, tmp_path)
+    assert res.returncode == 0, res.stderr[-2000:]
+    outside = _imported_distributions(res.stdout) - _closure(extras)
+    assert not outside, f"`lanekeep {name}` imports {sorted(outside)}, not in lanekeep" \
+        f"[{','.join(extras)}]'s dependencies"
+
+
+#: the modules each extra adds (what a smaller install lacks); matplotlib is not among them:
+#: python-control, a base dependency, requires it
+EXTRA_MODULES = {"fmu": ("pythonfmu", "pandas", "markdown"),
+                 "study": ("pyarrow", "dask", "distributed", "plotly", "cloudpickle"),
+                 "baselines": ("osqp",)}
+
+
+@pytest.mark.parametrize("name, installed", [("help", ()), ("simulate", ()), ("design", ()),
+                                             ("simulate --plot", ("fmu",))])
+def test_a_smaller_install_runs_what_it_promises(cases, tmp_path, name, installed):
+    """Every extra's modules unimportable but those of ``installed``."""
+    blocked = tuple(m for extra, mods in EXTRA_MODULES.items() if extra not in installed
+                    for m in mods)
+    res = _run(cases[name][0], tmp_path, blocked)
+    assert res.returncode == 0, (name, res.stderr[-2000:])
+
+
+@pytest.mark.parametrize("args, module, extra", [
+    (["sweep", "--samples", "1", "--stop-time", "1", "--quiet"], "distributed", "study"),
+    (["report", "x.parquet"], "pandas", "fmu"),
+    (["simulate", "SSP", "--stop-time", "1", "--quiet", "--plot"], "pandas", "fmu"),
+    (["export", "--out", "e"], "pythonfmu", "fmu"),
+])
+def test_a_missing_extra_is_named_in_one_line(flavor_ssp, tmp_path, args, module, extra):
+    args = [str(flavor_ssp) if a == "SSP" else a for a in args]
+    res = _run(args, tmp_path, (module,))
+    lines = res.stderr.strip().splitlines()
+    assert res.returncode == 2, res.stderr[-2000:]
+    assert len(lines) == 1 and f"pip install 'lanekeep[{extra}]'" in lines[0], res.stderr
