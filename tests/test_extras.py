@@ -12,10 +12,10 @@ from __future__ import annotations
 import re
 import subprocess
 import sys
-import tomllib
 from importlib import metadata
 
 import pytest
+import tomllib
 from fmu_helpers import ROOT
 from packaging.requirements import Requirement
 
