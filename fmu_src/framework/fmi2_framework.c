@@ -292,11 +292,25 @@ static fmi2Status check_write(const FwInstance *inst, fmi2ValueReference vr, FwT
     return fmi2OK;
 }
 
+/* 1 if every value reference names a Real input. Such a write cannot be refused: an
+ * input's range is the model's to apply at the step (check_range and the model.h contract:
+ * model_check_write is not asked about inputs), so the values are copied as they come. A
+ * host sets the controller's 116 inputs in one call every step: this is its cost. */
+static int real_inputs_only(const FwVar *t, const fmi2ValueReference vr[], size_t nvr)
+{
+    size_t i;
+    for (i = 0; i < nvr; i++)
+        if (vr[i] >= FW_NVARS || t[vr[i]].type != FW_REAL || t[vr[i]].kind != FW_INPUT)
+            return 0;
+    return 1;
+}
+
 static fmi2Status set_values(fmi2Component c, const char *fname, FwType type,
                              const fmi2ValueReference vr[], size_t nvr, const void *values)
 {
     FwInstance *inst = enter(c, fname, SET_MODES);
     fmi2Status worst = fmi2OK;
+    const FwVar *table = fw_var_table();
     size_t i;
     if (inst == NULL)
         return fmi2Error;
@@ -305,6 +319,11 @@ static fmi2Status set_values(fmi2Component c, const char *fname, FwType type,
         logmsg(inst, fmi2Error, "%s refused: NULL value reference or value array", fname);
         set_refused(inst, 1);
         return fmi2Error;
+    }
+    if (type == FW_REAL && real_inputs_only(table, vr, nvr)) {
+        for (i = 0; i < nvr; i++)
+            inst->v.r[table[vr[i]].slot] = ((const fmi2Real *)values)[i];
+        return fmi2OK;
     }
     for (i = 0; i < nvr; i++) {             /* validate everything first */
         char why[FW_MSG_MAX];
@@ -335,7 +354,7 @@ static fmi2Status set_values(fmi2Component c, const char *fname, FwType type,
         return worst;
     }
     for (i = 0; i < nvr; i++) {             /* then apply */
-        const FwVar *var = &fw_var_table()[vr[i]];
+        const FwVar *var = &table[vr[i]];
         switch (type) {
         case FW_REAL: inst->v.r[var->slot] = ((const fmi2Real *)values)[i]; break;
         case FW_INTEGER: inst->v.i[var->slot] = ((const fmi2Integer *)values)[i]; break;
@@ -360,6 +379,7 @@ static fmi2Status get_values(fmi2Component c, const char *fname, FwType type,
                              const fmi2ValueReference vr[], size_t nvr, void *values)
 {
     FwInstance *inst = enter(c, fname, GET_MODES);
+    const FwVar *t = fw_var_table();        /* once: it is in another compilation unit */
     size_t i;
     if (inst == NULL)
         return fmi2Error;
@@ -373,15 +393,15 @@ static fmi2Status get_values(fmi2Component c, const char *fname, FwType type,
                    "references 0..%d", fname, (unsigned)vr[i], FW_NVARS - 1);
             return fmi2Error;
         }
-        if (fw_var_table()[vr[i]].type != type) {
+        if (t[vr[i]].type != type) {
             logmsg(inst, fmi2Error, "%s: value reference %u refused: '%s' is a %s variable, "
-                   "not %s", fname, (unsigned)vr[i], fw_var_table()[vr[i]].name,
-                   type_name(fw_var_table()[vr[i]].type), type_name(type));
+                   "not %s", fname, (unsigned)vr[i], t[vr[i]].name,
+                   type_name(t[vr[i]].type), type_name(type));
             return fmi2Error;
         }
     }
     for (i = 0; i < nvr; i++) {
-        unsigned slot = fw_var_table()[vr[i]].slot;
+        unsigned slot = t[vr[i]].slot;
         switch (type) {
         case FW_REAL: ((fmi2Real *)values)[i] = inst->v.r[slot]; break;
         case FW_INTEGER: ((fmi2Integer *)values)[i] = inst->v.i[slot]; break;

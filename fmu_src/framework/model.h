@@ -54,7 +54,8 @@ fmi2Status model_step(FwInstance *inst, char *why, size_t n);
 /* A model's own check of one write that passed the table's checks (type, causality,
  * range, finiteness): return 0 to accept, nonzero to refuse with fmi2Discard and the reason.
  * `value` points to a fmi2Real, fmi2Integer, fmi2Boolean or a NUL-terminated string
- * (the type of the variable of vr). */
+ * (the type of the variable of vr). Not asked about a write of Real inputs only: those are
+ * never refused at set time (their range and finiteness are the model's, at the step). */
 int model_check_write(const FwInstance *inst, fmi2ValueReference vr, const void *value,
                       char *why, size_t n);
 

@@ -1,0 +1,93 @@
+#!/usr/bin/env python3
+"""One communication step of each native FMU in a minimal C host (``bench/c_host_step.c``):
+all Real inputs set in one fmi2SetReal, fmi2DoStep, all Real outputs got in one
+fmi2GetReal, against the trivial FMU (y = u) built by the same pipeline, in interleaved
+rounds; the ratio is per round, then the median.
+
+Usage: python bench/c_host_step.py [--steps 200000] [--rounds 15] [--fmus DIR]
+                                  [--baseline DIR]
+(default: the native FMUs built here into a temporary folder, linux64 with cc; --baseline:
+another build's pair, e.g. of an older commit, timed in the same rounds, with its ratio).
+"""
+
+from __future__ import annotations
+
+import argparse
+import shutil
+import statistics
+import subprocess
+import tempfile
+from pathlib import Path
+
+from fmpy import extract, read_model_description
+
+from lanekeep.fmi.build import fmi_headers
+from lanekeep.fmi.flavors import build_native_pair
+from lanekeep.fmi.native_build import build_trivial
+
+HERE = Path(__file__).resolve().parent
+
+
+def host(tmp: Path) -> Path:
+    exe = tmp / "c_host_step"
+    subprocess.run([shutil.which("cc") or "cc", "-std=c99", "-O2", "-Wall", "-Wextra",
+                    "-Werror", "-I", str(fmi_headers()), "-o", str(exe),
+                    str(HERE / "c_host_step.c"), "-ldl"], check=True)
+    return exe
+
+
+def argv_of(exe: Path, fmu: Path, into: Path, steps: int, rounds: int) -> list[str]:
+    md = read_model_description(str(fmu))
+    d = Path(extract(str(fmu), str(into)))
+    ident = md.coSimulation.modelIdentifier
+    reals = [v for v in md.modelVariables if v.type == "Real"]
+    vin = [str(v.valueReference) for v in reals if v.causality == "input"]
+    vout = [str(v.valueReference) for v in reals if v.causality == "output"]
+    return [str(exe), str(d / "binaries" / "linux64" / f"{ident}.so"), ident, md.guid,
+            (d / "resources").as_uri(), str(steps), str(rounds),
+            str(md.defaultExperiment.stepSize if md.defaultExperiment and
+                md.defaultExperiment.stepSize else 0.04),
+            str(len(vin)), *vin, str(len(vout)), *vout]
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--steps", type=int, default=200_000)
+    ap.add_argument("--rounds", type=int, default=15)
+    ap.add_argument("--fmus", default=None)
+    ap.add_argument("--baseline", default=None, help="folder of another native pair")
+    a = ap.parse_args()
+    with tempfile.TemporaryDirectory() as t:
+        tmp = Path(t)
+        exe = host(tmp)
+        if a.fmus:
+            pair = {"controller": Path(a.fmus) / "LaneKeepingController.fmu",
+                    "plant": Path(a.fmus) / "BicyclePlant.fmu"}
+        else:
+            pair = build_native_pair(tmp / "native", cross=False)
+        fmus = {"trivial (1 in, 1 out)": build_trivial(tmp / "trivial"),
+                "controller": pair["controller"], "plant (model 0)": pair["plant"]}
+        if a.baseline:
+            fmus["baseline controller"] = Path(a.baseline) / "LaneKeepingController.fmu"
+            fmus["baseline plant (model 0)"] = Path(a.baseline) / "BicyclePlant.fmu"
+        cmds = {n: argv_of(exe, f, tmp / f"x{i}", a.steps, 1)
+                for i, (n, f) in enumerate(fmus.items())}
+        got: dict[str, list[float]] = {n: [] for n in cmds}
+        for _ in range(a.rounds):                 # interleaved: one round of each in turn
+            for n, cmd in cmds.items():
+                got[n].append(float(subprocess.run(cmd, check=True, capture_output=True,
+                                                   text=True).stdout.split()[0]))
+    floor = got["trivial (1 in, 1 out)"]
+    baselines = {n: n.removeprefix("baseline ") for n in got if n.startswith("baseline ")}
+    print(f"{a.rounds} interleaved rounds of {a.steps} steps; median us per step "
+          "(set inputs, step, get outputs)")
+    for n, v in got.items():
+        ratio = statistics.median(x / f for x, f in zip(v, floor))
+        print(f"  {n:24} {statistics.median(v):7.3f} us  ({ratio:.2f}x the trivial FMU)")
+    for base, new in baselines.items():
+        speedup = statistics.median(b / x for b, x in zip(got[base], got[new]))
+        print(f"  {new}: {speedup:.2f}x faster than the baseline (median of per-round ratios)")
+
+
+if __name__ == "__main__":
+    main()
