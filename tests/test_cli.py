@@ -99,6 +99,7 @@ def _imported_by(args: list[str], cwd) -> set[str]:
     return set(filter(None, out[-1].removeprefix("HEAVY:").split(",")))
 
 
+@pytest.mark.slow                       # four fresh interpreters
 def test_cold_start_imports_only_what_a_subcommand_needs(flavor_ssp, tmp_path):
     """`lanekeep --help` imported Dask, pandas and scipy (the help text's names); simulate
     imported Dask, matplotlib and scipy whatever it did, and pandas for its record: now it

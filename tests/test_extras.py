@@ -19,6 +19,9 @@ import tomllib
 from fmu_helpers import ROOT
 from packaging.requirements import Requirement
 
+#: a dozen fresh interpreters running subcommands: the slow suite (CI runs it)
+pytestmark = pytest.mark.slow
+
 #: the wrapper: run the CLI, then print the top-level modules imported
 RUN = ("import sys, runpy\nblocked = set(sys.argv[1].split(',')) - {''}\n"
        "class Block:\n"

@@ -64,7 +64,7 @@
 
 typedef enum { FW_REAL = 0, FW_INTEGER = 1, FW_BOOLEAN = 2, FW_STRING = 3 } FwType;
 
-/* VarSpec.kind of lanekeep.fmi_vars */
+/* VarSpec.kind of lanekeep.fmi.variables */
 typedef enum {
     FW_PARAMETER = 0,   /* causality parameter, variability fixed */
     FW_TUNABLE = 1,     /* causality parameter, variability tunable */

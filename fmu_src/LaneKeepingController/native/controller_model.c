@@ -1,6 +1,6 @@
 /*
  * Glue of the native controller FMU: the framework's model hooks (fmu_src/framework/model.h)
- * on the controller core (lk_controller.h), as lanekeep.fmi_controller.ControllerSlave binds
+ * on the controller core (lk_controller.h), as lanekeep.fmi.controller_slave.ControllerSlave binds
  * the library's LaneKeepingController:
  *
  * - fmi2ExitInitializationMode: Setup and Tuning from the variables, lk_controller_init (the

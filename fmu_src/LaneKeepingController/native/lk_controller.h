@@ -1,7 +1,7 @@
 /*
  * lk_controller.h - the lane-keeping controller's run time in C, mirroring
- * lanekeep.controller.LaneKeepingController (Setup, Tuning, step, get/set state),
- * lanekeep.lane (fusion, Eq. 1-5) and lanekeep.barrier (Eq. 25-35).
+ * lanekeep.control.controller.LaneKeepingController (Setup, Tuning, step, get/set state),
+ * lanekeep.control.lane (fusion, Eq. 1-5) and lanekeep.control.barrier (Eq. 25-35).
  *
  * One lk_controller holds a whole instance (setup, tuning, gain table, memory) as
  * plain data with no pointers: the caller owns it (static, stack or its own
@@ -40,12 +40,12 @@
 #define LK_CONTROLLER_MAGIC 0x4C4B4332u   /* "LKC2" */
 #define LK_STATE_MAGIC 0x4C4B5332u        /* "LKS2" */
 
-/** lanekeep.lane.FusionParams. */
+/** lanekeep.control.lane.FusionParams. */
 typedef struct {
     double d_s, d_o, lane_width, quality_min, range_min;
 } lk_fusion_params;
 
-/** lanekeep.controller.Setup (fixed before initialisation). */
+/** lanekeep.control.controller.Setup (fixed before initialisation). */
 typedef struct {
     lk_vehicle_params vehicle;
     double dt;
@@ -57,7 +57,7 @@ typedef struct {
     lk_robust_bounds robust;      /* Setup.robust */
 } lk_setup;
 
-/** lanekeep.controller.Tuning (may change between steps). Booleans are 0 / 1.
+/** lanekeep.control.controller.Tuning (may change between steps). Booleans are 0 / 1.
  *  tracking: 0 the paper's design, 1 the tracking design (lk_tracking.h). */
 typedef struct {
     double q[4];
@@ -68,12 +68,12 @@ typedef struct {
     int tracking;
 } lk_tuning;
 
-/** lanekeep.lane.MarkerObservation. */
+/** lanekeep.control.lane.MarkerObservation. */
 typedef struct {
     double ey, ephi, c, dc, quality, range;
 } lk_marker;
 
-/** lanekeep.controller.Measurement; c_preview NULL (or n_preview < 0) means None. */
+/** lanekeep.control.controller.Measurement; c_preview NULL (or n_preview < 0) means None. */
 typedef struct {
     int has_left, has_right;
     lk_marker left, right;
@@ -82,7 +82,7 @@ typedef struct {
     double vx, yaw_rate, vy;
 } lk_inputs;
 
-/** lanekeep.controller.Command without the message texts (those go to the log). */
+/** lanekeep.control.controller.Command without the message texts (those go to the log). */
 typedef struct {
     double delta, delta_star, delta_feedback, delta_feedforward, delta_bar, h;
     int barrier_active, saturated, status;

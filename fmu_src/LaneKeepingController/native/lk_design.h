@@ -1,6 +1,6 @@
 /*
  * lk_design.h - preview LQR design of the lane-keeping controller in C, mirroring
- * lanekeep.vehicle (Eq. 6-8), lanekeep.preview (Eq. 18-23) and its GainTable.
+ * lanekeep.control.vehicle (Eq. 6-8), lanekeep.control.preview (Eq. 18-23) and its GainTable.
  *
  * State x = [e_y, de_y, e_phi, de_phi]^T, input delta (front wheel, rad),
  * disturbance c_R (1/m). All matrices are 4 x 4 row-major (see lk_linalg.h).
@@ -18,12 +18,12 @@
 /** Most speeds in a gain table's grid (the library's default grid has 87). */
 #define LK_GRID_MAX 256
 
-/** lanekeep.vehicle.VehicleParams (Table 2 defaults in lk_vehicle_defaults). */
+/** lanekeep.control.vehicle.VehicleParams (Table 2 defaults in lk_vehicle_defaults). */
 typedef struct {
     double m, Iz, lf, lr, Caf, Car, steering_ratio;
 } lk_vehicle_params;
 
-/** Preview gains at one speed: lanekeep.preview.PreviewGains. */
+/** Preview gains at one speed: lanekeep.control.preview.PreviewGains. */
 typedef struct {
     double vx, dt;
     int N;
@@ -34,7 +34,7 @@ typedef struct {
 } lk_gains;
 
 /**
- * lanekeep.preview.GainTable: gains designed over a strictly increasing speed grid,
+ * lanekeep.control.preview.GainTable: gains designed over a strictly increasing speed grid,
  * linearly interpolated in vx. Plain data (no pointers): copy it with memcpy.
  */
 typedef struct {
@@ -85,7 +85,7 @@ int lk_dare_residual(const double A[16], const double B[4], const double Q[16], 
                      const double P[16], double Res[16]);
 
 /**
- * lanekeep.preview.design_preview with Q = diag(q): K_b, K_f,j (j = 0..N), K_c, K_cd
+ * lanekeep.control.preview.design_preview with Q = diag(q): K_b, K_f,j (j = 0..N), K_c, K_cd
  * (Eq. 22), their N -> inf limits (Eq. 23), P and zeta = (A - B K_b)^T. Refuses
  * (LK_ERANGE / LK_EDESIGN with the library's message) a parameter out of range, a
  * DARE without stabilising solution, or a closed loop with spectral radius >= 1.

@@ -1,6 +1,6 @@
 /* The native controller FMU's state for the framework (fmu_src/framework): the whole
  * controller core instance (setup, tuning, gain table, memory) plus what the FMU binding
- * remembers between steps (lanekeep.fmi_controller.ControllerSlave). POD, no pointers. */
+ * remembers between steps (lanekeep.fmi.controller_slave.ControllerSlave). POD, no pointers. */
 #ifndef LK_MODEL_CONFIG_H
 #define LK_MODEL_CONFIG_H
 

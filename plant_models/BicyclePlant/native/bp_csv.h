@@ -1,6 +1,6 @@
 /*
  * A small strict CSV reader for the plant's tables (road: s, curvature; speed: t or s, vx;
- * outages: s_start, s_end, quality), the C twin of lanekeep.fmi_plant.read_table.
+ * outages: s_start, s_end, quality), the C twin of lanekeep.fmi.plant_slave.read_table.
  *
  * Accepted: lines ending in "\n" or "\r\n" (the last may lack it), at most BP_CSV_LINE_MAX - 1
  * characters each; "#" starts a comment to the end of the line; blank lines are skipped;

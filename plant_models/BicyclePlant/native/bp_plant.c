@@ -236,7 +236,7 @@ static int check_int(const char *name, long v, long lo, long hi, char *why, size
 
 int bp_check_params(const bp_params *p, char *why, size_t nwhy)
 {
-    /* name, value, low, high of the FMU's variable table (lanekeep.fmi_vars) */
+    /* name, value, low, high of the FMU's variable table (lanekeep.fmi.variables) */
     struct { const char *name; double v, lo, hi; } r[] = {
         {"m", 0, 100.0, 1e5}, {"Iz", 0, 10.0, 1e6}, {"lf", 0, 0.1, 10.0}, {"lr", 0, 0.1, 10.0},
         {"Caf", 0, 1e3, 1e6}, {"Car", 0, 1e3, 1e6}, {"steering_ratio", 0, 1.0, 50.0},
@@ -641,7 +641,7 @@ int bp_curvature_preview(const bp_model *m, const bp_truth *po, int n, double *c
 }
 
 /* ------------------------------------------------------------------ camera */
-/* lanekeep.lsq.line_fit: (a1, a0) of the least-squares line, sums in index order. */
+/* lanekeep.world.lsq.line_fit: (a1, a0) of the least-squares line, sums in index order. */
 static void line_fit(const double *x, const double *y, int n, double *a1, double *a0)
 {
     double sx = 0.0, sy = 0.0, mx, my, sxx = 0.0, sxy = 0.0;
@@ -661,7 +661,7 @@ static void line_fit(const double *x, const double *y, int n, double *a1, double
     *a0 = my - *a1 * mx;
 }
 
-/* lanekeep.lsq.cubic_terms: (a2, a3) of r ~ a2 x^2 + a3 x^3, Cramer's rule. */
+/* lanekeep.world.lsq.cubic_terms: (a2, a3) of r ~ a2 x^2 + a3 x^3, Cramer's rule. */
 static void cubic_terms(const double *x, const double *r, int n, double *a2, double *a3)
 {
     double s4 = 0.0, s5 = 0.0, s6 = 0.0, t2 = 0.0, t3 = 0.0, det;

@@ -1,10 +1,10 @@
 /*
  * The bicycle plant FMU's maths in C99, equal to the lanekeep library (issue 11):
- * model 0 (error dynamics of Eq. 6 by the exact ZOH of Eq. 8, lanekeep.plant.LinearErrorPlant),
+ * model 0 (error dynamics of Eq. 6 by the exact ZOH of Eq. 8, lanekeep.world.plant.LinearErrorPlant),
  * model 1 (dynamic single-track vehicle in the global frame by fixed-step RK4,
- * lanekeep.plant.BicyclePlant), the camera with noise, latency, dropout and outages
- * (lanekeep.plant.Camera), the curvature preview and every output of the plant FMU
- * (lanekeep.fmi_plant.PlantSlave.publish / model_step).
+ * lanekeep.world.plant.BicyclePlant), the camera with noise, latency, dropout and outages
+ * (lanekeep.world.camera.Camera), the curvature preview and every output of the plant FMU
+ * (lanekeep.fmi.plant_slave.PlantSlave.publish / model_step).
  *
  * Memory: the caller owns three POD structs without pointers, all fixed size:
  *   bp_params  the FMU's parameters with their tables (bp_params_default, bp_params_set,
@@ -61,13 +61,13 @@ typedef struct {
     int64_t seed;
 } bp_params;
 
-/* One marker as the camera reports it (lanekeep.lane.MarkerObservation); valid 0 = None. */
+/* One marker as the camera reports it (lanekeep.control.lane.MarkerObservation); valid 0 = None. */
 typedef struct {
     int valid;
     double ey, ephi, c, dc, quality, range;
 } bp_marker;
 
-/* lanekeep.plant.PlantOutputs (the ground truth). */
+/* lanekeep.world.plant.PlantOutputs (the ground truth). */
 typedef struct {
     double t, s, e_y, e_phi, vx, vy, yaw_rate, X, Y, psi, curvature, a_y;
 } bp_truth;

@@ -1,4 +1,4 @@
-/* Roads and speed profiles (see bp_road.h; the library: src/lanekeep/road.py). */
+/* Roads and speed profiles (see bp_road.h; the library: src/lanekeep/world/road.py). */
 #include "bp_road.h"
 #include "lk_repr.h"
 

@@ -1,6 +1,6 @@
 /*
- * Roads and speed profiles of the plant core, mirroring src/lanekeep/road.py and
- * lanekeep.plant.SpeedProfile operation by operation:
+ * Roads and speed profiles of the plant core, mirroring src/lanekeep/world/road.py and
+ * lanekeep.world.speed.SpeedProfile operation by operation:
  *
  *  - a road is a piecewise-linear curvature profile kappa(s) (a repeated s is a step),
  *    heading theta(s) = int_0^s kappa exact, position (X, Y)(s) = int_0^s (cos, sin) theta

@@ -1,6 +1,6 @@
 /*
  * Glue of the native plant FMU: the framework's model hooks (fmu_src/framework/model.h) on
- * the plant core (bp_plant.h, bp_csv.h), as lanekeep.fmi_plant.PlantSlave binds the library:
+ * the plant core (bp_plant.h, bp_csv.h), as lanekeep.fmi.plant_slave.PlantSlave binds the library:
  *
  * - a String parameter names a CSV inside the FMU's resources folder: relative, no "..",
  *   no drive or backslash, an existing file (refused otherwise, naming only the path);
