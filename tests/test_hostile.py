@@ -387,6 +387,9 @@ BAD_VALUES = {
     "file_dotdot": ({}, {"road_type": 2, "road_table": "../../../../../etc/passwd"}),
     "file_non_utf8": ({}, {"road_table": "\udcff.csv"}),
     "file_too_long": ({}, {"road_table": "a" * 5000}),
+    # a folder of the plant's resources named as a table: refused when set, not opened
+    # (a FIFO there blocked the native plant's open for ever: tests/test_fmu_contract.py)
+    "file_is_a_directory": ({}, {"road_type": 2, "road_table": "scenarios"}),
 }
 
 

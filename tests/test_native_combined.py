@@ -26,8 +26,9 @@ CORE_PREFIX = {"LaneKeepingController": "lk_", "BicyclePlant": "bp_"}
 STEPS = 300
 DT = 0.04
 
-pytestmark = pytest.mark.skipif(shutil.which("cc") is None or shutil.which("nm") is None,
-                                reason="needs the system cc and nm")
+#: both FMUs' sources compiled into one library (about 12 s): the slow suite
+pytestmark = [pytest.mark.slow, pytest.mark.skipif(shutil.which("cc") is None or shutil.which("nm") is None,
+                                reason="needs the system cc and nm")]
 
 
 @pytest.fixture(scope="module")
