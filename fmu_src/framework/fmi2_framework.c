@@ -10,8 +10,10 @@
  *   range or non-finite, a fixed parameter after initialisation, a model's own check) and
  *   logs the reason whatever loggingOn says; a refused call changes nothing (a set call is
  *   refused as a whole);
- * - fmi2DoStep takes a whole number n of model steps: h finite, > 0, |n dt - h| <= 1e-9 dt,
- *   n <= FW_MAX_SUBSTEPS; time is counted as t0 + k dt;
+ * - fmi2DoStep takes any step h (finite, > 0, at most FW_MAX_SUBSTEPS sample intervals): it
+ *   is cut at the sample instants t0 + k dt it crosses (model.h says what each piece does);
+ *   time is t0 + k dt + phase, k counted, phase < dt the offset in the current interval, an
+ *   instant within 1e-9 dt of a sample instant is that instant (issue 20);
  * - an FMU state (get/set/serialise) is a snapshot with a header (magic, format version,
  *   GUID, sizes, checksum) that is validated completely, values and model state included,
  *   before anything is changed.
@@ -29,7 +31,7 @@
 #define FW_INSTANCE_MAGIC 0x4C4B4657u   /* "LKFW" */
 #define FW_STATE_MAGIC 0x4C4B5354u      /* "LKST" */
 #define FW_STATE_FREED 0x46524545u      /* "FREE" */
-#define FW_STATE_VERSION 1u
+#define FW_STATE_VERSION 2u      /* 2: the clock's phase (issue 20) */
 #define FW_GUID_MAX 64
 
 /* compile-time checks of the generated table and the configuration */
@@ -118,7 +120,7 @@ double fw_time(const FwInstance *inst)
 {
     if (inst == NULL)
         return 0.0;
-    return inst->clock.t0 + (double)inst->clock.k * inst->clock.dt;
+    return inst->clock.t0 + (double)inst->clock.k * inst->clock.dt + inst->clock.phase;
 }
 
 static const char *mode_name(int mode)
@@ -646,6 +648,7 @@ fmi2Status fmi2ExitInitializationMode(fmi2Component c)
     }
     inst->clock.dt = dt;
     inst->clock.k = 0;
+    inst->clock.phase = 0.0;
     st = model_setup(inst, why, sizeof why);
     if (st > fmi2Warning) {
         logmsg(inst, fmi2Error, "fmi2ExitInitializationMode: parameters inconsistent, the "
@@ -831,10 +834,12 @@ static int check_snapshot(FwInstance *inst, const FwSnapshot *s, char *why, size
     }
     if ((s->clock.tuning_dirty != 0 && s->clock.tuning_dirty != 1) || s->clock.k < 0
         || !isfinite(s->clock.t0) || !isfinite(s->clock.dt) || s->clock.dt < 0.0
+        || !(s->clock.phase >= 0.0) || (s->clock.phase > 0.0 && !(s->clock.phase < s->clock.dt))
         || ((mode & (FW_MODE_STEP_COMPLETE | FW_MODE_STEP_FAILED | FW_MODE_TERMINATED))
             && !(s->clock.dt > 0.0))) {
-        snprintf(why, n, "inconsistent clock (k = %lld, t0 = %s, dt = %s)", s->clock.k,
-                 LK_REPR(s->clock.t0), LK_REPR(s->clock.dt));
+        snprintf(why, n, "inconsistent clock (k = %lld, t0 = %s, dt = %s, phase = %s)",
+                 s->clock.k, LK_REPR(s->clock.t0), LK_REPR(s->clock.dt),
+                 LK_REPR(s->clock.phase));
         return 1;
     }
     for (vr = 0; vr < FW_NVARS; vr++) {
@@ -1145,20 +1150,50 @@ static int check_inputs(FwInstance *inst)
     return bad != 0;
 }
 
+/* One piece of a communication step inside the sample interval k: from the offset
+ * clock.phase to `to` (to == dt: up to the next sample instant), `len` long (model.h). */
+static fmi2Status run_piece(FwInstance *inst, double to, double len, char *why, size_t n)
+{
+    double dt = inst->clock.dt, from = inst->clock.phase;
+    fmi2Status st = fmi2OK;
+    why[0] = '\0';
+    if (from == 0.0 && to == dt)
+        st = model_step(inst, why, n);          /* a whole sample interval */
+#ifdef MODEL_HAS_ADVANCE
+    else
+        st = model_advance(inst, to, len, why, n);
+#else
+    else if (from == 0.0)
+        st = model_step(inst, why, n);          /* the sample at t0 + k dt; outputs hold */
+    (void)len;
+#endif
+    if (st <= fmi2Warning) {
+        if (to == dt) {
+            inst->clock.k++;
+            inst->clock.phase = 0.0;
+        } else {
+            inst->clock.phase = to;
+        }
+    }
+    return st;
+}
+
 FMI2_Export
 fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
                       fmi2Real communicationStepSize, fmi2Boolean noSetFMUStatePriorToCurrentPoint)
 {
     char why[FW_MSG_MAX];
     FwInstance *inst = enter(c, "fmi2DoStep", FW_MODE_STEP_COMPLETE);
-    double h = communicationStepSize, dt, ratio, expected;
+    double h = communicationStepSize, dt, ratio, expected, phase, end, rest, tol;
     fmi2Status worst = fmi2OK, st;
-    long nsteps, j;
+    long crossed, j;
     (void)noSetFMUStatePriorToCurrentPoint;
     if (inst == NULL)
         return fmi2Error;
     set_refused(inst, 0);
     dt = inst->clock.dt;
+    phase = inst->clock.phase;
+    tol = FW_TIME_TOL * dt;
     if (!isfinite(currentCommunicationPoint)) {
         logmsg(inst, fmi2Error, "fmi2DoStep refused: currentCommunicationPoint = %s is not "
                "finite", LK_REPR(currentCommunicationPoint));
@@ -1171,27 +1206,24 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
         set_refused(inst, 1);
         return fmi2Error;
     }
-    ratio = h / dt;
+    end = phase + h;                            /* the step's end, from t0 + k dt */
+    ratio = end / dt;
     if (!(ratio <= (double)FW_MAX_SUBSTEPS + 0.5)) {
-        logmsg(inst, fmi2Error, "fmi2DoStep refused: communication step %s s needs %s "
-               "model steps of dt = %s s, at most %ld are taken in one call", LK_REPR(h),
-               LK_REPR(ratio), LK_REPR(dt),
-               (long)FW_MAX_SUBSTEPS);
+        logmsg(inst, fmi2Error, "fmi2DoStep refused: communication step %s s crosses %s "
+               "sample intervals of dt = %s s, at most %ld are taken in one call", LK_REPR(h),
+               LK_REPR(ratio), LK_REPR(dt), (long)FW_MAX_SUBSTEPS);
         set_refused(inst, 1);
         return fmi2Error;
     }
-    nsteps = (long)(ratio + 0.5);
-    {
-        double miss = (double)nsteps * dt - h;
-        if (miss < 0.0)
-            miss = -miss;
-        if (nsteps < 1 || miss > 1e-9 * dt) {
-            logmsg(inst, fmi2Error, "fmi2DoStep refused: communication step %s s must be a "
-                   "whole multiple of dt = %s s (canHandleVariableCommunicationStepSize="
-                   "false)", LK_REPR(h), LK_REPR(dt));
-            set_refused(inst, 1);
-            return fmi2Error;
-        }
+    /* the sample instants the step reaches (one within tol of its end is reached: the end
+     * is that instant), and where it ends in the last interval */
+    crossed = (long)floor((end + tol) / dt);
+    rest = crossed > 0 ? end - (double)crossed * dt : end;
+    if (crossed > 0 && rest <= tol)
+        rest = 0.0;
+    if (rest >= dt - tol) {                     /* rounding at the boundary */
+        crossed++;
+        rest = 0.0;
     }
     expected = fw_time(inst);
     {
@@ -1201,8 +1233,9 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
             miss = -miss;
         if (miss > 1e-6 * (scale > 1.0 ? scale : 1.0)) {
             logmsg(inst, fmi2Warning, "fmi2DoStep: the step starts at t = %s s, %lld steps "
-                   "of dt counted from t0 give %s s; using the counted time",
-                   LK_REPR(currentCommunicationPoint), inst->clock.k, LK_REPR(expected));
+                   "of dt counted from t0 (and %s s) give %s s; using the counted time",
+                   LK_REPR(currentCommunicationPoint), inst->clock.k, LK_REPR(phase),
+                   LK_REPR(expected));
             worst = fmi2Warning;
         }
     }
@@ -1224,9 +1257,20 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
             worst = fmi2Warning;
         }
     }
-    for (j = 0; j < nsteps; j++) {
-        why[0] = '\0';
-        st = model_step(inst, why, sizeof why);
+    /* the pieces: to the first instant reached (the whole step if it reaches none), the
+     * whole intervals after it, the part of the last interval */
+    for (j = 0; j <= crossed; j++) {
+        double to, len;
+        if (j < crossed) {
+            to = dt;
+            len = j == 0 && crossed == 1 && rest == 0.0 ? h : dt - inst->clock.phase;
+        } else if (rest > 0.0) {
+            to = rest;
+            len = crossed == 0 ? h : rest;
+        } else {
+            break;
+        }
+        st = run_piece(inst, to, len, why, sizeof why);
         if (st > fmi2Warning) {
             logmsg(inst, st, "fmi2DoStep: the model step at t = %s s failed: %s",
                    LK_REPR(fw_time(inst)), why);
@@ -1239,7 +1283,6 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
                 logmsg(inst, fmi2Warning, "%s", why);
             worst = fmi2Warning;
         }
-        inst->clock.k++;
     }
     return worst;
 }

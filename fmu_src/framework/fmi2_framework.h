@@ -56,8 +56,11 @@
 #define FW_NAME_MAX 255           /* longest instance name kept (longer is cut) */
 #endif
 #ifndef FW_MAX_SUBSTEPS
-#define FW_MAX_SUBSTEPS 1000000L  /* most model steps one fmi2DoStep may take */
+#define FW_MAX_SUBSTEPS 1000000L  /* most sample intervals one fmi2DoStep may cross */
 #endif
+/* Two times closer than FW_TIME_TOL * dt are the same instant: a communication point that
+ * close to a sample instant is that sample instant (fmi2DoStep). */
+#define FW_TIME_TOL 1e-9
 #define FW_MSG_MAX 1024           /* longest log message */
 
 #define FW_DIM(n) ((n) > 0 ? (n) : 1)
@@ -111,9 +114,11 @@ typedef struct {
 typedef struct {
     int mode;               /* FwMode */
     int tuning_dirty;       /* a tunable was written since the last step */
-    long long k;            /* model steps since the start: t = t0 + k * dt */
+    long long k;            /* the sample interval of the current time: t0 + k dt <= t */
     double t0;              /* start time of fmi2SetupExperiment */
     double dt;              /* the model's dt fixed at fmi2ExitInitializationMode */
+    double phase;           /* t - (t0 + k dt), in [0, dt): 0 at a sample instant (issue 20;
+                             * the current time is t0 + k dt + phase, never a sum of steps) */
 } FwClock;
 
 typedef struct FwInstance {
@@ -145,7 +150,7 @@ enum { FW_LOG_INFO = 0, FW_LOG_WARNING = 1, FW_LOG_ERROR = 2 };
  * loggingOn, warnings and errors always. Signature of the cores' lk_log_fn. */
 void fw_log(void *env, int level, const char *msg);
 
-/* Current model time t0 + k*dt. */
+/* Current model time t0 + k*dt + phase (t0 + k*dt at a sample instant). */
 double fw_time(const FwInstance *inst);
 
 #endif

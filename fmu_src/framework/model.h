@@ -31,6 +31,7 @@
 #define model_step FW_NAME(model_step)
 #define model_check_write FW_NAME(model_check_write)
 #define model_check_state FW_NAME(model_check_state)
+#define model_advance FW_NAME(model_advance)
 
 /* The model's sample time in seconds (from its fixed parameters; finite and > 0). */
 double model_dt(const FwInstance *inst);
@@ -48,8 +49,26 @@ fmi2Status model_setup(FwInstance *inst, char *why, size_t n);
 /* Called before the next model step when tunable parameters were written (in step mode). */
 fmi2Status model_tunables_changed(FwInstance *inst, char *why, size_t n);
 
-/* Advance the model by one dt from time fw_time(inst). No allocation. */
+/* One whole sample interval from the sample instant fw_time(inst) = t0 + k dt (phase 0) to
+ * the next. No allocation. A sampled model (one without MODEL_HAS_ADVANCE) takes its sample
+ * at t0 + k dt here, from the inputs as they are, and its outputs hold until the next one.
+ *
+ * Timing (issue 20): fmi2DoStep(t, h) cuts [t, t + h] at the sample instants t0 + j dt inside
+ * it. A piece that is a whole interval is model_step. Any other piece lies inside interval k:
+ * a sampled model takes its sample k (model_step) when the piece starts at t0 + k dt and does
+ * nothing otherwise (the outputs hold); a model that defines MODEL_HAS_ADVANCE in its
+ * model_config.h (a continuous one, the plant) gets model_advance for it. */
 fmi2Status model_step(FwInstance *inst, char *why, size_t n);
+
+#ifdef MODEL_HAS_ADVANCE
+/* A piece of sample interval k (started at t0 + k dt): from the offset inst->clock.phase to
+ * the offset `to` (0 <= phase < to <= dt; to == dt exactly when the piece ends at the next
+ * sample instant t0 + (k+1) dt), `len` long (to - phase, or the host's step h itself when
+ * the piece is the whole communication step: the same h gives the same len). The framework
+ * sets k and phase after the call. Never a whole interval (that is model_step). No
+ * allocation. */
+fmi2Status model_advance(FwInstance *inst, double to, double len, char *why, size_t n);
+#endif
 
 /* A model's own check of one write that passed the table's checks (type, causality,
  * range, finiteness): return 0 to accept, nonzero to refuse with fmi2Discard and the reason.

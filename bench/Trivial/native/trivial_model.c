@@ -63,9 +63,10 @@ int model_check_state(FwInstance *inst, const FwClock *clock, const FwValues *va
 {
     (void)inst;
     (void)values;
-    if (state->steps < 0 || state->steps != clock->k) {
+    /* a sampled model: inside interval k (phase > 0) its sample k is taken */
+    if (state->steps < 0 || state->steps != clock->k + (clock->phase > 0.0 ? 1 : 0)) {
         snprintf(why, n, "model state: %lld steps taken, the clock counts %lld", state->steps,
-                 clock->k);
+                 clock->k + (clock->phase > 0.0 ? 1 : 0));
         return 1;
     }
     return 0;

@@ -398,32 +398,46 @@ static void error_model(const bp_params *p, double vx, double Ao[4][4], double B
     Do[3] = s3 / Iz;
 }
 
-/* LinearErrorPlant._model: A, B, D of Eq. (8) by one 6 x 6 exponential, E (lateral force
- * column [0, 1/m, 0, 0]) by a 5 x 5 one, cached at the last vx. */
-static void zoh(bp_model *m, double vx)
+/* LinearErrorPlant._model: A, B, D of Eq. (8) over the span h by one 6 x 6 exponential, E
+ * (lateral force column [0, 1/m, 0, 0]) by a 5 x 5 one, cached by (vx, h). */
+typedef struct {
+    double vx, h;
+    double A[4][4], B[4], D[4], E[4];
+} zoh_entry;
+typedef char zoh_entry_fits[sizeof(zoh_entry) == sizeof(((bp_model *)0)->zoh[0]) ? 1 : -1];
+
+static const zoh_entry *zoh(bp_model *m, double vx, double h)
 {
     double Ao[4][4], Bo[4], Do[4], M[36], E6[36] = {0.0};
+    zoh_entry *z;
     int i, j;
-    if (m->zoh_vx == vx) {
-        return;
+    for (i = 0; i < BP_ZOH_CACHE; i++) {
+        if (m->zoh[i].vx == vx && m->zoh[i].h == h) {
+            return (const zoh_entry *)(const void *)&m->zoh[i];
+        }
     }
+    if (m->zoh_next < 0 || m->zoh_next >= BP_ZOH_CACHE) {
+        m->zoh_next = 0;
+    }
+    z = (zoh_entry *)(void *)&m->zoh[m->zoh_next];
+    m->zoh_next = (m->zoh_next + 1) % BP_ZOH_CACHE;
     error_model(&m->p, vx, Ao, Bo, Do);
     memset(M, 0, sizeof M);
     for (i = 0; i < 4; i++) {
         for (j = 0; j < 4; j++) {
-            M[i * 6 + j] = Ao[i][j] * m->p.dt;
+            M[i * 6 + j] = Ao[i][j] * h;
         }
-        M[i * 6 + 4] = Bo[i] * m->p.dt;
-        M[i * 6 + 5] = Do[i] * m->p.dt;
+        M[i * 6 + 4] = Bo[i] * h;
+        M[i * 6 + 5] = Do[i] * h;
     }
     bp_expm(M, 6, E6);
     for (i = 0; i < 4; i++) {
         for (j = 0; j < 4; j++) {
-            m->A[i][j] = E6[i * 6 + j];
+            z->A[i][j] = E6[i * 6 + j];
         }
-        m->B[i] = E6[i * 6 + 4];
-        m->D[i] = E6[i * 6 + 5];
-        m->E[i] = 0.0;
+        z->B[i] = E6[i * 6 + 4];
+        z->D[i] = E6[i * 6 + 5];
+        z->E[i] = 0.0;
     }
     if (m->p.lateral_force != 0.0) {
         double M5[25], E5[25];
@@ -431,16 +445,37 @@ static void zoh(bp_model *m, double vx)
         memset(E5, 0, sizeof E5);
         for (i = 0; i < 4; i++) {
             for (j = 0; j < 4; j++) {
-                M5[i * 5 + j] = Ao[i][j] * m->p.dt;
+                M5[i * 5 + j] = Ao[i][j] * h;
             }
         }
-        M5[1 * 5 + 4] = 1.0 / m->p.m * m->p.dt;
+        M5[1 * 5 + 4] = 1.0 / m->p.m * h;
         bp_expm(M5, 5, E5);
         for (i = 0; i < 4; i++) {
-            m->E[i] = E5[i * 5 + 4];
+            z->E[i] = E5[i * 5 + 4];
         }
     }
-    m->zoh_vx = vx;
+    z->vx = vx;
+    z->h = h;
+    return z;
+}
+
+/* model 0 over the span h from st->x: x = A x + B delta + D c (+ E F) */
+static void zoh_step(bp_model *m, bp_state *st, double vx, double h, double delta, double c)
+{
+    const zoh_entry *z = zoh(m, vx, h);
+    double x[4];
+    int i, j;
+    for (i = 0; i < 4; i++) {
+        double acc = 0.0;
+        for (j = 0; j < 4; j++) {
+            acc += z->A[i][j] * st->x[j];
+        }
+        x[i] = acc + z->B[i] * delta + z->D[i] * c;
+        if (m->p.lateral_force != 0.0) {
+            x[i] = x[i] + z->E[i] * m->p.lateral_force;
+        }
+    }
+    memcpy(st->x, x, sizeof x);
 }
 
 /* ------------------------------------------------------------------ model 1 */
@@ -458,10 +493,11 @@ static void rhs(const bp_params *p, const double z[5], double delta, double cd, 
     f[4] = (p->lf * Fyf * cd - p->lr * Fyr) / p->Iz;
 }
 
-static void rk4(const bp_params *p, double z[5], double delta, double vx)
+/* n classical RK4 sub-steps of h */
+static void rk4_steps(const bp_params *p, double z[5], double delta, double vx, int n, double h)
 {
-    int n = bp_rk4_substeps(p, vx), it, i;
-    double h = p->dt / (double)n, h2 = 0.5 * h, h6 = h / 6.0;
+    int it, i;
+    double h2 = 0.5 * h, h6 = h / 6.0;
     double k1[5], k2[5], k3[5], k4[5], w[5];
     const double cd = cos(delta);
     for (it = 0; it < n; it++) {
@@ -482,6 +518,22 @@ static void rk4(const bp_params *p, double z[5], double delta, double vx)
             z[i] = z[i] + h6 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
         }
     }
+}
+
+/* over dt: bp_rk4_substeps sub-steps of dt / n */
+static void rk4(const bp_params *p, double z[5], double delta, double vx)
+{
+    int n = bp_rk4_substeps(p, vx);
+    rk4_steps(p, z, delta, vx, n, p->dt / (double)n);
+}
+
+/* over a span len <= dt: equal sub-steps no longer than those of a whole dt (dt / n) */
+static void rk4_span(const bp_params *p, double z[5], double delta, double vx, double len)
+{
+    int n = bp_rk4_substeps(p, vx);
+    double q = ceil(len * (double)n / p->dt - 1e-9);
+    int k = q < 1.0 ? 1 : q > (double)n ? n : (int)q;
+    rk4_steps(p, z, delta, vx, k, len / (double)k);
 }
 
 static void update_projection(const bp_model *m, bp_state *st)
@@ -518,42 +570,36 @@ int bp_reset(const bp_model *m, bp_state *st)
     st->cam_count = 0;
     st->buf_len = 0;
     st->buf_head = 0;
+    st->phase = 0.0;
+    st->s0 = st->s;             /* the first sample instant */
     return BP_OK;
 }
 
-int bp_plant_step(bp_model *m, bp_state *st, double delta)
+/* The plant over a part of interval k: from st->phase to `to` over len (whole: the whole
+ * interval, today's operations), vx and model 0's curvature held at their values of k dt. */
+static int plant_span(bp_model *m, bp_state *st, double delta, double to, double len, int ends,
+                      int whole)
 {
-    double t, vx;
-    int i, j;
-    if (m == NULL || st == NULL) {
-        return BP_EARG;
-    }
+    double t, vx, span = whole ? m->p.dt : len;
     t = (double)st->k * m->p.dt;
-    vx = bp_speed_at(&m->speed, t, st->s);
+    vx = bp_speed_at(&m->speed, t, st->s0);
     if (m->p.model == 0) {
-        double c = bp_road_curvature(&m->road, st->s), x[4];
+        double c = bp_road_curvature(&m->road, st->s0);
         if (vx > BP_V_MOVING) {
-            zoh(m, vx);
-            for (i = 0; i < 4; i++) {
-                double acc = 0.0;
-                for (j = 0; j < 4; j++) {
-                    acc += m->A[i][j] * st->x[j];
-                }
-                x[i] = acc + m->B[i] * delta + m->D[i] * c;
-                if (m->p.lateral_force != 0.0) {
-                    x[i] = x[i] + m->E[i] * m->p.lateral_force;
-                }
-            }
-            memcpy(st->x, x, sizeof x);
+            zoh_step(m, st, vx, span, delta, c);
         }
-        st->s += vx * m->p.dt;
+        st->s = st->s0 + vx * (ends ? m->p.dt : to);
     } else {
         if (vx > 0.5) {
-            rk4(&m->p, st->z, delta, vx);
+            if (whole) {
+                rk4(&m->p, st->z, delta, vx);
+            } else {
+                rk4_span(&m->p, st->z, delta, vx, span);
+            }
         } else if (vx > 0) {    /* creeping: kinematic, no tyre slip model (singular at 0) */
             double psi = st->z[2];
-            st->z[0] = st->z[0] + vx * m->p.dt * cos(psi);
-            st->z[1] = st->z[1] + vx * m->p.dt * sin(psi);
+            st->z[0] = st->z[0] + vx * span * cos(psi);
+            st->z[1] = st->z[1] + vx * span * sin(psi);
             st->z[3] = 0.0;
             st->z[4] = 0.0;
         } else {
@@ -562,11 +608,35 @@ int bp_plant_step(bp_model *m, bp_state *st, double delta)
         }
     }
     st->delta = delta;
-    st->k += 1;
+    if (ends) {
+        st->k += 1;
+        st->phase = 0.0;
+    } else {
+        st->phase = to;
+    }
     if (m->p.model == 1) {
         update_projection(m, st);
     }
+    if (ends) {
+        st->s0 = st->s;         /* the next interval's sample instant */
+    }
     return BP_OK;
+}
+
+int bp_plant_step(bp_model *m, bp_state *st, double delta)
+{
+    if (m == NULL || st == NULL) {
+        return BP_EARG;
+    }
+    return plant_span(m, st, delta, m->p.dt, m->p.dt, 1, 1);
+}
+
+int bp_plant_advance(bp_model *m, bp_state *st, double delta, double to, double len, int ends)
+{
+    if (m == NULL || st == NULL || !(len > 0.0) || !(to > st->phase) || !(to <= m->p.dt)) {
+        return BP_EARG;
+    }
+    return plant_span(m, st, delta, ends ? m->p.dt : to, len, ends, 0);
 }
 
 int bp_plant_outputs(const bp_model *m, const bp_state *st, bp_truth *po)
@@ -575,13 +645,14 @@ int bp_plant_outputs(const bp_model *m, const bp_state *st, bp_truth *po)
     if (m == NULL || st == NULL || po == NULL) {
         return BP_EARG;
     }
+    /* vx and model 0's curvature: held from the sample instant k dt (at it, s0 == s) */
     t = (double)st->k * m->p.dt;
-    vx = bp_speed_at(&m->speed, t, st->s);
-    po->t = t;
+    vx = bp_speed_at(&m->speed, t, st->s0);
+    po->t = t + st->phase;
     po->s = st->s;
     po->vx = vx;
     if (m->p.model == 0) {
-        double c = bp_road_curvature(&m->road, st->s);
+        double c = bp_road_curvature(&m->road, st->s0);
         double e_y = st->x[0], de_y = st->x[1], e_phi = st->x[2], de_phi = st->x[3];
         double a_y = 0.0, X, Y, th, sp;
         if (vx > BP_V_MOVING) {
@@ -821,7 +892,9 @@ int bp_camera_measure(const bp_model *m, bp_state *st, const bp_truth *po,
 }
 
 /* ------------------------------------------------------------------ the FMU's step */
-static int publish(bp_model *m, bp_state *st, bp_outputs *out)
+/* The outputs now; measure: the camera measures (at a sample instant), else its outputs are
+ * the last measurement's (the entry of the latency ring it reported). */
+static int publish(bp_model *m, bp_state *st, bp_outputs *out, int measure)
 {
     bp_truth po;
     bp_marker mk[2];
@@ -829,7 +902,12 @@ static int publish(bp_model *m, bp_state *st, bp_outputs *out)
     if (rc) {
         return rc;
     }
-    bp_camera_measure(m, st, &po, &mk[0], &mk[1]);
+    if (measure) {
+        bp_camera_measure(m, st, &po, &mk[0], &mk[1]);
+    } else {
+        mk[0] = st->buf[st->buf_head][0];
+        mk[1] = st->buf[st->buf_head][1];
+    }
     for (side = 0; side < 2; side++) {
         double *o = out->v + (side == 0 ? BP_OUT_LEFT : BP_OUT_RIGHT);
         double vals[6];
@@ -900,18 +978,18 @@ int bp_setup(bp_model *m, bp_state *st, bp_outputs *out, const bp_params *p, cha
     m->drop_key = bp_stream_key((uint64_t)p->seed, BP_STREAM_DROPOUT);
     m->latency_n = (int)nearbyint(p->latency / p->dt);
     m->fov_tan = tan(25.0 * (BP_PI / 180.0));
-    m->zoh_vx = NAN;
+    for (rc = 0; rc < BP_ZOH_CACHE; rc++) {
+        m->zoh[rc].vx = NAN;
+        m->zoh[rc].h = NAN;
+    }
+    m->zoh_next = 0;
     bp_reset(m, st);
-    return publish(m, st, out);
+    return publish(m, st, out, 1);
 }
 
-int bp_do_step(bp_model *m, bp_state *st, double delta, int n, bp_outputs *out, bp_log_fn log,
-               void *env)
+/* delta as the plant takes it: a non-finite one keeps the last finite one (said) */
+static void hold_delta(bp_state *st, double delta, bp_log_fn log, void *env)
 {
-    int i;
-    if (m == NULL || st == NULL || out == NULL || n < 1) {
-        return BP_EARG;
-    }
     if (!isfinite(delta)) {
         if (log != NULL) {
             char a[40], b[40], msg[160];
@@ -924,6 +1002,16 @@ int bp_do_step(bp_model *m, bp_state *st, double delta, int n, bp_outputs *out, 
     } else {
         st->delta_hold = delta;
     }
+}
+
+int bp_do_step(bp_model *m, bp_state *st, double delta, int n, bp_outputs *out, bp_log_fn log,
+               void *env)
+{
+    int i;
+    if (m == NULL || st == NULL || out == NULL || n < 1) {
+        return BP_EARG;
+    }
+    hold_delta(st, delta, log, env);
     for (i = 0; i < n; i++) {
         int rc = bp_plant_step(m, st, st->delta_hold);
         if (rc) {
@@ -939,7 +1027,22 @@ int bp_do_step(bp_model *m, bp_state *st, double delta, int n, bp_outputs *out, 
             bp_camera_measure(m, st, &po, &l, &r);
         }
     }
-    return publish(m, st, out);
+    return publish(m, st, out, 1);
+}
+
+int bp_advance(bp_model *m, bp_state *st, double delta, double to, double len, int ends,
+               bp_outputs *out, bp_log_fn log, void *env)
+{
+    int rc;
+    if (m == NULL || st == NULL || out == NULL) {
+        return BP_EARG;
+    }
+    hold_delta(st, delta, log, env);
+    rc = bp_plant_advance(m, st, st->delta_hold, to, len, ends);
+    if (rc) {
+        return rc;
+    }
+    return publish(m, st, out, ends);
 }
 
 int bp_check_state(const bp_model *m, const bp_state *st, char *why, size_t nwhy)
@@ -969,6 +1072,10 @@ int bp_check_state(const bp_model *m, const bp_state *st, char *why, size_t nwhy
             say(why, nwhy, "non-finite vehicle state");
             return BP_ETABLE;
         }
+    }
+    if (!(st->phase >= 0.0 && st->phase < m->p.dt) || !isfinite(st->s0)) {
+        say(why, nwhy, "the time in the sample interval or its start distance is out of range");
+        return BP_ETABLE;
     }
     if (!isfinite(st->s) || !isfinite(st->delta) || !isfinite(st->delta_hold)
         || !isfinite(st->e_y) || !isfinite(st->e_phi)) {

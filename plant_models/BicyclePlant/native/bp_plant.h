@@ -30,6 +30,7 @@
 /* below this speed (m/s) model 0's state does not move (lanekeep.world.plant.V_MOVING) */
 #define BP_V_MOVING 1e-3
 #define BP_RK4_MAX_SUBSTEPS 100000  /* model 1 sub-steps per dt, at the slowest vx > 0.5 m/s */
+#define BP_ZOH_CACHE 8              /* model 0's ZOH maps kept (speed and span) */
 
 /* Message sink, the same signature as the controller core's lk_log_fn:
  * level 0 info, 1 warning, 2 error. */
@@ -79,13 +80,19 @@ typedef struct {
     uint64_t noise_key, drop_key;
     int latency_n;                      /* round(latency / dt), half to even */
     double fov_tan;                     /* tan(25 deg) */
-    /* cache of model 0's ZOH maps at zoh_vx (NaN: empty) */
-    double zoh_vx;
-    double A[4][4], B[4], D[4], E[4];
+    /* cache of model 0's ZOH maps over a span h at a speed vx (vx NaN: empty), filled in
+     * turn: dt itself and the few spans of a host step that is not a multiple of it */
+    struct {
+        double vx, h;
+        double A[4][4], B[4], D[4], E[4];
+    } zoh[BP_ZOH_CACHE];
+    int zoh_next;
 } bp_model;
 
 typedef struct {
     int64_t k;                          /* plant samples since the start */
+    double phase;                       /* time since the sample instant k dt, in [0, dt) */
+    double s0;                          /* s at the sample instant k dt (vx, model 0's c) */
     double x[4];                        /* model 0: e_y, de_y, e_phi, de_phi */
     double z[5];                        /* model 1: X, Y, psi, vy, r */
     double s;                           /* distance along the road */
@@ -136,11 +143,21 @@ int bp_reset(const bp_model *m, bp_state *st);
  * every sample; the outputs at the end. */
 int bp_do_step(bp_model *m, bp_state *st, double delta, int n, bp_outputs *out, bp_log_fn log,
                void *env);
+/* A part of the current sample interval (issue 20): from st->phase to the offset `to`
+ * (phase < to <= dt; to == dt exactly: the interval ends at the next sample instant), over a
+ * span len (to - phase as the caller measures it), delta held (as bp_do_step), vx and model
+ * 0's curvature held at their values of the sample instant k dt (the ZOH of Eq. 8). The
+ * camera measures only at a sample instant (ends != 0: to == dt); in between its outputs are
+ * the last measurement's. Then the outputs at the end. */
+int bp_advance(bp_model *m, bp_state *st, double delta, double to, double len, int ends,
+               bp_outputs *out, bp_log_fn log, void *env);
 /* Is a restored state usable with this model? 0 or BP_ETABLE with the reason. */
 int bp_check_state(const bp_model *m, const bp_state *st, char *why, size_t nwhy);
 
 /* The library's pieces one by one. */
 int bp_plant_step(bp_model *m, bp_state *st, double delta);
+/* bp_advance without the camera and the outputs */
+int bp_plant_advance(bp_model *m, bp_state *st, double delta, double to, double len, int ends);
 int bp_plant_outputs(const bp_model *m, const bp_state *st, bp_truth *po);
 int bp_camera_measure(const bp_model *m, bp_state *st, const bp_truth *po,
                       bp_marker *left, bp_marker *right);

@@ -10,6 +10,9 @@
 /* delta beyond its declared +-1.5 rad: the steering saturates (as PlantSlave.OUT_OF_RANGE) */
 #define FW_INPUT_POLICY FW_INPUT_CLAMP
 
+/* continuous between the sample instants: model_advance integrates a part of an interval */
+#define MODEL_HAS_ADVANCE 1
+
 typedef struct {
     bp_params p;
     bp_model m;

@@ -10,6 +10,9 @@
  *   with "s"), bp_setup (checks, road, camera, the outputs at t0), published;
  * - each model step: bp_do_step with the input delta (one plant sample, the camera ticks),
  *   the outputs published; the core's messages go to the FMI logger;
+ * - a part of a sample interval (a host step that is not a multiple of dt, issue 20):
+ *   bp_advance (model 0's exact ZOH over the part, model 1's RK4 in sub-steps no longer than
+ *   a whole dt's), the camera only at the sample instants;
  * - an FMU state is (params, model, state): checked with bp_check_params, bp_check_state.
  */
 #include "model.h"
@@ -19,6 +22,7 @@
 #include <string.h>
 
 #include "bp_csv.h"
+#include "lk_repr.h"
 
 /* the outputs are contiguous Real slots in the core's order (checked in model_setup) */
 typedef char bp_outputs_fit[(FW_R_a_y - FW_R_left_ey + 1 == BP_NOUT) ? 1 : -1];
@@ -193,6 +197,21 @@ fmi2Status model_step(FwInstance *inst, char *why, size_t n)
     return fmi2OK;
 }
 
+/* A part of a sample interval (model.h): bp_advance, the camera only at the sample instant. */
+fmi2Status model_advance(FwInstance *inst, double to, double len, char *why, size_t n)
+{
+    bp_outputs out;
+    ModelState *s = &inst->state;
+    int rc = bp_advance(&s->m, &s->st, inst->v.r[FW_R_delta], to, len, to == inst->clock.dt,
+                        &out, fw_log, inst);
+    if (rc != 0) {
+        snprintf(why, n, "plant step failed (code %d)", rc);
+        return fmi2Error;
+    }
+    publish(inst, &out);
+    return fmi2OK;
+}
+
 int model_check_state(FwInstance *inst, const FwClock *clock, const FwValues *values,
                       const ModelState *state, char *why, size_t n)
 {
@@ -204,9 +223,10 @@ int model_check_state(FwInstance *inst, const FwClock *clock, const FwValues *va
         return 1;
     if (bp_check_state(&state->m, &state->st, why, n) != 0)
         return 1;
-    if (state->st.k != clock->k) {
-        snprintf(why, n, "the plant counts %lld samples, the clock %lld",
-                 (long long)state->st.k, clock->k);
+    if (state->st.k != clock->k || state->st.phase != clock->phase) {
+        snprintf(why, n, "the plant counts %lld samples and %s s, the clock %lld and %s s",
+                 (long long)state->st.k, LK_REPR(state->st.phase), clock->k,
+                 LK_REPR(clock->phase));
         return 1;
     }
     return 0;
