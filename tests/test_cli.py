@@ -29,17 +29,18 @@ def assert_one_line_error(code: int, err: str, *needles: str) -> None:
 
 @pytest.fixture(scope="module")
 def bad_step_ssp(fmus, tmp_path_factory):
-    """The package with a base step of 0.03 s, which the FMUs (dt = 0.04 s) refuse."""
+    """The package with a base step of 50000 s, more than the 10^6 samples of dt = 0.04 s
+    the FMUs take in one step (any smaller step is taken since issue 20)."""
     ssd = cases.ssp_files()["SystemStructure.ssd"].replace(b'baseStepSize="0.04"',
-                                                           b'baseStepSize="0.03"')
-    assert b'baseStepSize="0.03"' in ssd
+                                                           b'baseStepSize="50000"')
+    assert b'baseStepSize="50000"' in ssd
     return ssp.pack_ssp(ROOT / "ssp", fmus, tmp_path_factory.mktemp("bad") / "bad.ssp", ssd=ssd)
 
 
 def test_refused_cosimulation_step(capsys, bad_step_ssp, tmp_path):
-    code, err = run_cli(capsys, "simulate", str(bad_step_ssp), "--stop-time", "1",
+    code, err = run_cli(capsys, "simulate", str(bad_step_ssp), "--stop-time", "50000",
                         "--quiet", "--out", str(tmp_path / "out"))
-    assert_one_line_error(code, err, "whole multiple of dt")
+    assert_one_line_error(code, err, "communication step 50000.0 s", "refused")
 
 
 def test_unknown_parameter_set(capsys, ssp_package, tmp_path):

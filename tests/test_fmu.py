@@ -188,13 +188,22 @@ def test_bad_inputs_never_reach_delta(fmus, bad):
         f.close()
 
 
-def test_step_size_must_be_a_multiple_of_dt(fmus):
+def test_any_step_size_is_taken_and_samples_at_dt(fmus):
+    """Issue 20 (this test refused 0.03 s before): a step inside a sample interval holds the
+    command, the step that reaches the next sample instant's step takes it."""
     f = open_instance(fmus["controller"], "dt")
     try:
+        f.set(steady_inputs())
+        f.slave.doStep(0.0, 0.03)               # the sample at 0
+        first = f.get(["delta"])[0]
+        f.set({"vx": 25.0})
+        f.slave.doStep(0.03, 0.005)             # [0.03, 0.035): no sample
+        assert f.get(["delta"])[0] == first
+        f.slave.doStep(0.035, 0.045)            # [0.035, 0.08): the sample at 0.04
+        assert f.get(["delta"])[0] != first
+        assert not any("whole multiple" in m for _, m in f.messages)
         with pytest.raises(FMICallException, match="error"):
-            f.slave.doStep(0.0, 0.03)
-        assert any("whole multiple" in m for _, m in f.messages)
-        f.slave.doStep(0.0, 0.08)               # two controller samples
+            f.slave.doStep(0.08, 0.0)
     finally:
         f.close()
 
@@ -292,9 +301,10 @@ def test_fmu_run_equals_library_run(fmus):
 
 def test_refused_step_ends_the_run_with_the_reason(fmus):
     from lanekeep.system.cosim import CosimError, CoSimulation
-    with CoSimulation(fmus["controller"], fmus["plant"], dt=0.03) as sim:
-        with pytest.raises(CosimError, match="whole multiple of dt") as exc:
-            sim.run(1.0)
+    # any step is taken since issue 20; one over more than MAX_SUBSTEPS samples is refused
+    with CoSimulation(fmus["controller"], fmus["plant"], dt=5000.0) as sim:
+        with pytest.raises(CosimError, match="more than 100000 samples") as exc:
+            sim.run(5000.0)
     assert exc.value.partial.empty           # the record so far comes with the error
 
 

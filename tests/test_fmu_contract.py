@@ -12,8 +12,9 @@ The status rules both flavors follow (FMI 2.0, section 2.1.3 and the call-state 
 * a value the FMU refuses (out of [min, max], non-finite, a fixed parameter after
   initialisation): fmi2Discard, the previous value kept;
 * an illegal call (writing an output or a constant, a value reference that does not
-  exist, a call in the wrong state, a communication step that is not a multiple of dt with
-  canHandleVariableCommunicationStepSize="false"): fmi2Error;
+  exist, a call in the wrong state, a communication step <= 0 or not finite): fmi2Error;
+  any other step is taken (canHandleVariableCommunicationStepSize="true", issue 20;
+  tests/test_host_step.py);
 * a new tuning that has no stabilising design, found at the next fmi2DoStep: fmi2Warning,
   the step taken on the last valid tuning.
 """
@@ -74,8 +75,8 @@ def outputs(f: Instance) -> list:
 
 # ---------------------------------------------------------------- description
 def test_both_flavors_share_one_table(flavor_fmus):
-    """Same modelIdentifier, names, value references, causalities and types; neither claims
-    to handle variable communication steps."""
+    """Same modelIdentifier, names, value references, causalities and types; both handle
+    variable communication steps (issue 20)."""
     for comp in ("controller", "plant"):
         mds = {fl: read_model_description(str(flavor_fmus[fl][comp])) for fl in FLAVORS}
         ids = {fl: md.coSimulation.modelIdentifier for fl, md in mds.items()}
@@ -84,7 +85,7 @@ def test_both_flavors_share_one_table(flavor_fmus):
                        for v in md.modelVariables] for fl, md in mds.items()}
         assert tables["native"] == tables["python"]
         for md in mds.values():
-            assert md.coSimulation.canHandleVariableCommunicationStepSize is False
+            assert md.coSimulation.canHandleVariableCommunicationStepSize is True
         assert mds["native"].coSimulation.needsExecutionTool is False
 
 
@@ -321,18 +322,37 @@ def test_wrong_state_calls_are_errors(request, unpacked, flavor):
         f.free()
 
 
-@pytest.mark.parametrize("h", [0.03, 0.05, 0.02, 0.1])
-def test_step_not_a_multiple_of_dt_is_refused(unpacked, flavor, h):
+@pytest.mark.parametrize("h", [0.03, 0.05, 0.02, 0.1, 0.001])
+def test_a_step_not_a_multiple_of_dt_is_taken(unpacked, flavor, h):
+    """Issue 20 replaces the old refusal (fmi2Error for 0.03, 0.05, 0.02, 0.1): any step is
+    taken, the time reached is t + h, and the FMU goes on with other steps after it."""
     for comp in ("controller", "plant"):
         f = Instance(unpacked[comp], comp, logging_on=True)
         f.init()
         try:
-            assert f.step(0.0, h) == ERROR
-            # numbers printed as Python's repr in both flavors (the native one printed
-            # "0.029999999999999999 s" and "dt = 0.040000000000000001 s")
-            assert any(f"communication step {h!r} s" in m and "multiple" in m
-                       and f"dt = {STEP!r} s" in m for m in f.messages(ERROR)), f.log
-            assert f.step(0.0, 2 * STEP) == OK                  # two samples in one step
+            assert f.step(0.0, h) == OK, f.log
+            assert f.time() == pytest.approx(h, abs=1e-15)
+            assert not f.messages(ERROR)
+            assert f.step(h, 2 * STEP) == OK                    # then another step size
+            assert f.time() == pytest.approx(h + 2 * STEP, abs=1e-15)
+        finally:
+            f.free()
+
+
+@pytest.mark.parametrize("h", [0.0, -STEP, -1e-300, math.nan, math.inf, -math.inf])
+def test_a_step_not_positive_or_not_finite_is_refused(unpacked, flavor, h):
+    for comp in ("controller", "plant"):
+        f = Instance(unpacked[comp], comp, logging_on=True)
+        f.init()
+        try:
+            f.step(0.0, 0.01)                                   # inside a sample interval
+            before = outputs(f)
+            f.clear()
+            assert f.step(0.01, h) == ERROR
+            # the reason logged (the pythonfmu flavor's loader refuses it before Python)
+            assert any("step" in m and "finite" in m for m in f.messages(ERROR)), f.log
+            assert f.time() == pytest.approx(0.01, abs=1e-15) and outputs(f) == before
+            assert f.step(0.01, STEP) == OK                     # still usable
         finally:
             f.free()
 

@@ -83,7 +83,7 @@ def test_model_description_and_validation(fmus):
             names = z.namelist()
             md = z.read("modelDescription.xml").decode()
         cs = re.search(r"<CoSimulation [^>]*>", md).group(0)
-        assert 'canHandleVariableCommunicationStepSize="false"' in cs
+        assert 'canHandleVariableCommunicationStepSize="true"' in cs
         assert 'needsExecutionTool="false"' in cs
         assert "<ModelExchange" not in md
         listed = sorted(re.findall(r'<File name="([^"]+)"', md))
@@ -169,9 +169,21 @@ def test_simulate_fmu_runs_and_copies_the_input(fmus):
     np.testing.assert_allclose(res["y"][1:], t[1:] - DT, rtol=0, atol=1e-12)
 
 
-def test_simulate_fmu_with_a_step_not_a_multiple_of_dt_fails(fmus):
-    with pytest.raises(Exception, match="fmi2DoStep"):
-        simulate_fmu(str(fmus["Trivial"]), stop_time=1.0, output_interval=0.02)
+@pytest.mark.parametrize("h", [0.001, 0.01, 0.025, 0.1])
+def test_simulate_fmu_with_a_step_not_a_multiple_of_dt_samples_at_dt(fmus, h):
+    """The trivial FMU is a sampled y = u: at any host step (issue 20) y is the input of the
+    step that contains the sample instant k dt, and holds until the next one."""
+    t_in = np.array([0.0, 2.0])
+    inp = np.array(list(zip(t_in, t_in)), dtype=[("time", float), ("u", float)])   # u(t) = t
+    res = simulate_fmu(str(fmus["Trivial"]), stop_time=2.0, output_interval=h, input=inp,
+                       output=["y"])
+    t = res["time"]
+    assert t[-1] == pytest.approx(2.0, abs=1e-9)
+    # y at t (after the step that ends at t) is u at the start of the step that held the
+    # last sample instant k dt < t: that step starts at floor(k dt / h) h
+    k = np.ceil(t[1:] / DT - 1e-6) - 1                     # the last sample before t
+    start = np.floor(k * DT / h + 1e-6) * h
+    np.testing.assert_allclose(res["y"][1:], start, rtol=0, atol=1e-9)
 
 
 def _host(tmp, sanitize: bool = False):
@@ -427,8 +439,7 @@ def test_booleans_are_normalised(inst):
 @pytest.mark.parametrize("h,text", [
     (math.nan, "must be finite and > 0"), (math.inf, "must be finite and > 0"),
     (-math.inf, "must be finite and > 0"), (-DT, "must be finite and > 0"),
-    (0.0, "must be finite and > 0"), (0.02, "whole multiple"), (0.05, "whole multiple"),
-    (DT * (1 + 1e-8), "whole multiple"),            # 1e-8 relative: beyond the 1e-9 tolerance
+    (0.0, "must be finite and > 0"), (-1e-300, "must be finite and > 0"),
     (1e300, "at most 1000000"), (DT * 1_000_001, "at most 1000000"),
     (1.7976931348623157e308, "at most 1000000"),
 ])
@@ -450,6 +461,23 @@ def test_step_sizes_that_are_multiples(inst):
     assert inst.step(4 * DT, DT * 1_000_000) == OK            # the cap itself is allowed
     # counted time t0 + k*dt with k = 1_000_004: one product, so within one ulp
     assert inst.time() == pytest.approx(1_000_004 * DT, rel=1e-15)
+
+
+@pytest.mark.parametrize("h", [0.02, 0.05, DT * (1 + 1e-8), 0.013])
+def test_steps_that_are_not_multiples_are_taken(inst, h):
+    """Issue 20: any step; the sample at t0 + k dt is taken in the step that contains it."""
+    inst.init()
+    inst.set("u", 1.0)
+    assert inst.step(0.0, h) == OK
+    assert inst.get("y") == 1.0                           # the sample at 0
+    assert inst.time() == pytest.approx(h, abs=1e-15)
+    inst.set("u", 2.0)
+    t = h
+    while t + h < DT * (1 - 1e-6):                        # up to the next sample instant
+        assert inst.step(t, h) == OK and inst.get("y") == 1.0
+        t += h
+    assert inst.step(t, h) == OK                          # reaches or straddles DT...
+    assert inst.get("y") == (2.0 if t + h > DT * (1 + 1e-9) else 1.0)
 
 
 def test_a_step_at_another_time_warns(inst):
@@ -573,6 +601,32 @@ def test_truncated_foreign_and_edited_states_are_refused(plus, triv):
     edited = bytearray(good)                              # the model's own check: its step
     struct.pack_into("<q", edited, len(good) - 8, 99)     # count (last field) != clock's k
     _refused_state(i, reseal(bytes(edited)), "model state: 99 steps taken, the clock counts 2")
+    i.free()
+
+
+def test_a_state_inside_a_sample_interval_keeps_its_phase(plus):
+    """Format 2 (issue 20): the clock's phase (mode, tuning flag, k, t0, dt, phase) is in the
+    state; a restored state continues inside its interval; a phase outside [0, dt) or a
+    state of format 1 is refused."""
+    i = initialised(plus)
+    t = _run(i, [1.0])
+    assert i.set("u", 5.0) == OK and i.step(t, 0.01) == OK      # sample 1 taken at DT
+    saved = i.slave.getFMUstate()
+    good = i.serialize(saved)
+    assert HEADER.unpack_from(good)[1] == 2                     # the format version
+    assert struct.unpack_from("<d", good, HEADER.size + 32)[0] == pytest.approx(0.01)
+    assert i.set("u", 7.0) == OK and i.step(DT + 0.01, 0.05) == OK   # takes the sample at 2 DT
+    assert i.get("y") == 7.0
+    i.slave.setFMUstate(saved)
+    assert i.get("y") == 5.0 and i.time() == pytest.approx(DT + 0.01, abs=1e-15)
+    assert i.step(DT + 0.01, 0.02) == OK and i.get("y") == 5.0  # up to 2 DT: no sample yet
+    for phase in (-0.01, DT, math.nan):
+        edited = bytearray(good)
+        struct.pack_into("<d", edited, HEADER.size + 32, phase)
+        _refused_state(i, reseal(bytes(edited)), "inconsistent clock")
+    old = bytearray(good)
+    struct.pack_into("<I", old, 4, 1)                           # a state of format 1
+    _refused_state(i, bytes(old), "state format version 1, this FMU reads version 2")
     i.free()
 
 

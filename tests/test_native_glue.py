@@ -208,7 +208,8 @@ fake.vehicle_params = lambda: SpecSlave.vehicle_params(fake)
 fake.resolve = lambda v: SpecSlave.resolve(fake, v)
 for name in ("road", "speed", "outages"):
     setattr(fake, name, getattr(PlantSlave, name).__get__(fake))
-fake.publish = lambda: PlantSlave.publish(fake)
+fake.publish = lambda measure=True: PlantSlave.publish(fake, measure)
+fake._hold_delta = lambda: PlantSlave._hold_delta(fake)
 fake.input = lambda name: fake.delta
 fake.note = lambda *args: None
 PlantSlave.build_model(fake)           # PlantSlave's own binding on a stand-in slave

@@ -160,7 +160,7 @@ def model_description(model_name: str, guid: str, description: str, variables, *
         "variableNamingConvention": "structured", "numberOfEventIndicators": "0"})
     ET.SubElement(root, "CoSimulation", {
         "modelIdentifier": model_name, "needsExecutionTool": "true",
-        "canHandleVariableCommunicationStepSize": "false", "canInterpolateInputs": "false",
+        "canHandleVariableCommunicationStepSize": "true", "canInterpolateInputs": "false",
         "maxOutputDerivativeOrder": "0", "canRunAsynchronuously": "false",
         "canBeInstantiatedOnlyOncePerProcess": "false",
         "canNotUseMemoryManagementFunctions": "true", "canGetAndSetFMUstate": "true",

@@ -1,8 +1,10 @@
 """FMI binding of :class:`~lanekeep.control.controller.LaneKeepingController` (no maths here).
 
-Each ``fmi2DoStep(t_k, h)`` samples the inputs set at t_k, runs ``h/dt``
-controller samples with them (normally one) and publishes the command, which the
-master applies over [t_k, t_k + h]. See ``fmu_src/LaneKeepingController/readme.md``.
+A sampled system (issue 20): ``fmi2DoStep(t, h)`` takes the controller's samples at the
+instants t0 + k*dt in [t, t + h) from the inputs set at t (none when the step lies between
+two instants, several when it spans them) and publishes the last command, which holds
+until the next sample; with h = dt that is one sample at t_k, which the master applies
+over [t_k, t_k + dt]. See ``fmu_src/LaneKeepingController/readme.md``.
 """
 
 from __future__ import annotations

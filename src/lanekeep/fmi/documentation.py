@@ -62,9 +62,10 @@ BEHAVIOUR: tuple[Behaviour, ...] = (
         ("BicyclePlant", "road_type 2 without a road_table"))),
     Behaviour("multiple_step", "fmi2DoStep over n dt, n a whole number >= 1",
               _both("fmi2OK"), "n model steps with the inputs held"),
-    Behaviour("off_grid_step", "a communication step that is not a whole multiple of dt",
-              _both("fmi2Error"), "refused and logged "
-              "(canHandleVariableCommunicationStepSize=false); nothing is computed"),
+    Behaviour("off_grid_step", "a communication step that is not a whole multiple of dt "
+              "(any h > 0: 1 ms, 25 ms, 0.1 s; canHandleVariableCommunicationStepSize=true)",
+              _both("fmi2OK"), "the step is cut at the sample instants it crosses (see "
+              "Timing of fmi2DoStep)"),
     Behaviour("non_positive_step", "a communication step <= 0 or not finite",
               _both("fmi2Error"), "refused and logged; nothing is computed"),
     Behaviour("step_time_mismatch", "fmi2DoStep at a currentCommunicationPoint other than "
@@ -175,19 +176,45 @@ def _intro(model: str, flavor: str, description: str) -> str:
             "modelIdentifier, variable table and value references.</p>")
 
 
-def _timing(flavor: str) -> str:
+#: What a piece of a step between two sample instants does, per model (issue 20).
+TIMING_MODEL = {
+    "LaneKeepingController": (
+        "The controller is a sampled system: it takes its k-th sample at the instant t0 + k "
+        "dt, from the inputs as the host set them before the fmi2DoStep whose step [t, t + h) "
+        "contains that instant (inputs are held over a step: canInterpolateInputs=false), and "
+        "its outputs hold until the next sample. A step between two sample instants changes "
+        "nothing; a step that spans several takes each of those samples (with the same "
+        "inputs), and its outputs at t + h are the last sample's. So a host at 1 ms sees the "
+        "outputs change once every dt, in the step that starts at a sample instant."),
+    "BicyclePlant": (
+        "The plant integrates every step: the steering input is held over the step, the "
+        "speed vx (and model 0's road curvature) over each sample interval at its value of "
+        "the interval's sample instant t0 + k dt (the zero-order hold of Eq. 8). Model 0 "
+        "uses the exact discretisation over each part of an interval (cached by speed and "
+        "span), model 1 classical RK4 in equal sub-steps no longer than those of a whole dt. "
+        "The camera (noise, latency, dropout) measures at the sample instants only, as at a "
+        "step of dt; between them its outputs are the last measurement's, while the ground "
+        "truth, the speed signals and the curvature preview are those of t + h."),
+}
+
+
+def _timing(model: str, flavor: str) -> str:
     mismatch = ("returns fmi2Warning" if flavor == "native" else
                 "is logged as a warning, the step returning fmi2OK")
     return (
-        "<p>fmi2DoStep(t, h) takes n = h / dt model steps with the inputs set before it held "
-        "over the step; h must be a whole multiple of the model's dt (|n dt - h| at most 1e-9 "
-        "of a step, n between 1 and 1000000), otherwise the step is refused with fmi2Error "
-        "and nothing is computed (canHandleVariableCommunicationStepSize=false). The model "
-        "time is counted, t0 + k dt with k the model steps since the start time of "
-        "fmi2SetupExperiment, so no rounding accumulates over a run; a step that starts at "
-        f"another currentCommunicationPoint runs from the counted time and {mismatch}. The "
-        "outputs at t0 are computed in fmi2ExitInitializationMode and change only in "
-        "fmi2DoStep (no direct feedthrough).</p>")
+        "<p>fmi2DoStep(t, h) takes any communication step h > 0 (finite, crossing at most "
+        "1000000 sample intervals of dt; canHandleVariableCommunicationStepSize=true). The "
+        "step is cut at the sample instants t0 + k dt inside it; an instant within 1e-9 dt of "
+        "a communication point is that communication point. "
+        f"{html.escape(TIMING_MODEL.get(model, ''))} With h a whole multiple of dt this is "
+        "n = h / dt whole model steps with the inputs held, bit for bit the numbers of a "
+        "step of dt. The model time is counted, t0 + k dt + phase with k the sample "
+        "intervals since the start time of fmi2SetupExperiment and phase the time since the "
+        "last sample instant (0 at a multiple of dt), so no rounding accumulates over a run; "
+        "fmi2GetRealStatus(fmi2LastSuccessfulTime) returns it and an FMU state holds it. A "
+        f"step that starts at another currentCommunicationPoint runs from the counted time "
+        f"and {mismatch}. The outputs at t0 are computed in fmi2ExitInitializationMode and "
+        "change only in fmi2DoStep (no direct feedthrough).</p>")
 
 
 def _behaviour(model: str, flavor: str) -> str:
@@ -259,7 +286,7 @@ def documentation_page(model: str, flavor: str, description: str, variables, rea
             _intro(model, flavor, description),
             "<h2>Files in this FMU</h2>", _table(["path", "what"], file_rows(flavor, names)),
             markdown.markdown(readme_sections(readme), extensions=["tables", "fenced_code"]),
-            "<h2>Timing of fmi2DoStep</h2>", _timing(flavor),
+            "<h2>Timing of fmi2DoStep</h2>", _timing(model, flavor),
             "<h2>Statuses and refusals</h2>", _behaviour(model, flavor)]
     if flavor == "python":
         body += ["<h2>Hosts</h2>", PYTHON_HOSTS.replace("&lt;model&gt;", html.escape(model))]

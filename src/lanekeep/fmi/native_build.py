@@ -18,7 +18,7 @@ the tuple), units, ranges and flags have one source of truth.
 compiles ``binaries/linux64/<id>.so`` with the system ``cc`` and, on request, the other
 platforms with the ``ziglang`` package (:mod:`lanekeep.fmi.native_cross`), writes
 modelDescription.xml with :func:`lanekeep.fmi.build.model_description` (then marks it
-``needsExecutionTool="false"`` and ``canHandleVariableCommunicationStepSize="false"``), and
+``needsExecutionTool="false"`` and ``canHandleVariableCommunicationStepSize="true"``, issue 20), and
 zips with sorted entries and fixed dates: the same sources give the same bytes.
 """
 
@@ -248,7 +248,7 @@ def native_model_description(model_identifier: str, guid: str, description: str,
     if cs is None:
         raise NativeBuildError("the modelDescription has no CoSimulation element")
     cs.set("needsExecutionTool", "false")
-    cs.set("canHandleVariableCommunicationStepSize", "false")
+    cs.set("canHandleVariableCommunicationStepSize", "true")
     cs.set("canNotUseMemoryManagementFunctions", "true")
     sf = ET.SubElement(cs, "SourceFiles")
     for name in source_files:

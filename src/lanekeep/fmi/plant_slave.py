@@ -1,7 +1,9 @@
 """FMI binding of the plants and camera of :mod:`lanekeep.world.plant` (no maths here).
 
-``fmi2DoStep(t_k, h)`` integrates ``h/dt`` plant samples with the input ``delta``
-held, and publishes the camera, preview and ground truth at t_k + h. The outputs
+``fmi2DoStep(t, h)`` integrates [t, t + h] with the input ``delta`` held (whole plant
+samples, and parts of one where h is not a multiple of dt: issue 20), and publishes the
+preview and ground truth at t + h; the camera measures at the sample instants k*dt only
+and its outputs hold in between. The outputs
 at t0 are published in ``fmi2ExitInitializationMode``. See
 ``plant_models/BicyclePlant/readme.md``.
 """
@@ -101,11 +103,13 @@ class PlantSlave(SpecSlave):
                              ("s_start", "s_end", "quality"))
         return tuple(zip(a.tolist(), b.tolist(), q.tolist()))
 
-    def publish(self) -> None:
+    def publish(self, measure: bool = True) -> None:
+        """The outputs now; ``measure`` False (between sample instants): the camera's
+        outputs are the last measurement's."""
         v = self.values
         out = self.plant.outputs()
-        left, right = self.camera.measure(self.plant, out)
-        for side, obs in (("left", left), ("right", right)):
+        sides = zip(("left", "right"), self.camera.measure(self.plant, out)) if measure else ()
+        for side, obs in sides:
             if obs is None:
                 v[f"{side}_ey"] = v[f"{side}_ephi"] = v[f"{side}_c"] = v[f"{side}_dc"] = 0.0
                 v[f"{side}_quality"] = 0.0
@@ -140,13 +144,23 @@ class PlantSlave(SpecSlave):
         self._delta = 0.0
         self.publish()
 
-    def model_step(self, n: int) -> None:
+    def _hold_delta(self) -> None:
         d = self.input("delta")
         if not math.isfinite(d):
             self.note(f"input delta = {d!r} is not finite: holding the last valid "
                       f"{self._delta!r} rad", Fmi2Status.warning)
         else:
             self._delta = d
+
+    def model_advance(self, to: float, length: float) -> None:
+        """A part of a sample interval: the plant integrates it; the camera measures only
+        when it ends at the sample instant (``to == dt``)."""
+        self._hold_delta()
+        self.plant.advance(self._delta, to, length)
+        self.publish(measure=to == self.plant.dt)
+
+    def model_step(self, n: int) -> None:
+        self._hold_delta()
         for i in range(n):
             self.plant.step(self._delta)
             if i < n - 1:

@@ -15,8 +15,9 @@ What it adds to pythonfmu, in the manner of the Modelica Reference-FMUs:
 * tunable parameters are applied at the next ``fmi2DoStep`` (:meth:`apply_tuning`);
 * no exception reaches pythonfmu (which would return ``fmi2Fatal`` and then free
   the instance twice): a failure is logged and the step refused with ``fmi2Discard``;
-* communication steps are counted: ``t = t0 + k*dt``, and a step must be a whole
-  number of the model's sample times;
+* communication steps are counted: ``t = t0 + k*dt + phase``; a step of any length is cut
+  at the sample instants it crosses (:meth:`SpecSlave.model_step` for a whole sample
+  interval, :meth:`SpecSlave.model_advance` for a part of one), as the native framework;
 * ``fmi2GetFMUstate``/``fmi2SerializeFMUstate`` cover all internal state through
   :meth:`model_state` / :meth:`restore_model_state`, as JSON.
 
@@ -89,6 +90,25 @@ def resource_file_problem(resources: str | None, value: str) -> tuple[str | None
     return None, cur
 
 
+#: two times closer than TIME_TOL * dt are the same instant (FW_TIME_TOL of the framework)
+TIME_TOL = 1e-9
+
+
+def step_pieces(phase: float, h: float, dt: float) -> tuple[int, float]:
+    """(sample instants reached, offset of the end in the last interval) of a step ``h``
+    from ``phase`` into a sample interval of ``dt``: an instant within ``TIME_TOL * dt`` of
+    the end is reached (the end is that instant). As fmi2DoStep of fmi2_framework.c."""
+    tol = TIME_TOL * dt
+    end = phase + h
+    crossed = math.floor((end + tol) / dt)
+    rest = end - crossed * dt if crossed > 0 else end
+    if crossed > 0 and rest <= tol:
+        rest = 0.0
+    if rest >= dt - tol:                        # rounding at the boundary
+        crossed, rest = crossed + 1, 0.0
+    return crossed, rest
+
+
 class SpecSlave(Fmi2Slave):
     """Base slave: variables from ``VARIABLES``, validated writes, counted steps."""
 
@@ -111,6 +131,8 @@ class SpecSlave(Fmi2Slave):
         self.tuning_dirty = False
         self.config_error: str | None = None
         self.k = 0
+        #: time since the sample instant t0 + k*dt, in [0, dt): the time is t0 + k*dt + phase
+        self.phase = 0.0
         self.t0 = 0.0
         #: the inputs outside their range at the last step (first five indices, count)
         self._range_bad: tuple[int, ...] = ()
@@ -266,7 +288,7 @@ class SpecSlave(Fmi2Slave):
         # mode (fmi2Discard, the previous value kept) must not turn the exit into fmi2Error
         self.shared.refused = 0
         self.mode = "step"
-        self.k = 0
+        self.k, self.phase = 0, 0.0
         try:
             self.build_model()
             self.tuning_dirty = False
@@ -333,21 +355,18 @@ class SpecSlave(Fmi2Slave):
             self.refuse(f"communication step {step_size!r} s at t = {current_time!r} s "
                         "refused: both must be finite, the step > 0", Fmi2Status.error)
             return False
-        ratio = step_size / dt
-        if not ratio <= MAX_SUBSTEPS + 0.5:
+        phase = self.phase
+        end = phase + step_size                 # the step's end, from t0 + k*dt
+        if not end / dt <= MAX_SUBSTEPS + 0.5:
             self.refuse(f"communication step {step_size!r} s refused: more than "
                         f"{MAX_SUBSTEPS} samples of dt = {dt!r} s in one step")
             return False
-        n = round(ratio)
-        if n < 1 or abs(n * dt - step_size) > 1e-9 * max(1.0, step_size):
-            self.refuse(f"communication step {step_size!r} s refused: must be a whole "
-                        f"multiple of dt = {dt!r} s (canHandleVariableCommunicationStepSize="
-                        "false)", Fmi2Status.error)
-            return False
-        expected = self.t0 + self.k * dt
+        crossed, rest = step_pieces(phase, step_size, dt)
+        expected = self.t0 + self.k * dt + phase
         if abs(current_time - expected) > 1e-6 * max(1.0, abs(expected)):
-            self.note(f"step starts at t = {current_time!r} s, {self.k} steps counted give "
-                      f"{expected!r} s; using the counted time", Fmi2Status.warning)
+            self.note(f"step starts at t = {current_time!r} s, {self.k} steps counted "
+                      f"(and {phase!r} s) give {expected!r} s; using the counted time",
+                      Fmi2Status.warning)
         if not self.check_inputs():
             return False
         clamped = self.shared.refused
@@ -355,7 +374,7 @@ class SpecSlave(Fmi2Slave):
             if self.tuning_dirty:
                 self.tuning_dirty = False
                 self.apply_tuning()
-            self.model_step(n)
+            self._run_pieces(step_size, dt, crossed, rest)
         except Exception as exc:    # noqa: BLE001 - an exception would be fmi2Fatal, and
             # pythonfmu then frees the instance twice: refuse this and every later step
             self.config_error = (f"step at t = {current_time!r} s failed, the instance cannot "
@@ -363,13 +382,28 @@ class SpecSlave(Fmi2Slave):
             self.refuse(self.config_error)
             return False
         self.shared.refused = self.shared.refused or clamped
-        self.k += n
         return True
+
+    def _run_pieces(self, h: float, dt: float, crossed: int, rest: float) -> None:
+        """The pieces of a step (as fmi2_framework.c): to the first sample instant reached
+        (the whole step when it reaches none), the whole intervals after it
+        (:meth:`model_step`), the part of the last interval (:meth:`model_advance`)."""
+        whole = crossed
+        if self.phase > 0.0 and crossed > 0:        # the rest of the current interval
+            self.model_advance(dt, h if crossed == 1 and rest == 0.0 else dt - self.phase)
+            self.k, self.phase = self.k + 1, 0.0
+            whole -= 1
+        if whole > 0:
+            self.model_step(whole)
+            self.k += whole
+        if rest > 0.0:
+            self.model_advance(rest, h if crossed == 0 else rest)
+            self.phase = rest
 
     # ------------------------------------------------------------ state
     def _get_fmu_state(self) -> dict:
         return {"values": copy.deepcopy(self.values), "inputs": self.inputs.tolist(),
-                "mode": self.mode, "k": self.k,
+                "mode": self.mode, "k": self.k, "phase": self.phase,
                 "t0": self.t0, "tuning_dirty": self.tuning_dirty,
                 "config_error": self.config_error,
                 "model": self.model_state() if self.mode == "step" and not self.config_error
@@ -382,7 +416,8 @@ class SpecSlave(Fmi2Slave):
             return f"not a state object ({type(state).__name__})"
         if "invalid" in state:
             return str(state["invalid"])
-        keys = {"values", "inputs", "mode", "k", "t0", "tuning_dirty", "config_error", "model"}
+        keys = {"values", "inputs", "mode", "k", "phase", "t0", "tuning_dirty", "config_error",
+                "model"}
         if set(state) != keys:
             return f"keys differ: missing {sorted(keys - set(state))}, extra " \
                    f"{sorted(map(str, set(state) - keys))[:5]}"
@@ -416,6 +451,11 @@ class SpecSlave(Fmi2Slave):
         if not isinstance(state["k"], int) or isinstance(state["k"], bool) or \
                 not 0 <= state["k"] < 2**53:
             return "the step count k is not a non-negative integer"
+        ph = state["phase"]
+        if not isinstance(ph, (int, float)) or isinstance(ph, bool) or not (
+                ph == 0 or (state["mode"] == "step" and 0 < ph < float(
+                    state["values"].get("dt", 0)))):
+            return "the phase is not a time in [0, dt)"
         if not isinstance(state["t0"], (int, float)) or isinstance(state["t0"], bool) or \
                 not math.isfinite(state["t0"]):
             return "the start time t0 is not a finite number"
@@ -462,6 +502,7 @@ class SpecSlave(Fmi2Slave):
             self.restore_model_state(state["model"])
             self.values = copy.deepcopy(state["values"])   # ...and the restored outputs
         self.mode, self.k, self.t0 = state["mode"], int(state["k"]), float(state["t0"])
+        self.phase = float(state["phase"])
         self.tuning_dirty = bool(state["tuning_dirty"])
         self.config_error = state["config_error"]
 
@@ -486,7 +527,18 @@ class SpecSlave(Fmi2Slave):
         pass
 
     def model_step(self, n: int) -> None:       # pragma: no cover - abstract
+        """``n`` whole sample intervals from the sample instant t0 + k*dt (a sampled model
+        takes its samples there, from the inputs as they are; its outputs hold)."""
         raise NotImplementedError
+
+    def model_advance(self, to: float, length: float) -> None:
+        """A part of sample interval k, from the offset :attr:`phase` to ``to`` (``to ==
+        dt``: up to the next sample instant), ``length`` long (the host's step itself when
+        the part is the whole step). A sampled model (this default) takes its sample k when
+        the part starts at the sample instant and otherwise does nothing: its outputs
+        hold. A continuous model (the plant) integrates the part."""
+        if self.phase == 0.0:
+            self.model_step(1)
 
     def model_state(self) -> dict:              # pragma: no cover - abstract
         raise NotImplementedError

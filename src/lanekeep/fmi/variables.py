@@ -384,7 +384,7 @@ CONTROLLER_VARIABLES: tuple[VarSpec, ...] = with_defaults([
     # fixed
     *_vehicle(),
     _F("setup.dt", "dt", "Real", "parameter",
-            "controller sample time; a communication step must be a whole multiple", "s",
+            "controller sample time: it samples at t0 + k dt whatever the communication step", "s",
             0.001, 1.0),
     _F("setup.fusion.d_s", "d_s", "Real", "parameter", "camera position ahead of the c.g. (Eq. 3)",
        "m",

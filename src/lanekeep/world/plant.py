@@ -71,6 +71,8 @@ class Plant:
     #: Whether the model has a global pose (X, Y, psi) the camera can sample the lane
     #: from; without one the camera fits the road ahead from the error state.
     has_global_pose: bool = False
+    #: time since the sample instant ``k*dt`` (0 there; each model's reset sets it)
+    phase: float = 0.0
 
     def __init__(self, vehicle: VehicleParams, road: Road, speed: SpeedProfile, dt: float
                  ) -> None:
@@ -84,6 +86,21 @@ class Plant:
     def step(self, delta: float) -> None:
         """Advance one sample with the steering angle ``delta`` held (each model)."""
         raise NotImplementedError
+
+    def advance(self, delta: float, to: float, length: float) -> None:
+        """Advance a part of the current sample interval (issue 20: a host step that is not
+        a multiple of dt), from :attr:`phase` to the offset ``to`` (``to == dt``: up to the
+        next sample instant, which ends the interval), over ``length`` (``to - phase`` as
+        the caller measures it), ``delta`` held and ``vx`` (and model 0's curvature) held
+        at their values of the sample instant ``k*dt`` (each model)."""
+        raise NotImplementedError
+
+    def _check_part(self, to: float, length: float) -> bool:
+        """Whether the part ends the interval (``to == dt``); a part outside it raises."""
+        if not (length > 0 and self.phase < to <= self.dt):
+            raise ParameterError(f"a part of a sample interval from {self.phase!r} to {to!r} "
+                                 f"s ({length!r} s long) is not inside [0, {self.dt!r}] s")
+        return to == self.dt
 
     def get_state(self) -> dict:
         """All internal memory as plain values (each model)."""
@@ -111,51 +128,66 @@ class LinearErrorPlant(Plant):
         super().__init__(vehicle, road, speed, dt)
         self._x0 = np.array([ey0, 0.0, ephi0, 0.0])
         self.lateral_force = check_range("lateral_force", lateral_force, -1e5, 1e5)
-        self._cache: dict[float, tuple] = {}
+        self._cache: dict[tuple[float, float], tuple] = {}
         self.reset()
 
     def reset(self) -> None:
         self.k = 0
+        self.phase = 0.0        # time since the sample instant k*dt
         self.x = self._x0.copy()
         self.s = 0.0
+        self.s0 = 0.0           # s at the sample instant k*dt
         self._delta = 0.0
 
-    def _model(self, vx: float):
-        """(A, B, D, E) of Eq. (8) at ``vx``, E for a lateral force F at the c.g.
-        (continuous input column [0, 1/m, 0, 0]), all by one exact ZOH."""
-        m = self._cache.get(vx)
+    def _model(self, vx: float, h: float | None = None):
+        """(A, B, D, E) of Eq. (8) at ``vx`` over ``h`` (default dt), E for a lateral force
+        F at the c.g. (continuous input column [0, 1/m, 0, 0]), all by one exact ZOH;
+        cached by (vx, h)."""
+        h = self.dt if h is None else h
+        m = self._cache.get((vx, h))
         if m is None:
             if len(self._cache) > 64:
                 self._cache.clear()
-            A, B, D = discrete_error_model(self.vehicle, vx, self.dt)
+            A, B, D = discrete_error_model(self.vehicle, vx, h)
             E = np.zeros(4)
             if self.lateral_force:
                 Ao = continuous_error_model(self.vehicle, vx)[0]
                 M = np.zeros((5, 5))
                 M[:4, :4] = Ao
                 M[1, 4] = 1.0 / self.vehicle.m
-                E = scipy.linalg.expm(M * self.dt)[:4, 4]
-            m = self._cache[vx] = (A, B, D, E)
+                E = scipy.linalg.expm(M * h)[:4, 4]
+            m = self._cache[(vx, h)] = (A, B, D, E)
         return m
 
     def step(self, delta: float) -> None:
         """Advance one step of ``dt`` with ``delta`` held (front wheel, rad)."""
+        self._span(delta, self.dt, self.dt, True)
+
+    def advance(self, delta: float, to: float, length: float) -> None:
+        self._span(delta, to, length, self._check_part(to, length))
+
+    def _span(self, delta: float, to: float, h: float, ends: bool) -> None:
         t = self.k * self.dt
-        vx = self.speed.at(t, self.s)
-        c = float(self.road.curvature(self.s))
+        vx = self.speed.at(t, self.s0)
+        c = float(self.road.curvature(self.s0))
         if vx > V_MOVING:
-            A, B, D, E = self._model(vx)
+            A, B, D, E = self._model(vx, h)
             self.x = A @ self.x + B * delta + D * c
             if self.lateral_force:
                 self.x = self.x + E * self.lateral_force
-        self.s += vx * self.dt
+        self.s = self.s0 + vx * (self.dt if ends else to)
         self._delta = float(delta)
-        self.k += 1
+        if ends:
+            self.k, self.phase, self.s0 = self.k + 1, 0.0, self.s
+        else:
+            self.phase = to
 
     def outputs(self) -> PlantOutputs:
+        # vx and c held from the sample instant k*dt (at it, s0 == s)
         t = self.k * self.dt
-        vx = self.speed.at(t, self.s)
-        c = float(self.road.curvature(self.s))
+        vx = self.speed.at(t, self.s0)
+        c = float(self.road.curvature(self.s0))
+        t += self.phase
         e_y, de_y, e_phi, de_phi = (float(v) for v in self.x)
         a_y = 0.0
         if vx > V_MOVING:
@@ -171,10 +203,12 @@ class LinearErrorPlant(Plant):
                             curvature=c, a_y=a_y)
 
     def get_state(self) -> dict:
-        return {"k": self.k, "x": self.x.tolist(), "s": self.s, "delta": self._delta}
+        return {"k": self.k, "x": self.x.tolist(), "s": self.s, "delta": self._delta,
+                "phase": self.phase, "s0": self.s0}
 
     def set_state(self, st: dict) -> None:
         self.k, self.s, self._delta = int(st["k"]), float(st["s"]), float(st["delta"])
+        self.phase, self.s0 = float(st.get("phase", 0.0)), float(st.get("s0", self.s))
         self.x = np.array(st["x"], dtype=float)
 
 
@@ -231,11 +265,13 @@ class BicyclePlant(Plant):
         X, Y, th = self.road.point(0.0)
         vx = self.speed.at(0.0, 0.0)
         self.k = 0
+        self.phase = 0.0        # time since the sample instant k*dt
         self.z = np.array([X - self.ey0 * math.sin(th), Y + self.ey0 * math.cos(th),
                            th + self.ephi0, 0.0, vx * float(self.road.curvature(0.0))])
         self.s = 0.0
         self._delta = 0.0
         self._update_projection()
+        self.s0 = self.s        # s at the sample instant k*dt (for vx)
 
     def _rhs(self, t, z, delta, vx):
         v = self.vehicle
@@ -260,7 +296,17 @@ class BicyclePlant(Plant):
         """Classical RK4 over ``dt`` in :meth:`substeps` equal sub-steps, ``delta`` and
         ``vx`` held; the C core repeats these operations in this order."""
         n = self.substeps(vx)
-        h = self.dt / n
+        return self._rk4_steps(z, delta, vx, n, self.dt / n)
+
+    def _rk4_span(self, z: list[float], delta: float, vx: float, length: float) -> list[float]:
+        """RK4 over ``length`` <= dt in equal sub-steps no longer than a whole dt's (the
+        C core's rk4_span)."""
+        n = self.substeps(vx)
+        k = min(n, max(1, math.ceil(length * n / self.dt - 1e-9)))
+        return self._rk4_steps(z, delta, vx, k, length / k)
+
+    def _rk4_steps(self, z: list[float], delta: float, vx: float, n: int, h: float
+                   ) -> list[float]:
         h2, h6 = 0.5 * h, h / 6.0
         f = self._rhs
         for _ in range(n):
@@ -276,28 +322,46 @@ class BicyclePlant(Plant):
         self._e_phi = math.remainder(self.z[2] - th, 2.0 * math.pi)
 
     def step(self, delta: float) -> None:
+        self._span(delta, self.dt, None, True)
+
+    def advance(self, delta: float, to: float, length: float) -> None:
+        self._span(delta, to, length, self._check_part(to, length))
+
+    def _span(self, delta: float, to: float, length: float | None, ends: bool) -> None:
+        """Integrate from :attr:`phase` to ``to``; ``length`` None: the whole interval."""
         t = self.k * self.dt
-        vx = self.speed.at(t, self.s)
+        vx = self.speed.at(t, self.s0)
+        span = self.dt if length is None else length
         if vx > 0.5:
             if self.integrator == "dop853":
-                sol = solve_ivp(self._rhs, (0.0, self.dt), self.z, method="DOP853", rtol=1e-9,
+                sol = solve_ivp(self._rhs, (0.0, span), self.z, method="DOP853", rtol=1e-9,
                                 atol=1e-10, args=(float(delta), vx))
                 self.z = sol.y[:, -1].copy()
-            else:
+            elif length is None:
                 self.z = np.array(self._rk4([float(v) for v in self.z], float(delta), vx))
+            else:
+                self.z = np.array(self._rk4_span([float(v) for v in self.z], float(delta), vx,
+                                                 span))
         elif vx > 0:        # creeping: kinematic, no tyre slip model (singular at 0)
             X, Y, psi, vy, r = self.z
-            self.z = np.array([X + vx * self.dt * math.cos(psi), Y + vx * self.dt * math.sin(psi),
+            self.z = np.array([X + vx * span * math.cos(psi), Y + vx * span * math.sin(psi),
                                psi, 0.0, 0.0])
         else:
             self.z[3:] = 0.0
         self._delta = float(delta)
-        self.k += 1
+        if ends:
+            self.k, self.phase = self.k + 1, 0.0
+        else:
+            self.phase = to
         self._update_projection()
+        if ends:
+            self.s0 = self.s
 
     def outputs(self) -> PlantOutputs:
+        # vx held from the sample instant k*dt (at it, s0 == s)
         t = self.k * self.dt
-        vx = self.speed.at(t, self.s)
+        vx = self.speed.at(t, self.s0)
+        t += self.phase
         X, Y, psi, vy, r = (float(v) for v in self.z)
         a_y = 0.0
         if vx > 0.5:
@@ -307,11 +371,14 @@ class BicyclePlant(Plant):
                             curvature=float(self.road.curvature(self.s)), a_y=a_y)
 
     def get_state(self) -> dict:
-        return {"k": self.k, "z": self.z.tolist(), "s": self.s, "delta": self._delta}
+        return {"k": self.k, "z": self.z.tolist(), "s": self.s, "delta": self._delta,
+                "phase": self.phase, "s0": self.s0}
 
     def set_state(self, st: dict) -> None:
         self.k, self.s, self._delta = int(st["k"]), float(st["s"]), float(st["delta"])
+        self.phase = float(st.get("phase", 0.0))
         self.z = np.array(st["z"], dtype=float)
         self._update_projection()
+        self.s0 = float(st.get("s0", self.s))
 
 

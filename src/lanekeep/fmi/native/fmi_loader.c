@@ -18,7 +18,7 @@
  *
  * It also turns the slave's refusal flag (Integer value reference 0,
  * last_set_refused) into a status: a refused fmi2Set* returns fmi2Discard (fmi2Error for
- * flag 2: an illegal call, such as writing an output, or a step not a multiple of dt), a
+ * flag 2: an illegal call, such as writing an output, or a step <= 0), a
  * refused tuning at fmi2DoStep returns fmi2Warning, a refused (malformed or
  * foreign) state at fmi2SetFMUstate fmi2Error. pythonfmu alone returns
  * fmi2OK for every set, whatever the slave decided.
