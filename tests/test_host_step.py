@@ -253,9 +253,18 @@ def test_a_state_inside_a_sample_interval_continues_there(unpacked, serialise):
 
 
 # ---------------------------------------------------------------- the C host
-def _host_run(host, fmus, tmp_path, h: float, stop: float = 8.0):  # noqa: F811
+def _host_run(host, fmus, tmp_path, h: float, model: int = 0,  # noqa: F811
+              stop: float = 8.0):
+    from fmpy import read_model_description
+
     tmp_path.mkdir(parents=True, exist_ok=True)
     cfg = host_config(fmus, tmp_path)
+    vr = {v.name: v.valueReference for v in read_model_description(str(fmus["plant"]))
+          .modelVariables}
+    params = plant_parameters(model)
+    with cfg.open("a") as out:
+        for name in ("model", "road_type"):
+            out.write(f"param 1 {vr[name]} I {params[name]}\n")
     res = subprocess.run([str(host), str(cfg), str(round(stop / h)), repr(h)],
                          env={"PATH": "/usr/bin:/bin"}, capture_output=True, text=True,
                          timeout=600)
@@ -266,19 +275,20 @@ def _host_run(host, fmus, tmp_path, h: float, stop: float = 8.0):  # noqa: F811
     return pd.read_csv(io.StringIO(res.stdout))
 
 
+@pytest.mark.parametrize("model", [0, 1])
 @pytest.mark.parametrize("h", [0.001, 0.01, 0.025, 0.1])
-def test_the_c_host_at_other_steps(flavor_fmus, host, tmp_path, h):  # noqa: F811
+def test_the_c_host_at_other_steps(flavor_fmus, host, tmp_path, h, model):  # noqa: F811
     """The native pair in the plain C host (tests/native/fmi_host.c, its step argument):
-    at the sample instants the 1 ms and 10 ms loops are the 40 ms loop (model 0, 1e-9);
-    the 25 ms and 0.1 s loops run, within the sampling delay of their grid."""
+    at the sample instants the 1 ms and 10 ms loops are the 40 ms loop (model 0 1e-9,
+    model 1 1e-8); the 25 ms and 0.1 s loops run, within the sampling delay of their grid."""
     pair = flavor_fmus["native"]
-    ref = _host_run(host, pair, tmp_path / "ref", DT)
-    run = _host_run(host, pair, tmp_path / "run", h)
+    ref = _host_run(host, pair, tmp_path / "ref", DT, model)
+    run = _host_run(host, pair, tmp_path / "run", h, model)
     cols = [c for c in ref.columns if c != "time"]
     a, b = at_multiples(run, COMMON[h]), at_multiples(ref, COMMON[h])
     d = {c: float(np.abs(a[c].to_numpy() - b[c].to_numpy()).max()) for c in cols}
     if COMMON[h] == DT:
-        assert max(d.values()) <= 1e-9, d
+        assert max(d.values()) <= BOUND[model], d
     else:
         assert 1e-6 < d["true_e_y"] < 0.05, d
     assert ref["true_e_y"].abs().max() > 0.02

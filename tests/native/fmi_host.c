@@ -6,6 +6,8 @@
  *   fmu <slot 0|1> <unzipped-dir> <modelIdentifier> <guid>
  *   link <from-slot> <from-vr> <to-slot> <to-vr>    (Real output -> Real input)
  *   record <slot> <vr> <name>                       (Real, printed per step)
+ *   param <slot> <vr> <R|I> <value>                 (set in initialisation mode)
+ * STEPS steps of DT (any step size; t_k = k * DT, not summed).
  * Per step k: links into slot 0 (the controller), step slot 0, links into slot 1
  * (the plant), print the records, step slot 1 (Gauss-Seidel, as lanekeep.cosim). Each FMU is
  * dlopen()ed with RTLD_NOW | RTLD_LOCAL; nothing is preloaded. A slot with no FMU is skipped
@@ -28,6 +30,7 @@ typedef struct {
     fmi2ExitInitializationModeTYPE *exit_;
     fmi2GetRealTYPE *get;
     fmi2SetRealTYPE *set;
+    fmi2SetIntegerTYPE *seti;
     fmi2DoStepTYPE *step;
     fmi2TerminateTYPE *terminate;
     fmi2FreeInstanceTYPE *free_;
@@ -80,6 +83,7 @@ int main(int argc, char **argv)
             m->exit_ = sym(m->lib, "fmi2ExitInitializationMode");
             m->get = sym(m->lib, "fmi2GetReal");
             m->set = sym(m->lib, "fmi2SetReal");
+            m->seti = sym(m->lib, "fmi2SetInteger");
             m->step = sym(m->lib, "fmi2DoStep");
             m->terminate = sym(m->lib, "fmi2Terminate");
             m->free_ = sym(m->lib, "fmi2FreeInstance");
@@ -87,8 +91,21 @@ int main(int argc, char **argv)
             m->c = m->instantiate(id, fmi2CoSimulation, guid, uri, &cb, fmi2False, fmi2False);
             if (!m->c) { fprintf(stderr, "instantiate %s failed\n", id); return 4; }
             if (m->setup(m->c, fmi2False, 0.0, 0.0, fmi2False, 0.0) > fmi2Warning ||
-                m->enter(m->c) > fmi2Warning || m->exit_(m->c) > fmi2Warning) {
+                m->enter(m->c) > fmi2Warning) {
                 fprintf(stderr, "initialisation of %s failed\n", id);
+                return 4;
+            }
+        } else if (!strcmp(kind, "param")) {
+            int slot;
+            unsigned vr;
+            char t[4];
+            double v;
+            if (fscanf(cfg, "%d %u %3s %lf", &slot, &vr, t, &v) != 4 || !f[slot].c) return 2;
+            fmi2ValueReference r = (fmi2ValueReference)vr;
+            fmi2Integer iv = (fmi2Integer)v;
+            if ((t[0] == 'I' ? f[slot].seti(f[slot].c, &r, 1, &iv)
+                             : f[slot].set(f[slot].c, &r, 1, &v)) > fmi2Warning) {
+                fprintf(stderr, "param %u refused\n", vr);
                 return 4;
             }
         } else if (!strcmp(kind, "link")) {
@@ -102,6 +119,12 @@ int main(int argc, char **argv)
         }
     }
     fclose(cfg);
+    for (int s = 0; s < 2; s++) {
+        if (f[s].c && f[s].exit_(f[s].c) > fmi2Warning) {
+            fprintf(stderr, "initialisation of slot %d failed\n", s);
+            return 4;
+        }
+    }
     printf("time");
     for (int r = 0; r < nrec; r++) printf(",%s", recname[r]);
     printf("\n");
