@@ -450,8 +450,8 @@ PLANT_VARIABLES: tuple[VarSpec, ...] = with_defaults([
             "0: linear error dynamics of Eq. (6), exact ZOH; 1: dynamic bicycle in the "
             "global frame", min=0, max=1, enum=PLANT_MODEL),
     VarSpec("dt", "Real", "parameter", 0.04,
-            "plant sample time (camera and preview); a communication step must be a whole "
-            "multiple", "s", 0.001, 1.0),
+            "plant sample time: the camera measures and vx is held at t0 + k dt, any "
+            "communication step is integrated", "s", 0.001, 1.0),
     VarSpec("vx0", "Real", "parameter", 20.0, "constant speed, or the speed before the table",
             "m/s", 0.0, 100.0),
     VarSpec("speed_table", "String", "parameter", "",
