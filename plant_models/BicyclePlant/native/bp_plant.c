@@ -400,26 +400,20 @@ static void error_model(const bp_params *p, double vx, double Ao[4][4], double B
 
 /* LinearErrorPlant._model: A, B, D of Eq. (8) over the span h by one 6 x 6 exponential, E
  * (lateral force column [0, 1/m, 0, 0]) by a 5 x 5 one, cached by (vx, h). */
-typedef struct {
-    double vx, h;
-    double A[4][4], B[4], D[4], E[4];
-} zoh_entry;
-typedef char zoh_entry_fits[sizeof(zoh_entry) == sizeof(((bp_model *)0)->zoh[0]) ? 1 : -1];
-
-static const zoh_entry *zoh(bp_model *m, double vx, double h)
+static const bp_zoh *zoh(bp_model *m, double vx, double h)
 {
     double Ao[4][4], Bo[4], Do[4], M[36], E6[36] = {0.0};
-    zoh_entry *z;
+    bp_zoh *z;
     int i, j;
     for (i = 0; i < BP_ZOH_CACHE; i++) {
         if (m->zoh[i].vx == vx && m->zoh[i].h == h) {
-            return (const zoh_entry *)(const void *)&m->zoh[i];
+            return &m->zoh[i];
         }
     }
     if (m->zoh_next < 0 || m->zoh_next >= BP_ZOH_CACHE) {
         m->zoh_next = 0;
     }
-    z = (zoh_entry *)(void *)&m->zoh[m->zoh_next];
+    z = &m->zoh[m->zoh_next];
     m->zoh_next = (m->zoh_next + 1) % BP_ZOH_CACHE;
     error_model(&m->p, vx, Ao, Bo, Do);
     memset(M, 0, sizeof M);
@@ -462,7 +456,7 @@ static const zoh_entry *zoh(bp_model *m, double vx, double h)
 /* model 0 over the span h from st->x: x = A x + B delta + D c (+ E F) */
 static void zoh_step(bp_model *m, bp_state *st, double vx, double h, double delta, double c)
 {
-    const zoh_entry *z = zoh(m, vx, h);
+    const bp_zoh *z = zoh(m, vx, h);
     double x[4];
     int i, j;
     for (i = 0; i < 4; i++) {

@@ -73,6 +73,12 @@ typedef struct {
     double t, s, e_y, e_phi, vx, vy, yaw_rate, X, Y, psi, curvature, a_y;
 } bp_truth;
 
+/* model 0's ZOH maps over a span h at a speed vx (Eq. 8; vx NaN: an empty entry) */
+typedef struct {
+    double vx, h;
+    double A[4][4], B[4], D[4], E[4];
+} bp_zoh;
+
 typedef struct {
     bp_params p;
     bp_road road;
@@ -80,12 +86,9 @@ typedef struct {
     uint64_t noise_key, drop_key;
     int latency_n;                      /* round(latency / dt), half to even */
     double fov_tan;                     /* tan(25 deg) */
-    /* cache of model 0's ZOH maps over a span h at a speed vx (vx NaN: empty), filled in
-     * turn: dt itself and the few spans of a host step that is not a multiple of it */
-    struct {
-        double vx, h;
-        double A[4][4], B[4], D[4], E[4];
-    } zoh[BP_ZOH_CACHE];
+    /* cache of model 0's ZOH maps, filled in turn: dt itself and the few spans of a host
+     * step that is not a multiple of it */
+    bp_zoh zoh[BP_ZOH_CACHE];
     int zoh_next;
 } bp_model;
 
