@@ -104,6 +104,22 @@ def test_unknown_names_are_refused_with_the_valid_ones():
     assert set(FACTORS) >= {"cornering_stiffness", "mass_inertia", "latency", "dropout"}
 
 
+def test_controllers_all_means_every_case_and_the_default_the_paper_four():
+    from lanekeep.cli import _sweep_plan, build_parser
+    from lanekeep.study.cases import CONTROLLER_SETS, FIG6_CASES
+    from lanekeep.study.sweep import CONTROLLERS, plan_info
+
+    assert len(CONTROLLER_SETS) == 10 and set(CONTROLLERS) == set(FIG6_CASES)
+    every = {s.controller for s in plan("paper", 1, controllers="all")}
+    assert every == set(CONTROLLER_SETS)
+    assert [s.controller for s in plan("paper", 1)] == list(CONTROLLERS)
+    assert plan_info("paper", 1, controllers="all")["controllers"] == list(CONTROLLER_SETS)
+    for argv, want in ((["sweep", "--controllers", "all"], list(CONTROLLER_SETS)),
+                       (["sweep"], list(CONTROLLERS)),
+                       (["sweep", "--controllers", "pd,tracking"], ["pd", "tracking"])):
+        assert _sweep_plan(build_parser().parse_args(argv))["controllers"] == want
+
+
 def test_draws_depend_only_on_the_seed():
     a, b = plan("paper", 4, seed=9), plan("paper", 4, seed=9)
     assert a == b and plan("paper", 4, seed=10) != a

@@ -75,7 +75,7 @@ def _cmd_export(args) -> int:
 
 #: the sweep's plan options, their defaults, and how a manifest's value maps back
 _PLAN_DEFAULTS = {"scenario": "paper", "samples": 25, "factors": "all", "seed": 0,
-                  "controllers": "all", "compensate_latency": False, "stop_time": None}
+                  "controllers": None, "compensate_latency": False, "stop_time": None}
 
 
 def _sweep_plan(args) -> dict:
@@ -274,8 +274,9 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--factors", default=None,
                     help="comma-separated, or 'all' (default): {factors}")
     sp.add_argument("--controllers", default=None,
-                    help="comma-separated parameter sets, or 'all' (default: preview, "
-                    "preview_barrier, pd, pd_barrier)")
+                    help="comma-separated controller cases, or 'all' (every case of the "
+                    "SSP package) (default: the paper's four, preview, preview_barrier, pd, "
+                    "pd_barrier)")
     sp.add_argument("--seed", type=int, default=None, help="seed of the draws (default 0)")
     sp.add_argument("--compensate-latency", action="store_true", default=None,
                     help="tell each controller its run's camera latency (sensor_latency)")

@@ -64,7 +64,9 @@ FACTORS: dict[str, Factor] = {
     "dropout": Factor(0.0, 0.3, "1", "probability a marker side is lost in a step"),
 }
 
-#: Controller variants run on every sample (names of lanekeep.study.cases.CONTROLLER_SETS).
+#: Controller variants a sweep runs on every sample by default: the four of the paper's
+#: Fig. 6 (names of lanekeep.study.cases.CONTROLLER_SETS; ``controllers="all"`` runs every
+#: controller case of that table).
 CONTROLLERS = ("preview", "preview_barrier", "pd", "pd_barrier")
 
 
@@ -83,9 +85,12 @@ class RunSpec:
 
 
 def _check_names(kind: str, names, valid, default) -> list[str]:
-    """``names`` ("all" or a list), or ParameterError listing the valid ones."""
-    if names in (None, "all", ["all"]):
+    """``names`` (a list; None: ``default``; "all": every one of ``valid``), or
+    ParameterError listing the valid ones."""
+    if names is None:
         return list(default)
+    if names in ("all", ["all"]):
+        return list(valid)
     bad = [n for n in names if n not in valid]
     if bad:
         raise ParameterError(f"no {kind} {', '.join(map(repr, bad))}; valid: "
@@ -98,14 +103,17 @@ def check_factors(names) -> list[str]:
 
 
 def check_controllers(names) -> list[str]:
+    """The controller cases ``names`` means: None the four of :data:`CONTROLLERS`, "all"
+    every case of :data:`lanekeep.study.cases.CONTROLLER_SETS`, else the names given."""
     from lanekeep.study.cases import CONTROLLER_SETS
     return _check_names("controller", names, CONTROLLER_SETS, CONTROLLERS)
 
 
 def plan(scenario: str, samples: int, factors="all", seed: int = 0,
-         controllers="all", compensate_latency: bool = False,
+         controllers=None, compensate_latency: bool = False,
          stop_time: float | None = None) -> list[RunSpec]:
-    """The runs of a sweep: ``samples`` draws of the factors, each for every controller.
+    """The runs of a sweep: ``samples`` draws of the factors, each for every controller
+    (``controllers``: None the four of :data:`CONTROLLERS`, "all" every controller case).
 
     With ``compensate_latency`` each controller is told the camera's latency of its run
     (``sensor_latency``), as a system that timestamps its camera frames would be.
@@ -131,7 +139,7 @@ def plan(scenario: str, samples: int, factors="all", seed: int = 0,
 
 
 def plan_info(scenario: str, samples: int, factors="all", seed: int = 0,
-              controllers="all", compensate_latency: bool = False,
+              controllers=None, compensate_latency: bool = False,
               stop_time: float | None = None) -> dict:
     """The arguments of :func:`plan`, names expanded, as a sweep's manifest records them
     (``lanekeep sweep --resume`` takes the options not given from there)."""
