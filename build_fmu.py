@@ -1,6 +1,6 @@
 #!/usr/bin/env python3
-"""Build the native dist/LaneKeepingController.fmu, dist/BicyclePlant.fmu, their pythonfmu
-flavor in dist/python/, and dist/LaneKeeping.ssp (the native pair, carrying the other).
+"""Build the native dist/LaneKeepingController.fmu, dist/BicyclePlant.fmu and
+dist/LaneKeeping.ssp, and their pythonfmu flavor with its own SSP in dist/python/.
 
 Thin: calls lanekeep.fmi.flavors. Usage: python build_fmu.py [--out DIR] [--no-cross]
 (every platform via the ziglang package when it is installed; --no-cross: linux64 with cc).
@@ -26,14 +26,15 @@ def main(argv=None) -> int:
     root = Path(__file__).resolve().parent
     try:
         built = build_flavors(Path(args.out), root, cross=False if args.no_cross else None)
-        ssp = pack_flavors(root / "ssp", built, Path(args.out) / "LaneKeeping.ssp")
+        ssps = pack_flavors(root / "ssp", built, Path(args.out) / "LaneKeeping.ssp")
     except (BuildError, SSPError, ArchiveError) as exc:
         print(f"build_fmu: {exc}", file=sys.stderr)
         return 1
     for flavor, pair in built.items():
         for path in pair.values():
             print(f"built {path} ({flavor})")
-    print(f"built {ssp} (binds the native pair, carries the python one)")
+    for flavor, ssp in ssps.items():
+        print(f"built {ssp} (the {flavor} pair)")
     return 0
 
 

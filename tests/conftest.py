@@ -48,14 +48,14 @@ def flavor_fmus(fmus, tmp_path_factory):
 
 @pytest.fixture(scope="session")
 def flavor_ssp(flavor_fmus, tmp_path_factory):
-    """LaneKeeping.ssp as build_fmu.py packs it: the native pair bound, the python one
-    carried under resources/python/."""
+    """LaneKeeping.ssp as build_fmu.py packs it (the native pair), with the pythonfmu
+    pair's own package beside it in python/LaneKeeping.ssp."""
     from fmu_helpers import ROOT
 
     from lanekeep.study.cases import pack_flavors
 
     return pack_flavors(ROOT / "ssp", flavor_fmus,
-                        tmp_path_factory.mktemp("flavor_ssp") / "LaneKeeping.ssp")
+                        tmp_path_factory.mktemp("flavor_ssp") / "LaneKeeping.ssp")["native"]
 
 
 @pytest.fixture(scope="session")

@@ -1,6 +1,5 @@
 """The native pair in other engines (libcosim from the SSP, FMPy's simulate_fmu and
-simulate_ssp, the plain C host), the SSP carrying both flavors, and fmpy validate on all
-four FMUs."""
+simulate_ssp, the plain C host), one SSP per flavor, and fmpy validate on all four FMUs."""
 
 from __future__ import annotations
 
@@ -16,7 +15,7 @@ from fmpy.validation import validate_fmu
 from fmu_helpers import ROOT
 
 from lanekeep.fmi.build import fmi_headers
-from lanekeep.fmi.flavors import FLAVORS, flavor_source
+from lanekeep.fmi.flavors import FLAVOR_DIRS, FLAVORS, flavor_package
 from lanekeep.study.cases import pack_flavors
 from lanekeep.system import ssp
 
@@ -27,37 +26,49 @@ def test_fmpy_validate_finds_nothing(flavor_fmus, flavor, comp):
     assert validate_fmu(str(flavor_fmus[flavor][comp])) == []
 
 
-def test_the_package_binds_native_and_carries_python(flavor_ssp, flavor_fmus):
-    with zipfile.ZipFile(flavor_ssp) as z:
-        names = set(z.namelist())
-        ssd = z.read("SystemStructure.ssd").decode()
-        for comp, model in (("controller", "LaneKeepingController"),
-                            ("plant", "BicyclePlant")):
-            assert f'source="resources/{model}.fmu"' in ssd
-            assert z.read(f"resources/{model}.fmu") == \
-                flavor_fmus["native"][comp].read_bytes()
-            assert z.read(f"resources/python/{model}.fmu") == \
-                flavor_fmus["python"][comp].read_bytes()
-    assert "resources/python/LaneKeepingController.fmu" in names
-    assert ssp.check_package(flavor_ssp) == []
-    assert flavor_source("resources/BicyclePlant.fmu", "python") == \
-        "resources/python/BicyclePlant.fmu"
+def test_each_flavor_has_a_package_holding_what_it_binds(flavor_ssp, flavor_fmus):
+    """dist/LaneKeeping.ssp holds the native pair only, dist/python/LaneKeeping.ssp the
+    pythonfmu pair only: one FMU of each name in each, so a tool that flattens the
+    paths when it unpacks takes the FMU the SSD binds."""
+    python_ssp = flavor_ssp.parent / "python" / "LaneKeeping.ssp"
+    assert flavor_package(flavor_ssp, "python") == python_ssp
+    assert flavor_package(python_ssp, "native") == flavor_ssp
+    assert flavor_package(python_ssp, "python") == python_ssp
+    for flavor, pkg in (("native", flavor_ssp), ("python", python_ssp)):
+        with zipfile.ZipFile(pkg) as z:
+            fmus = sorted(n for n in z.namelist() if n.endswith(".fmu"))
+            assert fmus == ["resources/BicyclePlant.fmu", "resources/LaneKeepingController.fmu"]
+            ssd = z.read("SystemStructure.ssd").decode()
+            for comp, model in (("controller", "LaneKeepingController"),
+                                ("plant", "BicyclePlant")):
+                assert f'source="resources/{model}.fmu"' in ssd
+                assert z.read(f"resources/{model}.fmu") == \
+                    flavor_fmus[flavor][comp].read_bytes()
+        assert ssp.check_package(pkg) == []
 
 
 def test_run_ssp_either_flavor(flavor_ssp):
-    """Both flavors from one package: the same run to 1e-9 (test_flavor_equality)."""
+    """Both flavors, each from its package (named, or found beside the other): the same
+    run to 1e-9 (test_flavor_equality)."""
+    python_ssp = flavor_ssp.parent / "python" / "LaneKeeping.ssp"
     nat = ssp.run_ssp(flavor_ssp, "pd_barrier", 8.0, flavor="native")
     py = ssp.run_ssp(flavor_ssp, "pd_barrier", 8.0, flavor="python")
     assert list(nat.columns) == list(py.columns)
     np.testing.assert_allclose(nat.to_numpy(float), py.to_numpy(float), rtol=0, atol=1e-9)
+    assert ssp.package_for(flavor_ssp, "python") == python_ssp
+    assert ssp.package_for(python_ssp, None) == python_ssp
+    assert ssp.package_for(python_ssp, "native") == flavor_ssp
     with pytest.raises(ValueError, match="unknown FMU flavor"):
         ssp.run_ssp(flavor_ssp, None, 1.0, flavor="java")
 
 
 def test_run_ssp_python_flavor_missing_is_refused(flavor_fmus, tmp_path):
     only_native = pack_flavors(ROOT / "ssp", {"native": flavor_fmus["native"]},
-                               tmp_path / "native_only.ssp")
-    with pytest.raises(ssp.SSPError, match="not in the package"):
+                               tmp_path / "native_only.ssp")["native"]
+    assert len(ssp.run_ssp(only_native, None, 0.4, flavor="native")) == 11
+    with pytest.raises(ssp.SSPError, match=r"native_only.ssp holds the native FMUs; the "
+                       r"python ones have their own package, .*python/native_only.ssp, "
+                       "which is not there"):
         ssp.run_ssp(only_native, None, 1.0, flavor="python")
 
 
@@ -78,8 +89,8 @@ def test_cli_simulate_flavor(flavor_ssp, tmp_path):
 def test_libcosim_runs_the_native_pair_as_jacobi(flavor_fmus, tmp_path, case):
     from test_ssp import _libcosim_run
 
-    pkg = pack_flavors(ROOT / "ssp", flavor_fmus, tmp_path / f"{case}.ssp",
-                       first_controller_set=case)
+    pkg = pack_flavors(ROOT / "ssp", {"native": flavor_fmus["native"]},
+                       tmp_path / f"{case}.ssp", first_controller_set=case)["native"]
     n = 400
     lc = _libcosim_run(pkg, n)
     jac = ssp.run_ssp(pkg, case, n * 0.04, algorithm="jacobi")
@@ -150,8 +161,8 @@ def test_each_native_fmu_alone_in_the_c_host(flavor_fmus, host, tmp_path, comp, 
 
 @pytest.mark.slow
 def test_build_fmu_script_and_export_ship_native(tmp_path, monkeypatch):
-    """build_fmu.py: native FMUs in dist/, pythonfmu in dist/python/, the SSP binding the
-    native pair; lanekeep export ships the same layout (linux64-only native build here:
+    """build_fmu.py: native FMUs and their SSP in dist/, pythonfmu FMUs and theirs in
+    dist/python/; lanekeep export ships the same layout (linux64-only native build here:
     LANEKEEP_NATIVE_CROSS=0, the cross build is test_native_glue's)."""
     import runpy
 
@@ -168,6 +179,14 @@ def test_build_fmu_script_and_export_ship_native(tmp_path, monkeypatch):
             assert native.coSimulation.needsExecutionTool is False
             assert python.coSimulation.needsExecutionTool is True
             assert native.coSimulation.modelIdentifier == python.coSimulation.modelIdentifier
-        assert ssp.check_package(folder / "LaneKeeping.ssp") == []
+        for flavor, pkg in (("native", folder / "LaneKeeping.ssp"),
+                            ("python", folder / "python" / "LaneKeeping.ssp")):
+            assert ssp.check_package(pkg) == []
+            with zipfile.ZipFile(pkg) as z:
+                assert sorted(n for n in z.namelist() if n.endswith(".fmu")) == \
+                    ["resources/BicyclePlant.fmu", "resources/LaneKeepingController.fmu"]
+                assert z.read("resources/BicyclePlant.fmu") == \
+                    (folder / FLAVOR_DIRS[flavor] / "BicyclePlant.fmu").read_bytes()
     assert tmp_path / "export" / "LaneKeepingController.fmu" in files
+    assert tmp_path / "export" / "python" / "LaneKeeping.ssp" in files
     assert "native C99" in (tmp_path / "export" / "IMPORTING.md").read_text()

@@ -29,6 +29,26 @@ def test_committed_ssp_folder_is_current_and_valid():
     assert 'unit="m"' in text and "ssd:DefaultExperiment" in text
 
 
+def test_every_ssd_carries_omsimulators_annotation_beside_osps():
+    """OMSimulator takes the system type and master from the system's first ssc:Annotation
+    when its type is org.openmodelica, matching the prefixed names oms:Annotations,
+    oms:SimulationInformation, oms:FixedStepMaster (its Model.cpp, SystemWC.cpp);
+    libcosim takes the step from the OSP annotation of the DefaultExperiment."""
+    for name, data in cases.ssp_files().items():
+        if not name.endswith(".ssd"):
+            continue
+        root = parse_xml(data, name)
+        first = root.find("ssd:System/ssd:Annotations", ssp.NS)[0]
+        assert first.get("type") == "org.openmodelica", name
+        assert first.prefix == "ssc"
+        oms = first[0]
+        assert (oms.prefix, oms.tag.split("}")[1]) == ("oms", "Annotations")
+        master = oms.find("oms:SimulationInformation/oms:FixedStepMaster", ssp.NS)
+        assert master.get("description") == "oms-ma"
+        osp = root.find("ssd:DefaultExperiment//osp:FixedStepAlgorithm", ssp.NS)
+        assert float(master.get("stepSize")) == float(osp.get("baseStepSize")) == ssp.STEP
+
+
 def test_package_checks_clean(ssp_package):
     assert ssp.check_package(ssp_package) == []
 

@@ -13,10 +13,12 @@ flavor      files (``dist/``)                               what the target need
 Both flavors of a model carry the same modelIdentifier, variable table and value references,
 so an SSP, the orchestrator or a host swaps one for the other by file name alone.
 
-The SSP package (:func:`lanekeep.study.cases.pack_flavors`) binds the native pair in its SSD
-(``resources/<model>.fmu``, what libcosim, FMPy's ``simulate_ssp`` and every other SSP tool
-run) and carries the pythonfmu pair under ``resources/python/<model>.fmu``;
-:func:`lanekeep.system.ssp.run_ssp` with ``flavor="python"`` runs those instead.
+Each flavor has its own SSP package (:func:`lanekeep.study.cases.pack_flavors`), holding
+exactly the FMUs its SSDs bind (``resources/<model>.fmu``): ``dist/LaneKeeping.ssp`` the
+native pair, ``dist/python/LaneKeeping.ssp`` the pythonfmu pair. So a tool that unpacks
+an SSP with flattened paths finds one FMU of each name, the one it binds.
+:func:`lanekeep.system.ssp.run_ssp` with ``flavor=...`` runs the package of that flavor,
+the given one or its sibling (:func:`flavor_package`).
 """
 
 from __future__ import annotations
@@ -106,22 +108,22 @@ def build_flavors(out_dir: Path, project_root: Path, *, cross: bool | None = Non
     return out
 
 
-def ssp_extra_entries(built: dict[str, dict[str, Path]]) -> dict[str, bytes]:
-    """The SSP entries of the non-native flavors: ``resources/python/<model>.fmu``."""
-    entries = {}
-    for flavor, pair in built.items():
-        if flavor == "native":
-            continue
-        for comp, path in pair.items():
-            entries[f"resources/{FLAVOR_DIRS[flavor]}/{MODELS[comp]}.fmu"] = \
-                Path(path).read_bytes()
-    return entries
-
-
-def flavor_source(source: str, flavor: str) -> str:
-    """An SSD component source (``resources/<model>.fmu``) for ``flavor``."""
+def flavor_package(package: Path, flavor: str) -> Path:
+    """The package of ``flavor`` beside ``package`` in the layout of ``dist/``:
+    ``dist/LaneKeeping.ssp`` (native) and ``dist/python/LaneKeeping.ssp``, whichever of
+    the two ``package`` is."""
+    package = Path(package)
+    subs = {d for d in FLAVOR_DIRS.values() if d}
+    root = package.parent.parent if package.parent.name in subs else package.parent
     sub = FLAVOR_DIRS[check_flavor(flavor)]
-    if not sub:
-        return source
-    head, _, name = source.rpartition("/")
-    return f"{head}/{sub}/{name}" if head else f"{sub}/{name}"
+    return (root / sub if sub else root) / package.name
+
+
+def fmu_flavor(fmu: Path) -> str:
+    """The flavor of an FMU file: "python" when its modelDescription says it needs an
+    execution tool (pythonfmu's do: CPython), else "native"."""
+    from fmpy import read_model_description
+
+    md = read_model_description(str(fmu), validate=False)
+    cs = md.coSimulation
+    return "python" if cs is not None and cs.needsExecutionTool else "native"

@@ -140,16 +140,23 @@ def pack_ssp(ssp_dir: Path, fmus: dict[str, Path], out: Path,
 
 
 def pack_flavors(ssp_dir: Path, built: dict[str, dict[str, Path]], out: Path,
-                 first_controller_set: str | None = None) -> Path:
-    """``LaneKeeping.ssp`` binding the native pair of ``built`` (flavor -> {"controller",
-    "plant"}, :func:`lanekeep.fmi.flavors.build_flavors`) and carrying the other flavors
-    under ``resources/<flavor>/``, which ``run_ssp(..., flavor=...)`` runs instead."""
-    from lanekeep.fmi.flavors import ssp_extra_entries
+                 first_controller_set: str | None = None) -> dict[str, Path]:
+    """One ``LaneKeeping.ssp`` per flavor of ``built`` (flavor -> {"controller", "plant"},
+    :func:`lanekeep.fmi.flavors.build_flavors`): the native pair's at ``out``, the
+    pythonfmu pair's at ``python/<out's name>`` beside it
+    (:func:`lanekeep.fmi.flavors.flavor_package`). Each holds only the FMUs it binds.
+
+    Returns
+    -------
+    dict
+        flavor -> the package written.
+    """
+    from lanekeep.fmi.flavors import flavor_package
 
     ssd = None if first_controller_set is None else \
         ssp_files(first_controller_set)["SystemStructure.ssd"]
-    return ssp.pack_ssp(ssp_dir, built["native"], out, ssd=ssd,
-                        extra_entries=ssp_extra_entries(built))
+    return {flavor: ssp.pack_ssp(ssp_dir, pair, flavor_package(Path(out), flavor), ssd=ssd)
+            for flavor, pair in built.items()}
 
 
 def default_stop_time(plant_parameter_set: str | None) -> float | None:

@@ -137,6 +137,7 @@ def export(out: Path, project_root: Path, default_set: str = "preview") -> list[
     ssp_sources = ssp_files(default_set)            # refuses an unknown set: before building
     with staged(out) as stage:
         built = build_flavors(stage, project_root)  # native here, pythonfmu in python/
+        # an SSP per flavor: LaneKeeping.ssp here, python/LaneKeeping.ssp
         ssp_dir = stage / "ssp"
         ssp_dir.mkdir()
         for name, data in ssp_sources.items():

@@ -2,7 +2,8 @@
 
 The package ``LaneKeeping.ssp`` holds ``SystemStructure.ssd`` (canonical prefixes
 ``ssd:``, ``ssc:``, ``ssv:``; components, connectors with units, connections, units,
-DefaultExperiment with the OSP fixed-step annotation) and, under ``resources/``, the
+DefaultExperiment with the OSP fixed-step annotation, the system with OMSimulator's
+``org.openmodelica`` one) and, under ``resources/``, the
 two FMUs and one ``.ssv`` parameter set per case. Each SSD binds one set per component
 (names relative to it): SSP 1.0 applies all bindings of a component, in order, later
 ones taking priority, so a conforming importer runs exactly the case the SSD names.
@@ -34,7 +35,8 @@ from lanekeep.system.archive import ArchiveError, extracted, parse_xml
 NS = {"ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
       "ssc": "http://ssp-standard.org/SSP1/SystemStructureCommon",
       "ssv": "http://ssp-standard.org/SSP1/SystemStructureParameterValues",
-      "osp": "http://opensimulationplatform.com/SSP/OSPAnnotations"}
+      "osp": "http://opensimulationplatform.com/SSP/OSPAnnotations",
+      "oms": "https://raw.githubusercontent.com/OpenModelica/OMSimulator/master/schema/oms.xsd"}
 SYSTEM = "LaneKeeping"
 COMPONENTS = {"controller": ("LaneKeepingController", CONTROLLER_VARIABLES),
               "plant": ("BicyclePlant", PLANT_VARIABLES)}
@@ -167,6 +169,15 @@ def ssd_document(controller_sets: list[str], plant_sets: list[str],
     for a, sa, e, se in default_connections():
         etree.SubElement(cx, _q("ssd", "Connection"), startElement=a, startConnector=sa,
                          endElement=e, endConnector=se)
+    # OMSimulator reads the system's type and master from its own annotation, the first
+    # ssc:Annotation of the system, by prefixed name (oms:...): a weakly coupled system,
+    # fixed-step master "oms-ma" at the step of the OSP annotation below
+    sa = etree.SubElement(etree.SubElement(system, _q("ssd", "Annotations")),
+                          _q("ssc", "Annotation"), type="org.openmodelica")
+    info = etree.SubElement(etree.SubElement(sa, _q("oms", "Annotations")),
+                            _q("oms", "SimulationInformation"))
+    etree.SubElement(info, _q("oms", "FixedStepMaster"), description="oms-ma",
+                     stepSize=repr(STEP), relativeTolerance="1e-06")
     units = etree.SubElement(root, _q("ssd", "Units"))
     for name in sorted(used_units):
         _unit(units, name)
@@ -190,13 +201,12 @@ def default_connections() -> list[tuple[str, str, str, str]]:
 
 
 def pack_ssp(ssp_dir: Path, fmus: dict[str, Path], out: Path, ssd: bytes | None = None,
-             ssds: dict[str, bytes] | None = None,
-             extra_entries: dict[str, bytes] | None = None) -> Path:
+             ssds: dict[str, bytes] | None = None) -> Path:
     """``LaneKeeping.ssp``: the SSDs at the root, FMUs and SSVs under resources/.
 
     ``ssds`` replaces every ``.ssd`` of ``ssp_dir`` when given; ``ssd`` then replaces
-    ``SystemStructure.ssd`` alone. ``extra_entries`` (archive name -> bytes) are added as
-    they are (the other flavor's FMUs, :mod:`lanekeep.fmi.flavors`).
+    ``SystemStructure.ssd`` alone. The package holds the two FMUs its SSDs bind and no
+    other (one flavor, :mod:`lanekeep.fmi.flavors`).
 
     The package is checked (schema, names against the FMUs) before it is written.
     """
@@ -213,7 +223,6 @@ def pack_ssp(ssp_dir: Path, fmus: dict[str, Path], out: Path, ssd: bytes | None 
         entries[SSD] = ssd
     for comp, (model, _) in COMPONENTS.items():
         entries[f"resources/{model}.fmu"] = Path(fmus[comp]).read_bytes()
-    entries.update(extra_entries or {})
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = out.with_suffix(".ssp.partial")
@@ -541,38 +550,72 @@ def check_against_fmus(spec: SystemSpec, folder: Path, seen: dict | None = None)
                                 f"{v.unit!r}")
         for ps in comp.parameter_sets:
             for pname, value in ps.values.items():
-                where = f"{name}: parameter set {ps.name!r} sets {pname!r}"
-                v = vars_.get(pname)
-                if v is None:
-                    problems.append(f"{where}, which matches no variable of "
-                                    f"{Path(comp.source).name}")
-                    continue
-                if v.causality != "parameter":
-                    problems.append(f"{where}, a {v.causality}, not a parameter")
-                    continue
-                declared = ps.types.get(pname)
-                if declared is not None and declared != v.type and not _integer_pair(declared,
-                                                                                     v.type):
-                    problems.append(f"{where} as a {declared}, the FMU's is a {v.type}"
-                                    + (" (an Integer is not read from a Real)"
-                                       if v.type == "Integer" and declared == "Real" else ""))
-                    continue
-                if v.type == "Enumeration" and v.declaredType is not None and value not in {
-                        int(i.value) for i in v.declaredType.items}:
-                    problems.append(f"{where} = {value!r}, not a value of the FMU's "
-                                    f"enumeration {v.declaredType.name} ("
-                                    + ", ".join(f"{i.value} {i.name}"
-                                                for i in v.declaredType.items) + ")")
-                elif v.type in ("Real", "Integer", "Enumeration"):
-                    lo, hi = _number(v.min), _number(v.max)
-                    if (lo is not None and value < lo) or (hi is not None and value > hi):
-                        problems.append(f"{where} = {value!r}, outside the FMU's range "
-                                        f"[{v.min}, {v.max}]")
-                elif v.type == "String":
-                    why = file_parameter_problem(value)
-                    if why:
-                        problems.append(f"{where}: the value is refused: {why}")
+                why = parameter_problem(vars_.get(pname), value, ps.types.get(pname),
+                                        Path(comp.source).name)
+                if why:
+                    problems.append(f"{name}: parameter set {ps.name!r} sets {pname!r}{why}")
     return problems
+
+
+def parameter_problem(v, value, declared: str | None, fmu_name: str) -> str | None:
+    """Why ``value`` (declared as an SSV ``declared`` type, or None) cannot be a start
+    value of the FMU variable ``v`` (FMPy's; None: no such variable), as a clause to
+    append to "sets NAME"; None when it can: a parameter, of its type, within its
+    range, a valid enumeration value, a file-valued String inside the resources."""
+    if v is None:
+        return f", which matches no variable of {fmu_name}"
+    if v.causality != "parameter":
+        return f", a {v.causality}, not a parameter"
+    if declared is not None and declared != v.type and not _integer_pair(declared, v.type):
+        return (f" as a {declared}, the FMU's is a {v.type}"
+                + (" (an Integer is not read from a Real)"
+                   if v.type == "Integer" and declared == "Real" else ""))
+    if v.type == "Enumeration" and v.declaredType is not None and value not in {
+            int(i.value) for i in v.declaredType.items}:
+        return (f" = {value!r}, not a value of the FMU's enumeration {v.declaredType.name} ("
+                + ", ".join(f"{i.value} {i.name}" for i in v.declaredType.items) + ")")
+    if v.type in ("Real", "Integer", "Enumeration"):
+        lo, hi = _number(v.min), _number(v.max)
+        if (lo is not None and value < lo) or (hi is not None and value > hi):
+            return f" = {value!r}, outside the FMU's range [{v.min}, {v.max}]"
+    elif v.type == "String":
+        why = file_parameter_problem(value)
+        if why:
+            return f": the value is refused: {why}"
+    return None
+
+
+def start_values(comp: str, raw: dict, fmu: Path, source: str, seen: dict | None = None
+                 ) -> dict:
+    """``raw`` (name -> text, or a value) as start values of the FMU ``fmu`` of component
+    ``comp``: text read by the XML Schema rules of the variable's type (as an SSV value),
+    each checked as :func:`check_against_fmus` checks an SSV's (:func:`parameter_problem`).
+
+    Raises
+    ------
+    SSPError
+        The first refusal, naming ``comp.name`` (and, for an unknown name, the closest
+        parameters).
+    """
+    import difflib
+
+    vars_ = _fmu_variables(fmu, source, {} if seen is None else seen)
+    out = {}
+    for name, value in raw.items():
+        where = f"{comp}.{name}"
+        v = vars_.get(name)
+        if v is not None and isinstance(value, str) and v.type != "String":
+            value = xs_value(v.type, value, f"{where}")
+        why = parameter_problem(v, value, None, Path(source).name)
+        if why:
+            hint = ""
+            if v is None:
+                close = difflib.get_close_matches(
+                    name, [n for n, x in vars_.items() if x.causality == "parameter"], 3)
+                hint = f" (parameters like it: {', '.join(close)})" if close else ""
+            raise SSPError(f"{where}{why}{hint}")
+        out[name] = value
+    return out
 
 
 def package_problems(specs: dict[str, SystemSpec]) -> list[str]:
@@ -645,58 +688,183 @@ def _select(specs: dict[str, SystemSpec], comp: str, name: str | None
                    f"{', '.join(dict.fromkeys(valid))}")
 
 
+def resolve_case(specs: dict[str, SystemSpec], name: str
+                 ) -> tuple[str | None, str | None, str | None]:
+    """``(controller set, plant set, SSD)`` of the case ``name`` means in a package: a
+    controller set (the plant set and stop time of ``SystemStructure.ssd``), a plant set
+    (the default controller set, the stop time of the first SSD binding it) or an SSD
+    by its stem (``pd_barrier`` for ``pd_barrier.ssd``: both sets it binds, its stop
+    time); None for what the name does not choose.
+
+    Raises
+    ------
+    SSPError
+        No such name (the message lists the valid ones by kind), or one that means two
+        different cases (the message lists them).
+    """
+    base = specs[SSD]
+
+    def names(spec: SystemSpec) -> tuple:
+        return tuple(getattr(spec.bound(c), "name", None) for c in COMPONENTS)
+
+    found: dict[str, tuple] = {}        # what it is -> (ctrl, plant, ssd), the case run
+    concrete: dict[str, tuple] = {}     # what it is -> (ctrl, plant, stop time)
+    sets = {c: [n for s in specs.values() if (n := getattr(s.bound(c), "name", None))]
+            for c in COMPONENTS}
+    if name in sets["controller"]:
+        found["controller set"] = (name, None, None)
+        concrete["controller set"] = (name, names(base)[1], base.stop_time)
+    if name in sets["plant"]:
+        found["plant set"] = (None, name, None)
+        concrete["plant set"] = (names(base)[0], name,
+                                 _select(specs, "plant", name)[1].stop_time)
+    ssd = SSD if name == Path(SSD).stem else f"{name}.ssd"
+    if ssd in specs:
+        c, p = names(specs[ssd])
+        found[ssd] = (c, p, ssd)
+        concrete[ssd] = (c, p, specs[ssd].stop_time)
+    if not found:
+        raise SSPError(
+            f"no case {name!r}; valid: controller sets "
+            f"{', '.join(dict.fromkeys(sets['controller']))}; plant sets "
+            f"{', '.join(dict.fromkeys(sets['plant']))}; SSDs "
+            f"{', '.join(Path(n).stem for n in specs)}")
+    if len(set(concrete.values())) > 1:
+        raise SSPError(f"{name!r} means different cases: " + "; ".join(
+            f"the {what} ({c} on {p}, {t} s)" for what, (c, p, t) in concrete.items()))
+    return found.get(ssd) or next(iter(found.values()))
+
+
 # ------------------------------------------------------------------------ running
+def package_for(path: Path, flavor: str | None) -> Path:
+    """The package that holds the ``flavor`` FMUs: ``path`` itself when it does (or when
+    ``flavor`` is None), else its sibling in the layout of ``dist/``
+    (:func:`lanekeep.fmi.flavors.flavor_package`).
+
+    Raises
+    ------
+    SSPError
+        ``path`` holds the other flavor and the sibling is not there (the message names
+        both).
+    ParameterError
+        An unknown flavor.
+    """
+    from lanekeep.fmi.flavors import check_flavor, flavor_package, fmu_flavor
+
+    path = Path(path)
+    if flavor is None:
+        return path
+    check_flavor(flavor)
+    with extracted(path, "lanekeep_ssp_") as folder:
+        source = read_ssd(folder).components.get("controller")
+        if source is None:
+            raise SSPError(f"{SSD} has no component 'controller'")
+        fmu = _inside(folder, source.source)
+        from lanekeep.system.archive import check_fmu
+        check_fmu(fmu)
+        held = fmu_flavor(fmu)
+    if held == flavor:
+        return path
+    other = flavor_package(path, flavor)
+    if other.is_file():
+        return other
+    raise SSPError(f"{path} holds the {held} FMUs; the {flavor} ones have their own package, "
+                   f"{other}, which is not there (build_fmu.py and lanekeep export write both)")
+
+
+def check_record(names: list[str], controller_vars: dict, plant_vars: dict) -> None:
+    """SSPError naming the first of ``names`` the orchestrator cannot record (a controller
+    output or any plant variable, as :class:`~lanekeep.system.cosim.CoSimulation`), with
+    the default record's names (:data:`lanekeep.sim.signals.COLUMNS`)."""
+    from lanekeep.sim.signals import COLUMNS
+
+    bad = [n for n in names if not (
+        getattr(controller_vars.get(n), "causality", None) == "output" or n in plant_vars)]
+    if bad:
+        raise SSPError(f"no output variable {', '.join(map(repr, bad))}; valid: "
+                       f"{', '.join(c for c in COLUMNS if c != 'time')} (the default record), "
+                       "or any other controller output or plant variable")
+
+
 def run_ssp(path: Path, parameter_set: str | None = None, stop_time: float | None = None,
             plant_parameter_set: str | None = None, record: list[str] | None = None,
-            algorithm: str = "gauss-seidel", progress: bool = False, flavor: str = "native",
-            columns: bool = False):
+            algorithm: str = "gauss-seidel", progress: bool = False,
+            flavor: str | None = None, columns: bool = False,
+            case: str | None = None, start: dict | None = None):
     """Run an SSP with the orchestrator; returns the record as a DataFrame (with
     ``columns``: as ``{name: numpy array}``, :meth:`CoSimulation.run_columns`, no pandas).
 
     The system is ``SystemStructure.ssd``'s; ``parameter_set`` (``plant_parameter_set``)
     picks the controller (plant) values an SSD of the package binds under that name,
     all its bindings applied in order (SSP 1.0). The stop time, when not given, is that
-    of the SSD the plant set comes from.
+    of the SSD the plant set comes from. ``case`` names a case any way the package
+    does (:func:`resolve_case`: a controller set, a plant set or an SSD, whose sets and
+    stop time it runs), in place of ``parameter_set``.
 
-    ``flavor="python"`` runs the pythonfmu FMUs the package carries under
-    ``resources/python/`` in place of the SSD's (native) sources (:mod:`lanekeep.fmi.flavors`).
+    ``start`` (``{"controller": {name: value}, "plant": {...}}``, values or their text)
+    applies after the sets; each value is checked against its FMU's variable as an SSV
+    value is (:func:`start_values`). ``record`` (names; default the orchestrator's
+    record) is checked before anything runs (:func:`check_record`).
+
+    ``flavor`` ("native" or "python"; None: the FMUs ``path`` holds) runs the package of
+    that flavor: ``path`` or, in the layout of ``dist/``, its sibling
+    (``dist/LaneKeeping.ssp`` native, ``dist/python/LaneKeeping.ssp`` pythonfmu;
+    :func:`package_for`).
 
     Raises
     ------
     SSPError
-        If the package is invalid or a parameter set does not exist (the message lists
-        the valid ones).
+        If the package is invalid, a parameter set does not exist (the message lists
+        the valid ones), a start value is refused, or the flavor's package is missing.
     ParameterError
         If ``stop_time`` is not finite and positive.
     """
     from lanekeep.errors import check_time
-    from lanekeep.fmi.flavors import check_flavor, flavor_source
     from lanekeep.system.cosim import CoSimulation
 
-    check_flavor(flavor)
     check_time("stop_time", stop_time, allow_none=True)
-    with extracted(Path(path), "lanekeep_ssp_") as folder:
+    path = package_for(Path(path), flavor)
+    with extracted(path, "lanekeep_ssp_") as folder:
         specs = read_package(folder)
         spec = specs[SSD]
         problems = package_problems(specs)
+        stop_from = None
+        if case is not None:
+            if parameter_set is not None:
+                raise SSPError("a case or a controller parameter set, not both")
+            parameter_set, plant, stop_from = resolve_case(specs, case)
+            if plant is not None:
+                if plant_parameter_set not in (None, plant):
+                    raise SSPError(f"{case!r} runs the plant set {plant!r}, not "
+                                   f"{plant_parameter_set!r}")
+                plant_parameter_set = plant
         chosen = {}
         stop = spec.stop_time
         used = {SSD: spec}                # the SSDs this run takes something from
         for comp, name in (("controller", parameter_set), ("plant", plant_parameter_set)):
             ps, origin = _select(specs, comp, name)
-            chosen[comp] = ps.values if ps else {}
+            chosen[comp] = dict(ps.values) if ps else {}
             used.update((n, s) for n, s in specs.items() if s is origin)
             if comp == "plant" and origin.stop_time is not None:
                 stop = origin.stop_time
+        if stop_from is not None:
+            stop = specs[stop_from].stop_time or stop
         # against the FMUs: only what this run uses (check_package checks every SSD)
         seen: dict = {}
         problems += [p for s in used.values() for p in check_against_fmus(s, folder, seen)]
         if problems:
             raise SSPError(f"{Path(path).name} is not valid:\n  " +
                            "\n  ".join(dict.fromkeys(problems)))
+        src = {c: _inside(folder, spec.components[c].source) for c in ("controller", "plant")}
+        if record is not None:
+            check_record(record, *(_fmu_variables(src[c], spec.components[c].source, seen)
+                                   for c in ("controller", "plant")))
+        for comp, values in (start or {}).items():
+            if comp not in src:
+                raise SSPError(f"no component {comp!r}; valid: controller, plant")
+            chosen[comp].update(start_values(comp, values, src[comp],
+                                             spec.components[comp].source, seen))
         stop = stop_time if stop_time is not None else (stop or STOP)
-        src = {c: _inside(folder, flavor_source(spec.components[c].source, flavor))
-               for c in ("controller", "plant")}      # SSPError if that flavor is not there
         with CoSimulation(src["controller"], src["plant"],
                           controller_parameters=chosen["controller"],
                           plant_parameters=chosen["plant"], dt=spec.step_size or STEP,
