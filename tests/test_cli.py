@@ -113,6 +113,13 @@ def test_cold_start_imports_only_what_a_subcommand_needs(flavor_ssp, tmp_path):
                             "--stop-time", "2", "--out", str(out), "--quiet", "--plot"], tmp_path)
     assert "matplotlib" in plotted and "dask" not in plotted
     assert sorted(p.name for p in out.iterdir()) == ["preview.csv", "preview.png"]
+    # a case by a plant set's name, start values, chosen outputs, another file: as light
+    assert _imported_by(["simulate", str(flavor_ssp), "--parameter-set", "open_road",
+                         "--set", "controller.R=500", "--set", "plant.vx0=15",
+                         "--output-variables", "delta,true_e_y", "--output-file",
+                         str(tmp_path / "run.csv"), "--stop-time", "2", "--quiet"],
+                        tmp_path) == set()
+    assert (tmp_path / "run.csv").read_text().splitlines()[0] == "time,delta,true_e_y"
 
 
 def test_version(capsys):
@@ -150,3 +157,99 @@ def test_log_lines_do_not_break_a_progress_bar(monkeypatch, capsys):
     err = capsys.readouterr().err
     pieces = [p.strip() for p in re.split(r"[\r\n]", err) if "status 1" in p]
     assert pieces == ["WARNING lanekeep.fmu.controller: t = 0.04 s: status 1"], repr(err)
+
+
+# ------------------------------------------------------------------ simulate: cases, values
+def _simulate(capsys, pkg, tmp_path, *argv) -> tuple[int, str, str]:
+    code = cli.main(["simulate", str(pkg), "--quiet", "--out", str(tmp_path / "out"), *argv])
+    cap = capsys.readouterr()
+    return code, cap.out, cap.err
+
+
+def _csv(path):
+    import pandas as pd
+    return pd.read_csv(path)
+
+
+def test_parameter_set_names_a_plant_set_or_an_ssd(capsys, flavor_ssp, tmp_path):
+    """`--parameter-set open_road` was refused ("no controller parameter set") although
+    open_road.ssd is in the package: a plant set or an SSD's name runs its case."""
+    import numpy as np
+
+    code, out, err = _simulate(capsys, flavor_ssp, tmp_path, "--parameter-set", "open_road",
+                               "--stop-time", "2")
+    assert code == 0, err
+    got = _csv(tmp_path / "out" / "open_road.csv")
+    want = ssp.run_ssp(flavor_ssp, "preview", 2.0, plant_parameter_set="open_road")
+    np.testing.assert_array_equal(got["true_e_y"].to_numpy(), want["true_e_y"].to_numpy())
+    assert got["vx"].iloc[0] == want["vx"].iloc[0]
+    # an SSD's name without --stop-time: its stop time (test_track.ssd: the whole track)
+    code, out, err = _simulate(capsys, flavor_ssp, tmp_path, "--parameter-set", "test_track")
+    assert code == 0, err
+    t = _csv(tmp_path / "out" / "test_track.csv")["time"]
+    assert t.iloc[-1] == pytest.approx(cases.default_stop_time("test_track"))
+    code, out, err = _simulate(capsys, flavor_ssp, tmp_path, "--parameter-set", "mcity")
+    assert_one_line_error(code, err, "no case 'mcity'", "controller sets preview",
+                          "plant sets paper_road, open_road", "SSDs SystemStructure")
+
+
+def test_a_name_meaning_two_cases_is_refused_with_both(capsys, flavor_fmus, tmp_path):
+    ssds = {n: d for n, d in cases.ssp_files().items() if n.endswith(".ssd")}
+    ssds["pd.ssd"] = ssp.ssd_document(["pd"], ["open_road"])     # pd, but on the open road
+    pkg = ssp.pack_ssp(ROOT / "ssp", flavor_fmus["native"], tmp_path / "two.ssp", ssds=ssds)
+    code, out, err = _simulate(capsys, pkg, tmp_path, "--parameter-set", "pd",
+                               "--stop-time", "1")
+    assert_one_line_error(code, err, "'pd' means different cases", "controller set (pd on "
+                          "paper_road", "pd.ssd (pd on open_road")
+
+
+def test_set_applies_a_start_value_after_the_sets(capsys, flavor_ssp, tmp_path):
+    import numpy as np
+
+    code, out, err = _simulate(capsys, flavor_ssp, tmp_path, "--parameter-set", "pd_barrier",
+                               "--set", "controller.e_ym=0.1", "--set", "plant.vx0=15",
+                               "--stop-time", "6")
+    assert code == 0, err
+    got = _csv(tmp_path / "out" / "pd_barrier.csv")
+    want = ssp.run_ssp(flavor_ssp, "pd_barrier", 6.0,
+                       start={"controller": {"e_ym": 0.1}, "plant": {"vx0": 15.0}})
+    base = ssp.run_ssp(flavor_ssp, "pd_barrier", 6.0)
+    np.testing.assert_array_equal(got["true_e_y"].to_numpy(), want["true_e_y"].to_numpy())
+    assert got["vx"].iloc[-1] == 15.0 and base["vx"].iloc[-1] == 20.0
+    assert not np.array_equal(got["h"].to_numpy(), base["h"].to_numpy())
+
+
+@pytest.mark.parametrize("setting,needles", [
+    ("controller.R=-5", ["controller.R = -5.0, outside the FMU's range"]),
+    ("controller.Rr=5", ["controller.Rr, which matches no variable of "
+                         "LaneKeepingController.fmu", "parameters like it: R"]),
+    ("plant.true_e_y=1", ["plant.true_e_y, a output, not a parameter"]),
+    ("controller.N=2.5", ["controller.N: Integer value '2.5' is not an integer"]),
+    ("controller.barrier_enabled=yes", ["Boolean value 'yes' is not true, false, 1 or 0"]),
+    ("controller.safeguard_mode=7", ["controller.safeguard_mode = 7, not a value of the "
+                                     "FMU's enumeration"]),
+    ("plant.road_table=/etc/passwd", ["plant.road_table: the value is refused: an absolute "
+                                      "path"]),
+    ("R=500", ["write COMPONENT.NAME=VALUE"]),
+    ("camera.R=500", ["no component 'camera'; valid: controller, plant"]),
+])
+def test_set_is_checked_as_the_fmu_checks(capsys, flavor_ssp, tmp_path, setting, needles):
+    code, out, err = _simulate(capsys, flavor_ssp, tmp_path, "--set", setting,
+                               "--stop-time", "1")
+    assert_one_line_error(code, err, *needles)
+    assert not (tmp_path / "out").exists()          # refused before anything ran
+
+
+def test_output_variables_and_output_file(capsys, flavor_ssp, tmp_path):
+    target = tmp_path / "elsewhere" / "run.csv"
+    code, out, err = _simulate(capsys, flavor_ssp, tmp_path, "--output-variables",
+                               "delta, true_e_y,curvature", "--output-file", str(target),
+                               "--stop-time", "1")
+    assert code == 0, err
+    assert list(_csv(target).columns) == ["time", "delta", "true_e_y", "curvature"]
+    assert len(_csv(target)) == 26 and not (tmp_path / "out").exists()
+    assert str(target) in out and "peak |e_y|" in out
+    code, out, err = _simulate(capsys, flavor_ssp, tmp_path, "--output-variables",
+                               "delta,steer", "--stop-time", "1")
+    assert_one_line_error(code, err, "no output variable 'steer'", "valid: ", "true_e_y",
+                          "any other controller output or plant variable")

@@ -34,6 +34,38 @@ def _project_root():
                   "checkout of lanekeep")
 
 
+def _start_values(items: list[str]) -> dict:
+    """``--set COMPONENT.NAME=VALUE`` options as ``{component: {name: text}}`` (the
+    values are read and checked against the FMU's variables by run_ssp)."""
+    out: dict[str, dict[str, str]] = {}
+    for item in items:
+        target, eq, value = item.partition("=")
+        comp, dot, name = target.strip().partition(".")
+        if not (eq and dot and comp and name):
+            raise ParameterError(f"--set {item!r}: write COMPONENT.NAME=VALUE, e.g. "
+                                 "controller.R=500 or plant.vx0=15")
+        if comp not in ("controller", "plant"):
+            raise ParameterError(f"--set {item!r}: no component {comp!r}; valid: controller, "
+                                 "plant")
+        if name in out.get(comp, {}):
+            raise ParameterError(f"--set {comp}.{name} is given twice")
+        out.setdefault(comp, {})[name] = value
+    return out
+
+
+def _summary(df) -> str:
+    """The run in a few figures, from the columns the record has."""
+    n = len(df["time"]) if "time" in df else 0
+    parts = [f"{n} records"]
+    if "true_e_y" in df:
+        parts.append(f"peak |e_y| {abs(df['true_e_y']).max():.3f} m")
+    if "h" in df:
+        parts.append(f"min h {df['h'].min():.3g}")
+    if "barrier_active" in df:
+        parts.append(f"barrier active {int(df['barrier_active'].sum())} steps")
+    return ", ".join(parts)
+
+
 def _cmd_simulate(args) -> int:
     from pathlib import Path
 
@@ -43,25 +75,33 @@ def _cmd_simulate(args) -> int:
 
     out = Path(args.out)
     name = args.parameter_set or "default"
-    try:                              # no --stop-time: that of the plant set's SSD
-        df = run_ssp(Path(args.ssp), args.parameter_set, args.stop_time,
+    csv = Path(args.output_file) if args.output_file else out / f"{name}.csv"
+    start = _start_values(args.set or [])
+    record = None
+    if args.output_variables is not None:
+        record = [v.strip() for v in args.output_variables.split(",") if v.strip()]
+        record = [v for v in dict.fromkeys(record) if v != "time"]   # time is always first
+        if not record:
+            raise ParameterError("--output-variables names no variable")
+    try:                              # no --stop-time: that of the case's SSD
+        df = run_ssp(Path(args.ssp), None, args.stop_time, case=args.parameter_set,
                      plant_parameter_set=args.plant_parameter_set, algorithm=args.algorithm,
-                     progress=not args.quiet, flavor=args.flavor, columns=not args.plot)
+                     progress=not args.quiet, flavor=args.flavor, columns=not args.plot,
+                     start=start, record=record)
     except Interrupted as exc:        # Ctrl-C at a communication point: keep what was done
         if exc.partial is not None and len(exc.partial):
-            out.mkdir(parents=True, exist_ok=True)
+            csv.parent.mkdir(parents=True, exist_ok=True)
             # a second Ctrl-C while this is written removes it (WriteInterrupted): whole or none
-            part = write_csv(exc.partial, out / f"{name}.partial.csv")
+            part = write_csv(exc.partial, csv.with_name(f"{csv.stem}.partial.csv"))
             print(f"wrote {part} ({len(exc.partial)} steps)", file=sys.stderr)
         raise
-    out.mkdir(parents=True, exist_ok=True)
-    written = [write_csv(df, out / f"{name}.csv")]
+    csv.parent.mkdir(parents=True, exist_ok=True)
+    written = [write_csv(df, csv)]
     if args.plot:                     # matplotlib only when asked: the CSV comes first
         from lanekeep.study.plots import plot_run
+        out.mkdir(parents=True, exist_ok=True)
         written.append(plot_run(df, out / f"{name}.png", title=f"{Path(args.ssp).name}: {name}"))
-    print(f"wrote {' and '.join(map(str, written))}: peak |e_y| "
-          f"{abs(df['true_e_y']).max():.3f} m, min h {df['h'].min():.3g}, barrier active "
-          f"{int(df['barrier_active'].sum())} steps")
+    print(f"wrote {' and '.join(map(str, written))}: {_summary(df)}")
     return 0
 
 
@@ -244,16 +284,29 @@ def build_parser() -> argparse.ArgumentParser:
 
     sp = sub.add_parser("simulate", help="run an SSP package with the FMPy orchestrator")
     sp.add_argument("ssp", help="the .ssp package (e.g. dist/LaneKeeping.ssp)")
-    sp.add_argument("--parameter-set", default=None,
-                    help="controller parameter set (default: the first bound)")
+    sp.add_argument("--parameter-set", default=None, metavar="NAME",
+                    help="the case to run, named as the package names it: a controller "
+                    "parameter set (pd_barrier), a plant parameter set (open_road) or an "
+                    "SSD (test_track for test_track.ssd: both sets it binds and its stop "
+                    "time); default: SystemStructure.ssd's")
     sp.add_argument("--plant-parameter-set", default=None, help="plant parameter set")
+    sp.add_argument("--set", action="append", default=None, metavar="COMPONENT.NAME=VALUE",
+                    help="a start value after the parameter sets (repeatable): "
+                    "controller.R=500, plant.vx0=15; checked against the FMU's variable "
+                    "(a parameter, its type and range) before the run")
+    sp.add_argument("--output-variables", default=None, metavar="A,B,...",
+                    help="comma-separated variables to record (default: the orchestrator's "
+                    "record; time is always the first column)")
+    sp.add_argument("--output-file", default=None, metavar="PATH",
+                    help="the CSV to write (default: OUT/NAME.csv)")
     sp.add_argument("--stop-time", type=_positive_seconds, default=None,
                     help="s (default: the SSD's)")
     sp.add_argument("--algorithm", choices=["gauss-seidel", "jacobi"], default="gauss-seidel",
                     help="master algorithm (jacobi reproduces libcosim)")
-    sp.add_argument("--flavor", choices=["native", "python"], default="native",
-                    help="FMUs to run: the native ones the SSD binds (default) or the "
-                    "pythonfmu ones the package carries under resources/python/")
+    sp.add_argument("--flavor", choices=["native", "python"], default=None,
+                    help="FMUs to run (default: those of the package given): native "
+                    "(dist/LaneKeeping.ssp) or pythonfmu (dist/python/LaneKeeping.ssp), "
+                    "the package given or its sibling in that layout")
     sp.add_argument("--out", default="out/simulate", help="output folder")
     sp.add_argument("--plot", action="store_true",
                     help="also plot the run (<set>.png, after the CSV; needs matplotlib)")
