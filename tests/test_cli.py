@@ -188,6 +188,14 @@ def test_parameter_set_names_a_plant_set_or_an_ssd(capsys, flavor_ssp, tmp_path)
     assert code == 0, err
     t = _csv(tmp_path / "out" / "test_track.csv")["time"]
     assert t.iloc[-1] == pytest.approx(cases.default_stop_time("test_track"))
+    # a controller set's name (pd, and pd.ssd) with another plant set, as before
+    code, out, err = _simulate(capsys, flavor_ssp, tmp_path, "--parameter-set", "pd",
+                               "--plant-parameter-set", "open_road", "--stop-time", "1")
+    assert code == 0, err
+    code, out, err = _simulate(capsys, flavor_ssp, tmp_path, "--parameter-set", "open_road",
+                               "--plant-parameter-set", "test_track", "--stop-time", "1")
+    assert_one_line_error(code, err, "'open_road' runs the plant set 'open_road', not "
+                          "'test_track'")
     code, out, err = _simulate(capsys, flavor_ssp, tmp_path, "--parameter-set", "mcity")
     assert_one_line_error(code, err, "no case 'mcity'", "controller sets preview",
                           "plant sets paper_road, open_road", "SSDs SystemStructure")

@@ -732,7 +732,9 @@ def resolve_case(specs: dict[str, SystemSpec], name: str
     if len(set(concrete.values())) > 1:
         raise SSPError(f"{name!r} means different cases: " + "; ".join(
             f"the {what} ({c} on {p}, {t} s)" for what, (c, p, t) in concrete.items()))
-    return found.get(ssd) or next(iter(found.values()))
+    # one case: as a set when the name is one (so --plant-parameter-set may still
+    # replace the plant set of a controller set's name), else as the SSD
+    return found.get("controller set") or found.get("plant set") or found[ssd]
 
 
 # ------------------------------------------------------------------------ running
