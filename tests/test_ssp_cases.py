@@ -139,3 +139,54 @@ def test_import_guide_says_what_a_host_needs():
     assert "control installed" not in text and "python-control is not used" in text
     assert "In a Python host" in text and "In a host that is not Python" in text
     assert "LANEKEEP_PYTHONHOME" in text and "pd_barrier.ssd" in text
+
+
+def test_import_guide_layout_wiring_tools_and_timing():
+    """IMPORTING.md: the per-flavor packages, the wiring by the variable table, what a
+    tool that drops String parameters gets (the FMUs' own message), the tested FMPy
+    commands (they parse), the untested tools said to be so, the timing paragraph
+    marked, and the Simulink block's own term (communication step size)."""
+    import re
+    import shlex
+
+    from lanekeep.cli import build_parser
+    from lanekeep.fmi.variables import CONTROLLER_VARIABLES, PLANT_VARIABLES
+    from lanekeep.study.export import GUIDE
+
+    text = GUIDE.format(sets="a, b", first="preview", python="3.11", numpy="2.0", scipy="1.1")
+    assert "python/LaneKeeping.ssp" in text and "resources/python" not in text
+    sections = dict(re.findall(r"^## ([^\n]+)\n(.*?)(?=^## |\Z)", text, re.M | re.S))
+    heads = {h.split(" (")[0]: h for h in sections}
+    for tool in ("FMPy", "libcosim"):
+        assert "tested" in heads[tool]
+    for tool in ("Simulink", "OMSimulator", "Dymola", "CANoe"):
+        assert "not run" in heads[tool], heads[tool]
+    simulink = sections[heads["Simulink"]]
+    assert "communication step size" in simulink and "sample time" not in simulink
+    assert "c_preview" in simulink and "vector" in simulink and "structured" in text
+    assert text.count("<!-- timing -->") == 1 and text.count("<!-- /timing -->") == 1
+    n_in = sum(v.causality == "input" for v in CONTROLLER_VARIABLES)
+    n_out = sum(v.causality == "output" for v in PLANT_VARIABLES)
+    assert f"{n_in} scalar inputs" in text and f"{n_out} outputs" in text
+    extra = [v.name for v in PLANT_VARIABLES if v.causality == "output" and
+             v.name not in {c.name for c in CONTROLLER_VARIABLES}]
+    assert all(f"`{n}`" in sections["Wiring"] for n in extra)
+    # what a tool that drops the SSV's Strings gets: the plant's own refusal, both flavors
+    message = "road_type 2 needs road_table, the name of a CSV (s, curvature)"
+    assert message in " ".join(text.split())
+    assert message in (ROOT / "src/lanekeep/fmi/plant_slave.py").read_text()
+    assert message in (ROOT / "plant_models/BicyclePlant/native/bp_plant.c").read_text()
+    tables = {"road_table": "road", "speed_table": "speed", "outage_table": "outages"}
+    for road in ("open_road", "test_track"):
+        assert cases.PLANT_SETS[road]["road_type"] == 2
+        for key, stem in tables.items():
+            assert cases.PLANT_SETS[road][key] == f"scenarios/{road}_{stem}.csv"
+    flat = " ".join(text.split())
+    for key, stem in tables.items():
+        assert f'`{key} = "scenarios/open_road_{stem}.csv"`' in flat
+    # the FMPy section's commands are the command line's
+    fmpy = sections[heads["FMPy"]].replace("\\\n", " ")
+    commands = [ln.split("#")[0] for ln in fmpy.splitlines() if ln.startswith("lanekeep ")]
+    assert len(commands) == 4
+    for cmd in commands:
+        build_parser().parse_args(shlex.split(cmd)[1:])

@@ -1,8 +1,9 @@
 """``lanekeep export``: everything an integrator needs, in one folder.
 
-FMUs, the SSP package, the ``ssp/`` sources, the FMUs' reference CSVs and readmes,
-and IMPORTING.md, a short guide to importing them into Simulink, OMSimulator and
-libcosim.
+FMUs and their SSP package per flavor (``LaneKeeping.ssp`` native, ``python/`` the
+pythonfmu FMUs and their own ``LaneKeeping.ssp``), the ``ssp/`` sources, the FMUs'
+reference CSVs and readmes, and IMPORTING.md (:data:`GUIDE`): step by step for FMPy and
+libcosim (tested), Simulink, OMSimulator, Dymola and CANoe (from their documentation).
 """
 
 from __future__ import annotations
@@ -12,30 +13,212 @@ from pathlib import Path
 
 GUIDE = """# Importing the lanekeep FMUs and SSP
 
-Files: `LaneKeepingController.fmu` and `BicyclePlant.fmu` (FMI 2.0 co-simulation),
-`LaneKeeping.ssp` (SSP 1.0: both FMUs, their connections and the parameter sets
-{sets}), `ssp/` (the same SSD and SSV files unpacked), `reference/` (each FMU's input
-and expected output, FMI cross-check layout, and its readme).
+## What is here
 
-The package holds one SSD per case. `SystemStructure.ssd` (what an importer runs by
-default) is the `{first}` controller on the paper's road; every other case has its own
-SSD at the package root (`pd.ssd`, `pd_barrier.ssd`, ..., `open_road.ssd`,
-`test_track.ssd`), each binding exactly one parameter set per component, so SSP 1.0's
-rule (all bindings of a component apply, in order, later ones win) gives that case.
+* `LaneKeepingController.fmu`, `BicyclePlant.fmu`: FMI 2.0 co-simulation, native C99,
+  no runtime beyond the platform's C library;
+* `LaneKeeping.ssp`: SSP 1.0, the SSDs and parameter sets and the two native FMUs they
+  bind, nothing else;
+* `python/LaneKeepingController.fmu`, `python/BicyclePlant.fmu`: the pythonfmu flavor
+  (same modelIdentifier, variables and value references; needs CPython);
+* `python/LaneKeeping.ssp`: the same SSDs and sets with the pythonfmu pair;
+* `ssp/`: the SSD and SSV files unpacked;
+* `reference/`: each FMU's input and expected output (FMI cross-check layout) and its
+  readme with the variable table.
 
-The FMUs are native C99 (no Python, no runtime beyond the platform's C library):
-binaries for linux64 (x86_64, glibc 2.17 or newer), win64 (Windows 10+, UCRT) and
-darwin64 (one universal x86_64 + arm64 file) when the exporting machine has the
+Each package holds one FMU of each name, the one its SSDs bind: a tool that flattens
+paths when it unpacks takes the right one. Use `LaneKeeping.ssp` unless you need the
+Python flavor.
+
+The parameter sets: {sets}. Each case has its own SSD at the package root:
+`SystemStructure.ssd` (what an importer runs by default) is the `{first}` controller on
+the paper's road; every other controller case is `<case>.ssd` on the paper's road, and
+`open_road.ssd` and `test_track.ssd` put the `{first}` controller on those roads, each
+stopping at the end of its road. Each SSD binds exactly one parameter set per component,
+so SSP 1.0's rule (all bindings of a component apply, in order, later ones win) gives
+that case.
+
+The native binaries: linux64 (x86_64, glibc 2.17 or newer), win64 (Windows 10+, UCRT)
+and darwin64 (one universal x86_64 + arm64 file) when the exporting machine has the
 `ziglang` package, linux64 only otherwise; `sources/` (listed in modelDescription.xml)
-compiles with any C99 compiler for any other target. `python/` holds the pythonfmu
-flavor of both FMUs (same modelIdentifier and variables; it needs a CPython with numpy
-and scipy on the target, see its `resources/lanekeep_python.cfg`).
-Use a communication step of 0.04 s (or a multiple): the controller samples at
-`dt = 0.04` s and refuses other steps.
+compiles with any C99 compiler for any other target. Both flavors are co-simulation
+only (Model Exchange is refused).
 
-The pythonfmu flavor in `python/` embeds Python. It needs CPython {python} with numpy
-{numpy} and scipy {scipy} (the same major versions); nothing else
-(python-control is not used by the FMUs).
+<!-- timing -->
+## Timing
+
+Any host communication step works. The controller samples its inputs and updates its
+outputs at t = t0 + k * 0.04 s (its `dt`), and holds its outputs between samples; a step
+that spans several samples runs each of them, a step shorter than `dt` returns the held
+outputs until the next sample is reached. The plant integrates whatever step it is
+given. A step of 0.04 s (the packages' `DefaultExperiment`, OSP and OMSimulator
+annotations) reproduces the controller's design exactly: one sample per step, the
+inputs it sees are the plant's outputs at that sample. A coarser step that is not a
+multiple of 0.04 s makes the controller sample inputs that are held by the host between
+its steps (its own samples fall between the host's exchange points).
+<!-- /timing -->
+
+## Wiring
+
+The controller has 116 scalar inputs; the plant has 124 outputs, the same 116 names and
+8 more (`true_e_y`, `true_e_phi`, `X`, `Y`, `psi`, `s`, `curvature`, `a_y`, for
+evaluation). Every controller input comes from the plant output of the same name, and
+the controller's `delta` goes back to the plant's `delta` (117 connections, as in the
+SSDs). The inputs, in three groups:
+
+* camera, 6 per marker (12): `left_ey`, `left_ephi`, `left_c`, `left_dc`,
+  `left_quality`, `left_range` and the same six `right_*` (m, rad, 1/m, 1/m2, 1, m):
+  the lane camera's marker polynomial at the camera (Eqs. 1-2), quality 0 = not
+  detected;
+* motion (3): `vx`, `yaw_rate`, `vy` (m/s, rad/s, m/s): the vehicle's speed, yaw rate
+  and lateral velocity (body frame, left positive);
+* preview (101): `c_preview[0]` ... `c_preview[100]` (1/m): the road curvature j
+  controller steps (j * 0.04 s at the current speed) ahead, from the map.
+
+The names follow FMI 2.0's *structured* naming convention (`variableNamingConvention=
+"structured"`), so `c_preview[j]` is element j of an array `c_preview` (index 0 first,
+0-based as in the name); the preview window is `N + 1` of them (`N` = 50 by default).
+Outputs: `delta` (front-wheel angle, rad, left positive) to your steering actuator, or
+`steering_wheel_angle`; `status` (0 ok, 1 one lane side, 2 lane lost, 3 below `v_min`,
+4 input rejected); `h`, `barrier_active` and the estimates for logging.
+
+## Parameter sets and String parameters
+
+`open_road.ssv` and `test_track.ssv` set `road_type = 2` and give the road, the speed
+profile and the marker outages as String parameters (`road_table`, `speed_table`,
+`outage_table`), CSV files inside the plant FMU's `resources/scenarios/`. A tool that
+applies the SSV's Real, Integer and Boolean values but not its Strings (OMSimulator,
+below) leaves those three empty, and the plant refuses the run in
+`fmi2ExitInitializationMode` (fmi2Error, logged: "road_type 2 needs road_table, the name
+of a CSV (s, curvature)"). Set them yourself in such a tool:
+`road_table = "scenarios/open_road_road.csv"`, `speed_table =
+"scenarios/open_road_speed.csv"`, `outage_table = "scenarios/open_road_outages.csv"`
+(`test_track_*` for the test track). Every other case (the controller cases on the
+paper's road) has no String parameter.
+
+## FMPy (tested)
+
+The lanekeep command line runs the package with its FMPy-based orchestrator
+(Gauss-Seidel: the controller, then the plant; `--algorithm jacobi` as libcosim):
+
+```
+lanekeep simulate LaneKeeping.ssp --parameter-set pd_barrier --stop-time 20 --out out
+lanekeep simulate LaneKeeping.ssp --parameter-set open_road          # a plant set or an SSD
+lanekeep simulate LaneKeeping.ssp --set controller.R=500 --set plant.vx0=15 \\
+    --output-variables delta,true_e_y --output-file run.csv
+lanekeep simulate python/LaneKeeping.ssp                           # the pythonfmu pair
+```
+
+`--parameter-set` takes a controller set, a plant set or an SSD's name (its two sets and
+its stop time); `--set` values are checked against the FMU's variable (a parameter, its
+type and range) before the run. From Python: `lanekeep.system.ssp.run_ssp(path,
+case="pd_barrier")`.
+
+FMPy's own `fmpy.ssp.simulate_ssp` runs the package too (tested on
+`SystemStructure.ssd`):
+
+```python
+from fmpy.ssp.simulation import simulate_ssp
+result = simulate_ssp("LaneKeeping.ssp", stop_time=20.0, step_size=0.04)
+```
+
+It is a Jacobi master that starts every connector at 0, and it does not apply the SSD's
+parameter bindings: the FMUs run at their start values (the paper's road; the
+controller with preview and barrier on, the `preview_barrier` case) unless you pass
+values. Each FMU alone:
+`fmpy.simulate_fmu("BicyclePlant.fmu", stop_time=20, output_interval=0.04)` (tested).
+
+## libcosim (Open Simulation Platform; tested with libcosimpy 0.0.6)
+
+```python
+from libcosimpy.CosimExecution import CosimExecution
+from libcosimpy.CosimObserver import CosimObserver
+ex = CosimExecution.from_ssp_file("LaneKeeping.ssp", step_size=40_000_000)  # ns
+obs = CosimObserver.create_last_value(); ex.add_observer(obs)
+ex.simulate_until(int(20e9))
+```
+
+libcosim runs `SystemStructure.ssd` (here `{first}` on `paper_road`), all its parameter
+bindings applied, at the step of the OSP annotation. To run another case, unpack the
+package, copy that case's SSD (e.g. `pd_barrier.ssd`) over `SystemStructure.ssd` and
+give libcosim the folder, or write the package with it as the default (`lanekeep export
+--default-set NAME`). Its fixed-step algorithm is Jacobi: `delta` reaches the plant one
+step later than with lanekeep's default master (`lanekeep simulate --algorithm jacobi`
+reproduces libcosim's run exactly; tested).
+
+## Simulink (FMU Import block; written from MathWorks' documentation, not run)
+
+1. Add an *FMU* block (Simulink Extras / FMU Import) and enter
+   `LaneKeepingController.fmu` as the FMU name; it is a co-simulation FMU.
+2. Set the block's *communication step size* (its Simulation tab) to 0.04 s. Simulink
+   exchanges values with the FMU at that step; with a fixed-step solver it must be a
+   whole multiple of the solver's step.
+3. On the *Parameters* tab set the tunable parameters (`q_ey`, `R`, `N`, `e_ym`,
+   `gamma`, `preview_enabled`, `barrier_enabled`, ...); see `reference/` for all.
+4. Inputs: with the structured naming convention the block can present `c_preview[0]`
+   ... `c_preview[100]` as one vector port `c_preview` of 101 elements (element 1 in
+   MATLAB's 1-based indexing is `c_preview[0]`) beside 15 scalar ports for the camera
+   and motion inputs (our reading of the block's documentation; check the ports your
+   release shows). Feed the preview from a 101-wide signal (a Mux, or your map's
+   array); if the block shows a bus port instead, create its bus object with
+   `fmudialog.createBusType` and drive it with a non-virtual bus.
+5. Wire `delta` (rad) to your steering actuator; `status` tells the mode.
+6. To try the plant, add a second FMU block with `BicyclePlant.fmu` (the same
+   communication step), connect each controller input to the plant output of the same
+   name, `c_preview` vector to `c_preview` vector, and `delta` back.
+7. The native FMUs run in process. The pythonfmu flavor (`python/`) should run *out of
+   process* (the block's Advanced tab), so that its embedded interpreter cannot take
+   MATLAB down.
+
+## OMSimulator (written from its documentation and source, not run)
+
+Every SSD carries OMSimulator's own `org.openmodelica` annotation beside OSP's (OMSimulator
+reads the system type and master from it): a weakly coupled system with the fixed-step
+master `oms-ma` at 0.04 s.
+
+```
+oms_setCommandLineOption("--suppressPath=true")
+oms_importFile("LaneKeeping.ssp")          -- model LaneKeeping, system LaneKeeping
+oms_setResultFile("LaneKeeping", "lanekeeping.mat")
+oms_setStopTime("LaneKeeping", 20.0)
+oms_instantiate("LaneKeeping"); oms_initialize("LaneKeeping")
+oms_simulate("LaneKeeping"); oms_terminate("LaneKeeping"); oms_delete("LaneKeeping")
+```
+
+The same calls exist on `OMSimulator()` from Python (`pip install OMSimulator`). The
+package's other SSDs are the model's variants (`oms_listVariants`,
+`oms_activateVariant`). OMSimulator does not apply String parameters from an SSV, so
+`open_road.ssd` and `test_track.ssd` stop at initialization as described under
+"Parameter sets and String parameters"; set the three tables before `oms_initialize`,
+e.g. `oms_setString("LaneKeeping.LaneKeeping.plant.road_table",
+"scenarios/open_road_road.csv")`.
+
+## Dymola (from the FMI chapter of Dymola's User Manual; not run)
+
+1. *File > Import > FMU*, select `LaneKeepingController.fmu` and prefer co-simulation.
+   Dymola writes a Modelica block wrapping the FMU; with the structured declaration of
+   variables, `c_preview[0]` ... `c_preview[100]` become one array input of 101
+   elements (Modelica indices 1 to 101).
+2. Set the wrapper's communication step to 0.04 s (a parameter of the generated
+   block; its name depends on the Dymola version).
+3. Import `BicyclePlant.fmu` the same way, connect the same-name inputs and outputs
+   (the arrays as arrays) and `delta` back, and set parameters on the wrapper blocks.
+
+## CANoe (from Vector's documentation; not run)
+
+CANoe imports an FMU into its simulation setup; the FMU's variables become system
+variables (a namespace per FMU) and CANoe steps the FMU at the step configured for it:
+set 0.04 s. Map the
+controller's inputs to the system variables of your camera, map or vehicle model (or to
+the plant FMU's outputs of the same name), and `delta` to your actuator. Use the native
+FMU (win64 or linux64); the pythonfmu flavor needs a CPython on the CANoe host. We have
+not checked how CANoe presents `c_preview[*]` (as 101 scalars or an array).
+
+## The pythonfmu flavor (`python/`)
+
+It embeds Python: CPython {python} with numpy {numpy} and scipy {scipy} (the same
+major versions); nothing else (python-control is not used by the FMUs). Its binaries:
+linux64 (with lanekeep's loader), win64 (pythonfmu's own).
 
 * **In a host that is not Python** (Simulink, OMSimulator, libcosim, a C program) the
   FMU's loader starts the interpreter recorded in `resources/lanekeep_python.cfg`:
@@ -51,64 +234,12 @@ The pythonfmu flavor in `python/` embeds Python. It needs CPython {python} with 
   process must be able to import numpy and scipy; if it cannot, `fmi2Instantiate`
   returns NULL with an error naming the missing module and the paths searched.
 
-Its binaries: linux64 (with the loader), win64 (pythonfmu's own). Both flavors are
-co-simulation only (Model Exchange is refused).
+## What was run
 
-## Simulink (FMU Import block)
-
-1. Add an *FMU* block (Simulink Extras / FMU Import) and select
-   `LaneKeepingController.fmu`; choose *Co-Simulation*. Set the block's sample time to
-   0.04 s.
-2. On the *Parameters* tab set the tunable parameters (`q_ey`, `R`, `N`, `e_ym`,
-   `gamma`, `preview_enabled`, `barrier_enabled`, ...); they can change during the run.
-3. The native FMU runs in process; only the pythonfmu flavor (`python/`) should run
-   *out of process* (Advanced tab), so that its embedded interpreter cannot take MATLAB
-   down.
-4. Wire your vehicle's camera, preview and motion signals to the inputs (names and
-   units in the block's input list, or in `reference/LaneKeepingController.readme.md`),
-   and `delta` (front wheel, rad) to your steering actuator; `status` tells the mode.
-5. To try the plant, add a second FMU block with `BicyclePlant.fmu` and connect
-   same-name ports; `delta` closes the loop.
-
-## OMSimulator
-
-```
-oms_setCommandLineOption("--suppressPath=true")
-oms_importFile("LaneKeeping.ssp")          -- model name: LaneKeeping
-oms_setFixedStepSize("LaneKeeping.LaneKeeping", 0.04)
-oms_setResultFile("LaneKeeping", "lanekeeping.mat")
-oms_instantiate("LaneKeeping"); oms_initialize("LaneKeeping")
-oms_simulate("LaneKeeping"); oms_terminate("LaneKeeping"); oms_delete("LaneKeeping")
-```
-From Python (`pip install OMSimulator`) the same calls exist on `OMSimulator()`. Use
-the master algorithm that steps the controller before the plant to avoid a one-step
-delay; a parallel (Jacobi) master delays `delta` by one step.
-
-## libcosim (Open Simulation Platform)
-
-```python
-from libcosimpy.CosimExecution import CosimExecution
-from libcosimpy.CosimObserver import CosimObserver
-ex = CosimExecution.from_ssp_file("LaneKeeping.ssp", step_size=40_000_000)  # ns
-obs = CosimObserver.create_last_value(); ex.add_observer(obs)
-ex.simulate_until(int(20e9))
-```
-libcosim runs `SystemStructure.ssd` (here `{first}` on `paper_road`). To run another
-case, unpack the package, copy that case's SSD (e.g. `pd_barrier.ssd`) over
-`SystemStructure.ssd` and give libcosim the folder, or write the package with it as the
-default (`lanekeep export --default-set NAME`). Its fixed-step
-algorithm is
-Jacobi: `delta` reaches the plant one step later than with lanekeep's orchestrator
-(`lanekeep simulate --algorithm jacobi` reproduces libcosim's run exactly).
-
-## FMPy
-
-```
-lanekeep simulate LaneKeeping.ssp --parameter-set pd_barrier --stop-time 20 --out out
-```
-or, from Python, `lanekeep.system.cosim.simulate_system(controller_fmu, plant_fmu, 20.0)`.
-FMPy's own `fmpy.ssp.simulate_ssp` also runs the package (Jacobi, all connectors start
-at 0, parameter sets must be passed by the caller).
+FMPy (the orchestrator, `simulate_ssp`, `simulate_fmu`) and libcosim (libcosimpy 0.0.6)
+run these packages in lanekeep's tests. Simulink, OMSimulator, Dymola and CANoe were not
+run: their sections follow those tools' documentation (and OMSimulator's source for its
+annotation) and may differ in your version.
 """
 
 
