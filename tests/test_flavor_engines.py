@@ -190,3 +190,33 @@ def test_build_fmu_script_and_export_ship_native(tmp_path, monkeypatch):
     assert tmp_path / "export" / "LaneKeepingController.fmu" in files
     assert tmp_path / "export" / "python" / "LaneKeeping.ssp" in files
     assert "native C99" in (tmp_path / "export" / "IMPORTING.md").read_text()
+
+
+@pytest.mark.parametrize("flavor", FLAVORS)
+@pytest.mark.parametrize("road", ["open_road", "test_track"])
+def test_a_host_that_drops_string_parameters_runs_the_same_road(flavor_fmus, flavor_ssp,
+                                                                tmp_path, flavor, road):
+    """OMSimulator applies no String parameter of an SSV: the road's set without its three
+    tables runs the same case from ``scenario`` (the built-in tables); without that too
+    the plant refuses road_type 2 at initialisation, as IMPORTING.md says."""
+    from lanekeep.fmi.variables import PLANT_VARIABLES
+    from lanekeep.study.cases import PLANT_SETS
+
+    def package(values, name):
+        folder = tmp_path / name
+        shutil.copytree(ROOT / "ssp", folder)
+        (folder / f"{road}.ssv").write_bytes(ssp.ssv_document(road, values, PLANT_VARIABLES))
+        return ssp.pack_ssp(folder, flavor_fmus[flavor], tmp_path / f"{name}.ssp")
+
+    full = PLANT_SETS[road]
+    no_strings = {k: v for k, v in full.items() if not isinstance(v, str)}
+    assert len(full) - len(no_strings) == 3 and no_strings["scenario"] > 0
+    pkg = flavor_ssp if flavor == "native" else flavor_ssp.parent / "python" / "LaneKeeping.ssp"
+    want = ssp.run_ssp(pkg, None, 4.0, case=road)
+    got = ssp.run_ssp(package(no_strings, "dropped"), None, 4.0, case=road)
+    pd.testing.assert_frame_equal(got, want, check_exact=True)
+    # road_type 2 ran (it needs a road table) and the speed table was read (not vx0)
+    assert got["vx"].iloc[0] != full.get("vx0", 20.0)
+    bare = package({k: v for k, v in no_strings.items() if k != "scenario"}, "bare")
+    with pytest.raises(Exception, match="road_type 2 needs road_table"):
+        ssp.run_ssp(bare, None, 4.0, case=road)

@@ -184,6 +184,8 @@ def test_import_guide_layout_wiring_tools_and_timing():
     flat = " ".join(text.split())
     for key, stem in tables.items():
         assert f'`{key} = "scenarios/open_road_{stem}.csv"`' in flat
+    assert "the Integer `scenario` (1 open road, 2 test track)" in flat
+    assert [cases.PLANT_SETS[r]["scenario"] for r in ("open_road", "test_track")] == [1, 2]
     # the FMPy section's commands are the command line's
     fmpy = sections[heads["FMPy"]].replace("\\\n", " ")
     commands = [ln.split("#")[0] for ln in fmpy.splitlines() if ln.startswith("lanekeep ")]

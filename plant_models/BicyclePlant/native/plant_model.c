@@ -134,6 +134,20 @@ static int read_table(FwInstance *inst, int which, const char *name, int ncols, 
                                n) != 0;
 }
 
+/* The file of a table: its String parameter, or when that is empty the built-in table of
+ * `scenario` (variables.SCENARIO_TABLES, SCENARIO_FILES; empty for scenario 0). */
+static const char *table_name(const FwInstance *inst, int slot, const char *kind, char *buf,
+                              size_t n)
+{
+    static const char *const names[] = {"", "open_road", "test_track"};
+    const char *given = inst->v.s[slot];
+    fmi2Integer k = inst->v.i[FW_I_scenario];
+    if (given[0] != '\0' || k < 1 || k > 2)
+        return given;
+    snprintf(buf, n, "scenarios/%s_%s.csv", names[k], kind);
+    return buf;
+}
+
 static void publish(FwInstance *inst, const bp_outputs *out)
 {
     memcpy(&inst->v.r[FW_R_left_ey], out->v, sizeof out->v);
@@ -144,6 +158,7 @@ fmi2Status model_setup(FwInstance *inst, char *why, size_t n)
     const FwVar *t = fw_var_table();
     ModelState *s = &inst->state;
     bp_outputs out;
+    char file[64];
     unsigned vr;
     int i;
     for (i = 0; i < BP_NOUT; i++) {             /* the core's output order is the table's */
@@ -156,15 +171,20 @@ fmi2Status model_setup(FwInstance *inst, char *why, size_t n)
     bp_params_default(&s->p);
     for (vr = 0; vr < FW_NVARS; vr++) {
         double x;
-        if (t[vr].kind != FW_PARAMETER || t[vr].type == FW_STRING || t[vr].type == FW_BOOLEAN)
+        if (t[vr].kind != FW_PARAMETER || t[vr].type == FW_STRING || t[vr].type == FW_BOOLEAN
+            || vr == FW_VR_scenario)          /* the glue's: it names the tables below */
             continue;
         x = t[vr].type == FW_REAL ? inst->v.r[t[vr].slot] : (double)inst->v.i[t[vr].slot];
         if (bp_params_set(&s->p, t[vr].name, x, why, n) != 0)
             return fmi2Error;
     }
-    if (read_table(inst, BP_TABLE_ROAD, inst->v.s[FW_S_road_table], 2, why, n)
-        || read_table(inst, BP_TABLE_SPEED, inst->v.s[FW_S_speed_table], 2, why, n)
-        || read_table(inst, BP_TABLE_OUTAGES, inst->v.s[FW_S_outage_table], 3, why, n))
+    if (read_table(inst, BP_TABLE_ROAD,
+                   table_name(inst, FW_S_road_table, "road", file, sizeof file), 2, why, n)
+        || read_table(inst, BP_TABLE_SPEED,
+                      table_name(inst, FW_S_speed_table, "speed", file, sizeof file), 2, why, n)
+        || read_table(inst, BP_TABLE_OUTAGES,
+                      table_name(inst, FW_S_outage_table, "outages", file, sizeof file), 3,
+                      why, n))
         return fmi2Error;
     if (bp_setup(&s->m, &s->st, &out, &s->p, why, n) != 0)
         return fmi2Error;

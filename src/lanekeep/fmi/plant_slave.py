@@ -16,7 +16,7 @@ from pythonfmu.enums import Fmi2Status
 
 from lanekeep.errors import FileFormatError, ParameterError
 from lanekeep.fmi.slave import SpecSlave
-from lanekeep.fmi.variables import N_MAX, PLANT_VARIABLES
+from lanekeep.fmi.variables import N_MAX, PLANT_VARIABLES, SCENARIO_FILES, SCENARIO_TABLES
 from lanekeep.world.camera import Camera, CameraParams
 from lanekeep.world.plant import BicyclePlant, LinearErrorPlant, Plant, PlantModel
 from lanekeep.world.road import RoadType, clothoid, straight_then_arc, tabulated
@@ -52,6 +52,16 @@ def _header(path) -> list[str] | None:
         return [x.strip() for x in first.split(",")]
 
 
+def table(values: dict, name: str) -> str:
+    """The String parameter ``name`` of the plant's ``values`` (a table's file), or when it
+    is empty the built-in table of ``scenario`` (none for scenario 0)."""
+    given, k = values[name], values["scenario"]
+    if given or not k:
+        return given
+    item = next(n for n, value, _ in SCENARIO_TABLES.items if value == k)
+    return SCENARIO_FILES[name] % item
+
+
 class PlantSlave(SpecSlave):
     """Bicycle plant (model 0 or 1) with road, speed profile and camera."""
 
@@ -80,24 +90,24 @@ class PlantSlave(SpecSlave):
         if v["road_type"] == RoadType.CLOTHOID:
             return clothoid(v["road_s0"], v["clothoid_length"], v["road_radius"] / k,
                             v["road_direction"], L)
-        if not v["road_table"]:
+        if not table(self.values, "road_table"):
             raise ParameterError("road_type 2 needs road_table, the name of a CSV (s, curvature)")
-        s, kap = read_table(self.resolve(v["road_table"]), ("s", "curvature"))
+        s, kap = read_table(self.resolve(table(self.values, "road_table")), ("s", "curvature"))
         return tabulated(s, kap * k, L)
 
     def speed(self) -> SpeedProfile:
         v = self.values
-        if not v["speed_table"]:
+        if not table(self.values, "speed_table"):
             return SpeedProfile(v["vx0"], scale=v["speed_scale"])
-        path = self.resolve(v["speed_table"])
+        path = self.resolve(table(self.values, "speed_table"))
         over = "distance" if (_header(path) or ["t"])[0] == "s" else "time"
         x, vx = read_table(path, ("s" if over == "distance" else "t", "vx"))
         return SpeedProfile(v["vx0"], tuple(x), tuple(vx), over, v["speed_scale"])
 
     def outages(self) -> tuple[tuple[float, float, float], ...]:
-        if not self.values["outage_table"]:
+        if not table(self.values, "outage_table"):
             return ()
-        a, b, q = read_table(self.resolve(self.values["outage_table"]),
+        a, b, q = read_table(self.resolve(table(self.values, "outage_table")),
                              ("s_start", "s_end", "quality"))
         return tuple(zip(a.tolist(), b.tolist(), q.tolist()))
 

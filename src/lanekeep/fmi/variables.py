@@ -98,6 +98,14 @@ ROAD_TYPE = EnumType("RoadType", "the road's geometry", (
     ("clothoid", 1, "a straight, a linear-curvature transition of clothoid_length, an arc"),
     ("table", 2, "curvature over distance from the CSV road_table"),
 ))
+SCENARIO_TABLES = EnumType("ScenarioTables", "built-in tables of the plant's resources", (
+    ("none", 0, "no built-in table: road_table, speed_table, outage_table as given"),
+    ("open_road", 1, "the open road's tables, scenarios/open_road_*.csv"),
+    ("test_track", 2, "the test track's tables, scenarios/test_track_*.csv"),
+))
+#: The file of a built-in scenario's table: SCENARIO_FILES[table] % scenario name.
+SCENARIO_FILES = {"road_table": "scenarios/%s_road.csv", "speed_table": "scenarios/%s_speed.csv",
+                  "outage_table": "scenarios/%s_outages.csv"}
 ROAD_DIRECTION = EnumType("RoadDirection", "the turn of the arc", (
     ("right", -1, "right-hand arc"),
     ("left", 1, "left-hand arc"),
@@ -513,6 +521,12 @@ PLANT_VARIABLES: tuple[VarSpec, ...] = with_defaults([
     VarSpec("s", "Real", "output", None, "distance along the road", "m"),
     VarSpec("curvature", "Real", "output", None, "road curvature at s", "1/m"),
     VarSpec("a_y", "Real", "output", None, "lateral acceleration", "m/s2"),
+    # appended: the value references above are unchanged
+    VarSpec("scenario", "Integer", "parameter", 0,
+            "built-in tables for whichever of road_table, speed_table and outage_table is "
+            "empty, for hosts that set no String parameter: 0 none, 1 open_road, "
+            "2 test_track (resources/scenarios/<name>_road.csv, _speed.csv, _outages.csv)",
+            min=0, max=2, enum=SCENARIO_TABLES),
 ])
 
 

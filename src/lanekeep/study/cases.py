@@ -72,16 +72,27 @@ def case_scenario(scenario: Scenario, name: str) -> Scenario:
                    setup=replace(scenario.setup, **CASE_SETUPS.get(name, {})))
 
 
+def _scenario_item(name: str) -> int:
+    """The plant's ``scenario`` value whose built-in tables are scenario ``name``'s."""
+    from lanekeep.fmi.variables import SCENARIO_TABLES
+    return next(v for n, v, _ in SCENARIO_TABLES.items if n == name)
+
+
 #: The controller cases as FMU parameter values.
 CONTROLLER_SETS: dict[str, dict] = {
     name: {**values_of(CONTROLLER_VARIABLES, {"tuning": t}), **_setup_values(name)}
     for name, t in CONTROLLER_CASES.items()}
 
 #: Plant parameter sets: the paper's road (Section 5.B) and the scenario library's roads.
+#: The tabulated roads name their tables twice: as the String parameters and as the
+#: built-in ``scenario`` (the same files), so a host that applies no String parameter of an
+#: SSV (OMSimulator) runs the same case.
 PLANT_SETS: dict[str, dict] = {
     "paper_road": SCENARIOS["paper"].plant_parameters(),
-    "open_road": SCENARIOS["open_road"].plant_parameters(),
-    "test_track": SCENARIOS["test_track"].plant_parameters(),
+    "open_road": {**SCENARIOS["open_road"].plant_parameters(),
+                  "scenario": _scenario_item("open_road")},
+    "test_track": {**SCENARIOS["test_track"].plant_parameters(),
+                   "scenario": _scenario_item("test_track")},
 }
 
 #: The scenario each plant set drives (its duration is the run's default stop time).

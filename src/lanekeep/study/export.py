@@ -84,17 +84,20 @@ Outputs: `delta` (front-wheel angle, rad, left positive) to your steering actuat
 
 ## Parameter sets and String parameters
 
-`open_road.ssv` and `test_track.ssv` set `road_type = 2` and give the road, the speed
-profile and the marker outages as String parameters (`road_table`, `speed_table`,
-`outage_table`), CSV files inside the plant FMU's `resources/scenarios/`. A tool that
-applies the SSV's Real, Integer and Boolean values but not its Strings (OMSimulator,
-below) leaves those three empty, and the plant refuses the run in
-`fmi2ExitInitializationMode` (fmi2Error, logged: "road_type 2 needs road_table, the name
-of a CSV (s, curvature)"). Set them yourself in such a tool:
+`open_road.ssv` and `test_track.ssv` set `road_type = 2` and name the road, the speed
+profile and the marker outages twice: as String parameters (`road_table`,
+`speed_table`, `outage_table`, CSV files inside the plant FMU's `resources/scenarios/`)
+and as the Integer `scenario` (1 open road, 2 test track), which gives the same files to
+whichever of the three Strings is empty. A tool that applies the SSV's Real, Integer
+and Boolean values but not its Strings (OMSimulator, below) therefore runs the same case
+(tested: the same record, bit for bit, in both flavors). Without `scenario` (a set of
+your own with `road_type = 2`) such a tool leaves the three empty, and the plant refuses
+the run in `fmi2ExitInitializationMode` (fmi2Error, logged: "road_type 2 needs
+road_table, the name of a CSV (s, curvature)"); set them in that tool, e.g.
 `road_table = "scenarios/open_road_road.csv"`, `speed_table =
-"scenarios/open_road_speed.csv"`, `outage_table = "scenarios/open_road_outages.csv"`
-(`test_track_*` for the test track). Every other case (the controller cases on the
-paper's road) has no String parameter.
+"scenarios/open_road_speed.csv"`, `outage_table = "scenarios/open_road_outages.csv"`,
+or set `scenario`. Every other case (the controller cases on the paper's road) has no
+String parameter.
 
 ## FMPy (tested)
 
@@ -187,10 +190,10 @@ oms_simulate("LaneKeeping"); oms_terminate("LaneKeeping"); oms_delete("LaneKeepi
 
 The same calls exist on `OMSimulator()` from Python (`pip install OMSimulator`). The
 package's other SSDs are the model's variants (`oms_listVariants`,
-`oms_activateVariant`). OMSimulator does not apply String parameters from an SSV, so
-`open_road.ssd` and `test_track.ssd` stop at initialization as described under
-"Parameter sets and String parameters"; set the three tables before `oms_initialize`,
-e.g. `oms_setString("LaneKeeping.LaneKeeping.plant.road_table",
+`oms_activateVariant`). OMSimulator does not apply String parameters from an SSV;
+`open_road.ssd` and `test_track.ssd` still run their roads through the plant's Integer
+`scenario` ("Parameter sets and String parameters"). Tables of your own are set before
+`oms_initialize`, e.g. `oms_setString("LaneKeeping.LaneKeeping.plant.road_table",
 "scenarios/open_road_road.csv")`.
 
 ## Dymola (from the FMI chapter of Dymola's User Manual; not run)
