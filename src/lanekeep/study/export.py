@@ -51,9 +51,9 @@ Any host communication step works. The controller samples its inputs and updates
 outputs at t = t0 + k * 0.04 s (its `dt`), and holds its outputs between samples; a step
 that spans several samples runs each of them, a step shorter than `dt` returns the held
 outputs until the next sample is reached. The plant integrates whatever step it is
-given. A step of 0.04 s (the packages' `DefaultExperiment`, OSP and OMSimulator
-annotations) reproduces the controller's design exactly: one sample per step, the
-inputs it sees are the plant's outputs at that sample. A coarser step that is not a
+given. A step of 0.04 s (the step of the packages' OSP and OMSimulator annotations)
+reproduces the controller's design exactly: one sample per step, the inputs it sees are
+the plant's outputs at that sample. A coarser step that is not a
 multiple of 0.04 s makes the controller sample inputs that are held by the host between
 its steps (its own samples fall between the host's exchange points).
 <!-- /timing -->
