@@ -72,16 +72,27 @@ def case_scenario(scenario: Scenario, name: str) -> Scenario:
                    setup=replace(scenario.setup, **CASE_SETUPS.get(name, {})))
 
 
+def _scenario_item(name: str) -> int:
+    """The plant's ``scenario`` value whose built-in tables are scenario ``name``'s."""
+    from lanekeep.fmi.variables import SCENARIO_TABLES
+    return next(v for n, v, _ in SCENARIO_TABLES.items if n == name)
+
+
 #: The controller cases as FMU parameter values.
 CONTROLLER_SETS: dict[str, dict] = {
     name: {**values_of(CONTROLLER_VARIABLES, {"tuning": t}), **_setup_values(name)}
     for name, t in CONTROLLER_CASES.items()}
 
 #: Plant parameter sets: the paper's road (Section 5.B) and the scenario library's roads.
+#: The tabulated roads name their tables twice: as the String parameters and as the
+#: built-in ``scenario`` (the same files), so a host that applies no String parameter of an
+#: SSV (OMSimulator) runs the same case.
 PLANT_SETS: dict[str, dict] = {
     "paper_road": SCENARIOS["paper"].plant_parameters(),
-    "open_road": SCENARIOS["open_road"].plant_parameters(),
-    "test_track": SCENARIOS["test_track"].plant_parameters(),
+    "open_road": {**SCENARIOS["open_road"].plant_parameters(),
+                  "scenario": _scenario_item("open_road")},
+    "test_track": {**SCENARIOS["test_track"].plant_parameters(),
+                   "scenario": _scenario_item("test_track")},
 }
 
 #: The scenario each plant set drives (its duration is the run's default stop time).
@@ -140,16 +151,23 @@ def pack_ssp(ssp_dir: Path, fmus: dict[str, Path], out: Path,
 
 
 def pack_flavors(ssp_dir: Path, built: dict[str, dict[str, Path]], out: Path,
-                 first_controller_set: str | None = None) -> Path:
-    """``LaneKeeping.ssp`` binding the native pair of ``built`` (flavor -> {"controller",
-    "plant"}, :func:`lanekeep.fmi.flavors.build_flavors`) and carrying the other flavors
-    under ``resources/<flavor>/``, which ``run_ssp(..., flavor=...)`` runs instead."""
-    from lanekeep.fmi.flavors import ssp_extra_entries
+                 first_controller_set: str | None = None) -> dict[str, Path]:
+    """One ``LaneKeeping.ssp`` per flavor of ``built`` (flavor -> {"controller", "plant"},
+    :func:`lanekeep.fmi.flavors.build_flavors`): the native pair's at ``out``, the
+    pythonfmu pair's at ``python/<out's name>`` beside it
+    (:func:`lanekeep.fmi.flavors.flavor_package`). Each holds only the FMUs it binds.
+
+    Returns
+    -------
+    dict
+        flavor -> the package written.
+    """
+    from lanekeep.fmi.flavors import flavor_package
 
     ssd = None if first_controller_set is None else \
         ssp_files(first_controller_set)["SystemStructure.ssd"]
-    return ssp.pack_ssp(ssp_dir, built["native"], out, ssd=ssd,
-                        extra_entries=ssp_extra_entries(built))
+    return {flavor: ssp.pack_ssp(ssp_dir, pair, flavor_package(Path(out), flavor), ssd=ssd)
+            for flavor, pair in built.items()}
 
 
 def default_stop_time(plant_parameter_set: str | None) -> float | None:
