@@ -47,15 +47,25 @@ only (Model Exchange is refused).
 <!-- timing -->
 ## Timing
 
-Any host communication step works. The controller samples its inputs and updates its
-outputs at t = t0 + k * 0.04 s (its `dt`), and holds its outputs between samples; a step
-that spans several samples runs each of them, a step shorter than `dt` returns the held
-outputs until the next sample is reached. The plant integrates whatever step it is
-given. A step of 0.04 s (the step of the packages' OSP and OMSimulator annotations)
-reproduces the controller's design exactly: one sample per step, the inputs it sees are
-the plant's outputs at that sample. A coarser step that is not a
-multiple of 0.04 s makes the controller sample inputs that are held by the host between
-its steps (its own samples fall between the host's exchange points).
+Any host communication step works, and it may change from call to call (both FMUs declare
+`canHandleVariableCommunicationStepSize="true"`). With Δτ = `dt` = 0.04 s and the sample
+instants t_k = t0 + k·Δτ (two times closer than 1e-9·Δτ are one instant):
+
+* **the controller is a sampled system**: its k-th sample is taken at t_k with the inputs
+  the host set before the `fmi2DoStep` whose step contains t_k; its outputs hold until
+  the next sample. A step between two instants changes nothing; a step that straddles
+  instants takes those samples there (with that step's inputs), and its outputs are the
+  last sample's. A 1 ms host sees `delta` change once every 40 ms;
+* **the plant integrates any step** with `delta` held over it (model 0 by its exact
+  discretisation over each part of a Δτ, model 1 by RK4 in sub-steps no longer than those
+  of a whole Δτ); its camera measures at the sample instants only, as at a 40 ms step;
+* **a step that divides Δτ** (1, 2, 5, 10, 20 or 40 ms) gives the 40 ms closed loop at the
+  sample instants (equal to 1e-9 with model 0); a step that is a whole multiple of Δτ runs
+  that many samples, bit for bit. A step that does not divide Δτ (25 ms, 0.1 s) makes the
+  controller see inputs up to one host step old and the plant get `delta` at the host's
+  next point: the loop is delayed by that much (on the paper's road, e_y differs by 1.9 cm at
+  25 ms). Choose a step that divides 0.04 s;
+* refused (`fmi2Error`, logged): a step <= 0 or not finite.
 <!-- /timing -->
 
 ## Wiring
