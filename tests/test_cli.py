@@ -263,3 +263,11 @@ def test_output_variables_and_output_file(capsys, flavor_ssp, tmp_path):
                                "delta,steer", "--stop-time", "1")
     assert_one_line_error(code, err, "no output variable 'steer'", "valid: ", "true_e_y",
                           "any other controller output or plant variable")
+
+
+def test_simulate_given_an_fmu_says_it_wants_an_ssp(flavor_fmus, capsys, tmp_path):
+    """It said "the package has no SystemStructure.ssd"."""
+    code, err = run_cli(capsys, "simulate", str(flavor_fmus["native"]["controller"]),
+                        "--stop-time", "1", "--quiet", "--out", str(tmp_path / "o"))
+    assert code == 2 and "this is an FMU, not an SSP package" in err, err
+    assert "simulate_system" in err and not (tmp_path / "o").exists()

@@ -467,6 +467,10 @@ def read_package(folder: Path, strict: bool = True) -> dict[str, SystemSpec]:
     """Every SSD of an extracted SSP folder, ``SystemStructure.ssd`` first."""
     names = ssd_names(folder)
     if SSD not in names:
+        if (Path(folder) / "modelDescription.xml").is_file():
+            raise SSPError("this is an FMU, not an SSP package: give the package that composes "
+                           "it with its partner (e.g. dist/LaneKeeping.ssp), or run the two "
+                           "FMUs with lanekeep.system.cosim.simulate_system(controller, plant)")
         raise SSPError("the package has no SystemStructure.ssd")
     return {n: read_ssd(folder, n, strict) for n in names}
 
