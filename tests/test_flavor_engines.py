@@ -192,6 +192,7 @@ def test_build_fmu_script_and_export_ship_native(tmp_path, monkeypatch):
     assert "native C99" in (tmp_path / "export" / "IMPORTING.md").read_text()
 
 
+@pytest.mark.slow                       # whole roads, twice each, both flavors
 @pytest.mark.parametrize("flavor", FLAVORS)
 @pytest.mark.parametrize("road", ["open_road", "test_track"])
 def test_a_host_that_drops_string_parameters_runs_the_same_road(flavor_fmus, flavor_ssp,

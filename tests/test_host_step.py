@@ -36,6 +36,9 @@ from lanekeep.fmi.flavors import FLAVORS
 from lanekeep.study import cases
 from lanekeep.system.cosim import simulate_system
 
+#: closed loops at 1 ms and 10 ms host steps, both flavors: the slow suite (CI runs it)
+pytestmark = pytest.mark.slow
+
 DT = 0.04
 HOSTS = (0.001, 0.01, 0.025, 0.04, 0.1)
 #: the period at which a host's grid meets the sample instants

@@ -32,6 +32,7 @@ def page(tmp_path_factory) -> Path:
     return out / "report.html"
 
 
+@pytest.mark.slow                       # a report built, or Chromium started
 def test_report_html_is_self_contained(page):
     text = page.read_text(encoding="utf-8")
     assert EXTERNAL.search(text) is None, EXTERNAL.search(text).group(0)
@@ -43,6 +44,7 @@ def test_report_html_is_self_contained(page):
     assert len(re.findall(r"lanekeep replay \S+ \d+", text)) == 20
 
 
+@pytest.mark.slow                       # a report built, or Chromium started
 def test_report_writes_the_figures_it_names(page):
     text = (page.parent / "report.md").read_text()
     for name in ("left_lane_by_factor.png", "peak_e_y_by_factor.png", "violation_by_factor.png",
@@ -74,6 +76,7 @@ def load(url: str, *extra: str) -> tuple[str, str, float]:
     return open_page(url, *extra)
 
 
+@pytest.mark.slow                       # a report built, or Chromium started
 def test_chromium_reports_a_console_error(tmp_path):
     """The check below can fail: a page with an error is caught."""
     bad = tmp_path / "bad.html"

@@ -11,6 +11,9 @@ import pytest
 
 from lanekeep.study.sweep_driver import wait_for_workers
 
+#: real Dask schedulers and local clusters: the slow suite (CI runs it)
+pytestmark = pytest.mark.slow
+
 
 def test_a_scheduler_without_a_worker_is_said_so(capsys):
     from distributed import Client, LocalCluster
