@@ -6,6 +6,7 @@ import subprocess
 import sys
 
 import pytest
+from cli_helpers import imported_modules, run_cli_process
 from fmu_helpers import ROOT
 
 from lanekeep import cli
@@ -91,13 +92,9 @@ HEAVY = ("pandas", "pyarrow", "scipy", "matplotlib", "dask", "distributed", "tqd
 
 def _imported_by(args: list[str], cwd) -> set[str]:
     """The heavy packages a fresh ``lanekeep <args>`` imports (its exit code must be 0)."""
-    code = ("import sys, runpy; sys.argv = ['lanekeep', *sys.argv[1:]]\n"
-            "try:\n    runpy.run_module('lanekeep.cli', run_name='__main__')\n"
-            "except SystemExit as e:\n    assert e.code in (0, None), e.code\n"
-            f"print('HEAVY:' + ','.join(m for m in {HEAVY!r} if m in sys.modules))")
-    out = subprocess.run([sys.executable, "-c", code, *args], capture_output=True, text=True,
-                         timeout=120, cwd=cwd, check=True).stdout.splitlines()
-    return set(filter(None, out[-1].removeprefix("HEAVY:").split(",")))
+    res = run_cli_process(args, cwd)
+    assert res.returncode == 0, res.stderr[-2000:]
+    return imported_modules(res.stdout) & set(HEAVY)
 
 
 @pytest.mark.slow                       # four fresh interpreters

@@ -10,37 +10,17 @@ extra to install, in one line, exit 2 (what a user of a smaller install sees).
 from __future__ import annotations
 
 import re
-import subprocess
 import sys
 from importlib import metadata
 
 import pytest
 import tomllib
+from cli_helpers import imported_modules, run_cli_process
 from fmu_helpers import ROOT
 from packaging.requirements import Requirement
 
 #: a dozen fresh interpreters running subcommands: the slow suite (CI runs it)
 pytestmark = pytest.mark.slow
-
-#: the wrapper: run the CLI, then print the top-level modules imported
-RUN = ("import sys, runpy\nblocked = set(sys.argv[1].split(',')) - {''}\n"
-       "class Block:\n"
-       "    def find_spec(self, name, path=None, target=None):\n"
-       "        if name.split('.')[0] in blocked:\n"
-       "            raise ModuleNotFoundError(f'No module named {name!r}', name=name)\n"
-       "sys.meta_path.insert(0, Block())\n"
-       "sys.argv = ['lanekeep', *sys.argv[2:]]\n"
-       "code = 0\n"
-       "try:\n    runpy.run_module('lanekeep.cli', run_name='__main__')\n"
-       "except SystemExit as e:\n    code = e.code or 0\n"
-       "print('MODULES:' + ','.join(sorted({m.split('.')[0] for m in sys.modules})))\n"
-       "sys.exit(code)\n")
-
-
-def _run(args: list[str], cwd, blocked: tuple[str, ...] = ()):
-    return subprocess.run([sys.executable, "-c", RUN, ",".join(blocked), *args], cwd=cwd,
-                          capture_output=True, text=True, timeout=300)
-
 
 def _closure(extras: tuple[str, ...]) -> set[str]:
     """Distribution names (normalised) that installing lanekeep[extras] brings."""
@@ -75,10 +55,9 @@ OPTIONAL = {"pyarrow": "pandas uses it when installed",
 
 
 def _imported_distributions(stdout: str) -> set[str]:
-    line = next(x for x in stdout.splitlines() if x.startswith("MODULES:"))
     dists = metadata.packages_distributions()
     out = set()
-    for mod in line.removeprefix("MODULES:").split(","):
+    for mod in imported_modules(stdout):
         if mod in sys.stdlib_module_names or mod not in dists or mod in OPTIONAL \
                 or mod.startswith("__editable__"):
             continue
@@ -101,7 +80,7 @@ def cases(flavor_ssp):
 @pytest.mark.parametrize("name", ["help", "simulate", "design", "simulate --plot"])
 def test_a_subcommand_imports_only_what_its_extras_install(cases, tmp_path, name):
     args, extras = cases[name]
-    res = _run(args, tmp_path)
+    res = run_cli_process(args, tmp_path)
     assert res.returncode == 0, res.stderr[-2000:]
     outside = _imported_distributions(res.stdout) - _closure(extras)
     assert not outside, f"`lanekeep {name}` imports {sorted(outside)}, not in lanekeep" \
@@ -121,7 +100,7 @@ def test_a_smaller_install_runs_what_it_promises(cases, tmp_path, name, installe
     """Every extra's modules unimportable but those of ``installed``."""
     blocked = tuple(m for extra, mods in EXTRA_MODULES.items() if extra not in installed
                     for m in mods)
-    res = _run(cases[name][0], tmp_path, blocked)
+    res = run_cli_process(cases[name][0], tmp_path, blocked)
     assert res.returncode == 0, (name, res.stderr[-2000:])
 
 
@@ -133,7 +112,7 @@ def test_a_smaller_install_runs_what_it_promises(cases, tmp_path, name, installe
 ])
 def test_a_missing_extra_is_named_in_one_line(flavor_ssp, tmp_path, args, module, extra):
     args = [str(flavor_ssp) if a == "SSP" else a for a in args]
-    res = _run(args, tmp_path, (module,))
+    res = run_cli_process(args, tmp_path, (module,))
     lines = res.stderr.strip().splitlines()
     assert res.returncode == 2, res.stderr[-2000:]
     assert len(lines) == 1 and f"pip install 'lanekeep[{extra}]'" in lines[0], res.stderr

@@ -5,14 +5,13 @@ documents is what the FMU returns, call by call (tests/fmu_probes.py)."""
 from __future__ import annotations
 
 import html
-import importlib
 import re
 import zipfile
 from fnmatch import fnmatch
 from pathlib import Path
 
 import pytest
-from fmu_helpers import ROOT
+from fmu_helpers import ROOT, resolves
 from fmu_probes import PROBES, probe
 from native_fmu_helpers import Unpacked
 
@@ -36,28 +35,12 @@ def _text(page: str) -> str:
     return html.unescape(re.sub(r"<[^>]+>", " ", page))
 
 
-def _resolves(dotted: str) -> bool:
-    parts = dotted.split(".")
-    for n in range(len(parts), 0, -1):
-        try:
-            obj = importlib.import_module(".".join(parts[:n]))
-        except ImportError:
-            continue
-        try:
-            for attr in parts[n:]:
-                obj = getattr(obj, attr)
-        except AttributeError:
-            return False
-        return True
-    return False
-
-
 @pytest.mark.parametrize("flavor,model", CASES)
 def test_the_page_names_only_modules_that_exist(flavor_fmus, flavor, model):
     page, _ = _archive(flavor_fmus, flavor, model)
     names = set(re.findall(r"\blanekeep(?:\.[A-Za-z_]\w*)+", _text(page)))
     assert names, "the page names the library's modules where the maths is derived"
-    assert [n for n in names if not _resolves(n.rstrip("."))] == []
+    assert [n for n in names if not resolves(n.rstrip("."))] == []
 
 
 def _file_names(page: str, model: str) -> set[str]:

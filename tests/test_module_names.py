@@ -4,28 +4,11 @@ exists: the layout moved modules into layers, and those texts kept the old names
 
 from __future__ import annotations
 
-import importlib
 import re
 
-from fmu_helpers import ROOT
+from fmu_helpers import ROOT, resolves
 
 CITED = re.compile(r"lanekeep(?:\.[A-Za-z_][A-Za-z_0-9]*)+")
-
-
-def _resolves(dotted: str) -> bool:
-    parts = dotted.split(".")
-    for i in range(len(parts), 0, -1):
-        try:
-            obj = importlib.import_module(".".join(parts[:i]))
-        except ImportError:
-            continue
-        try:
-            for attr in parts[i:]:
-                obj = getattr(obj, attr)
-        except AttributeError:
-            return False
-        return True
-    return False
 
 
 def test_every_lanekeep_name_the_fmu_sources_cite_exists():
@@ -36,5 +19,5 @@ def test_every_lanekeep_name_the_fmu_sources_cite_exists():
                 for name in CITED.findall(path.read_text()):
                     cited.setdefault(name.rstrip("."), set()).add(path.name)
     assert len(cited) > 20                          # the texts do cite the library
-    stale = {n: sorted(f) for n, f in cited.items() if not _resolves(n)}
+    stale = {n: sorted(f) for n, f in cited.items() if not resolves(n)}
     assert not stale, stale
