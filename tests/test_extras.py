@@ -116,3 +116,18 @@ def test_a_missing_extra_is_named_in_one_line(flavor_ssp, tmp_path, args, module
     lines = res.stderr.strip().splitlines()
     assert res.returncode == 2, res.stderr[-2000:]
     assert len(lines) == 1 and f"pip install 'lanekeep[{extra}]'" in lines[0], res.stderr
+
+
+def test_the_clis_module_to_extra_table_agrees_with_pyproject():
+    """``cli.EXTRA_OF`` names, for a module that may be missing, the extra to install; it
+    is a second statement of the extras (a missing module has no metadata to derive it
+    from), so each module's distribution must be in that extra's closure and not in a
+    smaller one's (the base install's)."""
+    from lanekeep.cli import EXTRA_OF
+
+    dists = metadata.packages_distributions()
+    base = _closure(())
+    for module, extra in EXTRA_OF.items():
+        names = {re.sub(r"[-_.]+", "-", d).lower() for d in dists.get(module, [module])}
+        assert names & _closure((extra,)), (module, extra)
+        assert not names & base, f"{module} comes with the base install, not with [{extra}]"

@@ -9,7 +9,9 @@ import sys
 from lanekeep.errors import LanekeepError, ParameterError, SchedulerLost, one_line
 
 #: the extra (pyproject.toml) that brings a module a subcommand may import
-EXTRA_OF = {"pythonfmu": "fmu", "pandas": "fmu", "markdown": "fmu", "matplotlib": "fmu",
+#: (matplotlib is not among them: python-control, a base dependency, requires it;
+#: tests/test_extras.py holds this table to pyproject.toml's extras)
+EXTRA_OF = {"pythonfmu": "fmu", "pandas": "fmu", "markdown": "fmu",
             "pyarrow": "study", "dask": "study", "distributed": "study", "plotly": "study",
             "osqp": "baselines"}
 
