@@ -22,7 +22,7 @@ from lanekeep.control.vehicle import VehicleParams
 
 NATIVE = Path(__file__).resolve().parents[1] / "fmu_src" / "LaneKeepingController" / "native"
 SOURCES = ("lk_linalg.c", "lk_util.c", "lk_design.c", "lk_tracking.c", "lk_controller.c",
-           "lk_robust.c")
+           "lk_step.c", "lk_safeguard.c", "lk_robust.c")
 CFLAGS = ("-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", "-O2", "-fPIC")
 N_MAX, GRID_MAX, LAG_MAX = 100, 256, 256
 ROBUST_LAT_MAX = 64          # LK_ROBUST_LAT_MAX (lk_robust.h)

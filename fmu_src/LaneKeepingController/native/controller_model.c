@@ -212,38 +212,6 @@ static void collect(void *env, int level, const char *msg)
     m->text[m->len] = '\0';
 }
 
-/* A step's memory: what lk_controller_step changes (lk_controller from delta_prev to the
- * gain table, of the rate ring only the lag entries in use, and the robust safeguard's
- * history). */
-typedef struct {
-    unsigned char head[offsetof(lk_controller, rates) - offsetof(lk_controller, delta_prev)];
-    double rates[LK_LAG_MAX][3];
-    unsigned char cache[offsetof(lk_controller, table) - offsetof(lk_controller, cache_valid)];
-    lk_robust_memory robust_mem;
-} StepMemory;
-
-static size_t rates_in_use(const lk_controller *c)
-{
-    int lag = c->lag < 0 ? 0 : c->lag > LK_LAG_MAX ? LK_LAG_MAX : c->lag;
-    return (size_t)lag * sizeof c->rates[0];
-}
-
-static void memory_save(const lk_controller *c, StepMemory *m)
-{
-    memcpy(m->head, &c->delta_prev, sizeof m->head);
-    memcpy(m->rates, c->rates, rates_in_use(c));
-    memcpy(m->cache, &c->cache_valid, sizeof m->cache);
-    m->robust_mem = c->robust_mem;
-}
-
-static void memory_restore(lk_controller *c, const StepMemory *m)
-{
-    memcpy(&c->delta_prev, m->head, sizeof m->head);
-    memcpy(c->rates, m->rates, rates_in_use(c));
-    memcpy(&c->cache_valid, m->cache, sizeof m->cache);
-    c->robust_mem = m->robust_mem;
-}
-
 /* The step runs without its messages' text (the core formats nothing then: in degraded
  * modes or behind an active barrier that was most of a step's time), and again from the
  * same memory with them when they are to be logged (a change of status, the barrier
@@ -255,7 +223,7 @@ fmi2Status model_step(FwInstance *inst, char *why, size_t n)
     lk_inputs in;
     lk_outputs out;
     Messages msgs;
-    StepMemory saved;
+    lk_step_memory saved;
     int rc;
     msgs.len = 0;
     msgs.text[0] = '\0';
@@ -279,11 +247,11 @@ fmi2Status model_step(FwInstance *inst, char *why, size_t n)
     in.vy = v->r[FW_R_vy];
     if (robust_rows(inst, why, n) != 0)
         return fmi2Error;
-    memory_save(c, &saved);
+    lk_step_save(c, &saved);
     rc = lk_controller_step_rows(c, &inst->scratch.robust, &in, &out, NULL, NULL);
     if (rc != 0 || out.status != inst->state.last_status
         || (out.barrier_active && !inst->state.last_active)) {
-        memory_restore(c, &saved);
+        lk_step_restore(c, &saved);
         rc = lk_controller_step_rows(c, &inst->scratch.robust, &in, &out, collect, &msgs);
     }
     if (rc != 0) {

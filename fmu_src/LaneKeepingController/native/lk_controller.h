@@ -7,11 +7,12 @@
  * plain data with no pointers: the caller owns it (static, stack or its own
  * allocation), may copy it with memcpy, and nothing here allocates.
  *
- * Step pipeline (as LaneKeepingController.step): input checks (status 4), lane fusion
- * (Eq. 1-5), the estimate with the sensor_latency ring of rates, the law (preview
- * Eq. 20 from the samples, Eq. 22 from the camera polynomial, PD Eq. 24), the barrier
- * (Eq. 33-35), saturation and rate limit, the degraded modes (status 0-4); the
- * messages are the library's, passed one by one to the log callback in its order.
+ * Step pipeline (as LaneKeepingController.step; lk_stages.h, lk_step.c, lk_safeguard.c):
+ * input checks (status 4), lane fusion (Eq. 1-5), the estimate with the sensor_latency
+ * ring of rates, the law (preview Eq. 20 from the samples, Eq. 22 from the camera
+ * polynomial, PD Eq. 24), the safeguard (the paper's barrier Eq. 33-35 or the robust one),
+ * saturation and rate limit, the degraded modes (status 0-4); the messages are the
+ * library's, passed one by one to the log callback in its order.
  */
 #ifndef LK_CONTROLLER_H
 #define LK_CONTROLLER_H
@@ -37,7 +38,7 @@
 #define LK_PREVIEW_SAMPLES 1
 
 /** Tags telling a valid instance / state from foreign bytes (bump on layout change). */
-#define LK_CONTROLLER_MAGIC 0x4C4B4332u   /* "LKC2" */
+#define LK_CONTROLLER_MAGIC 0x4C4B4333u   /* "LKC3": the memory as lk_memory */
 #define LK_STATE_MAGIC 0x4C4B5332u        /* "LKS2" */
 
 /** lanekeep.control.lane.FusionParams. */
@@ -107,22 +108,41 @@ typedef struct {
     double hist[LK_ROBUST_LAT_MAX][3];
 } lk_state;
 
+/** The interpolated gains at the last speed (GainTable.at's cache). */
+typedef struct {
+    int valid;
+    double vx, Kb[4], Kf[LK_N_MAX + 1], Kc, Kcd;
+} lk_gain_cache;
+
+/**
+ * What a step changes, all of it but the rate ring's storage (lk_controller.rates): the
+ * previous command, the estimate, the last curvature, the time lost, the lane width, the
+ * ring's indices, the gain cache and every safeguard's memory. A new piece of step memory
+ * belongs here, so that lk_step_save / lk_step_restore (plain struct assignment) keep it.
+ */
+typedef struct {
+    double delta_prev, x[4], c_last, lost_time, width;
+    int n_rates, rate_head;       /* ring of rates: n_rates entries, oldest at rate_head */
+    lk_gain_cache gains;
+    lk_robust_memory robust;      /* the robust safeguard's history (robust mode) */
+} lk_memory;
+
 /** A whole controller instance. Treat as opaque; plain data. */
 typedef struct {
     unsigned magic;
     lk_setup setup;
     lk_tuning tuning;
     int lag;                      /* round(sensor_latency / dt) */
-    /* memory */
-    double delta_prev, x[4], c_last, lost_time, width;
-    int n_rates, rate_head;       /* ring of rates: oldest at rate_head */
-    double rates[LK_LAG_MAX][3];
-    /* interpolated gains at the last speed (GainTable.at's cache) */
-    int cache_valid;
-    double cache_vx, cache_Kb[4], cache_Kf[LK_N_MAX + 1], cache_Kc, cache_Kcd;
+    lk_memory mem;
+    double rates[LK_LAG_MAX][3];  /* the ring of rates (vy, vx, de_phi): lag entries used */
     lk_gain_table table;
-    lk_robust_memory robust_mem;  /* the robust safeguard's history (robust mode) */
 } lk_controller;
+
+/** A step's memory as lk_step_save took it: mem whole, of the ring the lag entries. */
+typedef struct {
+    lk_memory mem;
+    double rates[LK_LAG_MAX][3];
+} lk_step_memory;
 
 /** Library defaults: Setup() and Tuning(). */
 void lk_setup_defaults(lk_setup *s);
@@ -181,6 +201,11 @@ int lk_controller_step(lk_controller *c, const lk_inputs *in, lk_outputs *out, l
  *  vehicle, dt, robust bounds, v_min and v_max); rows may be NULL in paper mode. */
 int lk_controller_step_rows(lk_controller *c, lk_robust_rows *rows, const lk_inputs *in,
                             lk_outputs *out, lk_log_fn log, void *env);
+
+/** Saves what the next step changes (its memory) / puts it back, so that a step can be run
+ *  again from the same memory (the FMU does, to format a step's messages). */
+void lk_step_save(const lk_controller *c, lk_step_memory *m);
+void lk_step_restore(lk_controller *c, const lk_step_memory *m);
 
 /** get_state: the memory, rates oldest first. */
 int lk_controller_get_state(const lk_controller *c, lk_state *st);

@@ -1,0 +1,121 @@
+/*
+ * lk_safeguard.c - stage 5 of the step (lk_stages.h): the safeguard seam and the paper's
+ * closed-form barrier (lanekeep.control.stages.ClosedFormBarrier on SafetyBarrier,
+ * Eq. 25-35); the robust safeguard's maths are lk_robust.c. Each function is a switch on
+ * setup.safeguard_mode with one case a mode: a new safeguard is one more case in each.
+ */
+#include "lk_stages.h"
+
+#include <math.h>
+
+double lk_barrier_h(const lk_tuning *t, const double x[4])
+{
+    if (!t || !x) return NAN;
+    return 1.0 - pow(x[0] / t->e_ym, 2.0) - pow(x[2] / t->e_phim, 2.0);
+}
+
+/* ClosedFormBarrier: SafetyBarrier.supervise, Eq. (33)-(35), in its order of operations. */
+static void paper_supervise(double d_star, const lk_step_ctx *ctx, lk_safeguard_result *res)
+{
+    const lk_setup *s = ctx->setup;
+    const lk_tuning *tun = ctx->tuning;
+    const lk_vehicle_params *veh = &s->vehicle;
+    const double *x = ctx->x;
+    double vx = ctx->vx, sg[3], m = veh->m, Iz = veh->Iz, dt = s->dt;
+    double a1, a2, a3, c1, c2, c3, b1, b3, d1, d3, ay, ap, a1x, a3x, xwex, qdot, phi_hat, b;
+    double d_bar, d_sup;
+    lk_vehicle_sigma(veh, sg);
+    a1 = -sg[0] / (m * vx); a2 = sg[0] / m; a3 = sg[1] / (m * vx);
+    c1 = sg[1] / (Iz * vx); c2 = -sg[1] / Iz; c3 = sg[2] / (Iz * vx);
+    b1 = 2.0 * veh->Caf / m; b3 = 2.0 * veh->lf * veh->Caf / Iz;
+    d1 = sg[1] / m - vx * vx; d3 = sg[2] / Iz;
+    ay = 1.0 / pow(tun->e_ym, 2.0);
+    ap = 1.0 / pow(tun->e_phim, 2.0);
+    a1x = a1 * x[1] + a2 * x[2] + a3 * x[3];                 /* (A_o x)_2 */
+    a3x = c1 * x[1] + c2 * x[2] + c3 * x[3];                 /* (A_o x)_4 */
+    res->h = 1.0 - ay * x[0] * x[0] - ap * x[2] * x[2];
+    xwex = ay * x[0] * x[1] + ap * x[2] * x[3];              /* x' w_e x */
+    qdot = ay * x[1] * x[1] + ap * x[3] * x[3];              /* xdot' w xdot */
+    phi_hat = ((tun->gamma * (res->h - tun->epsilon) - 2.0 * xwex) / dt
+               - (ay * x[0] * a1x + ap * x[2] * a3x)
+               - (ay * x[0] * d1 + ap * x[2] * d3) * ctx->c_now - qdot);    /* Eq. (33) */
+    b = ay * x[0] * b1 + ap * x[2] * b3;
+    if (b == 0.0) {
+        res->delta = d_star;
+        res->delta_bar = INFINITY;
+        res->active = 0;
+        return;
+    }
+    d_bar = phi_hat / b;                                     /* Eq. (34) */
+    if (b > 0.0) d_sup = d_bar < d_star ? d_bar : d_star;    /* Eq. (35) */
+    else d_sup = d_bar > d_star ? d_bar : d_star;
+    res->delta = d_sup;
+    res->delta_bar = d_bar;
+    res->active = d_sup != d_star;
+}
+
+/* RobustSafeguard.__call__: (R1)-(R6) of lk_robust.c on the hypotheses observe made. */
+static int robust_supervise(lk_robust_rows *rows, const lk_robust_step *ws, double d_star,
+                            const lk_step_ctx *ctx, lk_safeguard_result *res)
+{
+    const lk_setup *s = ctx->setup;
+    const lk_tuning *tun = ctx->tuning;
+    lk_msgs *msgs = ctx->msgs;
+    lk_robust_result rr;
+    if (lk_robust_supervise(rows, ws, d_star, ctx->vx, ctx->delta_prev, s->delta_max,
+                            s->delta_rate_max, tun->e_ym, tun->e_phim, tun->gamma,
+                            tun->epsilon, &rr)) {
+        LK_SAY(msgs, 2, "robust safeguard: the prediction rows failed");
+        return LK_ERANGE;
+    }
+    if (!rr.feasible)
+        LK_SAY(msgs, 1, "robust safeguard: no admissible command keeps the barrier condition "
+               "(h=%s); least-violating command %s rad (violation %.3g)",
+               lk_fmt_f(LK_NUM(msgs, 0), 4, rr.h), lk_fmt_f(LK_NUM(msgs, 1), 5, rr.delta),
+               rr.violation);
+    res->h = rr.h;
+    res->active = rr.active;
+    res->delta = rr.delta;
+    res->delta_bar = rr.active ? rr.delta : INFINITY;
+    return LK_OK;
+}
+
+int lk_safeguard_ready(const lk_controller *c, const lk_robust_rows *rows)
+{
+    const lk_setup *s = &c->setup;
+    switch (s->safeguard_mode) {
+    case LK_SAFEGUARD_ROBUST:
+        return lk_robust_ready(rows, &s->vehicle, s->dt, &s->robust, s->v_min, s->v_max);
+    default:
+        return 1;
+    }
+}
+
+void lk_safeguard_observe(lk_controller *c, const lk_robust_rows *rows, const lk_step_ctx *ctx,
+                          lk_safeguard_work *w)
+{
+    const lk_setup *s = ctx->setup;
+    switch (s->safeguard_mode) {
+    case LK_SAFEGUARD_ROBUST:                /* RobustSafeguard.observe */
+        lk_robust_observe(&c->mem.robust, &s->robust, rows->H, s->dt, s->fusion.d_s, ctx->x,
+                          ctx->vx, ctx->samples, ctx->samples ? ctx->tuning->N + 1 : 0,
+                          ctx->sides ? &ctx->path[2] : NULL, ctx->lost_time, ctx->c_now,
+                          &w->robust);
+        break;
+    default:                                 /* the paper's barrier is memoryless */
+        break;
+    }
+}
+
+int lk_safeguard_supervise(lk_controller *c, lk_robust_rows *rows, const lk_safeguard_work *w,
+                           double delta_star, const lk_step_ctx *ctx, lk_safeguard_result *res)
+{
+    (void)c;
+    switch (ctx->setup->safeguard_mode) {
+    case LK_SAFEGUARD_ROBUST:
+        return robust_supervise(rows, &w->robust, delta_star, ctx, res);
+    default:
+        paper_supervise(delta_star, ctx, res);
+        return LK_OK;
+    }
+}
