@@ -71,7 +71,8 @@ int lk_dense_solve(int n, double *M, double *b);
  *   - else A is scaled by 2^-s with s = max(0, ceil(log2(||A||_1 / theta_13))) and
  *     E = r_13(A / 2^s)^(2^s) by s squarings.
  * r_m(A) = (V - U)^-1 (V + U) with U the odd and V the even part of the numerator
- * polynomial sum_k b_k A^k. Returns LK_EARG for a non-finite A.
+ * polynomial sum_k b_k A^k. Returns LK_EARG for a non-finite A. The algorithm is
+ * lkx_expm_pade of fmu_src/common/lk_expm.h (with the kernels above).
  */
 int lk_expm(int n, const double *A, double *E);
 

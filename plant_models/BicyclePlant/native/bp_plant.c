@@ -1,5 +1,6 @@
 /* The bicycle plant core (see bp_plant.h; the library: src/lanekeep/plant.py, fmi_plant.py). */
 #include "bp_plant.h"
+#include "lk_expm.h"
 #include "lk_repr.h"
 
 #include <math.h>
@@ -312,65 +313,6 @@ int bp_check_params(const bp_params *p, char *why, size_t nwhy)
     return BP_OK;
 }
 
-/* ------------------------------------------------------------------ linear algebra */
-int bp_expm(const double *M, int n, double *out)
-{
-    double A[64], P[64], T[64], norm = 0.0;
-    int i, j, l, k, s = 0;
-    if (M == NULL || out == NULL || n < 1 || n > 8) {
-        return BP_EARG;
-    }
-    for (j = 0; j < n; j++) {
-        double col = 0.0;
-        for (i = 0; i < n; i++) {
-            col += fabs(M[i * n + j]);
-        }
-        norm = col > norm ? col : norm;
-    }
-    if (!isfinite(norm)) {
-        return BP_ERANGE;
-    }
-    while (norm > 0.5 && s < 1000) {
-        norm *= 0.5;
-        s++;
-    }
-    for (i = 0; i < n * n; i++) {
-        A[i] = ldexp(M[i], -s);
-    }
-    /* Horner: P = I + A/k P for k = 18 ... 1; truncation < 0.5^19 / 19! */
-    for (i = 0; i < n; i++) {
-        for (j = 0; j < n; j++) {
-            P[i * n + j] = i == j ? 1.0 : 0.0;
-        }
-    }
-    for (k = 18; k >= 1; k--) {
-        for (i = 0; i < n; i++) {
-            for (j = 0; j < n; j++) {
-                double acc = 0.0;
-                for (l = 0; l < n; l++) {
-                    acc += A[i * n + l] * P[l * n + j];
-                }
-                T[i * n + j] = (i == j ? 1.0 : 0.0) + acc / (double)k;
-            }
-        }
-        memcpy(P, T, sizeof(double) * (size_t)(n * n));
-    }
-    for (k = 0; k < s; k++) {
-        for (i = 0; i < n; i++) {
-            for (j = 0; j < n; j++) {
-                double acc = 0.0;
-                for (l = 0; l < n; l++) {
-                    acc += P[i * n + l] * P[l * n + j];
-                }
-                T[i * n + j] = acc;
-            }
-        }
-        memcpy(P, T, sizeof(double) * (size_t)(n * n));
-    }
-    memcpy(out, P, sizeof(double) * (size_t)(n * n));
-    return BP_OK;
-}
-
 /* continuous_error_model: Ao, Bo, Do of Eq. (6) at vx > 0. */
 static void error_model(const bp_params *p, double vx, double Ao[4][4], double Bo[4],
                         double Do[4])
@@ -424,7 +366,7 @@ static const bp_zoh *zoh(bp_model *m, double vx, double h)
         M[i * 6 + 4] = Bo[i] * h;
         M[i * 6 + 5] = Do[i] * h;
     }
-    bp_expm(M, 6, E6);
+    lkx_expm_taylor(M, 6, E6);
     for (i = 0; i < 4; i++) {
         for (j = 0; j < 4; j++) {
             z->A[i][j] = E6[i * 6 + j];
@@ -443,7 +385,7 @@ static const bp_zoh *zoh(bp_model *m, double vx, double h)
             }
         }
         M5[1 * 5 + 4] = 1.0 / m->p.m * h;
-        bp_expm(M5, 5, E5);
+        lkx_expm_taylor(M5, 5, E5);
         for (i = 0; i < 4; i++) {
             z->E[i] = E5[i * 5 + 4];
         }

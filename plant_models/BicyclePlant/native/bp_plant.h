@@ -168,10 +168,6 @@ int bp_curvature_preview(const bp_model *m, const bp_truth *po, int n, double *c
 /* BicyclePlant.substeps: RK4 sub-steps per dt at vx. */
 int bp_rk4_substeps(const bp_params *p, double vx);
 
-/* exp(M) of an n x n row-major matrix (n <= 8) by scaling and squaring of its Taylor
- * series; out may not alias M. */
-int bp_expm(const double *M, int n, double *out);
-
 /* Sizes for bindings that allocate the structs themselves. */
 size_t bp_sizeof_params(void);
 size_t bp_sizeof_model(void);

@@ -56,10 +56,11 @@ def project_root() -> Path:
 
 FRAMEWORK_DIR = project_root() / "fmu_src" / "framework"
 FRAMEWORK_FILES = ("fmi2_framework.c", "fmi2_framework.h", "model.h")
-#: C shared by the framework and both model cores (Python's float repr), header only (static
-#: inline: no external name, so two FMUs' sources combine): in every FMU's sources
+#: C shared by the framework and both model cores (Python's float repr, the matrix
+#: exponentials), header only (static inline: no external name, so two FMUs' sources
+#: combine): in every FMU's sources
 COMMON_DIR = project_root() / "fmu_src" / "common"
-COMMON_FILES = ("lk_repr.h",)
+COMMON_FILES = ("lk_expm.h", "lk_repr.h")
 
 
 def common_c_files() -> list[Path]:
