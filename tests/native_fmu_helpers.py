@@ -181,7 +181,7 @@ class Instance:
         self.slave.freeInstance()
 
 
-# an independent reading of the framework's serialised state layout (fmi2_framework.c):
+# an independent reading of the framework's serialised state layout (fmi2_state.c):
 # header = 6 x uint32 (magic, version, size, nvars, values_size, model_size), 64-byte GUID,
 # uint64 FNV-1a 64 checksum of every byte after the header.
 HEADER = struct.Struct("<6I64sQ")

@@ -1,5 +1,5 @@
 /*
- * The interface a model implements for the lanekeep FMI 2.0 framework (fmi2_framework.c).
+ * The interface a model implements for the lanekeep FMI 2.0 framework (fmi2_*.c).
  *
  * The model lives in one or more C files compiled together with the framework and the
  * generated variable table (fw_vars.h, fw_vars.c), plus a model_config.h that defines

@@ -55,7 +55,9 @@ def project_root() -> Path:
 
 
 FRAMEWORK_DIR = project_root() / "fmu_src" / "framework"
-FRAMEWORK_FILES = ("fmi2_framework.c", "fmi2_framework.h", "model.h")
+#: the framework, one concern a file (fmi2_internal.h says which)
+FRAMEWORK_FILES = ("fmi2_framework.c", "fmi2_framework.h", "fmi2_internal.h", "fmi2_state.c",
+                   "fmi2_step.c", "fmi2_values.c", "model.h")
 #: C shared by the framework and both model cores (Python's float repr, the matrix
 #: exponentials), header only (static inline: no external name, so two FMUs' sources
 #: combine): in every FMU's sources

@@ -97,7 +97,7 @@ TIME_TOL = 1e-9
 def step_pieces(phase: float, h: float, dt: float) -> tuple[int, float]:
     """(sample instants reached, offset of the end in the last interval) of a step ``h``
     from ``phase`` into a sample interval of ``dt``: an instant within ``TIME_TOL * dt`` of
-    the end is reached (the end is that instant). As fmi2DoStep of fmi2_framework.c."""
+    the end is reached (the end is that instant). As fmi2DoStep of fmi2_step.c."""
     tol = TIME_TOL * dt
     end = phase + h
     crossed = math.floor((end + tol) / dt)
@@ -385,7 +385,7 @@ class SpecSlave(Fmi2Slave):
         return True
 
     def _run_pieces(self, h: float, dt: float, crossed: int, rest: float) -> None:
-        """The pieces of a step (as fmi2_framework.c): to the first sample instant reached
+        """The pieces of a step (as fmi2_step.c): to the first sample instant reached
         (the whole step when it reaches none), the whole intervals after it
         (:meth:`model_step`), the part of the last interval (:meth:`model_advance`)."""
         whole = crossed
