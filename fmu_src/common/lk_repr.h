@@ -1,6 +1,7 @@
 /*
  * lk_repr.h - Python's repr(float) in C, shared by the FMI framework and both model cores,
- * so that every message of a native FMU prints a number as the library (Python) does.
+ * so that every message of a native FMU prints a number as the library (Python) does; and
+ * the message of lanekeep.errors.check_range, which both cores' range checks give.
  *
  * Header only: every function is static inline, so each compilation unit has its own copy
  * and the file adds no external name (two FMUs' sources link into one library).
@@ -136,6 +137,28 @@ static inline char *lk_shortest_repr(char *buf, size_t size, double v)
     out[pos] = '\0';
     copy_text(buf, size, out);
     return buf;
+}
+
+/* A bound of check_range's interval: `none` for an unbounded side, else format(x, "g") as
+ * Python spells it ("inf", "nan"). */
+static inline void bound_text(char *buf, size_t size, int bounded, double x, const char *none)
+{
+    if (!bounded) copy_text(buf, size, none);
+    else if (!special(buf, size, x)) snprintf(buf, size, "%g", x);
+}
+
+/* lanekeep.errors.check_range's message, "<name> must lie in [low, high], got <repr(v)>",
+ * into out: an open or unbounded side in parentheses, an unbounded one spelt -inf / inf. */
+static inline void lk_range_message(char *out, size_t size, const char *name, double v,
+                                    int has_low, double low, int has_high, double high,
+                                    int low_open, int high_open)
+{
+    char lo[32], hi[32], val[LK_REPR_MAX];
+    bound_text(lo, sizeof lo, has_low, low, "-inf");
+    bound_text(hi, sizeof hi, has_high, high, "inf");
+    snprintf(out, size, "%s must lie in %c%s, %s%c, got %s", name,
+             (low_open || !has_low) ? '(' : '[', lo, hi, (high_open || !has_high) ? ')' : ']',
+             lk_shortest_repr(val, sizeof val, v));
 }
 
 #endif

@@ -138,22 +138,15 @@ int lk_dare_residual(const double A[16], const double B[4], const double Q[16], 
     return LK_OK;
 }
 
-int lk_dare(const double A[16], const double B[4], const double Q[16], double R, double P[16],
-            double *residual, char *err, size_t errlen)
+/* The structured doubling iteration for the DARE: H_k -> P (Hk holds it); 1 when it
+ * converged (||A_k||_1 <= 1e-8 and the last change of H below 1e-15 relative), else 0. */
+static int lk_dare_doubling(const double A[16], const double B[4], const double Q[16], double R,
+                            double Hk[16])
 {
-    double Ak[16], Gk[16], Hk[16], W[16], WA[16], WG[16], T1[16], T2[16], Akt[16];
-    double Res[16], PA[16], At[16], AtPA[16];
-    double S[256], e[16];
-    int i, j, k, l, it, converged = 0, rc;
-    double rel;
-    if (!A || !B || !Q || !P) return LK_EARG;
-    if (!(R > 0.0) || !isfinite(R) || !lk_all_finite(A, 16) || !lk_all_finite(B, 4)
-        || !lk_all_finite(Q, 16)) {
-        lk_copy_text(err, errlen, "the DARE needs finite A, B, Q and R > 0");
-        return LK_EARG;
-    }
+    double Ak[16], Gk[16], W[16], WA[16], WG[16], T1[16], T2[16], Akt[16];
+    int i, j, it;
     memcpy(Ak, A, sizeof Ak);
-    memcpy(Hk, Q, sizeof Hk);
+    memcpy(Hk, Q, 16 * sizeof(double));
     for (i = 0; i < 4; ++i)
         for (j = 0; j < 4; ++j) Gk[i * 4 + j] = B[i] * B[j] / R;
     for (it = 0; it < 64; ++it) {
@@ -162,7 +155,7 @@ int lk_dare(const double A[16], const double B[4], const double Q[16], double R,
         for (i = 0; i < 4; ++i) W[i * 4 + i] += 1.0;
         memcpy(WA, Ak, sizeof WA);
         memcpy(WG, Gk, sizeof WG);
-        if (lk_mat_solve(4, W, WA, 4) || lk_mat_solve(4, W, WG, 4)) break;
+        if (lk_mat_solve(4, W, WA, 4) || lk_mat_solve(4, W, WG, 4)) return 0;
         lk_mat_transpose(4, Ak, Akt);
         lk_mat_mul(4, Ak, WG, T1);                /* G += A W^-1 G A^T */
         lk_mat_mul(4, T1, Akt, T2);
@@ -174,20 +167,22 @@ int lk_dare(const double A[16], const double B[4], const double Q[16], double R,
         memcpy(Ak, T1, sizeof Ak);
         lk_symmetrise(Gk);
         lk_symmetrise(Hk);
-        if (!lk_all_finite(Hk, 16) || !lk_all_finite(Ak, 16) || !lk_all_finite(Gk, 16)) break;
+        if (!lk_all_finite(Hk, 16) || !lk_all_finite(Ak, 16) || !lk_all_finite(Gk, 16)) return 0;
         nH = 0.0;
         for (i = 0; i < 16; ++i) nH += fabs(Hk[i]);
         nA = lk_mat_norm1(4, Ak);
-        if (dH <= 1e-15 * nH && nA <= 1e-8) { converged = 1; break; }
+        if (dH <= 1e-15 * nH && nA <= 1e-8) return 1;
     }
-    if (!converged) {
-        lk_copy_text(err, errlen, "the structured doubling iteration did not converge "
-                                  "(no stabilising solution: an unstable or unit-circle mode "
-                                  "is not weighted by Q or cannot be steered)");
-        return LK_EDESIGN;
-    }
-    memcpy(P, Hk, 16 * sizeof(double));
-    for (it = 0; it < 2; ++it) {                  /* Newton steps in correction form */
+    return 0;
+}
+
+/* Two Newton steps on P in correction form: E - Acl^T E Acl = Res(P), P += E. */
+static void lk_dare_newton(const double A[16], const double B[4], const double Q[16], double R,
+                           double P[16])
+{
+    double Res[16], PA[16], S[256], e[16];
+    int i, j, k, l, it;
+    for (it = 0; it < 2; ++it) {
         double PB[4], g = R, K[4], Acl[16];
         lk_mat_vec(4, P, B, PB);
         for (i = 0; i < 4; ++i) g += B[i] * PB[i];
@@ -209,6 +204,26 @@ int lk_dare(const double A[16], const double B[4], const double Q[16], double R,
         for (i = 0; i < 16; ++i) P[i] += e[i];
         lk_symmetrise(P);
     }
+}
+
+int lk_dare(const double A[16], const double B[4], const double Q[16], double R, double P[16],
+            double *residual, char *err, size_t errlen)
+{
+    double Hk[16], Res[16], PA[16], At[16], AtPA[16], rel;
+    if (!A || !B || !Q || !P) return LK_EARG;
+    if (!(R > 0.0) || !isfinite(R) || !lk_all_finite(A, 16) || !lk_all_finite(B, 4)
+        || !lk_all_finite(Q, 16)) {
+        lk_copy_text(err, errlen, "the DARE needs finite A, B, Q and R > 0");
+        return LK_EARG;
+    }
+    if (!lk_dare_doubling(A, B, Q, R, Hk)) {
+        lk_copy_text(err, errlen, "the structured doubling iteration did not converge "
+                                  "(no stabilising solution: an unstable or unit-circle mode "
+                                  "is not weighted by Q or cannot be steered)");
+        return LK_EDESIGN;
+    }
+    memcpy(P, Hk, 16 * sizeof(double));
+    lk_dare_newton(A, B, Q, R, P);
     lk_dare_residual(A, B, Q, R, P, Res);
     lk_mat_mul(4, P, A, PA);
     lk_mat_transpose(4, A, At);
@@ -222,7 +237,6 @@ int lk_dare(const double A[16], const double B[4], const double Q[16], double R,
         lk_copy_text(err, errlen, msg);
         return LK_EDESIGN;
     }
-    (void)rc;
     return LK_OK;
 }
 
@@ -279,6 +293,52 @@ static void lk_q_text(char *buf, size_t size, const double q[4])
 }
 
 /* the texts of a refusal, formatted only when one is written */
+/* Eq. (20)'s K_f,j = -(B zeta^j P D) / g, j = 0..N (v = P D, then v = zeta v). */
+static void lk_preview_gains(const double B[4], const double D[4], const double P[16],
+                             const double zeta[16], double g, int N, lk_gains *out)
+{
+    double vv[4], tmp4[4];
+    int j;
+    lk_mat_vec(4, P, D, vv);                       /* v = P D; K_f,j = -(B v) / g; v = zeta v */
+    memset(out->Kf, 0, sizeof out->Kf);
+    for (j = 0; j <= N; ++j) {
+        out->Kf[j] = -lk_dot4(B, vv) / g;
+        lk_mat_vec(4, zeta, vv, tmp4);
+        memcpy(vv, tmp4, sizeof vv);
+    }
+}
+
+/* Eq. (22)-(23)'s K_c, K_cd over the horizon N and their limits N -> inf, from
+ * inv1 = (I - zeta)^-1 and zN1 = zeta^(N+1). */
+static void lk_curvature_gains(const double B[4], const double D[4], const double P[16],
+                               const double zeta[16], const double zN1[16],
+                               const double inv1[16], double g, int N, double dt, double vx,
+                               lk_gains *out)
+{
+    double PD[4], Iz1[16], row[4], row2[4], M1[16], M2[16], sub[16], tmp4[4];
+    int i;
+    lk_mat_vec(4, P, D, PD);
+    /* K_c = -(B inv1 (I - zeta^(N+1)) P D) / g */
+    for (i = 0; i < 16; ++i) Iz1[i] = ((i % 5) == 0 ? 1.0 : 0.0) - zN1[i];
+    lk_vec_mat(4, B, inv1, row);
+    lk_vec_mat(4, row, Iz1, row2);
+    out->Kc = -lk_dot4(row2, PD) / g;
+    /* K_cd = -(B (inv1 inv1 (zeta - zN1) - N inv1 zN1) P D) / g * dt * vx */
+    lk_mat_mul(4, inv1, inv1, M1);
+    for (i = 0; i < 16; ++i) sub[i] = zeta[i] - zN1[i];
+    lk_mat_mul(4, M1, sub, M2);                    /* (inv1 inv1)(zeta - zN1) */
+    for (i = 0; i < 16; ++i) sub[i] = (double)N * inv1[i];
+    lk_mat_mul(4, sub, zN1, M1);                   /* (N inv1) zN1 */
+    for (i = 0; i < 16; ++i) M2[i] = M2[i] - M1[i];
+    lk_vec_mat(4, B, M2, row2);
+    out->Kcd = -lk_dot4(row2, PD) / g * dt * vx;
+    /* K_c,inf = -(B inv1 P D) / g ; K_cd,inf = -(B inv1 inv1 zeta P D) / g * dt * vx */
+    out->Kc_inf = -lk_dot4(row, PD) / g;
+    lk_vec_mat(4, row, inv1, row2);
+    lk_vec_mat(4, row2, zeta, tmp4);
+    out->Kcd_inf = -lk_dot4(tmp4, PD) / g * dt * vx;
+}
+
 #define LK_DESIGN_TEXTS()                                                                     \
     do {                                                                                      \
         lk_q_text(qtext, sizeof qtext, q);                                                    \
@@ -290,9 +350,8 @@ int lk_design_preview(const lk_vehicle_params *v, double vx, const double q[4], 
                       double dt, lk_gains *out, char *err, size_t errlen)
 {
     static const char *qnames[4] = {"q_ey", "q_dey", "q_ephi", "q_dephi"};
-    double A[16], B[4], D[4], Q[16], P[16], bp[4], kbt[4], Acl[16], zeta[16], vv[4], tmp4[4];
-    double zN1[16], I_z[16], inv1[16], PD[4], Iz1[16], row[4], row2[4], M1[16], M2[16];
-    double g, rho, sub[16];
+    double A[16], B[4], D[4], Q[16], P[16], bp[4], kbt[4], Acl[16], zeta[16];
+    double zN1[16], I_z[16], inv1[16], g, rho, sub[16];
     char qtext[400], gtxt[40], vtxt[40], msg[900], why[300];
     int i, j, rc;
     if (!v || !q || !out) return LK_EARG;
@@ -340,13 +399,7 @@ int lk_design_preview(const lk_vehicle_params *v, double vx, const double q[4], 
         return LK_EDESIGN;
     }
     lk_mat_transpose(4, Acl, zeta);
-    lk_mat_vec(4, P, D, vv);                       /* v = P D; K_f,j = -(B v) / g; v = zeta v */
-    memset(out->Kf, 0, sizeof out->Kf);
-    for (j = 0; j <= N; ++j) {
-        out->Kf[j] = -lk_dot4(B, vv) / g;
-        lk_mat_vec(4, zeta, vv, tmp4);
-        memcpy(vv, tmp4, sizeof vv);
-    }
+    lk_preview_gains(B, D, P, zeta, g, N, out);
     lk_matrix_power(zeta, N + 1, zN1);
     for (i = 0; i < 16; ++i) I_z[i] = ((i % 5) == 0 ? 1.0 : 0.0) - zeta[i];
     if (lk_mat_inverse(4, I_z, inv1)) {
@@ -356,26 +409,7 @@ int lk_design_preview(const lk_vehicle_params *v, double vx, const double q[4], 
         lk_copy_text(err, errlen, msg);
         return LK_EDESIGN;
     }
-    lk_mat_vec(4, P, D, PD);
-    /* K_c = -(B inv1 (I - zeta^(N+1)) P D) / g */
-    for (i = 0; i < 16; ++i) Iz1[i] = ((i % 5) == 0 ? 1.0 : 0.0) - zN1[i];
-    lk_vec_mat(4, B, inv1, row);
-    lk_vec_mat(4, row, Iz1, row2);
-    out->Kc = -lk_dot4(row2, PD) / g;
-    /* K_cd = -(B (inv1 inv1 (zeta - zN1) - N inv1 zN1) P D) / g * dt * vx */
-    lk_mat_mul(4, inv1, inv1, M1);
-    for (i = 0; i < 16; ++i) sub[i] = zeta[i] - zN1[i];
-    lk_mat_mul(4, M1, sub, M2);                    /* (inv1 inv1)(zeta - zN1) */
-    for (i = 0; i < 16; ++i) sub[i] = (double)N * inv1[i];
-    lk_mat_mul(4, sub, zN1, M1);                   /* (N inv1) zN1 */
-    for (i = 0; i < 16; ++i) M2[i] = M2[i] - M1[i];
-    lk_vec_mat(4, B, M2, row2);
-    out->Kcd = -lk_dot4(row2, PD) / g * dt * vx;
-    /* K_c,inf = -(B inv1 P D) / g ; K_cd,inf = -(B inv1 inv1 zeta P D) / g * dt * vx */
-    out->Kc_inf = -lk_dot4(row, PD) / g;
-    lk_vec_mat(4, row, inv1, row2);
-    lk_vec_mat(4, row2, zeta, tmp4);
-    out->Kcd_inf = -lk_dot4(tmp4, PD) / g * dt * vx;
+    lk_curvature_gains(B, D, P, zeta, zN1, inv1, g, N, dt, vx, out);
     out->vx = vx;
     out->dt = dt;
     out->N = N;

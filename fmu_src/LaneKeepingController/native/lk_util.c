@@ -27,40 +27,30 @@ char *lk_repr(char *buf, size_t size, double v)
     return lk_shortest_repr(buf, size, v);
 }
 
-static int lk_special(char *buf, size_t size, double v)
-{
-    if (isnan(v)) { lk_copy_text(buf, size, "nan"); return 1; }
-    if (isinf(v)) { lk_copy_text(buf, size, v > 0 ? "inf" : "-inf"); return 1; }
-    return 0;
-}
-
 char *lk_fmt_g(char *buf, size_t size, double v)
 {
     if (!buf || size == 0) return buf;
-    if (!lk_special(buf, size, v)) snprintf(buf, size, "%g", v);
+    if (!special(buf, size, v)) snprintf(buf, size, "%g", v);
     return buf;
 }
 
 char *lk_fmt_f(char *buf, size_t size, int prec, double v)
 {
     if (!buf || size == 0) return buf;
-    if (!lk_special(buf, size, v)) snprintf(buf, size, "%.*f", prec, v);
+    if (!special(buf, size, v)) snprintf(buf, size, "%.*f", prec, v);
     return buf;
 }
 
 int lk_check_range(const char *name, double v, int has_low, double low, int has_high,
                    double high, int low_open, int high_open, char *err, size_t errlen)
 {
-    char lo[32], hi[32], val[40], msg[256];
+    char msg[256];
     int lo_ok = !has_low || (low_open ? v > low : v >= low);
     int hi_ok = !has_high || (high_open ? v < high : v <= high);
     if (!name) return LK_EARG;
     if (isfinite(v) && lo_ok && hi_ok) return LK_OK;
-    if (has_low) lk_fmt_g(lo, sizeof lo, low); else lk_copy_text(lo, sizeof lo, "-inf");
-    if (has_high) lk_fmt_g(hi, sizeof hi, high); else lk_copy_text(hi, sizeof hi, "inf");
-    snprintf(msg, sizeof msg, "%s must lie in %c%s, %s%c, got %s", name,
-             (low_open || !has_low) ? '(' : '[', lo, hi, (high_open || !has_high) ? ')' : ']',
-             lk_repr(val, sizeof val, v));
+    lk_range_message(msg, sizeof msg, name, v, has_low, low, has_high, high, low_open,
+                     high_open);                  /* lk_repr.h: the plant's message too */
     lk_copy_text(err, errlen, msg);
     return LK_ERANGE;
 }

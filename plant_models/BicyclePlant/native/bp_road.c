@@ -29,23 +29,10 @@ int bp_check_range(const char *name, double v, double low, double high, int low_
     if (isfinite(v) && lo_ok && hi_ok) {
         return BP_OK;
     }
-    if (why != NULL && nwhy > 0) {
-        char lo[32], hi[32], val[40];
+    if (why != NULL && nwhy > 0) {                /* lk_repr.h: the controller's message too */
         int lo_unb = isinf(low) && low < 0, hi_unb = isinf(high) && high > 0;
-        if (lo_unb) {
-            snprintf(lo, sizeof lo, "-inf");
-        } else {
-            snprintf(lo, sizeof lo, "%g", low);
-        }
-        if (hi_unb) {
-            snprintf(hi, sizeof hi, "inf");
-        } else {
-            snprintf(hi, sizeof hi, "%g", high);
-        }
-        bp_repr(v, val, sizeof val);
-        snprintf(why, nwhy, "%s must lie in %c%s, %s%c, got %s", name == NULL ? "value" : name,
-                 (low_open || lo_unb) ? '(' : '[', lo, hi, (high_open || hi_unb) ? ')' : ']',
-                 val);
+        lk_range_message(why, nwhy, name == NULL ? "value" : name, v, !lo_unb, low, !hi_unb,
+                         high, low_open, high_open);
     }
     return BP_ERANGE;
 }
