@@ -1,5 +1,6 @@
 """The orchestrator's run loop (CoSimulation.run: FMI functions called through ctypes, the
-record written into a preallocated table; in C, lanekeep/system/step_loop.c, or in Python)
+record written into a preallocated table; in C, lanekeep/system/step_loop.c, or through
+the Python reference step CoSimulation._advance)
 against its step-by-step path (CoSimulation.step: FMPy's wrappers, one record row at a
 time): the same FMI calls in the same order, so the records must be equal bit for bit.
 Also the C logger (lk_log) and the degraded mode without a C compiler."""
@@ -25,8 +26,18 @@ def _step_by_step(pair, algorithm, stop=STOP, params=PARAMS):
     with CoSimulation(pair["controller"], pair["plant"], plant_parameters=params,
                       algorithm=algorithm, loop="python") as sim:
         n = int(round(stop / sim.dt))
-        rows = [sim._advance(True, step_plant=k < n) for k in range(n + 1)]
+        rows = [sim._advance(lambda t: _read(sim, t), step_plant=k < n) for k in range(n + 1)]
         return sim._frame(rows)
+
+
+def _read(sim, t):
+    """The record at t through FMPy's getters, one call per FMU (not the recorder's
+    ctypes reads)."""
+    values = {}
+    for fmu in (sim.ctrl, sim.plant):
+        names = [n for f, n in sim._rec if f is fmu]
+        values.update({(id(fmu), n): v for n, v in zip(names, fmu.get(names))})
+    return [t] + [values[(id(fmu), n)] for fmu, n in sim._rec]
 
 
 @pytest.mark.parametrize("flavor, algorithm, loop", [

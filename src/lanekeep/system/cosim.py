@@ -27,7 +27,7 @@ import os
 import shutil
 import tempfile
 import weakref
-from collections.abc import Iterable, Mapping
+from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -498,31 +498,26 @@ class CoSimulation:
                  if n in self.plant.vars and self.plant.vars[n].causality == "output"]
         return conns + [("controller", "delta", "plant", "delta")]
 
-    def _record_row(self) -> list:
-        return self._recorder.row(self.t0 + self.k * self.dt)   # as _record_row_fmpy, faster
-
-    def _record_row_fmpy(self) -> list:
-        row = [self.t0 + self.k * self.dt]
-        values = {}
-        for fmu, names in self._rec_names:
-            values.update({(id(fmu), n): v for n, v in zip(names, fmu.get(names))})
-        row += [values[(id(fmu), n)] for fmu, n in self._rec]
-        return row
-
-    def _advance(self, record: bool, step_plant: bool = True) -> list | None:
+    def _advance(self, emit: Callable[[float], Any] | None = None,
+                 step_plant: bool = True) -> Any:
+        """The master's step k (see the module docstring), through FMPy's wrappers: the
+        one Python reference of the C loop (``lanekeep/system/step_loop.c``, which makes
+        the same FMI calls in the same order). ``emit(t_k)`` records at the record point;
+        its result is returned. Without ``step_plant`` the plant stays at t_k (the last
+        record of a run)."""
         t = self.t0 + self.k * self.dt
         into_c, into_p = self._into["controller"], self._into["plant"]
         if self.algorithm == "gauss-seidel":
             into_c()
             self.ctrl.slave.doStep(currentCommunicationPoint=t, communicationStepSize=self.dt)
             into_p()
-            row = self._record_row() if record else None
+            row = emit(t) if emit is not None else None
         else:                                   # jacobi: both from the values at t_k
             into_c.get()
             into_p.get()
             into_c.put()
             into_p.put()
-            row = self._record_row() if record else None
+            row = emit(t) if emit is not None else None
             self.ctrl.slave.doStep(currentCommunicationPoint=t, communicationStepSize=self.dt)
         if step_plant:
             self.plant.slave.doStep(currentCommunicationPoint=t, communicationStepSize=self.dt)
@@ -531,7 +526,7 @@ class CoSimulation:
 
     def step(self, record: bool = True) -> list | None:
         """One communication step (see the module docstring); returns the record at t_k."""
-        return self._advance(record)
+        return self._advance(self._recorder.row if record else None)
 
     def run(self, stop_time: float, progress: bool = False) -> pd.DataFrame:
         """Run to ``stop_time`` and return the record, one row per step (t_k, k = 0..n)."""
@@ -624,51 +619,24 @@ class CoSimulation:
         return n + 1
 
     def _run_table_py(self, n: int, ctrl_c, progress: bool) -> int:
-        """Records ``self.k`` .. ``self.k + n`` into the recorder's table, as :meth:`_advance`
-        does step by step, with FMPy's call wrappers left out: each FMI function is called
-        through its ctypes function with its arguments prepared once (a native master's
-        loop, in Python); a status above fmi2Warning raises FMPy's ``FMICallException``
-        as its wrappers do. Returns the records written (fewer than n + 1 after Ctrl-C)."""
-        from fmpy.fmi1 import FMICallException
+        """Records ``self.k`` .. ``self.k + n`` into the recorder's table through
+        :meth:`_advance`; returns the records written (fewer than n + 1 after Ctrl-C)."""
+        record = self._recorder.record
+        return self._steps(n, ctrl_c, progress, lambda i: lambda t: record(i, t))
 
-        into_c, into_p = self._into["controller"], self._into["plant"]
-        c_src, c_vrs, c_n, c_buf, c_get, c_dst, c_vrd, c_set = into_c.raw()
-        p_src, p_vrs, p_n, p_buf, p_get, p_dst, p_vrd, p_set = into_p.raw()
-        c_do, c_comp = self.ctrl.slave.dll.fmi2DoStep, self.ctrl.slave.component
-        p_do, p_comp = self.plant.slave.dll.fmi2DoStep, self.plant.slave.component
-        record, t0, dt, k0 = self._recorder.record, self.t0, self.dt, self.k
-        gauss_seidel = self.algorithm == "gauss-seidel"
+    def _steps(self, n: int, ctrl_c, progress: bool, emit_of) -> int:
+        """Steps k .. k + n through :meth:`_advance`, ``emit_of(i)`` recording step i (the
+        plant not stepped after the last record); returns the records written (fewer
+        than n + 1 after Ctrl-C)."""
         bar = None
         if progress:
             from tqdm import tqdm
             bar = tqdm(total=n + 1, desc="co-simulation", unit="step")
-
-        def check(status: int, function: str) -> None:
-            if status > 1:
-                raise FMICallException(function=function, status=status)
-
         self._written = 0
         try:
             for i in range(n + 1):
-                t = t0 + (k0 + i) * dt
-                if gauss_seidel:
-                    check(c_get(c_src, c_vrs, c_n, c_buf), "fmi2GetReal")
-                    check(c_set(c_dst, c_vrd, c_n, c_buf), "fmi2SetReal")
-                    check(c_do(c_comp, t, dt, 1), "fmi2DoStep")
-                    check(p_get(p_src, p_vrs, p_n, p_buf), "fmi2GetReal")
-                    check(p_set(p_dst, p_vrd, p_n, p_buf), "fmi2SetReal")
-                    record(i, t)
-                else:                           # jacobi: both from the values at t_k
-                    check(c_get(c_src, c_vrs, c_n, c_buf), "fmi2GetReal")
-                    check(p_get(p_src, p_vrs, p_n, p_buf), "fmi2GetReal")
-                    check(c_set(c_dst, c_vrd, c_n, c_buf), "fmi2SetReal")
-                    check(p_set(p_dst, p_vrd, p_n, p_buf), "fmi2SetReal")
-                    record(i, t)
-                    check(c_do(c_comp, t, dt, 1), "fmi2DoStep")
+                self._advance(emit_of(i), step_plant=i < n)
                 self._written = i + 1
-                if i < n:
-                    check(p_do(p_comp, t, dt, 1), "fmi2DoStep")
-                    self.k += 1
                 if bar is not None:
                     bar.update()
                 if ctrl_c.pending:
@@ -691,20 +659,17 @@ class CoSimulation:
         return pd.DataFrame(self._table_columns(count))
 
     def _run_rows(self, n: int, progress: bool) -> pd.DataFrame:
-        """:meth:`run` record by record through :meth:`step` (String variables recorded)."""
-        rng = range(n + 1)
-        if progress:
-            from tqdm import tqdm
-            rng = tqdm(rng, desc="co-simulation", unit="step")
+        """:meth:`run` record by record through :meth:`_advance` (String variables
+        recorded)."""
         from fmpy.fmi1 import FMICallException
 
-        rows = []
+        rows: list = []
+        row = self._recorder.row
         try:
             with deferred_sigint() as ctrl_c:
-                for k in rng:
-                    rows.append(self._advance(True, step_plant=k < n))
-                    if ctrl_c.pending:
-                        raise self._interrupted(self._frame(rows))
+                count = self._steps(n, ctrl_c, progress, lambda i: lambda t: rows.append(row(t)))
+                if count < n + 1:
+                    raise self._interrupted(self._frame(rows))
         except FMICallException as exc:
             raise self._stopped(exc, self._frame(rows)) from None
         return self._frame(rows)
