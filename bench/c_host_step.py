@@ -1,8 +1,10 @@
 #!/usr/bin/env python3
 """One communication step of each native FMU in a minimal C host (``bench/c_host_step.c``):
 all Real inputs set in one fmi2SetReal, fmi2DoStep, all Real outputs got in one
-fmi2GetReal, against the trivial FMU (y = u) built by the same pipeline, in interleaved
-rounds; the ratio is per round, then the median.
+fmi2GetReal, against the trivial FMU (y = u) built by the same pipeline and against a
+Reference-FMUs-style feedthrough with the controller's 116 Real inputs
+(``bench/Feedthrough/feedthrough.c``, written here, compiled with -O2: the floor of taking
+116 values and stepping), in interleaved rounds; the ratios are per round, then the median.
 
 Usage: python bench/c_host_step.py [--steps 200000] [--rounds 15] [--fmus DIR]
                                   [--baseline DIR]
@@ -36,6 +38,36 @@ def host(tmp: Path) -> Path:
     return exe
 
 
+def feedthrough(tmp: Path, n_in: int = 116, check: bool = False) -> Path:
+    """The feedthrough FMU (``n_in`` Real inputs, y = u[0]) compiled here with -O2; with
+    ``check`` each input is also checked finite and within its range at set time."""
+    import zipfile
+
+    d = tmp / f"feedthrough{int(check)}"
+    (d / "binaries" / "linux64").mkdir(parents=True)
+    subprocess.run([shutil.which("cc") or "cc", "-std=c99", "-O2", "-Wall", "-Wextra",
+                    "-Werror", "-shared", "-fPIC", f"-DFT_NIN={n_in}", f"-DFT_CHECK={int(check)}", "-I",
+                    str(fmi_headers()), "-o", str(d / "binaries" / "linux64" / "Feedthrough.so"),
+                    str(HERE / "Feedthrough" / "feedthrough.c")], check=True)
+    inputs = "".join(f'<ScalarVariable name="u[{i}]" valueReference="{i}" causality="input" '
+                     f'variability="continuous"><Real start="0"/></ScalarVariable>'
+                     for i in range(n_in))
+    (d / "modelDescription.xml").write_text(
+        '<?xml version="1.0" encoding="UTF-8"?><fmiModelDescription fmiVersion="2.0" '
+        'modelName="Feedthrough" guid="{feedthrough}" numberOfEventIndicators="0">'
+        '<CoSimulation modelIdentifier="Feedthrough"/><DefaultExperiment stepSize="0.04"/>'
+        f'<ModelVariables>{inputs}<ScalarVariable name="y" valueReference="{n_in}" '
+        'causality="output" variability="continuous" initial="calculated"><Real/>'
+        '</ScalarVariable></ModelVariables><ModelStructure><Outputs>'
+        f'<Unknown index="{n_in + 1}"/></Outputs></ModelStructure></fmiModelDescription>')
+    fmu = tmp / f"Feedthrough{int(check)}.fmu"
+    with zipfile.ZipFile(fmu, "w") as z:
+        for f in sorted(d.rglob("*")):
+            if f.is_file():
+                z.write(f, f.relative_to(d).as_posix())
+    return fmu
+
+
 def argv_of(exe: Path, fmu: Path, into: Path, steps: int, rounds: int) -> list[str]:
     md = read_model_description(str(fmu))
     d = Path(extract(str(fmu), str(into)))
@@ -66,6 +98,8 @@ def main() -> None:
         else:
             pair = build_native_pair(tmp / "native", cross=False)
         fmus = {"trivial (1 in, 1 out)": build_trivial(tmp / "trivial"),
+                "feedthrough (116 in, 1 out)": feedthrough(tmp),
+                "feedthrough, inputs checked": feedthrough(tmp, check=True),
                 "controller": pair["controller"], "plant (model 0)": pair["plant"]}
         if a.baseline:
             fmus["baseline controller"] = Path(a.baseline) / "LaneKeepingController.fmu"
@@ -84,6 +118,9 @@ def main() -> None:
     for n, v in got.items():
         ratio = statistics.median(x / f for x, f in zip(v, floor))
         print(f"  {n:24} {statistics.median(v):7.3f} us  ({ratio:.2f}x the trivial FMU)")
+    for name in ("feedthrough (116 in, 1 out)", "feedthrough, inputs checked"):
+        ratio = statistics.median(x / f for x, f in zip(got["controller"], got[name]))
+        print(f"  controller: {ratio:.2f}x the {name} (median of per-round ratios)")
     for base, new in baselines.items():
         speedup = statistics.median(b / x for b, x in zip(got[base], got[new]))
         print(f"  {new}: {speedup:.2f}x faster than the baseline (median of per-round ratios)")
