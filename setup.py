@@ -12,6 +12,7 @@ FMUs outside a checkout. Everything else is in pyproject.toml.
 """
 
 import hashlib
+import shutil
 from pathlib import Path
 
 from setuptools import Extension, setup
@@ -28,12 +29,27 @@ FLAGS = {"msvc": ["/O2", "/fp:precise"],
 
 class BuildPlainLibrary(build_ext):
     """build_ext for a ctypes library: no ``PyInit_`` symbol is required or exported, and
-    the flags are the compiler's."""
+    the flags are the compiler's. Without a compiler the install stops here, saying so (the
+    package never finds out at run time)."""
+
+    def _missing_compiler(self):
+        """The compiler command that is not on PATH, or None (MSVC is found by setuptools)."""
+        cmd = getattr(self.compiler, "compiler_so", None) or getattr(self.compiler, "compiler",
+                                                                     None)
+        if not cmd:
+            return None
+        return None if shutil.which(cmd[0]) else cmd[0]
 
     def get_export_symbols(self, ext):
         return []
 
     def build_extensions(self):
+        missing = self._missing_compiler()
+        if missing:
+            raise SystemExit(
+                f"lanekeep: no C compiler to build its step loop ({missing!r} not found): "
+                "install one (e.g. `apt install gcc`, Xcode's command line tools, MSVC "
+                "Build Tools) or set CC, or install a prebuilt lanekeep wheel")
         flags = FLAGS.get(self.compiler.compiler_type, FLAGS["unix"])
         for ext in self.extensions:
             ext.extra_compile_args = list(flags)

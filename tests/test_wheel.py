@@ -82,3 +82,15 @@ def test_export_simulate_sweep_and_design_outside_a_checkout(installed):
                cwd=work)
     assert int(rows) == 10
     assert "K_b" in _sh([*lk, "design", "--N", "20"], cwd=work)
+
+
+def test_a_source_build_without_a_compiler_stops_at_install_saying_why(tmp_path):
+    """No C compiler: the build fails (not the first run), naming what is missing."""
+    res = subprocess.run(
+        [sys.executable, "-m", "pip", "wheel", "--disable-pip-version-check", "--no-deps",
+         "--no-build-isolation", "-w", tmp_path / "dist", ROOT], cwd=tmp_path,
+        capture_output=True, text=True, timeout=600,
+        env={**os.environ, "CC": str(tmp_path / "no" / "cc")})
+    assert res.returncode != 0
+    assert "lanekeep: no C compiler to build its step loop" in res.stdout + res.stderr
+    assert not list((tmp_path / "dist").glob("*.whl"))
