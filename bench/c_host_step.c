@@ -7,7 +7,8 @@
  *   c_host_step LIB IDENT GUID RESOURCE_URI STEPS ROUNDS DT NIN VR_IN... NOUT VR_OUT...
  *
  * Prints "median_us min_us" over ROUNDS rounds of STEPS steps (the inputs held at their
- * start values, read once with fmi2GetReal after initialisation).
+ * start values, read once with fmi2GetReal after initialisation). With the environment
+ * variable C_HOST_SET_ONLY=1 a step is the fmi2SetReal of the inputs alone (the input path).
  */
 #define _POSIX_C_SOURCE 199309L
 #include <dlfcn.h>
@@ -43,7 +44,7 @@ int main(int argc, char **argv)
     fmi2ValueReference *vin, *vout;
     fmi2CallbackFunctions cb = {logger, calloc, free, NULL, NULL};
     fmi2Component c;
-    int a = 9;
+    int a = 9, set_only;
     if (argc < 10) { fprintf(stderr, "usage: see the file\n"); return 2; }
     lib = dlopen(argv[1], RTLD_NOW | RTLD_LOCAL);
     if (!lib) { fprintf(stderr, "%s\n", dlerror()); return 2; }
@@ -55,6 +56,7 @@ int main(int argc, char **argv)
     vout = malloc((nout + 1) * sizeof *vout); out = malloc((nout + 1) * sizeof *out);
     for (i = 0; i < nout; i++) vout[i] = (fmi2ValueReference)atol(argv[a++]);
     rt = malloc((size_t)rounds * sizeof *rt);
+    set_only = getenv("C_HOST_SET_ONLY") && strcmp(getenv("C_HOST_SET_ONLY"), "1") == 0;
     {
         SYM(fmi2InstantiateTYPE *, fmi2Instantiate)
         SYM(fmi2SetupExperimentTYPE *, fmi2SetupExperiment)
@@ -74,7 +76,9 @@ int main(int argc, char **argv)
         for (r = 0; r < rounds; r++) {
             struct timespec t0, t1;
             clock_gettime(CLOCK_MONOTONIC, &t0);
-            for (k = 0; k < steps; k++) {
+            for (k = 0; set_only && k < steps; k++)
+                if (fmi2SetReal(c, vin, nin, in) > fmi2Warning) return 5;
+            for (k = 0; !set_only && k < steps; k++) {
                 if ((nin && fmi2SetReal(c, vin, nin, in) > fmi2Warning)
                     || fmi2DoStep(c, t, dt, fmi2True) > fmi2Warning
                     || fmi2GetReal(c, vout, nout, out) > fmi2Warning) return 5;

@@ -7,14 +7,16 @@ Reference-FMUs-style feedthrough with the controller's 116 Real inputs
 116 values and stepping), in interleaved rounds; the ratios are per round, then the median.
 
 Usage: python bench/c_host_step.py [--steps 200000] [--rounds 15] [--fmus DIR]
-                                  [--baseline DIR]
+                                  [--baseline DIR] [--set-only]
 (default: the native FMUs built here into a temporary folder, linux64 with cc; --baseline:
-another build's pair, e.g. of an older commit, timed in the same rounds, with its ratio).
+another build's pair, e.g. of an older commit, timed in the same rounds, with its ratio;
+--set-only: time the fmi2SetReal of all inputs alone, the input path).
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import shutil
 import statistics
 import subprocess
@@ -88,6 +90,7 @@ def main() -> None:
     ap.add_argument("--rounds", type=int, default=15)
     ap.add_argument("--fmus", default=None)
     ap.add_argument("--baseline", default=None, help="folder of another native pair")
+    ap.add_argument("--set-only", action="store_true", help="time fmi2SetReal alone")
     a = ap.parse_args()
     with tempfile.TemporaryDirectory() as t:
         tmp = Path(t)
@@ -109,12 +112,13 @@ def main() -> None:
         got: dict[str, list[float]] = {n: [] for n in cmds}
         for _ in range(a.rounds):                 # interleaved: one round of each in turn
             for n, cmd in cmds.items():
+                env = {**os.environ, "C_HOST_SET_ONLY": "1" if a.set_only else "0"}
                 got[n].append(float(subprocess.run(cmd, check=True, capture_output=True,
-                                                   text=True).stdout.split()[0]))
+                                                   text=True, env=env).stdout.split()[0]))
     floor = got["trivial (1 in, 1 out)"]
     baselines = {n: n.removeprefix("baseline ") for n in got if n.startswith("baseline ")}
-    print(f"{a.rounds} interleaved rounds of {a.steps} steps; median us per step "
-          "(set inputs, step, get outputs)")
+    what = "set the inputs" if a.set_only else "set inputs, step, get outputs"
+    print(f"{a.rounds} interleaved rounds of {a.steps} steps; median us per step ({what})")
     for n, v in got.items():
         ratio = statistics.median(x / f for x, f in zip(v, floor))
         print(f"  {n:24} {statistics.median(v):7.3f} us  ({ratio:.2f}x the trivial FMU)")
