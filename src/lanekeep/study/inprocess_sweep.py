@@ -28,7 +28,7 @@ from lanekeep.errors import ParameterError
 from lanekeep.sim.loop import Scenario, simulate
 from lanekeep.study.paper import PAPER_TUNING
 from lanekeep.study.scenarios import SCENARIOS
-from lanekeep.study.sweep import RunSpec, duration, metrics
+from lanekeep.study.sweep import RunSpec, camera_noise, duration, metrics
 from lanekeep.world.camera import CameraParams
 from lanekeep.world.road import straight_then_arc, tabulated
 from lanekeep.world.speed import SpeedProfile
@@ -120,9 +120,9 @@ def scenario_for(spec: RunSpec, variant: str = "preview_none", bounds=None) -> S
         road = tabulated(s, kap * k, sc.length + 200.0)
         x, vv = sc.speed_table()
         speed = SpeedProfile(float(vv[0]), tuple(x), tuple(vv), "distance", scale)
-    n = f.get("camera_noise", 0.0)
+    noise_ey, noise_ephi, noise_c = camera_noise(f.get("camera_noise", 0.0))
     lat = f.get("latency", 0.0)
-    camera = CameraParams(noise_ey=0.05 * n, noise_ephi=0.005 * n, noise_c=2e-4 * n,
+    camera = CameraParams(noise_ey=noise_ey, noise_ephi=noise_ephi, noise_c=noise_c,
                           latency=lat, dropout=f.get("dropout", 0.0), outages=sc.outages,
                           seed=spec.seed)
     setup = Setup(sensor_latency=lat if spec.compensate_latency else 0.0)

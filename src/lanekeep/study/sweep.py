@@ -64,6 +64,16 @@ FACTORS: dict[str, Factor] = {
     "dropout": Factor(0.0, 0.3, "1", "probability a marker side is lost in a step"),
 }
 
+#: Camera noise standard deviations at level 1 of the ``camera_noise`` factor: offset [m],
+#: heading [rad], curvature [1/m] (the factor scales all three).
+NOISE_AT_ONE = (0.05, 0.005, 2e-4)
+
+
+def camera_noise(level: float) -> tuple[float, float, float]:
+    """``(noise_ey, noise_ephi, noise_c)`` of the ``camera_noise`` factor at ``level``."""
+    return NOISE_AT_ONE[0] * level, NOISE_AT_ONE[1] * level, NOISE_AT_ONE[2] * level
+
+
 #: Controller variants a sweep runs on every sample by default: the four of the paper's
 #: Fig. 6 (names of lanekeep.study.cases.CONTROLLER_SETS; ``controllers="all"`` runs every
 #: controller case of that table).
@@ -161,8 +171,7 @@ def plant_parameters(spec: RunSpec) -> dict:
     p["Iz"] = v.Iz * f.get("mass_inertia", 1.0)
     p["speed_scale"] = f.get("speed", 1.0)
     p["curvature_scale"] = 1.0 / f.get("road_radius", 1.0)
-    n = f.get("camera_noise", 0.0)
-    p["noise_ey"], p["noise_ephi"], p["noise_c"] = 0.05 * n, 0.005 * n, 2e-4 * n
+    p["noise_ey"], p["noise_ephi"], p["noise_c"] = camera_noise(f.get("camera_noise", 0.0))
     p["latency"] = f.get("latency", 0.0)
     p["lateral_force"] = f.get("lateral_disturbance", 0.0)
     p["dropout"] = f.get("dropout", 0.0)
