@@ -33,6 +33,7 @@ import pandas as pd
 
 from lanekeep import __version__
 from lanekeep.errors import ManifestError
+from lanekeep.system.atomic import replacing
 
 MANIFEST = "_manifest.json"
 FORMAT = "lanekeep-sweep/1"
@@ -105,16 +106,10 @@ def _show(key: str, v) -> str:
 
 def _atomic_write(path: Path, write) -> None:
     """``write(fileobj)`` into a hidden temporary beside ``path``, fsync, rename."""
-    tmp = path.with_name(f".{path.stem}-{uuid.uuid4().hex[:8]}.tmp")
-    try:
-        with open(tmp, "wb") as fh:
-            write(fh)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
+    with replacing(path) as tmp, open(tmp, "wb") as fh:
+        write(fh)
+        fh.flush()
+        os.fsync(fh.fileno())
 
 
 def _ours(p: Path) -> bool:

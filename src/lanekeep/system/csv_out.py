@@ -106,26 +106,20 @@ def write_csv(table, path: str | os.PathLike, chunk_rows: int = CHUNK_ROWS) -> P
     OSError
         The file cannot be written (the temporary file is removed).
     """
+    from lanekeep.system.atomic import replacing
     from lanekeep.system.interrupt import deferred_sigint
 
     cols = _columns(table)
     rows = len(next(iter(cols.values()))) if cols else 0
     write = (_arrow_writer() if rows > LARGE_ROWS else None) or _write_repr
     path = Path(path)
-    tmp = path.with_name(path.name + ".tmp")
-    done = False
-    try:
-        with deferred_sigint() as sig, open(tmp, "w", encoding="utf-8", newline="\n") as fh:
-            fh.write(",".join(cols) + "\n")
-            for start in range(0, rows, chunk_rows):
-                if sig.pending:
-                    raise WriteInterrupted(path)
-                write(cols, start, min(start + chunk_rows, rows), fh)
+    with replacing(path) as tmp, deferred_sigint() as sig, \
+            open(tmp, "w", encoding="utf-8", newline="\n") as fh:
+        fh.write(",".join(cols) + "\n")
+        for start in range(0, rows, chunk_rows):
             if sig.pending:
                 raise WriteInterrupted(path)
-        os.replace(tmp, path)
-        done = True
-    finally:
-        if not done:
-            tmp.unlink(missing_ok=True)
+            write(cols, start, min(start + chunk_rows, rows), fh)
+        if sig.pending:
+            raise WriteInterrupted(path)
     return path

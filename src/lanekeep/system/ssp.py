@@ -32,6 +32,7 @@ from lxml import etree
 from lanekeep.errors import SSPError
 from lanekeep.fmi.variables import CONTROLLER_VARIABLES, PLANT_VARIABLES, UNITS, VarSpec
 from lanekeep.system.archive import ArchiveError, extracted, parse_xml
+from lanekeep.system.atomic import replacing
 
 NS = {"ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
       "ssc": "http://ssp-standard.org/SSP1/SystemStructureCommon",
@@ -226,15 +227,11 @@ def pack_ssp(ssp_dir: Path, fmus: dict[str, Path], out: Path, ssd: bytes | None 
         entries[f"resources/{model}.fmu"] = Path(fmus[comp]).read_bytes()
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.with_suffix(".ssp.partial")
-    write_zip(tmp, entries)
-    try:
+    with replacing(out) as tmp:
+        write_zip(tmp, entries)
         problems = check_package(tmp)
         if problems:
             raise SSPError(f"{out.name} is not valid:\n  " + "\n  ".join(problems))
-        tmp.replace(out)
-    finally:
-        tmp.unlink(missing_ok=True)
     return out
 
 
