@@ -213,3 +213,16 @@ def test_the_step_loop_compiles_for_the_other_hosts(tmp_path, target):
     from lanekeep.fmi.native_cross import zig_cc
 
     _compile([*zig_cc(), "-target", target], tmp_path / "loop.bin")
+
+
+def test_a_run_too_long_for_memory_is_refused_by_the_librarys_rule(flavor_fmus):
+    """The co-simulation refuses a run by the library's rule (its record would need more
+    than half of this machine's memory; it had a step count of its own), before anything
+    is allocated, naming stop_time and the longest run that fits."""
+    from lanekeep.errors import ParameterError
+
+    pair = flavor_fmus["native"]
+    with CoSimulation(pair["controller"], pair["plant"]) as sim:
+        with pytest.raises(ParameterError, match=r"stop_time = 500000000.0 s .* at most"):
+            sim.run(5e8)
+        assert len(sim.run(0.2)) == 6                 # the instance runs on after it

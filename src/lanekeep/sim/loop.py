@@ -23,7 +23,7 @@ import pandas as pd
 from lanekeep.control.controller import LaneKeepingController, Measurement, Setup, Tuning
 from lanekeep.control.vehicle import VehicleParams
 from lanekeep.errors import ParameterError, check_time
-from lanekeep.sim.signals import COLUMNS
+from lanekeep.sim.signals import COLUMNS, check_record_fits
 from lanekeep.world.camera import Camera, CameraParams
 from lanekeep.world.plant import BicyclePlant, LinearErrorPlant, PlantModel
 from lanekeep.world.road import Road, straight_then_arc
@@ -137,22 +137,3 @@ def simulate(scenario: Scenario, progress: bool = False) -> pd.DataFrame:
     n = int(round(scenario.stop_time / scenario.setup.dt))
     check_record_fits("Scenario.stop_time", scenario.stop_time, n, scenario.setup.dt)
     return run_closed_loop(ctrl, plant, camera, n, progress)
-
-
-def check_record_fits(name: str, stop_time: float, n_steps: int, dt: float) -> None:
-    """Refuse a run whose record (``n_steps + 1`` rows of :data:`COLUMNS`, float64,
-    preallocated) would need more than half of this machine's physical memory, naming
-    ``name``, its value and the longest run that fits. Where the memory size is not known
-    (no ``os.sysconf``), nothing is refused here and numpy's allocation decides."""
-    import os
-
-    try:
-        memory = os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
-    except (AttributeError, ValueError, OSError):
-        return
-    row = len(COLUMNS) * 8
-    if (n_steps + 1) * row > memory // 2:
-        longest = (memory // 2 // row - 1) * dt
-        raise ParameterError(f"{name} = {stop_time!r} s needs a record of {n_steps + 1} steps "
-                             f"({(n_steps + 1) * row / 2**30:.3g} GiB), more than half of this "
-                             f"machine's memory: at most {longest:.6g} s fit")

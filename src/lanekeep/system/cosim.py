@@ -39,7 +39,7 @@ import fmpy.fmi2  # noqa: F401 - the orchestrator's FMI layer, loaded with it (n
 
 from lanekeep.errors import ArchiveError, CosimError, Interrupted, check_time, one_line
 from lanekeep.fmi._pythonfmu_compat import unescape_log
-from lanekeep.sim.signals import COLUMNS
+from lanekeep.sim.signals import COLUMNS, check_record_fits
 from lanekeep.system.archive import check_fmu, safe_extract
 from lanekeep.system.fmu_checks import check_extracted_binary
 from lanekeep.system.interrupt import deferred_sigint
@@ -339,8 +339,6 @@ ALGORITHMS = ("gauss-seidel", "jacobi")
 LOOPS = ("auto", "native", "python")
 #: communication steps per call of the C loop (Ctrl-C and the progress bar between calls)
 CHUNK = 256
-#: communication steps of one run at most (20 s at 0.04 s is 500)
-MAX_STEPS = 10_000_000
 
 
 def check_connections(connections) -> None:
@@ -551,9 +549,7 @@ class CoSimulation:
         if stop_time < self.t0:
             raise CosimError(f"stop_time {stop_time!r} s lies before the start {self.t0!r} s")
         n = int(round((stop_time - self.t0) / self.dt))
-        if n > MAX_STEPS:
-            raise CosimError(f"stop_time {stop_time!r} s is {n} steps of {self.dt!r} s, more "
-                             f"than {MAX_STEPS}")
+        check_record_fits("stop_time", stop_time, n, self.dt, columns=1 + len(self.record))
         from fmpy.fmi1 import FMICallException
 
         rec = self._recorder
