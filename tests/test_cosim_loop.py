@@ -226,3 +226,21 @@ def test_a_run_too_long_for_memory_is_refused_by_the_librarys_rule(flavor_fmus):
         with pytest.raises(ParameterError, match=r"stop_time = 500000000.0 s .* at most"):
             sim.run(5e8)
         assert len(sim.run(0.2)) == 6                 # the instance runs on after it
+
+
+@pytest.mark.parametrize("flavor", ["native", pytest.param("python", marks=pytest.mark.slow)])
+def test_a_refused_initialisation_frees_without_an_illegal_terminate(flavor_fmus, caplog,
+                                                                     flavor):
+    """Initialisation refused (an unknown plant parameter, a controller value out of range):
+    the master frees both FMUs without calling fmi2Terminate in initialisation mode, which
+    FMI 2.0 does not allow (the FMU refused it, and its refusal was logged as an error
+    after the real one)."""
+    pair = flavor_fmus[flavor]
+    for kwargs in ({"plant_parameters": {"no_such_variable": 1.0}},
+                   {"controller_parameters": {"gamma": -1.0}}):
+        caplog.clear()
+        with caplog.at_level(logging.DEBUG, logger="lanekeep"):
+            with pytest.raises(CosimError):
+                CoSimulation(pair["controller"], pair["plant"], **kwargs)
+        assert not [r for r in caplog.records if "Terminate" in r.getMessage()], \
+            [r.getMessage() for r in caplog.records]

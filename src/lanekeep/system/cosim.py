@@ -67,6 +67,8 @@ class FMUInstance:
     c_logger: bool = True
     _messages: list[tuple[int, str]] = field(default_factory=list, init=False, repr=False)
     _clog: Any = field(default=None, init=False, repr=False)   # native_loop.MessageLog
+    #: initialised (fmi2ExitInitializationMode done): fmi2Terminate is then due at close
+    initialised: bool = field(default=False, init=False)
 
     @property
     def messages(self) -> list[tuple[int, str]]:
@@ -234,10 +236,11 @@ class FMUInstance:
         try:
             if slave is not None:
                 with deferred_sigint():
-                    try:
-                        slave.terminate()
-                    except Exception:      # noqa: BLE001 - already failed; free regardless
-                        pass
+                    if self.initialised:     # FMI 2.0 allows fmi2Terminate after it only
+                        try:
+                            slave.terminate()
+                        except Exception:  # noqa: BLE001 - already failed; free regardless
+                            pass
                     slave.freeInstance()
         finally:
             if self._clog is not None:         # the instance is freed: it logs no more
@@ -470,12 +473,14 @@ class CoSimulation:
             for fmu, params in ((self.ctrl, controller_parameters),
                                 (self.plant, plant_parameters)):
                 seen = len(fmu.messages)
+                fmu.initialised = False
                 try:
                     fmu.slave.setupExperiment(startTime=self.t0)
                     fmu.slave.enterInitializationMode()
                     if params:
                         fmu.set(dict(params))
                     fmu.slave.exitInitializationMode()
+                    fmu.initialised = True
                 except FMICallException as exc:
                     why = "; ".join(m for st, m in fmu.messages[seen:] if st >= 1) or str(exc)
                     raise CosimError(f"{fmu.name} refused its initialisation: {why}") from None
