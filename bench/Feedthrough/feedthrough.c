@@ -97,33 +97,21 @@ fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean tol_on, fmi2Real tol
     return fmi2OK;
 }
 
-fmi2Status fmi2EnterInitializationMode(fmi2Component c)
+/* A change of mode, from a mode that allows it (step mode only where step_allowed). */
+static fmi2Status to_mode(fmi2Component c, int step_allowed, int mode)
 {
-    Instance *inst = checked(c, 0);
+    Instance *inst = checked(c, step_allowed);
     if (!inst)
         return fmi2Error;
-    inst->mode = MODE_INIT;
+    if (mode == MODE_STEP)
+        inst->y = inst->u[0];
+    inst->mode = mode;
     return fmi2OK;
 }
 
-fmi2Status fmi2ExitInitializationMode(fmi2Component c)
-{
-    Instance *inst = checked(c, 0);
-    if (!inst)
-        return fmi2Error;
-    inst->y = inst->u[0];
-    inst->mode = MODE_STEP;
-    return fmi2OK;
-}
-
-fmi2Status fmi2Terminate(fmi2Component c)
-{
-    Instance *inst = checked(c, 1);
-    if (!inst)
-        return fmi2Error;
-    inst->mode = MODE_TERMINATED;
-    return fmi2OK;
-}
+fmi2Status fmi2EnterInitializationMode(fmi2Component c) { return to_mode(c, 0, MODE_INIT); }
+fmi2Status fmi2ExitInitializationMode(fmi2Component c) { return to_mode(c, 0, MODE_STEP); }
+fmi2Status fmi2Terminate(fmi2Component c) { return to_mode(c, 1, MODE_TERMINATED); }
 
 fmi2Status fmi2Reset(fmi2Component c)
 {
