@@ -2,8 +2,9 @@
 
 Tests only: :func:`build` compiles the C sources with the system ``cc`` into a shared
 library in a folder the caller gives (a pytest tmp folder) and :class:`Core` mirrors the
-public structs of ``lk_design.h`` / ``lk_controller.h`` (their sizes are checked against
-``lk_struct_size``), converts the library's dataclasses to them and drives one
+public structs of ``lk_design.h`` / ``lk_controller.h`` (the parameter structs from the
+generator's field lists, :func:`lanekeep.fmi.native_codegen.struct_layout`, as
+``lk_params.h`` is; their sizes are checked against ``lk_struct_size``), converts the library's dataclasses to them and drives one
 controller instance with :class:`lanekeep.control.controller.Measurement` values.
 """
 
@@ -18,7 +19,10 @@ from pathlib import Path
 import numpy as np
 
 from lanekeep.control.controller import Command, Measurement, Setup, Tuning
+from lanekeep.control.lane import FusionParams
+from lanekeep.control.robust_bounds import RobustBounds
 from lanekeep.control.vehicle import VehicleParams
+from lanekeep.fmi.native_codegen import CONTROLLER_STRUCTS, struct_layout
 
 NATIVE = Path(__file__).resolve().parents[1] / "fmu_src" / "LaneKeepingController" / "native"
 SOURCES = ("lk_linalg.c", "lk_util.c", "lk_design.c", "lk_tracking.c", "lk_controller.c",
@@ -32,31 +36,23 @@ PD = C.POINTER(C.c_double)
 LOG_FN = C.CFUNCTYPE(None, C.c_void_p, C.c_int, C.c_char_p)
 
 
-class Vehicle(C.Structure):
-    _fields_ = [(n, D) for n in ("m", "Iz", "lf", "lr", "Caf", "Car", "steering_ratio")]
+def _mirror(cls: type) -> type:
+    """The ctypes mirror of a library dataclass, from the generator's field list (the C
+    struct of lk_params.h is generated from the same list)."""
+    fields = []
+    for m in struct_layout(cls):
+        t = MIRRORS[m.nested] if m.nested else (D if m.ctype == "double" else C.c_int)
+        fields.append((m.name, t * m.length if m.length else t))
+    MIRRORS[cls] = type(CONTROLLER_STRUCTS[cls.__name__], (C.Structure,), {"_fields_": fields})
+    return MIRRORS[cls]
 
 
-class Fusion(C.Structure):
-    _fields_ = [(n, D) for n in ("d_s", "d_o", "lane_width", "quality_min", "range_min")]
-
-
-class RobustBoundsC(C.Structure):
-    _fields_ = [("stiffness", D * 2), ("mass", D * 2), ("lateral_force", D), ("horizon", D),
-                ("latency", D), ("heading_error", D), ("v_step", D), ("grid", C.c_int)]
-
-
-class SetupC(C.Structure):
-    _fields_ = [("vehicle", Vehicle), ("dt", D), ("fusion", Fusion), ("delta_max", D),
-                ("delta_rate_max", D), ("v_min", D), ("v_max", D), ("v_step", D),
-                ("N_max", C.c_int), ("lost_timeout", D), ("sensor_latency", D),
-                ("safeguard_mode", C.c_int), ("robust", RobustBoundsC)]
-
-
-class TuningC(C.Structure):
-    _fields_ = [("q", D * 4), ("R", D), ("N", C.c_int), ("e_ym", D), ("e_phim", D),
-                ("gamma", D), ("epsilon", D), ("preview_enabled", C.c_int),
-                ("barrier_enabled", C.c_int), ("preview_source", C.c_int),
-                ("tracking", C.c_int)]
+MIRRORS: dict[type, type] = {}
+Vehicle = _mirror(VehicleParams)
+Fusion = _mirror(FusionParams)
+RobustBoundsC = _mirror(RobustBounds)
+SetupC = _mirror(Setup)
+TuningC = _mirror(Tuning)
 
 
 class Marker(C.Structure):
@@ -114,10 +110,14 @@ def compile_core(folder: Path) -> Path:
     out = Path(folder) / "liblkcore.so"
     extra = os.environ.get("LK_CORE_CFLAGS", "").split()
     from lanekeep.fmi.native_build import COMMON_DIR, common_c_files
+    from lanekeep.fmi.native_codegen import write_core_sources
 
+    generated = write_core_sources("LaneKeepingController", Path(folder) / "generated")
     proc = subprocess.run(["nice", "-n", "10", *cc, *CFLAGS, *extra, "-shared", "-I",
-                           str(COMMON_DIR), "-o", str(out), *(str(NATIVE / s) for s in SOURCES),
-                           *map(str, common_c_files()), "-lm"], capture_output=True,
+                           str(COMMON_DIR), "-I", str(NATIVE), "-I", str(generated[0].parent),
+                           "-o", str(out), *(str(NATIVE / s) for s in SOURCES),
+                           *map(str, generated), *map(str, common_c_files()), "-lm"],
+                          capture_output=True,
                           text=True, check=False)
     if proc.returncode:
         raise RuntimeError(f"compiling the core failed:\n{proc.stderr}")
@@ -184,28 +184,17 @@ def ptr(a: np.ndarray):
     return a.ctypes.data_as(PD)
 
 
-def vehicle_c(v: VehicleParams) -> Vehicle:
-    return Vehicle(v.m, v.Iz, v.lf, v.lr, v.Caf, v.Car, v.steering_ratio)
+def to_c(obj):
+    """A library dataclass (Setup, Tuning, VehicleParams, ...) as its C struct."""
+    values = []
+    for m in struct_layout(type(obj)):
+        v = getattr(obj, m.name)
+        values.append(to_c(v) if m.nested else (D * m.length)(*v) if m.length
+                      else float(v) if m.ctype == "double" else int(v))
+    return MIRRORS[type(obj)](*values)
 
 
-def robust_c(b) -> RobustBoundsC:
-    """A :class:`~lanekeep.control.robust_bounds.RobustBounds` as the C struct."""
-    return RobustBoundsC((D * 2)(*b.stiffness), (D * 2)(*b.mass), b.lateral_force, b.horizon,
-                         b.latency, b.heading_error, b.v_step, b.grid)
-
-
-def setup_c(s: Setup) -> SetupC:
-    f = s.fusion
-    return SetupC(vehicle_c(s.vehicle), s.dt,
-                  Fusion(f.d_s, f.d_o, f.lane_width, f.quality_min, f.range_min), s.delta_max,
-                  s.delta_rate_max, s.v_min, s.v_max, s.v_step, s.N_max, s.lost_timeout,
-                  s.sensor_latency, int(s.safeguard_mode), robust_c(s.robust))
-
-
-def tuning_c(t: Tuning) -> TuningC:
-    return TuningC((D * 4)(*t.q), t.R, t.N, t.e_ym, t.e_phim, t.gamma, t.epsilon,
-                   int(t.preview_enabled), int(t.barrier_enabled), t.preview_source,
-                   int(t.tracking))
+vehicle_c = robust_c = setup_c = tuning_c = to_c
 
 
 class Core:

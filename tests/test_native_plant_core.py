@@ -40,9 +40,12 @@ def build(folder: Path) -> Path:
         pytest.fail("no system C compiler (cc): the native flavor needs one")
     out = folder / "libbp.so"
     from lanekeep.fmi.native_build import COMMON_DIR, common_c_files
+    from lanekeep.fmi.native_codegen import write_core_sources
 
     srcs = sorted(str(p) for p in NATIVE.glob("bp_*.c")) + [str(p) for p in common_c_files()]
-    subprocess.run(["nice", "-n", "10", cc, *CFLAGS, "-I", str(COMMON_DIR), "-o", str(out), *srcs,
+    srcs += map(str, write_core_sources("BicyclePlant", folder / "generated"))
+    subprocess.run(["nice", "-n", "10", cc, *CFLAGS, "-I", str(COMMON_DIR), "-I",
+                    str(NATIVE), "-I", str(folder / "generated"), "-o", str(out), *srcs,
                     "-lm"], check=True,
                    capture_output=True, text=True)
     return out

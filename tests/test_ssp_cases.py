@@ -175,7 +175,7 @@ def test_import_guide_layout_wiring_tools_and_timing():
     message = "road_type 2 needs road_table, the name of a CSV (s, curvature)"
     assert message in " ".join(text.split())
     assert message in (ROOT / "src/lanekeep/fmi/plant_slave.py").read_text()
-    assert message in (ROOT / "plant_models/BicyclePlant/native/bp_plant.c").read_text()
+    assert message in (ROOT / "plant_models/BicyclePlant/native/bp_params.c").read_text()
     tables = {"road_table": "road", "speed_table": "speed", "outage_table": "outages"}
     for road in ("open_road", "test_track"):
         assert cases.PLANT_SETS[road]["road_type"] == 2

@@ -17,6 +17,7 @@
  *   FMU state; recomputed before the next step if a restored state finds them missing).
  */
 #include "model.h"
+#include "fw_params.h"    /* generated: fw_setup_from, fw_tuning_from, fw_tuning_to, ... */
 
 #include <math.h>
 #include <stddef.h>
@@ -36,38 +37,6 @@ static const char *status_text(int s)
     }
 }
 
-static void setup_from(const FwValues *v, lk_setup *s)
-{
-    lk_setup_defaults(s);
-    s->vehicle.m = v->r[FW_R_m];
-    s->vehicle.Iz = v->r[FW_R_Iz];
-    s->vehicle.lf = v->r[FW_R_lf];
-    s->vehicle.lr = v->r[FW_R_lr];
-    s->vehicle.Caf = v->r[FW_R_Caf];
-    s->vehicle.Car = v->r[FW_R_Car];
-    s->vehicle.steering_ratio = v->r[FW_R_steering_ratio];
-    s->dt = v->r[FW_R_dt];
-    s->fusion.d_s = v->r[FW_R_d_s];
-    s->fusion.d_o = v->r[FW_R_d_o];
-    s->fusion.lane_width = v->r[FW_R_lane_width];
-    s->delta_max = v->r[FW_R_delta_max];
-    s->delta_rate_max = v->r[FW_R_delta_rate_max];
-    s->v_min = v->r[FW_R_v_min];
-    s->v_max = v->r[FW_R_v_max];
-    s->N_max = v->i[FW_I_N_max];
-    s->lost_timeout = v->r[FW_R_lost_timeout];
-    s->sensor_latency = v->r[FW_R_sensor_latency];
-    s->safeguard_mode = v->i[FW_I_safeguard_mode];
-    s->robust.latency = v->r[FW_R_robust_latency];
-    s->robust.horizon = v->r[FW_R_robust_horizon];
-    s->robust.lateral_force = v->r[FW_R_robust_lateral_force];
-    s->robust.stiffness[0] = v->r[FW_R_robust_stiffness_min];
-    s->robust.stiffness[1] = v->r[FW_R_robust_stiffness_max];
-    s->robust.mass[0] = v->r[FW_R_robust_mass_min];
-    s->robust.mass[1] = v->r[FW_R_robust_mass_max];
-    s->robust.heading_error = v->r[FW_R_robust_heading_error];
-}
-
 /* The robust safeguard's rows for the controller's setup, computed if missing. */
 static int robust_rows(FwInstance *inst, char *why, size_t n)
 {
@@ -78,43 +47,6 @@ static int robust_rows(FwInstance *inst, char *why, size_t n)
         return 0;
     return lk_robust_prepare(&inst->scratch.robust, &s->vehicle, s->dt, &s->robust, s->v_min,
                              s->v_max, why, n);
-}
-
-static void tuning_from(const FwValues *v, lk_tuning *t)
-{
-    lk_tuning_defaults(t);
-    t->q[0] = v->r[FW_R_q_ey];
-    t->q[1] = v->r[FW_R_q_dey];
-    t->q[2] = v->r[FW_R_q_ephi];
-    t->q[3] = v->r[FW_R_q_dephi];
-    t->R = v->r[FW_R_R];
-    t->N = v->i[FW_I_N];
-    t->e_ym = v->r[FW_R_e_ym];
-    t->e_phim = v->r[FW_R_e_phim];
-    t->gamma = v->r[FW_R_gamma];
-    t->epsilon = v->r[FW_R_epsilon];
-    t->preview_enabled = v->b[FW_B_preview_enabled] ? 1 : 0;
-    t->barrier_enabled = v->b[FW_B_barrier_enabled] ? 1 : 0;
-    t->preview_source = v->i[FW_I_preview_source];
-    t->tracking = v->b[FW_B_tracking] ? 1 : 0;
-}
-
-static void tuning_to(FwValues *v, const lk_tuning *t)
-{
-    v->r[FW_R_q_ey] = t->q[0];
-    v->r[FW_R_q_dey] = t->q[1];
-    v->r[FW_R_q_ephi] = t->q[2];
-    v->r[FW_R_q_dephi] = t->q[3];
-    v->r[FW_R_R] = t->R;
-    v->i[FW_I_N] = t->N;
-    v->r[FW_R_e_ym] = t->e_ym;
-    v->r[FW_R_e_phim] = t->e_phim;
-    v->r[FW_R_gamma] = t->gamma;
-    v->r[FW_R_epsilon] = t->epsilon;
-    v->b[FW_B_preview_enabled] = t->preview_enabled ? fmi2True : fmi2False;
-    v->b[FW_B_barrier_enabled] = t->barrier_enabled ? fmi2True : fmi2False;
-    v->i[FW_I_preview_source] = t->preview_source;
-    v->b[FW_B_tracking] = t->tracking ? fmi2True : fmi2False;
 }
 
 double model_dt(const FwInstance *inst)
@@ -133,8 +65,8 @@ fmi2Status model_setup(FwInstance *inst, char *why, size_t n)
     lk_tuning t;
     FwValues *v = &inst->v;
     ModelScratch *sc = &inst->scratch;
-    setup_from(v, &s);
-    tuning_from(v, &t);
+    fw_setup_from(v, &s);
+    fw_tuning_from(v, &t);
     if (sc->designed_valid
         && lk_design_inputs_equal(&s, &t, &sc->designed_setup, &sc->designed_tuning)) {
         if (lk_controller_init_with_table(&inst->state.ctrl, &s, &t, &sc->designed, why, n))
@@ -170,9 +102,9 @@ fmi2Status model_tunables_changed(FwInstance *inst, char *why, size_t n)
 {
     lk_tuning t;
     char err[FW_MSG_MAX], q[4][32];
-    tuning_from(&inst->v, &t);
+    fw_tuning_from(&inst->v, &t);
     if (lk_controller_retune(&inst->state.ctrl, &t, &inst->scratch.work, err, sizeof err)) {
-        tuning_to(&inst->v, &inst->state.ctrl.tuning);
+        fw_tuning_to(&inst->v, &inst->state.ctrl.tuning);
 #ifdef FW_I_last_set_refused
         inst->v.i[FW_I_last_set_refused] = 1;
 #endif
@@ -330,25 +262,6 @@ int model_check_write(const FwInstance *inst, fmi2ValueReference vr, const void 
     return 0;                           /* the table's ranges are the controller's */
 }
 
-static int same_setup(const lk_setup *a, const lk_setup *b)
-{
-    return a->vehicle.m == b->vehicle.m && a->vehicle.Iz == b->vehicle.Iz
-        && a->vehicle.lf == b->vehicle.lf && a->vehicle.lr == b->vehicle.lr
-        && a->vehicle.Caf == b->vehicle.Caf && a->vehicle.Car == b->vehicle.Car
-        && a->vehicle.steering_ratio == b->vehicle.steering_ratio && a->dt == b->dt
-        && a->fusion.d_s == b->fusion.d_s && a->fusion.d_o == b->fusion.d_o
-        && a->fusion.lane_width == b->fusion.lane_width && a->delta_max == b->delta_max
-        && a->delta_rate_max == b->delta_rate_max && a->v_min == b->v_min
-        && a->v_max == b->v_max && a->N_max == b->N_max && a->lost_timeout == b->lost_timeout
-        && a->sensor_latency == b->sensor_latency && a->safeguard_mode == b->safeguard_mode
-        && a->robust.latency == b->robust.latency && a->robust.horizon == b->robust.horizon
-        && a->robust.lateral_force == b->robust.lateral_force
-        && a->robust.stiffness[0] == b->robust.stiffness[0]
-        && a->robust.stiffness[1] == b->robust.stiffness[1]
-        && a->robust.mass[0] == b->robust.mass[0] && a->robust.mass[1] == b->robust.mass[1]
-        && a->robust.heading_error == b->robust.heading_error;
-}
-
 int model_check_state(FwInstance *inst, const FwClock *clock, const FwValues *values,
                       const ModelState *state, char *why, size_t n)
 {
@@ -364,8 +277,8 @@ int model_check_state(FwInstance *inst, const FwClock *clock, const FwValues *va
         return 0;                        /* initialisation failed: nothing to continue */
     if (lk_controller_validate(&state->ctrl, why, n) != 0)
         return 1;
-    setup_from(values, &s);
-    if (!same_setup(&s, &state->ctrl.setup)) {
+    fw_setup_from(values, &s);
+    if (!fw_setup_same(&s, &state->ctrl.setup)) {
         snprintf(why, n, "the controller's setup differs from the state's fixed parameters");
         return 1;
     }

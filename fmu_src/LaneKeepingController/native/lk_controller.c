@@ -15,45 +15,6 @@
 
 /* ------------------------------------------------------------------ defaults, checks */
 
-void lk_setup_defaults(lk_setup *s)
-{
-    if (!s) return;
-    memset(s, 0, sizeof *s);
-    lk_vehicle_defaults(&s->vehicle);
-    s->dt = 0.04;
-    s->fusion.d_s = 0.4;
-    s->fusion.d_o = 0.0;
-    s->fusion.lane_width = 3.6;
-    s->fusion.quality_min = 0.3;
-    s->fusion.range_min = 5.0;
-    s->delta_max = 0.5;
-    s->delta_rate_max = 0.5;
-    s->v_min = 2.0;
-    s->v_max = 45.0;
-    s->v_step = 0.5;
-    s->N_max = 100;
-    s->lost_timeout = 2.0;
-    s->sensor_latency = 0.0;
-    s->safeguard_mode = LK_SAFEGUARD_PAPER;
-    lk_robust_bounds_defaults(&s->robust);
-}
-
-void lk_tuning_defaults(lk_tuning *t)
-{
-    if (!t) return;
-    memset(t, 0, sizeof *t);
-    t->q[0] = 1.0; t->q[1] = 0.0; t->q[2] = 1.0; t->q[3] = 0.0;
-    t->R = 1000.0;
-    t->N = 50;
-    t->e_ym = 0.3;
-    t->e_phim = 15.0 * (LK_PI / 180.0);           /* math.radians(15.0) */
-    t->gamma = 4.0;
-    t->epsilon = 0.0;
-    t->preview_enabled = 1;
-    t->barrier_enabled = 1;
-    t->preview_source = LK_PREVIEW_SAMPLES;
-}
-
 /* Python's round(x) for a float: half to even. */
 static double lk_round_half_even(double x)
 {

@@ -40,33 +40,14 @@
 #define LK_CONTROLLER_MAGIC 0x4C4B4332u   /* "LKC2" */
 #define LK_STATE_MAGIC 0x4C4B5332u        /* "LKS2" */
 
-/** lanekeep.control.lane.FusionParams. */
-typedef struct {
-    double d_s, d_o, lane_width, quality_min, range_min;
-} lk_fusion_params;
-
-/** lanekeep.control.controller.Setup (fixed before initialisation). */
-typedef struct {
-    lk_vehicle_params vehicle;
-    double dt;
-    lk_fusion_params fusion;
-    double delta_max, delta_rate_max, v_min, v_max, v_step;
-    int N_max;
-    double lost_timeout, sensor_latency;
-    int safeguard_mode;           /* LK_SAFEGUARD_PAPER / LK_SAFEGUARD_ROBUST (lk_robust.h) */
-    lk_robust_bounds robust;      /* Setup.robust */
-} lk_setup;
-
-/** lanekeep.control.controller.Tuning (may change between steps). Booleans are 0 / 1.
- *  tracking: 0 the paper's design, 1 the tracking design (lk_tracking.h). */
-typedef struct {
-    double q[4];
-    double R;
-    int N;
-    double e_ym, e_phim, gamma, epsilon;
-    int preview_enabled, barrier_enabled, preview_source;
-    int tracking;
-} lk_tuning;
+/* lk_fusion_params (lanekeep.control.lane.FusionParams), lk_setup
+ * (lanekeep.control.controller.Setup, fixed before initialisation) and lk_tuning
+ * (lanekeep.control.controller.Tuning, may change between steps) are generated from the
+ * dataclasses, field for field in their order, into lk_params.h (included by lk_design.h)
+ * with their defaults (lk_setup_defaults, lk_tuning_defaults: Setup() and Tuning()).
+ * Booleans are 0 / 1, enumerations their values (safeguard_mode: LK_SAFEGUARD_PAPER /
+ * LK_SAFEGUARD_ROBUST of lk_robust.h; tracking: 0 the paper's design, 1 the tracking
+ * design of lk_tracking.h). */
 
 /** lanekeep.control.lane.MarkerObservation. */
 typedef struct {
@@ -123,10 +104,6 @@ typedef struct {
     lk_gain_table table;
     lk_robust_memory robust_mem;  /* the robust safeguard's history (robust mode) */
 } lk_controller;
-
-/** Library defaults: Setup() and Tuning(). */
-void lk_setup_defaults(lk_setup *s);
-void lk_tuning_defaults(lk_tuning *t);
 
 /** Setup's checks (vehicle, fusion, then its own fields in the library's order), plus
  *  this build's limits: N_max <= LK_N_MAX, the speed grid <= LK_GRID_MAX speeds,

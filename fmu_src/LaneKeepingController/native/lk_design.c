@@ -10,18 +10,6 @@
 #include <stdio.h>
 #include <string.h>
 
-void lk_vehicle_defaults(lk_vehicle_params *v)
-{
-    if (!v) return;
-    v->m = 1800.0;
-    v->Iz = 3270.0;
-    v->lf = 1.20;
-    v->lr = 1.65;
-    v->Caf = 70000.0;
-    v->Car = 60000.0;
-    v->steering_ratio = 16.0;
-}
-
 int lk_vehicle_check(const lk_vehicle_params *v, char *err, size_t errlen)
 {
     const char *names[7] = {"m", "Iz", "lf", "lr", "Caf", "Car", "steering_ratio"};

@@ -11,6 +11,7 @@
 #include <stddef.h>
 
 #include "lk_linalg.h"
+#include "lk_params.h"     /* generated: the parameter structs and their defaults */
 #include "lk_util.h"
 
 /** Longest preview window: K_f holds N + 1 <= LK_N_MAX + 1 gains. */
@@ -18,10 +19,8 @@
 /** Most speeds in a gain table's grid (the library's default grid has 87). */
 #define LK_GRID_MAX 256
 
-/** lanekeep.control.vehicle.VehicleParams (Table 2 defaults in lk_vehicle_defaults). */
-typedef struct {
-    double m, Iz, lf, lr, Caf, Car, steering_ratio;
-} lk_vehicle_params;
+/* lk_vehicle_params (lanekeep.control.vehicle.VehicleParams) and lk_vehicle_defaults:
+ * lk_params.h, generated from the dataclass. */
 
 /** Preview gains at one speed: lanekeep.control.preview.PreviewGains. */
 typedef struct {
@@ -48,7 +47,6 @@ typedef struct {
     double Kc[LK_GRID_MAX], Kcd[LK_GRID_MAX];
 } lk_gain_table;
 
-void lk_vehicle_defaults(lk_vehicle_params *v);
 /** VehicleParams.__post_init__: every field in (0, inf). */
 int lk_vehicle_check(const lk_vehicle_params *v, char *err, size_t errlen);
 /** sigma_1..3 of Eq. (7). */

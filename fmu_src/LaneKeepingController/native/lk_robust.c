@@ -21,22 +21,6 @@ static double lk_r_round(double x)
     return r;
 }
 
-void lk_robust_bounds_defaults(lk_robust_bounds *b)
-{
-    if (!b) return;
-    memset(b, 0, sizeof *b);
-    b->stiffness[0] = 0.7;
-    b->stiffness[1] = 1.3;
-    b->mass[0] = 0.8;
-    b->mass[1] = 1.2;
-    b->lateral_force = 1500.0;
-    b->horizon = 0.5;
-    b->latency = 0.2;
-    b->heading_error = 0.0;
-    b->v_step = 0.5;
-    b->grid = 21;
-}
-
 int lk_robust_bounds_check(const lk_robust_bounds *b, char *err, size_t errlen)
 {
     int rc;

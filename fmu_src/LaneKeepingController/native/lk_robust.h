@@ -54,12 +54,8 @@
 
 #define LK_ROBUST_MAGIC 0x4C4B5231u   /* "LKR1" */
 
-/** lanekeep.control.robust_bounds.RobustBounds. */
-typedef struct {
-    double stiffness[2], mass[2];
-    double lateral_force, horizon, latency, heading_error, v_step;
-    int grid;
-} lk_robust_bounds;
+/* lk_robust_bounds (lanekeep.control.robust_bounds.RobustBounds) and
+ * lk_robust_bounds_defaults: lk_params.h, generated from the dataclass. */
 
 /** The rate history of (R6): (vy, vx, de_phi) of the last n_hist <= n_lat computed steps,
  *  oldest at head. Part of the controller's memory and state. */
@@ -101,8 +97,6 @@ typedef struct {
     double data[LK_ROBUST_ROWS_MAX];
 } lk_robust_rows;
 
-/** RobustBounds() defaults. */
-void lk_robust_bounds_defaults(lk_robust_bounds *b);
 /** RobustBounds.__post_init__: the same ranges and messages. */
 int lk_robust_bounds_check(const lk_robust_bounds *b, char *err, size_t errlen);
 /** H = max(1, round(horizon / dt)) and round(latency / dt) (Python's round). */

@@ -1,4 +1,6 @@
-/* The bicycle plant core (see bp_plant.h; the library: src/lanekeep/plant.py, fmi_plant.py). */
+/* The bicycle plant core (see bp_plant.h; the library: lanekeep.world.plant and
+ * lanekeep.fmi.plant_slave): the models, the outputs, setup and steps. The parameters are
+ * in bp_params.c, the camera in bp_camera.c. */
 #include "bp_plant.h"
 #include "lk_repr.h"
 
@@ -11,15 +13,6 @@
 #define BP_PI 3.141592653589793
 #define RK4_HLAMBDA 0.05
 #define RK4_MIN_SUBSTEPS 4
-#define MIN_FIT_POINTS 8
-#define MIN_FIT_SPAN 5.0
-
-static void say(char *why, size_t n, const char *msg)
-{
-    if (why != NULL && n > 0) {
-        snprintf(why, n, "%s", msg);
-    }
-}
 
 /* ------------------------------------------------------------------ outputs' names */
 static const char *const MOTION_NAMES[11] = {"vx", "yaw_rate", "vy", "true_e_y", "true_e_phi",
@@ -56,260 +49,25 @@ const char *bp_output_name(int i)
     return MOTION_NAMES[i - BP_OUT_VX];
 }
 
-/* ------------------------------------------------------------------ parameters */
-void bp_params_default(bp_params *p)
+/* ------------------------------------------------------------------ RK4 sub-steps */
+double bp_rk4_substeps_needed(const bp_params *p, double vx)
 {
-    if (p == NULL) {
-        return;
-    }
-    memset(p, 0, sizeof *p);
-    p->m = 1800.0;
-    p->Iz = 3270.0;
-    p->lf = 1.20;
-    p->lr = 1.65;
-    p->Caf = 70000.0;
-    p->Car = 60000.0;
-    p->steering_ratio = 16.0;
-    p->model = 0;
-    p->dt = 0.04;
-    p->vx0 = 20.0;
-    p->speed_scale = 1.0;
-    p->road_type = 0;
-    p->road_s0 = 100.0;
-    p->road_radius = 200.0;
-    p->road_direction = 1;
-    p->clothoid_length = 50.0;
-    p->curvature_scale = 1.0;
-    p->road_length = 3000.0;
-    p->lane_width = 3.6;
-    p->d_s = 0.4;
-    p->camera_range = 40.0;
-    p->seed = 0;
-}
-
-typedef struct {
-    const char *name;
-    size_t offset;
-    int kind;           /* 0 double, 1 int, 2 int64 */
-} param_slot;
-
-#define SLOT_D(f) {#f, offsetof(bp_params, f), 0}
-#define SLOT_I(f) {#f, offsetof(bp_params, f), 1}
-static const param_slot SLOTS[] = {
-    SLOT_D(m), SLOT_D(Iz), SLOT_D(lf), SLOT_D(lr), SLOT_D(Caf), SLOT_D(Car),
-    SLOT_D(steering_ratio), SLOT_I(model), SLOT_D(dt), SLOT_D(vx0), SLOT_D(speed_scale),
-    SLOT_I(road_type), SLOT_D(road_s0), SLOT_D(road_radius), SLOT_I(road_direction),
-    SLOT_D(clothoid_length), SLOT_D(curvature_scale), SLOT_D(road_length), SLOT_D(lane_width),
-    SLOT_D(ey0), SLOT_D(ephi0), SLOT_D(lateral_force), SLOT_D(d_s), SLOT_D(camera_range),
-    SLOT_D(noise_ey), SLOT_D(noise_ephi), SLOT_D(noise_c), SLOT_D(latency), SLOT_D(dropout),
-    {"seed", offsetof(bp_params, seed), 2},
-};
-
-int bp_params_set(bp_params *p, const char *name, double value, char *why, size_t nwhy)
-{
-    size_t i;
-    if (p == NULL || name == NULL) {
-        say(why, nwhy, "bp_params_set: NULL argument");
-        return BP_EARG;
-    }
-    for (i = 0; i < sizeof SLOTS / sizeof SLOTS[0]; i++) {
-        if (strcmp(SLOTS[i].name, name) == 0) {
-            char *base = (char *)p + SLOTS[i].offset;
-            if (SLOTS[i].kind == 0) {
-                memcpy(base, &value, sizeof value);
-                return BP_OK;
-            }
-            if (!(value == floor(value)) || fabs(value) > 9.0e15) {
-                if (why != NULL && nwhy > 0) {
-                    char v[40];
-                    bp_repr(value, v, sizeof v);
-                    snprintf(why, nwhy, "%s must be an integer, got %s", name, v);
-                }
-                return BP_EARG;
-            }
-            if (SLOTS[i].kind == 1) {
-                int iv;
-                if (fabs(value) > 2147483647.0) {
-                    if (why != NULL && nwhy > 0) {
-                        snprintf(why, nwhy, "%s must be a 32-bit integer, got %s", name,
-                                 LK_REPR(value));
-                    }
-                    return BP_EARG;
-                }
-                iv = (int)value;
-                memcpy(base, &iv, sizeof iv);
-            } else {
-                int64_t iv = (int64_t)value;
-                memcpy(base, &iv, sizeof iv);
-            }
-            return BP_OK;
-        }
-    }
-    if (why != NULL && nwhy > 0) {
-        snprintf(why, nwhy, "the plant has no parameter %s", name);
-    }
-    return BP_EARG;
-}
-
-int bp_params_set_table(bp_params *p, int which, const double *c0, const double *c1,
-                        const double *c2, int n, int over_distance, char *why, size_t nwhy)
-{
-    int i;
-    if (p == NULL || (n > 0 && (c0 == NULL || c1 == NULL
-                                || (which == BP_TABLE_OUTAGES && c2 == NULL)))) {
-        say(why, nwhy, "bp_params_set_table: NULL argument");
-        return BP_EARG;
-    }
-    if (n < 0 || n > BP_TABLE_MAX) {
-        if (why != NULL && nwhy > 0) {
-            snprintf(why, nwhy, "a table holds 0 to %d rows in this build, got %d",
-                     BP_TABLE_MAX, n);
-        }
-        return BP_ECAP;
-    }
-    for (i = 0; i < n; i++) {
-        if (!isfinite(c0[i]) || !isfinite(c1[i])
-            || (which == BP_TABLE_OUTAGES && !isfinite(c2[i]))) {
-            if (why != NULL && nwhy > 0) {
-                snprintf(why, nwhy, "table row %d is not finite", i + 1);
-            }
-            return BP_ETABLE;
-        }
-    }
-    switch (which) {
-    case BP_TABLE_ROAD:
-        p->road_n = n;
-        for (i = 0; i < n; i++) {
-            p->road_s[i] = c0[i];
-            p->road_kappa[i] = c1[i];
-        }
-        return BP_OK;
-    case BP_TABLE_SPEED:
-        p->speed_n = n;
-        p->speed_over_distance = over_distance ? 1 : 0;
-        for (i = 0; i < n; i++) {
-            p->speed_x[i] = c0[i];
-            p->speed_v[i] = c1[i];
-        }
-        return BP_OK;
-    case BP_TABLE_OUTAGES:
-        p->outage_n = n;
-        for (i = 0; i < n; i++) {
-            p->outage_start[i] = c0[i];
-            p->outage_end[i] = c1[i];
-            p->outage_quality[i] = c2[i];
-        }
-        return BP_OK;
-    default:
-        if (why != NULL && nwhy > 0) {
-            snprintf(why, nwhy, "no table %d (0 road, 1 speed, 2 outages)", which);
-        }
-        return BP_EARG;
-    }
+    double lam = (2.0 * (p->Caf + p->Car) / p->m
+                  + 2.0 * (p->lf * p->lf * p->Caf + p->lr * p->lr * p->Car) / p->Iz) / vx;
+    return ceil(p->dt * lam / RK4_HLAMBDA);
 }
 
 int bp_rk4_substeps(const bp_params *p, double vx)
 {
-    double lam, q;
+    double q;
     if (p == NULL || !(vx > 0)) {
         return -1;
     }
-    lam = (2.0 * (p->Caf + p->Car) / p->m
-           + 2.0 * (p->lf * p->lf * p->Caf + p->lr * p->lr * p->Car) / p->Iz) / vx;
-    q = ceil(p->dt * lam / RK4_HLAMBDA);
+    q = bp_rk4_substeps_needed(p, vx);
     if (!(q <= BP_RK4_MAX_SUBSTEPS)) {
         return BP_RK4_MAX_SUBSTEPS;
     }
     return q < RK4_MIN_SUBSTEPS ? RK4_MIN_SUBSTEPS : (int)q;
-}
-
-static int check_int(const char *name, long v, long lo, long hi, char *why, size_t nwhy)
-{
-    if (v < lo || v > hi) {
-        if (why != NULL && nwhy > 0) {
-            snprintf(why, nwhy, "%s must be an integer in [%ld, %ld], got %ld", name, lo, hi, v);
-        }
-        return BP_ERANGE;
-    }
-    return BP_OK;
-}
-
-int bp_check_params(const bp_params *p, char *why, size_t nwhy)
-{
-    /* name, value, low, high of the FMU's variable table (lanekeep.fmi.variables) */
-    struct { const char *name; double v, lo, hi; } r[] = {
-        {"m", 0, 100.0, 1e5}, {"Iz", 0, 10.0, 1e6}, {"lf", 0, 0.1, 10.0}, {"lr", 0, 0.1, 10.0},
-        {"Caf", 0, 1e3, 1e6}, {"Car", 0, 1e3, 1e6}, {"steering_ratio", 0, 1.0, 50.0},
-        {"dt", 0, 0.001, 1.0}, {"vx0", 0, 0.0, 100.0}, {"speed_scale", 0, 0.1, 3.0},
-        {"road_s0", 0, 0.0, 1e5}, {"road_radius", 0, 1.0, 1e6},
-        {"clothoid_length", 0, 0.1, 1e4}, {"curvature_scale", 0, 0.1, 3.0},
-        {"road_length", 0, 10.0, 1e5}, {"lane_width", 0, 1.0, 10.0}, {"ey0", 0, -5.0, 5.0},
-        {"ephi0", 0, -1.0, 1.0}, {"lateral_force", 0, -1e5, 1e5}, {"d_s", 0, -5.0, 5.0},
-        {"camera_range", 0, 5.0, 200.0}, {"noise_ey", 0, 0.0, 1.0},
-        {"noise_ephi", 0, 0.0, 1.0}, {"noise_c", 0, 0.0, 1.0}, {"latency", 0, 0.0, 1.0},
-        {"dropout", 0, 0.0, 1.0},
-    };
-    size_t i;
-    int rc, lat;
-    if (p == NULL) {
-        say(why, nwhy, "bp_check_params: NULL argument");
-        return BP_EARG;
-    }
-    r[0].v = p->m; r[1].v = p->Iz; r[2].v = p->lf; r[3].v = p->lr; r[4].v = p->Caf;
-    r[5].v = p->Car; r[6].v = p->steering_ratio; r[7].v = p->dt; r[8].v = p->vx0;
-    r[9].v = p->speed_scale; r[10].v = p->road_s0; r[11].v = p->road_radius;
-    r[12].v = p->clothoid_length; r[13].v = p->curvature_scale; r[14].v = p->road_length;
-    r[15].v = p->lane_width; r[16].v = p->ey0; r[17].v = p->ephi0; r[18].v = p->lateral_force;
-    r[19].v = p->d_s; r[20].v = p->camera_range; r[21].v = p->noise_ey;
-    r[22].v = p->noise_ephi; r[23].v = p->noise_c; r[24].v = p->latency; r[25].v = p->dropout;
-    for (i = 0; i < sizeof r / sizeof r[0]; i++) {
-        rc = bp_check_range(r[i].name, r[i].v, r[i].lo, r[i].hi, 0, 0, why, nwhy);
-        if (rc) {
-            return rc;
-        }
-    }
-    if ((rc = check_int("model", p->model, 0, 1, why, nwhy))
-        || (rc = check_int("road_type", p->road_type, 0, 2, why, nwhy))
-        || (rc = check_int("road_direction", p->road_direction, -1, 1, why, nwhy))) {
-        return rc;
-    }
-    if (p->seed < 0 || p->seed > 2147483647) {
-        if (why != NULL && nwhy > 0) {
-            snprintf(why, nwhy, "seed must be an integer in [0, 2147483647], got %lld",
-                     (long long)p->seed);
-        }
-        return BP_ERANGE;
-    }
-    if (p->road_type == 2 && p->road_n < 1) {
-        say(why, nwhy, "road_type 2 needs road_table, the name of a CSV (s, curvature)");
-        return BP_ETABLE;
-    }
-    if (p->road_n < 0 || p->road_n > BP_TABLE_MAX || p->speed_n < 0
-        || p->speed_n > BP_TABLE_MAX || p->outage_n < 0 || p->outage_n > BP_TABLE_MAX) {
-        say(why, nwhy, "a table's row count is outside [0, BP_TABLE_MAX]");
-        return BP_ECAP;
-    }
-    lat = (int)nearbyint(p->latency / p->dt);
-    if (lat > BP_LATENCY_MAX) {
-        if (why != NULL && nwhy > 0) {
-            snprintf(why, nwhy, "latency %g s is %d samples of dt %g s, more than the %d of "
-                     "this build", p->latency, lat, p->dt, BP_LATENCY_MAX);
-        }
-        return BP_ECAP;
-    }
-    if (p->model == 1) {
-        double lam = (2.0 * (p->Caf + p->Car) / p->m
-                      + 2.0 * (p->lf * p->lf * p->Caf + p->lr * p->lr * p->Car) / p->Iz) / 0.5;
-        if (!(ceil(p->dt * lam / RK4_HLAMBDA) <= BP_RK4_MAX_SUBSTEPS)) {
-            if (why != NULL && nwhy > 0) {
-                snprintf(why, nwhy, "model 1 with these tyres and dt %g s needs %.0f RK4 "
-                         "sub-steps per dt at 0.5 m/s, more than the %d of this build", p->dt,
-                         ceil(p->dt * lam / RK4_HLAMBDA), BP_RK4_MAX_SUBSTEPS);
-            }
-            return BP_ECAP;
-        }
-    }
-    return BP_OK;
 }
 
 /* ------------------------------------------------------------------ linear algebra */
@@ -705,186 +463,6 @@ int bp_curvature_preview(const bp_model *m, const bp_truth *po, int n, double *c
     return BP_OK;
 }
 
-/* ------------------------------------------------------------------ camera */
-/* lanekeep.world.lsq.line_fit: (a1, a0) of the least-squares line, sums in index order. */
-static void line_fit(const double *x, const double *y, int n, double *a1, double *a0)
-{
-    double sx = 0.0, sy = 0.0, mx, my, sxx = 0.0, sxy = 0.0;
-    int i;
-    for (i = 0; i < n; i++) {
-        sx += x[i];
-        sy += y[i];
-    }
-    mx = sx / (double)n;
-    my = sy / (double)n;
-    for (i = 0; i < n; i++) {
-        double dx = x[i] - mx;
-        sxx += dx * dx;
-        sxy += dx * (y[i] - my);
-    }
-    *a1 = sxy / sxx;
-    *a0 = my - *a1 * mx;
-}
-
-/* lanekeep.world.lsq.cubic_terms: (a2, a3) of r ~ a2 x^2 + a3 x^3, Cramer's rule. */
-static void cubic_terms(const double *x, const double *r, int n, double *a2, double *a3)
-{
-    double s4 = 0.0, s5 = 0.0, s6 = 0.0, t2 = 0.0, t3 = 0.0, det;
-    int i;
-    for (i = 0; i < n; i++) {
-        double x2 = x[i] * x[i];
-        double x3 = x2 * x[i];
-        s4 += x2 * x2;
-        s5 += x2 * x3;
-        s6 += x3 * x3;
-        t2 += x2 * r[i];
-        t3 += x3 * r[i];
-    }
-    det = s4 * s6 - s5 * s5;
-    *a2 = (t2 * s6 - s5 * t3) / det;
-    *a3 = (s4 * t3 - s5 * t2) / det;
-}
-
-/* Camera._ideal: the marker polynomials before noise (valid 0: not in view). */
-static void ideal(const bp_model *m, const bp_truth *po, bp_marker out[2])
-{
-    const bp_params *p = &m->p;
-    double half = 0.5 * p->lane_width;
-    int side;
-    if (p->model == 0) {
-        double xs[BP_CAM_MAX], kap[BP_CAM_MAX], c, dc, base, s0 = po->s + p->d_s;
-        int n = (int)ceil((p->camera_range + 1e-9 - 0.0) / 0.5), i;
-        if (n > BP_CAM_MAX) {
-            n = BP_CAM_MAX;     /* not reached: camera_range <= 200 m gives 401 */
-        }
-        for (i = 0; i < n; i++) {
-            xs[i] = (double)i * 0.5;
-            kap[i] = bp_road_curvature(&m->road, s0 + xs[i]);
-        }
-        line_fit(xs, kap, n, &dc, &c);
-        base = -po->e_y - p->d_s * po->e_phi;
-        for (side = 0; side < 2; side++) {
-            out[side].valid = 1;
-            out[side].ey = base + (side == 0 ? half : -half);
-            out[side].ephi = -po->e_phi;
-            out[side].c = c;
-            out[side].dc = dc;
-        }
-        return;
-    }
-    {
-        double cpsi = cos(po->psi), spsi = sin(po->psi);
-        double cx = po->X + p->d_s * cpsi, cy = po->Y + p->d_s * spsi;
-        double X[BP_CAM_MAX], Y[BP_CAM_MAX], sth[BP_CAM_MAX], cth[BP_CAM_MAX];
-        int n = (int)ceil(((p->camera_range + 5.0) - (-2.0)) / 0.5), i;
-        if (n > BP_CAM_MAX) {
-            n = BP_CAM_MAX;     /* not reached: camera_range <= 200 m gives 414 */
-        }
-        for (i = 0; i < n; i++) {
-            double th;
-            bp_road_point_clipped(&m->road, po->s + (-2.0 + (double)i * 0.5), &X[i], &Y[i], &th);
-            sth[i] = sin(th);
-            cth[i] = cos(th);
-        }
-        for (side = 0; side < 2; side++) {
-            double sh = side == 0 ? half : -half;
-            double kx[BP_CAM_MAX], ky[BP_CAM_MAX], nx[BP_CAM_MAX], ny[BP_CAM_MAX];
-            double lo = INFINITY, hi = -INFINITY, nmax = 0.0, a0, a1, a2, a3;
-            int nk = 0, nn = 0;
-            for (i = 0; i < n; i++) {
-                double mx = X[i] - sh * sth[i], my = Y[i] + sh * cth[i];
-                double lx = (mx - cx) * cpsi + (my - cy) * spsi;
-                double ly = -(mx - cx) * spsi + (my - cy) * cpsi;
-                if (lx >= 0.0 && lx <= p->camera_range && fabs(ly) <= m->fov_tan * lx + 2.5) {
-                    kx[nk] = lx;
-                    ky[nk] = ly;
-                    nk++;
-                    lo = lx < lo ? lx : lo;
-                    hi = lx > hi ? lx : hi;
-                }
-                if (fabs(lx) <= 1.0) {
-                    nx[nn] = lx;
-                    ny[nn] = ly;
-                    nn++;
-                    nmax = fabs(ly) > nmax ? fabs(ly) : nmax;
-                }
-            }
-            if (nk < MIN_FIT_POINTS || hi - lo < MIN_FIT_SPAN || nn < 3 || nmax > 10.0) {
-                out[side].valid = 0;
-                out[side].ey = out[side].ephi = out[side].c = out[side].dc = 0.0;
-                continue;
-            }
-            line_fit(nx, ny, nn, &a1, &a0);
-            for (i = 0; i < nk; i++) {
-                ky[i] = ky[i] - a0 - a1 * kx[i];
-            }
-            cubic_terms(kx, ky, nk, &a2, &a3);
-            out[side].valid = 1;
-            out[side].ey = a0;
-            out[side].ephi = a1;
-            out[side].c = 2.0 * a2;
-            out[side].dc = 6.0 * a3;
-        }
-    }
-}
-
-int bp_camera_measure(const bp_model *m, bp_state *st, const bp_truth *po,
-                      bp_marker *left, bp_marker *right)
-{
-    const bp_params *p;
-    bp_marker seen[2], got[2];
-    double quality = 1.0, p_drop, gain;
-    uint64_t mc;
-    int i, side, cap;
-    if (m == NULL || st == NULL || po == NULL || left == NULL || right == NULL) {
-        return BP_EARG;
-    }
-    p = &m->p;
-    for (i = 0; i < p->outage_n; i++) {
-        if (p->outage_start[i] <= po->s && po->s <= p->outage_end[i]
-            && p->outage_quality[i] < quality) {
-            quality = p->outage_quality[i];
-        }
-    }
-    p_drop = 1.0 - (1.0 - p->dropout) * quality;
-    gain = quality > 0.0 ? 1.0 / quality : 0.0;
-    ideal(m, po, seen);
-    mc = (uint64_t)st->cam_count;
-    st->cam_count += 1;
-    for (side = 0; side < 2; side++) {
-        double n0 = bp_normal(m->noise_key, 6u * mc + 3u * (uint64_t)side + 0u);
-        double n1 = bp_normal(m->noise_key, 6u * mc + 3u * (uint64_t)side + 1u);
-        double n2 = bp_normal(m->noise_key, 6u * mc + 3u * (uint64_t)side + 2u);
-        int drop = bp_uniform(m->drop_key, 2u * mc + (uint64_t)side) < p_drop;
-        memset(&got[side], 0, sizeof got[side]);
-        if (!seen[side].valid || drop || quality <= 0.0) {
-            continue;
-        }
-        got[side].valid = 1;
-        got[side].ey = seen[side].ey + gain * p->noise_ey * n0;
-        got[side].ephi = seen[side].ephi + gain * p->noise_ephi * n1;
-        got[side].c = seen[side].c + gain * p->noise_c * n2;
-        got[side].dc = seen[side].dc;
-        got[side].quality = quality;
-        got[side].range = p->camera_range;
-    }
-    /* deque(maxlen = latency_n + 1): append, report the oldest */
-    cap = m->latency_n + 1;
-    if (st->buf_len < cap) {
-        int at = (st->buf_head + st->buf_len) % cap;
-        st->buf[at][0] = got[0];
-        st->buf[at][1] = got[1];
-        st->buf_len += 1;
-    } else {
-        st->buf[st->buf_head][0] = got[0];
-        st->buf[st->buf_head][1] = got[1];
-        st->buf_head = (st->buf_head + 1) % cap;
-    }
-    *left = st->buf[st->buf_head][0];
-    *right = st->buf[st->buf_head][1];
-    return BP_OK;
-}
-
 /* ------------------------------------------------------------------ the FMU's step */
 /* The outputs now; measure: the camera measures (at a sample instant), else its outputs are
  * the last measurement's (the entry of the latency ring it reported). */
@@ -935,7 +513,7 @@ int bp_setup(bp_model *m, bp_state *st, bp_outputs *out, const bp_params *p, cha
 {
     int rc;
     if (m == NULL || st == NULL || out == NULL || p == NULL) {
-        say(why, nwhy, "bp_setup: NULL argument");
+        bp_say(why, nwhy, "bp_setup: NULL argument");
         return BP_EARG;
     }
     rc = bp_check_params(p, why, nwhy);
@@ -1043,43 +621,43 @@ int bp_check_state(const bp_model *m, const bp_state *st, char *why, size_t nwhy
 {
     int i, j, cap;
     if (m == NULL || st == NULL) {
-        say(why, nwhy, "bp_check_state: NULL argument");
+        bp_say(why, nwhy, "bp_check_state: NULL argument");
         return BP_EARG;
     }
     cap = m->latency_n + 1;
     if (st->k < 0 || st->cam_count < 0) {
-        say(why, nwhy, "negative sample or measurement count");
+        bp_say(why, nwhy, "negative sample or measurement count");
         return BP_ETABLE;
     }
     if (st->buf_len < 0 || st->buf_len > cap || st->buf_head < 0 || st->buf_head >= cap) {
-        say(why, nwhy, "latency buffer indices do not fit this latency");
+        bp_say(why, nwhy, "latency buffer indices do not fit this latency");
         return BP_ETABLE;
     }
     for (i = 0; i < 4; i++) {
         if (!isfinite(st->x[i])) {
-            say(why, nwhy, "non-finite error state");
+            bp_say(why, nwhy, "non-finite error state");
             return BP_ETABLE;
         }
     }
     for (i = 0; i < 5; i++) {
         if (!isfinite(st->z[i])) {
-            say(why, nwhy, "non-finite vehicle state");
+            bp_say(why, nwhy, "non-finite vehicle state");
             return BP_ETABLE;
         }
     }
     if (!(st->phase >= 0.0 && st->phase < m->p.dt) || !isfinite(st->s0)) {
-        say(why, nwhy, "the time in the sample interval or its start distance is out of range");
+        bp_say(why, nwhy, "the time in the sample interval or its start distance is out of range");
         return BP_ETABLE;
     }
     if (!isfinite(st->s) || !isfinite(st->delta) || !isfinite(st->delta_hold)
         || !isfinite(st->e_y) || !isfinite(st->e_phi)) {
-        say(why, nwhy, "non-finite distance, input or projection");
+        bp_say(why, nwhy, "non-finite distance, input or projection");
         return BP_ETABLE;
     }
     for (i = 0; i < cap; i++) {
         for (j = 0; j < 2; j++) {
             if (st->buf[i][j].valid != 0 && st->buf[i][j].valid != 1) {
-                say(why, nwhy, "latency buffer entry neither seen nor lost");
+                bp_say(why, nwhy, "latency buffer entry neither seen nor lost");
                 return BP_ETABLE;
             }
         }

@@ -131,8 +131,9 @@ int bp_params_set(bp_params *p, const char *name, double value, char *why, size_
  * n = 0 removes the table. */
 int bp_params_set_table(bp_params *p, int which, const double *c0, const double *c1,
                         const double *c2, int n, int over_distance, char *why, size_t nwhy);
-/* The ranges of the FMU's variable table and the library's constructors; 0 or an error
- * code with the reason (parameter, range, value) in why. */
+/* The declared ranges of the FMU's variable table (bp_param_table.c, generated from
+ * lanekeep.fmi.variables.PLANT_VARIABLES), then the tables and this build's sizes; 0 or an
+ * error code with the reason (parameter, range, value) in why. */
 int bp_check_params(const bp_params *p, char *why, size_t nwhy);
 
 /* PlantSlave.build_model: check, derive the model, reset the state and compute the
@@ -167,6 +168,10 @@ int bp_camera_measure(const bp_model *m, bp_state *st, const bp_truth *po,
 int bp_curvature_preview(const bp_model *m, const bp_truth *po, int n, double *c);
 /* BicyclePlant.substeps: RK4 sub-steps per dt at vx. */
 int bp_rk4_substeps(const bp_params *p, double vx);
+/* the sub-steps per dt the step-size rule asks for at vx, before the build's caps */
+double bp_rk4_substeps_needed(const bp_params *p, double vx);
+/* the message msg into why (n bytes; nothing when why is NULL) */
+void bp_say(char *why, size_t n, const char *msg);
 
 /* exp(M) of an n x n row-major matrix (n <= 8) by scaling and squaring of its Taylor
  * series; out may not alias M. */

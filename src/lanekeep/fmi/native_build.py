@@ -195,7 +195,8 @@ def generate_variable_table(variables, model_identifier: str, guid: str) -> dict
 
 
 def stage_sources(model_files, variables, model_identifier: str, guid: str) -> dict[str, bytes]:
-    """Every file of ``sources/``: the framework, the model's files, the generated table."""
+    """Every file of ``sources/``: the framework, the model's files, the generated table and
+    parameter code (:func:`lanekeep.fmi.native_codegen.model_sources`)."""
     files: dict[str, bytes] = {}
     for name in FRAMEWORK_FILES:
         files[name] = (FRAMEWORK_DIR / name).read_bytes()
@@ -205,7 +206,13 @@ def stage_sources(model_files, variables, model_identifier: str, guid: str) -> d
         if path.name in files:
             raise NativeBuildError(f"model file {path.name} clashes with a framework file")
         files[path.name] = path.read_bytes()
-    for name, text in generate_variable_table(variables, model_identifier, guid).items():
+    from lanekeep.fmi.native_codegen import model_sources
+
+    generated = {**generate_variable_table(variables, model_identifier, guid),
+                 **model_sources(model_identifier, variables)}
+    for name, text in generated.items():
+        if name in files:
+            raise NativeBuildError(f"model file {name} clashes with a generated file")
         files[name] = text.encode()
     return files
 

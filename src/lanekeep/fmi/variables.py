@@ -357,8 +357,8 @@ def _robust() -> list[VarSpec]:
 
 CONTROLLER_VARIABLES: tuple[VarSpec, ...] = with_defaults([
     _refused(),
-    VarSpec("N_max", "Integer", "constant", N_MAX,
-            "longest preview window (build-time constant): c_preview has N_max + 1 entries"),
+    _F("setup.N_max", "N_max", "Integer", "constant",
+       "longest preview window (build-time constant): c_preview has N_max + 1 entries"),
     # tunable
     _F("tuning.q[0]", "q_ey", "Real", "tunable", "weight of e_y^2 in Q (Eq. 9)", "1/m2", 0.0, 1e6),
     _F("tuning.q[1]", "q_dey", "Real", "tunable", "weight of de_y^2 in Q (Eq. 9)", "s2/m2",
