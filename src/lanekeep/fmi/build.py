@@ -130,6 +130,19 @@ def generation_date(checkout: Path | None = None) -> str:
     return when.strftime("%Y-%m-%dT%H:%M:%SZ")
 
 
+def unit_definitions(root: ET.Element, used) -> None:
+    """<UnitDefinitions> of the unit names ``used`` (sorted): base units (:data:`UNITS`) and
+    display units (:data:`DISPLAY_UNITS`); the same element in FMI 2.0 and FMI 3.0."""
+    units = ET.SubElement(root, "UnitDefinitions")
+    for name in sorted(used):
+        u = ET.SubElement(units, "Unit", {"name": name})
+        if UNITS[name]:
+            ET.SubElement(u, "BaseUnit", {k: str(e) for k, e in UNITS[name].items()})
+        if name in DISPLAY_UNITS:
+            shown, factor = DISPLAY_UNITS[name]
+            ET.SubElement(u, "DisplayUnit", {"name": shown, "factor": _fmt(factor)})
+
+
 def _type_definitions(root: ET.Element, variables) -> None:
     """<TypeDefinitions>: one Enumeration per EnumType the variables use, in their order."""
     enums = list(dict.fromkeys(v.enum for v in variables if v.enum is not None))
@@ -165,15 +178,7 @@ def model_description(model_name: str, guid: str, description: str, variables, *
         "canBeInstantiatedOnlyOncePerProcess": "false",
         "canNotUseMemoryManagementFunctions": "true", "canGetAndSetFMUstate": "true",
         "canSerializeFMUstate": "true", "providesDirectionalDerivative": "false"})
-    used = sorted({v.unit for v in variables if v.unit})
-    units = ET.SubElement(root, "UnitDefinitions")
-    for name in used:
-        u = ET.SubElement(units, "Unit", {"name": name})
-        if UNITS[name]:
-            ET.SubElement(u, "BaseUnit", {k: str(e) for k, e in UNITS[name].items()})
-        if name in DISPLAY_UNITS:
-            shown, factor = DISPLAY_UNITS[name]
-            ET.SubElement(u, "DisplayUnit", {"name": shown, "factor": _fmt(factor)})
+    unit_definitions(root, {v.unit for v in variables if v.unit})
     _type_definitions(root, variables)
     cats = ET.SubElement(root, "LogCategories")
     for name, text in LOG_CATEGORIES.items():

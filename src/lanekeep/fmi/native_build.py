@@ -378,6 +378,13 @@ def build_native_controller(out_dir: Path, core_dir: Path | None = None, **kwarg
                             **kwargs)
 
 
+def plant_resources() -> dict[str, bytes]:
+    """The plant FMU's ``resources/``: the scenario tables of
+    ``plant_models/BicyclePlant/scenarios`` as ``scenarios/<name>.csv``."""
+    folder = project_root() / "plant_models" / "BicyclePlant" / "scenarios"
+    return {f"scenarios/{p.name}": p.read_bytes() for p in sorted(folder.glob("*.csv"))}
+
+
 def build_native_plant(out_dir: Path, core_dir: Path | None = None,
                        resources: dict[str, bytes] | None = None, **kwargs) -> Path:
     """The native BicyclePlant FMU: the glue ``plant_model.c`` and the core ``bp_*.c`` (both
@@ -389,8 +396,7 @@ def build_native_plant(out_dir: Path, core_dir: Path | None = None,
     glue = folder / "native"
     files = _model_files(glue, core_dir or glue, "bp_")
     if resources is None:
-        resources = {f"scenarios/{p.name}": p.read_bytes()
-                     for p in sorted((folder / "scenarios").glob("*.csv"))}
+        resources = plant_resources()
     return build_native_fmu(files, PlantSlave.VARIABLES, "BicyclePlant", out_dir,
                             description=PlantSlave.description,
                             continuous_outputs=PlantSlave.continuous_outputs(),
