@@ -70,3 +70,65 @@ def test_fuzz_product_fmus(which, tmp_path):
     u = Unpacked(fmu, tmp_path / "x")
     _run(u.fmu, u.dir, range(100, 104), 50)
     shutil.rmtree(tmp_path / "x")
+
+
+SCRIPT3 = ROOT / "tests" / "native_fuzz3.py"
+
+
+def _run3(unpacked_dir, seeds, count, env=None, timeout=300):
+    """native_fuzz3.py per seed in a child process: no crash, hang, sanitizer report or
+    contract break; every refusal logged (the script checks it)."""
+    results = []
+    for seed in seeds:
+        res = subprocess.run([sys.executable, str(SCRIPT3), str(unpacked_dir), str(seed),
+                              str(count)], capture_output=True, text=True, timeout=timeout,
+                             env=dict(os.environ, PYTHONPATH=os.pathsep.join(
+                                 [str(ROOT / "src"), str(ROOT / "tests")]), **(env or {})))
+        assert res.returncode == 0, f"seed {seed}: exit {res.returncode}\n{res.stderr[-3000:]}"
+        assert "AddressSanitizer" not in res.stderr and "runtime error" not in res.stderr, \
+            f"seed {seed}:\n{res.stderr[-3000:]}"
+        out = json.loads(res.stdout.strip().splitlines()[-1])
+        assert out["breaks"] == [], out["breaks"][:10]
+        results.append(out)
+    return results
+
+
+@pytest.mark.slow
+def test_fuzz_fmi3_trivial_under_sanitizers(tmp_path):
+    """The FMI 3.0 framework with ASan+UBSan, behind the table of every type and kind (an
+    array of two inputs among them)."""
+    from fmpy import extract
+
+    from lanekeep.fmi.native_build3 import build_native_fmu3
+
+    fmu = build_native_fmu3(TRIVIAL_FILES, PLUS_VARIABLES, "TrivialPlus", tmp_path,
+                            description="trivial model, every variable type",
+                            extra_flags=("-fsanitize=address,undefined",
+                                         "-fno-sanitize-recover=all",
+                                         "-fno-omit-frame-pointer", "-g"))
+    folder = extract(str(fmu), str(tmp_path / "x"))
+    libasan = subprocess.run(["cc", "-print-file-name=libasan.so"], capture_output=True,
+                             text=True, check=True).stdout.strip()
+    res = _run3(folder, range(4), 250, env={"LD_PRELOAD": libasan,
+                                             "ASAN_OPTIONS": "detect_leaks=0"})
+    assert sum(r["sequences"] for r in res) == 1000
+    seen: dict[int, int] = {}
+    for r in res:
+        for k, v in r["statuses"].items():
+            seen[int(k)] = seen.get(int(k), 0) + v
+    assert set(seen) <= {0, 1, 2, 3} and seen.get(3, 0) > 0 and seen.get(0, 0) > 0
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("which", ["controller", "plant"])
+def test_fuzz_fmi3_product_fmus(which, tmp_path):
+    from fmpy import extract
+
+    from lanekeep.fmi.native_build3 import build_native_controller3, build_native_plant3
+
+    build = build_native_controller3 if which == "controller" else build_native_plant3
+    folder = extract(str(build(tmp_path)), str(tmp_path / "x"))
+    res = _run3(folder, range(200, 204), 50)
+    assert sum(r["sequences"] for r in res) == 200
+    assert all(r["refusals"] > 0 for r in res)
+    shutil.rmtree(tmp_path / "x")
