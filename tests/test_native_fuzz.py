@@ -19,13 +19,15 @@ ROOT = project_root()
 SCRIPT = ROOT / "tests" / "native_fuzz.py"
 
 
-def _run(fmu, unpacked_dir, seeds, count, env=None, timeout=300):
+def _children(argv_of, seeds, env=None, timeout=300):
+    """One child process per seed (``argv_of(seed)``: the script and its arguments): no
+    crash, hang, sanitizer report or contract break; the JSON results."""
     results = []
     for seed in seeds:
-        res = subprocess.run([sys.executable, str(SCRIPT), str(fmu), str(unpacked_dir),
-                              str(seed), str(count)], capture_output=True, text=True,
-                             timeout=timeout, env=dict(os.environ, PYTHONPATH=os.pathsep.join(
-                                 [str(ROOT / "src"), str(ROOT / "tests")]), **(env or {})))
+        res = subprocess.run([sys.executable, *map(str, argv_of(seed))], capture_output=True,
+                             text=True, timeout=timeout, env=dict(os.environ,
+                             PYTHONPATH=os.pathsep.join([str(ROOT / "src"),
+                                                         str(ROOT / "tests")]), **(env or {})))
         assert res.returncode == 0, f"seed {seed}: exit {res.returncode}\n{res.stderr[-3000:]}"
         assert "AddressSanitizer" not in res.stderr and "runtime error" not in res.stderr, \
             f"seed {seed}:\n{res.stderr[-3000:]}"
@@ -33,6 +35,10 @@ def _run(fmu, unpacked_dir, seeds, count, env=None, timeout=300):
         assert out["breaks"] == [], out["breaks"][:10]
         results.append(out)
     return results
+
+
+def _run(fmu, unpacked_dir, seeds, count, env=None, timeout=300):
+    return _children(lambda seed: (SCRIPT, fmu, unpacked_dir, seed, count), seeds, env, timeout)
 
 
 @pytest.mark.slow
@@ -76,21 +82,8 @@ SCRIPT3 = ROOT / "tests" / "native_fuzz3.py"
 
 
 def _run3(unpacked_dir, seeds, count, env=None, timeout=300):
-    """native_fuzz3.py per seed in a child process: no crash, hang, sanitizer report or
-    contract break; every refusal logged (the script checks it)."""
-    results = []
-    for seed in seeds:
-        res = subprocess.run([sys.executable, str(SCRIPT3), str(unpacked_dir), str(seed),
-                              str(count)], capture_output=True, text=True, timeout=timeout,
-                             env=dict(os.environ, PYTHONPATH=os.pathsep.join(
-                                 [str(ROOT / "src"), str(ROOT / "tests")]), **(env or {})))
-        assert res.returncode == 0, f"seed {seed}: exit {res.returncode}\n{res.stderr[-3000:]}"
-        assert "AddressSanitizer" not in res.stderr and "runtime error" not in res.stderr, \
-            f"seed {seed}:\n{res.stderr[-3000:]}"
-        out = json.loads(res.stdout.strip().splitlines()[-1])
-        assert out["breaks"] == [], out["breaks"][:10]
-        results.append(out)
-    return results
+    """native_fuzz3.py per seed (it also checks that every refusal is logged)."""
+    return _children(lambda seed: (SCRIPT3, unpacked_dir, seed, count), seeds, env, timeout)
 
 
 @pytest.mark.slow
