@@ -230,3 +230,20 @@ def test_state_roundtrip_and_tampering(fmi3_pair, tmp_path):
     s.freeFMUState(restored)
     s.terminate()
     s.freeInstance()
+
+
+def test_guide_fmpy_examples(fmi3_pair):
+    """IMPORTING.md's FMPy examples for the FMI 3.0 pair (shortened runs)."""
+    import fmpy
+
+    from lanekeep.study.cases import CONTROLLER_SETS, PLANT_SETS
+    from lanekeep.study.export import GUIDE
+    from lanekeep.system.cosim3 import simulate_system3
+
+    assert "simulate_system3(" in GUIDE and "## FMI 3.0" in GUIDE
+    res = fmpy.simulate_fmu(str(fmi3_pair["plant"]), stop_time=2.0, output_interval=0.04)
+    assert res["time"][-1] == pytest.approx(2.0)
+    df = simulate_system3(fmi3_pair["controller"], fmi3_pair["plant"], 2.0,
+                          controller_parameters=CONTROLLER_SETS["preview_barrier"],
+                          plant_parameters=PLANT_SETS["paper_road"])
+    assert len(df) == 51 and np.isfinite(df["delta"]).all()

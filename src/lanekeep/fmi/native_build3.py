@@ -217,6 +217,12 @@ def build_native_plant3(out_dir: Path, **kwargs) -> Path:
 
 
 def build_fmi3_pair(out_dir: Path, *, cross: bool = False) -> dict[str, Path]:
-    """Both FMI 3.0 FMUs in ``out_dir`` ({"controller": path, "plant": path})."""
-    return {"controller": build_native_controller3(Path(out_dir), cross=cross),
-            "plant": build_native_plant3(Path(out_dir), cross=cross)}
+    """Both FMI 3.0 FMUs in ``out_dir`` ({"controller": path, "plant": path}); a failed
+    build is :class:`lanekeep.errors.BuildError`, as for the FMI 2.0 pair."""
+    from lanekeep.errors import BuildError
+
+    try:
+        return {"controller": build_native_controller3(Path(out_dir), cross=cross),
+                "plant": build_native_plant3(Path(out_dir), cross=cross)}
+    except NativeBuildError as exc:
+        raise BuildError(f"FMI 3.0 FMU build failed: {exc}") from exc

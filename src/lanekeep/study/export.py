@@ -1,7 +1,8 @@
 """``lanekeep export``: everything an integrator needs, in one folder.
 
 FMUs and their SSP package per flavor (``LaneKeeping.ssp`` native, ``python/`` the
-pythonfmu FMUs and their own ``LaneKeeping.ssp``), the ``ssp/`` sources, the FMUs'
+pythonfmu FMUs and their own ``LaneKeeping.ssp``), the FMI 3.0 build of the native pair
+(``fmi3/``, :mod:`lanekeep.fmi.native_build3`), the ``ssp/`` sources, the FMUs'
 reference CSVs and readmes, and IMPORTING.md (:data:`GUIDE`): step by step for FMPy and
 libcosim (tested), Simulink, OMSimulator, Dymola and CANoe (from their documentation).
 """
@@ -22,6 +23,8 @@ GUIDE = """# Importing the lanekeep FMUs and SSP
 * `python/LaneKeepingController.fmu`, `python/BicyclePlant.fmu`: the pythonfmu flavor
   (same modelIdentifier, variables and value references; needs CPython);
 * `python/LaneKeeping.ssp`: the same SSDs and sets with the pythonfmu pair;
+* `fmi3/LaneKeepingController.fmu`, `fmi3/BicyclePlant.fmu`: the native pair as FMI 3.0
+  co-simulation FMUs, from the same C sources (section "FMI 3.0" below; no SSP);
 * `ssp/`: the SSD and SSV files unpacked;
 * `reference/`: each FMU's input and expected output (FMI cross-check layout) and its
   readme with the variable table.
@@ -247,12 +250,81 @@ linux64 (with lanekeep's loader), win64 (pythonfmu's own).
   process must be able to import numpy and scipy; if it cannot, `fmi2Instantiate`
   returns NULL with an error naming the missing module and the paths searched.
 
+## FMI 3.0 (`fmi3/`)
+
+The same two models, the same C model code and variable table, built against an FMI 3.0
+framework: the numbers are those of the FMI 2.0 native pair, bit for bit (tested on every
+SSD's case and a noisy camera, at 40 ms and 10 ms host steps). What FMI 3.0 changes:
+
+* `c_preview` is one `Float64` array of 101 elements (`<Dimension start="101"/>`),
+  input of the controller and output of the plant: one value reference, 101 values per
+  `fmi3GetFloat64`/`fmi3SetFloat64` (nValues must be 101 per array);
+* the modes and statuses are `Enumeration` variables (`status`, `safeguard_mode`,
+  `preview_source`; the plant's `model`, `road_type`, `road_direction`, `scenario`),
+  read and written with `fmi3GetInt64`/`fmi3SetInt64`; the other Integers (`N`, `N_max`,
+  `seed`, `last_set_refused`) are `Int32`, Real is `Float64`;
+* every scalar keeps its FMI 2.0 value reference; `c_preview` has the one of
+  `c_preview[0]` (the next 100 are unused); `time` (the independent variable) is one past
+  the table;
+* `terminalsAndIcons/terminalsAndIcons.xml` groups the wiring: `left_marker` and
+  `right_marker` (the six marker signals each), `motion` (`vx`, `yaw_rate`, `vy`) and
+  `preview` (`c_preview`), on the controller's inputs and the plant's outputs alike;
+* units, display units (deg, deg/s, km/h), ranges, starts, the timing of any host step
+  and every refusal are those of the FMI 2.0 FMUs; the FMUs have no Event Mode, clocks or
+  Configuration Mode (instantiate with `eventModeUsed = false`), and an FMU state is
+  get/set/serialised as in FMI 2.0 (`canGetAndSetFMUState`, `canSerializeFMUState`);
+* binaries: `x86_64-linux` (glibc 2.17 or newer), with the `ziglang` package also
+  `x86_64-windows`, `x86_64-darwin` and `aarch64-darwin` (FMI 3.0 has a folder per
+  architecture); `sources/buildDescription.xml` lists the C99 files of `sources/`.
+
+There is no SSP package of the FMI 3.0 pair (the SSPs bind the FMI 2.0 pair); wire it
+by name as under "Wiring": 16 connections (12 marker signals, 3 motion signals, the
+`c_preview` array) and `delta` back.
+
+**FMPy (tested)**. The orchestrator's FMI 3.0 path (Gauss-Seidel at a fixed step, the
+same calls as the FMI 2.0 master):
+
+```python
+from lanekeep.system.cosim3 import simulate_system3
+from lanekeep.study.cases import CONTROLLER_SETS, PLANT_SETS
+df = simulate_system3("fmi3/LaneKeepingController.fmu", "fmi3/BicyclePlant.fmu", 20.0,
+                      controller_parameters=CONTROLLER_SETS["preview_barrier"],
+                      plant_parameters=PLANT_SETS["paper_road"])
+```
+
+Each FMU alone: `fmpy.simulate_fmu("fmi3/BicyclePlant.fmu", stop_time=20,
+output_interval=0.04)` (tested); `fmpy.fmi3.FMU3Slave` for your own loop
+(`instantiate()`, `enterInitializationMode(startTime=0.0)`, `setFloat64(...)`,
+`exitInitializationMode()`, `doStep(t, 0.04)`). `python -m fmpy validate` reports no
+problem on either FMU. `lanekeep simulate`, the SSPs and the sweeps run the FMI 2.0 pair
+only.
+
+**Simulink (written from MathWorks' documentation, not run).** The FMU Import block of
+the releases that import FMI 3.0 co-simulation FMUs takes `fmi3/LaneKeepingController.fmu`
+as in the Simulink section above; `c_preview` is then a 101-element vector port and the
+Enumerations appear as integer (or enumerated) signals. Use a communication step that
+divides 0.04 s. Check that your release lists FMI 3.0 co-simulation import; otherwise use
+the FMI 2.0 FMUs.
+
+**Dymola (from its User Manual's FMI chapter; not run).** *File > Import > FMU* of a
+Dymola version with FMI 3.0 import writes a wrapper block in which `c_preview` is a
+Modelica array `Real c_preview[101]` (indices 1 to 101) and each Enumeration a Modelica
+enumeration or Integer; connect and parametrise as in the Dymola section above.
+
+**OMSimulator (from its documentation; not run).** Versions that import FMI 3.0 FMUs add
+them as sub-models (`oms_addSubModel("model.root.controller",
+"fmi3/LaneKeepingController.fmu")`) in a weakly coupled system with a fixed-step master of
+0.04 s; connect the 16 signals and `delta` with `oms_addConnection` (the array as
+`c_preview`, or per element, as your version shows it). The packaged SSPs do not carry
+the FMI 3.0 pair. Older OMSimulator versions import FMI 2.0 only: use the SSP then.
+
 ## What was run
 
 FMPy (the orchestrator, `simulate_ssp`, `simulate_fmu`) and libcosim (libcosimpy 0.0.6)
-run these packages in lanekeep's tests. Simulink, OMSimulator, Dymola and CANoe were not
-run: their sections follow those tools' documentation (and OMSimulator's source for its
-annotation) and may differ in your version.
+run these packages in lanekeep's tests; the FMI 3.0 pair runs in FMPy (`FMU3Slave`, the
+orchestrator's `cosim3`, `simulate_fmu`) only. Simulink, OMSimulator, Dymola and CANoe
+were not run, with either FMI version: their sections follow those tools' documentation
+(and OMSimulator's source for its annotation) and may differ in your version.
 """
 
 
@@ -273,7 +345,8 @@ def export(out: Path, project_root: Path, default_set: str = "preview") -> list[
     import numpy
     import scipy
 
-    from lanekeep.fmi.flavors import build_flavors
+    from lanekeep.fmi.flavors import build_flavors, cross_available
+    from lanekeep.fmi.native_build3 import build_fmi3_pair
     from lanekeep.study.cases import CONTROLLER_SETS, PLANT_SETS, pack_flavors, ssp_files
     from lanekeep.study.output import staged
 
@@ -281,6 +354,7 @@ def export(out: Path, project_root: Path, default_set: str = "preview") -> list[
     ssp_sources = ssp_files(default_set)            # refuses an unknown set: before building
     with staged(out) as stage:
         built = build_flavors(stage, project_root)  # native here, pythonfmu in python/
+        build_fmi3_pair(stage / "fmi3", cross=cross_available())   # FMI 3.0 in fmi3/
         # an SSP per flavor: LaneKeeping.ssp here, python/LaneKeeping.ssp
         ssp_dir = stage / "ssp"
         ssp_dir.mkdir()
