@@ -24,7 +24,17 @@
 
 #include <stddef.h>
 
+/* The standard header declares the preemption callbacks with "()" (fmi3FunctionTypes.h),
+ * which clang's -Wstrict-prototypes (in -Wall of the zig builds) turns into an error with
+ * -Werror: that warning is off for the header alone. */
+#if defined(__GNUC__)
+#pragma GCC diagnostic push
+#pragma GCC diagnostic ignored "-Wstrict-prototypes"
+#endif
 #include "fmi3Functions.h"
+#if defined(__GNUC__)
+#pragma GCC diagnostic pop
+#endif
 #include "fw_hook_types.h"
 #include "fw_vars.h"        /* generated from the Python VarSpec table */
 #include "model_config.h"   /* the model's ModelState (POD, fixed size, no pointers) */
