@@ -247,3 +247,17 @@ def test_guide_fmpy_examples(fmi3_pair):
                           controller_parameters=CONTROLLER_SETS["preview_barrier"],
                           plant_parameters=PLANT_SETS["paper_road"])
     assert len(df) == 51 and np.isfinite(df["delta"]).all()
+
+
+@pytest.mark.parametrize("bad", [{"N": "abc"}, {"N": 50.5}, {"gamma": "x"},
+                                 {"barrier_enabled": 2}, {"gamma": float("nan")}])
+def test_a_wrongly_typed_value_is_refused_by_name(fmi3_pair, bad):
+    """The FMI 3.0 master refuses what it would convert silently or crash on (a string for
+    an Int32 raised ValueError), as the FMI 2.0 master does, naming the variable."""
+    from lanekeep.errors import CosimError
+    from lanekeep.system.cosim3 import simulate_system3
+
+    name = next(iter(bad))
+    with pytest.raises(CosimError, match=name):
+        simulate_system3(fmi3_pair["controller"], fmi3_pair["plant"], 0.2,
+                         controller_parameters=bad)

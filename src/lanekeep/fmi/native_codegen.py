@@ -186,7 +186,7 @@ def _copy_functions(variables, root: str, ctype: str) -> list[str]:
 def controller_glue_sources(variables) -> dict[str, str]:
     """``fw_params.h``: the glue's copies between the value slots and the core's structs."""
     text = [GENERATED, "#ifndef FW_PARAMS_H", "#define FW_PARAMS_H", "",
-            '#include "fmi2_framework.h"', '#include "lk_params.h"', ""]
+            '#include "model.h"', '#include "lk_params.h"', ""]  # model.h: either framework
     for root, cls in CONTROLLER_ROOTS.items():
         text += _copy_functions(variables, root, CONTROLLER_STRUCTS[cls])
     return {"fw_params.h": "\n".join(text + ["#endif", ""])}

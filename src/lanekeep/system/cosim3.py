@@ -28,8 +28,12 @@ from typing import Any
 from lanekeep.errors import ArchiveError, CosimError, check_time, one_line
 from lanekeep.sim.signals import COLUMNS
 from lanekeep.system.archive import safe_extract
+from lanekeep.system.cosim import _strict
 
 #: FMI 3.0 element -> the FMU3Slave accessors' suffix
+#: the FMI 2.0 type whose value checks (cosim._strict) an FMI 3.0 type takes
+_FMI2_TYPE = {"Float64": "Real", "Int32": "Integer", "Enumeration": "Integer",
+              "Boolean": "Boolean", "String": "String"}
 _ACCESS = {"Float64": "Float64", "Int32": "Int32", "Enumeration": "Int64",
            "Boolean": "Boolean", "String": "String"}
 
@@ -105,12 +109,8 @@ class FMU3Instance:
             v = self.vars.get(n)
             if v is None:
                 raise CosimError(f"{self.name} has no variable {n!r}")
-            vals = list(value) if isinstance(value, (list, tuple)) else [value]
-            if v.type in ("Int32", "Enumeration") and any(
-                    isinstance(x, bool) or not float(x).is_integer() for x in vals):
-                raise CosimError(f"{self.name}: {n} is {v.type}, got {value!r}"[:300])
-            if v.type in ("Int32", "Enumeration"):
-                vals = [int(x) for x in vals]
+            vals = [_strict(self.name, n, _FMI2_TYPE[v.type], x)
+                    for x in (value if isinstance(value, (list, tuple)) else [value])]
             seen = len(self.messages)
             try:
                 getattr(self.slave, f"set{_ACCESS[v.type]}")([v.valueReference], vals)
