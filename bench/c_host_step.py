@@ -1,7 +1,9 @@
 #!/usr/bin/env python3
 """One communication step of each native FMU in a minimal C host (``bench/c_host_step.c``):
 all Real inputs set in one fmi2SetReal, fmi2DoStep, all Real outputs got in one
-fmi2GetReal, against the trivial FMU (y = u) built by the same pipeline and against a
+fmi2GetReal (and the FMI 3.0 builds of both in ``bench/c_host_step3.c``: one fmi3SetFloat64
+of the inputs, the preview array included), against the trivial FMU (y = u) built by the
+same pipeline and against a
 Reference-FMUs-style feedthrough with the controller's 116 Real inputs
 (``bench/Feedthrough/feedthrough.c``, written here, compiled with -O2: the floor of taking
 116 values and stepping), in interleaved rounds; the ratios are per round, then the median.
@@ -16,6 +18,7 @@ another build's pair, e.g. of an older commit, timed in the same rounds, with it
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import shutil
 import statistics
@@ -28,16 +31,36 @@ from fmpy import extract, read_model_description
 from lanekeep.fmi.build import fmi_headers
 from lanekeep.fmi.flavors import build_native_pair
 from lanekeep.fmi.native_build import build_trivial
+from lanekeep.fmi.native_build3 import build_fmi3_pair
 
 HERE = Path(__file__).resolve().parent
 
 
-def host(tmp: Path) -> Path:
-    exe = tmp / "c_host_step"
+def host(tmp: Path, name: str = "c_host_step") -> Path:
+    """The C host ``bench/<name>.c`` (c_host_step: FMI 2.0, c_host_step3: FMI 3.0)."""
+    exe = tmp / name
     subprocess.run([shutil.which("cc") or "cc", "-std=c99", "-O2", "-Wall", "-Wextra",
                     "-Werror", "-I", str(fmi_headers()), "-o", str(exe),
-                    str(HERE / "c_host_step.c"), "-ldl"], check=True)
+                    str(HERE / f"{name}.c"), "-ldl"], check=True)
     return exe
+
+
+def argv_of3(exe: Path, fmu: Path, into: Path, steps: int, rounds: int) -> list[str]:
+    """The FMI 3.0 host's arguments: Float64 inputs and outputs, arrays by their size."""
+    md = read_model_description(str(fmu))
+    d = Path(extract(str(fmu), str(into)))
+
+    def group(causality: str) -> list[str]:
+        vs = [v for v in md.modelVariables if v.type == "Float64" and v.causality == causality]
+        size = sum(math.prod(int(x.start) for x in v.dimensions) if v.dimensions else 1
+                   for v in vs)
+        return [str(len(vs)), str(size), *(str(v.valueReference) for v in vs)]
+
+    ident = md.coSimulation.modelIdentifier
+    return [str(exe), str(d / "binaries" / "x86_64-linux" / f"{ident}.so"),
+            md.instantiationToken, str(d / "resources") + "/", str(steps), str(rounds),
+            str(md.defaultExperiment.stepSize if md.defaultExperiment and
+                md.defaultExperiment.stepSize else 0.04), *group("input"), *group("output")]
 
 
 def feedthrough(tmp: Path, n_in: int = 116, check: bool = False) -> Path:
@@ -109,6 +132,11 @@ def main() -> None:
             fmus["baseline plant (model 0)"] = Path(a.baseline) / "BicyclePlant.fmu"
         cmds = {n: argv_of(exe, f, tmp / f"x{i}", a.steps, 1)
                 for i, (n, f) in enumerate(fmus.items())}
+        exe3 = host(tmp, "c_host_step3")
+        pair3 = build_fmi3_pair(tmp / "fmi3", cross=False)
+        for n, f in (("controller, FMI 3.0", pair3["controller"]),
+                     ("plant (model 0), FMI 3.0", pair3["plant"])):
+            cmds[n] = argv_of3(exe3, f, tmp / f"x3{len(cmds)}", a.steps, 1)
         got: dict[str, list[float]] = {n: [] for n in cmds}
         for _ in range(a.rounds):                 # interleaved: one round of each in turn
             for n, cmd in cmds.items():
@@ -125,6 +153,10 @@ def main() -> None:
     for name in ("feedthrough (116 in, 1 out)", "feedthrough, inputs checked"):
         ratio = statistics.median(x / f for x, f in zip(got["controller"], got[name]))
         print(f"  controller: {ratio:.2f}x the {name} (median of per-round ratios)")
+    for v3, v2 in (("controller, FMI 3.0", "controller"),
+                   ("plant (model 0), FMI 3.0", "plant (model 0)")):
+        ratio = statistics.median(x / y for x, y in zip(got[v3], got[v2]))
+        print(f"  {v3}: {ratio:.2f}x the FMI 2.0 build's time (median of per-round ratios)")
     for base, new in baselines.items():
         speedup = statistics.median(b / x for b, x in zip(got[base], got[new]))
         print(f"  {new}: {speedup:.2f}x faster than the baseline (median of per-round ratios)")
