@@ -1,5 +1,6 @@
 """The orchestrator's run loop (CoSimulation.run: FMI functions called through ctypes, the
-record written into a preallocated table; in C, lanekeep/system/step_loop.c, or in Python)
+record written into a preallocated table; in C, lanekeep/system/step_loop.c, or through
+the Python reference step CoSimulation._advance)
 against its step-by-step path (CoSimulation.step: FMPy's wrappers, one record row at a
 time): the same FMI calls in the same order, so the records must be equal bit for bit.
 Also the C logger (lk_log) and the degraded mode without a C compiler."""
@@ -25,8 +26,18 @@ def _step_by_step(pair, algorithm, stop=STOP, params=PARAMS):
     with CoSimulation(pair["controller"], pair["plant"], plant_parameters=params,
                       algorithm=algorithm, loop="python") as sim:
         n = int(round(stop / sim.dt))
-        rows = [sim._advance(True, step_plant=k < n) for k in range(n + 1)]
+        rows = [sim._advance(lambda t: _read(sim, t), step_plant=k < n) for k in range(n + 1)]
         return sim._frame(rows)
+
+
+def _read(sim, t):
+    """The record at t through FMPy's getters, one call per FMU (not the recorder's
+    ctypes reads)."""
+    values = {}
+    for fmu in (sim.ctrl, sim.plant):
+        names = [n for f, n in sim._rec if f is fmu]
+        values.update({(id(fmu), n): v for n, v in zip(names, fmu.get(names))})
+    return [t] + [values[(id(fmu), n)] for fmu, n in sim._rec]
 
 
 @pytest.mark.parametrize("flavor, algorithm, loop", [
@@ -202,3 +213,34 @@ def test_the_step_loop_compiles_for_the_other_hosts(tmp_path, target):
     from lanekeep.fmi.native_cross import zig_cc
 
     _compile([*zig_cc(), "-target", target], tmp_path / "loop.bin")
+
+
+def test_a_run_too_long_for_memory_is_refused_by_the_librarys_rule(flavor_fmus):
+    """The co-simulation refuses a run by the library's rule (its record would need more
+    than half of this machine's memory; it had a step count of its own), before anything
+    is allocated, naming stop_time and the longest run that fits."""
+    from lanekeep.errors import ParameterError
+
+    pair = flavor_fmus["native"]
+    with CoSimulation(pair["controller"], pair["plant"]) as sim:
+        with pytest.raises(ParameterError, match=r"stop_time = 500000000.0 s .* at most"):
+            sim.run(5e8)
+        assert len(sim.run(0.2)) == 6                 # the instance runs on after it
+
+
+@pytest.mark.parametrize("flavor", ["native", pytest.param("python", marks=pytest.mark.slow)])
+def test_a_refused_initialisation_frees_without_an_illegal_terminate(flavor_fmus, caplog,
+                                                                     flavor):
+    """Initialisation refused (an unknown plant parameter, a controller value out of range):
+    the master frees both FMUs without calling fmi2Terminate in initialisation mode, which
+    FMI 2.0 does not allow (the FMU refused it, and its refusal was logged as an error
+    after the real one)."""
+    pair = flavor_fmus[flavor]
+    for kwargs in ({"plant_parameters": {"no_such_variable": 1.0}},
+                   {"controller_parameters": {"gamma": -1.0}}):
+        caplog.clear()
+        with caplog.at_level(logging.DEBUG, logger="lanekeep"):
+            with pytest.raises(CosimError):
+                CoSimulation(pair["controller"], pair["plant"], **kwargs)
+        assert not [r for r in caplog.records if "Terminate" in r.getMessage()], \
+            [r.getMessage() for r in caplog.records]

@@ -198,7 +198,8 @@ def generate_variable_table(variables, model_identifier: str, guid: str) -> dict
 
 
 def stage_sources(model_files, variables, model_identifier: str, guid: str) -> dict[str, bytes]:
-    """Every file of ``sources/``: the framework, the model's files, the generated table."""
+    """Every file of ``sources/``: the framework, the model's files, the generated table and
+    parameter code (:func:`lanekeep.fmi.native_codegen.model_sources`)."""
     files: dict[str, bytes] = {}
     for name in FRAMEWORK_FILES:
         files[name] = (FRAMEWORK_DIR / name).read_bytes()
@@ -208,7 +209,13 @@ def stage_sources(model_files, variables, model_identifier: str, guid: str) -> d
         if path.name in files:
             raise NativeBuildError(f"model file {path.name} clashes with a framework file")
         files[path.name] = path.read_bytes()
-    for name, text in generate_variable_table(variables, model_identifier, guid).items():
+    from lanekeep.fmi.native_codegen import model_sources
+
+    generated = {**generate_variable_table(variables, model_identifier, guid),
+                 **model_sources(model_identifier, variables)}
+    for name, text in generated.items():
+        if name in files:
+            raise NativeBuildError(f"model file {name} clashes with a generated file")
         files[name] = text.encode()
     return files
 
@@ -381,6 +388,13 @@ def build_native_controller(out_dir: Path, core_dir: Path | None = None, **kwarg
                             **kwargs)
 
 
+def plant_resources() -> dict[str, bytes]:
+    """The plant FMU's ``resources/``: the scenario tables of
+    ``plant_models/BicyclePlant/scenarios`` as ``scenarios/<name>.csv``."""
+    folder = project_root() / "plant_models" / "BicyclePlant" / "scenarios"
+    return {f"scenarios/{p.name}": p.read_bytes() for p in sorted(folder.glob("*.csv"))}
+
+
 def build_native_plant(out_dir: Path, core_dir: Path | None = None,
                        resources: dict[str, bytes] | None = None, **kwargs) -> Path:
     """The native BicyclePlant FMU: the glue ``plant_model.c`` and the core ``bp_*.c`` (both
@@ -392,8 +406,7 @@ def build_native_plant(out_dir: Path, core_dir: Path | None = None,
     glue = folder / "native"
     files = _model_files(glue, core_dir or glue, "bp_")
     if resources is None:
-        resources = {f"scenarios/{p.name}": p.read_bytes()
-                     for p in sorted((folder / "scenarios").glob("*.csv"))}
+        resources = plant_resources()
     return build_native_fmu(files, PlantSlave.VARIABLES, "BicyclePlant", out_dir,
                             description=PlantSlave.description,
                             continuous_outputs=PlantSlave.continuous_outputs(),

@@ -27,7 +27,7 @@ import os
 import shutil
 import tempfile
 import weakref
-from collections.abc import Iterable, Mapping
+from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -39,7 +39,7 @@ import fmpy.fmi2  # noqa: F401 - the orchestrator's FMI layer, loaded with it (n
 
 from lanekeep.errors import ArchiveError, CosimError, Interrupted, check_time, one_line
 from lanekeep.fmi._pythonfmu_compat import unescape_log
-from lanekeep.sim.signals import COLUMNS
+from lanekeep.sim.signals import COLUMNS, check_record_fits
 from lanekeep.system.archive import check_fmu, safe_extract
 from lanekeep.system.fmu_checks import check_extracted_binary
 from lanekeep.system.interrupt import deferred_sigint
@@ -67,6 +67,8 @@ class FMUInstance:
     c_logger: bool = True
     _messages: list[tuple[int, str]] = field(default_factory=list, init=False, repr=False)
     _clog: Any = field(default=None, init=False, repr=False)   # native_loop.MessageLog
+    #: initialised (fmi2ExitInitializationMode done): fmi2Terminate is then due at close
+    initialised: bool = field(default=False, init=False)
 
     @property
     def messages(self) -> list[tuple[int, str]]:
@@ -234,10 +236,11 @@ class FMUInstance:
         try:
             if slave is not None:
                 with deferred_sigint():
-                    try:
-                        slave.terminate()
-                    except Exception:      # noqa: BLE001 - already failed; free regardless
-                        pass
+                    if self.initialised:     # FMI 2.0 allows fmi2Terminate after it only
+                        try:
+                            slave.terminate()
+                        except Exception:  # noqa: BLE001 - already failed; free regardless
+                            pass
                     slave.freeInstance()
         finally:
             if self._clog is not None:         # the instance is freed: it logs no more
@@ -339,8 +342,6 @@ ALGORITHMS = ("gauss-seidel", "jacobi")
 LOOPS = ("auto", "native", "python")
 #: communication steps per call of the C loop (Ctrl-C and the progress bar between calls)
 CHUNK = 256
-#: communication steps of one run at most (20 s at 0.04 s is 500)
-MAX_STEPS = 10_000_000
 
 
 def check_connections(connections) -> None:
@@ -472,12 +473,14 @@ class CoSimulation:
             for fmu, params in ((self.ctrl, controller_parameters),
                                 (self.plant, plant_parameters)):
                 seen = len(fmu.messages)
+                fmu.initialised = False
                 try:
                     fmu.slave.setupExperiment(startTime=self.t0)
                     fmu.slave.enterInitializationMode()
                     if params:
                         fmu.set(dict(params))
                     fmu.slave.exitInitializationMode()
+                    fmu.initialised = True
                 except FMICallException as exc:
                     why = "; ".join(m for st, m in fmu.messages[seen:] if st >= 1) or str(exc)
                     raise CosimError(f"{fmu.name} refused its initialisation: {why}") from None
@@ -498,31 +501,26 @@ class CoSimulation:
                  if n in self.plant.vars and self.plant.vars[n].causality == "output"]
         return conns + [("controller", "delta", "plant", "delta")]
 
-    def _record_row(self) -> list:
-        return self._recorder.row(self.t0 + self.k * self.dt)   # as _record_row_fmpy, faster
-
-    def _record_row_fmpy(self) -> list:
-        row = [self.t0 + self.k * self.dt]
-        values = {}
-        for fmu, names in self._rec_names:
-            values.update({(id(fmu), n): v for n, v in zip(names, fmu.get(names))})
-        row += [values[(id(fmu), n)] for fmu, n in self._rec]
-        return row
-
-    def _advance(self, record: bool, step_plant: bool = True) -> list | None:
+    def _advance(self, emit: Callable[[float], Any] | None = None,
+                 step_plant: bool = True) -> Any:
+        """The master's step k (see the module docstring), through FMPy's wrappers: the
+        one Python reference of the C loop (``lanekeep/system/step_loop.c``, which makes
+        the same FMI calls in the same order). ``emit(t_k)`` records at the record point;
+        its result is returned. Without ``step_plant`` the plant stays at t_k (the last
+        record of a run)."""
         t = self.t0 + self.k * self.dt
         into_c, into_p = self._into["controller"], self._into["plant"]
         if self.algorithm == "gauss-seidel":
             into_c()
             self.ctrl.slave.doStep(currentCommunicationPoint=t, communicationStepSize=self.dt)
             into_p()
-            row = self._record_row() if record else None
+            row = emit(t) if emit is not None else None
         else:                                   # jacobi: both from the values at t_k
             into_c.get()
             into_p.get()
             into_c.put()
             into_p.put()
-            row = self._record_row() if record else None
+            row = emit(t) if emit is not None else None
             self.ctrl.slave.doStep(currentCommunicationPoint=t, communicationStepSize=self.dt)
         if step_plant:
             self.plant.slave.doStep(currentCommunicationPoint=t, communicationStepSize=self.dt)
@@ -531,7 +529,7 @@ class CoSimulation:
 
     def step(self, record: bool = True) -> list | None:
         """One communication step (see the module docstring); returns the record at t_k."""
-        return self._advance(record)
+        return self._advance(self._recorder.row if record else None)
 
     def run(self, stop_time: float, progress: bool = False) -> pd.DataFrame:
         """Run to ``stop_time`` and return the record, one row per step (t_k, k = 0..n)."""
@@ -556,9 +554,7 @@ class CoSimulation:
         if stop_time < self.t0:
             raise CosimError(f"stop_time {stop_time!r} s lies before the start {self.t0!r} s")
         n = int(round((stop_time - self.t0) / self.dt))
-        if n > MAX_STEPS:
-            raise CosimError(f"stop_time {stop_time!r} s is {n} steps of {self.dt!r} s, more "
-                             f"than {MAX_STEPS}")
+        check_record_fits("stop_time", stop_time, n, self.dt, columns=1 + len(self.record))
         from fmpy.fmi1 import FMICallException
 
         rec = self._recorder
@@ -624,51 +620,24 @@ class CoSimulation:
         return n + 1
 
     def _run_table_py(self, n: int, ctrl_c, progress: bool) -> int:
-        """Records ``self.k`` .. ``self.k + n`` into the recorder's table, as :meth:`_advance`
-        does step by step, with FMPy's call wrappers left out: each FMI function is called
-        through its ctypes function with its arguments prepared once (a native master's
-        loop, in Python); a status above fmi2Warning raises FMPy's ``FMICallException``
-        as its wrappers do. Returns the records written (fewer than n + 1 after Ctrl-C)."""
-        from fmpy.fmi1 import FMICallException
+        """Records ``self.k`` .. ``self.k + n`` into the recorder's table through
+        :meth:`_advance`; returns the records written (fewer than n + 1 after Ctrl-C)."""
+        record = self._recorder.record
+        return self._steps(n, ctrl_c, progress, lambda i: lambda t: record(i, t))
 
-        into_c, into_p = self._into["controller"], self._into["plant"]
-        c_src, c_vrs, c_n, c_buf, c_get, c_dst, c_vrd, c_set = into_c.raw()
-        p_src, p_vrs, p_n, p_buf, p_get, p_dst, p_vrd, p_set = into_p.raw()
-        c_do, c_comp = self.ctrl.slave.dll.fmi2DoStep, self.ctrl.slave.component
-        p_do, p_comp = self.plant.slave.dll.fmi2DoStep, self.plant.slave.component
-        record, t0, dt, k0 = self._recorder.record, self.t0, self.dt, self.k
-        gauss_seidel = self.algorithm == "gauss-seidel"
+    def _steps(self, n: int, ctrl_c, progress: bool, emit_of) -> int:
+        """Steps k .. k + n through :meth:`_advance`, ``emit_of(i)`` recording step i (the
+        plant not stepped after the last record); returns the records written (fewer
+        than n + 1 after Ctrl-C)."""
         bar = None
         if progress:
             from tqdm import tqdm
             bar = tqdm(total=n + 1, desc="co-simulation", unit="step")
-
-        def check(status: int, function: str) -> None:
-            if status > 1:
-                raise FMICallException(function=function, status=status)
-
         self._written = 0
         try:
             for i in range(n + 1):
-                t = t0 + (k0 + i) * dt
-                if gauss_seidel:
-                    check(c_get(c_src, c_vrs, c_n, c_buf), "fmi2GetReal")
-                    check(c_set(c_dst, c_vrd, c_n, c_buf), "fmi2SetReal")
-                    check(c_do(c_comp, t, dt, 1), "fmi2DoStep")
-                    check(p_get(p_src, p_vrs, p_n, p_buf), "fmi2GetReal")
-                    check(p_set(p_dst, p_vrd, p_n, p_buf), "fmi2SetReal")
-                    record(i, t)
-                else:                           # jacobi: both from the values at t_k
-                    check(c_get(c_src, c_vrs, c_n, c_buf), "fmi2GetReal")
-                    check(p_get(p_src, p_vrs, p_n, p_buf), "fmi2GetReal")
-                    check(c_set(c_dst, c_vrd, c_n, c_buf), "fmi2SetReal")
-                    check(p_set(p_dst, p_vrd, p_n, p_buf), "fmi2SetReal")
-                    record(i, t)
-                    check(c_do(c_comp, t, dt, 1), "fmi2DoStep")
+                self._advance(emit_of(i), step_plant=i < n)
                 self._written = i + 1
-                if i < n:
-                    check(p_do(p_comp, t, dt, 1), "fmi2DoStep")
-                    self.k += 1
                 if bar is not None:
                     bar.update()
                 if ctrl_c.pending:
@@ -691,20 +660,17 @@ class CoSimulation:
         return pd.DataFrame(self._table_columns(count))
 
     def _run_rows(self, n: int, progress: bool) -> pd.DataFrame:
-        """:meth:`run` record by record through :meth:`step` (String variables recorded)."""
-        rng = range(n + 1)
-        if progress:
-            from tqdm import tqdm
-            rng = tqdm(rng, desc="co-simulation", unit="step")
+        """:meth:`run` record by record through :meth:`_advance` (String variables
+        recorded)."""
         from fmpy.fmi1 import FMICallException
 
-        rows = []
+        rows: list = []
+        row = self._recorder.row
         try:
             with deferred_sigint() as ctrl_c:
-                for k in rng:
-                    rows.append(self._advance(True, step_plant=k < n))
-                    if ctrl_c.pending:
-                        raise self._interrupted(self._frame(rows))
+                count = self._steps(n, ctrl_c, progress, lambda i: lambda t: rows.append(row(t)))
+                if count < n + 1:
+                    raise self._interrupted(self._frame(rows))
         except FMICallException as exc:
             raise self._stopped(exc, self._frame(rows)) from None
         return self._frame(rows)
