@@ -443,16 +443,23 @@ fmi2Status fmi2Reset(fmi2Component c)
 
 #define STATUS_MODES (FW_MODE_STEP_COMPLETE | FW_MODE_STEP_FAILED | FW_MODE_TERMINATED)
 
+/* A status call's instance, or NULL (refused and logged: wrong state, NULL value pointer). */
+static FwInstance *status_enter(fmi2Component c, const char *fname, const void *value)
+{
+    FwInstance *inst = fw_enter(c, fname, STATUS_MODES);
+    if (inst != NULL && value == NULL) {
+        fw_logmsg(inst, fmi2Error, "%s refused: NULL value pointer", fname);
+        return NULL;
+    }
+    return inst;
+}
+
 FMI2_Export
 fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind s, fmi2Status *value)
 {
-    FwInstance *inst = fw_enter(c, "fmi2GetStatus", STATUS_MODES);
+    FwInstance *inst = status_enter(c, "fmi2GetStatus", value);
     if (inst == NULL)
         return fmi2Error;
-    if (value == NULL) {
-        fw_logmsg(inst, fmi2Error, "fmi2GetStatus refused: NULL value pointer");
-        return fmi2Error;
-    }
     fw_logmsg(inst, fmi2Discard, "fmi2GetStatus(%d): no status available (fmi2DoStep never "
               "returns fmi2Pending)", (int)s);
     return fmi2Discard;
@@ -461,13 +468,9 @@ fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind s, fmi2Status *va
 FMI2_Export
 fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind s, fmi2Real *value)
 {
-    FwInstance *inst = fw_enter(c, "fmi2GetRealStatus", STATUS_MODES);
+    FwInstance *inst = status_enter(c, "fmi2GetRealStatus", value);
     if (inst == NULL)
         return fmi2Error;
-    if (value == NULL) {
-        fw_logmsg(inst, fmi2Error, "fmi2GetRealStatus refused: NULL value pointer");
-        return fmi2Error;
-    }
     if (s != fmi2LastSuccessfulTime) {
         fw_logmsg(inst, fmi2Discard, "fmi2GetRealStatus(%d): only fmi2LastSuccessfulTime is "
                   "available", (int)s);
@@ -491,13 +494,9 @@ fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind s, fmi2Int
 FMI2_Export
 fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind s, fmi2Boolean *value)
 {
-    FwInstance *inst = fw_enter(c, "fmi2GetBooleanStatus", STATUS_MODES);
+    FwInstance *inst = status_enter(c, "fmi2GetBooleanStatus", value);
     if (inst == NULL)
         return fmi2Error;
-    if (value == NULL) {
-        fw_logmsg(inst, fmi2Error, "fmi2GetBooleanStatus refused: NULL value pointer");
-        return fmi2Error;
-    }
     if (s != fmi2Terminated) {
         fw_logmsg(inst, fmi2Discard, "fmi2GetBooleanStatus(%d): only fmi2Terminated is "
                   "available", (int)s);
