@@ -1,8 +1,8 @@
 /*
- * lk_safeguard.c - stage 5 of the step (lk_stages.h): the safeguard seam and the paper's
- * closed-form barrier (lanekeep.control.stages.ClosedFormBarrier on SafetyBarrier,
- * Eq. 25-35); the robust safeguard's maths are lk_robust.c. Each function is a switch on
- * setup.safeguard_mode with one case a mode: a new safeguard is one more case in each.
+ * lk_safeguard.c - stage 5 of the step: the safeguards behind the seam of lk_stages.h (a
+ * switch on setup.safeguard_mode), the paper's closed-form barrier
+ * (lanekeep.control.stages.ClosedFormBarrier on SafetyBarrier, Eq. 25-35) and the robust
+ * safeguard's stage (its maths are lk_robust.c).
  */
 #include "lk_stages.h"
 
@@ -15,7 +15,7 @@ double lk_barrier_h(const lk_tuning *t, const double x[4])
 }
 
 /* ClosedFormBarrier: SafetyBarrier.supervise, Eq. (33)-(35), in its order of operations. */
-static void paper_supervise(double d_star, const lk_step_ctx *ctx, lk_safeguard_result *res)
+void lk_safeguard_paper(double d_star, const lk_step_ctx *ctx, lk_safeguard_result *res)
 {
     const lk_setup *s = ctx->setup;
     const lk_tuning *tun = ctx->tuning;
@@ -23,7 +23,7 @@ static void paper_supervise(double d_star, const lk_step_ctx *ctx, lk_safeguard_
     const double *x = ctx->x;
     double vx = ctx->vx, sg[3], m = veh->m, Iz = veh->Iz, dt = s->dt;
     double a1, a2, a3, c1, c2, c3, b1, b3, d1, d3, ay, ap, a1x, a3x, xwex, qdot, phi_hat, b;
-    double d_bar, d_sup;
+    double h, d_bar, d_sup;
     lk_vehicle_sigma(veh, sg);
     a1 = -sg[0] / (m * vx); a2 = sg[0] / m; a3 = sg[1] / (m * vx);
     c1 = sg[1] / (Iz * vx); c2 = -sg[1] / Iz; c3 = sg[2] / (Iz * vx);
@@ -33,13 +33,14 @@ static void paper_supervise(double d_star, const lk_step_ctx *ctx, lk_safeguard_
     ap = 1.0 / pow(tun->e_phim, 2.0);
     a1x = a1 * x[1] + a2 * x[2] + a3 * x[3];                 /* (A_o x)_2 */
     a3x = c1 * x[1] + c2 * x[2] + c3 * x[3];                 /* (A_o x)_4 */
-    res->h = 1.0 - ay * x[0] * x[0] - ap * x[2] * x[2];
+    h = 1.0 - ay * x[0] * x[0] - ap * x[2] * x[2];
     xwex = ay * x[0] * x[1] + ap * x[2] * x[3];              /* x' w_e x */
     qdot = ay * x[1] * x[1] + ap * x[3] * x[3];              /* xdot' w xdot */
-    phi_hat = ((tun->gamma * (res->h - tun->epsilon) - 2.0 * xwex) / dt
+    phi_hat = ((tun->gamma * (h - tun->epsilon) - 2.0 * xwex) / dt
                - (ay * x[0] * a1x + ap * x[2] * a3x)
                - (ay * x[0] * d1 + ap * x[2] * d3) * ctx->c_now - qdot);    /* Eq. (33) */
     b = ay * x[0] * b1 + ap * x[2] * b3;
+    res->h = h;
     if (b == 0.0) {
         res->delta = d_star;
         res->delta_bar = INFINITY;
@@ -55,8 +56,8 @@ static void paper_supervise(double d_star, const lk_step_ctx *ctx, lk_safeguard_
 }
 
 /* RobustSafeguard.__call__: (R1)-(R6) of lk_robust.c on the hypotheses observe made. */
-static int robust_supervise(lk_robust_rows *rows, const lk_robust_step *ws, double d_star,
-                            const lk_step_ctx *ctx, lk_safeguard_result *res)
+int lk_safeguard_robust(lk_robust_rows *rows, const lk_robust_step *ws, double d_star,
+                        const lk_step_ctx *ctx, lk_safeguard_result *res)
 {
     const lk_setup *s = ctx->setup;
     const lk_tuning *tun = ctx->tuning;
@@ -78,44 +79,4 @@ static int robust_supervise(lk_robust_rows *rows, const lk_robust_step *ws, doub
     res->delta = rr.delta;
     res->delta_bar = rr.active ? rr.delta : INFINITY;
     return LK_OK;
-}
-
-int lk_safeguard_ready(const lk_controller *c, const lk_robust_rows *rows)
-{
-    const lk_setup *s = &c->setup;
-    switch (s->safeguard_mode) {
-    case LK_SAFEGUARD_ROBUST:
-        return lk_robust_ready(rows, &s->vehicle, s->dt, &s->robust, s->v_min, s->v_max);
-    default:
-        return 1;
-    }
-}
-
-void lk_safeguard_observe(lk_controller *c, const lk_robust_rows *rows, const lk_step_ctx *ctx,
-                          lk_safeguard_work *w)
-{
-    const lk_setup *s = ctx->setup;
-    switch (s->safeguard_mode) {
-    case LK_SAFEGUARD_ROBUST:                /* RobustSafeguard.observe */
-        lk_robust_observe(&c->mem.robust, &s->robust, rows->H, s->dt, s->fusion.d_s, ctx->x,
-                          ctx->vx, ctx->samples, ctx->samples ? ctx->tuning->N + 1 : 0,
-                          ctx->sides ? &ctx->path[2] : NULL, ctx->lost_time, ctx->c_now,
-                          &w->robust);
-        break;
-    default:                                 /* the paper's barrier is memoryless */
-        break;
-    }
-}
-
-int lk_safeguard_supervise(lk_controller *c, lk_robust_rows *rows, const lk_safeguard_work *w,
-                           double delta_star, const lk_step_ctx *ctx, lk_safeguard_result *res)
-{
-    (void)c;
-    switch (ctx->setup->safeguard_mode) {
-    case LK_SAFEGUARD_ROBUST:
-        return robust_supervise(rows, &w->robust, delta_star, ctx, res);
-    default:
-        paper_supervise(delta_star, ctx, res);
-        return LK_OK;
-    }
 }

@@ -6,10 +6,11 @@
  *   2. fusion    (lk_step.c)      LaneFusion.fuse_finite, Eq. (1)-(5), the current curvature;
  *   3. estimate  (lk_step.c)      the kinematics behind Eq. (6), latency carried forward;
  *   4. law       (lk_step.c)      PaperLaw: Eq. (20) / (22), PD Eq. (24);
- *   5. safeguard (lk_safeguard.c) the seam of control.stages.Safeguard: observe on every
- *                                 computed step, supervise while barrier_enabled and the
- *                                 lane is not lost beyond lost_timeout; one case per
- *                                 safeguard_mode (paper Eq. 33-35, robust R1-R6);
+ *   5. safeguard (below; the modes in lk_safeguard.c) the seam of control.stages.Safeguard:
+ *                                 observe on every computed step, supervise while
+ *                                 barrier_enabled and the lane is not lost beyond
+ *                                 lost_timeout; a switch on safeguard_mode with one case a
+ *                                 mode (paper Eq. 33-35, robust R1-R6);
  *   6. limit     (lk_step.c)      saturation at delta_max, then the rate limit.
  *
  * A stage reads the step's context (StepContext) and says its messages through one
@@ -81,14 +82,57 @@ typedef struct {
     int active;
 } lk_safeguard_result;
 
+/** The modes' Safeguard.__call__ (lk_safeguard.c): ClosedFormBarrier (Eq. 33-35) and
+ *  RobustSafeguard ((R1)-(R6) of lk_robust.c on what observe made of the step). */
+void lk_safeguard_paper(double delta_star, const lk_step_ctx *ctx, lk_safeguard_result *res);
+int lk_safeguard_robust(lk_robust_rows *rows, const lk_robust_step *ws, double delta_star,
+                        const lk_step_ctx *ctx, lk_safeguard_result *res);
+
+/* The seam: a switch on safeguard_mode, one case a mode (a new safeguard is one more case
+ * in each, and its part of lk_safeguard_work and lk_memory). Inline: the step's hot path. */
+
 /** Has the safeguard of c's mode what it needs to step (the robust one: its prediction
  *  rows for this setup)? 1 yes, 0 no. */
-int lk_safeguard_ready(const lk_controller *c, const lk_robust_rows *rows);
+static inline int lk_safeguard_ready(const lk_controller *c, const lk_robust_rows *rows)
+{
+    const lk_setup *s = &c->setup;
+    switch (s->safeguard_mode) {
+    case LK_SAFEGUARD_ROBUST:
+        return lk_robust_ready(rows, &s->vehicle, s->dt, &s->robust, s->v_min, s->v_max);
+    default:
+        return 1;
+    }
+}
+
 /** Safeguard.observe: on every computed step, after the estimate, before the law. */
-void lk_safeguard_observe(lk_controller *c, const lk_robust_rows *rows, const lk_step_ctx *ctx,
-                          lk_safeguard_work *w);
+static inline void lk_safeguard_observe(lk_controller *c, const lk_robust_rows *rows,
+                                        const lk_step_ctx *ctx, lk_safeguard_work *w)
+{
+    const lk_setup *s = ctx->setup;
+    switch (s->safeguard_mode) {
+    case LK_SAFEGUARD_ROBUST:                /* RobustSafeguard.observe */
+        lk_robust_observe(&c->mem.robust, &s->robust, rows->H, s->dt, s->fusion.d_s, ctx->x,
+                          ctx->vx, ctx->samples, ctx->samples ? ctx->tuning->N + 1 : 0,
+                          ctx->sides ? &ctx->path[2] : NULL, ctx->lost_time, ctx->c_now,
+                          &w->robust);
+        break;
+    default:                                 /* the paper's barrier is memoryless */
+        break;
+    }
+}
+
 /** Safeguard.__call__ on delta_star: LK_OK and *res, or an error (its message said). */
-int lk_safeguard_supervise(lk_controller *c, lk_robust_rows *rows, const lk_safeguard_work *w,
-                           double delta_star, const lk_step_ctx *ctx, lk_safeguard_result *res);
+static inline int lk_safeguard_supervise(lk_robust_rows *rows, const lk_safeguard_work *w,
+                                         double delta_star, const lk_step_ctx *ctx,
+                                         lk_safeguard_result *res)
+{
+    switch (ctx->setup->safeguard_mode) {
+    case LK_SAFEGUARD_ROBUST:
+        return lk_safeguard_robust(rows, &w->robust, delta_star, ctx, res);
+    default:
+        lk_safeguard_paper(delta_star, ctx, res);
+        return LK_OK;
+    }
+}
 
 #endif

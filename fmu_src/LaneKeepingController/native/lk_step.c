@@ -97,11 +97,10 @@ static int gains_at(lk_controller *c, lk_step_ctx *ctx, lk_outputs *out)
     return LK_GO;
 }
 
-/* A marker with a non-finite value is rejected: its side is treated as lost. */
-static const lk_marker *check_marker(const lk_marker *mk, const char *side, lk_step_ctx *ctx)
+/* A marker with a non-finite value is rejected: its side is treated as lost (NULL). */
+static const lk_marker *reject_marker(const lk_marker *mk, const char *side, lk_step_ctx *ctx)
 {
     lk_msgs *m = ctx->msgs;
-    if (!mk || isfinite(lk_marker_sum(mk))) return mk;
     if (m->log) lk_marker_text(m->num[0], sizeof m->num[0], mk);
     LK_SAY(m, 1, "rejected non-finite %s marker %s: side treated as lost", side, m->num[0]);
     ctx->status = LK_STATUS_REJECTED;
@@ -142,8 +141,12 @@ static int stage_checks(lk_controller *c, const lk_inputs *in, lk_step_ctx *ctx,
     ctx->vy = in->vy;
     if ((rc = check_vehicle(c, ctx, out)) != LK_GO) return rc;
     if ((rc = gains_at(c, ctx, out)) != LK_GO) return rc;
-    ctx->left = check_marker(in->has_left ? &in->left : NULL, "left", ctx);
-    ctx->right = check_marker(in->has_right ? &in->right : NULL, "right", ctx);
+    ctx->left = in->has_left ? &in->left : NULL;
+    if (ctx->left && !isfinite(lk_marker_sum(ctx->left)))
+        ctx->left = reject_marker(ctx->left, "left", ctx);
+    ctx->right = in->has_right ? &in->right : NULL;
+    if (ctx->right && !isfinite(lk_marker_sum(ctx->right)))
+        ctx->right = reject_marker(ctx->right, "right", ctx);
     check_preview(in, ctx);
     return LK_GO;
 }
@@ -325,8 +328,8 @@ int lk_controller_step(lk_controller *c, const lk_inputs *in, lk_outputs *out, l
 }
 
 /* Stage 5 around the seam: supervise while it applies, the barrier's message. */
-static int stage_safeguard(lk_controller *c, lk_robust_rows *rows, const lk_safeguard_work *w,
-                           double d_star, const lk_step_ctx *ctx, lk_safeguard_result *res)
+static int stage_safeguard(lk_robust_rows *rows, const lk_safeguard_work *w, double d_star,
+                           const lk_step_ctx *ctx, lk_safeguard_result *res)
 {
     lk_msgs *m = ctx->msgs;
     int rc;
@@ -337,7 +340,7 @@ static int stage_safeguard(lk_controller *c, lk_robust_rows *rows, const lk_safe
         res->delta = d_star;
         return LK_OK;
     }
-    if ((rc = lk_safeguard_supervise(c, rows, w, d_star, ctx, res)) != LK_OK) return rc;
+    if ((rc = lk_safeguard_supervise(rows, w, d_star, ctx, res)) != LK_OK) return rc;
     if (res->active)                      /* every safeguard: the same message */
         LK_SAY(m, 0, "barrier intervened: h=%s, delta*=%s -> %s rad",
                lk_fmt_f(LK_NUM(m, 0), 4, res->h), lk_fmt_f(LK_NUM(m, 1), 5, d_star),
@@ -359,10 +362,11 @@ int lk_controller_step_rows(lk_controller *c, lk_robust_rows *rows, const lk_inp
     msgs.log = log;
     msgs.env = env;
     msgs.count = 0;
-    memset(&ctx, 0, sizeof ctx);
     ctx.setup = &c->setup;
     ctx.tuning = &c->tuning;
     ctx.status = LK_STATUS_OK;
+    ctx.samples = NULL;                      /* the rest is set by the stage that owns it */
+    ctx.ff_samples = 0.0;
     ctx.msgs = &msgs;
     ctx.delta_prev = c->mem.delta_prev;
     memset(out, 0, sizeof *out);
@@ -373,7 +377,7 @@ int lk_controller_step_rows(lk_controller *c, lk_robust_rows *rows, const lk_inp
         lk_safeguard_observe(c, rows, &ctx, &work);
         stage_law(&ctx, &d_fb, &d_ff);                           /* 4. law */
         d_star = d_fb + d_ff;
-        rc = stage_safeguard(c, rows, &work, d_star, &ctx, &sg); /* 5. safeguard */
+        rc = stage_safeguard(rows, &work, d_star, &ctx, &sg); /* 5. safeguard */
         if (rc != LK_OK) {
             lk_hold(c, LK_STATUS_REJECTED, out);
         } else {
