@@ -8,6 +8,7 @@ import math
 from pathlib import Path
 
 import numpy as np
+import pandas as pd
 import pytest
 
 from lanekeep.fmi.model_description3 import fmi3_variables, time_value_reference
@@ -261,3 +262,32 @@ def test_a_wrongly_typed_value_is_refused_by_name(fmi3_pair, bad):
     with pytest.raises(CosimError, match=name):
         simulate_system3(fmi3_pair["controller"], fmi3_pair["plant"], 0.2,
                          controller_parameters=bad)
+
+
+@pytest.mark.slow
+def test_a_sweep_runs_the_fmi3_pair_with_the_fmi2_pairs_rows(fmi2_pair, fmi3_pair):
+    """A sweep given the FMI 3.0 pair runs it (its workers pick the FMI 3.0 master) and
+    every row equals the FMI 2.0 native pair's, the refused-step and metric columns too."""
+    from lanekeep.study.sweep import plan, run_sweep
+
+    specs = plan("paper", 4, controllers=["pd_barrier", "preview"], seed=5, stop_time=6.0)
+    rows = {v: run_sweep(specs, pair["controller"], pair["plant"], workers=1,
+                         progress=False).drop(columns=["worker_pid"])
+            for v, pair in (("2", fmi2_pair), ("3", fmi3_pair))}
+    assert len(rows["3"]) == 8 and rows["3"]["completed"].all()
+    pd.testing.assert_frame_equal(rows["3"], rows["2"], check_exact=True)
+
+
+def test_a_refused_initialisation_frees_without_an_illegal_terminate(fmi3_pair, caplog):
+    """As the FMI 2.0 master: no fmi3Terminate in Initialization Mode (not allowed there)."""
+    import logging
+
+    from lanekeep.errors import CosimError
+    from lanekeep.system.cosim3 import CoSimulation3
+
+    with caplog.at_level(logging.DEBUG, logger="lanekeep"):
+        with pytest.raises(CosimError, match="gamma"):
+            CoSimulation3(fmi3_pair["controller"], fmi3_pair["plant"],
+                          controller_parameters={"gamma": -1.0})
+    assert not [r for r in caplog.records if "Terminate" in r.getMessage()], \
+        [r.getMessage() for r in caplog.records]

@@ -12,7 +12,8 @@ once; the scheduler hands it to every worker, including those that join or are
 restarted later. In :meth:`FMUBundle.setup` each worker writes the archives into a
 temporary folder of its own (under its local directory), reads them back and checks
 each digest, so no path is shared between machines. Each worker thread then keeps one
-:class:`~lanekeep.system.cosim.CoSimulation` and reuses it with ``fmi2Reset`` between runs.
+:class:`~lanekeep.system.cosim.CoSimulation` (for an FMI 3.0 pair
+:class:`~lanekeep.system.cosim3.CoSimulation3`) and reuses it with a reset between runs.
 
 A run's row: the task's fields (run id, sample, scenario, controller, seed, factors),
 the metrics of :func:`metrics` over the true errors, ``completed``/``error`` (a step
@@ -135,10 +136,12 @@ class Simulations:
         ctrl, plant = task["controller_parameters"], task["plant_parameters"]
         sim = sims.get(key)
         if sim is None:
-            sim = sims[key] = CoSimulation(controller_fmu, plant_fmu,
-                                           controller_parameters=ctrl,
-                                           plant_parameters=plant, record=RECORD,
-                                           workdir=workdir)
+            from lanekeep.system.cosim3 import CoSimulation3, fmi_version
+
+            master = CoSimulation3 if fmi_version(Path(controller_fmu)) == "3.0" else \
+                CoSimulation
+            sim = sims[key] = master(controller_fmu, plant_fmu, controller_parameters=ctrl,
+                                     plant_parameters=plant, record=RECORD, workdir=workdir)
         else:
             sim.reset(ctrl, plant)
         error = ""

@@ -58,6 +58,9 @@ class FMU3Instance:
 
     def __init__(self, path: Path, name: str, workdir: str | None = None) -> None:
         from fmpy import platform_tuple, read_model_description
+
+        #: initialised (fmi3ExitInitializationMode done): fmi3Terminate is then due at close
+        self.initialised = False
         from fmpy.fmi3 import FMU3Slave
 
         self.path, self.name = Path(path), name
@@ -129,10 +132,11 @@ class FMU3Instance:
         slave, self.slave = self.slave, None
         try:
             if slave is not None:
-                try:
-                    slave.terminate()
-                except Exception:      # noqa: BLE001 - failed already; free regardless
-                    pass
+                if self.initialised:      # fmi3Terminate is allowed after initialisation only
+                    try:
+                        slave.terminate()
+                    except Exception:  # noqa: BLE001 - failed already; free regardless
+                        pass
                 slave.freeInstance()
                 slave.freeLibrary()
         finally:
@@ -230,11 +234,13 @@ class CoSimulation3:
 
         for fmu, params in ((self.ctrl, controller_parameters), (self.plant, plant_parameters)):
             seen = len(fmu.messages)
+            fmu.initialised = False
             try:
                 fmu.slave.enterInitializationMode(startTime=self.t0)
                 if params:
                     fmu.set(dict(params))
                 fmu.slave.exitInitializationMode()
+                fmu.initialised = True
             except FMICallException as exc:
                 why = "; ".join(m for st, m in fmu.messages[seen:] if st >= 1) or str(exc)
                 raise CosimError(f"{fmu.name} refused its initialisation: {why}") from None
@@ -253,7 +259,6 @@ class CoSimulation3:
 
     def run(self, stop_time: float):
         """Run to ``stop_time``; the record (a DataFrame, one row per t_k, k = 0..n)."""
-        import pandas as pd
         from fmpy.fmi1 import FMICallException
 
         stop_time = check_time("stop_time", stop_time)
@@ -272,12 +277,26 @@ class CoSimulation3:
         except FMICallException as exc:
             why = "; ".join(m for fmu in (self.ctrl, self.plant) for st, m in fmu.messages[-3:]
                             if st >= 2) or str(exc)
-            raise CosimError(f"the run stopped at t = {self.t0 + self.k * self.dt:.2f} s: "
-                             f"{why}") from None
+            err = CosimError(f"the run stopped at t = {self.t0 + self.k * self.dt:.2f} s: "
+                             f"{why}")
+            err.partial = self._frame(rows)       # the record so far, as the FMI 2.0 master
+            raise err from None
+        return self._frame(rows)
+
+    def _frame(self, rows: list):
+        import pandas as pd
+
         df = pd.DataFrame(rows, columns=["time", *self.record])
         if "status" in df:
             df["status"] = df["status"].astype(int)
         return df
+
+    def run_columns(self, stop_time: float) -> dict:
+        """:meth:`run`'s record as ``{name: numpy array}``, as
+        :meth:`lanekeep.system.cosim.CoSimulation.run_columns` gives it (a sweep's worker
+        runs either master)."""
+        df = self.run(stop_time)
+        return {c: df[c].to_numpy() for c in df.columns}
 
     def close(self) -> None:
         for fmu in (getattr(self, "ctrl", None), getattr(self, "plant", None)):
