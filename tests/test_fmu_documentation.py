@@ -1,6 +1,7 @@
 """documentation/index.html per flavor (issue 20): each page names only modules and files
 that exist, the native one says nothing of a Python it does not need, and every status it
-documents is what the FMU returns, call by call (tests/fmu_probes.py)."""
+documents is what the FMU returns, call by call (tests/fmu_probes.py; the native FMI 3.0
+FMUs' page, flavor "fmi3", through tests/fmu_probes3.py)."""
 
 from __future__ import annotations
 
@@ -13,21 +14,42 @@ from pathlib import Path
 import pytest
 from fmu_helpers import ROOT, resolves
 from fmu_probes import PROBES, probe
+from fmu_probes3 import PROBES as PROBES3
+from fmu_probes3 import Unpacked3, probe3
 from native_fmu_helpers import Unpacked
 
-from lanekeep.fmi.documentation import BEHAVIOUR
+from lanekeep.fmi.documentation import BEHAVIOUR, FMI3, fmi3_wording
 
 MODELS = {"LaneKeepingController": ("controller", ROOT / "fmu_src" / "LaneKeepingController"),
           "BicyclePlant": ("plant", ROOT / "plant_models" / "BicyclePlant")}
 CASES = [(f, m) for f in ("native", "python") for m in MODELS]
+ALL_CASES = CASES + [(FMI3, m) for m in MODELS]
 FILE_EXT = {"c", "h", "py", "cfg", "csv", "so", "dll", "dylib", "png", "xml", "html", "md",
             "txt"}
 TOP_DIRS = {"binaries", "sources", "resources", "documentation", "fmu_src", "plant_models",
             "native", "scenarios"}
 
 
-def _archive(flavor_fmus, flavor, model) -> tuple[str, list[str]]:
-    with zipfile.ZipFile(flavor_fmus[flavor][MODELS[model][0]]) as z:
+@pytest.fixture(scope="module")
+def fmi3_fmus(tmp_path_factory):
+    """The native FMI 3.0 pair (linux64, the system cc)."""
+    from lanekeep.fmi.native_build3 import build_fmi3_pair
+
+    return build_fmi3_pair(tmp_path_factory.mktemp("fmi3"))
+
+
+@pytest.fixture
+def fmu_of(request):
+    """flavor, model -> the FMU; builds only the flavors a test asks for."""
+    def get(flavor: str, model: str) -> Path:
+        if flavor == FMI3:
+            return request.getfixturevalue("fmi3_fmus")[MODELS[model][0]]
+        return request.getfixturevalue("flavor_fmus")[flavor][MODELS[model][0]]
+    return get
+
+
+def _archive(fmu: Path) -> tuple[str, list[str]]:
+    with zipfile.ZipFile(fmu) as z:
         return z.read("documentation/index.html").decode(), z.namelist()
 
 
@@ -35,9 +57,9 @@ def _text(page: str) -> str:
     return html.unescape(re.sub(r"<[^>]+>", " ", page))
 
 
-@pytest.mark.parametrize("flavor,model", CASES)
-def test_the_page_names_only_modules_that_exist(flavor_fmus, flavor, model):
-    page, _ = _archive(flavor_fmus, flavor, model)
+@pytest.mark.parametrize("flavor,model", ALL_CASES)
+def test_the_page_names_only_modules_that_exist(fmu_of, flavor, model):
+    page, _ = _archive(fmu_of(flavor, model))
     names = set(re.findall(r"\blanekeep(?:\.[A-Za-z_]\w*)+", _text(page)))
     assert names, "the page names the library's modules where the maths is derived"
     assert [n for n in names if not resolves(n.rstrip("."))] == []
@@ -66,11 +88,12 @@ def _exists(name: str, entries: list[str], folder: Path) -> bool:
     return False
 
 
-@pytest.mark.parametrize("flavor,model", CASES)
-def test_the_page_names_only_files_that_exist(flavor_fmus, flavor, model):
-    page, entries = _archive(flavor_fmus, flavor, model)
+@pytest.mark.parametrize("flavor,model", ALL_CASES)
+def test_the_page_names_only_files_that_exist(fmu_of, flavor, model):
+    page, entries = _archive(fmu_of(flavor, model))
     names = _file_names(page, model)
-    assert "modelDescription.xml" in names and "model.png" in names
+    icon = "terminalsAndIcons/icon.png" if flavor == FMI3 else "model.png"
+    assert "modelDescription.xml" in names and icon in names
     assert [n for n in sorted(names) if not _exists(n, entries, MODELS[model][1])] == []
     for entry in entries:           # the file table lists every entry (a package once)
         assert entry in names or any(entry.startswith(n) for n in names if n.endswith("/")), \
@@ -79,14 +102,14 @@ def test_the_page_names_only_files_that_exist(flavor_fmus, flavor, model):
 
 @pytest.mark.parametrize("model", MODELS)
 def test_the_native_page_describes_the_native_fmu(flavor_fmus, model):
-    page, _ = _archive(flavor_fmus, "native", model)
+    page, _ = _archive(flavor_fmus["native"][MODELS[model][0]])
     text = _text(page)
     for python_only in ("libpython", "lanekeep_python.cfg", "pythonfmu-export", "bundled",
                         "resources/lanekeep", "LANEKEEP_PYTHON", "site-packages"):
         assert python_only not in text, python_only
     assert "sources/" in text and "needsExecutionTool=false" in text
     assert "fmi2Discard)" not in text.split("whole multiple")[1][:80]   # the old claim
-    python_page = _text(_archive(flavor_fmus, "python", model)[0])
+    python_page = _text(_archive(flavor_fmus["python"][MODELS[model][0]])[0])
     assert "lanekeep_python.cfg" in python_page and "needsExecutionTool=true" in python_page
 
 
@@ -99,10 +122,72 @@ def _documented(page: str) -> list[tuple[str, str]]:
 
 @pytest.mark.parametrize("flavor,model", CASES)
 def test_every_documented_status_is_what_the_fmu_returns(flavor_fmus, flavor, model, tmp_path):
-    page, _ = _archive(flavor_fmus, flavor, model)
-    rows = [b for b in BEHAVIOUR if not b.models or model in b.models]
+    page, _ = _archive(flavor_fmus[flavor][MODELS[model][0]])
+    rows = [b for b in BEHAVIOUR if b.applies(model, flavor)]
     assert _documented(page) == [(b.situation, b.returns[flavor]) for b in rows]
     assert {b.key for b in rows} <= set(PROBES)
     u = Unpacked(flavor_fmus[flavor][MODELS[model][0]], tmp_path)
     answers = {b.key: probe(u, b.key) for b in rows}
     assert answers == {b.key: b.returns[flavor] for b in rows}
+
+
+@pytest.mark.parametrize("model", MODELS)
+def test_every_fmi3_status_is_what_the_fmi3_fmu_returns(fmi3_fmus, model, tmp_path):
+    """Each row of the FMI 3.0 page, call by call against the FMI 3.0 FMU (ctypes: warnings
+    seen as such); a refusal (Discard, Error, no instance) is logged with its reason."""
+    page, _ = _archive(fmi3_fmus[MODELS[model][0]])
+    rows = [b for b in BEHAVIOUR if b.applies(model, FMI3)]
+    assert _documented(page) == [(b.text(FMI3)[0], b.returns[FMI3]) for b in rows]
+    assert {b.key for b in rows} <= set(PROBES3) == {b.key for b in BEHAVIOUR
+                                                     if FMI3 in b.returns}
+    u = Unpacked3(fmi3_fmus[MODELS[model][0]], tmp_path)
+    answers, unlogged = {}, []
+    for b in rows:
+        answers[b.key], log = probe3(u, b.key)
+        if answers[b.key] in ("fmi3Discard", "fmi3Error", "NULL") and not any(
+                st >= 2 and text for st, text in log):
+            unlogged.append(b.key)
+    assert answers == {b.key: b.returns[FMI3] for b in rows}
+    assert unlogged == []
+
+
+@pytest.mark.parametrize("model", MODELS)
+def test_the_fmi3_page_speaks_fmi3(fmi3_fmus, model):
+    """FMI 3.0 names only (no fmi2 function, status or type), the FMI 3.0 archive's files,
+    the c_preview array as one row with its size, time, the terminals."""
+    page, entries = _archive(fmi3_fmus[MODELS[model][0]])
+    text = _text(page)
+    assert "fmi2" not in text and "linux64" not in text and "model.png" not in text
+    assert "Timing of fmi3DoStep" in text and "fmi3Warning" in text
+    assert "sources/buildDescription.xml" in text and "binaries/x86_64-linux/" in text
+    for python_only in ("libpython", "lanekeep_python.cfg", "pythonfmu-export", "LANEKEEP_PYTHON"):
+        assert python_only not in text, python_only
+    table = page.split("<h2>Variables</h2>")[1]
+    rows = re.findall(r"<tr><td>(\d+)</td><td><code>(.*?)</code></td>(.*?)</tr>", table)
+    byname = {name: (int(vr), re.findall(r"<td>(.*?)</td>", rest)) for vr, name, rest in rows}
+    md_vars = _md_variables(fmi3_fmus[MODELS[model][0]])
+    assert {n: vr for n, (vr, _) in byname.items()} == {n: v[0] for n, v in md_vars.items()}
+    for name, (_, cells) in byname.items():
+        assert cells[2].startswith(md_vars[name][1]), name    # Float64, Int32, Enumeration
+        assert cells[3] == md_vars[name][2], name             # the size: arrays only
+    assert byname["c_preview"][1][3] == "101" and "c_preview[1]" not in byname
+    if "terminalsAndIcons/terminalsAndIcons.xml" in entries:
+        assert "<h2>Terminals</h2>" in page and "<code>preview</code>" in page
+
+
+def _md_variables(fmu: Path) -> dict[str, tuple[int, str, str]]:
+    from fmpy import read_model_description
+
+    return {v.name: (v.valueReference, v.type,
+                     str(int(v.dimensions[0].start)) if v.dimensions else "")
+            for v in read_model_description(str(fmu)).modelVariables}
+
+
+def test_fmi3_wording():
+    """FMI 2.0 terms into FMI 3.0 ones; a name FMI 3.0 has nothing for is an error, so the
+    FMI 3.0 page never names a function it does not have."""
+    assert fmi3_wording("fmi2SetReal on an FMI 2.0 FMU, fmi2DoStep returns fmi2Discard") == \
+        "fmi3SetFloat64 on an FMI 3.0 FMU, fmi3DoStep returns fmi3Discard"
+    assert fmi3_wording("fmi2Instantiate") == "fmi3InstantiateCoSimulation"
+    with pytest.raises(ValueError, match="fmi2GetStatus"):
+        fmi3_wording("fmi2GetStatus")

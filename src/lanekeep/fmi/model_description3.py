@@ -217,10 +217,10 @@ def model_description3(model_name: str, token: str, description: str, variables,
         + b"\n"
 
 
-def terminals(variables) -> bytes | None:
-    """``terminalsAndIcons/terminalsAndIcons.xml``: the marker records (``left``,
-    ``right``), ``motion`` and ``preview`` as terminals of the variables that carry them
-    (the controller's inputs, the plant's outputs); None if the table has none of them."""
+def terminal_groups(variables) -> list[tuple[str, str, list[tuple[str, str]]]]:
+    """The terminals of a table: (name, description, [(member, variable)]) of the marker
+    records (``left``, ``right``), ``motion`` and ``preview``, each of the variables that
+    carry it (the controller's inputs, the plant's outputs); none of them: empty."""
     names = {v.name for v in fmi3_variables(variables)}
     groups: list[tuple[str, str, list[tuple[str, str]]]] = []
     for side in ("left", "right"):
@@ -234,6 +234,13 @@ def terminals(variables) -> bytes | None:
     if "c_preview" in names:
         groups.append(("preview", "the previewed road curvature, one array", [
             ("c_preview", "c_preview")]))
+    return groups
+
+
+def terminals(variables) -> bytes | None:
+    """``terminalsAndIcons/terminalsAndIcons.xml``: the terminals of
+    :func:`terminal_groups`; None if the table has none of them."""
+    groups = terminal_groups(variables)
     if not groups:
         return None
     root = ET.Element("fmiTerminalsAndIcons", {"fmiVersion": "3.0"})

@@ -17,7 +17,9 @@ standard has an importer provide them.
 The archive: ``binaries/x86_64-linux/<id>.so`` (and, cross-built with zig,
 ``x86_64-windows``, ``x86_64-darwin``, ``aarch64-darwin``: FMI 3.0 has one folder per
 architecture, no universal file), ``resources/``, ``sources/``,
-``terminalsAndIcons/`` (icon, terminals), modelDescription.xml; sorted entries, fixed dates.
+``terminalsAndIcons/`` (icon, terminals), ``documentation/index.html`` (given the model's
+readme: :func:`lanekeep.fmi.documentation.documentation_page`, flavor ``fmi3``),
+modelDescription.xml; sorted entries, fixed dates.
 """
 
 from __future__ import annotations
@@ -140,7 +142,7 @@ def build_native_fmu3(model_files, variables, model_identifier: str, out_dir: Pa
                       continuous_outputs: bool = False, stop_time: float = 20.0,
                       step_size: float = 0.04, resources: dict[str, bytes] | None = None,
                       cc: str = "cc", cross: bool = False, cache_dir: Path | None = None,
-                      extra_flags: tuple[str, ...] = ()) -> Path:
+                      extra_flags: tuple[str, ...] = (), readme: Path | None = None) -> Path:
     """Build ``<out_dir>/<model_identifier>.fmu`` (FMI 3.0, co-simulation).
 
     Parameters
@@ -156,6 +158,9 @@ def build_native_fmu3(model_files, variables, model_identifier: str, out_dir: Pa
         Build the four platforms of :data:`PLATFORMS3` with zig; else x86_64-linux with ``cc``.
     extra_flags : tuple of str
         More compiler flags for the x86_64-linux build with ``cc`` (sanitizers in tests).
+    readme : Path, optional
+        The model's ``readme.md``: ``documentation/index.html`` is then generated, the FMI
+        3.0 page of :func:`lanekeep.fmi.documentation.documentation_page`.
     """
     from lanekeep.fmi.build import write_zip
     from lanekeep.fmi.icons import model_icon
@@ -183,6 +188,12 @@ def build_native_fmu3(model_files, variables, model_identifier: str, out_dir: Pa
     term = terminals(variables)
     if term is not None:
         entries["terminalsAndIcons/terminalsAndIcons.xml"] = term
+    if readme is not None:
+        from lanekeep.fmi.documentation import FMI3, documentation_page
+
+        entries["documentation/index.html"] = documentation_page(
+            model_identifier, FMI3, description, variables, readme,
+            [*entries, "modelDescription.xml"], continuous_outputs=continuous_outputs)
     entries["modelDescription.xml"] = model_description3(
         model_identifier, token, description, variables,
         continuous_outputs=continuous_outputs, stop_time=stop_time, step_size=step_size)
@@ -196,10 +207,12 @@ def build_native_controller3(out_dir: Path, **kwargs) -> Path:
     from lanekeep.fmi.controller_slave import ControllerSlave
     from lanekeep.fmi.native_build import _model_files
 
-    glue = project_root() / "fmu_src" / "LaneKeepingController" / "native"
+    folder = project_root() / "fmu_src" / "LaneKeepingController"
+    glue = folder / "native"
     return build_native_fmu3(_model_files(glue, glue, "lk_"), ControllerSlave.VARIABLES,
                              "LaneKeepingController", out_dir,
                              description=ControllerSlave.description,
+                             readme=folder / "readme.md",
                              continuous_outputs=ControllerSlave.continuous_outputs(), **kwargs)
 
 
@@ -208,10 +221,12 @@ def build_native_plant3(out_dir: Path, **kwargs) -> Path:
     from lanekeep.fmi.native_build import _model_files, plant_resources
     from lanekeep.fmi.plant_slave import PlantSlave
 
-    glue = project_root() / "plant_models" / "BicyclePlant" / "native"
+    folder = project_root() / "plant_models" / "BicyclePlant"
+    glue = folder / "native"
     resources = plant_resources()
     return build_native_fmu3(_model_files(glue, glue, "bp_"), PlantSlave.VARIABLES,
                              "BicyclePlant", out_dir, description=PlantSlave.description,
+                             readme=folder / "readme.md",
                              continuous_outputs=PlantSlave.continuous_outputs(),
                              resources=resources, **kwargs)
 
