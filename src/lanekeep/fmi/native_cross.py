@@ -20,8 +20,10 @@ without one zig writes its own default, the newest macOS it knows (``LC_BUILD_VE
 :data:`MACOS_MIN` holds the versions; :func:`lanekeep.fmi.binary_inspect.read_macho_thin`
 reads them back (``BinaryInfo.min_os``).
 
-Each compile is cached by the hash of (zig version, target, flags, sources) in
-``$LANEKEEP_NATIVE_CACHE`` or ``~/.cache/lanekeep/native``; zig keeps its own cache of the
+Each compile is cached by :func:`cache_key`, a hash of every input of the compile (zig's
+version, the target, the flags and libraries, every staged source byte for byte, headers
+and generated files included, and every header of the include folder, FMI 2.0 and FMI 3.0)
+in ``$LANEKEEP_NATIVE_CACHE`` or ``~/.cache/lanekeep/native``; zig keeps its own cache of the
 C runtimes (the first win64 build compiles the MinGW CRT: minutes).
 """
 
@@ -86,27 +88,77 @@ def _flags(target: str, name: str) -> list[str]:
     return flags
 
 
+#: Bumped when the key's layout changes, so no entry of an older layout is ever read.
+CACHE_LAYOUT = b"lanekeep-native-cache-2"
+
+
+def _libs(target: str) -> tuple[str, ...]:
+    return () if "windows" in target else ("-lm",)
+
+
+def cache_key(sources: dict[str, bytes], target: str, flags, zig: str, include_dir: Path,
+              libs=()) -> str:
+    """The cache key of one compile: a hash of every input that reaches the compiler.
+
+    Parameters
+    ----------
+    sources : dict of str to bytes
+        The staged files (C files, headers, generated files), name -> bytes.
+    target : str
+        The zig target.
+    flags : sequence of str
+        The compiler flags (:func:`_flags`).
+    zig : str
+        zig's version (:func:`zig_version`).
+    include_dir : Path
+        The folder of ``-I`` (FMPy's FMI 2.0 and FMI 3.0 headers): every file in it.
+    libs : sequence of str
+        The libraries linked.
+
+    Returns
+    -------
+    str
+        The hex SHA-256; every part is length-prefixed, so no two different inputs share
+        their bytes.
+    """
+    h = hashlib.sha256()
+
+    def feed(*parts: bytes) -> None:
+        for part in parts:
+            h.update(len(part).to_bytes(8, "little") + part)
+
+    feed(CACHE_LAYOUT, zig.encode(), target.encode())
+    feed(str(len(flags)).encode(), *(f.encode() for f in flags))
+    feed(str(len(libs)).encode(), *(lib.encode() for lib in libs))
+    headers = sorted(p for p in Path(include_dir).iterdir() if p.is_file())
+    feed(str(len(headers)).encode())
+    for path in headers:
+        feed(path.name.encode(), path.read_bytes())
+    feed(str(len(sources)).encode())
+    for name in sorted(sources):
+        feed(name.encode(), sources[name])
+    return h.hexdigest()
+
+
 def compile_target(sources: dict[str, bytes], target: str, name: str,
                    cache: Path | None = None) -> bytes:
-    """Compile ``sources`` for one zig target into the shared library ``name``; cached."""
+    """Compile ``sources`` for one zig target into the shared library ``name``; cached by
+    :func:`cache_key` (and the name)."""
     from lanekeep.fmi.build import fmi_headers
 
     flags = _flags(target, name)
-    key = hashlib.sha256()
-    key.update(zig_version().encode() + b"\0" + "\0".join(flags).encode() + b"\0")
-    for header in sorted(fmi_headers().glob("fmi2*.h")):
-        key.update(header.name.encode() + b"\0" + header.read_bytes())
-    for fname in sorted(sources):
-        key.update(fname.encode() + b"\0" + hashlib.sha256(sources[fname]).digest())
-    cached = cache_dir(cache) / f"{key.hexdigest()}-{name}"
+    include = fmi_headers()
+    libs = _libs(target)
+    key = cache_key(sources, target, flags, zig_version(), include, libs)
+    cached = cache_dir(cache) / f"{key}-{name}"
     if cached.is_file():
         return cached.read_bytes()
     with tempfile.TemporaryDirectory(prefix="lanekeep_zig_") as tmp_name:
         tmp = Path(tmp_name)
         for fname, data in sources.items():
             (tmp / fname).write_bytes(data)
-        cmd = ["nice", "-n", "10", *zig_cc(), *flags, "-I", str(fmi_headers()), "-I", ".",
-               "-o", name, *c_files(sources), *([] if "windows" in target else ["-lm"])]
+        cmd = ["nice", "-n", "10", *zig_cc(), *flags, "-I", str(include), "-I", ".",
+               "-o", name, *c_files(sources), *libs]
         if shutil.which("nice") is None:
             cmd = cmd[3:]
         res = subprocess.run(cmd, cwd=tmp, capture_output=True, text=True)
