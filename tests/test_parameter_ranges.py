@@ -21,30 +21,6 @@ from lanekeep.control.controller import LaneKeepingController, Setup, Tuning
 from lanekeep.errors import DesignError, ParameterError
 from lanekeep.fmi.variables import CONTROLLER_VARIABLES, PLANT_VARIABLES, VarSpec, from_values
 
-#: (variable, probe) where the library's own check is wider than the declared range: the
-#: library accepts what both FMUs refuse (the FMI range is closed, the library's is open
-#: or larger). Pinned: a change of either range shows here.
-LIBRARY_WIDER = {
-    *((f"q_{n}", "above") for n in ("ey", "dey", "ephi", "dephi")),
-    ("R", "below"),
-    *((n, side) for n in ("e_ym", "e_phim", "gamma", "m", "Iz", "lf", "lr", "Caf",
-                          "Car", "steering_ratio", "delta_max")
-      for side in ("below", "above")),
-    ("epsilon", "above"), ("dt", "below"), ("delta_rate_max", "below"),
-    ("robust_horizon", "below"),
-}
-
-#: Probes where the flavors disagree today (found by this test; the FMUs' behaviour is kept
-#: bit for bit here, each needs a decision of its own): strict, so a fix shows.
-KNOWN_DISAGREEMENTS = {
-    ("controller", "R", "max"): "R = 1e9: the library's DARE (scipy) finds no stabilising "
-                                "solution, the native design does: python refuses, native "
-                                "accepts",
-    ("plant", "road_length", "max"): "road_length = 1e5 m: the native road grid holds 10 km "
-                                     "(200001 points): native refuses, python accepts",
-}
-
-
 def _ranged(variables) -> list[VarSpec]:
     return [v for v in variables if v.kind in ("parameter", "tunable")
             and v.type in ("Real", "Integer") and v.min is not None and v.max is not None]
@@ -60,14 +36,9 @@ def probes(v: VarSpec) -> dict[str, float | int]:
             "above": math.nextafter(float(v.max), math.inf), "nan": math.nan, "inf": math.inf}
 
 
-CASES = [pytest.param(model, v.name, probe, marks=pytest.mark.xfail(
-             reason=KNOWN_DISAGREEMENTS[model, v.name, probe], strict=True))
-         if (model, v.name, probe) in KNOWN_DISAGREEMENTS else (model, v.name, probe) for model, variables in (("controller", CONTROLLER_VARIABLES),
+CASES = [(model, v.name, probe) for model, variables in (("controller", CONTROLLER_VARIABLES),
                                                          ("plant", PLANT_VARIABLES))
          for v in _ranged(variables) for probe in probes(v)]
-PROBED = {(m, n, p) for m, variables in (("controller", CONTROLLER_VARIABLES),
-                                         ("plant", PLANT_VARIABLES))
-          for v in _ranged(variables) for n, p in ((v.name, p) for p in probes(v))}
 SPECS = {("controller", v.name): v for v in CONTROLLER_VARIABLES} | \
         {("plant", v.name): v for v in PLANT_VARIABLES}
 
@@ -123,13 +94,4 @@ def test_same_verdict_everywhere(unpacked, model, name, probe):
     if probe in ("below", "above", "nan", "inf"):
         assert not verdicts["native"], f"{name} = {value!r} outside its declared range"
     if model == "controller" and v.field is not None:
-        lib = library_accepts(v, value)
-        if (name, probe) in LIBRARY_WIDER:
-            assert lib and not verdicts["native"]
-        else:
-            assert lib == verdicts["native"], (lib, verdicts)
-
-
-def test_pinned_lists_name_probed_cases():
-    assert {("controller", n, p) for n, p in LIBRARY_WIDER} <= PROBED
-    assert set(KNOWN_DISAGREEMENTS) <= PROBED
+        assert library_accepts(v, value) == verdicts["native"], verdicts

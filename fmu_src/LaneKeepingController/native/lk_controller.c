@@ -9,7 +9,6 @@
 #include <stdio.h>
 #include <string.h>
 
-#define LK_PI 3.14159265358979323846
 /* room for any double in %.5f (309 integer digits at most) */
 #define LK_NUM_MAX 330
 
@@ -30,41 +29,22 @@ static int lk_latency_steps(const lk_setup *s)
 
 int lk_setup_check(const lk_setup *s, char *err, size_t errlen)
 {
-    const lk_fusion_params *f;
     double grid[LK_GRID_MAX];
     int rc, n, lag;
     if (!s) return LK_EARG;
-    f = &s->fusion;
+    /* the fields' ranges (generated, lk_params.c: the nested dataclasses are built first,
+       then Setup's own) */
     if ((rc = lk_vehicle_check(&s->vehicle, err, errlen))) return rc;
-    if ((rc = lk_check_range("d_s", f->d_s, 1, -5.0, 1, 5.0, 0, 0, err, errlen))) return rc;
-    if ((rc = lk_check_range("d_o", f->d_o, 1, -2.0, 1, 2.0, 0, 0, err, errlen))) return rc;
-    if ((rc = lk_check_range("lane_width", f->lane_width, 1, 1.0, 1, 10.0, 0, 0, err, errlen)))
-        return rc;
-    if ((rc = lk_check_range("quality_min", f->quality_min, 1, 0.0, 1, 1.0, 0, 0, err, errlen)))
-        return rc;
-    if ((rc = lk_check_range("range_min", f->range_min, 1, 0.0, 0, 0.0, 0, 0, err, errlen)))
-        return rc;
-    if ((rc = lk_check_range("dt", s->dt, 1, 1e-4, 1, 1.0, 0, 0, err, errlen))) return rc;
-    if ((rc = lk_check_range("delta_max", s->delta_max, 1, 0.0, 1, LK_PI / 2, 1, 0, err,
-                             errlen)))
-        return rc;
-    if ((rc = lk_check_range("delta_rate_max", s->delta_rate_max, 1, 0.0, 1, 100.0, 1, 0, err,
-                             errlen)))
-        return rc;
-    if ((rc = lk_check_range("v_min", s->v_min, 1, 0.1, 1, 100.0, 0, 0, err, errlen))) return rc;
-    if ((rc = lk_check_range("v_max", s->v_max, 1, s->v_min, 1, 100.0, 1, 0, err, errlen)))
-        return rc;
-    if ((rc = lk_check_range("v_step", s->v_step, 1, 0.01, 1, s->v_max - s->v_min, 0, 0, err,
-                             errlen)))
-        return rc;
-    if ((rc = lk_check_int("N_max", s->N_max, 0, 1, 1000, err, errlen))) return rc;
-    if ((rc = lk_check_range("lost_timeout", s->lost_timeout, 1, 0.0, 1, 60.0, 0, 0, err,
-                             errlen)))
-        return rc;
-    if ((rc = lk_check_range("sensor_latency", s->sensor_latency, 1, 0.0, 1, 1.0, 0, 0, err,
-                             errlen)))
-        return rc;
+    if ((rc = lk_fusion_ranges(&s->fusion, err, errlen))) return rc;
     if ((rc = lk_robust_bounds_check(&s->robust, err, errlen))) return rc;
+    if ((rc = lk_setup_ranges(s, err, errlen))) return rc;
+    /* between fields, as Setup.__post_init__ */
+    if ((rc = lk_check_range("v_max", s->v_max, 1, s->v_min, 1, LK_SETUP_V_MAX_HIGH, 1, 0, err,
+                             errlen)))
+        return rc;
+    if ((rc = lk_check_range("v_step", s->v_step, 1, LK_SETUP_V_STEP_LOW, 1, s->v_max - s->v_min,
+                             0, 0, err, errlen)))
+        return rc;
     if (s->safeguard_mode != LK_SAFEGUARD_PAPER && s->safeguard_mode != LK_SAFEGUARD_ROBUST) {
         char msg[160];
         snprintf(msg, sizeof msg, "safeguard_mode must be one of ('paper', 'robust') or 0/1, "
@@ -99,22 +79,11 @@ int lk_setup_check(const lk_setup *s, char *err, size_t errlen)
 
 int lk_tuning_check(const lk_tuning *t, int N_max, char *err, size_t errlen)
 {
-    static const char *names[4] = {"q_ey", "q_dey", "q_ephi", "q_dephi"};
-    int i, rc;
+    int rc;
     if (!t) return LK_EARG;
-    for (i = 0; i < 4; ++i)
-        if ((rc = lk_check_range(names[i], t->q[i], 1, 0.0, 1, 1e12, 0, 0, err, errlen)))
-            return rc;
-    if ((rc = lk_check_range("R", t->R, 1, 0.0, 0, 0.0, 1, 0, err, errlen))) return rc;
+    /* the fields' ranges (generated, lk_params.c), then N against N_max: Tuning.validate */
+    if ((rc = lk_tuning_ranges(t, err, errlen))) return rc;
     if ((rc = lk_check_int("N", t->N, 0, 1, N_max, err, errlen))) return rc;
-    if ((rc = lk_check_range("gamma", t->gamma, 1, 0.0, 0, 0.0, 1, 0, err, errlen))) return rc;
-    if ((rc = lk_check_range("e_ym", t->e_ym, 1, 0.0, 0, 0.0, 1, 0, err, errlen))) return rc;
-    if ((rc = lk_check_range("e_phim", t->e_phim, 1, 0.0, 1, LK_PI / 2, 1, 1, err, errlen)))
-        return rc;
-    if ((rc = lk_check_range("epsilon", t->epsilon, 1, 0.0, 1, 1.0, 0, 1, err, errlen)))
-        return rc;
-    if ((rc = lk_check_int("preview_source", t->preview_source, 0, 1, 1, err, errlen)))
-        return rc;
     if (t->preview_enabled != 0 && t->preview_enabled != 1) {
         lk_copy_text(err, errlen, "preview_enabled must be 0 or 1");
         return LK_ERANGE;

@@ -105,11 +105,13 @@ typedef struct {
     lk_robust_memory robust_mem;  /* the robust safeguard's history (robust mode) */
 } lk_controller;
 
-/** Setup's checks (vehicle, fusion, then its own fields in the library's order), plus
+/** Setup's checks (the generated ranges of vehicle, fusion, robust, then of its own
+ *  fields; then v_max > v_min and v_step <= v_max - v_min, as the library), plus
  *  this build's limits: N_max <= LK_N_MAX, the speed grid <= LK_GRID_MAX speeds,
  *  round(sensor_latency / dt) <= LK_LAG_MAX. 0 or an error code with the reason. */
 int lk_setup_check(const lk_setup *s, char *err, size_t errlen);
-/** Tuning.validate(N_max): the same ranges and messages. */
+/** Tuning.validate(N_max): the generated ranges (lk_tuning_ranges), then N; the same
+ *  messages. */
 int lk_tuning_check(const lk_tuning *t, int N_max, char *err, size_t errlen);
 /** The native-plan convention's *_check_params: lk_setup_check, then lk_tuning_check
  *  against s->N_max (what LaneKeepingController(setup, tuning) checks before designing). */

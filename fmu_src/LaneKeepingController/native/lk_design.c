@@ -12,17 +12,7 @@
 
 int lk_vehicle_check(const lk_vehicle_params *v, char *err, size_t errlen)
 {
-    const char *names[7] = {"m", "Iz", "lf", "lr", "Caf", "Car", "steering_ratio"};
-    double vals[7];
-    int i, rc;
-    if (!v) return LK_EARG;
-    vals[0] = v->m; vals[1] = v->Iz; vals[2] = v->lf; vals[3] = v->lr;
-    vals[4] = v->Caf; vals[5] = v->Car; vals[6] = v->steering_ratio;
-    for (i = 0; i < 7; ++i) {
-        rc = lk_check_range(names[i], vals[i], 1, 0.0, 0, 0.0, 1, 0, err, errlen);
-        if (rc) return rc;
-    }
-    return LK_OK;
+    return lk_vehicle_ranges(v, err, errlen);      /* generated: VehicleParams' ranges */
 }
 
 int lk_vehicle_sigma(const lk_vehicle_params *v, double s[3])

@@ -47,7 +47,7 @@ typedef struct {
     double Kc[LK_GRID_MAX], Kcd[LK_GRID_MAX];
 } lk_gain_table;
 
-/** VehicleParams.__post_init__: every field in (0, inf). */
+/** VehicleParams.__post_init__: the fields' ranges (lk_vehicle_ranges, generated). */
 int lk_vehicle_check(const lk_vehicle_params *v, char *err, size_t errlen);
 /** sigma_1..3 of Eq. (7). */
 int lk_vehicle_sigma(const lk_vehicle_params *v, double s[3]);

@@ -23,27 +23,7 @@ static double lk_r_round(double x)
 
 int lk_robust_bounds_check(const lk_robust_bounds *b, char *err, size_t errlen)
 {
-    int rc;
-    if (!b) return LK_EARG;
-    if ((rc = lk_check_range("stiffness[0]", b->stiffness[0], 1, 0.05, 1, 1.0, 0, 0, err,
-                             errlen))) return rc;
-    if ((rc = lk_check_range("stiffness[1]", b->stiffness[1], 1, 1.0, 1, 20.0, 0, 0, err,
-                             errlen))) return rc;
-    if ((rc = lk_check_range("mass[0]", b->mass[0], 1, 0.05, 1, 1.0, 0, 0, err, errlen)))
-        return rc;
-    if ((rc = lk_check_range("mass[1]", b->mass[1], 1, 1.0, 1, 20.0, 0, 0, err, errlen)))
-        return rc;
-    if ((rc = lk_check_range("lateral_force", b->lateral_force, 1, 0.0, 1, 1e5, 0, 0, err,
-                             errlen))) return rc;
-    if ((rc = lk_check_range("horizon", b->horizon, 1, 0.0, 1, 5.0, 1, 0, err, errlen)))
-        return rc;
-    if ((rc = lk_check_range("latency", b->latency, 1, 0.0, 1, 1.0, 0, 0, err, errlen)))
-        return rc;
-    if ((rc = lk_check_range("heading_error", b->heading_error, 1, 0.0, 1, 0.5, 0, 0, err,
-                             errlen))) return rc;
-    if ((rc = lk_check_range("v_step", b->v_step, 1, 0.01, 1, 10.0, 0, 0, err, errlen)))
-        return rc;
-    return lk_check_int("grid", b->grid, 3, 1, 1001, err, errlen);
+    return lk_robust_bounds_ranges(b, err, errlen);   /* generated: RobustBounds' ranges */
 }
 
 int lk_robust_horizon_steps(const lk_robust_bounds *b, double dt)

@@ -97,7 +97,7 @@ typedef struct {
     double data[LK_ROBUST_ROWS_MAX];
 } lk_robust_rows;
 
-/** RobustBounds.__post_init__: the same ranges and messages. */
+/** RobustBounds.__post_init__: the fields' ranges (lk_robust_bounds_ranges, generated). */
 int lk_robust_bounds_check(const lk_robust_bounds *b, char *err, size_t errlen);
 /** H = max(1, round(horizon / dt)) and round(latency / dt) (Python's round). */
 int lk_robust_horizon_steps(const lk_robust_bounds *b, double dt);

@@ -55,8 +55,8 @@ from lanekeep.control.preview import (
     DEFAULT_R,
     GainTable,
     cached_gain_table,
-    check_weights,
 )
+from lanekeep.control.ranges import bound, check_ranges, ranged
 from lanekeep.control.robust_bounds import RobustBounds
 from lanekeep.control.robust_safeguard import RobustSafeguard
 from lanekeep.control.stages import ClosedFormBarrier, NominalLaw, PaperLaw, Safeguard, StepContext
@@ -66,18 +66,23 @@ from lanekeep.errors import ParameterError, check_int, check_range
 
 STATUS_OK, STATUS_ONE_SIDE, STATUS_LANE_LOST, STATUS_LOW_SPEED, STATUS_REJECTED = Status
 PREVIEW_CAMERA, PREVIEW_SAMPLES = PreviewSource
+#: The names of the entries of ``Tuning.q`` (the FMU's variables, the messages).
+Q_NAMES = ("q_ey", "q_dey", "q_ephi", "q_dephi")
 
 
 @dataclass(frozen=True)
 class Tuning:
     """Tunable parameters (may change between steps).
 
+    Each range is written in the field (:func:`~lanekeep.control.ranges.ranged`) and checked
+    by :meth:`validate`; the FMU declares the same.
+
     Attributes
     ----------
     q : tuple of 4 floats
-        Diagonal of Q for (e_y, de_y, e_phi, de_phi), each >= 0.
+        Diagonal of Q for (e_y, de_y, e_phi, de_phi).
     R : float
-        Steering weight, > 0.
+        Steering weight.
     N : int
         Preview steps, 0 ... N_max.
     e_ym, e_phim, gamma, epsilon : float
@@ -93,28 +98,28 @@ class Tuning:
         the previewed curvature, (T1)-(T5)). Changing it redesigns the gains, as q, R, N.
     """
 
-    q: tuple[float, float, float, float] = DEFAULT_Q
-    R: float = DEFAULT_R
+    q: tuple[float, float, float, float] = ranged(DEFAULT_Q, 0.0, 1e6, names=Q_NAMES)
+    R: float = ranged(DEFAULT_R, 1e-6, 1e8)
     N: int = DEFAULT_N
-    e_ym: float = 0.3
-    e_phim: float = math.radians(15.0)
-    gamma: float = 4.0
-    epsilon: float = 0.0
+    e_ym: float = ranged(0.3, 0.01, 5.0)
+    e_phim: float = ranged(math.radians(15.0), 0.001, 1.5)
+    gamma: float = ranged(4.0, 0.001, 100.0)
+    epsilon: float = ranged(0.0, 0.0, 0.99)
     preview_enabled: bool = True
     barrier_enabled: bool = True
-    preview_source: int = PREVIEW_SAMPLES
+    preview_source: int = ranged(PREVIEW_SAMPLES, 0, 1)
     tracking: bool = False
 
     def validate(self, N_max: int) -> Tuning:
-        """Return self, or raise ParameterError naming the offending parameter."""
+        """Return self, or raise ParameterError naming the offending parameter.
+
+        The fields' ranges (:func:`~lanekeep.control.ranges.check_ranges`), then ``N``
+        against ``N_max`` and the type of ``tracking``.
+        """
         if len(self.q) != 4:
             raise ParameterError(f"q must hold 4 weights, got {len(self.q)}")
-        for name, v in zip(("q_ey", "q_dey", "q_ephi", "q_dephi"), self.q):
-            check_range(name, v, 0.0, 1e12)
-        check_weights(np.diag(self.q), self.R)
+        check_ranges(self)
         check_int("N", self.N, 0, N_max)
-        SafetyBarrier(self.gamma, self.e_ym, self.e_phim, self.epsilon)
-        check_int("preview_source", self.preview_source, 0, 1)
         if self.tracking not in (False, True):
             raise ParameterError(f"tracking must be a bool, got {self.tracking!r}")
         return self
@@ -123,6 +128,10 @@ class Tuning:
 @dataclass(frozen=True)
 class Setup:
     """Fixed parameters (set before initialisation).
+
+    Each range is written in the field (:func:`~lanekeep.control.ranges.ranged`, the
+    nested dataclasses' too) and checked at construction, then ``v_min < v_max`` and
+    ``v_step <= v_max - v_min``; the FMU declares the same.
 
     Attributes
     ----------
@@ -157,29 +166,24 @@ class Setup:
     """
 
     vehicle: VehicleParams = VehicleParams()
-    dt: float = DEFAULT_DT
+    dt: float = ranged(DEFAULT_DT, 0.001, 1.0)
     fusion: FusionParams = FusionParams()
-    delta_max: float = 0.5
-    delta_rate_max: float = 0.5
-    v_min: float = 2.0
-    v_max: float = 45.0
-    v_step: float = 0.5
-    N_max: int = 100
-    lost_timeout: float = 2.0
-    sensor_latency: float = 0.0
+    delta_max: float = ranged(0.5, 0.001, 1.5)
+    delta_rate_max: float = ranged(0.5, 0.001, 100.0)
+    v_min: float = ranged(2.0, 0.1, 100.0)
+    v_max: float = ranged(45.0, 1.0, 100.0)
+    v_step: float = ranged(0.5, 0.01, None)
+    N_max: int = ranged(100, 0, 1000)
+    lost_timeout: float = ranged(2.0, 0.0, 60.0)
+    sensor_latency: float = ranged(0.0, 0.0, 1.0)
     safeguard_mode: SafeguardMode = SafeguardMode.PAPER
     robust: RobustBounds = RobustBounds()
 
     def __post_init__(self) -> None:
-        check_range("dt", self.dt, 1e-4, 1.0)
-        check_range("delta_max", self.delta_max, 0.0, math.pi / 2, low_open=True)
-        check_range("delta_rate_max", self.delta_rate_max, 0.0, 100.0, low_open=True)
-        check_range("v_min", self.v_min, 0.1, 100.0)
-        check_range("v_max", self.v_max, self.v_min, 100.0, low_open=True)
-        check_range("v_step", self.v_step, 0.01, self.v_max - self.v_min)
-        check_int("N_max", self.N_max, 0, 1000)
-        check_range("lost_timeout", self.lost_timeout, 0.0, 60.0)
-        check_range("sensor_latency", self.sensor_latency, 0.0, 1.0)
+        check_ranges(self)
+        # between fields (the C core's lk_setup_check, by hand too)
+        check_range("v_max", self.v_max, self.v_min, bound(Setup, "v_max").high, low_open=True)
+        check_range("v_step", self.v_step, bound(Setup, "v_step").low, self.v_max - self.v_min)
         object.__setattr__(self, "safeguard_mode", SafeguardMode.of(self.safeguard_mode))
         if not isinstance(self.robust, RobustBounds):
             raise ParameterError(f"robust must be a RobustBounds, got {self.robust!r}")

@@ -28,7 +28,7 @@ import math
 from dataclasses import dataclass
 from typing import NamedTuple
 
-from lanekeep.errors import check_range
+from lanekeep.control.ranges import check_ranges, ranged
 
 
 class MarkerObservation(NamedTuple):
@@ -96,18 +96,14 @@ class FusionParams:
         Range below which a marker is treated as not detected, m.
     """
 
-    d_s: float = 0.4
-    d_o: float = 0.0
-    lane_width: float = 3.6
-    quality_min: float = 0.3
-    range_min: float = 5.0
+    d_s: float = ranged(0.4, -5.0, 5.0)
+    d_o: float = ranged(0.0, -2.0, 2.0)
+    lane_width: float = ranged(3.6, 1.0, 10.0)
+    quality_min: float = ranged(0.3, 0.0, 1.0)
+    range_min: float = ranged(5.0, 0.0, None)
 
     def __post_init__(self) -> None:
-        check_range("d_s", self.d_s, -5.0, 5.0)
-        check_range("d_o", self.d_o, -2.0, 2.0)
-        check_range("lane_width", self.lane_width, 1.0, 10.0)
-        check_range("quality_min", self.quality_min, 0.0, 1.0)
-        check_range("range_min", self.range_min, 0.0, None)
+        check_ranges(self)
 
 
 class LaneFusion:

@@ -10,10 +10,11 @@ of (R1) and the latency hypotheses (R6) of the derivation in that module's docst
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
+from lanekeep.control.ranges import check_ranges, ranged
 from lanekeep.control.vehicle import VehicleParams
-from lanekeep.errors import check_int, check_range
+from lanekeep.errors import ParameterError
 
 
 @dataclass(frozen=True)
@@ -46,26 +47,21 @@ class RobustBounds:
         Points of the least-violating search (R5), >= 3.
     """
 
-    stiffness: tuple[float, float] = (0.7, 1.3)
-    mass: tuple[float, float] = (0.8, 1.2)
-    lateral_force: float = 1500.0
-    horizon: float = 0.5
-    latency: float = 0.2
-    heading_error: float = 0.0
-    v_step: float = 0.5
-    grid: int = 21
+    stiffness: tuple[float, float] = ranged((0.7, 1.3), (0.05, 1.0), (1.0, 20.0))
+    mass: tuple[float, float] = ranged((0.8, 1.2), (0.05, 1.0), (1.0, 20.0))
+    lateral_force: float = ranged(1500.0, 0.0, 1e5)
+    horizon: float = ranged(0.5, 0.001, 5.0)
+    latency: float = ranged(0.2, 0.0, 1.0)
+    heading_error: float = ranged(0.0, 0.0, 0.5)
+    v_step: float = ranged(0.5, 0.01, 10.0)
+    grid: int = ranged(21, 3, 1001)
 
     def __post_init__(self) -> None:
         for name in ("stiffness", "mass"):
-            lo, hi = getattr(self, name)
-            check_range(f"{name}[0]", lo, 0.05, 1.0)
-            check_range(f"{name}[1]", hi, 1.0, 20.0)
-        check_range("lateral_force", self.lateral_force, 0.0, 1e5)
-        check_range("horizon", self.horizon, 0.0, 5.0, low_open=True)
-        check_range("latency", self.latency, 0.0, 1.0)
-        check_range("heading_error", self.heading_error, 0.0, 0.5)
-        check_range("v_step", self.v_step, 0.01, 10.0)
-        check_int("grid", self.grid, 3, 1001)
+            if len(getattr(self, name)) != 2:
+                raise ParameterError(f"{name} must be a (low, high) pair, got "
+                                     f"{getattr(self, name)!r}")
+        check_ranges(self)
 
     def horizon_steps(self, dt: float) -> int:
         """:math:`H = \\mathrm{round}(T_p/\\Delta\\tau)`, at least 1: the steps of (R1)."""
@@ -91,7 +87,6 @@ class RobustBounds:
             for m in self.mass:
                 if c == 1.0 and m == 1.0:
                     continue
-                out.append(replace(vehicle, Caf=vehicle.Caf * c, Car=vehicle.Car * c,
-                                   m=vehicle.m * m, Iz=vehicle.Iz * m))
+                out.append(vehicle.scaled(c, m))
         return out
 

@@ -9,10 +9,11 @@ left-hand curve).
 from __future__ import annotations
 
 import functools
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 import numpy as np
 
+from lanekeep.control.ranges import check_ranges, ranged
 from lanekeep.errors import check_range
 
 
@@ -35,17 +36,28 @@ class VehicleParams:
         Steering-wheel angle over front-wheel angle (kappa_s).
     """
 
-    m: float = 1800.0
-    Iz: float = 3270.0
-    lf: float = 1.20
-    lr: float = 1.65
-    Caf: float = 70000.0
-    Car: float = 60000.0
-    steering_ratio: float = 16.0
+    m: float = ranged(1800.0, 100.0, 1e5)
+    Iz: float = ranged(3270.0, 10.0, 1e6)
+    lf: float = ranged(1.20, 0.1, 10.0)
+    lr: float = ranged(1.65, 0.1, 10.0)
+    Caf: float = ranged(70000.0, 1e3, 1e6)
+    Car: float = ranged(60000.0, 1e3, 1e6)
+    steering_ratio: float = ranged(16.0, 1.0, 50.0)
 
     def __post_init__(self) -> None:
-        for name in ("m", "Iz", "lf", "lr", "Caf", "Car", "steering_ratio"):
-            check_range(name, getattr(self, name), 0.0, None, low_open=True)
+        check_ranges(self)
+
+    def scaled(self, stiffness: float, mass: float) -> VehicleParams:
+        """This vehicle with ``Caf``, ``Car`` times ``stiffness`` and ``m``, ``Iz`` times
+        ``mass``, unchecked: a model of the robust safeguard's set (a hypothesis around
+        this vehicle, not a parameter) may leave the parameters' ranges."""
+        values = {f.name: getattr(self, f.name) for f in fields(self)}
+        values.update(Caf=self.Caf * stiffness, Car=self.Car * stiffness, m=self.m * mass,
+                      Iz=self.Iz * mass)
+        out = object.__new__(VehicleParams)
+        for name, value in values.items():
+            object.__setattr__(out, name, value)
+        return out
 
     @functools.cached_property
     def sigma(self) -> tuple[float, float, float]:

@@ -8,7 +8,11 @@ A parameter's default is written once (its library dataclass field, or for the p
 
 * controller, ``lk_params.h`` / ``lk_params.c``: the C structs of ``Setup``, ``Tuning`` and
   the dataclasses they nest (field for field, in the dataclass order: what the core
-  includes), and each struct's ``*_defaults`` (the dataclass defaults);
+  includes), each struct's ``*_defaults`` (the dataclass defaults), each struct's
+  ``*_ranges`` (every ranged field, :mod:`lanekeep.control.ranges`, in field order, with
+  the messages of ``check_range`` / ``check_int``: the core's ``lk_*_check`` call them and
+  add the conditions between fields) and ``LK_<STRUCT>_<FIELD>_LOW`` / ``_HIGH`` (a
+  scalar's bounds, for those conditions);
 * controller, ``fw_params.h``: per library root bound to variables (``setup``,
   ``tuning``) ``fw_<root>_from`` (the defaults, then every bound field from its value
   slot), ``fw_<root>_to`` (the slots from the struct) and ``fw_<root>_same`` (every bound
@@ -28,6 +32,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from lanekeep.control.ranges import Bound, bounds
 from lanekeep.fmi.native_build import NativeBuildError, c_double, c_identifier
 from lanekeep.fmi.variables import VarSpec
 
@@ -119,6 +124,49 @@ def defaults_name(ctype: str) -> str:
     return re.sub(r"_params$", "", ctype) + "_defaults"
 
 
+def ranges_name(ctype: str) -> str:
+    """``lk_vehicle_params`` -> ``lk_vehicle_ranges``, ``lk_setup`` -> ``lk_setup_ranges``."""
+    return re.sub(r"_params$", "", ctype) + "_ranges"
+
+
+def _bound_literal(b: Bound, x: float | int) -> str:
+    return str(int(x)) if b.integer else c_double(x)
+
+
+def _range_check(b: Bound) -> str:
+    """The C call that checks the member ``p-><b.path>`` as the library does."""
+    if b.integer:
+        hi = "0, 0" if b.high is None else f"1, {_bound_literal(b, b.high)}"
+        call = f'lk_check_int("{b.name}", p->{b.path}, {_bound_literal(b, b.low)}, {hi}'
+    else:
+        lo = "0, 0.0" if b.low is None else f"1, {_bound_literal(b, b.low)}"
+        hi = "0, 0.0" if b.high is None else f"1, {_bound_literal(b, b.high)}"
+        call = f'lk_check_range("{b.name}", p->{b.path}, {lo}, {hi}, 0, 0'
+    return f"    if ((rc = {call}, err, errlen))) return rc;"
+
+
+def _ranges_text(cls: type) -> list[str]:
+    ctype = CONTROLLER_STRUCTS[cls.__name__]
+    checks = [_range_check(b) for b in bounds(cls)]
+    return [f"int {ranges_name(ctype)}(const {ctype} *p, char *err, size_t errlen)", "{",
+            "    int rc = LK_OK;", "    if (!p) return LK_EARG;", *checks, "    return rc;",
+            "}", ""]
+
+
+def _bound_macros(cls: type) -> list[str]:
+    base = ranges_name(CONTROLLER_STRUCTS[cls.__name__])[:-len("_ranges")].upper()
+    out = []
+    for b in bounds(cls):
+        if "[" in b.path:
+            continue
+        for side, x in (("LOW", b.low), ("HIGH", b.high)):
+            if x is not None:
+                text = _bound_literal(b, x)
+                out.append(f"#define {base}_{b.path.upper()}_{side} "
+                           f"{f'({text})' if text.startswith('-') else text}")
+    return out
+
+
 def _struct_text(cls: type) -> list[str]:
     rows = []
     for m in struct_layout(cls):
@@ -138,16 +186,29 @@ def controller_core_sources() -> dict[str, str]:
     """``lk_params.h`` and ``lk_params.c``: the parameter structs and their defaults."""
     classes = list(_library_classes().values())
     order = [c for c in reversed(classes)]             # nested structs before their users
-    header = [GENERATED, "#ifndef LK_PARAMS_H", "#define LK_PARAMS_H", ""]
+    header = [GENERATED, "#ifndef LK_PARAMS_H", "#define LK_PARAMS_H", "",
+              "#include <stddef.h>", ""]
     for cls in order:
         header += _struct_text(cls)
     header += ["/** The library's defaults (every member; memory cleared first). */"]
     header += [f"void {defaults_name(CONTROLLER_STRUCTS[c.__name__])}"
                f"({CONTROLLER_STRUCTS[c.__name__]} *p);" for c in order]
+    header += ["", "/** The library's ranges of the fields (lanekeep.control.ranges), in field "
+               "order: LK_OK, or", " * LK_ERANGE and check_range's / check_int's message in "
+               "err. Nested structs are not entered. */"]
+    header += [f"int {ranges_name(CONTROLLER_STRUCTS[c.__name__])}"
+               f"(const {CONTROLLER_STRUCTS[c.__name__]} *p, char *err, size_t errlen);"
+               for c in order]
+    header += ["", "/* the bounds of the scalar fields, for the conditions between fields */"]
+    for cls in order:
+        header += _bound_macros(cls)
     header += ["", "#endif", ""]
-    source = [GENERATED, '#include "lk_params.h"', "", "#include <string.h>", ""]
+    source = [GENERATED, '#include "lk_params.h"', "", "#include <string.h>", "",
+              '#include "lk_linalg.h"', '#include "lk_util.h"', ""]
     for cls in order:
         source += _defaults_text(cls)
+    for cls in order:
+        source += _ranges_text(cls)
     return {"lk_params.h": "\n".join(header), "lk_params.c": "\n".join(source)}
 
 

@@ -202,8 +202,27 @@ def get_field(roots: dict[str, Any], path: str) -> Any:
     return obj
 
 
+def field_bound(roots: dict[str, Any], path: str):
+    """The :class:`~lanekeep.control.ranges.Bound` of the field at ``path`` below
+    ``roots`` (``"setup.vehicle.m"``, ``"tuning.q[2]"``), or None when it has no range."""
+    from lanekeep.control.ranges import bounds
+
+    head, _, last = path.rpartition(".")
+    container = get_field(roots, head)
+    return next((b for b in bounds(type(container)) if b.path == last), None)
+
+
 def with_defaults(specs: list[VarSpec]) -> tuple[VarSpec, ...]:
-    """``specs`` with each field-bound start taken from the library's defaults."""
+    """``specs`` with each field-bound start taken from the library's defaults, and each
+    field-bound parameter's min/max from the field's range
+    (:func:`lanekeep.control.ranges.ranged`): a range is written once, in the field.
+
+    Raises
+    ------
+    ValueError
+        A row gives min/max of a ranged field (a second place), or a parameter's range
+        is open on a side (FMI declares closed ranges).
+    """
     roots = library_defaults()
     out = []
     for v in specs:
@@ -212,6 +231,17 @@ def with_defaults(specs: list[VarSpec]) -> tuple[VarSpec, ...]:
             v = dataclasses.replace(v, start=type(v.start)(value) if v.start is not None
                                     else (bool(value) if v.type == "Boolean" else
                                           int(value) if v.type == "Integer" else float(value)))
+            b = field_bound(roots, v.field) if v.kind in ("parameter", "tunable") else None
+            if b is not None:
+                if v.min is not None or v.max is not None:
+                    raise ValueError(f"{v.name}: its range is {v.field}'s; the row repeats it")
+                if b.low is None or b.high is None:
+                    raise ValueError(f"{v.name}: {v.field}'s range [{b.low}, {b.high}] is "
+                                     f"open; a declared range is closed")
+                v = dataclasses.replace(v, min=b.low, max=b.high)
+        if v.enum is not None and v.min is None and v.max is None:
+            values = [value for _, value, _ in v.enum.items]
+            v = dataclasses.replace(v, min=min(values), max=max(values))
         out.append(v)
     return tuple(out)
 
@@ -267,18 +297,19 @@ def _refused() -> VarSpec:
 
 
 def _vehicle(p: str = "") -> list[VarSpec]:
-    return [dataclasses.replace(v, field=f"setup.vehicle.{v.name}") for v in [
-        VarSpec("m", "Real", "parameter", None, f"{p}vehicle mass", "kg", 100.0, 1e5),
-        VarSpec("Iz", "Real", "parameter", None, f"{p}yaw moment of inertia", "kg.m2", 10.0, 1e6),
-        VarSpec("lf", "Real", "parameter", None, f"{p}distance c.g. to front axle", "m", 0.1, 10.0),
-        VarSpec("lr", "Real", "parameter", None, f"{p}distance c.g. to rear axle", "m", 0.1, 10.0),
-        VarSpec("Caf", "Real", "parameter", None,
-                f"{p}cornering stiffness of one front wheel", "N/rad", 1e3, 1e6),
-        VarSpec("Car", "Real", "parameter", None,
-                f"{p}cornering stiffness of one rear wheel", "N/rad", 1e3, 1e6),
-        VarSpec("steering_ratio", "Real", "parameter", None,
-                f"{p}steering-wheel angle over front-wheel angle", "1", 1.0, 50.0),
-    ]]
+    return [
+        _F("setup.vehicle.m", "m", "Real", "parameter", f"{p}vehicle mass", "kg"),
+        _F("setup.vehicle.Iz", "Iz", "Real", "parameter", f"{p}yaw moment of inertia", "kg.m2"),
+        _F("setup.vehicle.lf", "lf", "Real", "parameter", f"{p}distance c.g. to front axle",
+           "m"),
+        _F("setup.vehicle.lr", "lr", "Real", "parameter", f"{p}distance c.g. to rear axle", "m"),
+        _F("setup.vehicle.Caf", "Caf", "Real", "parameter",
+           f"{p}cornering stiffness of one front wheel", "N/rad"),
+        _F("setup.vehicle.Car", "Car", "Real", "parameter",
+           f"{p}cornering stiffness of one rear wheel", "N/rad"),
+        _F("setup.vehicle.steering_ratio", "steering_ratio", "Real", "parameter",
+           f"{p}steering-wheel angle over front-wheel angle", "1"),
+    ]
 
 
 def _markers(kind: str, what: str) -> list[VarSpec]:
@@ -329,29 +360,23 @@ def _robust() -> list[VarSpec]:
            "safeguard while barrier_enabled: 0 the paper's barrier (Eq. 33-35), 1 the robust "
            "safeguard (R1-R6: prediction over robust_horizon, rate-limit aware, every model of "
            "the stiffness x mass box, force +-robust_lateral_force, latency hypotheses)",
-           min=0, max=1, enum=SAFEGUARD_MODE),
+           enum=SAFEGUARD_MODE),
         _F("setup.robust.latency", "robust_latency", "Real", "parameter",
-           "robust mode: bound on camera latency beyond sensor_latency (hypotheses R6)", "s",
-           0.0, 1.0),
+           "robust mode: bound on camera latency beyond sensor_latency (hypotheses R6)", "s"),
         _F("setup.robust.horizon", "robust_horizon", "Real", "parameter",
-           "robust mode: prediction horizon T_p of (R1), round(T_p / dt) steps", "s",
-           0.001, 5.0),
+           "robust mode: prediction horizon T_p of (R1), round(T_p / dt) steps", "s"),
         _F("setup.robust.lateral_force", "robust_lateral_force", "Real", "parameter",
-           "robust mode: bound on a lateral force at the c.g. (R3)", "N", 0.0, 1e5),
+           "robust mode: bound on a lateral force at the c.g. (R3)", "N"),
         _F("setup.robust.stiffness[0]", "robust_stiffness_min", "Real", "parameter",
-           "robust mode: lowest cornering stiffness, factor on Caf and Car (R3)", "1",
-           0.05, 1.0),
+           "robust mode: lowest cornering stiffness, factor on Caf and Car (R3)", "1"),
         _F("setup.robust.stiffness[1]", "robust_stiffness_max", "Real", "parameter",
-           "robust mode: highest cornering stiffness, factor on Caf and Car (R3)", "1",
-           1.0, 20.0),
+           "robust mode: highest cornering stiffness, factor on Caf and Car (R3)", "1"),
         _F("setup.robust.mass[0]", "robust_mass_min", "Real", "parameter",
-           "robust mode: lowest mass and yaw inertia, factor on m and Iz (R3)", "1", 0.05, 1.0),
+           "robust mode: lowest mass and yaw inertia, factor on m and Iz (R3)", "1"),
         _F("setup.robust.mass[1]", "robust_mass_max", "Real", "parameter",
-           "robust mode: highest mass and yaw inertia, factor on m and Iz (R3)", "1",
-           1.0, 20.0),
+           "robust mode: highest mass and yaw inertia, factor on m and Iz (R3)", "1"),
         _F("setup.robust.heading_error", "robust_heading_error", "Real", "parameter",
-           "robust mode: bound on the heading estimate's error (hypotheses R6)", "rad",
-           0.0, 0.5),
+           "robust mode: bound on the heading estimate's error (hypotheses R6)", "rad"),
     ]
 
 
@@ -360,31 +385,26 @@ CONTROLLER_VARIABLES: tuple[VarSpec, ...] = with_defaults([
     _F("setup.N_max", "N_max", "Integer", "constant",
        "longest preview window (build-time constant): c_preview has N_max + 1 entries"),
     # tunable
-    _F("tuning.q[0]", "q_ey", "Real", "tunable", "weight of e_y^2 in Q (Eq. 9)", "1/m2", 0.0, 1e6),
-    _F("tuning.q[1]", "q_dey", "Real", "tunable", "weight of de_y^2 in Q (Eq. 9)", "s2/m2",
-       0.0, 1e6),
-    _F("tuning.q[2]", "q_ephi", "Real", "tunable", "weight of e_phi^2 in Q (Eq. 9)", "1/rad2",
-            0.0, 1e6),
-    _F("tuning.q[3]", "q_dephi", "Real", "tunable", "weight of de_phi^2 in Q (Eq. 9)", "s2/rad2",
-            0.0, 1e6),
-    _F("tuning.R", "R", "Real", "tunable", "weight of delta^2 (Eq. 9)", "1/rad2", 1e-6, 1e9),
+    _F("tuning.q[0]", "q_ey", "Real", "tunable", "weight of e_y^2 in Q (Eq. 9)", "1/m2"),
+    _F("tuning.q[1]", "q_dey", "Real", "tunable", "weight of de_y^2 in Q (Eq. 9)", "s2/m2"),
+    _F("tuning.q[2]", "q_ephi", "Real", "tunable", "weight of e_phi^2 in Q (Eq. 9)", "1/rad2"),
+    _F("tuning.q[3]", "q_dephi", "Real", "tunable", "weight of de_phi^2 in Q (Eq. 9)",
+       "s2/rad2"),
+    _F("tuning.R", "R", "Real", "tunable", "weight of delta^2 (Eq. 9)", "1/rad2"),
     _F("tuning.N", "N", "Integer", "tunable", "preview steps (window of N+1 samples, Eq. 12)",
             min=0, max=N_MAX),
-    _F("tuning.e_ym", "e_ym", "Real", "tunable", "lateral bound of the safe ellipse (Eq. 25)", "m",
-            0.01, 5.0),
+    _F("tuning.e_ym", "e_ym", "Real", "tunable", "lateral bound of the safe ellipse (Eq. 25)", "m"),
     _F("tuning.e_phim", "e_phim", "Real", "tunable", "heading bound of the safe ellipse (Eq. 25)",
-            "rad", 0.001, 1.5),
-    _F("tuning.gamma", "gamma", "Real", "tunable", "barrier decay rate gamma (Eq. 27)", "1/s",
-            0.001, 100.0),
-    _F("tuning.epsilon", "epsilon", "Real", "tunable", "barrier slack epsilon (Eq. 27)", "1",
-       0.0, 0.99),
+       "rad"),
+    _F("tuning.gamma", "gamma", "Real", "tunable", "barrier decay rate gamma (Eq. 27)", "1/s"),
+    _F("tuning.epsilon", "epsilon", "Real", "tunable", "barrier slack epsilon (Eq. 27)", "1"),
     _F("tuning.preview_enabled", "preview_enabled", "Boolean", "tunable",
             "true: preview law (Eq. 20/22); false: PD baseline (Eq. 24)"),
     _F("tuning.barrier_enabled", "barrier_enabled", "Boolean", "tunable",
             "true: the safety barrier supervises the command (Eq. 35)"),
     _F("tuning.preview_source", "preview_source", "Integer", "tunable",
             "feedforward source: 0 camera polynomial (Eq. 22), 1 curvature samples (Eq. 20)",
-            min=0, max=1, enum=PREVIEW_SOURCE),
+            enum=PREVIEW_SOURCE),
     _F("tuning.tracking", "tracking", "Boolean", "tunable",
        "false: the paper's design (Eq. 9 penalises delta); true: the tracking design, its cost "
        "measured from the steady arc of the previewed curvature (zero steady error on an arc; "
@@ -392,32 +412,24 @@ CONTROLLER_VARIABLES: tuple[VarSpec, ...] = with_defaults([
     # fixed
     *_vehicle(),
     _F("setup.dt", "dt", "Real", "parameter",
-            "controller sample time: it samples at t0 + k dt whatever the communication step", "s",
-            0.001, 1.0),
+            "controller sample time: it samples at t0 + k dt whatever the communication step", "s"),
     _F("setup.fusion.d_s", "d_s", "Real", "parameter", "camera position ahead of the c.g. (Eq. 3)",
-       "m",
-            -5.0, 5.0),
+       "m"),
     _F("setup.fusion.d_o", "d_o", "Real", "parameter",
-            "desired offset of the c.g. from the lane centre, left positive (Eq. 4-5)", "m",
-            -2.0, 2.0),
+            "desired offset of the c.g. from the lane centre, left positive (Eq. 4-5)", "m"),
     _F("setup.fusion.lane_width", "lane_width", "Real", "parameter",
-            "lane width assumed until both markers have been seen", "m", 1.0, 10.0),
-    _F("setup.delta_max", "delta_max", "Real", "parameter", "front-wheel angle limit", "rad",
-       0.001, 1.5),
+            "lane width assumed until both markers have been seen", "m"),
+    _F("setup.delta_max", "delta_max", "Real", "parameter", "front-wheel angle limit", "rad"),
     _F("setup.delta_rate_max", "delta_rate_max", "Real", "parameter", "front-wheel rate limit",
-       "rad/s",
-            0.001, 100.0),
+       "rad/s"),
     _F("setup.v_min", "v_min", "Real", "parameter",
-            "speed below which the controller holds its last command (status 3)", "m/s",
-            0.1, 100.0),
-    _F("setup.v_max", "v_max", "Real", "parameter", "highest speed of the gain table", "m/s",
-            1.0, 100.0),
+            "speed below which the controller holds its last command (status 3)", "m/s"),
+    _F("setup.v_max", "v_max", "Real", "parameter", "highest speed of the gain table", "m/s"),
     _F("setup.lost_timeout", "lost_timeout", "Real", "parameter",
-            "dead reckoning time after the markers are lost, then feedforward only", "s",
-            0.0, 60.0),
+            "dead reckoning time after the markers are lost, then feedforward only", "s"),
     _F("setup.sensor_latency", "sensor_latency", "Real", "parameter",
             "known age of the camera markers; the estimate is carried forward to the present "
-            "with the yaw rate and lateral velocity", "s", 0.0, 1.0),
+            "with the yaw rate and lateral velocity", "s"),
     # inputs
     *_markers("input", ""),
     *_preview("input", ""),
@@ -482,7 +494,7 @@ PLANT_VARIABLES: tuple[VarSpec, ...] = with_defaults([
     VarSpec("curvature_scale", "Real", "parameter", 1.0,
             "factor on the road curvature (1/scale on road_radius)", "1", 0.1, 3.0),
     VarSpec("road_length", "Real", "parameter", 3000.0, "length of the tabulated road geometry",
-            "m", 10.0, 1e5),
+            "m", 10.0, 1e4),
     VarSpec("lane_width", "Real", "parameter", 3.6, "distance between the markers", "m",
             1.0, 10.0),
     VarSpec("ey0", "Real", "parameter", 0.0, "initial lateral error", "m", -5.0, 5.0),
