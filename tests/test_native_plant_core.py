@@ -384,7 +384,9 @@ def repr_cases(rng) -> list[float]:
 @pytest.mark.parametrize("values,reason", [
     ({"road_type": 2}, "road_type 2 needs road_table"),
     ({"latency": 1.0, "dt": 0.001}, "more than the 256 of this build"),
-    ({"road_length": 2e4}, "grid points, more than the"),
+    # the declared range ends where the road grid does (10 km, test_parameter_ranges: the
+    # max is accepted), so the grid's own limit is no longer reached from the parameters
+    ({"road_length": 2e4}, "road_length must lie in [10, 10000], got 20000.0"),
     ({"road_direction": 0}, "direction must be +1 (left) or -1 (right), got 0"),
     ({"model": 2}, "model must be an integer in [0, 1], got 2"),
     ({"road_s0": 5000.0, "road_length": 4000.0}, "road_s0 must lie in [0, 4000], got 5000.0"),
