@@ -34,6 +34,7 @@ from lanekeep.fmi.variables import (
     library_defaults,
 )
 
+
 def _ranged(variables) -> list[VarSpec]:
     return [v for v in variables if v.kind in ("parameter", "tunable")
             and v.type in ("Real", "Integer") and v.min is not None and v.max is not None]
