@@ -123,6 +123,8 @@ def check_ranges(obj: Any) -> None:
     for b in bounds(type(obj)):
         value = value_at(obj, b.path)
         if b.integer:
-            check_int(b.name, value, b.low, b.high)
+            if b.low is None:
+                raise TypeError(f"{b.path}: an integer range needs a low bound")
+            check_int(b.name, value, int(b.low), None if b.high is None else int(b.high))
         else:
             check_range(b.name, value, b.low, b.high)

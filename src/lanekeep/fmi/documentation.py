@@ -438,8 +438,8 @@ def variable_rows3(variables, continuous_outputs: bool) -> list[list[str]]:
         start = starts.pop() if len(starts) == 1 else "per element"
         if v.is_array and start not in ("", "per element"):
             start += " (each)"
-        kind = f"Enumeration {spec.enum.name} (Int64)" if v.element == "Enumeration" \
-            else v.element
+        kind = f"Enumeration {spec.enum.name} (Int64)" if spec.enum is not None \
+            and v.element == "Enumeration" else v.element
         description = ARRAY_DESCRIPTIONS.get(v.name, spec.description) if v.is_array \
             else spec.description
         rows.append([str(v.value_reference), _code(v.name), spec.causality,

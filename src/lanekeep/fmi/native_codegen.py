@@ -129,7 +129,9 @@ def ranges_name(ctype: str) -> str:
     return re.sub(r"_params$", "", ctype) + "_ranges"
 
 
-def _bound_literal(b: Bound, x: float | int) -> str:
+def _bound_literal(b: Bound, x: float | int | None) -> str:
+    if x is None:
+        raise ValueError(f"{b.path}: no bound to write")
     return str(int(x)) if b.integer else c_double(x)
 
 

@@ -231,7 +231,8 @@ def with_defaults(specs: list[VarSpec]) -> tuple[VarSpec, ...]:
             v = dataclasses.replace(v, start=type(v.start)(value) if v.start is not None
                                     else (bool(value) if v.type == "Boolean" else
                                           int(value) if v.type == "Integer" else float(value)))
-            b = field_bound(roots, v.field) if v.kind in ("parameter", "tunable") else None
+            b = field_bound(roots, v.field) if v.kind in ("parameter", "tunable") \
+                and v.field is not None else None
             if b is not None:
                 if v.min is not None or v.max is not None:
                     raise ValueError(f"{v.name}: its range is {v.field}'s; the row repeats it")
