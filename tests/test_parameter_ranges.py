@@ -50,8 +50,14 @@ def probes(v: VarSpec) -> dict[str, float | int]:
             "above": math.nextafter(float(v.max), math.inf), "nan": math.nan, "inf": math.inf}
 
 
-CASES = [(model, v.name, probe) for model, variables in (("controller", CONTROLLER_VARIABLES),
-                                                         ("plant", PLANT_VARIABLES))
+#: Every probe of every ranged parameter. The values inside the range (min, max) run in the
+#: slow suite: each is an initialisation that designs the gain table in three builds and the
+#: library (most of this file's time); the refusals (just outside, NaN, inf) run in both.
+INSIDE = ("min", "max")
+CASES = [pytest.param(model, v.name, probe, marks=[pytest.mark.slow] if probe in INSIDE else [],
+                      id=f"{model}-{v.name}-{probe}")
+         for model, variables in (("controller", CONTROLLER_VARIABLES),
+                                  ("plant", PLANT_VARIABLES))
          for v in _ranged(variables) for probe in probes(v)]
 SPECS = {("controller", v.name): v for v in CONTROLLER_VARIABLES} | \
         {("plant", v.name): v for v in PLANT_VARIABLES}
