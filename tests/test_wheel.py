@@ -71,7 +71,8 @@ def test_export_simulate_sweep_and_design_outside_a_checkout(installed):
     _sh([*lk, "export", "--out", "export"], cwd=work)
     exp = work / "export"
     for name in ("LaneKeepingController.fmu", "BicyclePlant.fmu", "LaneKeeping.ssp",
-                 "IMPORTING.md", "python/LaneKeepingController.fmu"):
+                 "IMPORTING.md", "python/LaneKeepingController.fmu",
+                 "fmi3/LaneKeepingController.fmu", "fmi3/BicyclePlant.fmu"):
         assert (exp / name).is_file(), name
     _sh([*lk, "simulate", exp / "LaneKeeping.ssp", "--parameter-set", "pd_barrier",
          "--stop-time", "5", "--out", "sim", "--quiet"], cwd=work)
