@@ -121,7 +121,7 @@ def test_tunable_change_redesigns_gains(fmus):
 
 
 @pytest.mark.parametrize("name,value,pattern", [
-    ("R", -1.0, r"R = -1.0 refused: must be finite in \[1e-06, 1e\+09\]"),
+    ("R", -1.0, r"R = -1.0 refused: must be finite in \[1e-06, 1e\+08\]"),
     ("R", math.nan, "R = nan refused"),
     ("e_ym", 0.0, r"e_ym = 0.0 refused: must be finite in \[0.01, 5\]"),
     ("gamma", math.inf, "gamma = inf refused"),
