@@ -50,11 +50,11 @@ def probes(v: VarSpec) -> dict[str, float | int]:
             "above": math.nextafter(float(v.max), math.inf), "nan": math.nan, "inf": math.inf}
 
 
-#: Every probe of every ranged parameter. The values inside the range (min, max) run in the
-#: slow suite: each is an initialisation that designs the gain table in three builds and the
-#: library (most of this file's time); the refusals (just outside, NaN, inf) run in both.
-INSIDE = ("min", "max")
-CASES = [pytest.param(model, v.name, probe, marks=[pytest.mark.slow] if probe in INSIDE else [],
+#: Every probe of every ranged parameter. The fast suite probes just outside each end; the
+#: values inside the range (min, max: each an initialisation that designs the gain table in
+#: three builds and the library, most of this file's time), NaN and inf run in the slow one.
+FAST = ("below", "above")
+CASES = [pytest.param(model, v.name, probe, marks=[] if probe in FAST else [pytest.mark.slow],
                       id=f"{model}-{v.name}-{probe}")
          for model, variables in (("controller", CONTROLLER_VARIABLES),
                                   ("plant", PLANT_VARIABLES))
