@@ -117,7 +117,8 @@ int main(void) {
     return 0;
 }
 ''')
-    shutil.copy(ROOT / "fmu_src" / "framework" / "fmi2_framework.h", tmp)
+    for header in ("fmi2_framework.h", "fw_core.h"):
+        shutil.copy(ROOT / "fmu_src" / "framework" / header, tmp)
     exe = tmp / "dump"
     subprocess.run(["cc", "-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", "-I",
                     str(fmi_headers()), "-I", str(tmp), "-o", str(exe), str(tmp / "dump.c"),

@@ -22,38 +22,12 @@
  */
 #include "fmi2_internal.h"
 
-#include <math.h>
-#include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 #include <sys/stat.h>
 
 /* ------------------------------------------------------------------ logging */
-
-enum { CAT_WARNING = 0, CAT_DISCARD, CAT_ERROR, CAT_FATAL, CAT_ALL, N_CATEGORIES };
-
-static const char *category_name(int cat)
-{
-    switch (cat) {
-    case CAT_WARNING: return "logStatusWarning";
-    case CAT_DISCARD: return "logStatusDiscard";
-    case CAT_ERROR: return "logStatusError";
-    case CAT_FATAL: return "logStatusFatal";
-    default: return "logAll";
-    }
-}
-
-static int status_category(fmi2Status st)
-{
-    switch (st) {
-    case fmi2Warning: return CAT_WARNING;
-    case fmi2Discard: return CAT_DISCARD;
-    case fmi2Error: return CAT_ERROR;
-    case fmi2Fatal: return CAT_FATAL;
-    default: return CAT_ALL;
-    }
-}
 
 /* Hand `text` to the host's logger as its format string, every '%' doubled and no
  * variadic argument: a host that formats it (printf-style, as FMI 2.0 section 2.1.5 says
@@ -74,82 +48,30 @@ static void emit(const fmi2CallbackFunctions *cb, fmi2String name, fmi2Status st
     cb->logger(cb->componentEnvironment, name, st, category, esc);
 }
 
-/* fmi2_internal.h */
-void fw_logmsg(FwInstance *inst, fmi2Status st, const char *fmt, ...)
+/* fw_internal.h */
+void fw_emit(const FwInstance *inst, FwStatus st, const char *category, const char *text)
 {
-    char buf[FW_MSG_MAX];
-    va_list ap;
-    int cat = status_category(st);
-    if (inst == NULL || inst->cb.logger == NULL)
-        return;
-    if (cat == CAT_ALL && !(inst->logging_on && (inst->log_mask & (1u << CAT_ALL))))
-        return;
-    va_start(ap, fmt);
-    vsnprintf(buf, sizeof buf, fmt, ap);
-    va_end(ap);
-    emit(&inst->cb, inst->name, st, category_name(cat), buf);
+    if (inst->cb.logger != NULL)
+        emit(&inst->cb, inst->name, (fmi2Status)st, category, text);
 }
 
-void fw_log(void *env, int level, const char *msg)
-{
-    FwInstance *inst = (FwInstance *)env;
-    fmi2Status st = level >= FW_LOG_ERROR ? fmi2Error
-                  : level == FW_LOG_WARNING ? fmi2Warning : fmi2OK;
-    if (inst == NULL || inst->magic != FW_INSTANCE_MAGIC || msg == NULL)
-        return;
-    fw_logmsg(inst, st, "%s", msg);
-}
-
-double fw_time(const FwInstance *inst)
-{
-    if (inst == NULL)
-        return 0.0;
-    return inst->clock.t0 + (double)inst->clock.k * inst->clock.dt + inst->clock.phase;
-}
-
-static const char *mode_name(int mode)
-{
-    switch (mode) {
-    case FW_MODE_INSTANTIATED: return "instantiated";
-    case FW_MODE_INIT: return "initializationMode";
-    case FW_MODE_STEP_COMPLETE: return "stepComplete";
-    case FW_MODE_STEP_FAILED: return "stepFailed";
-    case FW_MODE_TERMINATED: return "terminated";
-    case FW_MODE_ERROR: return "error";
-    default: return "unknown";
-    }
-}
+/* The FwMode names of this version's messages (fw_mode_name). */
+static const char *const MODE_NAMES[7] = {
+    "instantiated", "initializationMode", "stepComplete", "stepFailed",
+    "terminated", "error", "unknown"
+};
 
 /* fmi2_internal.h */
 FwInstance *fw_enter(fmi2Component c, const char *fname, int allowed)
 {
-    FwInstance *inst = (FwInstance *)c;
-    if (inst == NULL || inst->magic != FW_INSTANCE_MAGIC)
-        return NULL;
-    if (!(inst->clock.mode & allowed)) {
-        char list[256] = "";
-        int m;
-        for (m = 1; m <= FW_MODE_ERROR; m <<= 1) {
-            if (allowed & m) {
-                if (list[0])
-                    strcat(list, ", ");
-                strcat(list, mode_name(m));
-            }
-        }
-        fw_logmsg(inst, fmi2Error, "%s refused: not allowed in state %s (allowed: %s)", fname,
-                  mode_name(inst->clock.mode), list);
-        return NULL;
-    }
-    return inst;
-}
-
-static void reset_instance(FwInstance *inst)
-{
-    fw_values_to_start(&inst->v);
-    memset(&inst->clock, 0, sizeof inst->clock);
-    inst->clock.mode = FW_MODE_INSTANTIATED;
-    inst->range_bad_n = 0;
-    model_reset(inst);                      /* the model zeroes its state (model.h) */
+    FwInstance *inst = fw_alive(c);
+    char list[256];
+    if (inst == NULL || (inst->clock.mode & allowed))
+        return inst;
+    fw_mode_list(allowed, MODE_NAMES, list, sizeof list);
+    fw_logmsg(inst, FW_ERROR, "%s refused: not allowed in state %s (allowed: %s)", fname,
+              fw_mode_name(inst->clock.mode, MODE_NAMES), list);
+    return NULL;
 }
 
 /* ------------------------------------------------------------------ resource URI */
@@ -250,43 +172,10 @@ fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean loggingOn, size_t nC
                                const fmi2String categories[])
 {
     FwInstance *inst = fw_enter(c, "fmi2SetDebugLogging", ALL_MODES);
-    unsigned mask;
-    size_t i;
     if (inst == NULL)
         return fmi2Error;
-    if (nCategories == 0) {
-        inst->logging_on = loggingOn ? 1 : 0;
-        inst->log_mask = (1u << N_CATEGORIES) - 1u;
-        return fmi2OK;
-    }
-    if (categories == NULL) {
-        fw_logmsg(inst, fmi2Error, "fmi2SetDebugLogging refused: NULL categories");
-        return fmi2Error;
-    }
-    mask = inst->logging_on ? inst->log_mask : 0u;
-    for (i = 0; i < nCategories; i++) {
-        int cat, found = -1;
-        if (categories[i] == NULL) {
-            fw_logmsg(inst, fmi2Error, "fmi2SetDebugLogging refused: category %u is NULL",
-                      (unsigned)i);
-            return fmi2Error;
-        }
-        for (cat = 0; cat < N_CATEGORIES; cat++)
-            if (strcmp(categories[i], category_name(cat)) == 0)
-                found = cat;
-        if (found < 0) {
-            fw_logmsg(inst, fmi2Error, "fmi2SetDebugLogging refused: unknown log category "
-                      "'%.200s'", categories[i]);
-            return fmi2Error;
-        }
-        if (loggingOn)
-            mask |= 1u << found;
-        else
-            mask &= ~(1u << found);
-    }
-    inst->log_mask = mask;
-    inst->logging_on = mask != 0u;
-    return fmi2OK;
+    return (fmi2Status)fw_set_debug_logging(inst, "fmi2SetDebugLogging", loggingOn,
+                                            nCategories, categories);
 }
 
 FMI2_Export
@@ -300,7 +189,6 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     char path[FW_PATH_MAX + 1];
     const char *name = instanceName ? instanceName : "?";
     FwInstance *inst;
-    size_t len;
     (void)visible;
     if (functions == NULL || functions->logger == NULL)
         return NULL;                        /* nobody to tell why */
@@ -324,30 +212,15 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
         REFUSE_INSTANTIATE("fmi2Instantiate refused: out of memory (%lu bytes)",
                            (unsigned long)sizeof(FwInstance));
 #undef REFUSE_INSTANTIATE
-    inst->magic = FW_INSTANCE_MAGIC;
     inst->cb = *functions;
-    len = fw_bounded_len(instanceName, FW_NAME_MAX);
-    if (len > FW_NAME_MAX)
-        len = FW_NAME_MAX;
-    memcpy(inst->name, instanceName, len);
-    inst->name[len] = '\0';
-    memcpy(inst->resources, path, strlen(path) + 1);
-    inst->logging_on = loggingOn ? 1 : 0;
-    inst->log_mask = (1u << N_CATEGORIES) - 1u;
-    reset_instance(inst);
-    fw_logmsg(inst, fmi2OK, "instantiated %s (%lu bytes), resources in %s", FW_MODEL_IDENTIFIER,
-              (unsigned long)sizeof(FwInstance), inst->resources);
+    fw_init_instance(inst, instanceName, path, loggingOn);
     return inst;
 }
 
 FMI2_Export
 void fmi2FreeInstance(fmi2Component c)
 {
-    FwInstance *inst = (FwInstance *)c;
-    if (inst == NULL || inst->magic != FW_INSTANCE_MAGIC)
-        return;
-    inst->magic = 0;
-    free(inst);
+    fw_free_instance(c);
 }
 
 FMI2_Export
@@ -358,23 +231,8 @@ fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefined,
     FwInstance *inst = fw_enter(c, "fmi2SetupExperiment", FW_MODE_INSTANTIATED);
     if (inst == NULL)
         return fmi2Error;
-    if (toleranceDefined && !(isfinite(tolerance) && tolerance > 0.0)) {
-        fw_logmsg(inst, fmi2Error, "fmi2SetupExperiment refused: tolerance = %s must be "
-                  "finite and > 0", LK_REPR(tolerance));
-        return fmi2Error;
-    }
-    if (!isfinite(startTime)) {
-        fw_logmsg(inst, fmi2Error, "fmi2SetupExperiment refused: startTime = %s must be "
-                  "finite", LK_REPR(startTime));
-        return fmi2Error;
-    }
-    if (stopTimeDefined && !(isfinite(stopTime) && stopTime >= startTime)) {
-        fw_logmsg(inst, fmi2Error, "fmi2SetupExperiment refused: stopTime = %s must be finite "
-                  "and >= startTime = %s", LK_REPR(stopTime), LK_REPR(startTime));
-        return fmi2Error;
-    }
-    inst->clock.t0 = startTime;
-    return fmi2OK;
+    return (fmi2Status)fw_check_experiment(inst, "fmi2SetupExperiment", toleranceDefined,
+                                           tolerance, startTime, stopTimeDefined, stopTime);
 }
 
 FMI2_Export
@@ -390,35 +248,10 @@ fmi2Status fmi2EnterInitializationMode(fmi2Component c)
 FMI2_Export
 fmi2Status fmi2ExitInitializationMode(fmi2Component c)
 {
-    char why[FW_MSG_MAX] = "";
     FwInstance *inst = fw_enter(c, "fmi2ExitInitializationMode", FW_MODE_INIT);
-    fmi2Status st;
-    double dt;
     if (inst == NULL)
         return fmi2Error;
-    dt = model_dt(inst);
-    if (!(isfinite(dt) && dt > 0.0)) {
-        fw_logmsg(inst, fmi2Error, "fmi2ExitInitializationMode: the model's dt = %s is not "
-                  "finite and > 0; the instance cannot run (fmi2Reset to start again)",
-                  LK_REPR(dt));
-        inst->clock.mode = FW_MODE_ERROR;
-        return fmi2Error;
-    }
-    inst->clock.dt = dt;
-    inst->clock.k = 0;
-    inst->clock.phase = 0.0;
-    st = model_setup(inst, why, sizeof why);
-    if (st > fmi2Warning) {
-        fw_logmsg(inst, fmi2Error, "fmi2ExitInitializationMode: parameters inconsistent, the "
-                  "model cannot run: %s (fmi2Reset to start again)", why);
-        inst->clock.mode = FW_MODE_ERROR;
-        return fmi2Error;
-    }
-    if (st == fmi2Warning && why[0])
-        fw_logmsg(inst, fmi2Warning, "%s", why);
-    inst->clock.tuning_dirty = 0;
-    inst->clock.mode = FW_MODE_STEP_COMPLETE;
-    return st;
+    return (fmi2Status)fw_exit_init(inst, "fmi2ExitInitializationMode");
 }
 
 FMI2_Export
@@ -437,7 +270,7 @@ fmi2Status fmi2Reset(fmi2Component c)
     FwInstance *inst = fw_enter(c, "fmi2Reset", ALL_MODES);
     if (inst == NULL)
         return fmi2Error;
-    reset_instance(inst);
+    fw_to_start(inst);
     return fmi2OK;
 }
 
@@ -448,7 +281,7 @@ static FwInstance *status_enter(fmi2Component c, const char *fname, const void *
 {
     FwInstance *inst = fw_enter(c, fname, STATUS_MODES);
     if (inst != NULL && value == NULL) {
-        fw_logmsg(inst, fmi2Error, "%s refused: NULL value pointer", fname);
+        fw_logmsg(inst, FW_ERROR, "%s refused: NULL value pointer", fname);
         return NULL;
     }
     return inst;
@@ -460,7 +293,7 @@ fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind s, fmi2Status *va
     FwInstance *inst = status_enter(c, "fmi2GetStatus", value);
     if (inst == NULL)
         return fmi2Error;
-    fw_logmsg(inst, fmi2Discard, "fmi2GetStatus(%d): no status available (fmi2DoStep never "
+    fw_logmsg(inst, FW_DISCARD, "fmi2GetStatus(%d): no status available (fmi2DoStep never "
               "returns fmi2Pending)", (int)s);
     return fmi2Discard;
 }
@@ -472,7 +305,7 @@ fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind s, fmi2Real *
     if (inst == NULL)
         return fmi2Error;
     if (s != fmi2LastSuccessfulTime) {
-        fw_logmsg(inst, fmi2Discard, "fmi2GetRealStatus(%d): only fmi2LastSuccessfulTime is "
+        fw_logmsg(inst, FW_DISCARD, "fmi2GetRealStatus(%d): only fmi2LastSuccessfulTime is "
                   "available", (int)s);
         return fmi2Discard;
     }
@@ -487,7 +320,7 @@ fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind s, fmi2Int
     (void)value;
     if (inst == NULL)
         return fmi2Error;
-    fw_logmsg(inst, fmi2Discard, "fmi2GetIntegerStatus(%d): no integer status is defined", (int)s);
+    fw_logmsg(inst, FW_DISCARD, "fmi2GetIntegerStatus(%d): no integer status is defined", (int)s);
     return fmi2Discard;
 }
 
@@ -498,7 +331,7 @@ fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind s, fmi2Boo
     if (inst == NULL)
         return fmi2Error;
     if (s != fmi2Terminated) {
-        fw_logmsg(inst, fmi2Discard, "fmi2GetBooleanStatus(%d): only fmi2Terminated is "
+        fw_logmsg(inst, FW_DISCARD, "fmi2GetBooleanStatus(%d): only fmi2Terminated is "
                   "available", (int)s);
         return fmi2Discard;
     }
@@ -513,7 +346,7 @@ fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind s, fmi2Stri
     (void)value;
     if (inst == NULL)
         return fmi2Error;
-    fw_logmsg(inst, fmi2Discard, "fmi2GetStringStatus(%d): no string status (fmi2DoStep never "
+    fw_logmsg(inst, FW_DISCARD, "fmi2GetStringStatus(%d): no string status (fmi2DoStep never "
               "returns fmi2Pending)", (int)s);
     return fmi2Discard;
 }

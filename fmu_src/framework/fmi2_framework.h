@@ -1,15 +1,10 @@
 /*
- * lanekeep native FMI 2.0 co-simulation framework: the model-free part.
+ * lanekeep native FMI 2.0 co-simulation framework: the FMI 2.0 layer's header.
  *
- * The framework owns the instance (callbacks, logger, instance name, GUID check, resource
- * folder, the FMI state machine), the value arrays (Real/Integer/Boolean/String by slot, as
- * the generated variable table fw_vars.h/.c lays them out) and the model's POD state
- * (ModelState, defined by the model in its model_config.h; a model that needs work space
- * outside its state defines MODEL_HAS_SCRATCH and a ModelScratch type there too). A model implements the hooks of
- * model.h; it reads and writes its variables as inst->v.r[FW_R_name] and so on.
- *
- * Rules: C99, no globals (the variable table is a read-only constant), no allocation in
- * fmi2DoStep, every exported function checks its state and arguments.
+ * The model-free core (fw_core.h, fw_*.c) is shared with the FMI 3.0 framework; this header
+ * gives it the FMI 2.0 standard's header, the sources-that-combine prefix of the fmi2
+ * functions and what the core takes from the version (fw_core.h says what), then includes
+ * fw_core.h: the instance, value arrays, clock, variable-table types, fw_log, fw_time.
  */
 #ifndef FMI2_FRAMEWORK_H
 #define FMI2_FRAMEWORK_H
@@ -17,8 +12,6 @@
 #include <stddef.h>
 
 #include "fmi2Functions.h"
-#include "fw_vars.h"        /* generated from the Python VarSpec table */
-#include "model_config.h"   /* the model's ModelState (POD, fixed size, no pointers) */
 
 /* Sources that combine (FMI 2.0 section 2.1.1): a tool that compiles several source FMUs
  * into one binary defines FMI2_FUNCTION_PREFIX=<modelIdentifier>_ for each, and every fmi2
@@ -28,129 +21,26 @@
  * after the header prefixes every fmi2 function the framework defines (each definition is
  * FMI2_Export itself: the header's declarations may carry the plain names).
  *
- * Every other external name of the framework, of the generated table and of the model's
- * hooks (model.h) carries the model identifier FW_MODEL_ID of fw_vars.h, always:
- * fw_log is <modelIdentifier>_fw_log, and so on. Everything else in the framework is static,
- * so each model's copy of this one framework source is distinct from the others. */
+ * Every other external name carries the model identifier (FW_NAME, fw_core.h). */
 #ifdef FMI2_FUNCTION_PREFIX
 #undef fmi2FullName
 #define FW_PASTE_PREFIX_(a, b) a##b
 #define FW_PASTE_PREFIX(a, b) FW_PASTE_PREFIX_(a, b)
 #define fmi2FullName(name) FW_PASTE_PREFIX(FMI2_FUNCTION_PREFIX, name)
 #endif
-#define FW_PASTE_NAME_(a, b) a##_##b
-#define FW_PASTE_NAME(a, b) FW_PASTE_NAME_(a, b)
-/* FW_NAME(fw_log) is <modelIdentifier>_fw_log */
-#define FW_NAME(name) FW_PASTE_NAME(FW_MODEL_ID, name)
-#define fw_var_table FW_NAME(fw_var_table)
-#define fw_log FW_NAME(fw_log)
-#define fw_time FW_NAME(fw_time)
 
-#ifndef FW_STRING_MAX
-#define FW_STRING_MAX 255         /* longest String value in bytes (longer is refused) */
-#endif
-#ifndef FW_PATH_MAX
-#define FW_PATH_MAX 4096          /* longest resource folder path in bytes */
-#endif
-#ifndef FW_NAME_MAX
-#define FW_NAME_MAX 255           /* longest instance name kept (longer is cut) */
-#endif
-#ifndef FW_MAX_SUBSTEPS
-#define FW_MAX_SUBSTEPS 1000000L  /* most sample intervals one fmi2DoStep may cross */
-#endif
-/* Two times closer than FW_TIME_TOL * dt are the same instant: a communication point that
- * close to a sample instant is that sample instant (fmi2DoStep). */
-#define FW_TIME_TOL 1e-9
-#define FW_MSG_MAX 1024           /* longest log message */
+/* What the core takes from FMI 2.0 (fw_core.h) */
+#define FW_HOST_FIELDS fmi2CallbackFunctions cb;    /* copied */
+#define FW_INSTANCE_MAGIC 0x4C4B4657u               /* "LKFW" */
+#define FW_API_PREFIX "fmi2"
+#define FW_API_STEP_MODE "step mode"
+#define FW_API_STATE "FMUstate"
+#define FW_STATE_MAGIC 0x4C4B5354u                  /* "LKST" */
+#define FW_STATE_FREED 0x46524545u                  /* "FREE" */
+#define FW_STATE_VERSION 2u                         /* 2: the clock's phase (issue 20) */
+#define FW_STATE_OWNER "lanekeep framework"
+#define FW_TOKEN_NAME "GUID"
 
-#define FW_DIM(n) ((n) > 0 ? (n) : 1)
-
-typedef enum { FW_REAL = 0, FW_INTEGER = 1, FW_BOOLEAN = 2, FW_STRING = 3 } FwType;
-
-/* VarSpec.kind of lanekeep.fmi.variables */
-typedef enum {
-    FW_PARAMETER = 0,   /* causality parameter, variability fixed */
-    FW_TUNABLE = 1,     /* causality parameter, variability tunable */
-    FW_INPUT = 2,
-    FW_OUTPUT = 3,
-    FW_LOCAL = 4,
-    FW_CONSTANT = 5
-} FwKind;
-
-/* One row of the variable table; the value reference is the row's index. */
-typedef struct {
-    const char *name;
-    const char *unit;       /* "" if none */
-    FwType type;
-    FwKind kind;
-    unsigned slot;          /* index in the array of its type */
-    double start;           /* Real, Integer or Boolean start (0 if none) */
-    const char *start_str;  /* String start ("" if none) */
-    int has_min, has_max;
-    double min, max;        /* Real or Integer range (exact for 32-bit integers) */
-} FwVar;
-
-/* The table of the generated fw_vars.c: FW_NVARS rows. */
-const FwVar *fw_var_table(void);
-
-typedef enum {
-    FW_MODE_INSTANTIATED = 1,
-    FW_MODE_INIT = 2,
-    FW_MODE_STEP_COMPLETE = 4,
-    FW_MODE_STEP_FAILED = 8,
-    FW_MODE_TERMINATED = 16,
-    FW_MODE_ERROR = 32
-} FwMode;
-
-/* Every variable's current value, by type and slot (fixed size, no pointers). */
-typedef struct {
-    fmi2Real r[FW_DIM(FW_NR)];
-    fmi2Integer i[FW_DIM(FW_NI)];
-    fmi2Boolean b[FW_DIM(FW_NB)];
-    char s[FW_DIM(FW_NS)][FW_STRING_MAX + 1];
-} FwValues;
-
-/* What an FMU state holds besides the values: it is restored as a whole. */
-typedef struct {
-    int mode;               /* FwMode */
-    int tuning_dirty;       /* a tunable was written since the last step */
-    long long k;            /* the sample interval of the current time: t0 + k dt <= t */
-    double t0;              /* start time of fmi2SetupExperiment */
-    double dt;              /* the model's dt fixed at fmi2ExitInitializationMode */
-    double phase;           /* t - (t0 + k dt), in [0, dt): 0 at a sample instant (issue 20;
-                             * the current time is t0 + k dt + phase, never a sum of steps) */
-} FwClock;
-
-typedef struct FwInstance {
-    unsigned magic;                         /* FW_INSTANCE_MAGIC while alive */
-    fmi2CallbackFunctions cb;               /* copied */
-    char name[FW_NAME_MAX + 1];
-    char resources[FW_PATH_MAX + 1];        /* decoded resource folder, no trailing '/' */
-    int logging_on;
-    unsigned log_mask;                      /* enabled categories (bit per category) */
-    FwClock clock;
-    FwValues v;
-    /* the inputs outside their declared range at the last step (count, first value
-     * references): the warning is logged when this changes, not at every step */
-    unsigned range_bad_n, range_bad_vr[5];
-    ModelState state;                       /* the model's own state */
-#ifdef MODEL_HAS_SCRATCH
-    ModelScratch scratch;                   /* the model's work space, not in FMU states */
-#endif
-} FwInstance;
-
-/* What a finite input outside its declared range becomes (FW_INPUT_POLICY in the model's
- * model_config.h): NaN (the default) or the nearest bound. */
-enum { FW_INPUT_INVALID = 0, FW_INPUT_CLAMP = 1 };
-
-/* Log levels of the model cores' lk_log_fn convention. */
-enum { FW_LOG_INFO = 0, FW_LOG_WARNING = 1, FW_LOG_ERROR = 2 };
-
-/* A message from the model (env is the FwInstance): level 0 is logged only with
- * loggingOn, warnings and errors always. Signature of the cores' lk_log_fn. */
-void fw_log(void *env, int level, const char *msg);
-
-/* Current model time t0 + k*dt + phase (t0 + k*dt at a sample instant). */
-double fw_time(const FwInstance *inst);
+#include "fw_core.h"
 
 #endif

@@ -199,6 +199,16 @@ _MODEL_SOURCES: tuple[tuple[str, str], ...] = (
     ("documentation/index.html", "this page"),
 )
 
+#: The model-free core both native frameworks share (fmu_src/framework/fw_*).
+_CORE_SOURCES: tuple[tuple[str, str], ...] = (
+    ("sources/fw_core.[ch]", "the model-free core both FMI versions share: the instance, "
+     "logging, the instance's life"),
+    ("sources/fw_internal.h", "the core's functions for the FMI version's layer"),
+    ("sources/fw_values.c", "the core: start values, range checks, a write's checks"),
+    ("sources/fw_state.c", "the core: FMU states (snapshot, checks, serialisation)"),
+    ("sources/fw_step.c", "the core: the step cut at the sample instants, input ranges"),
+)
+
 #: What each kind of archive entry is (first match wins), per flavor.
 FILES: dict[str, tuple[tuple[str, str], ...]] = {
     "native": (
@@ -207,8 +217,9 @@ FILES: dict[str, tuple[tuple[str, str], ...]] = {
          "Universal C runtime"),
         ("binaries/darwin64/*.dylib", "one universal file: x86_64 macOS 10.15 or newer and "
          "arm64 macOS 11.0 or newer; needs libSystem"),
-        ("sources/fmi2_framework.[ch]", "the model-free FMI 2.0 framework: every fmi2 "
+        ("sources/fmi2_*.[ch]", "the FMI 2.0 layer of the model-free framework: every fmi2 "
          "function, the state machine, value arrays, FMU states"),
+        *_CORE_SOURCES,
         *_MODEL_SOURCES,
         ("model.png", "the icon"),
         ("modelDescription.xml", "the interface"),
@@ -238,9 +249,10 @@ FILES: dict[str, tuple[tuple[str, str], ...]] = {
         ("binaries/aarch64-darwin/*.dylib", "arm64 macOS 11.0 or newer; needs libSystem"),
         ("sources/buildDescription.xml", "how to build the binary from sources/: the C99 "
          "files, linked with libm"),
-        ("sources/fmi3_framework.[ch]", "the model-free FMI 3.0 framework: every fmi3 "
+        ("sources/fmi3_*.[ch]", "the FMI 3.0 layer of the model-free framework: every fmi3 "
          "function, the state machine, arrays, FMU states"),
         ("sources/fw_hook_types.h", "the C types of the hooks a model implements"),
+        *_CORE_SOURCES,
         ("sources/fw3_vars.c", "the FMI 3.0 view of the variable table (arrays, types), "
          "generated"),
         *_MODEL_SOURCES,

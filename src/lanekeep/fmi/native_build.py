@@ -55,9 +55,12 @@ def project_root() -> Path:
 
 
 FRAMEWORK_DIR = project_root() / "fmu_src" / "framework"
-#: the framework, one concern a file (fmi2_internal.h says which)
+#: the framework, one concern a file: the model-free core both FMI versions share (fw_*,
+#: fw_internal.h says which) and the FMI 2.0 layer over it (fmi2_*, fmi2_internal.h)
+CORE_FILES = ("fw_core.c", "fw_core.h", "fw_internal.h", "fw_state.c", "fw_step.c",
+              "fw_values.c", "model.h")
 FRAMEWORK_FILES = ("fmi2_framework.c", "fmi2_framework.h", "fmi2_internal.h", "fmi2_state.c",
-                   "fmi2_step.c", "fmi2_values.c", "model.h")
+                   "fmi2_step.c", "fmi2_values.c", *CORE_FILES)
 #: C shared by the framework and both model cores (Python's float repr, the matrix
 #: exponentials), header only (static inline: no external name, so two FMUs' sources
 #: combine): in every FMU's sources

@@ -7,8 +7,9 @@ framework ``fmu_src/framework/fmi3_framework.c`` instead of the FMI 2.0 one, and
 ``fw3_vars.c`` (:func:`generate_fmi3_table`), which groups the scalar rows into the FMI 3.0
 variables of :func:`lanekeep.fmi.model_description3.fmi3_variables`.
 
-``sources/`` is :func:`lanekeep.fmi.native_build.stage_sources` with the FMI 2.0 framework
-swapped for the FMI 3.0 one: ``model.h`` and ``fw_vars.c`` are the same files with their
+``sources/`` is :func:`lanekeep.fmi.native_build.stage_sources` with the FMI 2.0 layer of
+the framework swapped for the FMI 3.0 one (the model-free core ``fw_*``,
+:data:`lanekeep.fmi.native_build.CORE_FILES`, is the same files in both): ``model.h`` and ``fw_vars.c`` are the same files with their
 one ``#include "fmi2_framework.h"`` naming ``fmi3_framework.h`` (the hooks' declarations are
 those of the one ``model.h``), plus ``fw_hook_types.h`` (the hooks' C types) and
 ``buildDescription.xml``. The FMI 3.0 headers are the compiler's (FMPy's copy here), as the
@@ -47,9 +48,10 @@ from lanekeep.fmi.native_build import (
     stage_sources,
 )
 
-#: The FMI 3.0 framework's files (fmu_src/framework) that replace the FMI 2.0 ones.
-FRAMEWORK3_FILES = ("fmi3_framework.c", "fmi3_framework.h", "fw_hook_types.h")
-#: The FMI 2.0 framework's own files, left out of an FMI 3.0 FMU's sources.
+#: The FMI 3.0 layer's files (fmu_src/framework) that replace the FMI 2.0 layer's.
+FRAMEWORK3_FILES = ("fmi3_framework.c", "fmi3_framework.h", "fmi3_internal.h", "fmi3_refused.c",
+                    "fmi3_state.c", "fmi3_step.c", "fmi3_values.c", "fw_hook_types.h")
+#: The FMI 2.0 layer's files, left out of an FMI 3.0 FMU's sources.
 FMI2_ONLY = tuple(n for n in FRAMEWORK_FILES if n.startswith("fmi2_"))
 FMI2_INCLUDE = b'#include "fmi2_framework.h"'
 FMI3_INCLUDE = b'#include "fmi3_framework.h"'
