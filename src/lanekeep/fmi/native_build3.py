@@ -9,11 +9,11 @@ variables of :func:`lanekeep.fmi.model_description3.fmi3_variables`.
 
 ``sources/`` is :func:`lanekeep.fmi.native_build.stage_sources` with the FMI 2.0 layer of
 the framework swapped for the FMI 3.0 one (the model-free core ``fw_*``,
-:data:`lanekeep.fmi.native_build.CORE_FILES`, is the same files in both): ``model.h`` and ``fw_vars.c`` are the same files with their
-one ``#include "fmi2_framework.h"`` naming ``fmi3_framework.h`` (the hooks' declarations are
-those of the one ``model.h``), plus ``fw_hook_types.h`` (the hooks' C types) and
-``buildDescription.xml``. The FMI 3.0 headers are the compiler's (FMPy's copy here), as the
-standard has an importer provide them.
+:data:`lanekeep.fmi.native_build.CORE_FILES`, is the same files in both): ``model.h`` and
+``fw_vars.c`` are the same files with their one ``#include "fmi2_framework.h"`` naming
+``fmi3_framework.h`` (the hooks' declarations are those of the one ``model.h``), plus
+``fw_hook_types.h`` (the hooks' C types) and ``buildDescription.xml``. The FMI 3.0 headers
+are the compiler's (FMPy's copy here), as the standard has an importer provide them.
 
 The archive: ``binaries/x86_64-linux/<id>.so`` (and, cross-built with zig,
 ``x86_64-windows``, ``x86_64-darwin``, ``aarch64-darwin``: FMI 3.0 has one folder per
