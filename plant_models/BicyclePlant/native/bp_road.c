@@ -201,21 +201,12 @@ double bp_road_heading(const bp_road *road, double s)
     return road->cum[j] + road->kappa[j] * (ds - span);
 }
 
-int bp_road_init(bp_road *road, const double *s, const double *kappa, int n, double length,
-                 char *why, size_t nwhy)
+/* Road.__post_init__'s breakpoint checks: s starts at 0 and does not decrease, kappa is
+ * finite with |kappa| <= 1 1/m, breakpoint by breakpoint (s[i] before kappa[i]). */
+static int check_breakpoints(const double *s, const double *kappa, int n, char *why,
+                             size_t nwhy)
 {
-    int i, rc, gn;
-    double stop, step;
-    if (road == NULL || s == NULL || kappa == NULL) {
-        say(why, nwhy, "bp_road_init: NULL argument");
-        return BP_EARG;
-    }
-    if (n < 1 || n > BP_TABLE_MAX) {
-        if (why != NULL && nwhy > 0) {
-            snprintf(why, nwhy, "a road needs 1 to %d breakpoints, got %d", BP_TABLE_MAX, n);
-        }
-        return n < 1 ? BP_ETABLE : BP_ECAP;
-    }
+    int i;
     for (i = 0; i < n; i++) {
         if (!isfinite(s[i]) || (i == 0 && s[0] != 0.0) || (i > 0 && s[i] < s[i - 1])) {
             if (why != NULL && nwhy > 0) {
@@ -236,19 +227,34 @@ int bp_road_init(bp_road *road, const double *s, const double *kappa, int n, dou
             return BP_ETABLE;
         }
     }
-    rc = bp_check_range("length", length, 1.0, 1e6, 0, 0, why, nwhy);
+    return BP_OK;
+}
+
+/* The grid's interval count n = ceil(length / ds) for a length in [1, 1e6] m, or BP_ECAP
+ * when its n + 1 points do not fit this build. */
+static int grid_size(double length, int *gn, char *why, size_t nwhy)
+{
+    int rc = bp_check_range("length", length, 1.0, 1e6, 0, 0, why, nwhy);
     if (rc) {
         return rc;
     }
-    gn = (int)ceil(length / BP_GRID_DS);
-    if (gn + 1 > BP_GRID_MAX) {
+    *gn = (int)ceil(length / BP_GRID_DS);
+    if (*gn + 1 > BP_GRID_MAX) {
         if (why != NULL && nwhy > 0) {
             snprintf(why, nwhy, "road_length %g m needs %d grid points, more than the %d of "
-                     "this build (roads up to %g m)", length, gn + 1, BP_GRID_MAX,
+                     "this build (roads up to %g m)", length, *gn + 1, BP_GRID_MAX,
                      (BP_GRID_MAX - 1) * BP_GRID_DS);
         }
         return BP_ECAP;
     }
+    return BP_OK;
+}
+
+/* The breakpoints and the exact heading at each (Road.heading's cum, the running sum of
+ * seg = 0.5 (kappa[i] + kappa[i-1]) (s[i] - s[i-1]), cum[0] = 0). */
+static void store_breakpoints(bp_road *road, const double *s, const double *kappa, int n)
+{
+    int i;
     road->n = n;
     road->cum[0] = 0.0;
     for (i = 0; i < n; i++) {
@@ -259,56 +265,95 @@ int bp_road_init(bp_road *road, const double *s, const double *kappa, int n, dou
                 + 0.5 * (kappa[i] + kappa[i - 1]) * (s[i] - s[i - 1]);
         }
     }
+}
+
+/* np.linspace(0, gn ds, gn + 1): step = (gn ds) / gn, the last point exactly gn ds. */
+static void set_grid(bp_road *road, double length, int gn)
+{
+    double stop = (double)gn * BP_GRID_DS;
+    double step = stop / (double)gn;
     road->length = length;
-    stop = (double)gn * BP_GRID_DS;
-    step = stop / (double)gn;
     road->grid_n = gn;
     road->grid_step = step;
     road->grid_end = stop;
-    /* cumulative_simpson(f, x=s, initial=0), f = cos theta (X) and sin theta (Y): interval
-     * i from the points i, i+1, i+2 (scipy's h1 formula) when i is even and not the last,
-     * else from i+1, i, i-1 (h2, the reversed grid); X, Y hold the running sums. The arrays
-     * first hold f; out[i + 1] overwrites f[i + 1] only after the last use but two, which
-     * are kept in f_im1, f_i. dx[k] = s[k+1] - s[k] as np.diff takes it. */
-    for (i = 0; i <= gn; i++) {
+}
+
+/* cumulative_simpson(f, x=s, initial=0) in place on `out` (which first holds f on the
+ * grid): interval i from the points i, i+1, i+2 (scipy's h1 formula) when i is even and
+ * not the last, else from i+1, i, i-1 (h2, the reversed grid); `out` then holds the
+ * running sums. out[i + 1] overwrites f[i + 1] only after the last use but two, which are
+ * kept in f_im1, f_i. dx[k] = s[k+1] - s[k] as np.diff takes it. */
+static void cumulative_simpson(const bp_road *road, double *out)
+{
+    int i, gn = road->grid_n;
+    double acc = 0.0, f_im1 = 0.0, f_i = out[0];
+    out[0] = 0.0;
+    for (i = 0; i < gn; i++) {
+        double x21, x32, x31, r31, r32, rr, f1, f2, f3, sub;
+        double f_ip1 = out[i + 1];
+        if (i % 2 == 0 && i < gn - 1) {
+            x21 = grid_s(road, i + 1) - grid_s(road, i);
+            x32 = grid_s(road, i + 2) - grid_s(road, i + 1);
+            f1 = f_i;
+            f2 = f_ip1;
+            f3 = out[i + 2];
+        } else {
+            x21 = grid_s(road, i + 1) - grid_s(road, i);
+            x32 = grid_s(road, i) - grid_s(road, i - 1);
+            f1 = f_ip1;
+            f2 = f_i;
+            f3 = f_im1;
+        }
+        x31 = x21 + x32;
+        r31 = x21 / x31;
+        r32 = x21 / x32;
+        rr = r31 * r32;
+        sub = x21 / 6 * ((3 - r31) * f1 + (3 + rr + r31) * f2 + (-rr) * f3);
+        acc = acc + sub;
+        f_im1 = f_i;
+        f_i = f_ip1;
+        out[i + 1] = acc;
+    }
+}
+
+/* The centre line X(s), Y(s) on the grid: the integrals of f = cos theta (X) and
+ * sin theta (Y), theta = bp_road_heading, by cumulative_simpson. */
+static void integrate_centre_line(bp_road *road)
+{
+    int i;
+    for (i = 0; i <= road->grid_n; i++) {
         double th = bp_road_heading(road, grid_s(road, i));
         road->X[i] = cos(th);
         road->Y[i] = sin(th);
     }
-    {
-        int f;
-        for (f = 0; f < 2; f++) {
-            double *out = f == 0 ? road->X : road->Y;
-            double acc = 0.0, f_im1 = 0.0, f_i = out[0];
-            out[0] = 0.0;
-            for (i = 0; i < gn; i++) {
-                double x21, x32, x31, r31, r32, rr, f1, f2, f3, sub;
-                double f_ip1 = out[i + 1];
-                if (i % 2 == 0 && i < gn - 1) {
-                    x21 = grid_s(road, i + 1) - grid_s(road, i);
-                    x32 = grid_s(road, i + 2) - grid_s(road, i + 1);
-                    f1 = f_i;
-                    f2 = f_ip1;
-                    f3 = out[i + 2];
-                } else {
-                    x21 = grid_s(road, i + 1) - grid_s(road, i);
-                    x32 = grid_s(road, i) - grid_s(road, i - 1);
-                    f1 = f_ip1;
-                    f2 = f_i;
-                    f3 = f_im1;
-                }
-                x31 = x21 + x32;
-                r31 = x21 / x31;
-                r32 = x21 / x32;
-                rr = r31 * r32;
-                sub = x21 / 6 * ((3 - r31) * f1 + (3 + rr + r31) * f2 + (-rr) * f3);
-                acc = acc + sub;
-                f_im1 = f_i;
-                f_i = f_ip1;
-                out[i + 1] = acc;
-            }
-        }
+    cumulative_simpson(road, road->X);
+    cumulative_simpson(road, road->Y);
+}
+
+int bp_road_init(bp_road *road, const double *s, const double *kappa, int n, double length,
+                 char *why, size_t nwhy)
+{
+    int rc, gn = 0;
+    if (road == NULL || s == NULL || kappa == NULL) {
+        say(why, nwhy, "bp_road_init: NULL argument");
+        return BP_EARG;
     }
+    if (n < 1 || n > BP_TABLE_MAX) {
+        if (why != NULL && nwhy > 0) {
+            snprintf(why, nwhy, "a road needs 1 to %d breakpoints, got %d", BP_TABLE_MAX, n);
+        }
+        return n < 1 ? BP_ETABLE : BP_ECAP;
+    }
+    rc = check_breakpoints(s, kappa, n, why, nwhy);
+    if (rc == BP_OK) {
+        rc = grid_size(length, &gn, why, nwhy);
+    }
+    if (rc) {
+        return rc;
+    }
+    store_breakpoints(road, s, kappa, n);
+    set_grid(road, length, gn);
+    integrate_centre_line(road);
     return BP_OK;
 }
 
