@@ -65,25 +65,34 @@ static int parse_number(const char *field, size_t n, double *v)
     return 0;
 }
 
-/* One line (without its end of line), line[0 .. n-1]. */
-static int take_line(reader *r, const char *line, size_t n)
+/* The length of line[0 .. n-1] before its comment ('#' to the end of the line). */
+static size_t before_comment(const char *line, size_t n)
 {
-    const char *fs[BP_CSV_MAX_COLS + 1];
-    size_t fl[BP_CSV_MAX_COLS + 1], i, start = 0;
-    int nf = 0, all_numbers = 1, k;
-    double vals[BP_CSV_MAX_COLS];
-    char msg[160];
-    for (i = 0; i < n; i++) {           /* comment */
+    size_t i;
+    for (i = 0; i < n; i++) {
         if (line[i] == '#') {
-            n = i;
-            break;
+            return i;
         }
     }
+    return n;
+}
+
+/* Whether line[0 .. n-1] holds only spaces and tabs. */
+static int is_blank(const char *line, size_t n)
+{
+    size_t i;
     for (i = 0; i < n && is_space(line[i]); i++) {
     }
-    if (i == n) {
-        return BP_CSV_OK;               /* blank */
-    }
+    return i == n;
+}
+
+/* Split line[0 .. n-1] at the commas into trimmed fields fs[k], fl[k] (the first ncols
+ * kept) and return the count of fields. */
+static int split_fields(const reader *r, const char *line, size_t n, const char **fs,
+                        size_t *fl)
+{
+    size_t i, start = 0;
+    int nf = 0;
     for (i = 0; i <= n; i++) {
         if (i == n || line[i] == ',') {
             size_t a = start, b = i;
@@ -104,31 +113,44 @@ static int take_line(reader *r, const char *line, size_t n)
             start = i + 1;
         }
     }
-    if (nf != r->ncols) {
-        snprintf(msg, sizeof msg, "%d fields, expected %d", nf, r->ncols);
-        return fail(r, BP_CSV_EFORMAT, msg);
-    }
+    return nf;
+}
+
+/* Whether every field is a decimal number (parsed into vals). */
+static int all_numbers(const char *const *fs, const size_t *fl, int nf, double *vals)
+{
+    int k, all = 1;
     for (k = 0; k < nf; k++) {
         if (parse_number(fs[k], fl[k], &vals[k]) != 0) {
-            all_numbers = 0;
+            all = 0;
         }
     }
-    if (!r->seen_first) {
-        r->seen_first = 1;
-        if (!all_numbers && r->lineno == 1) {   /* the header: line 1 only, as read_table */
-            for (k = 0; k < nf; k++) {
-                if (fl[k] == 0 || fl[k] >= BP_CSV_NAME_MAX) {
-                    snprintf(msg, sizeof msg, "header field %d is empty or longer than %d "
-                             "characters", k + 1, BP_CSV_NAME_MAX - 1);
-                    return fail(r, BP_CSV_EFORMAT, msg);
-                }
-                memcpy(r->info->header[k], fs[k], fl[k]);
-                r->info->header[k][fl[k]] = '\0';
-            }
-            r->info->has_header = 1;
-            return BP_CSV_OK;
+    return all;
+}
+
+/* The header's names into info->header. */
+static int take_header(reader *r, const char *const *fs, const size_t *fl, int nf)
+{
+    int k;
+    char msg[160];
+    for (k = 0; k < nf; k++) {
+        if (fl[k] == 0 || fl[k] >= BP_CSV_NAME_MAX) {
+            snprintf(msg, sizeof msg, "header field %d is empty or longer than %d "
+                     "characters", k + 1, BP_CSV_NAME_MAX - 1);
+            return fail(r, BP_CSV_EFORMAT, msg);
         }
+        memcpy(r->info->header[k], fs[k], fl[k]);
+        r->info->header[k][fl[k]] = '\0';
     }
+    r->info->has_header = 1;
+    return BP_CSV_OK;
+}
+
+/* The data row's values into vals: each field a finite decimal number. */
+static int parse_row(reader *r, const char *const *fs, const size_t *fl, int nf, double *vals)
+{
+    int k;
+    char msg[160];
     for (k = 0; k < nf; k++) {
         if (parse_number(fs[k], fl[k], &vals[k]) != 0) {
             char f[40];
@@ -143,6 +165,14 @@ static int take_line(reader *r, const char *line, size_t n)
             return fail(r, BP_CSV_EFORMAT, msg);
         }
     }
+    return BP_CSV_OK;
+}
+
+/* Append the row vals to out, within max_rows. */
+static int store_row(reader *r, const double *vals, int nf)
+{
+    int k;
+    char msg[160];
     if (r->info->nrows >= r->max_rows) {
         snprintf(msg, sizeof msg, "more than %d data rows (the capacity of this build)",
                  r->max_rows);
@@ -153,6 +183,38 @@ static int take_line(reader *r, const char *line, size_t n)
     }
     r->info->nrows++;
     return BP_CSV_OK;
+}
+
+/* One line (without its end of line), line[0 .. n-1]: blank or comment, the header (line 1
+ * only, when not all numbers, as read_table) or a data row. */
+static int take_line(reader *r, const char *line, size_t n)
+{
+    const char *fs[BP_CSV_MAX_COLS + 1];
+    size_t fl[BP_CSV_MAX_COLS + 1];
+    int nf, rc, numbers;
+    double vals[BP_CSV_MAX_COLS];
+    char msg[160];
+    n = before_comment(line, n);
+    if (is_blank(line, n)) {
+        return BP_CSV_OK;
+    }
+    nf = split_fields(r, line, n, fs, fl);
+    if (nf != r->ncols) {
+        snprintf(msg, sizeof msg, "%d fields, expected %d", nf, r->ncols);
+        return fail(r, BP_CSV_EFORMAT, msg);
+    }
+    numbers = all_numbers(fs, fl, nf, vals);
+    if (!r->seen_first) {
+        r->seen_first = 1;
+        if (!numbers && r->lineno == 1) {
+            return take_header(r, fs, fl, nf);
+        }
+    }
+    rc = parse_row(r, fs, fl, nf, vals);
+    if (rc != BP_CSV_OK) {
+        return rc;
+    }
+    return store_row(r, vals, nf);
 }
 
 static int start(reader *r, int ncols, double *out, int max_rows, bp_csv_info *info, char *why,
