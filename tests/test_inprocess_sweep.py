@@ -2,8 +2,7 @@
 
 import pytest
 
-from lanekeep.control.robust_barrier import RobustBarrierController
-from lanekeep.control.tracking import RobustTrackingController, TrackingController
+from lanekeep.control.modes import SafeguardMode
 from lanekeep.control.vehicle import VehicleParams
 from lanekeep.errors import ParameterError
 from lanekeep.study.inprocess_sweep import controller_for, scenario_for
@@ -36,14 +35,16 @@ def test_scenario_carries_the_plant_fmu_values(scenario, compensate):
         assert sc.road.curvature(s_probe) == pytest.approx(
             base.curvature(s_probe) * p["curvature_scale"], rel=1e-12)
         assert not sc.tuning.preview_enabled and sc.tuning.barrier_enabled
+        assert sc.setup.safeguard_mode == SafeguardMode.ROBUST      # chosen by the setup
 
 
 def test_variants():
     assert controller_for("preview_none")[:2] == (True, False)
     assert controller_for("pd_paper")[:2] == (False, True)
-    assert controller_for("preview_robust")[2] is RobustBarrierController
-    assert controller_for("preview_none_tracking")[2] is TrackingController
-    assert controller_for("pd_robust_tracking")[2] is RobustTrackingController
+    assert controller_for("preview_robust")[2:] == (SafeguardMode.ROBUST, False)
+    assert controller_for("preview_none_tracking")[2:] == (SafeguardMode.PAPER, True)
+    assert controller_for("pd_robust_tracking")[2:] == (SafeguardMode.ROBUST, True)
+    assert controller_for("pd_measurement")[2:] == (SafeguardMode.MEASUREMENT, False)
     for bad in ("mpc_none", "preview", "preview_qp", "preview_none_x"):
         with pytest.raises(ParameterError):
             controller_for(bad)

@@ -57,6 +57,7 @@ from lanekeep.control.preview import (
     cached_gain_table,
     check_weights,
 )
+from lanekeep.control.measurement_safeguard import MeasurementBounds, MeasurementSafeguard
 from lanekeep.control.robust_bounds import RobustBounds
 from lanekeep.control.robust_safeguard import RobustSafeguard
 from lanekeep.control.stages import ClosedFormBarrier, NominalLaw, PaperLaw, Safeguard, StepContext
@@ -148,12 +149,18 @@ class Setup:
         measured offset and heading forward over the last round(latency / dt) samples
         with the current-time rates, so the law and the barrier act on the present state.
     safeguard_mode : SafeguardMode
-        Stage 5's safeguard when the controller is given none: ``PAPER`` (0, Eq. 33-35) or
-        ``ROBUST`` (1, R1-R6 of :mod:`lanekeep.control.robust_barrier`, its prediction rows
-        computed over the speed range at construction). A name ("paper", "robust") or the
-        number is accepted and stored as the member.
+        Stage 5's safeguard when the controller is given none (:func:`safeguard_for`):
+        ``PAPER`` (0, Eq. 33-35), ``ROBUST`` (1, R1-R6 of
+        :mod:`lanekeep.control.robust_barrier`, its prediction rows computed over the speed
+        range at construction) or ``MEASUREMENT`` (2, M1-M5 of
+        :mod:`lanekeep.control.measurement_safeguard` on the same rows). A name ("paper",
+        "robust", "measurement") or the number is accepted and stored as the member.
     robust : RobustBounds
-        The robust safeguard's declared bounds (used in robust mode).
+        The robust safeguard's declared bounds (used in robust and measurement mode).
+    measurement : MeasurementBounds
+        The camera's declared noise model and the latency test of the measurement-robust
+        safeguard (``MEASUREMENT``, 2: (M1)-(M5) of
+        :mod:`lanekeep.control.measurement_safeguard`).
     """
 
     vehicle: VehicleParams = VehicleParams()
@@ -169,6 +176,7 @@ class Setup:
     sensor_latency: float = 0.0
     safeguard_mode: SafeguardMode = SafeguardMode.PAPER
     robust: RobustBounds = RobustBounds()
+    measurement: MeasurementBounds = MeasurementBounds()
 
     def __post_init__(self) -> None:
         check_range("dt", self.dt, 1e-4, 1.0)
@@ -183,6 +191,9 @@ class Setup:
         object.__setattr__(self, "safeguard_mode", SafeguardMode.of(self.safeguard_mode))
         if not isinstance(self.robust, RobustBounds):
             raise ParameterError(f"robust must be a RobustBounds, got {self.robust!r}")
+        if not isinstance(self.measurement, MeasurementBounds):
+            raise ParameterError(f"measurement must be a MeasurementBounds, got "
+                                 f"{self.measurement!r}")
 
     @property
     def latency_steps(self) -> int:
@@ -191,6 +202,16 @@ class Setup:
     def speed_grid(self) -> np.ndarray:
         n = int(math.ceil((self.v_max - self.v_min) / self.v_step - 1e-9))
         return np.linspace(self.v_min, self.v_min + n * self.v_step, n + 1)
+
+
+def safeguard_for(setup: Setup) -> Safeguard:
+    """Stage 5's safeguard of ``setup.safeguard_mode``: the one way a mode is chosen."""
+    mode = setup.safeguard_mode
+    if mode == SafeguardMode.ROBUST:
+        return RobustSafeguard(setup, setup.robust)
+    if mode == SafeguardMode.MEASUREMENT:
+        return MeasurementSafeguard(setup)
+    return ClosedFormBarrier()
 
 
 class Measurement(NamedTuple):
@@ -266,9 +287,11 @@ class LaneKeepingController:
         self.setup = setup
         self.law: NominalLaw = PaperLaw() if law is None else law
         if safeguard is None:
-            safeguard = (RobustSafeguard(setup, setup.robust)
-                         if setup.safeguard_mode == SafeguardMode.ROBUST else ClosedFormBarrier())
+            safeguard = safeguard_for(setup)
         self.safeguard: Safeguard = safeguard
+        # a safeguard that bounds the dead-reckoned estimate's error keeps supervising
+        # after lost_timeout (the measurement-robust one, M4)
+        self._supervises_lost = bool(getattr(safeguard, "supervises_lost", False))
         self._speeds = tuple(setup.speed_grid().tolist())
         self.tuning = tuning
         self._table = self._gain_table(tuning.validate(setup.N_max))
@@ -379,20 +402,22 @@ class LaneKeepingController:
         if isinstance(checked, Command):
             return checked
         status, left, right, samples, ff_samples, vx, r, vy, gains = checked
+        width_prev = self._fusion.width
         path = self._fusion.fuse_finite(left, right)                   # 2. fusion, Eq. 1-5
         c_now = self._current_curvature(samples, path)
         x, status = self._estimate(path, c_now, vx, r, vy, status, msgs)   # 3. estimate
         s, tun = self.setup, self.tuning
         lost_long = path is None and self._lost_time > s.lost_timeout
         ctx = StepContext(x, vx, c_now, samples, ff_samples, path, lost_long, self._lost_time,
-                          gains, self._delta_prev, s, tun, self._barrier, msgs)
+                          gains, self._delta_prev, s, tun, self._barrier, msgs, left, right,
+                          self._fusion.width, width_prev)
         self.safeguard.observe(ctx)
         d_fb, d_ff = self.law(ctx)                                     # 4. law
         if lost_long:
             msgs.append("lane lost beyond lost_timeout: feedback off, feedforward only; "
                         "hand over")
         d_star = d_fb + d_ff
-        if tun.barrier_enabled and not lost_long:                      # 5. safeguard
+        if tun.barrier_enabled and (not lost_long or self._supervises_lost):  # 5. safeguard
             h, d_bar, active, d_sup = self.safeguard(d_star, ctx)
             if active:
                 msgs.append(f"barrier intervened: h={h:.4f}, delta*={d_star:.5f} -> "

@@ -36,16 +36,18 @@ class PreviewSource(IntEnum):
 class SafeguardMode(IntEnum):
     """Which safeguard supervises the law (fixed parameter ``safeguard_mode``, FMU Integer).
 
-    ``Setup(safeguard_mode=...)`` takes a member, its value (0/1) or its name
-    ("paper"/"robust").
+    ``Setup(safeguard_mode=...)`` takes a member, its value (0/1/2) or its name
+    ("paper"/"robust"/"measurement").
     """
 
     PAPER = 0        #: the paper's closed-form barrier, Eq. (33)-(35)
     ROBUST = 1       #: the robust safeguard, (R1)-(R6) of lanekeep.control.robust_barrier
+    #: the measurement-robust safeguard, (M1)-(M5) of lanekeep.control.measurement_safeguard
+    MEASUREMENT = 2
 
     @property
     def text(self) -> str:
-        """"paper" or "robust"."""
+        """"paper", "robust" or "measurement"."""
         return self.name.lower()
 
     @classmethod
@@ -59,5 +61,6 @@ class SafeguardMode(IntEnum):
             for m in cls:
                 if value == m.value:
                     return m
-        raise ParameterError(f"safeguard_mode must be one of ('paper', 'robust') or 0/1, "
+        raise ParameterError(f"safeguard_mode must be one of ('paper', 'robust', 'measurement') "
+                             f"or 0/1/2, "
                              f"got {value!r}")

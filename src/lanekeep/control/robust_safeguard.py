@@ -90,6 +90,39 @@ def _prediction_rows(vehicle: VehicleParams, vx: float, dt: float, H: int
     return X, g, e
 
 
+def admissible(delta_star: float, delta_prev: float, delta_max: float, rate_max: float,
+               dt: float) -> tuple[float, float, float]:
+    """(R2): the admissible interval ``[lo, hi]`` and ``delta_star`` clipped into it."""
+    step = rate_max * dt
+    lo = max(-delta_max, delta_prev - step)
+    hi = min(delta_max, delta_prev + step)
+    if lo > hi:                          # previous command outside the angle limit
+        lo = hi = max(-delta_max, min(delta_max, delta_prev))
+    d_star = float(delta_star)
+    return lo, hi, (hi if d_star > hi else (lo if d_star < lo else d_star))
+
+
+def interval(alpha: np.ndarray, beta: np.ndarray, kappa: np.ndarray, lo: float, hi: float
+             ) -> tuple[bool, float, float]:
+    """(R4): ``(nonempty, lower, upper)``, the intersection of every row's interval
+    :math:`\\alpha u^2 + 2\\beta u + \\kappa \\le 0` with ``[lo, hi]`` (a row with
+    :math:`\\alpha = 0` holds for every u or none)."""
+    dep = alpha > 1e-18
+    lower, upper = lo, hi
+    ok = bool(np.all(kappa[~dep] <= 0.0))
+    if ok and dep.any():
+        al, be, ka = alpha[dep], beta[dep], kappa[dep]
+        disc = be * be - al * ka
+        if disc.min() < 0.0:
+            ok = False
+        else:
+            sq = np.sqrt(disc)
+            lower = max(lo, float(((-be - sq) / al).max()))
+            upper = min(hi, float(((-be + sq) / al).min()))
+            ok = lower <= upper
+    return ok, lower, upper
+
+
 class RobustBarrier:
     """The robust safeguard of this module, for one nominal vehicle and sample time.
 
@@ -154,15 +187,9 @@ class RobustBarrier:
         return out
 
     # ------------------------------------------------------------------ step
-    def quadratics(self, x, vx: float, c_future, e_ym: float, e_phim: float, gamma: float,
-                   epsilon: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
-        """Coefficients ``(alpha, beta, kappa)`` of (R4) for every row, and ``h(x_k)``.
-
-        ``x`` is one state (4,) or several hypotheses of it (n, 4) (the rows of every
-        hypothesis are imposed; the returned ``h`` is the first one's). ``c_future`` holds
-        the curvature samples c_R(k), c_R(k+1), ...; fewer than H are extended with the
-        last one.
-        """
+    def predicted(self, x, vx: float, c_future):
+        """``(xs, a, X, g)``: the hypotheses as (n, 4), the predicted errors with u = 0
+        (R3; rows, n), and the rows' X and g at ``vx``."""
         H = self.H
         c = np.asarray(c_future, dtype=float).ravel()
         if c.size == 0:
@@ -173,12 +200,24 @@ class RobustBarrier:
         xs = xs.reshape(1, -1) if xs.ndim == 1 else xs
         if xs.ndim != 2 or xs.shape[1] != 4:
             raise ParameterError(f"x must have 4 entries per hypothesis, got shape {xs.shape}")
-        n = xs.shape[0]
-        Z = np.empty((4 + H, n))
+        Z = np.empty((4 + H, xs.shape[0]))
         Z[:4] = xs.T
         Z[4:] = c[:H, None]
         X, g, f = self.rows(vx)
-        a = X @ Z + f[:, None]                       # (rows, n)
+        return xs, X @ Z + f[:, None], X, g
+
+    def quadratics(self, x, vx: float, c_future, e_ym: float, e_phim: float, gamma: float,
+                   epsilon: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
+        """Coefficients ``(alpha, beta, kappa)`` of (R4) for every row, and ``h(x_k)``.
+
+        ``x`` is one state (4,) or several hypotheses of it (n, 4) (the rows of every
+        hypothesis are imposed; the returned ``h`` is the first one's). ``c_future`` holds
+        the curvature samples c_R(k), c_R(k+1), ...; fewer than H are extended with the
+        last one.
+        """
+        H = self.H
+        xs, a, X, g = self.predicted(x, vx, c_future)
+        n = xs.shape[0]
         ay, ap = a[0::2], a[1::2]
         gy, gp = g[0::2, None], g[1::2, None]
         wy, wp = 1.0 / e_ym ** 2, 1.0 / e_phim ** 2
@@ -217,28 +256,8 @@ class RobustBarrier:
             The safe set and decay rate (the tuning's barrier parameters).
         """
         alpha, beta, kappa, h = self.quadratics(x, vx, c_future, e_ym, e_phim, gamma, epsilon)
-        step = rate_max * self.dt
-        lo = max(-delta_max, delta_prev - step)
-        hi = min(delta_max, delta_prev + step)
-        if lo > hi:                      # previous command outside the angle limit
-            lo = hi = max(-delta_max, min(delta_max, delta_prev))
-        d_star = float(delta_star)
-        d_lim = hi if d_star > hi else (lo if d_star < lo else d_star)
-        # (R4): the interval of each row
-        tiny = 1e-18
-        dep = alpha > tiny
-        lower, upper = lo, hi
-        ok = bool(np.all(kappa[~dep] <= 0.0))
-        if ok and dep.any():
-            al, be, ka = alpha[dep], beta[dep], kappa[dep]
-            disc = be * be - al * ka
-            if disc.min() < 0.0:
-                ok = False
-            else:
-                sq = np.sqrt(disc)
-                lower = max(lo, float(((-be - sq) / al).max()))
-                upper = min(hi, float(((-be + sq) / al).min()))
-                ok = lower <= upper
+        lo, hi, d_lim = admissible(delta_star, delta_prev, delta_max, rate_max, self.dt)
+        ok, lower, upper = interval(alpha, beta, kappa, lo, hi)             # (R4)
         if ok:
             d = upper if d_lim > upper else (lower if d_lim < lower else d_lim)
             return RobustResult(d, h, lower, upper, True, d != d_lim, 0.0)

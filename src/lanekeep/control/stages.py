@@ -24,7 +24,7 @@ from typing import TYPE_CHECKING, NamedTuple, Protocol
 import numpy as np
 
 from lanekeep.control.barrier import SafetyBarrier
-from lanekeep.control.lane import LanePath
+from lanekeep.control.lane import LanePath, MarkerObservation
 from lanekeep.control.modes import PreviewSource
 
 if TYPE_CHECKING:                              # no import cycle at run time
@@ -62,6 +62,11 @@ class StepContext(NamedTuple):
         The paper's barrier for the current tuning (:math:`h`, Eq. 33's constraint).
     messages : list of str
         The step's log; a stage appends to it.
+    left, right : MarkerObservation or None
+        The step's markers after the input checks (a rejected side is None), as the
+        fusion received them (it may still find them unusable: quality, range).
+    width, width_prev : float
+        The fusion's lane width after and before this step's markers (m).
     """
 
     x: tuple[float, float, float, float]
@@ -78,6 +83,10 @@ class StepContext(NamedTuple):
     tuning: Tuning
     barrier: SafetyBarrier
     messages: list[str]
+    left: MarkerObservation | None = None
+    right: MarkerObservation | None = None
+    width: float = 0.0
+    width_prev: float = 0.0
 
 
 class SafeguardResult(NamedTuple):

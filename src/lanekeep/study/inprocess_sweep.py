@@ -10,14 +10,16 @@ run compensates it. The controller keeps the Table 2 design (model mismatch), an
 paper's tuning (:data:`lanekeep.study.paper.PAPER_TUNING`).
 
 Controller variants are named ``<law>_<safeguard>[_tracking]`` with law ``preview`` or
-``pd`` and safeguard ``none``, ``paper`` (Eq. 33-35) or ``robust``
-(:mod:`lanekeep.control.robust_barrier`); ``_tracking`` selects the tracking design
-(:mod:`lanekeep.control.tracking`).
+``pd`` and safeguard ``none``, ``paper`` (Eq. 33-35), ``robust``
+(:mod:`lanekeep.control.robust_barrier`) or ``measurement``
+(:mod:`lanekeep.control.measurement_safeguard`), set as ``Setup.safeguard_mode``;
+``_tracking`` sets ``Tuning.tracking`` (:mod:`lanekeep.control.tracking_design`). Gain
+tables and prediction rows are shared through their caches (``cached_gain_table``,
+``cached_robust_barrier``).
 """
 
 from __future__ import annotations
 
-import functools
 from dataclasses import replace
 
 import numpy as np
@@ -34,50 +36,14 @@ from lanekeep.world.road import straight_then_arc, tabulated
 from lanekeep.world.speed import SpeedProfile
 
 LAWS = ("preview", "pd")
-_TABLES: dict = {}          # gain tables and robust predictions shared by the runs
-_ROBUST: dict = {}
-
-
-def _shared(cls):
-    """``cls`` with its gain table (and robust prediction rows) shared across runs: they
-    depend on the design vehicle, dt and tuning only, and are the bulk of a short run."""
-    from lanekeep.control.robust_barrier import RobustBarrierController
-
-    hit = _TABLES.get(cls)
-    if hit is not None:
-        return hit
-    robust = issubclass(cls, RobustBarrierController)
-
-    class Shared(cls):
-        def _gain_table(self, tuning):
-            key = (cls, self.setup.vehicle, self.setup.dt, tuple(self.setup.speed_grid()),
-                   tuple(tuning.q), tuning.R, tuning.N)
-            table = _TABLES.get(key)
-            if table is None:
-                table = _TABLES[key] = super()._gain_table(tuning)
-            return table
-
-        def __init__(self, setup, tuning, **kwargs):
-            if robust:
-                from lanekeep.control.robust_barrier import RobustBounds
-                key = (setup.vehicle, setup.dt, kwargs.get("bounds", RobustBounds()))
-                if key in _ROBUST:
-                    kwargs["barrier"] = _ROBUST[key]
-            super().__init__(setup, tuning, **kwargs)
-            if robust:
-                _ROBUST.setdefault(key, self.robust)
-
-    Shared.__name__ = Shared.__qualname__ = cls.__name__
-    _TABLES[cls] = Shared
-    return Shared
-SAFEGUARDS = ("none", "paper", "robust")
+SAFEGUARDS = ("none", "paper", "robust", "measurement")
 
 
 def controller_for(variant: str):
-    """``(preview_enabled, barrier_enabled, controller class)`` of a variant name."""
-    from lanekeep.control.controller import LaneKeepingController
-    from lanekeep.control.robust_barrier import RobustBarrierController
-    from lanekeep.control.tracking import RobustTrackingController, TrackingController
+    """``(preview_enabled, barrier_enabled, safeguard_mode, tracking)`` of a variant name:
+    the safeguard is chosen by ``Setup.safeguard_mode`` alone (``none`` runs the paper's
+    mode with the barrier off)."""
+    from lanekeep.control.modes import SafeguardMode
 
     parts = variant.split("_")
     tracking = parts[-1] == "tracking"
@@ -87,22 +53,14 @@ def controller_for(variant: str):
         raise ParameterError(f"variant must be <law>_<safeguard>[_tracking] with law in {LAWS} "
                              f"and safeguard in {SAFEGUARDS}, got {variant!r}")
     law, guard = parts
-    robust = guard == "robust"
-    cls: type[LaneKeepingController]
-    if tracking:
-        cls = RobustTrackingController if robust else TrackingController
-    else:
-        cls = RobustBarrierController if robust else LaneKeepingController
-    return law == "preview", guard != "none", cls
+    mode = SafeguardMode.PAPER if guard == "none" else SafeguardMode.of(guard)
+    return law == "preview", guard != "none", mode, tracking
 
 
 def scenario_for(spec: RunSpec, variant: str = "preview_none", bounds=None) -> Scenario:
     """The in-process scenario of ``spec`` (see the module docstring); ``bounds`` (a
     :class:`~lanekeep.control.robust_barrier.RobustBounds`) for the robust variants."""
-    preview, barrier, cls = controller_for(variant)
-    factory = _shared(cls)
-    if bounds is not None and variant.split("_")[1] == "robust":
-        factory = functools.partial(factory, bounds=bounds)
+    preview, barrier, mode, tracking = controller_for(variant)
     sc = SCENARIOS[spec.scenario]
     f = dict(spec.factors)
     v = VehicleParams()
@@ -125,11 +83,13 @@ def scenario_for(spec: RunSpec, variant: str = "preview_none", bounds=None) -> S
     camera = CameraParams(noise_ey=0.05 * n, noise_ephi=0.005 * n, noise_c=2e-4 * n,
                           latency=lat, dropout=f.get("dropout", 0.0), outages=sc.outages,
                           seed=spec.seed)
-    setup = Setup(sensor_latency=lat if spec.compensate_latency else 0.0)
-    tuning = replace(PAPER_TUNING, preview_enabled=preview, barrier_enabled=barrier)
+    setup = Setup(sensor_latency=lat if spec.compensate_latency else 0.0, safeguard_mode=mode,
+                  **({"robust": bounds} if bounds is not None else {}))
+    tuning = replace(PAPER_TUNING, preview_enabled=preview, barrier_enabled=barrier,
+                     tracking=tracking)
     return Scenario(road=road, speed=speed, stop_time=duration(spec), model=sc.model,
                     camera=camera, setup=setup, tuning=tuning,
-                    lateral_force=f.get("lateral_disturbance", 0.0), controller=factory,
+                    lateral_force=f.get("lateral_disturbance", 0.0),
                     plant_vehicle=plant_vehicle)
 
 
