@@ -22,7 +22,7 @@ from lanekeep.control.vehicle import VehicleParams
 
 NATIVE = Path(__file__).resolve().parents[1] / "fmu_src" / "LaneKeepingController" / "native"
 SOURCES = ("lk_linalg.c", "lk_util.c", "lk_design.c", "lk_tracking.c", "lk_controller.c",
-           "lk_robust.c")
+           "lk_robust.c", "lk_measurement.c")
 CFLAGS = ("-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", "-O2", "-fPIC")
 N_MAX, GRID_MAX, LAG_MAX = 100, 256, 256
 ROBUST_LAT_MAX = 64          # LK_ROBUST_LAT_MAX (lk_robust.h)
@@ -45,11 +45,18 @@ class RobustBoundsC(C.Structure):
                 ("latency", D), ("heading_error", D), ("v_step", D), ("grid", C.c_int)]
 
 
+class MeasBoundsC(C.Structure):
+    _fields_ = [("noise_ey", D), ("noise_ephi", D), ("sigmas", D), ("range_ref", D),
+                ("process_ey", D), ("process_ephi", D), ("window", C.c_int),
+                ("latency_tol", D)]
+
+
 class SetupC(C.Structure):
     _fields_ = [("vehicle", Vehicle), ("dt", D), ("fusion", Fusion), ("delta_max", D),
                 ("delta_rate_max", D), ("v_min", D), ("v_max", D), ("v_step", D),
                 ("N_max", C.c_int), ("lost_timeout", D), ("sensor_latency", D),
-                ("safeguard_mode", C.c_int), ("robust", RobustBoundsC)]
+                ("safeguard_mode", C.c_int), ("robust", RobustBoundsC),
+                ("measurement", MeasBoundsC)]
 
 
 class TuningC(C.Structure):
@@ -194,12 +201,19 @@ def robust_c(b) -> RobustBoundsC:
                          b.latency, b.heading_error, b.v_step, b.grid)
 
 
+def meas_c(b) -> MeasBoundsC:
+    """A :class:`~lanekeep.control.measurement_safeguard.MeasurementBounds` as the C struct."""
+    return MeasBoundsC(b.noise_ey, b.noise_ephi, b.sigmas, b.range_ref, b.process_ey,
+                       b.process_ephi, b.window, b.latency_tol)
+
+
 def setup_c(s: Setup) -> SetupC:
     f = s.fusion
     return SetupC(vehicle_c(s.vehicle), s.dt,
                   Fusion(f.d_s, f.d_o, f.lane_width, f.quality_min, f.range_min), s.delta_max,
                   s.delta_rate_max, s.v_min, s.v_max, s.v_step, s.N_max, s.lost_timeout,
-                  s.sensor_latency, int(s.safeguard_mode), robust_c(s.robust))
+                  s.sensor_latency, int(s.safeguard_mode), robust_c(s.robust),
+                  meas_c(s.measurement))
 
 
 def tuning_c(t: Tuning) -> TuningC:

@@ -266,9 +266,9 @@ def test_bounds_refused_with_the_library_message(lib, bounds):
 
 def test_mode_and_build_caps_refused(lib):
     with pytest.raises(ParameterError) as exc:
-        Setup(safeguard_mode=2)
+        Setup(safeguard_mode=3)
     sc = nb.setup_c(ROBUST)
-    sc.safeguard_mode = 2
+    sc.safeguard_mode = 3
     assert _c_setup_message(lib, sc) == str(exc.value)
     with pytest.raises(ParameterError):
         Setup(safeguard_mode="qp")

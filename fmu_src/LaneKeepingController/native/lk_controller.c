@@ -36,6 +36,7 @@ void lk_setup_defaults(lk_setup *s)
     s->sensor_latency = 0.0;
     s->safeguard_mode = LK_SAFEGUARD_PAPER;
     lk_robust_bounds_defaults(&s->robust);
+    lk_meas_bounds_defaults(&s->measurement);          /* measurement-safeguard */
 }
 
 void lk_tuning_defaults(lk_tuning *t)
@@ -104,10 +105,12 @@ int lk_setup_check(const lk_setup *s, char *err, size_t errlen)
                              errlen)))
         return rc;
     if ((rc = lk_robust_bounds_check(&s->robust, err, errlen))) return rc;
-    if (s->safeguard_mode != LK_SAFEGUARD_PAPER && s->safeguard_mode != LK_SAFEGUARD_ROBUST) {
+    if ((rc = lk_meas_bounds_check(&s->measurement, err, errlen))) return rc; /* measurement-safeguard */
+    if (s->safeguard_mode != LK_SAFEGUARD_PAPER && s->safeguard_mode != LK_SAFEGUARD_ROBUST
+        && s->safeguard_mode != LK_SAFEGUARD_MEASUREMENT) {     /* measurement-safeguard */
         char msg[160];
-        snprintf(msg, sizeof msg, "safeguard_mode must be one of ('paper', 'robust') or 0/1, "
-                 "got %d", s->safeguard_mode);
+        snprintf(msg, sizeof msg, "safeguard_mode must be one of ('paper', 'robust', "
+                 "'measurement') or 0/1/2, got %d", s->safeguard_mode);
         lk_copy_text(err, errlen, msg);
         return LK_ERANGE;
     }
@@ -129,9 +132,13 @@ int lk_setup_check(const lk_setup *s, char *err, size_t errlen)
         lk_copy_text(err, errlen, msg);
         return LK_ERANGE;
     }
-    if (s->safeguard_mode == LK_SAFEGUARD_ROBUST
+    if (s->safeguard_mode != LK_SAFEGUARD_PAPER            /* measurement-safeguard: != */
         && (rc = lk_robust_size_check(&s->vehicle, s->dt, &s->robust, s->v_min, s->v_max, err,
                                       errlen)))
+        return rc;
+    if (s->safeguard_mode == LK_SAFEGUARD_MEASUREMENT     /* measurement-safeguard */
+        && (rc = lk_meas_size_check(&s->measurement, lag,
+                                    lk_robust_latency_steps(&s->robust, s->dt), err, errlen)))
         return rc;
     return LK_OK;
 }
@@ -212,8 +219,10 @@ int lk_controller_reset(lk_controller *c)
     c->rate_head = 0;
     memset(c->rates, 0, sizeof c->rates);
     c->cache_valid = 0;
-    lk_robust_memory_reset(&c->robust_mem, c->setup.safeguard_mode == LK_SAFEGUARD_ROBUST
+    lk_robust_memory_reset(&c->robust_mem, c->setup.safeguard_mode != LK_SAFEGUARD_PAPER
                            ? lk_robust_latency_steps(&c->setup.robust, c->setup.dt) : 0);
+    lk_meas_memory_reset(&c->meas_mem, lk_robust_latency_steps(&c->setup.robust, c->setup.dt),
+                         c->lag, c->setup.measurement.window);   /* measurement-safeguard */
     return LK_OK;
 }
 
@@ -292,7 +301,7 @@ int lk_controller_validate(const lk_controller *c, char *err, size_t errlen)
     }
     {
         const lk_robust_memory *m = &c->robust_mem;
-        int n_lat = c->setup.safeguard_mode == LK_SAFEGUARD_ROBUST
+        int n_lat = c->setup.safeguard_mode != LK_SAFEGUARD_PAPER   /* measurement-safeguard */
                     ? lk_robust_latency_steps(&c->setup.robust, c->setup.dt) : 0;
         if (m->n_lat != n_lat || m->n_hist < 0 || m->n_hist > n_lat || m->head < 0
             || (n_lat > 0 && m->head >= n_lat) || (n_lat == 0 && m->head != 0)
@@ -555,6 +564,8 @@ int lk_controller_step_rows(lk_controller *c, lk_robust_rows *rows, const lk_inp
                             lk_outputs *out, lk_log_fn log, void *env)
 {
     lk_robust_step rws;                      /* the robust safeguard's view of the step */
+    lk_meas_step mws;                        /* measurement-safeguard: its error box */
+    double width_prev;                       /* measurement-safeguard */
     const lk_setup *s;
     const lk_tuning *tun;
     lk_msgs msgs;
@@ -565,7 +576,7 @@ int lk_controller_step_rows(lk_controller *c, lk_robust_rows *rows, const lk_inp
     const double *samples = NULL;
     int status = LK_STATUS_OK, sides, lost_long, active, k;
     if (!c || !in || !out || c->magic != LK_CONTROLLER_MAGIC) return LK_EARG;
-    if (c->setup.safeguard_mode == LK_SAFEGUARD_ROBUST
+    if (c->setup.safeguard_mode != LK_SAFEGUARD_PAPER     /* measurement-safeguard: != */
         && !lk_robust_ready(rows, &c->setup.vehicle, c->setup.dt, &c->setup.robust,
                             c->setup.v_min, c->setup.v_max))
         return LK_EARG;                      /* robust mode without its prediction rows */
@@ -654,6 +665,7 @@ int lk_controller_step_rows(lk_controller *c, lk_robust_rows *rows, const lk_inp
         status = LK_STATUS_REJECTED;
         right = NULL;
     }
+    width_prev = c->width;                   /* measurement-safeguard */
     sides = lk_fuse(c, left, right, path);
 
     if (in->c_preview && in->n_preview >= 0) {
@@ -744,6 +756,18 @@ int lk_controller_step_rows(lk_controller *c, lk_robust_rows *rows, const lk_inp
         lk_robust_observe(&c->robust_mem, &s->robust, rows->H, s->dt, s->fusion.d_s, c->x, vx,
                           samples, samples ? tun->N + 1 : 0, sides ? &path[2] : NULL,
                           c->lost_time, c_now, &rws);
+    /* >>> measurement-safeguard: MeasurementSafeguard.observe (lk_measurement.c) */
+    if (s->safeguard_mode == LK_SAFEGUARD_MEASUREMENT) {
+        lk_meas_marker ml, mr;
+        if (left) { ml.ephi = left->ephi; ml.quality = left->quality; ml.range = left->range; }
+        if (right) { mr.ephi = right->ephi; mr.quality = right->quality; mr.range = right->range; }
+        lk_meas_observe(&c->meas_mem, &c->robust_mem, &s->measurement, &s->robust, rows->H,
+                        s->dt, s->fusion.d_s, s->fusion.quality_min, s->fusion.range_min,
+                        left ? &ml : NULL, right ? &mr : NULL, c->width, width_prev,
+                        sides ? path : NULL, c->x, vx, samples, samples ? tun->N + 1 : 0,
+                        c->lost_time, c_now, &rws, &mws);
+    }
+    /* <<< measurement-safeguard */
     {
         const double *Kb = c->cache_Kb, *x = c->x;
         d_fb = lost_long ? 0.0 : -(Kb[0] * x[0] + Kb[1] * x[1] + Kb[2] * x[2] + Kb[3] * x[3]);
@@ -759,6 +783,23 @@ int lk_controller_step_rows(lk_controller *c, lk_robust_rows *rows, const lk_inp
     d_star = d_fb + d_ff;
 
     /* safeguard, Eq. (33)-(35) */
+    /* >>> measurement-safeguard: (M0)-(M5), supervising after lost_timeout too (M4) */
+    if (tun->barrier_enabled && s->safeguard_mode == LK_SAFEGUARD_MEASUREMENT) {
+        lk_meas_result mr;
+        if (lk_meas_supervise(rows, &rws, &mws, d_star, vx, c->delta_prev, s->delta_max,
+                              s->delta_rate_max, tun->e_ym, tun->e_phim, tun->gamma,
+                              tun->epsilon, &mr)) {
+            lk_emit(&msgs, 2, "robust safeguard: the prediction rows failed");
+            lk_hold(c, LK_STATUS_REJECTED, out);
+            out->n_messages = msgs.count;
+            return LK_ERANGE;
+        }
+        if (lk_meas_message(&mr, &mws, msg, sizeof msg)) lk_emit(&msgs, 1, msg);
+        h = mr.h;
+        active = mr.active;
+        d_sup = mr.delta;
+        d_bar = active ? mr.delta : INFINITY;
+    } else /* <<< measurement-safeguard */
     if (tun->barrier_enabled && !lost_long && s->safeguard_mode == LK_SAFEGUARD_ROBUST) {
         lk_robust_result rr;                 /* (R1)-(R6), lk_robust.c */
         if (lk_robust_supervise(rows, &rws, d_star, vx, c->delta_prev, s->delta_max,

@@ -19,6 +19,7 @@
 #include <stddef.h>
 
 #include "lk_design.h"
+#include "lk_measurement.h"   /* measurement-safeguard */
 #include "lk_robust.h"
 #include "lk_util.h"
 
@@ -53,8 +54,9 @@ typedef struct {
     double delta_max, delta_rate_max, v_min, v_max, v_step;
     int N_max;
     double lost_timeout, sensor_latency;
-    int safeguard_mode;           /* LK_SAFEGUARD_PAPER / LK_SAFEGUARD_ROBUST (lk_robust.h) */
+    int safeguard_mode;           /* LK_SAFEGUARD_PAPER / _ROBUST (lk_robust.h) / _MEASUREMENT */
     lk_robust_bounds robust;      /* Setup.robust */
+    lk_meas_bounds measurement;   /* Setup.measurement (lk_measurement.h) measurement-safeguard */
 } lk_setup;
 
 /** lanekeep.control.controller.Tuning (may change between steps). Booleans are 0 / 1.
@@ -122,6 +124,7 @@ typedef struct {
     double cache_vx, cache_Kb[4], cache_Kf[LK_N_MAX + 1], cache_Kc, cache_Kcd;
     lk_gain_table table;
     lk_robust_memory robust_mem;  /* the robust safeguard's history (robust mode) */
+    lk_meas_memory meas_mem;      /* measurement mode's memory (lk_measurement.h) measurement-safeguard */
 } lk_controller;
 
 /** Library defaults: Setup() and Tuning(). */

@@ -624,6 +624,22 @@ int lk_robust_supervise(lk_robust_rows *t, const lk_robust_step *ws, double delt
     return LK_OK;
 }
 
+/* For the measurement-robust safeguard (lk_measurement.c), which builds its own rows on
+ * these prediction rows. */
+const double *lk_robust_rows_at(lk_robust_rows *t, double vx, int model)
+{
+    int slot;
+    if (!t || t->magic != LK_ROBUST_MAGIC || model < 0 || model >= t->n_models) return NULL;
+    slot = lk_rows_at(t, vx);
+    return slot < 0 ? NULL : lk_slot(t, slot, model);
+}
+
+void lk_robust_least_violating(lk_robust_rows *t, int n, double lo, double hi, double d_lim,
+                               double *u, double *v)
+{
+    lk_least_violating(t, n, lo, hi, d_lim, u, v);
+}
+
 size_t lk_robust_struct_size(int which)
 {
     switch (which) {

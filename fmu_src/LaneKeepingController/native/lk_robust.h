@@ -147,6 +147,13 @@ int lk_robust_supervise(lk_robust_rows *t, const lk_robust_step *ws, double delt
                         double e_ym, double e_phim, double gamma, double epsilon,
                         lk_robust_result *res);
 
+/** The rows (X, g, f of one model, RobustBarrier.rows) at vx, interpolated as
+ *  lk_robust_supervise does (valid until the next call); NULL on bad arguments. */
+const double *lk_robust_rows_at(lk_robust_rows *t, double vx, int model);
+/** (R5) over the n quadratics in t->alpha, beta, kappa (uses t->hinge). */
+void lk_robust_least_violating(lk_robust_rows *t, int n, double lo, double hi, double d_lim,
+                               double *u, double *v);
+
 /** sizeof(lk_robust_rows) and sizeof(lk_robust_memory), for bindings. */
 size_t lk_robust_struct_size(int which);
 

@@ -1,0 +1,499 @@
+/*
+ * lk_measurement.c - see lk_measurement.h. Each function follows its library counterpart
+ * in lanekeep.control.measurement_safeguard in its order of floating-point operations.
+ */
+#include "lk_measurement.h"
+
+#include <math.h>
+#include <stdio.h>
+#include <string.h>
+
+#if defined(__clang__)
+#pragma STDC FP_CONTRACT OFF
+#endif
+
+#define LK_MEAS_BETA 0.95
+#define LK_MEAS_Q_FLOOR 0.05
+#define LK_MEAS_BISECT 10
+#define LK_MEAS_PI 3.14159265358979323846
+/* room for any double in %.5f (309 integer digits at most) */
+#define LK_MEAS_NUM 330
+
+void lk_meas_bounds_defaults(lk_meas_bounds *b)
+{
+    if (!b) return;
+    memset(b, 0, sizeof *b);
+    b->noise_ey = 0.05;
+    b->noise_ephi = 0.005;
+    b->sigmas = 2.0;
+    b->range_ref = 40.0;
+    b->process_ey = 0.005;
+    b->process_ephi = 0.001;
+    b->window = 5;
+    b->latency_tol = 0.002;
+}
+
+int lk_meas_bounds_check(const lk_meas_bounds *b, char *err, size_t errlen)
+{
+    int rc;
+    if (!b) return LK_EARG;
+    if ((rc = lk_check_range("noise_ey", b->noise_ey, 1, 0.0, 1, 1.0, 0, 0, err, errlen)))
+        return rc;
+    if ((rc = lk_check_range("noise_ephi", b->noise_ephi, 1, 0.0, 1, 0.5, 0, 0, err, errlen)))
+        return rc;
+    if ((rc = lk_check_range("sigmas", b->sigmas, 1, 0.0, 1, 10.0, 0, 0, err, errlen)))
+        return rc;
+    if ((rc = lk_check_range("range_ref", b->range_ref, 1, 1.0, 1, 500.0, 0, 0, err, errlen)))
+        return rc;
+    if ((rc = lk_check_range("process_ey", b->process_ey, 1, 0.0, 1, 1.0, 0, 0, err, errlen)))
+        return rc;
+    if ((rc = lk_check_range("process_ephi", b->process_ephi, 1, 0.0, 1, 0.5, 0, 0, err,
+                             errlen)))
+        return rc;
+    if ((rc = lk_check_int("window", b->window, 1, 1, LK_MEAS_WINDOW_MAX, err, errlen)))
+        return rc;
+    return lk_check_range("latency_tol", b->latency_tol, 1, 0.0, 1, 0.5, 0, 0, err, errlen);
+}
+
+int lk_meas_size_check(const lk_meas_bounds *b, int n_s, int n_lat, char *err, size_t errlen)
+{
+    char msg[300];
+    int n;
+    if (!b) return LK_EARG;
+    n = b->window + n_s + n_lat;
+    if (n > LK_MEAS_HIST_MAX) {
+        snprintf(msg, sizeof msg, "measurement safeguard: measurement_window + sensor_latency / "
+                 "dt + robust_latency / dt gives %d steps of history; at most %d", n,
+                 LK_MEAS_HIST_MAX);
+        lk_copy_text(err, errlen, msg);
+        return LK_ERANGE;
+    }
+    return LK_OK;
+}
+
+void lk_meas_memory_reset(lk_meas_memory *m, int n_lat, int n_s, int window)
+{
+    if (!m) return;
+    memset(m, 0, sizeof *m);
+    m->n_lat = n_lat < 0 ? 0 : (n_lat > LK_ROBUST_LAT_MAX ? LK_ROBUST_LAT_MAX : n_lat);
+    m->n_s = n_s < 0 ? 0 : n_s;
+    m->n_keep = window + m->n_s + m->n_lat;
+    if (m->n_keep > LK_MEAS_HIST_MAX) m->n_keep = LK_MEAS_HIST_MAX;
+}
+
+/* marker_noise: (s_y, s_phi) of one marker, (M1). */
+static void lk_marker_noise(double quality, double rng, double n_y, double n_phi, double d_s,
+                            const lk_meas_bounds *mb, double *sy, double *sp)
+{
+    double q = quality > LK_MEAS_Q_FLOOR ? quality : LK_MEAS_Q_FLOOR;
+    double fade = 1.0 - q, a_phi = mb->noise_ephi * fade, a_y = mb->noise_ey * fade;
+    double shrt = rng > 0.0 ? mb->range_ref / rng : 1.0, s_phi, y;
+    s_phi = (n_phi > a_phi ? n_phi : a_phi) / q * (shrt > 1.0 ? shrt : 1.0);
+    y = (n_y > a_y ? n_y : a_y) / q;
+    *sy = sqrt(y * y + d_s * d_s * s_phi * s_phi);
+    *sp = s_phi;
+}
+
+/* MeasurementSafeguard._measure: 1 and (s_y, s_phi), or 0 with no usable marker. */
+static int lk_measure(lk_meas_memory *m, const lk_meas_bounds *mb, double dt, double d_s,
+                      const lk_meas_marker *left, const lk_meas_marker *right, double width,
+                      double width_prev, const double *path, double vx, double out[2])
+{
+    double *nu = m->nu, n_phi, n_y, sy, sp;
+    if (left && right) {
+        double qm = 0.5 * (left->quality + right->quality);
+        nu[0] = LK_MEAS_BETA * nu[0] + (1.0 - LK_MEAS_BETA) * qm * fabs(left->ephi - right->ephi);
+        if (nu[2] != 0.0)
+            nu[1] = LK_MEAS_BETA * nu[1] + (1.0 - LK_MEAS_BETA) * qm * fabs(width - width_prev);
+        nu[2] = 1.0;
+    } else {
+        nu[2] = 0.0;
+    }
+    if (!path || (!left && !right)) return 0;
+    n_phi = (0.5 * sqrt(LK_MEAS_PI)) * nu[0];
+    n_y = (0.5 * sqrt(0.5 * LK_MEAS_PI)) * nu[1];
+    if (left && right) {
+        double ly, lp, ry, rp, q_sum = left->quality + right->quality, mu, nv;
+        lk_marker_noise(left->quality, left->range, n_y, n_phi, d_s, mb, &ly, &lp);
+        lk_marker_noise(right->quality, right->range, n_y, n_phi, d_s, mb, &ry, &rp);
+        mu = q_sum > 0.0 ? left->quality / q_sum : 0.5;
+        nv = 1.0 - mu;
+        sy = sqrt(mu * mu * ly * ly + nv * nv * ry * ry);
+        sp = sqrt(mu * mu * lp * lp + nv * nv * rp * rp);
+    } else {
+        const lk_meas_marker *k = left ? left : right;
+        lk_marker_noise(k->quality, k->range, n_y, n_phi, d_s, mb, &sy, &sp);
+    }
+    m->s_phi = sp;
+    out[0] = sy + vx * ((double)m->n_s * dt) * sp;
+    out[1] = sp;
+    return 1;
+}
+
+/* MeasurementSafeguard._filter, (M0): the filtered (e_y, e_phi) into out. */
+static void lk_filter(lk_meas_memory *m, const lk_meas_bounds *mb, double dt, const double x[4],
+                      const double *noise, double out[2])
+{
+    double ey, ephi, py, pp, ey_m, ephi_m, sq, py_m, pp_m, ry, rp;
+    if (!m->has_f) {
+        m->f[0] = x[0];
+        m->f[1] = x[2];
+        m->f[2] = noise ? noise[0] * noise[0] : 0.0;
+        m->f[3] = noise ? noise[1] * noise[1] : 0.0;
+        m->has_f = 1;
+        out[0] = x[0];
+        out[1] = x[2];
+        return;
+    }
+    ey = m->f[0];
+    ephi = m->f[1];
+    py = m->f[2];
+    pp = m->f[3];
+    ey_m = ey + dt * (m->rate_prev[0] + m->rate_prev[1] * ephi);
+    ephi_m = ephi + dt * m->rate_prev[2];
+    sq = sqrt(py) + dt * fabs(m->rate_prev[1]) * sqrt(pp);
+    py_m = sq * sq + mb->process_ey * mb->process_ey;
+    pp_m = pp + mb->process_ephi * mb->process_ephi;
+    if (!noise) {
+        m->f[0] = ey_m;
+        m->f[1] = ephi_m;
+        m->f[2] = py_m;
+        m->f[3] = pp_m;
+    } else {
+        ry = noise[0] * noise[0];
+        rp = noise[1] * noise[1];
+        if (ry == 0.0) {
+            m->f[0] = x[0];
+            m->f[2] = 0.0;
+        } else {
+            double g = py_m / (py_m + ry);
+            m->f[0] = ey_m + g * (x[0] - ey_m);
+            m->f[2] = (1.0 - g) * py_m;
+        }
+        if (rp == 0.0) {
+            m->f[1] = x[2];
+            m->f[3] = 0.0;
+        } else {
+            double g = pp_m / (pp_m + rp);
+            m->f[1] = ephi_m + g * (x[2] - ephi_m);
+            m->f[3] = (1.0 - g) * pp_m;
+        }
+    }
+    out[0] = m->f[0];
+    out[1] = m->f[1];
+}
+
+/* MeasurementSafeguard._evidence, (M5): the kept hypotheses d (0 first) into kept. */
+static int lk_evidence(lk_meas_memory *m, const lk_meas_bounds *mb, double dt,
+                       const double *path, double de_phi, int kept[LK_ROBUST_LAT_MAX + 1])
+{
+    int W = mb->window, n_lat = m->n_lat, n_s = m->n_s, cap = W + 1, d, i, n = 0, slot;
+    double tol, lim, jmin;
+    /* heads.append(m_k): the ring of W + 1 */
+    if (m->n_heads < cap) {
+        slot = (m->head_h + m->n_heads) % cap;
+        ++m->n_heads;
+    } else {
+        slot = m->head_h;
+        m->head_h = (m->head_h + 1) % cap;
+    }
+    m->head_valid[slot] = path != NULL;
+    m->heads[slot] = path ? -path[1] : 0.0;
+    if (n_lat && path && m->n_heads == cap && m->head_valid[m->head_h]
+        && m->n_rates == m->n_keep) {
+        double delta = -path[1] - m->heads[m->head_h];
+        int L = m->n_rates;
+        for (d = 0; d <= n_lat; ++d) {
+            int lag = n_s + d;
+            double acc = 0.0, res;
+            for (i = L - W - lag; i < L - lag; ++i) acc += m->rates[(m->head_r + i) % m->n_keep];
+            res = delta - dt * acc;
+            m->J[d] = LK_MEAS_BETA * m->J[d] + res * res;
+        }
+    }
+    /* rates.append(de_phi): the ring of n_keep */
+    if (m->n_keep > 0) {
+        if (m->n_rates < m->n_keep) {
+            slot = (m->head_r + m->n_rates) % m->n_keep;
+            ++m->n_rates;
+        } else {
+            slot = m->head_r;
+            m->head_r = (m->head_r + 1) % m->n_keep;
+        }
+        m->rates[slot] = de_phi;
+    }
+    kept[n++] = 0;
+    if (!n_lat) return n;
+    tol = mb->latency_tol + 4.0 * m->s_phi;
+    jmin = m->J[0];
+    for (d = 1; d <= n_lat; ++d)
+        if (m->J[d] < jmin) jmin = m->J[d];
+    lim = jmin + tol * tol;
+    for (d = 1; d <= n_lat; ++d)
+        if (m->J[d] <= lim) kept[n++] = d;
+    return n;
+}
+
+int lk_meas_observe(lk_meas_memory *m, lk_robust_memory *rmem, const lk_meas_bounds *mb,
+                    const lk_robust_bounds *rb, int H, double dt, double d_s,
+                    double quality_min, double range_min, const lk_meas_marker *left,
+                    const lk_meas_marker *right, double width, double width_prev,
+                    const double *path, const double x[4], double vx, const double *samples,
+                    int n_samples, double lost_time, double c_now, lk_robust_step *ws,
+                    lk_meas_step *ms)
+{
+    double noise[2], filt[2], vy, k, xf[4];
+    int has_noise, kept[LK_ROBUST_LAT_MAX + 1], n_kept, n_before, n_lat_rows, i, j, n_out, rc;
+    if (!m || !rmem || !mb || !rb || !x || !ws || !ms) return LK_EARG;
+    if (left && !(left->quality >= quality_min && left->range >= range_min)) left = NULL;
+    if (right && !(right->quality >= quality_min && right->range >= range_min)) right = NULL;
+    vy = x[1] - vx * x[2];
+    has_noise = lk_measure(m, mb, dt, d_s, left, right, width, width_prev, path, vx, noise);
+    lk_filter(m, mb, dt, x, has_noise ? noise : NULL, filt);
+    k = mb->sigmas;
+    ms->sig[0] = k * sqrt(m->f[2]);
+    ms->sig[1] = k * sqrt(m->f[3]);
+    m->rate_prev[0] = vy;
+    m->rate_prev[1] = vx;
+    m->rate_prev[2] = x[3];
+    n_kept = lk_evidence(m, mb, dt, path, x[3], kept);
+    n_before = rmem->n_hist;
+    if (filt[0] == x[0] && filt[1] == x[2]) {
+        memcpy(xf, x, sizeof xf);
+    } else {
+        xf[0] = filt[0];
+        xf[1] = vy + vx * filt[1];
+        xf[2] = filt[1];
+        xf[3] = x[3];
+    }
+    rc = lk_robust_observe(rmem, rb, H, dt, d_s, xf, vx, samples, n_samples,
+                           path ? &path[2] : NULL, lost_time, c_now, ws);
+    if (rc) return rc;
+    /* keep the latency rows d in kept (rows 0 .. min(n_lat, history)), then the rest */
+    n_lat_rows = 1 + (m->n_lat < n_before ? m->n_lat : n_before);
+    n_out = 0;
+    for (i = 0; i < ws->n_x; ++i) {
+        int keep = i >= n_lat_rows;
+        for (j = 0; j < n_kept && !keep; ++j) keep = kept[j] == i;
+        if (!keep) continue;
+        if (n_out != i) memcpy(ws->x[n_out], ws->x[i], sizeof ws->x[0]);
+        ++n_out;
+    }
+    ws->n_x = n_out;
+    ms->n_kept = n_kept;
+    return LK_OK;
+}
+
+/* (R4)'s interval of the rows for the box scaled by s (s = 0: t->kappa, R4 itself), on
+ * [lo, hi]: 1 and [*lower, *upper], or 0. q0 (in t->hinge), rho and the hypotheses' h at
+ * the box's nearest point form kappa+ of (M3) row by row. */
+static int lk_box_interval(const lk_robust_rows *t, int n_rows, int n_x, int H, int n_models,
+                           double s, const double *rho, const double *hhi_of_s,
+                           const double *lamj, double epsilon, double lo, double hi,
+                           double *lower, double *upper)
+{
+    double lmax = -INFINITY, umin = INFINITY;
+    int r, dep_any = 0;
+    for (r = 0; r < n_rows; ++r) {
+        double ka, al = t->alpha[r], be, disc, sq, a, b;
+        if (s == 0.0) {
+            ka = t->kappa[r];
+        } else {
+            int k = r % n_x, j = (r / n_x) % H, m = (r / (n_x * H)) % n_models;
+            double tj = epsilon + lamj[j] * (hhi_of_s[k] - epsilon), v = 1.0 - tj, sh, rr;
+            sh = sqrt(v > 0.0 ? v : 0.0);
+            rr = sh - s * rho[m * H + j];
+            ka = t->hinge[r] - (rr > 0.0 ? 1.0 : (rr < 0.0 ? -1.0 : 0.0)) * rr * rr;
+        }
+        if (!(al > 1e-18)) {
+            if (!(ka <= 0.0)) return 0;
+            continue;
+        }
+        dep_any = 1;
+        be = t->beta[r];
+        disc = be * be - al * ka;
+        if (disc < 0.0) return 0;
+        sq = sqrt(disc);
+        a = (-be - sq) / al;
+        b = (-be + sq) / al;
+        if (a > lmax) lmax = a;
+        if (b < umin) umin = b;
+    }
+    *lower = lo;
+    *upper = hi;
+    if (dep_any) {
+        *lower = lo > lmax ? lo : lmax;
+        *upper = hi < umin ? hi : umin;
+    }
+    return *lower <= *upper;
+}
+
+/* h_extremes' h_max of each hypothesis for the box scaled by s. */
+static void lk_h_hi(const lk_robust_step *ws, double sy, double sp, double wy, double wp,
+                    double *out)
+{
+    int k;
+    for (k = 0; k < ws->n_x; ++k) {
+        double ay = fabs(ws->x[k][0]) - sy, ap = fabs(ws->x[k][2]) - sp;
+        double ny = ay > 0.0 ? ay : 0.0, npp = ap > 0.0 ? ap : 0.0;
+        out[k] = 1.0 - wy * ny * ny - wp * npp * npp;
+    }
+}
+
+int lk_meas_supervise(lk_robust_rows *t, const lk_robust_step *ws, const lk_meas_step *ms,
+                      double delta_star, double vx, double delta_prev, double delta_max,
+                      double rate_max, double e_ym, double e_phim, double gamma,
+                      double epsilon, lk_meas_result *res)
+{
+    double wy, wp, lam, step, lo, hi, d_lim, lower = 0.0, upper = 0.0, h0, sy, sp;
+    double lamj[LK_ROBUST_H_MAX], cz[LK_ROBUST_H_MAX], hk[LK_ROBUST_HYP_MAX];
+    double hhi[LK_ROBUST_HYP_MAX], rho[LK_ROBUST_MODELS * LK_ROBUST_H_MAX];
+    int H, n_x, M, m, j, k, n, ok, exact;
+    if (!t || !ws || !ms || !res || t->magic != LK_ROBUST_MAGIC) return LK_EARG;
+    H = t->H;
+    M = t->n_models;
+    n_x = ws->n_x;
+    if (n_x < 1 || n_x > LK_ROBUST_HYP_MAX || ws->n_c < 1 || ws->n_c > LK_ROBUST_H_MAX)
+        return LK_EARG;
+    sy = ms->sig[0];
+    sp = ms->sig[1];
+    memset(hhi, 0, sizeof hhi);
+    for (k = 0; k < H; ++k) cz[k] = k < ws->n_c ? ws->c[k] : ws->c[ws->n_c - 1];
+    wy = 1.0 / pow(e_ym, 2.0);
+    wp = 1.0 / pow(e_phim, 2.0);
+    for (k = 0; k < n_x; ++k)
+        hk[k] = 1.0 - wy * (ws->x[k][0] * ws->x[k][0]) - wp * (ws->x[k][2] * ws->x[k][2]);
+    h0 = hk[0];
+    lam = 1.0 - gamma * t->dt;
+    for (j = 0; j < H; ++j) {
+        double sg = lam > 0.0 ? 1.0 : (lam < 0.0 ? -1.0 : 0.0);
+        lamj[j] = sg * pow(fabs(lam), (double)(j + 1));
+    }
+    /* the rows of (R4) (as lk_robust_supervise), q0 into t->hinge, rho of (M2) */
+    n = 2 * M * H * n_x;
+    for (m = 0; m < M; ++m) {
+        const double *X = lk_robust_rows_at(t, vx, m), *g, *f;
+        int cols = 4 + H;
+        if (!X) return LK_ERANGE;
+        g = X + 2 * H * cols;
+        f = g + 2 * H;
+        for (j = 0; j < H; ++j) {
+            const double *Xy = X + (2 * j) * cols, *Xp = X + (2 * j + 1) * cols;
+            double gy = g[2 * j], gp = g[2 * j + 1], fy = f[2 * j], fp = f[2 * j + 1];
+            double al = wy * gy * gy + wp * gp * gp, cy = 0.0, cp = 0.0;
+            double A = Xy[0] * sy, B = (Xy[1] * vx + Xy[2]) * sp;
+            double C = Xp[0] * sy, D = (Xp[1] * vx + Xp[2]) * sp;
+            int c, i0 = (m * H + j) * n_x, i1 = ((M + m) * H + j) * n_x;
+            rho[m * H + j] = sqrt(wy * (A * A + B * B) + wp * (C * C + D * D)
+                                  + 2.0 * fabs(wy * A * B + wp * C * D));
+            for (c = 0; c < H; ++c) { cy += Xy[4 + c] * cz[c]; cp += Xp[4 + c] * cz[c]; }
+            for (k = 0; k < n_x; ++k) {
+                const double *x = ws->x[k];
+                double sy_ = Xy[0] * x[0] + Xy[1] * x[1] + Xy[2] * x[2] + Xy[3] * x[3] + cy;
+                double sp_ = Xp[0] * x[0] + Xp[1] * x[1] + Xp[2] * x[2] + Xp[3] * x[3] + cp;
+                double tj = epsilon + lamj[j] * (hk[k] - epsilon);
+                int sign;
+                for (sign = 0; sign < 2; ++sign) {
+                    double ay = sign ? sy_ + -fy : sy_ + fy, ap = sign ? sp_ + -fp : sp_ + fp;
+                    double q0 = wy * ay * ay + wp * ap * ap;
+                    int i = (sign ? i1 : i0) + k;
+                    t->alpha[i] = al;
+                    t->beta[i] = wy * ay * gy + wp * ap * gp;
+                    t->hinge[i] = q0;
+                    t->kappa[i] = (q0 - 1.0) + tj;
+                }
+            }
+        }
+    }
+    /* (R2) */
+    step = rate_max * t->dt;
+    lo = -delta_max > delta_prev - step ? -delta_max : delta_prev - step;
+    hi = delta_max < delta_prev + step ? delta_max : delta_prev + step;
+    if (lo > hi) {
+        double c = delta_prev < delta_max ? delta_prev : delta_max;
+        lo = hi = -delta_max > c ? -delta_max : c;
+    }
+    d_lim = delta_star > hi ? hi : (delta_star < lo ? lo : delta_star);
+    res->h = h0;
+    res->violation = 0.0;
+    res->feasible = 1;
+    exact = sy == 0.0 && sp == 0.0;
+    ok = 0;
+    if (!exact) {
+        lk_h_hi(ws, sy, sp, wy, wp, hhi);
+        ok = lk_box_interval(t, n, n_x, H, M, 1.0, rho, hhi, lamj, epsilon, lo, hi, &lower,
+                             &upper);
+        res->tier = 1;
+        res->scale = 1.0;
+    }
+    if (!ok) {
+        ok = lk_box_interval(t, n, n_x, H, M, 0.0, rho, hhi, lamj, epsilon, lo, hi, &lower,
+                             &upper);
+        res->tier = 1;
+        res->scale = 1.0;
+        if (ok && !exact) {              /* (M4): the largest share of the box certified */
+            double s_ok = 0.0, s_bad = 1.0;
+            int it;
+            for (it = 0; it < LK_MEAS_BISECT; ++it) {
+                double mid = 0.5 * (s_ok + s_bad), l_m, u_m;
+                lk_h_hi(ws, mid * sy, mid * sp, wy, wp, hhi);
+                if (lk_box_interval(t, n, n_x, H, M, mid, rho, hhi, lamj, epsilon, lo, hi,
+                                    &l_m, &u_m)) {
+                    s_ok = mid;
+                    lower = l_m;
+                    upper = u_m;
+                } else {
+                    s_bad = mid;
+                }
+            }
+            res->tier = 2;
+            res->scale = s_ok;
+        }
+    }
+    if (ok) {
+        double d = d_lim > upper ? upper : (d_lim < lower ? lower : d_lim);
+        res->delta = d;
+        res->lower = lower;
+        res->upper = upper;
+        res->active = d != d_lim;
+        return LK_OK;
+    }
+    lk_robust_least_violating(t, n, lo, hi, d_lim, &res->delta, &res->violation);
+    res->lower = res->upper = NAN;
+    res->feasible = 0;
+    res->active = res->delta != d_lim;
+    res->tier = 3;
+    res->scale = 0.0;
+    return LK_OK;
+}
+
+int lk_meas_message(const lk_meas_result *r, const lk_meas_step *ms, char *buf, size_t n)
+{
+    char t1[LK_MEAS_NUM], t2[LK_MEAS_NUM], t3[LK_MEAS_NUM], t4[LK_MEAS_NUM];
+    if (!r || !ms || !buf || n == 0) return 0;
+    if (r->tier == 2 && r->active) {
+        snprintf(buf, n, "measurement safeguard: no command certified for the whole error box "
+                 "(sigma_y=%s m, sigma_phi=%s rad); %s rad certified for %s %% of it",
+                 lk_fmt_f(t1, sizeof t1, 3, ms->sig[0]), lk_fmt_f(t2, sizeof t2, 4, ms->sig[1]),
+                 lk_fmt_f(t3, sizeof t3, 5, r->delta), lk_fmt_f(t4, sizeof t4, 0, 100.0 * r->scale));
+        return 1;
+    }
+    if (r->tier == 3) {
+        snprintf(buf, n, "measurement safeguard: no admissible command keeps the barrier "
+                 "condition (h=%s); least-violating command %s rad (violation %.3g)",
+                 lk_fmt_f(t1, sizeof t1, 4, r->h), lk_fmt_f(t2, sizeof t2, 5, r->delta),
+                 r->violation);
+        return 1;
+    }
+    return 0;
+}
+
+size_t lk_meas_struct_size(int which)
+{
+    switch (which) {
+    case 0: return sizeof(lk_meas_memory);
+    case 1: return sizeof(lk_meas_bounds);
+    case 2: return sizeof(lk_meas_result);
+    default: return 0;
+    }
+}

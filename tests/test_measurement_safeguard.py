@@ -1,0 +1,229 @@
+"""The measurement-robust safeguard (lanekeep.control.measurement_safeguard, M0-M5): its
+closed forms against brute force, its behaviour (silent on good markers, the robust mode
+when the box is empty), and the C core (lk_measurement.c) equal to the library.
+
+Expectations are derived independently of the code under test: the margin's radius (M2)
+against the largest norm over a dense grid of the error box, the box's h extremes
+against a grid, (M3)'s soundness by checking (R1) on sampled true states, and the C core
+against the library's closed loop (tests/native_core_build.py, 1e-9 per output).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import native_core_build as nb
+import numpy as np
+import pytest
+import test_native_controller_core as core_tests
+
+from lanekeep.control.controller import LaneKeepingController, Setup
+from lanekeep.control.measurement_safeguard import (
+    MeasurementBounds,
+    MeasurementSafeguard,
+    box_radius,
+    box_rows,
+    h_extremes,
+    kappa_box,
+    supervise_measurement,
+)
+from lanekeep.control.modes import SafeguardMode
+from lanekeep.control.robust_safeguard import RobustBarrier, RobustBounds, interval
+from lanekeep.control.vehicle import VehicleParams
+from lanekeep.errors import ParameterError
+from lanekeep.study.paper import PAPER_TUNING, paper_scenario
+from lanekeep.study.scenarios import SCENARIOS
+from lanekeep.world.camera import CameraParams
+
+PAPER_SPEEDS = dict(v_min=16.0, v_max=24.0)
+OPEN_SPEEDS = dict(v_min=7.0, v_max=15.0)
+
+
+@pytest.fixture(scope="module")
+def lib(lk_core_path):
+    return nb.load(lk_core_path)
+
+
+@pytest.fixture(scope="module")
+def barrier():
+    b = RobustBarrier(VehicleParams(), 0.04, RobustBounds())
+    b.prepare(16.0, 24.0)
+    return b
+
+
+# ---------------------------------------------------------------- closed forms
+def test_box_radius_is_the_brute_force_maximum():
+    """(M2): rho = max over the box of ||P e||_W, the box (s1 sig_y, s2 vx sig_phi,
+    s2 sig_phi, 0); checked on a 201 x 201 grid (a convex function: the grid's maximum is
+    at its corners, so equal to the closed form to rounding)."""
+    rng = np.random.default_rng(3)
+    s = np.linspace(-1.0, 1.0, 201)
+    S1, S2 = np.meshgrid(s, s)
+    for _ in range(50):
+        py, pp = rng.normal(size=(1, 4)), rng.normal(size=(1, 4))
+        vx, sy, sp = rng.uniform(2, 40), rng.uniform(0, 0.3), rng.uniform(0, 0.03)
+        wy, wp = 1 / 0.3 ** 2, 1 / 0.26 ** 2
+        e = np.stack([S1 * sy, S2 * vx * sp, S2 * sp, 0 * S1], axis=-1)
+        zy, zp = e @ py[0], e @ pp[0]
+        brute = np.sqrt(wy * zy ** 2 + wp * zp ** 2).max()
+        assert box_radius(py, pp, vx, sy, sp, wy, wp)[0] == pytest.approx(brute, rel=1e-12)
+
+
+def test_h_extremes_are_the_grid_extremes():
+    rng = np.random.default_rng(4)
+    for _ in range(50):
+        x = rng.normal(size=(1, 4)) * [0.3, 1, 0.2, 1]
+        sy, sp = rng.uniform(0, 0.4), rng.uniform(0, 0.3)
+        wy, wp = 1 / 0.3 ** 2, 1 / 0.26 ** 2
+        ey = x[0, 0] + np.linspace(-sy, sy, 2001)
+        ep = x[0, 2] + np.linspace(-sp, sp, 2001)
+        h = 1 - wy * ey[:, None] ** 2 - wp * ep[None, :] ** 2
+        hi, lo = h_extremes(x, sy, sp, wy, wp)
+        assert hi[0] == pytest.approx(h.max(), abs=1e-6)      # the grid holds the centre
+        assert lo[0] == pytest.approx(h.min(), rel=1e-12)
+
+
+def test_certified_commands_keep_every_state_of_the_box(barrier):
+    """(M3) is sufficient: a command inside the certified interval keeps (R1) on every
+    sampled true state x + e of the box, for every row (model, force sign, step)."""
+    rng = np.random.default_rng(5)
+    checked = 0
+    e_ym, e_phim, gamma, eps = 0.3, math.radians(15), 4.0, 0.0
+    H, dt = barrier.H, barrier.dt
+    lam = (1 - gamma * dt) ** np.arange(1, H + 1)
+    for _ in range(200):
+        x = np.array([rng.uniform(-0.15, 0.15), rng.uniform(-0.3, 0.3),
+                      rng.uniform(-0.03, 0.03), rng.uniform(-0.1, 0.1)])
+        vx, c = rng.uniform(17, 23), np.full(H, rng.uniform(-0.01, 0.01))
+        sy, sp = rng.uniform(0, 0.05), rng.uniform(0, 0.005)
+        b = box_rows(barrier, x, vx, c, e_ym, e_phim, gamma, eps, sy, sp)
+        ok, lower, upper = interval(b.alpha, b.beta, kappa_box(b, 1.0), -0.5, 0.5)
+        if not ok:
+            continue
+        checked += 1
+        X, g, f = barrier.rows(vx)
+        for u in (lower, upper, 0.5 * (lower + upper)):
+            for s1, s2 in rng.uniform(-1, 1, size=(20, 2)):
+                xt = x + np.array([s1 * sy, s2 * vx * sp, s2 * sp, 0.0])
+                z = X @ np.concatenate([xt, c]) + g * u + f
+                ey, ep = z[0::2].reshape(-1, H), z[1::2].reshape(-1, H)
+                h_next = 1 - ey ** 2 / e_ym ** 2 - ep ** 2 / e_phim ** 2
+                h_now = 1 - xt[0] ** 2 / e_ym ** 2 - xt[2] ** 2 / e_phim ** 2
+                assert (h_next - eps >= lam * (h_now - eps) - 1e-9).all()
+    assert checked > 100, checked
+
+
+def test_empty_box_is_the_robust_closed_form(barrier):
+    """sigma = 0: the rows and the command are the robust safeguard's (R4), bit for bit;
+    the share of the box (M4) shrinks the interval monotonically."""
+    rng = np.random.default_rng(6)
+    for _ in range(100):
+        x = rng.normal(size=(3, 4)) * [0.2, 0.5, 0.05, 0.2]
+        vx, c = rng.uniform(17, 23), rng.uniform(-0.01, 0.01, size=barrier.H)
+        args = (0.3, math.radians(15), 4.0, 0.0)
+        a, b_, k, h = barrier.quadratics(x, vx, c, *args)
+        rows = box_rows(barrier, x, vx, c, *args, 0.0, 0.0)
+        assert (rows.kappa0 == k).all() and (rows.alpha == a).all()
+        d_star, d_prev = rng.uniform(-0.3, 0.3), rng.uniform(-0.3, 0.3)
+        r = barrier.supervise(d_star, x, vx, c, d_prev, 0.5, 0.5, *args)
+        m = supervise_measurement(barrier, d_star, x, vx, c, d_prev, 0.5, 0.5, *args, 0.0, 0.0)
+        assert (m.delta, m.feasible, m.active) == (r.delta, r.feasible, r.active)
+        box = box_rows(barrier, x, vx, c, *args, 0.05, 0.005)
+        widths = []
+        for s in (0.0, 0.25, 0.5, 1.0):
+            ok, lo, up = interval(box.alpha, box.beta, kappa_box(box, s), -0.5, 0.5)
+            widths.append(up - lo if ok else -1.0)
+        assert widths == sorted(widths, reverse=True)
+
+
+# ---------------------------------------------------------------- behaviour
+def test_mode_selected_by_the_setup_and_refusals():
+    ctrl = LaneKeepingController(Setup(safeguard_mode="measurement", **PAPER_SPEEDS),
+                                 PAPER_TUNING)
+    assert isinstance(ctrl.safeguard, MeasurementSafeguard)
+    assert ctrl.safeguard_mode == "measurement"
+    assert Setup(safeguard_mode=2).safeguard_mode == SafeguardMode.MEASUREMENT
+    with pytest.raises(ParameterError, match="window"):
+        MeasurementBounds(window=0)
+    with pytest.raises(ParameterError, match="steps of history"):
+        LaneKeepingController(Setup(safeguard_mode="measurement", sensor_latency=1.0, dt=0.02,
+                                    robust=RobustBounds(latency=1.0),
+                                    measurement=MeasurementBounds(window=32), **PAPER_SPEEDS))
+
+
+def test_silent_on_the_papers_road_where_robust_acts():
+    """Good markers, nominal law inside the ellipse: the measurement mode does not act
+    (the robust mode acts 5 steps at the curve entry for its 0.2 s latency hypotheses,
+    which the heading history refutes here), and its commands are the law's."""
+    base = paper_scenario()
+    from lanekeep.sim.loop import simulate
+    runs = {m: simulate(replace(base, setup=replace(base.setup, safeguard_mode=m)))
+            for m in ("robust", "measurement")}
+    assert runs["robust"]["barrier_active"].sum() > 0
+    meas = runs["measurement"]
+    assert meas["barrier_active"].sum() == 0
+    assert (meas["delta"] == meas["delta_star"]).all() or meas["saturated"].any()
+
+
+# ---------------------------------------------------------------- the C core
+def _meas(sc, **bounds):
+    s = sc.setup
+    return replace(sc, setup=replace(s, safeguard_mode="measurement",
+                                     measurement=replace(s.measurement, **bounds)))
+
+
+def test_c_core_paper_road_noisy_every_degraded_mode(lib):
+    """Paper's road, noise, dropout, outages and every degraded mode of the core tests'
+    perturbation list, PD + measurement: every output and message equal."""
+    sc = replace(paper_scenario(20.0), camera=core_tests.NOISY, ey0=0.2, ephi0=0.02,
+                 setup=Setup(**PAPER_SPEEDS))
+    sc = _meas(sc).with_tuning(preview_enabled=False, barrier_enabled=True)
+    statuses, n_active, _, kinds = core_tests.record_and_compare(lib, sc, 250,
+                                                                 name="measurement pd paper")
+    assert {0, 1, 2, 3, 4} <= statuses and n_active > 50
+
+
+def test_c_core_open_road_faded_latency_force(lib):
+    """Open road (model 1): faded markers (quality 0.35), a short lost_timeout (supervised
+    beyond it), 120 ms of latency of which 40 ms known, plant mismatch, a side force and
+    noise: the filter, the margin, the share of the box (M4) and its message, the latency
+    evidence (M5); preview and PD with a tight ellipse."""
+    spec = SCENARIOS["open_road"]
+    cam = CameraParams(outages=((30.0, 60.0, 0.35), (90.0, 110.0, 0.0)), noise_ey=0.03,
+                       noise_ephi=0.003, noise_c=5e-5, dropout=0.1, latency=0.12, seed=5)
+    v = VehicleParams()
+    sc = spec.library_scenario(stop_time=16.0, camera=cam, lateral_force=1200.0,
+                               plant_vehicle=replace(v, Caf=0.75 * v.Caf, Car=0.75 * v.Car,
+                                                     m=1.15 * v.m, Iz=1.15 * v.Iz),
+                               setup=Setup(sensor_latency=0.04, lost_timeout=0.3,
+                                           **OPEN_SPEEDS))
+    sc = _meas(sc)
+    none = lambda k, m: m                                          # noqa: E731
+    _, n_active, _, kinds = core_tests.record_and_compare(lib, sc, 400, perturb=none,
+                                                          name="measurement preview open")
+    tight = sc.with_tuning(preview_enabled=False, e_ym=0.1, preview_source=0)
+    _, n2, _, kinds2 = core_tests.record_and_compare(lib, tight, 400, perturb=none,
+                                                     name="measurement pd tight open")
+    assert n_active + n2 > 0
+    assert "measurement safe" in kinds | kinds2, kinds | kinds2
+
+
+def test_c_core_refuses_like_the_library(lib):
+    with pytest.raises(ParameterError) as exc:
+        Setup(safeguard_mode=3)
+    sc = nb.setup_c(Setup(safeguard_mode="measurement"))
+    sc.safeguard_mode = 3
+    e = C_err()
+    assert lib.lk_setup_check(nb.C.byref(sc), e, len(e)) != 0
+    assert e.value.decode() == str(exc.value)
+    sc = nb.setup_c(Setup(safeguard_mode="measurement"))
+    sc.measurement.window = 40
+    with pytest.raises(ParameterError) as exc:
+        MeasurementBounds(window=40)
+    assert lib.lk_setup_check(nb.C.byref(sc), e, len(e)) != 0
+    assert e.value.decode() == str(exc.value)
+
+
+def C_err():
+    return nb.C.create_string_buffer(1024)
