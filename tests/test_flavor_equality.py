@@ -42,7 +42,8 @@ def _worst(fmu: pd.DataFrame, lib: pd.DataFrame) -> tuple[float, str]:
 
 
 #: The cases the fast suite runs here (every other one is in the slow suite).
-FAST_CASES = ("preview", "pd_barrier", "preview_barrier", "preview_robust", "tracking")
+FAST_CASES = ("preview", "pd_barrier", "preview_barrier", "preview_robust", "tracking",
+              "pd_measurement")
 
 
 @pytest.mark.parametrize("case", [c if c in FAST_CASES else pytest.param(c, marks=pytest.mark.slow)

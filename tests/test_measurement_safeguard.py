@@ -17,6 +17,7 @@ import native_core_build as nb
 import numpy as np
 import pytest
 import test_native_controller_core as core_tests
+from test_flavor_equality import _worst
 
 from lanekeep.control.controller import LaneKeepingController, Setup
 from lanekeep.control.measurement_safeguard import (
@@ -227,3 +228,41 @@ def test_c_core_refuses_like_the_library(lib):
 
 def C_err():
     return nb.C.create_string_buffer(1024)
+
+
+# ---------------------------------------------------------------- both FMU flavors
+@pytest.mark.parametrize("flavor", ["native", "python"])
+def test_both_flavors_equal_library(flavor_fmus, flavor):
+    """safeguard_mode = 2 through the orchestrator, open road (noise, dropout, latency
+    partly compensated, a side force, a measurement parameter changed from its default),
+    PD + measurement: every output equal to the library's closed loop (1e-9).
+
+    12 s: the native plant's rounding (1e-16) reaches the controller's inputs; with PD
+    pressing the safeguard every step and its tier switching (M3 / M4) every few steps,
+    the difference stays below 2e-12 for the first 12 s and then grows to 6e-9 by 15 s
+    (measured; the robust mode on the same run stays at 1e-15). The C core with identical
+    inputs equals the library to 1e-15 throughout (the c_core tests)."""
+    from lanekeep.sim.loop import simulate
+    from lanekeep.study import cases
+    from lanekeep.system.cosim import simulate_system
+
+    spec = SCENARIOS["open_road"]
+    stop = 12.0
+    plant = dict(noise_ey=0.03, noise_ephi=0.003, noise_c=5e-5, dropout=0.15, latency=0.12,
+                 seed=3, lateral_force=900.0)
+    ctrl_params = {**cases.CONTROLLER_SETS["pd_measurement"], "sensor_latency": 0.04,
+                   "measurement_sigmas": 2.5}
+    pair = flavor_fmus[flavor]
+    fmu = simulate_system(pair["controller"], pair["plant"], stop,
+                          controller_parameters=ctrl_params,
+                          plant_parameters={**spec.plant_parameters(), **plant})
+    cam_keys = ("noise_ey", "noise_ephi", "noise_c", "dropout", "latency", "seed")
+    cam = CameraParams(outages=spec.outages, **{k: v for k, v in plant.items() if k in cam_keys})
+    sc = cases.case_scenario(spec.library_scenario(stop_time=stop, camera=cam,
+                                                   lateral_force=plant["lateral_force"]),
+                             "pd_measurement")
+    sc = replace(sc, setup=replace(sc.setup, sensor_latency=0.04,
+                                   measurement=MeasurementBounds(sigmas=2.5)))
+    worst, name = _worst(fmu, simulate(sc)[fmu.columns])   # delta_bar clipped as the FMUs
+    assert worst <= 1e-9, (name, worst)
+    assert fmu["barrier_active"].sum() > 10                 # the safeguard acted

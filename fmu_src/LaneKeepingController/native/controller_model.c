@@ -66,13 +66,23 @@ static void setup_from(const FwValues *v, lk_setup *s)
     s->robust.mass[0] = v->r[FW_R_robust_mass_min];
     s->robust.mass[1] = v->r[FW_R_robust_mass_max];
     s->robust.heading_error = v->r[FW_R_robust_heading_error];
+    /* >>> measurement-safeguard (hand-written until the table generates it) */
+    s->measurement.noise_ey = v->r[FW_R_measurement_noise_ey];
+    s->measurement.noise_ephi = v->r[FW_R_measurement_noise_ephi];
+    s->measurement.sigmas = v->r[FW_R_measurement_sigmas];
+    s->measurement.range_ref = v->r[FW_R_measurement_range_ref];
+    s->measurement.process_ey = v->r[FW_R_measurement_process_ey];
+    s->measurement.process_ephi = v->r[FW_R_measurement_process_ephi];
+    s->measurement.window = v->i[FW_I_measurement_window];
+    s->measurement.latency_tol = v->r[FW_R_measurement_latency_tol];
+    /* <<< measurement-safeguard */
 }
 
 /* The robust safeguard's rows for the controller's setup, computed if missing. */
 static int robust_rows(FwInstance *inst, char *why, size_t n)
 {
     const lk_setup *s = &inst->state.ctrl.setup;
-    if (s->safeguard_mode != LK_SAFEGUARD_ROBUST
+    if (s->safeguard_mode == LK_SAFEGUARD_PAPER           /* measurement-safeguard: == PAPER */
         || lk_robust_ready(&inst->scratch.robust, &s->vehicle, s->dt, &s->robust, s->v_min,
                            s->v_max))
         return 0;
@@ -220,6 +230,7 @@ typedef struct {
     double rates[LK_LAG_MAX][3];
     unsigned char cache[offsetof(lk_controller, table) - offsetof(lk_controller, cache_valid)];
     lk_robust_memory robust_mem;
+    lk_meas_memory meas_mem;                  /* measurement-safeguard */
 } StepMemory;
 
 static size_t rates_in_use(const lk_controller *c)
@@ -234,6 +245,7 @@ static void memory_save(const lk_controller *c, StepMemory *m)
     memcpy(m->rates, c->rates, rates_in_use(c));
     memcpy(m->cache, &c->cache_valid, sizeof m->cache);
     m->robust_mem = c->robust_mem;
+    m->meas_mem = c->meas_mem;                /* measurement-safeguard */
 }
 
 static void memory_restore(lk_controller *c, const StepMemory *m)
@@ -242,6 +254,7 @@ static void memory_restore(lk_controller *c, const StepMemory *m)
     memcpy(c->rates, m->rates, rates_in_use(c));
     memcpy(&c->cache_valid, m->cache, sizeof m->cache);
     c->robust_mem = m->robust_mem;
+    c->meas_mem = m->meas_mem;                /* measurement-safeguard */
 }
 
 /* The step runs without its messages' text (the core formats nothing then: in degraded
@@ -346,7 +359,17 @@ static int same_setup(const lk_setup *a, const lk_setup *b)
         && a->robust.stiffness[0] == b->robust.stiffness[0]
         && a->robust.stiffness[1] == b->robust.stiffness[1]
         && a->robust.mass[0] == b->robust.mass[0] && a->robust.mass[1] == b->robust.mass[1]
-        && a->robust.heading_error == b->robust.heading_error;
+        && a->robust.heading_error == b->robust.heading_error
+        /* >>> measurement-safeguard */
+        && a->measurement.noise_ey == b->measurement.noise_ey
+        && a->measurement.noise_ephi == b->measurement.noise_ephi
+        && a->measurement.sigmas == b->measurement.sigmas
+        && a->measurement.range_ref == b->measurement.range_ref
+        && a->measurement.process_ey == b->measurement.process_ey
+        && a->measurement.process_ephi == b->measurement.process_ephi
+        && a->measurement.window == b->measurement.window
+        && a->measurement.latency_tol == b->measurement.latency_tol;
+        /* <<< measurement-safeguard */
 }
 
 int model_check_state(FwInstance *inst, const FwClock *clock, const FwValues *values,

@@ -14,7 +14,7 @@
 
 #define LK_MEAS_BETA 0.95
 #define LK_MEAS_Q_FLOOR 0.05
-#define LK_MEAS_BISECT 10
+#define LK_MEAS_BISECT 52
 #define LK_MEAS_PI 3.14159265358979323846
 /* room for any double in %.5f (309 integer digits at most) */
 #define LK_MEAS_NUM 330
@@ -284,33 +284,40 @@ int lk_meas_observe(lk_meas_memory *m, lk_robust_memory *rmem, const lk_meas_bou
     return LK_OK;
 }
 
-/* (R4)'s interval of the rows for the box scaled by s (s = 0: t->kappa, R4 itself), on
- * [lo, hi]: 1 and [*lower, *upper], or 0. q0 (in t->hinge), rho and the hypotheses' h at
- * the box's nearest point form kappa+ of (M3) row by row. */
-static int lk_box_interval(const lk_robust_rows *t, int n_rows, int n_x, int H, int n_models,
-                           double s, const double *rho, const double *hhi_of_s,
+/* kappa+ of (M3) of row r for the box scaled by s > 0: q0 (in t->hinge at position i), rho
+ * and the hypotheses' h at the box's nearest point. */
+static double lk_kappa_box(double q0, int r, int n_x, int H, int n_models, double s,
+                           const double *rho, const double *hhi_of_s, const double *lamj,
+                           double epsilon)
+{
+    int k = r % n_x, j = (r / n_x) % H, m = (r / (n_x * H)) % n_models;
+    double tj = epsilon + lamj[j] * (hhi_of_s[k] - epsilon), v = 1.0 - tj, sh, rr;
+    sh = sqrt(v > 0.0 ? v : 0.0);
+    rr = sh - s * rho[m * H + j];
+    return q0 - (rr > 0.0 ? 1.0 : (rr < 0.0 ? -1.0 : 0.0)) * rr * rr;
+}
+
+/* (R4)'s interval on [lo, hi] of n rows: 1 and [*lower, *upper], or 0. s = 0: the rows of
+ * t->kappa (R4 itself); s > 0: (M3) for the box scaled by s, row i being row rows[i] of the
+ * step (rows NULL: row i itself) with q0 in t->hinge[i]. */
+static int lk_box_interval(const lk_robust_rows *t, int n, const double *rows, int n_x, int H,
+                           int n_models, double s, const double *rho, const double *hhi_of_s,
                            const double *lamj, double epsilon, double lo, double hi,
                            double *lower, double *upper)
 {
     double lmax = -INFINITY, umin = INFINITY;
-    int r, dep_any = 0;
-    for (r = 0; r < n_rows; ++r) {
-        double ka, al = t->alpha[r], be, disc, sq, a, b;
-        if (s == 0.0) {
-            ka = t->kappa[r];
-        } else {
-            int k = r % n_x, j = (r / n_x) % H, m = (r / (n_x * H)) % n_models;
-            double tj = epsilon + lamj[j] * (hhi_of_s[k] - epsilon), v = 1.0 - tj, sh, rr;
-            sh = sqrt(v > 0.0 ? v : 0.0);
-            rr = sh - s * rho[m * H + j];
-            ka = t->hinge[r] - (rr > 0.0 ? 1.0 : (rr < 0.0 ? -1.0 : 0.0)) * rr * rr;
-        }
+    int i, dep_any = 0;
+    for (i = 0; i < n; ++i) {
+        double ka, al = t->alpha[i], be, disc, sq, a, b;
+        ka = s == 0.0 ? t->kappa[i]
+                      : lk_kappa_box(t->hinge[i], rows ? (int)rows[i] : i, n_x, H, n_models, s, rho,
+                                     hhi_of_s, lamj, epsilon);
         if (!(al > 1e-18)) {
             if (!(ka <= 0.0)) return 0;
             continue;
         }
         dep_any = 1;
-        be = t->beta[r];
+        be = t->beta[i];
         disc = be * be - al * ka;
         if (disc < 0.0) return 0;
         sq = sqrt(disc);
@@ -326,6 +333,35 @@ static int lk_box_interval(const lk_robust_rows *t, int n_rows, int n_x, int H, 
         *upper = hi < umin ? hi : umin;
     }
     return *lower <= *upper;
+}
+
+/* restrictive: moves the rows whose (M3) interval for the whole box does not contain
+ * [lo, hi] to the front of t->alpha, beta, hinge (q0), their step row numbers (exact as
+ * doubles) into t->kappa (R4's rows are not needed once R4 is known feasible); returns
+ * their count. */
+static int lk_restrictive(lk_robust_rows *t, int n, int n_x, int H, int n_models,
+                          const double *rho, const double *hhi, const double *lamj,
+                          double epsilon, double lo, double hi)
+{
+    int r, n_sub = 0;
+    for (r = 0; r < n; ++r) {
+        double al = t->alpha[r], be = t->beta[r];
+        double k1 = lk_kappa_box(t->hinge[r], r, n_x, H, n_models, 1.0, rho, hhi, lamj, epsilon);
+        int keep;
+        if (!(al > 1e-18)) {
+            keep = !(k1 <= 0.0);
+        } else {
+            double disc = be * be - al * k1, sq = sqrt(disc > 0.0 ? disc : 0.0);
+            keep = disc < 0.0 || (-be - sq) / al > lo || (-be + sq) / al < hi;
+        }
+        if (!keep) continue;
+        t->alpha[n_sub] = al;
+        t->beta[n_sub] = be;
+        t->hinge[n_sub] = t->hinge[r];
+        t->kappa[n_sub] = (double)r;
+        ++n_sub;
+    }
+    return n_sub;
 }
 
 /* h_extremes' h_max of each hypothesis for the box scaled by s. */
@@ -421,24 +457,26 @@ int lk_meas_supervise(lk_robust_rows *t, const lk_robust_step *ws, const lk_meas
     ok = 0;
     if (!exact) {
         lk_h_hi(ws, sy, sp, wy, wp, hhi);
-        ok = lk_box_interval(t, n, n_x, H, M, 1.0, rho, hhi, lamj, epsilon, lo, hi, &lower,
-                             &upper);
+        ok = lk_box_interval(t, n, NULL, n_x, H, M, 1.0, rho, hhi, lamj, epsilon, lo, hi,
+                             &lower, &upper);
         res->tier = 1;
         res->scale = 1.0;
     }
     if (!ok) {
-        ok = lk_box_interval(t, n, n_x, H, M, 0.0, rho, hhi, lamj, epsilon, lo, hi, &lower,
-                             &upper);
+        ok = lk_box_interval(t, n, NULL, n_x, H, M, 0.0, rho, hhi, lamj, epsilon, lo, hi,
+                             &lower, &upper);
         res->tier = 1;
         res->scale = 1.0;
         if (ok && !exact) {              /* (M4): the largest share of the box certified */
             double s_ok = 0.0, s_bad = 1.0;
-            int it;
+            int it, n_sub;
+            lk_h_hi(ws, sy, sp, wy, wp, hhi);
+            n_sub = lk_restrictive(t, n, n_x, H, M, rho, hhi, lamj, epsilon, lo, hi);
             for (it = 0; it < LK_MEAS_BISECT; ++it) {
                 double mid = 0.5 * (s_ok + s_bad), l_m, u_m;
                 lk_h_hi(ws, mid * sy, mid * sp, wy, wp, hhi);
-                if (lk_box_interval(t, n, n_x, H, M, mid, rho, hhi, lamj, epsilon, lo, hi,
-                                    &l_m, &u_m)) {
+                if (lk_box_interval(t, n_sub, t->kappa, n_x, H, M, mid, rho, hhi, lamj,
+                                    epsilon, lo, hi, &l_m, &u_m)) {
                     s_ok = mid;
                     lower = l_m;
                     upper = u_m;

@@ -103,7 +103,8 @@ certify a command for every consistent state. The rows (M3) of the box scaled by
 :math:`s \in [0, 1]` shrink as :math:`s` grows (:math:`\bar h` grows and :math:`s\rho_r`
 grows, so every :math:`\kappa^+_r` does), and at :math:`s = 0` they are (R4) on the
 estimate :math:`\tilde x_k`. The safeguard takes the largest :math:`s` whose interval is
-not empty (bisection, 10 steps) and clips :math:`\delta^*` into it: the command certified
+not empty (bisection, 30 steps, over the rows that restrict the admissible set for the
+whole box: no other row can bind for a share of it) and clips :math:`\delta^*` into it: the command certified
 for the largest share of the error set. If (R4) itself is empty, the least-violating
 command (R5) of its rows. Both are reported in the step's messages. Because the
 estimate's error is carried through a loss of the markers (M0), the safeguard keeps
@@ -172,8 +173,9 @@ BETA = 0.95
 MEAS_HIST_MAX = 128
 #: Smallest quality the noise model divides by (a marker accepted at quality 0).
 Q_FLOOR = 0.05
-#: Bisection steps of (M4) on the share of the box (resolution 2^-10).
-BISECT = 10
+#: Bisection steps of (M4) on the share of the box (resolution 2^-30: the command then
+#: moves with the inputs continuously to far below 1e-9).
+BISECT = 52
 #: sqrt(pi) / 2 and sqrt(pi / 2) / 2: a std from a mean absolute difference (M1).
 K_PHI = 0.5 * math.sqrt(math.pi)
 K_W = 0.5 * math.sqrt(0.5 * math.pi)
@@ -317,6 +319,21 @@ def box_rows(barrier: RobustBarrier, xs, vx: float, c_future, e_ym: float, e_phi
     rho = box_radius(X[0::2, :4], X[1::2, :4], vx, sig_y, sig_phi, wy, wp)
     return BoxRows(alpha, beta, kappa0, q0, rho, xs, lamj, float(h[0]),
                    (sig_y, sig_phi, wy, wp, epsilon, H))
+
+
+def restrictive(b: BoxRows, lo: float, hi: float) -> np.ndarray:
+    """Indices of the rows whose interval for the whole box (M3) does not contain
+    ``[lo, hi]``: the only rows that can bind for any share of it (intervals shrink as the
+    share grows), so (M4) searches over these."""
+    k1 = kappa_box(b, 1.0)
+    al, be = b.alpha, b.beta
+    dep = al > 1e-18
+    disc = be * be - al * k1
+    with np.errstate(invalid="ignore", divide="ignore"):
+        sq = np.sqrt(np.maximum(disc, 0.0))
+        lower, upper = (-be - sq) / al, (-be + sq) / al
+    return np.flatnonzero(np.where(dep, (disc < 0.0) | (lower > lo) | (upper < hi),
+                                   ~(k1 <= 0.0)))
 
 
 def kappa_box(b: BoxRows, s: float) -> np.ndarray:
@@ -557,10 +574,12 @@ def supervise_measurement(barrier: RobustBarrier, delta_star: float, xs, vx: flo
     if ok and exact:
         return result(ok, lower, upper, 1, 1.0)
     if ok:                       # (M4): the largest share of the box still certified
+        idx = restrictive(b, lo, hi)
+        al, be = b.alpha[idx], b.beta[idx]
         s_ok, s_bad = 0.0, 1.0
         for _ in range(BISECT):
             mid = 0.5 * (s_ok + s_bad)
-            ok_m, lo_m, up_m = interval(b.alpha, b.beta, kappa_box(b, mid), lo, hi)
+            ok_m, lo_m, up_m = interval(al, be, kappa_box(b, mid)[idx], lo, hi)
             if ok_m:
                 s_ok, lower, upper = mid, lo_m, up_m
             else:

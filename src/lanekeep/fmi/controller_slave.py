@@ -125,7 +125,7 @@ class ControllerSlave(SpecSlave):
     # -------------------------------------------------------------- hooks
     def build_model(self) -> None:
         setup = self.setup()
-        if setup.safeguard_mode == SafeguardMode.ROBUST:
+        if setup.safeguard_mode != SafeguardMode.PAPER:   # robust and measurement: the rows
             robust_caps_check(setup)             # the same setups as the native flavor
         self.ctrl = LaneKeepingController(setup, self.tuning())
         self._ratio = self.ctrl.setup.vehicle.steering_ratio

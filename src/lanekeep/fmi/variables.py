@@ -83,6 +83,7 @@ STATUS = EnumType("Status", "the controller's operating status: the highest that
 SAFEGUARD_MODE = EnumType("SafeguardMode", "which safeguard supervises the command", (
     ("paper", 0, "the paper's closed-form barrier, Eq. (33)-(35)"),
     ("robust", 1, "the robust safeguard, (R1)-(R6)"),
+    ("measurement", 2, "the measurement-robust safeguard, (M0)-(M5) on (R1)-(R6)"),
 ))
 PREVIEW_SOURCE = EnumType("PreviewSource", "where the feedforward takes the road curvature "
                           "from", (
@@ -320,6 +321,38 @@ def _motion(kind: str, what: str) -> list[VarSpec]:
     ]
 
 
+def _measurement() -> list[VarSpec]:
+    """The measurement-robust safeguard's sensor model (``Setup.measurement``,
+    lanekeep.control.measurement_safeguard.MeasurementBounds; derivation M0-M5 there).
+    Ranges: the MeasurementBounds checks."""
+    return [
+        _F("setup.measurement.noise_ey", "measurement_noise_ey", "Real", "parameter",
+           "measurement mode: declared offset noise std at quality 1, scaled by (1 - q) / q "
+           "for a faded marker (M1)", "m", 0.0, 1.0),
+        _F("setup.measurement.noise_ephi", "measurement_noise_ephi", "Real", "parameter",
+           "measurement mode: declared heading noise std at quality 1, scaled by (1 - q) / q "
+           "(M1)", "rad", 0.0, 0.5),
+        _F("setup.measurement.sigmas", "measurement_sigmas", "Real", "parameter",
+           "measurement mode: standard deviations the estimate's error box spans (M0)", "1",
+           0.0, 10.0),
+        _F("setup.measurement.range_ref", "measurement_range_ref", "Real", "parameter",
+           "measurement mode: marker range below which the heading bound grows (M1)", "m",
+           1.0, 500.0),
+        _F("setup.measurement.process_ey", "measurement_process_ey", "Real", "parameter",
+           "measurement mode: dead-reckoned offset prediction error per step, std (M0)", "m",
+           0.0, 1.0),
+        _F("setup.measurement.process_ephi", "measurement_process_ephi", "Real", "parameter",
+           "measurement mode: dead-reckoned heading prediction error per step, std (M0)",
+           "rad", 0.0, 0.5),
+        _F("setup.measurement.window", "measurement_window", "Integer", "parameter",
+           "measurement mode: steps of the heading history that tests the latency "
+           "hypotheses (M5)", min=1, max=32),
+        _F("setup.measurement.latency_tol", "measurement_latency_tol", "Real", "parameter",
+           "measurement mode: heading tolerance of the latency test beyond the measured "
+           "noise (M5)", "rad", 0.0, 0.5),
+    ]
+
+
 def _robust() -> list[VarSpec]:
     """The safeguard mode and the robust safeguard's declared bounds (``Setup.robust``,
     lanekeep.control.robust_bounds.RobustBounds; derivation R1-R6 in
@@ -328,8 +361,10 @@ def _robust() -> list[VarSpec]:
         _F("setup.safeguard_mode", "safeguard_mode", "Integer", "parameter",
            "safeguard while barrier_enabled: 0 the paper's barrier (Eq. 33-35), 1 the robust "
            "safeguard (R1-R6: prediction over robust_horizon, rate-limit aware, every model of "
-           "the stiffness x mass box, force +-robust_lateral_force, latency hypotheses)",
-           min=0, max=1, enum=SAFEGUARD_MODE),
+           "the stiffness x mass box, force +-robust_lateral_force, latency hypotheses), 2 the "
+           "measurement-robust safeguard (M0-M5: R1-R6 on a quality-weighted estimate, "
+           "tightened by its error bound from the markers; measurement_* parameters)",
+           min=0, max=2, enum=SAFEGUARD_MODE),
         _F("setup.robust.latency", "robust_latency", "Real", "parameter",
            "robust mode: bound on camera latency beyond sensor_latency (hypotheses R6)", "s",
            0.0, 1.0),
@@ -449,6 +484,7 @@ CONTROLLER_VARIABLES: tuple[VarSpec, ...] = with_defaults([
     VarSpec("de_phi", "Real", "output", None, "estimated heading error rate", "rad/s"),
     # fixed, the safeguard mode (appended: the value references above are unchanged)
     *_robust(),
+    *_measurement(),
 ])
 
 PLANT_VARIABLES: tuple[VarSpec, ...] = with_defaults([

@@ -29,7 +29,8 @@ PAPER_TUNING = Tuning()
 FIG6_CASES: tuple[str, ...] = ("preview", "pd", "pd_barrier", "preview_barrier")
 
 #: Controller cases: Fig. 6, the tight bound (e_ym = 0.1 m), Eq. (22) from the camera, the
-#: robust safeguard behind preview and PD, and the tracking design alone and with it.
+#: robust and the measurement-robust safeguard behind preview and PD, and the tracking
+#: design alone and with them.
 CONTROLLER_CASES: dict[str, Tuning] = {
     "preview": replace(PAPER_TUNING, preview_enabled=True, barrier_enabled=False),
     "pd": replace(PAPER_TUNING, preview_enabled=False, barrier_enabled=False),
@@ -45,12 +46,21 @@ CONTROLLER_CASES: dict[str, Tuning] = {
                         tracking=True),
     "tracking_robust": replace(PAPER_TUNING, preview_enabled=True, barrier_enabled=True,
                                tracking=True),
+    # issue 23: the measurement-robust safeguard (its mode in CASE_SETUPS)
+    "preview_measurement": replace(PAPER_TUNING, preview_enabled=True, barrier_enabled=True),
+    "pd_measurement": replace(PAPER_TUNING, preview_enabled=False, barrier_enabled=True),
+    "tracking_measurement": replace(PAPER_TUNING, preview_enabled=True, barrier_enabled=True,
+                                    tracking=True),
 }
 
 #: Setup fields of the cases whose fixed parameters differ from the paper's setup: the
-#: robust safeguard (lanekeep.control.robust_barrier) at its default bounds.
-CASE_SETUPS: dict[str, dict] = {name: {"safeguard_mode": SafeguardMode.ROBUST}
-                                for name in ("preview_robust", "pd_robust", "tracking_robust")}
+#: robust safeguard (lanekeep.control.robust_barrier) and the measurement-robust one
+#: (lanekeep.control.measurement_safeguard) at their default bounds.
+CASE_SETUPS: dict[str, dict] = {
+    **{name: {"safeguard_mode": SafeguardMode.ROBUST}
+       for name in ("preview_robust", "pd_robust", "tracking_robust")},
+    **{name: {"safeguard_mode": SafeguardMode.MEASUREMENT}
+       for name in ("preview_measurement", "pd_measurement", "tracking_measurement")}}
 
 
 def _setup_values(name: str) -> dict:
