@@ -1,8 +1,13 @@
-"""Campaign of issue 13 through the sweep: the paper's and the robust safeguard, and the
-tracking design, on the same seeded draws, on the native FMUs.
+"""Campaign of issues 13 and 23 through the sweep: the paper's, the robust and the
+measurement-robust safeguard, and the tracking design, on the same seeded draws, on the
+native FMUs.
 
 Run:  .venv/bin/python bench/robust_campaign.py [--samples 1000] [--track-samples 250]
-      [--workers 2] [--out docs/campaign/robust]
+      [--workers 2] [--out docs/campaign/robust] [--measurement] [--scenarios a,b]
+
+``--measurement`` adds the measurement-robust cases (``*_measurement``, safeguard_mode 2)
+and writes issue 23's table (outside the ellipse, worse than the same law without a
+safeguard, per scenario, latency setting and controller) into ``<out>/measurement.md``.
 
 Every scenario is swept with every factor varied (lanekeep.study.sweep.plan, seed 2026),
 with the camera latency not compensated and compensated (``sensor_latency`` told to the
@@ -37,6 +42,9 @@ from lanekeep.study.sweep_store import read_rows  # noqa: E402
 SEED = 2026
 BASE = ("preview", "preview_barrier", "preview_robust", "pd", "pd_barrier", "pd_robust")
 TRACK = BASE + ("tracking", "tracking_robust")
+MEAS = ("preview_measurement", "pd_measurement")
+TRACK_MEAS = MEAS + ("tracking_measurement",)
+WORSE = 0.01                  # issue 23: worse than the nominal law by more than 1 cm
 E_YM = 0.3                    # the paper tuning's bound, m
 TOL = 0.02                    # the issue's tolerance on e_y for "inside the ellipse", m
 
@@ -76,7 +84,14 @@ def main(argv=None) -> int:
     ap.add_argument("--out", type=Path, default=ROOT / "docs" / "campaign" / "robust")
     ap.add_argument("--report-only", action="store_true",
                     help="rewrite criteria.md from the datasets already in --out")
+    ap.add_argument("--measurement", action="store_true",
+                    help="add the measurement-robust cases; write measurement.md")
+    ap.add_argument("--scenarios", default="open_road,paper,test_track")
+    ap.add_argument("--paper-samples", type=int, default=None,
+                    help="with --measurement: draws of the paper's road (default --samples)")
     args = ap.parse_args(argv)
+    if args.measurement:
+        return measurement_campaign(args)
     args.out.mkdir(parents=True, exist_ok=True)
     lines = [f"# Issue 13 campaign (`bench/robust_campaign.py --samples {args.samples} "
              f"--track-samples {args.track_samples}`)", ""]
@@ -141,6 +156,73 @@ def main(argv=None) -> int:
                          f"{p.mean():.3f} | {np.percentile(p, 95):.3f} | {p.max():.3f} | "
                          f"{d['barrier_time'].mean():.2f} |")
     (args.out / "criteria.md").write_text("\n".join(lines) + "\n", encoding="utf-8")
+    print("\n".join(lines))
+    return 0
+
+
+def nominal_of(ctrl: str) -> str:
+    """The same law without a safeguard: preview_measurement -> preview, ..."""
+    return ctrl.split("_")[0]
+
+
+def measurement_table(res: dict[str, pd.DataFrame]) -> list[str]:
+    """Issue 23's table: per sweep and controller, the share of runs outside the ellipse
+    (2 cm on e_y), the runs worse than the same law without a safeguard by more than 1 cm
+    of peak abs(e_y) and the largest excess, the peaks and the time the safeguard acted."""
+    out = ["| sweep | controller | runs | outside ellipse [%] | worse than nominal by > 1 cm "
+           "| largest excess [m] | peak mean [m] | peak p95 [m] | peak max [m] | "
+           "safeguard active, mean [s] |", "| --- | --- | --- | --- | --- | --- | --- | --- "
+           "| --- | --- |"]
+    for k, df in res.items():
+        for c, d in df.groupby("controller", sort=False):
+            p = d["peak_e_y"]
+            nom = nominal_of(c)
+            if nom != c and nom in set(df.controller):
+                ex = paired(df, c, nom)
+                worse, excess = f"{int((ex > WORSE).sum())}", f"{ex.max():+.4f}"
+            else:
+                worse = excess = "-"
+            outside = 100 * (1.0 - inside(df, c).mean())
+            out.append(f"| {k} | {c} | {len(d)} | {outside:.1f} | {worse} | {excess} | "
+                       f"{p.mean():.3f} | {np.percentile(p, 95):.3f} | {p.max():.3f} | "
+                       f"{d['barrier_time'].mean():.2f} |")
+    return out
+
+
+def measurement_campaign(args) -> int:
+    """The measurement-robust cases beside the paper's and the robust ones."""
+    names, res, walls = [], {}, {}
+    scenarios = args.scenarios.split(",")
+    walls_file = args.out / "walls.json"
+    if args.report_only:
+        for sc in scenarios:
+            for comp in (False, True):
+                n = sc + ("_comp" if comp else "")
+                if (args.out / f"{n}_runs").exists():
+                    res[n] = read_rows(args.out / f"{n}_runs")
+        walls = json.loads(walls_file.read_text(encoding="utf-8"))
+    else:
+        with tempfile.TemporaryDirectory() as tmp:
+            fmus = build_native_pair(Path(tmp), cross=False)
+            for scenario in scenarios:
+                track = scenario == "test_track"
+                n = (args.track_samples if track else args.paper_samples or args.samples
+                     if scenario == "paper" else args.samples)
+                ctrls = (TRACK + TRACK_MEAS) if track else (BASE + MEAS)
+                for comp in (False, True):
+                    name = scenario + ("_comp" if comp else "")
+                    res[name], walls[name] = sweep(name, scenario, n, comp, ctrls, fmus,
+                                                   args.out, args.workers)
+                    names.append(name)
+                    print(f"{name}: {len(res[name])} runs in {walls[name]:.0f} s", flush=True)
+                    walls_file.write_text(json.dumps(walls, indent=1), encoding="utf-8")
+    lines = [f"# Issue 23 campaign (`bench/robust_campaign.py --measurement --samples "
+             f"{args.samples} --paper-samples {args.paper_samples or args.samples} "
+             f"--track-samples {args.track_samples} --workers {args.workers}`)",
+             "", f"| sweep | runs | wall on {args.workers} workers [s] |", "| --- | --- | --- |"]
+    lines += [f"| {k} | {len(v)} | {walls.get(k, float('nan')):.0f} |" for k, v in res.items()]
+    lines += [""] + measurement_table(res)
+    (args.out / "measurement.md").write_text("\n".join(lines) + "\n", encoding="utf-8")
     print("\n".join(lines))
     return 0
 

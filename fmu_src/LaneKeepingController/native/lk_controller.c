@@ -755,7 +755,7 @@ int lk_controller_step_rows(lk_controller *c, lk_robust_rows *rows, const lk_inp
     if (s->safeguard_mode == LK_SAFEGUARD_ROBUST)          /* RobustSafeguard.observe */
         lk_robust_observe(&c->robust_mem, &s->robust, rows->H, s->dt, s->fusion.d_s, c->x, vx,
                           samples, samples ? tun->N + 1 : 0, sides ? &path[2] : NULL,
-                          c->lost_time, c_now, &rws);
+                          c->lost_time, (double)c->lag * s->dt, c_now, &rws);
     /* >>> measurement-safeguard: MeasurementSafeguard.observe (lk_measurement.c) */
     if (s->safeguard_mode == LK_SAFEGUARD_MEASUREMENT) {
         lk_meas_marker ml, mr;

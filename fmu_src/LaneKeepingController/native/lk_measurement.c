@@ -267,7 +267,7 @@ int lk_meas_observe(lk_meas_memory *m, lk_robust_memory *rmem, const lk_meas_bou
         xf[3] = x[3];
     }
     rc = lk_robust_observe(rmem, rb, H, dt, d_s, xf, vx, samples, n_samples,
-                           path ? &path[2] : NULL, lost_time, c_now, ws);
+                           path ? &path[2] : NULL, lost_time, (double)m->n_s * dt, c_now, ws);
     if (rc) return rc;
     /* keep the latency rows d in kept (rows 0 .. min(n_lat, history)), then the rest */
     n_lat_rows = 1 + (m->n_lat < n_before ? m->n_lat : n_before);

@@ -341,8 +341,8 @@ void lk_robust_memory_reset(lk_robust_memory *m, int n_lat)
 
 int lk_robust_observe(lk_robust_memory *mem, const lk_robust_bounds *b, int H, double dt,
                       double d_s, const double x[4], double vx, const double *samples,
-                      int n_samples, const double *path, double lost_time, double c_now,
-                      lk_robust_step *ws)
+                      int n_samples, const double *path, double lost_time, double t_comp,
+                      double c_now, lk_robust_step *ws)
 {
     double vy, c0, e, shifts[3], T;
     int n_shift = 0, d, k, j, n;
@@ -400,7 +400,7 @@ int lk_robust_observe(lk_robust_memory *mem, const lk_robust_bounds *b, int H, d
         shifts[n_shift++] = e;
         shifts[n_shift++] = -e;
     }
-    T = path ? 0.0 : lost_time;
+    T = (path ? 0.0 : lost_time) + t_comp;
     for (k = 0; k < n_shift; ++k) {
         double gk = shifts[k];
         if (gk == 0.0) continue;

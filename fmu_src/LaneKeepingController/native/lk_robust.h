@@ -134,12 +134,14 @@ void lk_robust_memory_reset(lk_robust_memory *m, int n_lat);
 /**
  * RobustSafeguard.observe: the curvature samples (the checked preview samples' first H,
  * else the camera's c + dc vx dt j when path is not NULL (path = {c, dc}), else none:
- * c_now) and the hypotheses (R6); appends (vy, vx, de_phi) to the history.
+ * c_now) and the hypotheses (R6); appends (vy, vx, de_phi) to the history. t_comp: the
+ * compensated latency round(sensor_latency / dt) dt, over which the estimator integrated
+ * the heading into the offset (as over lost_time without markers).
  */
 int lk_robust_observe(lk_robust_memory *m, const lk_robust_bounds *b, int H, double dt,
                       double d_s, const double x[4], double vx, const double *samples,
-                      int n_samples, const double *path, double lost_time, double c_now,
-                      lk_robust_step *ws);
+                      int n_samples, const double *path, double lost_time, double t_comp,
+                      double c_now, lk_robust_step *ws);
 
 /** RobustBarrier.supervise on the step's hypotheses and samples: (R2)-(R5). */
 int lk_robust_supervise(lk_robust_rows *t, const lk_robust_step *ws, double delta_star,

@@ -333,6 +333,9 @@ class RobustSafeguard:
                                             setup.v_max)
         self.robust = barrier
         self._dt, self._d_s = setup.dt, setup.fusion.d_s
+        # the estimator's carry-forward of a compensated latency integrates the heading into
+        # the offset over that time, as dead reckoning does over a loss (R6)
+        self._t_comp = setup.latency_steps * setup.dt
         self.reset()
 
     def reset(self) -> None:
@@ -392,7 +395,7 @@ class RobustSafeguard:
         # integrates a heading error into the offset over the time the lane is lost
         e = self.robust.bounds.heading_error
         shifts = [self._d_s * c0] + ([e, -e] if e > 0.0 else [])
-        T = ctx.lost_time if path is None else 0.0
+        T = (ctx.lost_time if path is None else 0.0) + self._t_comp
         x0 = xs[0]
         extra = [x0 + np.array([vx * T * g, vx * g, g, 0.0]) for g in shifts if g != 0.0]
         if extra:
