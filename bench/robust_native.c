@@ -56,7 +56,7 @@ int main(int argc, char **argv)
     if (!data || !times || fread(data, sizeof(double), (size_t)n * REC, f) != (size_t)n * REC)
         return 2;
     fclose(f);
-    for (mode = 0; mode < 2; ++mode) {
+    for (mode = 0; mode < 3; ++mode) {   /* paper, robust, measurement */
         lk_setup s;
         lk_tuning t;
         int active = 0;
@@ -68,7 +68,7 @@ int main(int argc, char **argv)
             fprintf(stderr, "init: %s\n", err);
             return 1;
         }
-        if (mode == LK_SAFEGUARD_ROBUST) {
+        if (mode == LK_SAFEGUARD_ROBUST) {   /* the rows serve the measurement mode too */
             double t0 = now();
             if (lk_robust_prepare(&rows, &s.vehicle, s.dt, &s.robust, s.v_min, s.v_max, err,
                                   sizeof err)) {
@@ -92,7 +92,7 @@ int main(int argc, char **argv)
         }
         qsort(times, (size_t)reps, sizeof *times, cmp);
         printf("%s median_us=%.3f min_us=%.3f active=%d steps=%d\n",
-               mode ? "robust" : "paper", 1e6 * times[reps / 2], 1e6 * times[0], active, n);
+               mode == 2 ? "measurement" : (mode ? "robust" : "paper"), 1e6 * times[reps / 2], 1e6 * times[0], active, n);
     }
     free(data);
     free(times);

@@ -1,4 +1,5 @@
-"""Step cost of the native robust safeguard against the native paper barrier (issue 13).
+"""Step cost of the native robust and measurement-robust safeguards against the native
+paper barrier (issues 13 and 23).
 
 Records the controller inputs of the library's closed loop on the paper's road (camera
 noise, dropout, 80 ms uncompensated latency, a 1 kN side force: the robust safeguard acts
@@ -96,7 +97,7 @@ def main() -> None:
                                   str(args.reps)], check=True, capture_output=True,
                                  text=True).stdout
             vals = {m: dict(re.findall(r"(\w+)=([\d.]+)", line))
-                    for line in out.splitlines() for m in ("paper", "robust")
+                    for line in out.splitlines() for m in ("paper", "robust", "measurement")
                     if line.startswith(m)}
             prep = re.search(r"prepare_ms=([\d.]+)", out)
             p, r = vals["paper"], vals["robust"]
@@ -107,6 +108,9 @@ def main() -> None:
                   f"{float(r['median_us']) / float(p['median_us']):.1f} (median), "
                   f"{float(r['min_us']) / float(p['min_us']):.1f} (min); rows prepared in "
                   f"{float(prep.group(1)):.1f} ms")
+            q = vals["measurement"]
+            print(f"{'':7s} measurement {float(q['median_us']):7.2f} us/step (min "
+                  f"{float(q['min_us']):.2f}, active {q['active']}/{q['steps']})")
             lp, lr = (library_step_us(data, preview, m) for m in ("paper", "robust"))
             print(f"{'':7s} library (NumPy): paper {lp:.1f} us/step, robust {lr:.1f} us/step; "
                   f"C robust is {lr / float(r['median_us']):.0f}x faster than the library's")

@@ -284,96 +284,98 @@ int lk_meas_observe(lk_meas_memory *m, lk_robust_memory *rmem, const lk_meas_bou
     return LK_OK;
 }
 
-/* kappa+ of (M3) of row r for the box scaled by s > 0: q0 (in t->hinge at position i), rho
- * and the hypotheses' h at the box's nearest point. */
+/* sqrt((1 - t_j)_+) of (M3) for every step j and hypothesis k (sh[j n_x + k]), the box
+ * scaled to (sy, sp): t_j = eps + lambda^j (h_max - eps), h_max of h_extremes. */
+static void lk_sh_table(const lk_robust_step *ws, int H, double sy, double sp, double wy,
+                        double wp, const double *lamj, double epsilon, double *sh)
+{
+    int k, j, n_x = ws->n_x;
+    for (k = 0; k < n_x; ++k) {
+        double ay = fabs(ws->x[k][0]) - sy, ap = fabs(ws->x[k][2]) - sp;
+        double ny = ay > 0.0 ? ay : 0.0, npp = ap > 0.0 ? ap : 0.0;
+        double h_hi = 1.0 - wy * ny * ny - wp * npp * npp;
+        for (j = 0; j < H; ++j) {
+            double v = 1.0 - (epsilon + lamj[j] * (h_hi - epsilon));
+            sh[j * n_x + k] = sqrt(v > 0.0 ? v : 0.0);
+        }
+    }
+}
+
+/* kappa+ of (M3) of step row r (q0 its w_y a_y^2 + w_phi a_phi^2) for the box scaled by s. */
 static double lk_kappa_box(double q0, int r, int n_x, int H, int n_models, double s,
-                           const double *rho, const double *hhi_of_s, const double *lamj,
-                           double epsilon)
+                           const double *rho, const double *sh)
 {
     int k = r % n_x, j = (r / n_x) % H, m = (r / (n_x * H)) % n_models;
-    double tj = epsilon + lamj[j] * (hhi_of_s[k] - epsilon), v = 1.0 - tj, sh, rr;
-    sh = sqrt(v > 0.0 ? v : 0.0);
-    rr = sh - s * rho[m * H + j];
+    double rr = sh[j * n_x + k] - s * rho[m * H + j];
     return q0 - (rr > 0.0 ? 1.0 : (rr < 0.0 ? -1.0 : 0.0)) * rr * rr;
 }
 
+/* One row's interval: 0 empty, else 1 and [*a, *b] (a u-independent row that holds: an
+ * unbounded interval, -inf..inf). */
+static int lk_row(double al, double be, double ka, double *a, double *b)
+{
+    double disc, sq;
+    if (!(al > 1e-18)) {
+        *a = -INFINITY;
+        *b = INFINITY;
+        return ka <= 0.0;
+    }
+    disc = be * be - al * ka;
+    if (disc < 0.0) return 0;
+    sq = sqrt(disc);
+    *a = (-be - sq) / al;
+    *b = (-be + sq) / al;
+    return 1;
+}
+
 /* (R4)'s interval on [lo, hi] of n rows: 1 and [*lower, *upper], or 0. s = 0: the rows of
- * t->kappa (R4 itself); s > 0: (M3) for the box scaled by s, row i being row rows[i] of the
- * step (rows NULL: row i itself) with q0 in t->hinge[i]. */
+ * t->kappa (R4 itself); s > 0: (M3) for the box scaled by s, row i being step row rows[i]
+ * (rows NULL: i) with q0 in t->hinge[i]. flags (not NULL, with rows NULL): every row is
+ * visited and the rows whose interval does not contain [lo, hi] are marked there. */
 static int lk_box_interval(const lk_robust_rows *t, int n, const double *rows, int n_x, int H,
-                           int n_models, double s, const double *rho, const double *hhi_of_s,
-                           const double *lamj, double epsilon, double lo, double hi,
-                           double *lower, double *upper)
+                           int n_models, double s, const double *rho, const double *sh,
+                           double lo, double hi, unsigned char *flags, double *lower,
+                           double *upper)
 {
     double lmax = -INFINITY, umin = INFINITY;
-    int i, dep_any = 0;
+    int i, ok = 1;
     for (i = 0; i < n; ++i) {
-        double ka, al = t->alpha[i], be, disc, sq, a, b;
+        double ka, a, b;
+        int row_ok;
         ka = s == 0.0 ? t->kappa[i]
-                      : lk_kappa_box(t->hinge[i], rows ? (int)rows[i] : i, n_x, H, n_models, s, rho,
-                                     hhi_of_s, lamj, epsilon);
-        if (!(al > 1e-18)) {
-            if (!(ka <= 0.0)) return 0;
+                      : lk_kappa_box(t->hinge[i], rows ? (int)rows[i] : i, n_x, H, n_models, s,
+                                     rho, sh);
+        row_ok = lk_row(t->alpha[i], t->beta[i], ka, &a, &b);
+        if (flags && (!row_ok || a > lo || b < hi)) flags[i >> 3] |= (unsigned char)(1u << (i & 7));
+        if (!row_ok) {
+            ok = 0;
+            if (!flags) return 0;
             continue;
         }
-        dep_any = 1;
-        be = t->beta[i];
-        disc = be * be - al * ka;
-        if (disc < 0.0) return 0;
-        sq = sqrt(disc);
-        a = (-be - sq) / al;
-        b = (-be + sq) / al;
         if (a > lmax) lmax = a;
         if (b < umin) umin = b;
     }
-    *lower = lo;
-    *upper = hi;
-    if (dep_any) {
-        *lower = lo > lmax ? lo : lmax;
-        *upper = hi < umin ? hi : umin;
-    }
+    if (!ok) return 0;
+    *lower = lo > lmax ? lo : lmax;
+    *upper = hi < umin ? hi : umin;
     return *lower <= *upper;
 }
 
-/* restrictive: moves the rows whose (M3) interval for the whole box does not contain
- * [lo, hi] to the front of t->alpha, beta, hinge (q0), their step row numbers (exact as
- * doubles) into t->kappa (R4's rows are not needed once R4 is known feasible); returns
- * their count. */
-static int lk_restrictive(lk_robust_rows *t, int n, int n_x, int H, int n_models,
-                          const double *rho, const double *hhi, const double *lamj,
-                          double epsilon, double lo, double hi)
+/* Moves the flagged rows to the front of t->alpha, beta, hinge (q0), their step row numbers
+ * (exact as doubles) into t->kappa (R4's rows are not needed once R4 is known feasible);
+ * returns their count. */
+static int lk_compact(lk_robust_rows *t, int n, const unsigned char *flags)
 {
     int r, n_sub = 0;
     for (r = 0; r < n; ++r) {
-        double al = t->alpha[r], be = t->beta[r];
-        double k1 = lk_kappa_box(t->hinge[r], r, n_x, H, n_models, 1.0, rho, hhi, lamj, epsilon);
-        int keep;
-        if (!(al > 1e-18)) {
-            keep = !(k1 <= 0.0);
-        } else {
-            double disc = be * be - al * k1, sq = sqrt(disc > 0.0 ? disc : 0.0);
-            keep = disc < 0.0 || (-be - sq) / al > lo || (-be + sq) / al < hi;
-        }
-        if (!keep) continue;
-        t->alpha[n_sub] = al;
-        t->beta[n_sub] = be;
+        if (!(flags[r >> 3] & (1u << (r & 7)))) continue;
+        t->alpha[n_sub] = t->alpha[r];
+        t->beta[n_sub] = t->beta[r];
         t->hinge[n_sub] = t->hinge[r];
         t->kappa[n_sub] = (double)r;
         ++n_sub;
     }
     return n_sub;
-}
-
-/* h_extremes' h_max of each hypothesis for the box scaled by s. */
-static void lk_h_hi(const lk_robust_step *ws, double sy, double sp, double wy, double wp,
-                    double *out)
-{
-    int k;
-    for (k = 0; k < ws->n_x; ++k) {
-        double ay = fabs(ws->x[k][0]) - sy, ap = fabs(ws->x[k][2]) - sp;
-        double ny = ay > 0.0 ? ay : 0.0, npp = ap > 0.0 ? ap : 0.0;
-        out[k] = 1.0 - wy * ny * ny - wp * npp * npp;
-    }
 }
 
 int lk_meas_supervise(lk_robust_rows *t, const lk_robust_step *ws, const lk_meas_step *ms,
@@ -383,7 +385,8 @@ int lk_meas_supervise(lk_robust_rows *t, const lk_robust_step *ws, const lk_meas
 {
     double wy, wp, lam, step, lo, hi, d_lim, lower = 0.0, upper = 0.0, h0, sy, sp;
     double lamj[LK_ROBUST_H_MAX], cz[LK_ROBUST_H_MAX], hk[LK_ROBUST_HYP_MAX];
-    double hhi[LK_ROBUST_HYP_MAX], rho[LK_ROBUST_MODELS * LK_ROBUST_H_MAX];
+    double sh[LK_ROBUST_H_MAX * LK_ROBUST_HYP_MAX], rho[LK_ROBUST_MODELS * LK_ROBUST_H_MAX];
+    unsigned char flags[LK_ROBUST_Q_MAX / 8 + 1];     /* rows restricting for the whole box */
     int H, n_x, M, m, j, k, n, ok, exact;
     if (!t || !ws || !ms || !res || t->magic != LK_ROBUST_MAGIC) return LK_EARG;
     H = t->H;
@@ -393,7 +396,7 @@ int lk_meas_supervise(lk_robust_rows *t, const lk_robust_step *ws, const lk_meas
         return LK_EARG;
     sy = ms->sig[0];
     sp = ms->sig[1];
-    memset(hhi, 0, sizeof hhi);
+    memset(sh, 0, sizeof sh);
     for (k = 0; k < H; ++k) cz[k] = k < ws->n_c ? ws->c[k] : ws->c[ws->n_c - 1];
     wy = 1.0 / pow(e_ym, 2.0);
     wp = 1.0 / pow(e_phim, 2.0);
@@ -455,28 +458,25 @@ int lk_meas_supervise(lk_robust_rows *t, const lk_robust_step *ws, const lk_meas
     res->feasible = 1;
     exact = sy == 0.0 && sp == 0.0;
     ok = 0;
-    if (!exact) {
-        lk_h_hi(ws, sy, sp, wy, wp, hhi);
-        ok = lk_box_interval(t, n, NULL, n_x, H, M, 1.0, rho, hhi, lamj, epsilon, lo, hi,
-                             &lower, &upper);
-        res->tier = 1;
-        res->scale = 1.0;
+    res->tier = 1;
+    res->scale = 1.0;
+    if (!exact) {                        /* (M3) for the whole box; flags: restricting rows */
+        memset(flags, 0, (size_t)(n / 8 + 1));
+        lk_sh_table(ws, H, sy, sp, wy, wp, lamj, epsilon, sh);
+        ok = lk_box_interval(t, n, NULL, n_x, H, M, 1.0, rho, sh, lo, hi, flags, &lower,
+                             &upper);
     }
     if (!ok) {
-        ok = lk_box_interval(t, n, NULL, n_x, H, M, 0.0, rho, hhi, lamj, epsilon, lo, hi,
-                             &lower, &upper);
-        res->tier = 1;
-        res->scale = 1.0;
+        ok = lk_box_interval(t, n, NULL, n_x, H, M, 0.0, rho, sh, lo, hi, NULL, &lower,
+                             &upper);
         if (ok && !exact) {              /* (M4): the largest share of the box certified */
             double s_ok = 0.0, s_bad = 1.0;
-            int it, n_sub;
-            lk_h_hi(ws, sy, sp, wy, wp, hhi);
-            n_sub = lk_restrictive(t, n, n_x, H, M, rho, hhi, lamj, epsilon, lo, hi);
+            int it, n_sub = lk_compact(t, n, flags);
             for (it = 0; it < LK_MEAS_BISECT; ++it) {
                 double mid = 0.5 * (s_ok + s_bad), l_m, u_m;
-                lk_h_hi(ws, mid * sy, mid * sp, wy, wp, hhi);
-                if (lk_box_interval(t, n_sub, t->kappa, n_x, H, M, mid, rho, hhi, lamj,
-                                    epsilon, lo, hi, &l_m, &u_m)) {
+                lk_sh_table(ws, H, mid * sy, mid * sp, wy, wp, lamj, epsilon, sh);
+                if (lk_box_interval(t, n_sub, t->kappa, n_x, H, M, mid, rho, sh, lo, hi, NULL,
+                                    &l_m, &u_m)) {
                     s_ok = mid;
                     lower = l_m;
                     upper = u_m;
