@@ -19,7 +19,6 @@ import statistics
 import numpy as np
 
 from lanekeep.control.baselines import make_controller
-from lanekeep.control.robust_barrier import make_robust_controller
 from lanekeep.sim.loop import run_closed_loop
 from lanekeep.study.scenarios import SCENARIOS
 from lanekeep.world.camera import Camera
@@ -30,10 +29,7 @@ GUARDS = ("none", "closed_form", "qp", "robust")
 
 def run(spec, law, guard):
     sc = spec.library_scenario()
-    if guard == "robust":                      # lanekeep.control.robust_barrier (issue 13)
-        ctrl = make_robust_controller(law, sc.setup, sc.tuning)
-    else:
-        ctrl = make_controller(law, guard, sc.setup, sc.tuning)
+    ctrl = make_controller(law, guard, sc.setup, sc.tuning)    # robust: Setup.safeguard_mode
     times: list[float] = []
     n = int(round(sc.stop_time / sc.setup.dt))
     df = run_closed_loop(ctrl, sc.make_plant(), Camera(sc.camera, sc.setup.dt), n,

@@ -34,7 +34,6 @@ import numpy as np
 import pandas as pd
 
 from lanekeep.control.controller import LaneKeepingController
-from lanekeep.control.robust_barrier import RobustBarrierController
 from lanekeep.control.tracking import TrackingController
 from lanekeep.sim.loop import run_closed_loop, simulate
 from lanekeep.study.inprocess_sweep import run
@@ -60,8 +59,9 @@ def part0() -> None:
         for eym in (0.3, 0.1):
             cells = []
             for prev in (False, True):
-                for cls in (None, RobustBarrierController):
-                    df = simulate(replace(base, controller=cls).with_tuning(
+                for mode in ("paper", "robust"):
+                    df = simulate(replace(base, setup=replace(
+                        base.setup, safeguard_mode=mode)).with_tuning(
                         preview_enabled=prev, barrier_enabled=True, e_ym=eym))
                     cells.append(f"{df['true_e_y'].abs().max():.4f} "
                                  f"({int(df['barrier_active'].sum())})")
@@ -156,12 +156,15 @@ def part5() -> None:
     print("| --- | --- | --- | --- | --- | --- |")
     base = paper_scenario()
     ref = None
-    for label, cls, prev, bar in (("preview", None, True, False),
-                                  ("preview + paper", None, True, True),
-                                  ("preview + robust", RobustBarrierController, True, True),
-                                  ("pd + robust", RobustBarrierController, False, True)):
-        sc = replace(base, controller=cls).with_tuning(preview_enabled=prev, barrier_enabled=bar)
-        ctrl = Timed((cls or LaneKeepingController)(sc.setup, sc.tuning))
+    for label, mode, prev, bar in (("preview", "paper", True, False),
+                                   ("preview + paper", "paper", True, True),
+                                   ("preview + robust", "robust", True, True),
+                                   ("pd + robust", "robust", False, True),
+                                   ("preview + measurement", "measurement", True, True),
+                                   ("pd + measurement", "measurement", False, True)):
+        sc = replace(base, setup=replace(base.setup, safeguard_mode=mode)).with_tuning(
+            preview_enabled=prev, barrier_enabled=bar)
+        ctrl = Timed(LaneKeepingController(sc.setup, sc.tuning))
         for _ in range(4):
             ctrl.ctrl.reset()
             run_closed_loop(ctrl, sc.make_plant(), Camera(sc.camera, sc.setup.dt), 500)

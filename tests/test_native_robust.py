@@ -415,20 +415,23 @@ def test_fmpy_validate_is_clean(flavor_fmus, flavor):
 
 
 # ---------------------------------------------------------------- library: one source of truth
-def test_setup_mode_is_the_wrappers_pipeline():
-    """LaneKeepingController(Setup(safeguard_mode="robust")) is the robust pipeline that
-    RobustBarrierController and make_robust_controller build: the same commands."""
-    from lanekeep.control.robust_barrier import RobustBarrierController, make_robust_controller
+def test_setup_mode_is_the_one_choice():
+    """Setup.safeguard_mode is the one way to choose the safeguard: the controller built
+    from the setup alone, the baselines' factory and the tracking controller run the same
+    robust pipeline (the same commands)."""
+    from lanekeep.control.baselines import make_controller
+    from lanekeep.control.tracking import TrackingController
     from lanekeep.sim.loop import simulate
 
     sc = replace(paper_scenario(4.0), camera=core_tests.NOISY, ey0=0.25, ephi0=0.02,
                  setup=Setup(**PAPER_SPEEDS))
     sc = sc.with_tuning(preview_enabled=False)
     a = simulate(_robust(sc))
-    b = simulate(replace(sc, controller=RobustBarrierController))
-    c = simulate(replace(sc, controller=lambda s, t: make_robust_controller("pd", s, t)))
-    assert a.equals(b) and a.equals(c)
+    c = simulate(replace(sc, controller=lambda s, t: make_controller("pd", "robust", s, t)))
+    assert a.equals(c)
     assert a["barrier_active"].any()
+    t = TrackingController(ROBUST)
+    assert t.safeguard_mode == "robust" and t.tuning.tracking
     assert LaneKeepingController(ROBUST).safeguard_mode == "robust"
     assert LaneKeepingController(Setup()).safeguard_mode == "paper"
     assert Setup(safeguard_mode=1) == Setup(safeguard_mode="robust") == ROBUST

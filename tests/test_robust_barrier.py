@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 import scipy.linalg
 
+from lanekeep.control.controller import LaneKeepingController
 from lanekeep.control.robust_barrier import (
     RobustBarrier,
-    RobustBarrierController,
     RobustBounds,
     _prediction_rows,
 )
@@ -145,7 +145,7 @@ def test_controller_reports_least_violating():
     from lanekeep.world.camera import Camera
 
     sc = replace(paper_scenario(), ey0=0.29, ephi0=0.05).with_tuning(preview_enabled=False)
-    ctrl = RobustBarrierController(sc.setup, sc.tuning)
+    ctrl = LaneKeepingController(replace(sc.setup, safeguard_mode="robust"), sc.tuning)
     assert ctrl.safeguard_mode == "robust"
     plant, cam = sc.make_plant(), Camera(sc.camera, sc.setup.dt)
     msgs, deltas = [], [0.0]
@@ -189,7 +189,8 @@ def nominal(name):
 @pytest.mark.parametrize("e_ym", [0.3, 0.1])
 def test_nominal_pd_holds_the_ellipse(name, e_ym):
     """Issue 13: nominal model, delay-free, PD + robust within e_ym + 1 mm on all roads."""
-    sc = replace(nominal(name), controller=RobustBarrierController).with_tuning(
+    base = nominal(name)
+    sc = replace(base, setup=replace(base.setup, safeguard_mode="robust")).with_tuning(
         preview_enabled=False, barrier_enabled=True, e_ym=e_ym)
     df = simulate(sc)
     assert df["true_e_y"].abs().max() <= e_ym + 1e-3
@@ -202,8 +203,8 @@ def test_silent_behind_preview_on_the_paper_road():
     the README's figures.)"""
     sc = paper_scenario().with_tuning(barrier_enabled=True)
     ref = simulate(sc.with_tuning(barrier_enabled=False))
-    ctrl = lambda s, t: RobustBarrierController(s, t, RobustBounds(latency=0.0))
-    df = simulate(replace(sc, controller=ctrl))
+    df = simulate(replace(sc, setup=replace(sc.setup, safeguard_mode="robust",
+                                            robust=RobustBounds(latency=0.0))))
     assert not df["barrier_active"].any()
     np.testing.assert_array_equal(df["delta"].to_numpy(), ref["delta"].to_numpy())
 
@@ -237,16 +238,20 @@ def test_speed_interpolation_of_rows(vehicle, vx):
     assert np.abs(f[:n] - ee * 1500.0).max() < 5e-4
 
 
-def test_make_robust_controller():
-    from lanekeep.control.baselines import MPCLaw
-    from lanekeep.control.robust_barrier import RobustSafeguard, make_robust_controller
+def test_make_controller_robust_is_the_setup_mode():
+    """baselines.make_controller's "robust" and "measurement" are Setup.safeguard_mode (the
+    one way to choose a safeguard), under any law."""
+    from lanekeep.control.baselines import MPCLaw, make_controller
+    from lanekeep.control.measurement_safeguard import MeasurementSafeguard
+    from lanekeep.control.robust_barrier import RobustSafeguard
 
     sc = paper_scenario()
-    for law in ("preview", "pd", "mpc"):
-        c = make_robust_controller(law, sc.setup, sc.tuning)
-        assert c.safeguard_mode == "robust" and c.tuning.barrier_enabled
-        assert c.tuning.preview_enabled == (law != "pd")
-        assert isinstance(c.law, MPCLaw) == (law == "mpc")
-        assert isinstance(c.safeguard, RobustSafeguard)
+    for guard, cls in (("robust", RobustSafeguard), ("measurement", MeasurementSafeguard)):
+        for law in ("preview", "pd", "mpc"):
+            c = make_controller(law, guard, sc.setup, sc.tuning)
+            assert c.safeguard_mode == guard == c.setup.safeguard_mode.text
+            assert c.tuning.barrier_enabled and c.tuning.preview_enabled == (law != "pd")
+            assert isinstance(c.law, MPCLaw) == (law == "mpc")
+            assert type(c.safeguard) is cls
     with pytest.raises(ParameterError):
-        make_robust_controller("lqr")
+        make_controller("lqr", "robust")

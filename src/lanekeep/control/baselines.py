@@ -194,16 +194,20 @@ class CBFQPSafeguard:
 
 
 LAWS = ("preview", "pd", "mpc")
-SAFEGUARDS = ("none", "closed_form", "qp")
+SAFEGUARDS = ("none", "closed_form", "qp", "robust", "measurement")
 
 
 def make_controller(law: str = "preview", safeguard: str = "closed_form",
                     setup: Setup = Setup(), tuning: Tuning = Tuning()) -> LaneKeepingController:
     """A controller from a law ("preview", "pd", "mpc") and a safeguard ("none",
-    "closed_form", "qp"): the paper's pipeline with those stages plugged in."""
+    "closed_form", "qp", "robust", "measurement"): the paper's pipeline with those stages
+    plugged in; "robust" and "measurement" are modes of the setup
+    (``Setup.safeguard_mode``), the QP a plug-in baseline."""
     if law not in LAWS or safeguard not in SAFEGUARDS:
         raise ParameterError(f"law must be one of {LAWS} and safeguard one of {SAFEGUARDS}, "
                              f"got {law!r}, {safeguard!r}")
     tuning = replace(tuning, preview_enabled=law != "pd", barrier_enabled=safeguard != "none")
+    if safeguard in ("robust", "measurement"):
+        setup = replace(setup, safeguard_mode=safeguard)
     return LaneKeepingController(setup, tuning, law=MPCLaw() if law == "mpc" else None,
                                  safeguard=CBFQPSafeguard() if safeguard == "qp" else None)

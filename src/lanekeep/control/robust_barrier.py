@@ -143,18 +143,14 @@ hypotheses and the interval arithmetic of (R4), in NumPy.
 Where it lives: the bounds are :class:`~lanekeep.control.robust_bounds.RobustBounds`
 (``Setup.robust``), the computation :mod:`lanekeep.control.robust_safeguard`; both are
 re-exported here. ``LaneKeepingController(Setup(safeguard_mode="robust"))`` runs this
-safeguard; :class:`RobustBarrierController` and :func:`make_robust_controller` are thin
-wrappers that set it. Both FMU flavors select it with the fixed parameter
+safeguard: ``Setup.safeguard_mode`` is the one way to choose it (as the measurement-robust
+one, :mod:`lanekeep.control.measurement_safeguard`). Both FMU flavors select it with the fixed parameter
 ``safeguard_mode`` = 1 (``robust_*`` parameters: the bounds), the native one in C
 (``lk_robust.c``, the same algorithm).
 """
 
 from __future__ import annotations
 
-from dataclasses import replace
-
-from lanekeep.control.controller import LaneKeepingController, Setup, Tuning
-from lanekeep.control.modes import SafeguardMode
 from lanekeep.control.robust_bounds import RobustBounds
 from lanekeep.control.robust_safeguard import (
     RobustBarrier,
@@ -163,48 +159,6 @@ from lanekeep.control.robust_safeguard import (
     _prediction_rows,
     cached_robust_barrier,
 )
-from lanekeep.control.stages import NominalLaw
-from lanekeep.errors import ParameterError
 
 __all__ = ["RobustBounds", "RobustResult", "RobustBarrier", "RobustSafeguard",
-           "RobustBarrierController", "make_robust_controller", "_prediction_rows",
-           "cached_robust_barrier"]
-
-
-class RobustBarrierController(LaneKeepingController):
-    """The lane-keeping controller in robust safeguard mode (a thin wrapper: the same as
-    ``LaneKeepingController(replace(setup, safeguard_mode="robust", robust=bounds), tuning)``,
-    with an optional shared :class:`RobustBarrier`).
-
-    ``bounds`` None takes ``setup.robust``.
-    """
-
-    def __init__(self, setup: Setup = Setup(), tuning: Tuning = Tuning(),
-                 bounds: RobustBounds | None = None,
-                 barrier: RobustBarrier | None = None, law: NominalLaw | None = None) -> None:
-        bounds = setup.robust if bounds is None else bounds
-        setup = replace(setup, safeguard_mode=SafeguardMode.ROBUST, robust=bounds)
-        super().__init__(setup, tuning, law=law,
-                         safeguard=RobustSafeguard(setup, bounds, barrier))
-
-    @property
-    def robust(self) -> RobustBarrier:
-        return self.safeguard.robust          # type: ignore[attr-defined]
-
-    @property
-    def last(self) -> RobustResult | None:
-        return self.safeguard.last            # type: ignore[attr-defined]
-
-
-def make_robust_controller(law: str = "preview", setup: Setup = Setup(),
-                           tuning: Tuning = Tuning(),
-                           bounds: RobustBounds | None = None) -> LaneKeepingController:
-    """A controller of ``law`` ("preview", "pd" or "mpc") with the robust safeguard on
-    (``bounds`` None: ``setup.robust``)."""
-    if law not in ("preview", "pd", "mpc"):
-        raise ParameterError(f"law must be one of ('preview', 'pd', 'mpc'), got {law!r}")
-    tuning = replace(tuning, preview_enabled=law != "pd", barrier_enabled=True)
-    if law == "mpc":
-        from lanekeep.control.baselines import MPCLaw
-        return RobustBarrierController(setup, tuning, bounds, law=MPCLaw())
-    return RobustBarrierController(setup, tuning, bounds)
+           "_prediction_rows", "cached_robust_barrier"]

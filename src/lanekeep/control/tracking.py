@@ -14,7 +14,6 @@ from __future__ import annotations
 from dataclasses import replace
 
 from lanekeep.control.controller import LaneKeepingController, Setup, Tuning
-from lanekeep.control.robust_barrier import RobustBarrierController
 from lanekeep.control.tracking_design import (
     TrackingGainTable,
     cached_tracking_table,
@@ -25,7 +24,6 @@ from lanekeep.control.tracking_design import (
 )
 
 __all__ = [
-    "RobustTrackingController",
     "TrackingController",
     "TrackingGainTable",
     "cached_tracking_table",
@@ -40,8 +38,8 @@ class TrackingController(LaneKeepingController):
     """The lane-keeping controller with the tracking design (T5) in its gain table:
     ``tuning.tracking`` is forced to True at construction and on every retune.
 
-    The other arguments go to the next class in the MRO unchanged (the PD law, with
-    preview off, and the safeguard are the base class's).
+    The other arguments go to the base class unchanged; the safeguard is chosen by
+    ``setup.safeguard_mode`` (e.g. ``TrackingController(Setup(safeguard_mode="robust"))``).
     """
 
     design = "tracking"
@@ -52,7 +50,3 @@ class TrackingController(LaneKeepingController):
 
     def retune(self, tuning: Tuning) -> None:
         super().retune(replace(tuning, tracking=True))
-
-
-class RobustTrackingController(TrackingController, RobustBarrierController):
-    """The tracking design supervised by the robust safeguard (its ``__init__``)."""

@@ -51,9 +51,10 @@ class Scenario:
     lateral_force : float
         Constant lateral disturbance force at the c.g., N (both models).
     controller : callable, optional
-        ``controller(setup, tuning)`` builds the controller (e.g. a subclass such as
-        :class:`~lanekeep.control.robust_barrier.RobustBarrierController`); default
-        :class:`~lanekeep.control.controller.LaneKeepingController`.
+        ``controller(setup, tuning)`` builds the controller (e.g. a baseline of
+        :mod:`lanekeep.control.baselines`); default
+        :class:`~lanekeep.control.controller.LaneKeepingController` (its safeguard chosen
+        by ``setup.safeguard_mode``).
     plant_vehicle : VehicleParams, optional
         The plant's vehicle when it differs from the controller's (model mismatch);
         default ``setup.vehicle``.
