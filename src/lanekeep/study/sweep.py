@@ -25,6 +25,8 @@ The plant varies; the controller keeps the Table 2 design (model mismatch).
 
 from __future__ import annotations
 
+import functools
+
 import logging
 import math
 import sys
@@ -148,10 +150,17 @@ def plan_info(scenario: str, samples: int, factors="all", seed: int = 0,
             "compensate_latency": bool(compensate_latency), "stop_time": stop_time}
 
 
+@functools.lru_cache(maxsize=None)
+def _scenario_plant_parameters(name: str) -> tuple:
+    """``SCENARIOS[name].plant_parameters()`` as items, computed once per process (it
+    tabulates the road and speed: tens of ms, the bulk of preparing a sweep's tasks)."""
+    return tuple(SCENARIOS[name].plant_parameters().items())
+
+
 def plant_parameters(spec: RunSpec) -> dict:
     """The plant FMU's start values for ``spec``: scenario, then the factors."""
     sc: ScenarioSpec = SCENARIOS[spec.scenario]
-    p = dict(sc.plant_parameters())
+    p = dict(_scenario_plant_parameters(spec.scenario))
     v = VehicleParams()
     f = dict(spec.factors)
     p["seed"] = spec.seed
@@ -192,11 +201,18 @@ def road_length(vx: float, duration: float) -> float:
     return float(min(3000.0, math.ceil(vx * duration + ROAD_MARGIN)))
 
 
+@functools.lru_cache(maxsize=None)
+def _scenario_duration(name: str) -> float:
+    """``SCENARIOS[name].duration()``, once per process (it integrates the speed table:
+    tens of ms, the bulk of preparing a sweep's tasks, 4 min for 8,000 runs)."""
+    return SCENARIOS[name].duration()
+
+
 def duration(spec: RunSpec) -> float:
     """Run length: the scenario's, shortened for a faster speed (the road ends), and to
     ``spec.stop_time`` if that is shorter."""
     sc = SCENARIOS[spec.scenario]
-    t = sc.duration()
+    t = _scenario_duration(spec.scenario)
     if not sc.straight_then_arc:
         t = math.floor(t / max(1.0, dict(spec.factors).get("speed", 1.0)) / 0.04) * 0.04
     return t if spec.stop_time is None else min(t, spec.stop_time)
