@@ -311,6 +311,13 @@ int lk_controller_validate(const lk_controller *c, char *err, size_t errlen)
             return LK_ESTATE;
         }
     }
+    if (!lk_meas_memory_check(&c->meas_mem,                  /* measurement-safeguard */
+                              lk_robust_latency_steps(&c->setup.robust, c->setup.dt), c->lag,
+                              c->setup.measurement.window)) {
+        lk_copy_text(err, errlen, "controller instance with an inconsistent measurement "
+                                  "safeguard memory");
+        return LK_ESTATE;
+    }
     if (!isfinite(c->delta_prev) || !lk_finite_n(c->x, 4) || !isfinite(c->c_last)
         || !isfinite(c->lost_time) || !isfinite(c->width)
         || !lk_finite_n(&c->rates[0][0], 3 * LK_LAG_MAX)) {

@@ -81,6 +81,29 @@ void lk_meas_memory_reset(lk_meas_memory *m, int n_lat, int n_s, int window)
     if (m->n_keep > LK_MEAS_HIST_MAX) m->n_keep = LK_MEAS_HIST_MAX;
 }
 
+int lk_meas_memory_check(const lk_meas_memory *m, int n_lat, int n_s, int window)
+{
+    lk_meas_memory ref;                  /* the sizes lk_meas_memory_reset gives */
+    int cap = window + 1, k;
+    if (!m || window < 1 || window > LK_MEAS_WINDOW_MAX) return 0;
+    lk_meas_memory_reset(&ref, n_lat, n_s, window);
+    if (m->n_lat != ref.n_lat || m->n_s != ref.n_s || m->n_keep != ref.n_keep
+        || (m->has_f != 0 && m->has_f != 1) || m->n_heads < 0 || m->n_heads > cap
+        || m->head_h < 0 || m->head_h >= cap || m->n_rates < 0 || m->n_rates > m->n_keep
+        || m->head_r < 0 || (m->n_keep > 0 && m->head_r >= m->n_keep))
+        return 0;
+    if (!(m->f[2] >= 0.0) || !(m->f[3] >= 0.0) || !(m->s_phi >= 0.0) || !(m->nu[0] >= 0.0)
+        || !(m->nu[1] >= 0.0))
+        return 0;
+    for (k = 0; k < 4; ++k) if (!isfinite(m->f[k])) return 0;
+    for (k = 0; k < 3; ++k) if (!isfinite(m->rate_prev[k]) || !isfinite(m->nu[k])) return 0;
+    for (k = 0; k <= LK_MEAS_WINDOW_MAX; ++k)
+        if (!isfinite(m->heads[k]) || (m->head_valid[k] != 0 && m->head_valid[k] != 1)) return 0;
+    for (k = 0; k < LK_MEAS_HIST_MAX; ++k) if (!isfinite(m->rates[k])) return 0;
+    for (k = 0; k <= LK_ROBUST_LAT_MAX; ++k) if (!(m->J[k] >= 0.0) || !isfinite(m->J[k])) return 0;
+    return 1;
+}
+
 /* marker_noise: (s_y, s_phi) of one marker, (M1). */
 static void lk_marker_noise(double quality, double rng, double n_y, double n_phi, double d_s,
                             const lk_meas_bounds *mb, double *sy, double *sp)

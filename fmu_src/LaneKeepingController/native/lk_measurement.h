@@ -80,6 +80,9 @@ void lk_meas_bounds_defaults(lk_meas_bounds *b);
 int lk_meas_bounds_check(const lk_meas_bounds *b, char *err, size_t errlen);
 /** The history cap: window + n_s + n_lat <= LK_MEAS_HIST_MAX, else LK_ERANGE and why. */
 int lk_meas_size_check(const lk_meas_bounds *b, int n_s, int n_lat, char *err, size_t errlen);
+/** 1 when m is a consistent memory for these sizes (ring indices in range, finite values,
+ *  variances >= 0), else 0: what a restored controller state must hold. */
+int lk_meas_memory_check(const lk_meas_memory *m, int n_lat, int n_s, int window);
 /** MeasurementSafeguard.reset (the robust memory is reset by lk_robust_memory_reset). */
 void lk_meas_memory_reset(lk_meas_memory *m, int n_lat, int n_s, int window);
 
