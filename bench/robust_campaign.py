@@ -169,10 +169,10 @@ def measurement_table(res: dict[str, pd.DataFrame]) -> list[str]:
     """Issue 23's table: per sweep and controller, the share of runs outside the ellipse
     (2 cm on e_y), the runs worse than the same law without a safeguard by more than 1 cm
     of peak abs(e_y) and the largest excess, the peaks and the time the safeguard acted."""
-    out = ["| sweep | controller | runs | outside ellipse [%] | worse than nominal by > 1 cm "
-           "| largest excess [m] | peak mean [m] | peak p95 [m] | peak max [m] | "
-           "safeguard active, mean [s] |", "| --- | --- | --- | --- | --- | --- | --- | --- "
-           "| --- | --- |"]
+    out = ["| sweep | controller | runs | outside ellipse, 2 cm tolerance [%] | bound violated, "
+           "no tolerance [%] | worse than nominal by > 1 cm | largest excess [m] | peak mean "
+           "[m] | peak p95 [m] | peak max [m] | safeguard active, mean [s] |",
+           "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
     for k, df in res.items():
         for c, d in df.groupby("controller", sort=False):
             p = d["peak_e_y"]
@@ -183,7 +183,8 @@ def measurement_table(res: dict[str, pd.DataFrame]) -> list[str]:
             else:
                 worse = excess = "-"
             outside = 100 * (1.0 - inside(df, c).mean())
-            out.append(f"| {k} | {c} | {len(d)} | {outside:.1f} | {worse} | {excess} | "
+            out.append(f"| {k} | {c} | {len(d)} | {outside:.1f} | "
+                       f"{100 * d['bound_violated'].mean():.1f} | {worse} | {excess} | "
                        f"{p.mean():.3f} | {np.percentile(p, 95):.3f} | {p.max():.3f} | "
                        f"{d['barrier_time'].mean():.2f} |")
     return out

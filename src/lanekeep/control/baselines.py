@@ -40,6 +40,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from lanekeep.control.controller import LaneKeepingController, Setup, Tuning
+from lanekeep.control.modes import SafeguardMode
 from lanekeep.control.preview import design_preview
 from lanekeep.control.stages import ClosedFormBarrier, PaperLaw, SafeguardResult, StepContext
 from lanekeep.control.vehicle import discrete_error_model
@@ -208,6 +209,6 @@ def make_controller(law: str = "preview", safeguard: str = "closed_form",
                              f"got {law!r}, {safeguard!r}")
     tuning = replace(tuning, preview_enabled=law != "pd", barrier_enabled=safeguard != "none")
     if safeguard in ("robust", "measurement"):
-        setup = replace(setup, safeguard_mode=safeguard)
+        setup = replace(setup, safeguard_mode=SafeguardMode.of(safeguard))
     return LaneKeepingController(setup, tuning, law=MPCLaw() if law == "mpc" else None,
                                  safeguard=CBFQPSafeguard() if safeguard == "qp" else None)

@@ -47,6 +47,7 @@ import numpy as np
 
 from lanekeep.control.barrier import SafetyBarrier
 from lanekeep.control.lane import FusionParams, LaneFusion, LanePath, MarkerObservation
+from lanekeep.control.measurement_safeguard import MeasurementBounds, MeasurementSafeguard
 from lanekeep.control.modes import PreviewSource, SafeguardMode, Status
 from lanekeep.control.preview import (
     DEFAULT_DT,
@@ -57,7 +58,6 @@ from lanekeep.control.preview import (
     cached_gain_table,
     check_weights,
 )
-from lanekeep.control.measurement_safeguard import MeasurementBounds, MeasurementSafeguard
 from lanekeep.control.robust_bounds import RobustBounds
 from lanekeep.control.robust_safeguard import RobustSafeguard
 from lanekeep.control.stages import ClosedFormBarrier, NominalLaw, PaperLaw, Safeguard, StepContext

@@ -103,9 +103,12 @@ certify a command for every consistent state. The rows (M3) of the box scaled by
 :math:`s \in [0, 1]` shrink as :math:`s` grows (:math:`\bar h` grows and :math:`s\rho_r`
 grows, so every :math:`\kappa^+_r` does), and at :math:`s = 0` they are (R4) on the
 estimate :math:`\tilde x_k`. The safeguard takes the largest :math:`s` whose interval is
-not empty (bisection, 30 steps, over the rows that restrict the admissible set for the
-whole box: no other row can bind for a share of it) and clips :math:`\delta^*` into it: the command certified
-for the largest share of the error set. If (R4) itself is empty, the least-violating
+not empty (bisection, 52 steps, over the rows that restrict the admissible set for the
+whole box: no other row can bind for a share of it) and clips :math:`\delta^*` into it:
+the command certified for the largest share of the error set. (52 steps: near a row whose
+interval shrinks to a point the command moves like the square root of the share's
+error, so a coarser share would let the command jump with rounding-level changes of its
+inputs.) If (R4) itself is empty, the least-violating
 command (R5) of its rows. Both are reported in the step's messages. Because the
 estimate's error is carried through a loss of the markers (M0), the safeguard keeps
 supervising the dead-reckoned estimate after ``lost_timeout`` (the law drops its feedback
@@ -412,7 +415,8 @@ class MeasurementSafeguard(RobustSafeguard):
         self._J, self._nu = J, nu
         filt = state.get("filt")
         self._f = None if filt is None else tuple(float(v) for v in filt)  # type: ignore
-        self._rate_prev = tuple(float(v) for v in state.get("rate_prev", (0.0, 0.0, 0.0)))
+        vy, vx, dphi = (float(v) for v in state.get("rate_prev", (0.0, 0.0, 0.0)))
+        self._rate_prev = (vy, vx, dphi)
         self._s_phi = float(state.get("s_phi", 0.0))
 
     # ------------------------------------------------------------------ (M1)
@@ -447,6 +451,7 @@ class MeasurementSafeguard(RobustSafeguard):
             sp = math.sqrt(mu * mu * lp * lp + nv * nv * rp * rp)
         else:
             m = left if left is not None else right
+            assert m is not None
             sy, sp = marker_noise(m.quality, m.range, n_y, n_phi, d_s, mb)
         self._s_phi = sp
         return sy + ctx.vx * (self._n_s * self._dt) * sp, sp
@@ -536,9 +541,10 @@ class MeasurementSafeguard(RobustSafeguard):
         c = self._c_future if self._c_future is not None else (ctx.c_now,)
         xs = self._xs if self._xs is not None else np.asarray(ctx.x, dtype=float)
         sy, sp = self._sig
-        res = self.last = supervise_measurement(self.robust, delta_star, xs, ctx.vx, c,
-                                                ctx.delta_prev, s.delta_max, s.delta_rate_max,
-                                                t.e_ym, t.e_phim, t.gamma, t.epsilon, sy, sp)
+        res = supervise_measurement(self.robust, delta_star, xs, ctx.vx, c, ctx.delta_prev,
+                                    s.delta_max, s.delta_rate_max, t.e_ym, t.e_phim, t.gamma,
+                                    t.epsilon, sy, sp)
+        self.last = res                                  # type: ignore[assignment]
         if res.tier == 2 and res.active:
             ctx.messages.append(f"measurement safeguard: no command certified for the whole "
                                 f"error box (sigma_y={sy:.3f} m, sigma_phi={sp:.4f} rad); "

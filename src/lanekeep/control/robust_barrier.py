@@ -143,10 +143,10 @@ hypotheses and the interval arithmetic of (R4), in NumPy.
 Where it lives: the bounds are :class:`~lanekeep.control.robust_bounds.RobustBounds`
 (``Setup.robust``), the computation :mod:`lanekeep.control.robust_safeguard`; both are
 re-exported here. ``LaneKeepingController(Setup(safeguard_mode="robust"))`` runs this
-safeguard: ``Setup.safeguard_mode`` is the one way to choose it (as the measurement-robust
-one, :mod:`lanekeep.control.measurement_safeguard`). Both FMU flavors select it with the fixed parameter
-``safeguard_mode`` = 1 (``robust_*`` parameters: the bounds), the native one in C
-(``lk_robust.c``, the same algorithm).
+safeguard: ``Setup.safeguard_mode`` is the one way to choose it (as the
+measurement-robust one, :mod:`lanekeep.control.measurement_safeguard`). Both FMU flavors
+select it with the fixed parameter ``safeguard_mode`` = 1 (``robust_*`` parameters: the
+bounds), the native one in C (``lk_robust.c``, the same algorithm).
 """
 
 from __future__ import annotations

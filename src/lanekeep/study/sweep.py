@@ -26,7 +26,6 @@ The plant varies; the controller keeps the Table 2 design (model mismatch).
 from __future__ import annotations
 
 import functools
-
 import logging
 import math
 import sys
@@ -150,7 +149,7 @@ def plan_info(scenario: str, samples: int, factors="all", seed: int = 0,
             "compensate_latency": bool(compensate_latency), "stop_time": stop_time}
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _scenario_plant_parameters(name: str) -> tuple:
     """``SCENARIOS[name].plant_parameters()`` as items, computed once per process (it
     tabulates the road and speed: tens of ms, the bulk of preparing a sweep's tasks)."""
@@ -201,7 +200,7 @@ def road_length(vx: float, duration: float) -> float:
     return float(min(3000.0, math.ceil(vx * duration + ROAD_MARGIN)))
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _scenario_duration(name: str) -> float:
     """``SCENARIOS[name].duration()``, once per process (it integrates the speed table:
     tens of ms, the bulk of preparing a sweep's tasks, 4 min for 8,000 runs)."""
