@@ -89,6 +89,11 @@ def main(argv=None) -> int:
     ap.add_argument("--scenarios", default="open_road,paper,test_track")
     ap.add_argument("--paper-samples", type=int, default=None,
                     help="with --measurement: draws of the paper's road (default --samples)")
+    ap.add_argument("--controllers", default=None,
+                    help="with --measurement: only these cases (those a scenario has)")
+    ap.add_argument("--baseline", type=Path, default=None,
+                    help="with --measurement: the rows of the cases not swept here are taken "
+                         "from this earlier campaign's folder (the same seeded draws)")
     args = ap.parse_args(argv)
     if args.measurement:
         return measurement_campaign(args)
@@ -203,6 +208,8 @@ def measurement_campaign(args) -> int:
                     res[n] = read_rows(args.out / f"{n}_runs")
         walls = json.loads(walls_file.read_text(encoding="utf-8"))
     else:
+        if walls_file.exists():                   # an earlier invocation's sweeps stay listed
+            walls = json.loads(walls_file.read_text(encoding="utf-8"))
         with tempfile.TemporaryDirectory() as tmp:
             fmus = build_native_pair(Path(tmp), cross=False)
             for scenario in scenarios:
@@ -210,6 +217,8 @@ def measurement_campaign(args) -> int:
                 n = (args.track_samples if track else args.paper_samples or args.samples
                      if scenario == "paper" else args.samples)
                 ctrls = (TRACK + TRACK_MEAS) if track else (BASE + MEAS)
+                if args.controllers:
+                    ctrls = tuple(c for c in args.controllers.split(",") if c in ctrls)
                 for comp in (False, True):
                     name = scenario + ("_comp" if comp else "")
                     res[name], walls[name] = sweep(name, scenario, n, comp, ctrls, fmus,
@@ -217,6 +226,11 @@ def measurement_campaign(args) -> int:
                     names.append(name)
                     print(f"{name}: {len(res[name])} runs in {walls[name]:.0f} s", flush=True)
                     walls_file.write_text(json.dumps(walls, indent=1), encoding="utf-8")
+    if args.baseline is not None:                 # the other cases from the earlier campaign
+        for name, df in list(res.items()):
+            base = read_rows(args.baseline / f"{name}_runs")
+            base = base[~base.controller.isin(set(df.controller))]
+            res[name] = pd.concat([base, df], ignore_index=True)
     lines = [f"# Issue 23 campaign (`bench/robust_campaign.py --measurement --samples "
              f"{args.samples} --paper-samples {args.paper_samples or args.samples} "
              f"--track-samples {args.track_samples} --workers {args.workers}`)",

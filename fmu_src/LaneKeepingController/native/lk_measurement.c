@@ -25,7 +25,7 @@ void lk_meas_bounds_defaults(lk_meas_bounds *b)
     memset(b, 0, sizeof *b);
     b->noise_ey = 0.05;
     b->noise_ephi = 0.005;
-    b->sigmas = 2.0;
+    b->sigmas = 1.5;
     b->range_ref = 40.0;
     b->process_ey = 0.005;
     b->process_ephi = 0.001;

@@ -208,7 +208,7 @@ class MeasurementBounds:
 
     noise_ey: float = 0.05
     noise_ephi: float = 0.005
-    sigmas: float = 2.0
+    sigmas: float = 1.5
     range_ref: float = 40.0
     process_ey: float = 0.005
     process_ephi: float = 0.001
