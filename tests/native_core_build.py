@@ -20,13 +20,14 @@ import numpy as np
 
 from lanekeep.control.controller import Command, Measurement, Setup, Tuning
 from lanekeep.control.lane import FusionParams
+from lanekeep.control.measurement_safeguard import MeasurementBounds
 from lanekeep.control.robust_bounds import RobustBounds
 from lanekeep.control.vehicle import VehicleParams
 from lanekeep.fmi.native_codegen import CONTROLLER_STRUCTS, struct_layout
 
 NATIVE = Path(__file__).resolve().parents[1] / "fmu_src" / "LaneKeepingController" / "native"
 SOURCES = ("lk_linalg.c", "lk_util.c", "lk_design.c", "lk_tracking.c", "lk_controller.c",
-           "lk_step.c", "lk_safeguard.c", "lk_robust.c")
+           "lk_step.c", "lk_safeguard.c", "lk_robust.c", "lk_measurement.c")
 CFLAGS = ("-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", "-O2", "-fPIC")
 N_MAX, GRID_MAX, LAG_MAX = 100, 256, 256
 ROBUST_LAT_MAX = 64          # LK_ROBUST_LAT_MAX (lk_robust.h)
@@ -51,6 +52,7 @@ MIRRORS: dict[type, type] = {}
 Vehicle = _mirror(VehicleParams)
 Fusion = _mirror(FusionParams)
 RobustBoundsC = _mirror(RobustBounds)
+MeasBoundsC = _mirror(MeasurementBounds)
 SetupC = _mirror(Setup)
 TuningC = _mirror(Tuning)
 
@@ -194,7 +196,7 @@ def to_c(obj):
     return MIRRORS[type(obj)](*values)
 
 
-vehicle_c = robust_c = setup_c = tuning_c = to_c
+vehicle_c = robust_c = meas_c = setup_c = tuning_c = to_c
 
 
 class Core:

@@ -37,6 +37,7 @@ int lk_setup_check(const lk_setup *s, char *err, size_t errlen)
     if ((rc = lk_vehicle_check(&s->vehicle, err, errlen))) return rc;
     if ((rc = lk_fusion_ranges(&s->fusion, err, errlen))) return rc;
     if ((rc = lk_robust_bounds_check(&s->robust, err, errlen))) return rc;
+    if ((rc = lk_meas_bounds_check(&s->measurement, err, errlen))) return rc;
     if ((rc = lk_setup_ranges(s, err, errlen))) return rc;
     /* between fields, as Setup.__post_init__ */
     if ((rc = lk_check_range("v_max", s->v_max, 1, s->v_min, 1, LK_SETUP_V_MAX_HIGH, 1, 0, err,
@@ -45,10 +46,11 @@ int lk_setup_check(const lk_setup *s, char *err, size_t errlen)
     if ((rc = lk_check_range("v_step", s->v_step, 1, LK_SETUP_V_STEP_LOW, 1, s->v_max - s->v_min,
                              0, 0, err, errlen)))
         return rc;
-    if (s->safeguard_mode != LK_SAFEGUARD_PAPER && s->safeguard_mode != LK_SAFEGUARD_ROBUST) {
+    if (s->safeguard_mode != LK_SAFEGUARD_PAPER && s->safeguard_mode != LK_SAFEGUARD_ROBUST
+        && s->safeguard_mode != LK_SAFEGUARD_MEASUREMENT) {
         char msg[160];
-        snprintf(msg, sizeof msg, "safeguard_mode must be one of ('paper', 'robust') or 0/1, "
-                 "got %d", s->safeguard_mode);
+        snprintf(msg, sizeof msg, "safeguard_mode must be one of ('paper', 'robust', "
+                 "'measurement') or 0/1/2, got %d", s->safeguard_mode);
         lk_copy_text(err, errlen, msg);
         return LK_ERANGE;
     }
@@ -70,9 +72,13 @@ int lk_setup_check(const lk_setup *s, char *err, size_t errlen)
         lk_copy_text(err, errlen, msg);
         return LK_ERANGE;
     }
-    if (s->safeguard_mode == LK_SAFEGUARD_ROBUST
+    if (s->safeguard_mode != LK_SAFEGUARD_PAPER            /* robust, measurement: the rows */
         && (rc = lk_robust_size_check(&s->vehicle, s->dt, &s->robust, s->v_min, s->v_max, err,
                                       errlen)))
+        return rc;
+    if (s->safeguard_mode == LK_SAFEGUARD_MEASUREMENT
+        && (rc = lk_meas_size_check(&s->measurement, lag,
+                                    lk_robust_latency_steps(&s->robust, s->dt), err, errlen)))
         return rc;
     return LK_OK;
 }
@@ -142,8 +148,10 @@ int lk_controller_reset(lk_controller *c)
     c->mem.rate_head = 0;
     memset(c->rates, 0, sizeof c->rates);
     c->mem.gains.valid = 0;
-    lk_robust_memory_reset(&c->mem.robust, c->setup.safeguard_mode == LK_SAFEGUARD_ROBUST
+    lk_robust_memory_reset(&c->mem.robust, c->setup.safeguard_mode != LK_SAFEGUARD_PAPER
                            ? lk_robust_latency_steps(&c->setup.robust, c->setup.dt) : 0);
+    lk_meas_memory_reset(&c->mem.meas, lk_robust_latency_steps(&c->setup.robust, c->setup.dt),
+                         c->lag, c->setup.measurement.window);
     return LK_OK;
 }
 
@@ -222,7 +230,7 @@ int lk_controller_validate(const lk_controller *c, char *err, size_t errlen)
     }
     {
         const lk_robust_memory *m = &c->mem.robust;
-        int n_lat = c->setup.safeguard_mode == LK_SAFEGUARD_ROBUST
+        int n_lat = c->setup.safeguard_mode != LK_SAFEGUARD_PAPER
                     ? lk_robust_latency_steps(&c->setup.robust, c->setup.dt) : 0;
         if (m->n_lat != n_lat || m->n_hist < 0 || m->n_hist > n_lat || m->head < 0
             || (n_lat > 0 && m->head >= n_lat) || (n_lat == 0 && m->head != 0)
@@ -231,6 +239,13 @@ int lk_controller_validate(const lk_controller *c, char *err, size_t errlen)
                                       "safeguard history");
             return LK_ESTATE;
         }
+    }
+    if (!lk_meas_memory_check(&c->mem.meas,
+                              lk_robust_latency_steps(&c->setup.robust, c->setup.dt), c->lag,
+                              c->setup.measurement.window)) {
+        lk_copy_text(err, errlen, "controller instance with an inconsistent measurement "
+                                  "safeguard memory");
+        return LK_ESTATE;
     }
     if (!isfinite(c->mem.delta_prev) || !lk_finite_n(c->mem.x, 4) || !isfinite(c->mem.c_last)
         || !isfinite(c->mem.lost_time) || !isfinite(c->mem.width)

@@ -305,8 +305,8 @@ void lk_robust_memory_reset(lk_robust_memory *m, int n_lat)
 
 int lk_robust_observe(lk_robust_memory *mem, const lk_robust_bounds *b, int H, double dt,
                       double d_s, const double x[4], double vx, const double *samples,
-                      int n_samples, const double *path, double lost_time, double c_now,
-                      lk_robust_step *ws)
+                      int n_samples, const double *path, double lost_time, double t_comp,
+                      double c_now, lk_robust_step *ws)
 {
     double vy, c0, e, shifts[3], T;
     int n_shift = 0, d, k, j, n;
@@ -364,7 +364,7 @@ int lk_robust_observe(lk_robust_memory *mem, const lk_robust_bounds *b, int H, d
         shifts[n_shift++] = e;
         shifts[n_shift++] = -e;
     }
-    T = path ? 0.0 : lost_time;
+    T = (path ? 0.0 : lost_time) + t_comp;
     for (k = 0; k < n_shift; ++k) {
         double gk = shifts[k];
         if (gk == 0.0) continue;
@@ -586,6 +586,22 @@ int lk_robust_supervise(lk_robust_rows *t, const lk_robust_step *ws, double delt
     res->feasible = 0;
     res->active = res->delta != d_lim;
     return LK_OK;
+}
+
+/* For the measurement-robust safeguard (lk_measurement.c), which builds its own rows on
+ * these prediction rows. */
+const double *lk_robust_rows_at(lk_robust_rows *t, double vx, int model)
+{
+    int slot;
+    if (!t || t->magic != LK_ROBUST_MAGIC || model < 0 || model >= t->n_models) return NULL;
+    slot = lk_rows_at(t, vx);
+    return slot < 0 ? NULL : lk_slot(t, slot, model);
+}
+
+void lk_robust_least_violating(lk_robust_rows *t, int n, double lo, double hi, double d_lim,
+                               double *u, double *v)
+{
+    lk_least_violating(t, n, lo, hi, d_lim, u, v);
 }
 
 size_t lk_robust_struct_size(int which)

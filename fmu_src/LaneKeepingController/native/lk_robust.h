@@ -128,18 +128,27 @@ void lk_robust_memory_reset(lk_robust_memory *m, int n_lat);
 /**
  * RobustSafeguard.observe: the curvature samples (the checked preview samples' first H,
  * else the camera's c + dc vx dt j when path is not NULL (path = {c, dc}), else none:
- * c_now) and the hypotheses (R6); appends (vy, vx, de_phi) to the history.
+ * c_now) and the hypotheses (R6); appends (vy, vx, de_phi) to the history. t_comp: the
+ * compensated latency round(sensor_latency / dt) dt, over which the estimator integrated
+ * the heading into the offset (as over lost_time without markers).
  */
 int lk_robust_observe(lk_robust_memory *m, const lk_robust_bounds *b, int H, double dt,
                       double d_s, const double x[4], double vx, const double *samples,
-                      int n_samples, const double *path, double lost_time, double c_now,
-                      lk_robust_step *ws);
+                      int n_samples, const double *path, double lost_time, double t_comp,
+                      double c_now, lk_robust_step *ws);
 
 /** RobustBarrier.supervise on the step's hypotheses and samples: (R2)-(R5). */
 int lk_robust_supervise(lk_robust_rows *t, const lk_robust_step *ws, double delta_star,
                         double vx, double delta_prev, double delta_max, double rate_max,
                         double e_ym, double e_phim, double gamma, double epsilon,
                         lk_robust_result *res);
+
+/** The rows (X, g, f of one model, RobustBarrier.rows) at vx, interpolated as
+ *  lk_robust_supervise does (valid until the next call); NULL on bad arguments. */
+const double *lk_robust_rows_at(lk_robust_rows *t, double vx, int model);
+/** (R5) over the n quadratics in t->alpha, beta, kappa (uses t->hinge). */
+void lk_robust_least_violating(lk_robust_rows *t, int n, double lo, double hi, double d_lim,
+                               double *u, double *v);
 
 /** sizeof(lk_robust_rows) and sizeof(lk_robust_memory), for bindings. */
 size_t lk_robust_struct_size(int which);

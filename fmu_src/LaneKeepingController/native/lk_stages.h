@@ -9,8 +9,9 @@
  *   5. safeguard (below; the modes in lk_safeguard.c) the seam of control.stages.Safeguard:
  *                                 observe on every computed step, supervise while
  *                                 barrier_enabled and the lane is not lost beyond
- *                                 lost_timeout; a switch on safeguard_mode with one case a
- *                                 mode (paper Eq. 33-35, robust R1-R6);
+ *                                 lost_timeout (the measurement mode: after it too); a
+ *                                 switch on safeguard_mode with one case a mode (paper
+ *                                 Eq. 33-35, robust R1-R6, measurement M0-M5);
  *   6. limit     (lk_step.c)      saturation at delta_max, then the rate limit.
  *
  * A stage reads the step's context (StepContext) and says its messages through one
@@ -61,6 +62,7 @@ typedef struct {
     const double *samples;        /* the checked c_R(k) .. c_R(k+N), NULL without */
     double ff_samples;            /* sum_j K_f,j c_R(k+j) over samples (0 without) */
     double path[4];               /* the fused path (ey, ephi, c, dc) when sides > 0 */
+    double width_prev;            /* the fusion's lane width before this step's markers */
     int sides;                    /* usable marker sides, 0: no path */
     double c_now;                 /* the current curvature */
     const double *x;              /* the estimate (the controller's memory) */
@@ -73,7 +75,8 @@ typedef struct {
 /** What a safeguard hands the safeguard stage within one step (transient, on the step's
  *  stack): each mode's own part. */
 typedef struct {
-    lk_robust_step robust;
+    lk_robust_step robust;        /* robust and measurement mode: the hypotheses */
+    lk_meas_step meas;            /* measurement mode: the error box */
 } lk_safeguard_work;
 
 /** control.stages.SafeguardResult. */
@@ -82,22 +85,30 @@ typedef struct {
     int active;
 } lk_safeguard_result;
 
-/** The modes' Safeguard.__call__ (lk_safeguard.c): ClosedFormBarrier (Eq. 33-35) and
- *  RobustSafeguard ((R1)-(R6) of lk_robust.c on what observe made of the step). */
+/** The modes' Safeguard.__call__ (lk_safeguard.c): ClosedFormBarrier (Eq. 33-35),
+ *  RobustSafeguard ((R1)-(R6) of lk_robust.c on what observe made of the step) and
+ *  MeasurementSafeguard ((M0)-(M5) of lk_measurement.c, the same). */
 void lk_safeguard_paper(double delta_star, const lk_step_ctx *ctx, lk_safeguard_result *res);
 int lk_safeguard_robust(lk_robust_rows *rows, const lk_robust_step *ws, double delta_star,
                         const lk_step_ctx *ctx, lk_safeguard_result *res);
+int lk_safeguard_measurement(lk_robust_rows *rows, const lk_safeguard_work *w,
+                             double delta_star, const lk_step_ctx *ctx,
+                             lk_safeguard_result *res);
+/** MeasurementSafeguard.observe: (M1), (M0), (M5), then the robust observe. */
+void lk_safeguard_measurement_observe(lk_controller *c, const lk_robust_rows *rows,
+                                      const lk_step_ctx *ctx, lk_safeguard_work *w);
 
 /* The seam: a switch on safeguard_mode, one case a mode (a new safeguard is one more case
  * in each, and its part of lk_safeguard_work and lk_memory). Inline: the step's hot path. */
 
-/** Has the safeguard of c's mode what it needs to step (the robust one: its prediction
- *  rows for this setup)? 1 yes, 0 no. */
+/** Has the safeguard of c's mode what it needs to step (the robust and measurement ones:
+ *  the prediction rows for this setup)? 1 yes, 0 no. */
 static inline int lk_safeguard_ready(const lk_controller *c, const lk_robust_rows *rows)
 {
     const lk_setup *s = &c->setup;
     switch (s->safeguard_mode) {
     case LK_SAFEGUARD_ROBUST:
+    case LK_SAFEGUARD_MEASUREMENT:
         return lk_robust_ready(rows, &s->vehicle, s->dt, &s->robust, s->v_min, s->v_max);
     default:
         return 1;
@@ -113,11 +124,26 @@ static inline void lk_safeguard_observe(lk_controller *c, const lk_robust_rows *
     case LK_SAFEGUARD_ROBUST:                /* RobustSafeguard.observe */
         lk_robust_observe(&c->mem.robust, &s->robust, rows->H, s->dt, s->fusion.d_s, ctx->x,
                           ctx->vx, ctx->samples, ctx->samples ? ctx->tuning->N + 1 : 0,
-                          ctx->sides ? &ctx->path[2] : NULL, ctx->lost_time, ctx->c_now,
-                          &w->robust);
+                          ctx->sides ? &ctx->path[2] : NULL, ctx->lost_time,
+                          (double)c->lag * s->dt, ctx->c_now, &w->robust);
+        break;
+    case LK_SAFEGUARD_MEASUREMENT:           /* MeasurementSafeguard.observe */
+        lk_safeguard_measurement_observe(c, rows, ctx, w);
         break;
     default:                                 /* the paper's barrier is memoryless */
         break;
+    }
+}
+
+/** Does the safeguard supervise after lost_timeout too (Safeguard.supervises_lost: the
+ *  measurement one, which bounds the dead-reckoned estimate's error, M4)? 1 yes, 0 no. */
+static inline int lk_safeguard_supervises_lost(const lk_setup *s)
+{
+    switch (s->safeguard_mode) {
+    case LK_SAFEGUARD_MEASUREMENT:
+        return 1;
+    default:
+        return 0;
     }
 }
 
@@ -129,6 +155,8 @@ static inline int lk_safeguard_supervise(lk_robust_rows *rows, const lk_safeguar
     switch (ctx->setup->safeguard_mode) {
     case LK_SAFEGUARD_ROBUST:
         return lk_safeguard_robust(rows, &w->robust, delta_star, ctx, res);
+    case LK_SAFEGUARD_MEASUREMENT:
+        return lk_safeguard_measurement(rows, w, delta_star, ctx, res);
     default:
         lk_safeguard_paper(delta_star, ctx, res);
         return LK_OK;
