@@ -355,7 +355,7 @@ def _unpacked(flavor_fmus, flavor, tmp_path_factory):
     return Unpacked(flavor_fmus[flavor]["controller"], tmp_path_factory.mktemp(f"rb_{flavor}"))
 
 
-REFUSALS = [("safeguard_mode", 2), ("robust_horizon", 6.0), ("robust_latency", -0.1),
+REFUSALS = [("safeguard_mode", 3), ("robust_horizon", 6.0), ("robust_latency", -0.1),
             ("robust_lateral_force", math.inf), ("robust_stiffness_min", 1.5),
             ("robust_mass_max", 0.5), ("robust_heading_error", 0.7)]
 
