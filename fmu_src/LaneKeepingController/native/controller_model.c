@@ -41,7 +41,7 @@ static const char *status_text(int s)
 static int robust_rows(FwInstance *inst, char *why, size_t n)
 {
     const lk_setup *s = &inst->state.ctrl.setup;
-    if (s->safeguard_mode != LK_SAFEGUARD_ROBUST
+    if (s->safeguard_mode == LK_SAFEGUARD_PAPER      /* robust, measurement: need the rows */
         || lk_robust_ready(&inst->scratch.robust, &s->vehicle, s->dt, &s->robust, s->v_min,
                            s->v_max))
         return 0;

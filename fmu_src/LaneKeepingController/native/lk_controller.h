@@ -20,6 +20,7 @@
 #include <stddef.h>
 
 #include "lk_design.h"
+#include "lk_measurement.h"
 #include "lk_robust.h"
 #include "lk_util.h"
 
@@ -38,7 +39,7 @@
 #define LK_PREVIEW_SAMPLES 1
 
 /** Tags telling a valid instance / state from foreign bytes (bump on layout change). */
-#define LK_CONTROLLER_MAGIC 0x4C4B4333u   /* "LKC3": the memory as lk_memory */
+#define LK_CONTROLLER_MAGIC 0x4C4B4334u   /* "LKC4": the measurement safeguard's setup, memory */
 #define LK_STATE_MAGIC 0x4C4B5332u        /* "LKS2" */
 
 /* lk_fusion_params (lanekeep.control.lane.FusionParams), lk_setup
@@ -47,8 +48,8 @@
  * dataclasses, field for field in their order, into lk_params.h (included by lk_design.h)
  * with their defaults (lk_setup_defaults, lk_tuning_defaults: Setup() and Tuning()).
  * Booleans are 0 / 1, enumerations their values (safeguard_mode: LK_SAFEGUARD_PAPER /
- * LK_SAFEGUARD_ROBUST of lk_robust.h; tracking: 0 the paper's design, 1 the tracking
- * design of lk_tracking.h). */
+ * LK_SAFEGUARD_ROBUST of lk_robust.h, LK_SAFEGUARD_MEASUREMENT of lk_measurement.h;
+ * tracking: 0 the paper's design, 1 the tracking design of lk_tracking.h). */
 
 /** lanekeep.control.lane.MarkerObservation. */
 typedef struct {
@@ -105,7 +106,8 @@ typedef struct {
     double delta_prev, x[4], c_last, lost_time, width;
     int n_rates, rate_head;       /* ring of rates: n_rates entries, oldest at rate_head */
     lk_gain_cache gains;
-    lk_robust_memory robust;      /* the robust safeguard's history (robust mode) */
+    lk_robust_memory robust;      /* the robust safeguard's history (robust, measurement mode) */
+    lk_meas_memory meas;          /* the measurement safeguard's (measurement mode) */
 } lk_memory;
 
 /** A whole controller instance. Treat as opaque; plain data. */

@@ -1,8 +1,9 @@
 /*
  * lk_safeguard.c - stage 5 of the step: the safeguards behind the seam of lk_stages.h (a
  * switch on setup.safeguard_mode), the paper's closed-form barrier
- * (lanekeep.control.stages.ClosedFormBarrier on SafetyBarrier, Eq. 25-35) and the robust
- * safeguard's stage (its maths are lk_robust.c).
+ * (lanekeep.control.stages.ClosedFormBarrier on SafetyBarrier, Eq. 25-35), the robust
+ * safeguard's stage (its maths are lk_robust.c) and the measurement-robust safeguard's
+ * (its maths are lk_measurement.c).
  */
 #include "lk_stages.h"
 
@@ -78,5 +79,50 @@ int lk_safeguard_robust(lk_robust_rows *rows, const lk_robust_step *ws, double d
     res->active = rr.active;
     res->delta = rr.delta;
     res->delta_bar = rr.active ? rr.delta : INFINITY;
+    return LK_OK;
+}
+
+/* MeasurementSafeguard.observe: the checked markers' heading, quality and range, the
+ * fusion's widths, the path, the estimate; (M1), (M0), (M5), then lk_robust_observe. */
+void lk_safeguard_measurement_observe(lk_controller *c, const lk_robust_rows *rows,
+                                      const lk_step_ctx *ctx, lk_safeguard_work *w)
+{
+    const lk_setup *s = ctx->setup;
+    const lk_marker *left = ctx->left, *right = ctx->right;
+    lk_meas_marker ml, mr;
+    if (left) { ml.ephi = left->ephi; ml.quality = left->quality; ml.range = left->range; }
+    if (right) { mr.ephi = right->ephi; mr.quality = right->quality; mr.range = right->range; }
+    lk_meas_observe(&c->mem.meas, &c->mem.robust, &s->measurement, &s->robust, rows->H, s->dt,
+                    s->fusion.d_s, s->fusion.quality_min, s->fusion.range_min,
+                    left ? &ml : NULL, right ? &mr : NULL, c->mem.width, ctx->width_prev,
+                    ctx->sides ? ctx->path : NULL, ctx->x, ctx->vx, ctx->samples,
+                    ctx->samples ? ctx->tuning->N + 1 : 0, ctx->lost_time, ctx->c_now,
+                    &w->robust, &w->meas);
+}
+
+/* MeasurementSafeguard.__call__: (R2), (M3), (M4), (R5) of lk_measurement.c on the
+ * hypotheses and the error box observe made; its message (a share of the box certified,
+ * or none: the least-violating command). */
+int lk_safeguard_measurement(lk_robust_rows *rows, const lk_safeguard_work *w, double d_star,
+                             const lk_step_ctx *ctx, lk_safeguard_result *res)
+{
+    const lk_setup *s = ctx->setup;
+    const lk_tuning *tun = ctx->tuning;
+    lk_msgs *msgs = ctx->msgs;
+    lk_meas_result mr;
+    if (lk_meas_supervise(rows, &w->robust, &w->meas, d_star, ctx->vx, ctx->delta_prev,
+                          s->delta_max, s->delta_rate_max, tun->e_ym, tun->e_phim, tun->gamma,
+                          tun->epsilon, &mr)) {
+        LK_SAY(msgs, 2, "robust safeguard: the prediction rows failed");
+        return LK_ERANGE;
+    }
+    if (lk_meas_message(&mr, &w->meas, msgs->text, sizeof msgs->text)) {
+        if (msgs->log) msgs->log(msgs->env, 1, msgs->text);
+        ++msgs->count;
+    }
+    res->h = mr.h;
+    res->active = mr.active;
+    res->delta = mr.delta;
+    res->delta_bar = mr.active ? mr.delta : INFINITY;
     return LK_OK;
 }

@@ -199,6 +199,7 @@ static int lk_fuse(lk_controller *c, const lk_marker *left, const lk_marker *rig
 static void stage_fusion(lk_controller *c, lk_step_ctx *ctx)
 {
     const double *samples = ctx->samples;
+    ctx->width_prev = c->mem.width;
     ctx->sides = lk_fuse(c, ctx->left, ctx->right, ctx->path);
     if (ctx->tuning->preview_source == LK_PREVIEW_SAMPLES && samples) ctx->c_now = samples[0];
     else if (ctx->sides) ctx->c_now = ctx->path[2];
@@ -327,13 +328,15 @@ int lk_controller_step(lk_controller *c, const lk_inputs *in, lk_outputs *out, l
     return lk_controller_step_rows(c, NULL, in, out, log, env);
 }
 
-/* Stage 5 around the seam: supervise while it applies, the barrier's message. */
+/* Stage 5 around the seam: supervise while it applies (barrier_enabled; lost beyond
+ * lost_timeout only for a safeguard that supervises then), the barrier's message. */
 static int stage_safeguard(lk_robust_rows *rows, const lk_safeguard_work *w, double d_star,
                            const lk_step_ctx *ctx, lk_safeguard_result *res)
 {
     lk_msgs *m = ctx->msgs;
     int rc;
-    if (!ctx->tuning->barrier_enabled || ctx->lost_long) {
+    if (!ctx->tuning->barrier_enabled
+        || (ctx->lost_long && !lk_safeguard_supervises_lost(ctx->setup))) {
         res->h = lk_barrier_h(ctx->tuning, ctx->x);
         res->delta_bar = INFINITY;
         res->active = 0;
