@@ -1,13 +1,13 @@
 """Measurements of the robust safeguard and the tracking design (issue 13), in-process.
 
 Run:  PYTHONPATH=src nice -n 10 .venv/bin/python bench/robust_findings.py [--paper 100]
-      [--open-road 20] [--open-road-variants preview_none,preview_robust,preview_paper]
+      [--open-road 20] [--open-road-variants preview,preview_robust,preview_barrier]
       [--track 10] [--parts 0,1,2,3,4,5] [--csv out.csv]
 
 The README's figures: ``--paper 120 --open-road 12 --track 5`` (about 7 minutes of CPU),
 ``--parts 3 --open-road 32 --open-road-variants preview_robust`` (about 3), and 200 draws
 of the paper's road: ``--parts 1 --paper 200 --comp-variants
-preview_none,preview_robust,pd_robust`` and ``--parts 2 --paper 200 --uncomp-variants
+preview,preview_robust,pd_robust`` and ``--parts 2 --paper 200 --uncomp-variants
 preview_robust,pd_robust`` (about 3.5 and 2.5).
 
 Every perturbed run is a draw of ``lanekeep.study.sweep.plan`` (seed 2026, all factors), mapped
@@ -79,7 +79,7 @@ def campaign(scenario: str, samples: int, variants, compensate: bool) -> pd.Data
     return pd.DataFrame(rows)
 
 
-def table(df: pd.DataFrame, ref: str | None = "preview_none") -> None:
+def table(df: pd.DataFrame, ref: str | None = "preview") -> None:
     print("| variant | runs | peak e_y mean [m] | p95 [m] | max [m] | ellipse broken [%] | "
           "broken beyond 2 cm [%] | runs >= 0.5 m | runs >= 1.0 m | worse than preview "
           "by > 1 cm | largest excess over preview [m] | peak rate max [rad/s] |")
@@ -124,7 +124,7 @@ def part4(samples: int) -> pd.DataFrame:
     print("| design | run | peak abs(e_y) [m] | peak rate [rad/s] |")
     print("| --- | --- | --- | --- |")
     print("\n".join(rows))
-    out = campaign("test_track", samples, ["preview_none", "preview_none_tracking"], True) \
+    out = campaign("test_track", samples, ["preview", "tracking"], True) \
         if samples else pd.DataFrame()
     if samples:
         for v, g in out.groupby("variant", sort=False):
@@ -180,10 +180,10 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--paper", type=int, default=100)
     ap.add_argument("--open-road", type=int, default=20)
-    ap.add_argument("--comp-variants", default="preview_none,preview_robust,pd_robust,pd_paper")
+    ap.add_argument("--comp-variants", default="preview,preview_robust,pd_robust,pd_barrier")
     ap.add_argument("--uncomp-variants",
-                    default="preview_none,preview_robust,pd_robust,preview_paper")
-    ap.add_argument("--open-road-variants", default="preview_none,preview_robust,preview_paper")
+                    default="preview,preview_robust,pd_robust,preview_barrier")
+    ap.add_argument("--open-road-variants", default="preview,preview_robust,preview_barrier")
     ap.add_argument("--track", type=int, default=10)
     ap.add_argument("--parts", default="0,1,2,3,4,5")
     ap.add_argument("--csv", default="")

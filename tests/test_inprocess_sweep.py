@@ -38,13 +38,19 @@ def test_scenario_carries_the_plant_fmu_values(scenario, compensate):
         assert sc.setup.safeguard_mode == SafeguardMode.ROBUST      # chosen by the setup
 
 
-def test_variants():
-    assert controller_for("preview_none")[:2] == (True, False)
-    assert controller_for("pd_paper")[:2] == (False, True)
-    assert controller_for("preview_robust")[2:] == (SafeguardMode.ROBUST, False)
-    assert controller_for("preview_none_tracking")[2:] == (SafeguardMode.PAPER, True)
-    assert controller_for("pd_robust_tracking")[2:] == (SafeguardMode.ROBUST, True)
-    assert controller_for("pd_measurement")[2:] == (SafeguardMode.MEASUREMENT, False)
-    for bad in ("mpc_none", "preview", "preview_qp", "preview_none_x"):
-        with pytest.raises(ParameterError):
+def test_a_run_is_named_by_its_controller_case():
+    """The in-process runs take the controller cases' names (one scheme with the SSP's sets
+    and the FMU sweep's controllers): the case's tuning, its safeguard as the setup's mode."""
+    from lanekeep.study.cases import CONTROLLER_CASES, CONTROLLER_SETS
+
+    for name, tuning in CONTROLLER_CASES.items():
+        got, mode = controller_for(name)
+        assert got == tuning
+        assert int(mode) == CONTROLLER_SETS[name].get("safeguard_mode", 0)   # the FMU value
+    assert controller_for("pd_barrier")[1] == SafeguardMode.PAPER
+    assert controller_for("tracking_robust") == (CONTROLLER_CASES["tracking_robust"],
+                                                 SafeguardMode.ROBUST)
+    assert controller_for("pd_measurement")[1] == SafeguardMode.MEASUREMENT
+    for bad in ("preview_none", "pd_paper", "mpc", "preview_qp", ""):
+        with pytest.raises(ParameterError, match="no controller case"):
             controller_for(bad)

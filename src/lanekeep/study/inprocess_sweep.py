@@ -9,12 +9,11 @@ the lateral force, the camera seed, and the controller told the latency only whe
 run compensates it. The controller keeps the Table 2 design (model mismatch), and the
 paper's tuning (:data:`lanekeep.study.paper.PAPER_TUNING`).
 
-Controller variants are named ``<law>_<safeguard>[_tracking]`` with law ``preview`` or
-``pd`` and safeguard ``none``, ``paper`` (Eq. 33-35), ``robust``
-(:mod:`lanekeep.control.robust_barrier`) or ``measurement``
-(:mod:`lanekeep.control.measurement_safeguard`), set as ``Setup.safeguard_mode``;
-``_tracking`` sets ``Tuning.tracking`` (:mod:`lanekeep.control.tracking_design`). Gain
-tables and prediction rows are shared through their caches (``cached_gain_table``,
+A run's controller is a case of :data:`lanekeep.study.cases.CONTROLLER_CASES`, named as the
+SSP's controller sets and the FMU sweep's controllers are (``preview``, ``pd_barrier``,
+``preview_robust``, ``tracking_measurement``, ...): its tuning, and its safeguard as
+``Setup.safeguard_mode`` (:data:`lanekeep.study.cases.CASE_SETUPS`). Gain tables and
+prediction rows are shared through their caches (``cached_gain_table``,
 ``cached_robust_barrier``).
 """
 
@@ -28,39 +27,31 @@ from lanekeep.control.controller import Setup
 from lanekeep.control.vehicle import VehicleParams
 from lanekeep.errors import ParameterError
 from lanekeep.sim.loop import Scenario, simulate
-from lanekeep.study.paper import PAPER_TUNING
 from lanekeep.study.scenarios import SCENARIOS
 from lanekeep.study.sweep import RunSpec, camera_noise, duration, metrics
 from lanekeep.world.camera import CameraParams
 from lanekeep.world.road import straight_then_arc, tabulated
 from lanekeep.world.speed import SpeedProfile
 
-LAWS = ("preview", "pd")
-SAFEGUARDS = ("none", "paper", "robust", "measurement")
 
-
-def controller_for(variant: str):
-    """``(preview_enabled, barrier_enabled, safeguard_mode, tracking)`` of a variant name:
-    the safeguard is chosen by ``Setup.safeguard_mode`` alone (``none`` runs the paper's
-    mode with the barrier off)."""
+def controller_for(case: str):
+    """``(tuning, safeguard_mode)`` of the controller case ``case`` (a name of
+    :data:`lanekeep.study.cases.CONTROLLER_CASES`; ParameterError naming the valid ones)."""
     from lanekeep.control.modes import SafeguardMode
+    from lanekeep.study.cases import CASE_SETUPS, CONTROLLER_CASES
 
-    parts = variant.split("_")
-    tracking = parts[-1] == "tracking"
-    if tracking:
-        parts = parts[:-1]
-    if len(parts) != 2 or parts[0] not in LAWS or parts[1] not in SAFEGUARDS:
-        raise ParameterError(f"variant must be <law>_<safeguard>[_tracking] with law in {LAWS} "
-                             f"and safeguard in {SAFEGUARDS}, got {variant!r}")
-    law, guard = parts
-    mode = SafeguardMode.PAPER if guard == "none" else SafeguardMode.of(guard)
-    return law == "preview", guard != "none", mode, tracking
+    if case not in CONTROLLER_CASES:
+        raise ParameterError(f"no controller case {case!r}; valid: "
+                             f"{', '.join(CONTROLLER_CASES)}")
+    mode = CASE_SETUPS.get(case, {}).get("safeguard_mode", SafeguardMode.PAPER)
+    return CONTROLLER_CASES[case], SafeguardMode.of(mode)
 
 
-def scenario_for(spec: RunSpec, variant: str = "preview_none", bounds=None) -> Scenario:
-    """The in-process scenario of ``spec`` (see the module docstring); ``bounds`` (a
-    :class:`~lanekeep.control.robust_barrier.RobustBounds`) for the robust variants."""
-    preview, barrier, mode, tracking = controller_for(variant)
+def scenario_for(spec: RunSpec, case: str = "preview", bounds=None) -> Scenario:
+    """The in-process scenario of ``spec`` run by controller case ``case`` (see the module
+    docstring); ``bounds`` (a :class:`~lanekeep.control.robust_bounds.RobustBounds`) for
+    the robust cases."""
+    tuning, mode = controller_for(case)
     sc = SCENARIOS[spec.scenario]
     f = dict(spec.factors)
     v = VehicleParams()
@@ -85,22 +76,20 @@ def scenario_for(spec: RunSpec, variant: str = "preview_none", bounds=None) -> S
                           seed=spec.seed)
     setup = Setup(sensor_latency=lat if spec.compensate_latency else 0.0, safeguard_mode=mode,
                   **({"robust": bounds} if bounds is not None else {}))
-    tuning = replace(PAPER_TUNING, preview_enabled=preview, barrier_enabled=barrier,
-                     tracking=tracking)
     return Scenario(road=road, speed=speed, stop_time=duration(spec), model=sc.model,
                     camera=camera, setup=setup, tuning=tuning,
                     lateral_force=f.get("lateral_disturbance", 0.0),
                     plant_vehicle=plant_vehicle)
 
 
-def run(spec: RunSpec, variant: str, bounds=None) -> dict:
+def run(spec: RunSpec, case: str, bounds=None) -> dict:
     """One row: the sweep's :func:`~lanekeep.study.sweep.metrics` of ``spec`` run in-process
-    with ``variant``, plus the run's factors and the peak |e_y| where h < 0 on the truth
-    with 2 cm of tolerance on e_y (``violated_2cm``)."""
-    sc = scenario_for(spec, variant, bounds)
+    by controller case ``case`` (the row's ``variant``), plus the run's factors and the
+    peak |e_y| where h < 0 on the truth with 2 cm of tolerance on e_y (``violated_2cm``)."""
+    sc = scenario_for(spec, case, bounds)
     df = simulate(sc)
     t = sc.tuning
-    row = {"sample": spec.sample, "scenario": spec.scenario, "variant": variant,
+    row = {"sample": spec.sample, "scenario": spec.scenario, "variant": case,
            "compensate_latency": spec.compensate_latency, **dict(spec.factors)}
     row.update(metrics(df, sc.setup.dt, t.e_ym, t.e_phim))
     ey = np.abs(df["true_e_y"].to_numpy())
