@@ -187,3 +187,23 @@ def test_fmpy_simulate_ssp_runs_the_package(ssp_package):
     # silent here). After the first sample it is the Jacobi run.
     np.testing.assert_allclose(ey[1:], jac["true_e_y"].to_numpy()[2:len(ey) + 1], atol=1e-12)
     assert np.abs(ey).max() > 0.05
+
+
+def test_a_run_that_names_no_set_reads_only_the_default_ssd(flavor_ssp, tmp_path):
+    """run_ssp without a set name reads SystemStructure.ssd alone (the cold start of
+    ``lanekeep simulate``); a name is looked up across every SSD, and check_package
+    checks them all: a damaged other SSD stops those, not the default run."""
+    import zipfile
+
+    from lanekeep.errors import LanekeepError
+    from lanekeep.system.ssp import check_package, run_ssp
+
+    damaged = tmp_path / "damaged.ssp"
+    with zipfile.ZipFile(flavor_ssp) as src, zipfile.ZipFile(damaged, "w") as dst:
+        for item in src.infolist():
+            data = src.read(item.filename)
+            dst.writestr(item, b"<not an ssd" if item.filename == "pd.ssd" else data)
+    assert len(run_ssp(damaged, None, 0.2)) == 6
+    with pytest.raises(LanekeepError, match="pd.ssd"):
+        run_ssp(damaged, "preview_barrier", 0.2)
+    assert any("pd.ssd" in p for p in check_package(damaged))

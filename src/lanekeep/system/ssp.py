@@ -460,8 +460,10 @@ def structure_problems(comps: dict[str, Component], conns) -> list[str]:
     return problems
 
 
-def read_package(folder: Path, strict: bool = True) -> dict[str, SystemSpec]:
-    """Every SSD of an extracted SSP folder, ``SystemStructure.ssd`` first."""
+def read_package(folder: Path, strict: bool = True,
+                 default_only: bool = False) -> dict[str, SystemSpec]:
+    """Every SSD of an extracted SSP folder, ``SystemStructure.ssd`` first (with
+    ``default_only``, that one alone: a run that names no set needs no other)."""
     names = ssd_names(folder)
     if SSD not in names:
         if (Path(folder) / "modelDescription.xml").is_file():
@@ -469,7 +471,7 @@ def read_package(folder: Path, strict: bool = True) -> dict[str, SystemSpec]:
                            "it with its partner (e.g. dist/LaneKeeping.ssp), or run the two "
                            "FMUs with lanekeep.system.cosim.simulate_system(controller, plant)")
         raise SSPError("the package has no SystemStructure.ssd")
-    return {n: read_ssd(folder, n, strict) for n in names}
+    return {n: read_ssd(folder, n, strict) for n in (names[:1] if default_only else names)}
 
 
 def _inside(folder: Path, rel: str) -> Path:
@@ -838,7 +840,10 @@ def run_ssp(path: Path, parameter_set: str | None = None, stop_time: float | Non
     check_time("stop_time", stop_time, allow_none=True)
     path = package_for(Path(path), flavor)
     with extracted(path, "lanekeep_ssp_") as folder:
-        specs = read_package(folder)
+        # a run that names nothing is SystemStructure.ssd's: the other SSDs are not read
+        # (check_package checks them all, and a name is looked up across all of them)
+        named = case is not None or parameter_set is not None or plant_parameter_set is not None
+        specs = read_package(folder, default_only=not named)
         spec = specs[SSD]
         problems = package_problems(specs)
         stop_from = None
