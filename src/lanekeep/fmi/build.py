@@ -157,6 +157,17 @@ def _type_definitions(root: ET.Element, variables) -> None:
             ET.SubElement(e, "Item", {"name": name, "value": str(value), "description": text})
 
 
+def unit_and_range(var: VarSpec) -> dict[str, str]:
+    """The ``quantity``, ``unit``, ``displayUnit``, ``min`` and ``max`` attributes of a
+    variable's type element, those it has (the same in FMI 2.0 and FMI 3.0)."""
+    attrs = {k: v for k, v in (("quantity", var.quantity), ("unit", var.unit),
+                               ("displayUnit", var.display_unit)) if v}
+    if var.type in ("Real", "Integer"):
+        attrs.update((k, _fmt(v)) for k, v in (("min", var.min), ("max", var.max))
+                     if v is not None)
+    return attrs
+
+
 def model_description(model_name: str, guid: str, description: str, variables, *,
                       continuous_outputs: bool, stop_time: float, step_size: float,
                       author: str = AUTHOR, license: str = LICENSE,
@@ -196,17 +207,7 @@ def model_description(model_name: str, guid: str, description: str, variables, *
             attrs["initial"] = var.initial
         sv = ET.SubElement(mv, "ScalarVariable", attrs)
         t = {"declaredType": var.enum.name} if var.enum is not None else {}
-        if var.quantity:
-            t["quantity"] = var.quantity
-        if var.unit:
-            t["unit"] = var.unit
-        if var.display_unit:
-            t["displayUnit"] = var.display_unit
-        if var.type in ("Real", "Integer"):
-            if var.min is not None:
-                t["min"] = _fmt(var.min)
-            if var.max is not None:
-                t["max"] = _fmt(var.max)
+        t.update(unit_and_range(var))
         if var.start is not None and var.initial != "calculated":
             t["start"] = _fmt(var.start)
         ET.SubElement(sv, "Enumeration" if var.enum is not None else var.type, t)

@@ -25,7 +25,14 @@ from dataclasses import dataclass
 from xml.etree import ElementTree as ET
 
 from lanekeep import __version__
-from lanekeep.fmi.build import AUTHOR, LICENSE, _fmt, generation_date, unit_definitions
+from lanekeep.fmi.build import (
+    AUTHOR,
+    LICENSE,
+    _fmt,
+    generation_date,
+    unit_and_range,
+    unit_definitions,
+)
 from lanekeep.fmi.slave import LOG_CATEGORIES
 from lanekeep.fmi.variables import VarSpec
 
@@ -131,17 +138,7 @@ def _variable(mv: ET.Element, var: Var3, continuous_outputs: bool) -> None:
         attrs["initial"] = spec.initial
     if spec.enum is not None:
         attrs["declaredType"] = spec.enum.name
-    if spec.quantity:
-        attrs["quantity"] = spec.quantity
-    if spec.unit:
-        attrs["unit"] = spec.unit
-    if spec.display_unit:
-        attrs["displayUnit"] = spec.display_unit
-    if spec.type in ("Real", "Integer"):
-        if spec.min is not None:
-            attrs["min"] = _fmt(spec.min)
-        if spec.max is not None:
-            attrs["max"] = _fmt(spec.max)
+    attrs.update(unit_and_range(spec))
     has_start = spec.start is not None and spec.initial != "calculated"
     if has_start and spec.type != "String":
         attrs["start"] = " ".join(_fmt(r.start) for r in var.rows)

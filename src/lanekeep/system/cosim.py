@@ -30,7 +30,7 @@ import weakref
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, TypeVar
 
 if TYPE_CHECKING:                 # pandas is imported where a DataFrame is built
     import pandas as pd
@@ -359,7 +359,27 @@ def check_connections(connections) -> None:
         into[(e, se)] = (a, sa)
 
 
-class CoSimulation:
+_P = TypeVar("_P", bound="CoupledPair")
+
+
+class CoupledPair:
+    """What a master of a controller and a plant (``self.ctrl``, ``self.plant``, each with
+    ``close()``) does at its end, for the FMI 2.0 and the FMI 3.0 master alike: ``close``
+    frees both (either may be missing after a failed construction), and ``with`` closes."""
+
+    def close(self) -> None:
+        for fmu in (getattr(self, "ctrl", None), getattr(self, "plant", None)):
+            if fmu is not None:
+                fmu.close()
+
+    def __enter__(self: _P) -> _P:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+class CoSimulation(CoupledPair):
     """Controller and plant FMUs coupled at a fixed communication step.
 
     Parameters
@@ -698,16 +718,6 @@ class CoSimulation:
             df["status"] = df["status"].astype(int)
         return df
 
-    def close(self) -> None:
-        for fmu in (getattr(self, "ctrl", None), getattr(self, "plant", None)):
-            if fmu is not None:
-                fmu.close()
-
-    def __enter__(self) -> CoSimulation:
-        return self
-
-    def __exit__(self, *exc) -> None:
-        self.close()
 
 
 def simulate_system(controller, plant, stop_time: float = 20.0, *, dt: float = 0.04,

@@ -28,7 +28,7 @@ from typing import Any
 from lanekeep.errors import ArchiveError, CosimError, check_time, one_line
 from lanekeep.sim.signals import COLUMNS
 from lanekeep.system.archive import safe_extract
-from lanekeep.system.cosim import _strict
+from lanekeep.system.cosim import CoupledPair, _strict
 
 #: FMI 3.0 element -> the FMU3Slave accessors' suffix
 #: the FMI 2.0 type whose value checks (cosim._strict) an FMI 3.0 type takes
@@ -170,7 +170,7 @@ class Float64Transfer:
         self.dst.fmi3SetFloat64(self.dst.component, self.vr_dst, self.nvr, self.buf, self.n)
 
 
-class CoSimulation3:
+class CoSimulation3(CoupledPair):
     """An FMI 3.0 controller and plant coupled at a fixed communication step (Gauss-Seidel).
 
     Parameters
@@ -298,16 +298,6 @@ class CoSimulation3:
         df = self.run(stop_time)
         return {c: df[c].to_numpy() for c in df.columns}
 
-    def close(self) -> None:
-        for fmu in (getattr(self, "ctrl", None), getattr(self, "plant", None)):
-            if fmu is not None:
-                fmu.close()
-
-    def __enter__(self) -> CoSimulation3:
-        return self
-
-    def __exit__(self, *exc) -> None:
-        self.close()
 
 
 def simulate_system3(controller, plant, stop_time: float = 20.0, *, dt: float = 0.04,
