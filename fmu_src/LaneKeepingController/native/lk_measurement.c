@@ -370,117 +370,103 @@ static int lk_compact(lk_robust_rows *t, int n, const unsigned char *flags)
     return n_sub;
 }
 
+/* rho of (M2) of every step j of model m (prediction rows X) into rho[j] for the box
+ * (sy, sp). */
+static void lk_meas_rho(const double *X, int H, double vx, double sy, double sp, double wy,
+                        double wp, double *rho)
+{
+    int j, cols = 4 + H;
+    for (j = 0; j < H; ++j) {
+        const double *Xy = X + (2 * j) * cols, *Xp = X + (2 * j + 1) * cols;
+        double A = Xy[0] * sy, B = (Xy[1] * vx + Xy[2]) * sp;
+        double C = Xp[0] * sy, D = (Xp[1] * vx + Xp[2]) * sp;
+        rho[j] = sqrt(wy * (A * A + B * B) + wp * (C * C + D * D)
+                      + 2.0 * fabs(wy * A * B + wp * C * D));
+    }
+}
+
+/* (M4): the largest share s of the box (bisection) for which the n_sub rows lk_compact
+ * kept certify a command; [*lower, *upper] that share's interval (left as they are when
+ * no share is). sh: lk_sh_table's work space. */
+static double lk_meas_share(lk_robust_rows *t, const lk_robust_step *ws, const lk_meas_step *ms,
+                            const lk_robust_terms *q, double epsilon, const double *rho,
+                            int n_sub, double lo, double hi, double *sh, double *lower,
+                            double *upper)
+{
+    double s_ok = 0.0, s_bad = 1.0;
+    int it, H = t->H;
+    for (it = 0; it < LK_MEAS_BISECT; ++it) {
+        double mid = 0.5 * (s_ok + s_bad), l_m, u_m;
+        lk_sh_table(ws, H, mid * ms->sig[0], mid * ms->sig[1], q->wy, q->wp, q->lamj, epsilon,
+                    sh);
+        if (lk_box_interval(t, n_sub, t->kappa, ws->n_x, H, t->n_models, mid, rho, sh, lo, hi,
+                            NULL, &l_m, &u_m)) {
+            s_ok = mid;
+            *lower = l_m;
+            *upper = u_m;
+        } else {
+            s_bad = mid;
+        }
+    }
+    return s_ok;
+}
+
+/* The interval on [lo, hi] of the n rows (lk_meas_rows): (M3) for the whole box (tier 1),
+ * else (R4) with (M4) the largest share of the box certified (tier 2; tier 1 when the box
+ * is a point): 1 and [*lower, *upper] with res->tier and res->scale, or 0. */
+static int lk_meas_interval(lk_robust_rows *t, const lk_robust_step *ws, const lk_meas_step *ms,
+                            const lk_robust_terms *q, double epsilon, const double *rho, int n,
+                            double lo, double hi, double *lower, double *upper,
+                            lk_meas_result *res)
+{
+    double sh[LK_ROBUST_H_MAX * LK_ROBUST_HYP_MAX];
+    unsigned char flags[LK_ROBUST_Q_MAX / 8 + 1];     /* rows restricting for the whole box */
+    int H = t->H, n_x = ws->n_x, M = t->n_models, ok = 0;
+    int exact = ms->sig[0] == 0.0 && ms->sig[1] == 0.0;
+    memset(sh, 0, sizeof sh);
+    res->tier = 1;
+    res->scale = 1.0;
+    if (!exact) {                        /* (M3) for the whole box; flags: restricting rows */
+        memset(flags, 0, (size_t)(n / 8 + 1));
+        lk_sh_table(ws, H, ms->sig[0], ms->sig[1], q->wy, q->wp, q->lamj, epsilon, sh);
+        ok = lk_box_interval(t, n, NULL, n_x, H, M, 1.0, rho, sh, lo, hi, flags, lower, upper);
+    }
+    if (ok) return 1;
+    ok = lk_box_interval(t, n, NULL, n_x, H, M, 0.0, rho, sh, lo, hi, NULL, lower, upper);
+    if (ok && !exact) {                  /* (M4): the largest share of the box certified */
+        res->scale = lk_meas_share(t, ws, ms, q, epsilon, rho, lk_compact(t, n, flags), lo, hi,
+                                   sh, lower, upper);
+        res->tier = 2;
+    }
+    return ok;
+}
+
 int lk_meas_supervise(lk_robust_rows *t, const lk_robust_step *ws, const lk_meas_step *ms,
                       double delta_star, double vx, double delta_prev, double delta_max,
                       double rate_max, double e_ym, double e_phim, double gamma,
                       double epsilon, lk_meas_result *res)
 {
-    double wy, wp, lam, step, lo, hi, d_lim, lower = 0.0, upper = 0.0, h0, sy, sp;
-    double lamj[LK_ROBUST_H_MAX], cz[LK_ROBUST_H_MAX], hk[LK_ROBUST_HYP_MAX];
-    double sh[LK_ROBUST_H_MAX * LK_ROBUST_HYP_MAX], rho[LK_ROBUST_MODELS * LK_ROBUST_H_MAX];
-    unsigned char flags[LK_ROBUST_Q_MAX / 8 + 1];     /* rows restricting for the whole box */
-    int H, n_x, M, m, j, k, n, ok, exact;
+    lk_robust_terms q;
+    double lo, hi, d_lim, lower = 0.0, upper = 0.0;
+    double rho[LK_ROBUST_MODELS * LK_ROBUST_H_MAX];
+    int m, n;
     if (!t || !ws || !ms || !res || t->magic != LK_ROBUST_MAGIC) return LK_EARG;
-    H = t->H;
-    M = t->n_models;
-    n_x = ws->n_x;
-    if (n_x < 1 || n_x > LK_ROBUST_HYP_MAX || ws->n_c < 1 || ws->n_c > LK_ROBUST_H_MAX)
-        return LK_EARG;
-    sy = ms->sig[0];
-    sp = ms->sig[1];
-    memset(sh, 0, sizeof sh);
-    for (k = 0; k < H; ++k) cz[k] = k < ws->n_c ? ws->c[k] : ws->c[ws->n_c - 1];
-    wy = 1.0 / pow(e_ym, 2.0);
-    wp = 1.0 / pow(e_phim, 2.0);
-    for (k = 0; k < n_x; ++k)
-        hk[k] = 1.0 - wy * (ws->x[k][0] * ws->x[k][0]) - wp * (ws->x[k][2] * ws->x[k][2]);
-    h0 = hk[0];
-    lam = 1.0 - gamma * t->dt;
-    for (j = 0; j < H; ++j) {
-        double sg = lam > 0.0 ? 1.0 : (lam < 0.0 ? -1.0 : 0.0);
-        lamj[j] = sg * pow(fabs(lam), (double)(j + 1));
-    }
+    if (lk_robust_terms_of(t, ws, e_ym, e_phim, gamma, &q) != LK_OK) return LK_EARG;
     /* the rows of (R4) (as lk_robust_supervise), q0 into t->hinge, rho of (M2) */
-    n = 2 * M * H * n_x;
-    for (m = 0; m < M; ++m) {
-        const double *X = lk_robust_rows_at(t, vx, m), *g, *f;
-        int cols = 4 + H;
+    n = 2 * t->n_models * t->H * ws->n_x;
+    for (m = 0; m < t->n_models; ++m) {
+        const double *X = lk_robust_rows_at(t, vx, m);
         if (!X) return LK_ERANGE;
-        g = X + 2 * H * cols;
-        f = g + 2 * H;
-        for (j = 0; j < H; ++j) {
-            const double *Xy = X + (2 * j) * cols, *Xp = X + (2 * j + 1) * cols;
-            double gy = g[2 * j], gp = g[2 * j + 1], fy = f[2 * j], fp = f[2 * j + 1];
-            double al = wy * gy * gy + wp * gp * gp, cy = 0.0, cp = 0.0;
-            double A = Xy[0] * sy, B = (Xy[1] * vx + Xy[2]) * sp;
-            double C = Xp[0] * sy, D = (Xp[1] * vx + Xp[2]) * sp;
-            int c, i0 = (m * H + j) * n_x, i1 = ((M + m) * H + j) * n_x;
-            rho[m * H + j] = sqrt(wy * (A * A + B * B) + wp * (C * C + D * D)
-                                  + 2.0 * fabs(wy * A * B + wp * C * D));
-            for (c = 0; c < H; ++c) { cy += Xy[4 + c] * cz[c]; cp += Xp[4 + c] * cz[c]; }
-            for (k = 0; k < n_x; ++k) {
-                const double *x = ws->x[k];
-                double sy_ = Xy[0] * x[0] + Xy[1] * x[1] + Xy[2] * x[2] + Xy[3] * x[3] + cy;
-                double sp_ = Xp[0] * x[0] + Xp[1] * x[1] + Xp[2] * x[2] + Xp[3] * x[3] + cp;
-                double tj = epsilon + lamj[j] * (hk[k] - epsilon);
-                int sign;
-                for (sign = 0; sign < 2; ++sign) {
-                    double ay = sign ? sy_ + -fy : sy_ + fy, ap = sign ? sp_ + -fp : sp_ + fp;
-                    double q0 = wy * ay * ay + wp * ap * ap;
-                    int i = (sign ? i1 : i0) + k;
-                    t->alpha[i] = al;
-                    t->beta[i] = wy * ay * gy + wp * ap * gp;
-                    t->hinge[i] = q0;
-                    t->kappa[i] = (q0 - 1.0) + tj;
-                }
-            }
-        }
+        lk_meas_rho(X, t->H, vx, ms->sig[0], ms->sig[1], q.wy, q.wp, rho + m * t->H);
+        lk_robust_model_rows(t, X, m, ws, &q, epsilon, t->hinge);
     }
     /* (R2) */
-    step = rate_max * t->dt;
-    lo = -delta_max > delta_prev - step ? -delta_max : delta_prev - step;
-    hi = delta_max < delta_prev + step ? delta_max : delta_prev + step;
-    if (lo > hi) {
-        double c = delta_prev < delta_max ? delta_prev : delta_max;
-        lo = hi = -delta_max > c ? -delta_max : c;
-    }
-    d_lim = delta_star > hi ? hi : (delta_star < lo ? lo : delta_star);
-    res->h = h0;
+    lk_robust_admissible(delta_star, delta_prev, delta_max, rate_max, t->dt, &lo, &hi,
+                         &d_lim);
+    res->h = q.h0;
     res->violation = 0.0;
     res->feasible = 1;
-    exact = sy == 0.0 && sp == 0.0;
-    ok = 0;
-    res->tier = 1;
-    res->scale = 1.0;
-    if (!exact) {                        /* (M3) for the whole box; flags: restricting rows */
-        memset(flags, 0, (size_t)(n / 8 + 1));
-        lk_sh_table(ws, H, sy, sp, wy, wp, lamj, epsilon, sh);
-        ok = lk_box_interval(t, n, NULL, n_x, H, M, 1.0, rho, sh, lo, hi, flags, &lower,
-                             &upper);
-    }
-    if (!ok) {
-        ok = lk_box_interval(t, n, NULL, n_x, H, M, 0.0, rho, sh, lo, hi, NULL, &lower,
-                             &upper);
-        if (ok && !exact) {              /* (M4): the largest share of the box certified */
-            double s_ok = 0.0, s_bad = 1.0;
-            int it, n_sub = lk_compact(t, n, flags);
-            for (it = 0; it < LK_MEAS_BISECT; ++it) {
-                double mid = 0.5 * (s_ok + s_bad), l_m, u_m;
-                lk_sh_table(ws, H, mid * sy, mid * sp, wy, wp, lamj, epsilon, sh);
-                if (lk_box_interval(t, n_sub, t->kappa, n_x, H, M, mid, rho, sh, lo, hi, NULL,
-                                    &l_m, &u_m)) {
-                    s_ok = mid;
-                    lower = l_m;
-                    upper = u_m;
-                } else {
-                    s_bad = mid;
-                }
-            }
-            res->tier = 2;
-            res->scale = s_ok;
-        }
-    }
-    if (ok) {
+    if (lk_meas_interval(t, ws, ms, &q, epsilon, rho, n, lo, hi, &lower, &upper, res)) {
         double d = d_lim > upper ? upper : (d_lim < lower ? lower : d_lim);
         res->delta = d;
         res->lower = lower;

@@ -478,100 +478,127 @@ static void lk_least_violating(lk_robust_rows *t, int n, double lo, double hi,
     *v_out = best_v;
 }
 
+int lk_robust_terms_of(const lk_robust_rows *t, const lk_robust_step *ws, double e_ym,
+                       double e_phim, double gamma, lk_robust_terms *q)
+{
+    double lam;
+    int H = t->H, n_x = ws->n_x, j, k;
+    if (n_x < 1 || n_x > LK_ROBUST_HYP_MAX || ws->n_c < 1 || ws->n_c > LK_ROBUST_H_MAX)
+        return LK_EARG;
+    /* quadratics: the samples extended with the last to H */
+    for (k = 0; k < H; ++k) q->cz[k] = k < ws->n_c ? ws->c[k] : ws->c[ws->n_c - 1];
+    q->wy = 1.0 / pow(e_ym, 2.0);
+    q->wp = 1.0 / pow(e_phim, 2.0);
+    for (k = 0; k < n_x; ++k)
+        q->hk[k] = 1.0 - q->wy * (ws->x[k][0] * ws->x[k][0])
+                   - q->wp * (ws->x[k][2] * ws->x[k][2]);
+    q->h0 = q->hk[0];
+    lam = 1.0 - gamma * t->dt;
+    for (j = 0; j < H; ++j) {
+        double sg = lam > 0.0 ? 1.0 : (lam < 0.0 ? -1.0 : 0.0);
+        q->lamj[j] = sg * pow(fabs(lam), (double)(j + 1));
+    }
+    return LK_OK;
+}
+
+/* rows in the library's order: sign, model, step, hypothesis. a = X [x; c] + f: the
+ * curvature part is the same for every hypothesis and the state part for both force
+ * signs, so each is summed once (the library's BLAS product sums them in its own
+ * order: the same to rounding) */
+void lk_robust_model_rows(lk_robust_rows *t, const double *X, int m, const lk_robust_step *ws,
+                          const lk_robust_terms *q, double epsilon, double *hinge)
+{
+    int H = t->H, n_x = ws->n_x, cols = 4 + H, j, k, sign;
+    const double *g = X + 2 * H * cols, *f = g + 2 * H;
+    double wy = q->wy, wp = q->wp;
+    for (j = 0; j < H; ++j) {
+        const double *Xy = X + (2 * j) * cols, *Xp = X + (2 * j + 1) * cols;
+        double gy = g[2 * j], gp = g[2 * j + 1], fy = f[2 * j], fp = f[2 * j + 1];
+        double al = wy * gy * gy + wp * gp * gp, cy = 0.0, cp = 0.0;
+        int c, i0 = (m * H + j) * n_x, i1 = ((t->n_models + m) * H + j) * n_x;
+        for (c = 0; c < H; ++c) { cy += Xy[4 + c] * q->cz[c]; cp += Xp[4 + c] * q->cz[c]; }
+        for (k = 0; k < n_x; ++k) {
+            const double *x = ws->x[k];
+            double sy = Xy[0] * x[0] + Xy[1] * x[1] + Xy[2] * x[2] + Xy[3] * x[3] + cy;
+            double sp = Xp[0] * x[0] + Xp[1] * x[1] + Xp[2] * x[2] + Xp[3] * x[3] + cp;
+            double tj = epsilon + q->lamj[j] * (q->hk[k] - epsilon);
+            for (sign = 0; sign < 2; ++sign) {
+                double ay = sign ? sy + -fy : sy + fy, ap = sign ? sp + -fp : sp + fp;
+                double q0 = wy * ay * ay + wp * ap * ap;
+                int i = (sign ? i1 : i0) + k;
+                t->alpha[i] = al;
+                t->beta[i] = wy * ay * gy + wp * ap * gp;
+                if (hinge) hinge[i] = q0;
+                t->kappa[i] = (q0 - 1.0) + tj;
+            }
+        }
+    }
+}
+
+void lk_robust_admissible(double delta_star, double delta_prev, double delta_max,
+                          double rate_max, double dt, double *lo, double *hi, double *d_lim)
+{
+    double step = rate_max * dt;
+    *lo = -delta_max > delta_prev - step ? -delta_max : delta_prev - step;
+    *hi = delta_max < delta_prev + step ? delta_max : delta_prev + step;
+    if (*lo > *hi) {
+        double c = delta_prev < delta_max ? delta_prev : delta_max;
+        *lo = *hi = -delta_max > c ? -delta_max : c;
+    }
+    *d_lim = delta_star > *hi ? *hi : (delta_star < *lo ? *lo : delta_star);
+}
+
+/* (R4) on [lo, hi] of the n rows: 1 and [*lower, *upper], or 0 (a u-independent row that
+ * does not hold, a row with no real interval, or an empty intersection). */
+static int lk_rows_interval(const lk_robust_rows *t, int n, double lo, double hi,
+                            double *lower, double *upper)
+{
+    double lmax = -INFINITY, umin = INFINITY;
+    int k, ok = 1, dep_any = 0;
+    *lower = lo;
+    *upper = hi;
+    for (k = 0; k < n; ++k) {
+        if (t->alpha[k] > 1e-18) dep_any = 1;
+        else if (!(t->kappa[k] <= 0.0)) ok = 0;
+    }
+    if (!ok || !dep_any) return ok;
+    for (k = 0; k < n; ++k) {
+        double al = t->alpha[k], be = t->beta[k], disc, sq, a, b;
+        if (!(al > 1e-18)) continue;
+        disc = be * be - al * t->kappa[k];
+        if (disc < 0.0) return 0;
+        sq = sqrt(disc);
+        a = (-be - sq) / al;
+        b = (-be + sq) / al;
+        if (a > lmax) lmax = a;
+        if (b < umin) umin = b;
+    }
+    *lower = lo > lmax ? lo : lmax;
+    *upper = hi < umin ? hi : umin;
+    return *lower <= *upper;
+}
+
 int lk_robust_supervise(lk_robust_rows *t, const lk_robust_step *ws, double delta_star,
                         double vx, double delta_prev, double delta_max, double rate_max,
                         double e_ym, double e_phim, double gamma, double epsilon,
                         lk_robust_result *res)
 {
-    double wy, wp, lam, step, lo, hi, d_lim, lower, upper, h0 = 0.0;
-    double lamj[LK_ROBUST_H_MAX], hk[LK_ROBUST_HYP_MAX], cz[LK_ROBUST_H_MAX];
-    int H, n_x, slot, sign, m, j, k, n = 0, ok, dep_any = 0;
+    lk_robust_terms q;
+    double lo, hi, d_lim, lower, upper;
+    int slot, m, n;
     if (!t || !ws || !res || t->magic != LK_ROBUST_MAGIC) return LK_EARG;
-    H = t->H;
-    n_x = ws->n_x;
-    if (n_x < 1 || n_x > LK_ROBUST_HYP_MAX || ws->n_c < 1 || ws->n_c > LK_ROBUST_H_MAX)
-        return LK_EARG;
+    if (lk_robust_terms_of(t, ws, e_ym, e_phim, gamma, &q) != LK_OK) return LK_EARG;
     slot = lk_rows_at(t, vx);
     if (slot < 0) return LK_ERANGE;
-    /* quadratics: the samples extended with the last to H */
-    for (k = 0; k < H; ++k) cz[k] = k < ws->n_c ? ws->c[k] : ws->c[ws->n_c - 1];
-    wy = 1.0 / pow(e_ym, 2.0);
-    wp = 1.0 / pow(e_phim, 2.0);
-    for (k = 0; k < n_x; ++k)
-        hk[k] = 1.0 - wy * (ws->x[k][0] * ws->x[k][0]) - wp * (ws->x[k][2] * ws->x[k][2]);
-    h0 = hk[0];
-    lam = 1.0 - gamma * t->dt;
-    for (j = 0; j < H; ++j) {
-        double sg = lam > 0.0 ? 1.0 : (lam < 0.0 ? -1.0 : 0.0);
-        lamj[j] = sg * pow(fabs(lam), (double)(j + 1));
-    }
-    /* rows in the library's order: sign, model, step, hypothesis. a = X [x; c] + f: the
-     * curvature part is the same for every hypothesis and the state part for both force
-     * signs, so each is summed once (the library's BLAS product sums them in its own
-     * order: the same to rounding) */
-    n = 2 * t->n_models * H * n_x;
-    for (m = 0; m < t->n_models; ++m) {
-        const double *X = lk_slot(t, slot, m), *g = X + 2 * H * (4 + H), *f = g + 2 * H;
-        int cols = 4 + H;
-        for (j = 0; j < H; ++j) {
-            const double *Xy = X + (2 * j) * cols, *Xp = X + (2 * j + 1) * cols;
-            double gy = g[2 * j], gp = g[2 * j + 1], fy = f[2 * j], fp = f[2 * j + 1];
-            double al = wy * gy * gy + wp * gp * gp, cy = 0.0, cp = 0.0;
-            int c, i0 = (m * H + j) * n_x, i1 = ((t->n_models + m) * H + j) * n_x;
-            for (c = 0; c < H; ++c) { cy += Xy[4 + c] * cz[c]; cp += Xp[4 + c] * cz[c]; }
-            for (k = 0; k < n_x; ++k) {
-                const double *x = ws->x[k];
-                double sy = Xy[0] * x[0] + Xy[1] * x[1] + Xy[2] * x[2] + Xy[3] * x[3] + cy;
-                double sp = Xp[0] * x[0] + Xp[1] * x[1] + Xp[2] * x[2] + Xp[3] * x[3] + cp;
-                double tj = epsilon + lamj[j] * (hk[k] - epsilon);
-                for (sign = 0; sign < 2; ++sign) {
-                    double ay = sign ? sy + -fy : sy + fy, ap = sign ? sp + -fp : sp + fp;
-                    int i = (sign ? i1 : i0) + k;
-                    t->alpha[i] = al;
-                    t->beta[i] = wy * ay * gy + wp * ap * gp;
-                    t->kappa[i] = (wy * ay * ay + wp * ap * ap - 1.0) + tj;
-                }
-            }
-        }
-    }
+    n = 2 * t->n_models * t->H * ws->n_x;
+    for (m = 0; m < t->n_models; ++m)
+        lk_robust_model_rows(t, lk_slot(t, slot, m), m, ws, &q, epsilon, NULL);
     /* (R2) */
-    step = rate_max * t->dt;
-    lo = -delta_max > delta_prev - step ? -delta_max : delta_prev - step;
-    hi = delta_max < delta_prev + step ? delta_max : delta_prev + step;
-    if (lo > hi) {
-        double c = delta_prev < delta_max ? delta_prev : delta_max;
-        lo = hi = -delta_max > c ? -delta_max : c;
-    }
-    d_lim = delta_star > hi ? hi : (delta_star < lo ? lo : delta_star);
+    lk_robust_admissible(delta_star, delta_prev, delta_max, rate_max, t->dt, &lo, &hi,
+                         &d_lim);
+    res->h = q.h0;
     /* (R4) */
-    lower = lo;
-    upper = hi;
-    ok = 1;
-    for (k = 0; k < n; ++k) {
-        if (t->alpha[k] > 1e-18) dep_any = 1;
-        else if (!(t->kappa[k] <= 0.0)) ok = 0;
-    }
-    if (ok && dep_any) {
-        double lmax = -INFINITY, umin = INFINITY;
-        for (k = 0; k < n && ok; ++k) {
-            double al = t->alpha[k], be = t->beta[k], disc, sq, a, b;
-            if (!(al > 1e-18)) continue;
-            disc = be * be - al * t->kappa[k];
-            if (disc < 0.0) { ok = 0; break; }
-            sq = sqrt(disc);
-            a = (-be - sq) / al;
-            b = (-be + sq) / al;
-            if (a > lmax) lmax = a;
-            if (b < umin) umin = b;
-        }
-        if (ok) {
-            lower = lo > lmax ? lo : lmax;
-            upper = hi < umin ? hi : umin;
-            ok = lower <= upper;
-        }
-    }
-    res->h = h0;
-    if (ok) {
+    if (lk_rows_interval(t, n, lo, hi, &lower, &upper)) {
         double d = d_lim > upper ? upper : (d_lim < lower ? lower : d_lim);
         res->delta = d;
         res->lower = lower;

@@ -143,6 +143,28 @@ int lk_robust_supervise(lk_robust_rows *t, const lk_robust_step *ws, double delt
                         double e_ym, double e_phim, double gamma, double epsilon,
                         lk_robust_result *res);
 
+/** What a step's quadratics are made of, the same for every model (valid for one step):
+ *  the weights 1/e^2, the curvature samples extended with the last to H, h(x) of every
+ *  hypothesis (h0 = the first), lambda^j of (R1) for j = 1..H. */
+typedef struct {
+    double wy, wp, h0;
+    double cz[LK_ROBUST_H_MAX], hk[LK_ROBUST_HYP_MAX], lamj[LK_ROBUST_H_MAX];
+} lk_robust_terms;
+
+/** For lk_robust_supervise and lk_meas_supervise: q of ws's hypotheses and samples;
+ *  LK_EARG on a bad hypothesis or sample count. */
+int lk_robust_terms_of(const lk_robust_rows *t, const lk_robust_step *ws, double e_ym,
+                       double e_phim, double gamma, lk_robust_terms *q);
+/** The rows (R4) of model m from its prediction rows X (lk_robust_rows_at) into t->alpha,
+ *  beta, kappa, in the library's order; each row's w_y a_y^2 + w_phi a_phi^2 into
+ *  hinge[row] when hinge is not NULL. */
+void lk_robust_model_rows(lk_robust_rows *t, const double *X, int m, const lk_robust_step *ws,
+                          const lk_robust_terms *q, double epsilon, double *hinge);
+/** (R2): U_k = [*lo, *hi] (a point when the rate bound and the range do not meet) and
+ *  delta_star clamped to it, *d_lim. */
+void lk_robust_admissible(double delta_star, double delta_prev, double delta_max,
+                          double rate_max, double dt, double *lo, double *hi, double *d_lim);
+
 /** The rows (X, g, f of one model, RobustBarrier.rows) at vx, interpolated as
  *  lk_robust_supervise does (valid until the next call); NULL on bad arguments. */
 const double *lk_robust_rows_at(lk_robust_rows *t, double vx, int model);
