@@ -109,7 +109,7 @@ def test_controllers_all_means_every_case_and_the_default_the_paper_four():
     from lanekeep.study.cases import CONTROLLER_SETS, FIG6_CASES
     from lanekeep.study.sweep import CONTROLLERS, plan_info
 
-    assert len(CONTROLLER_SETS) == 10 and set(CONTROLLERS) == set(FIG6_CASES)
+    assert len(CONTROLLER_SETS) == 13 and set(CONTROLLERS) == set(FIG6_CASES)
     every = {s.controller for s in plan("paper", 1, controllers="all")}
     assert every == set(CONTROLLER_SETS)
     assert [s.controller for s in plan("paper", 1)] == list(CONTROLLERS)

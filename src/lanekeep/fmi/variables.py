@@ -540,7 +540,7 @@ PLANT_VARIABLES: tuple[VarSpec, ...] = with_defaults([
             -5.0, 5.0),
     VarSpec("camera_range", "Real", "parameter", 40.0,
             "distance over which the marker polynomial is fitted", "m", 5.0, 200.0),
-    VarSpec("noise_ey", "Real", "parameter", 0.0, "std of marker offset noise", "m"),
+    VarSpec("noise_ey", "Real", "parameter", 0.0, "std of marker offset noise", "m", 0.0, 1.0),
     VarSpec("noise_ephi", "Real", "parameter", 0.0, "std of marker heading noise", "rad",
             0.0, 1.0),
     VarSpec("noise_c", "Real", "parameter", 0.0, "std of marker curvature noise", "1/m",
