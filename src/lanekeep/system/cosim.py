@@ -365,12 +365,38 @@ _P = TypeVar("_P", bound="CoupledPair")
 class CoupledPair:
     """What a master of a controller and a plant (``self.ctrl``, ``self.plant``, each with
     ``close()``) does at its end, for the FMI 2.0 and the FMI 3.0 master alike: ``close``
-    frees both (either may be missing after a failed construction), and ``with`` closes."""
+    frees both (either may be missing after a failed construction), and ``with`` closes;
+    and how each is initialised."""
+
+    ctrl: Any
+    plant: Any
+    k: int
 
     def close(self) -> None:
         for fmu in (getattr(self, "ctrl", None), getattr(self, "plant", None)):
             if fmu is not None:
                 fmu.close()
+
+    def _initialise_each(self, controller_parameters, plant_parameters, enter) -> None:
+        """Each FMU: ``enter(fmu)`` (the version's way into initialisation), its start
+        values, out of initialisation; a refusal is a CosimError with the FMU's reasons.
+        ``fmu.initialised`` says whether fmi*Terminate is due at close."""
+        from fmpy.fmi1 import FMICallException
+
+        for fmu, params in ((self.ctrl, controller_parameters),
+                            (self.plant, plant_parameters)):
+            seen = len(fmu.messages)
+            fmu.initialised = False
+            try:
+                enter(fmu)
+                if params:
+                    fmu.set(dict(params))
+                fmu.slave.exitInitializationMode()
+                fmu.initialised = True
+            except FMICallException as exc:
+                why = "; ".join(m for st, m in fmu.messages[seen:] if st >= 1) or str(exc)
+                raise CosimError(f"{fmu.name} refused its initialisation: {why}") from None
+        self.k = 0
 
     def __enter__(self: _P) -> _P:
         return self
@@ -487,24 +513,12 @@ class CoSimulation(CoupledPair):
             raise
 
     def _initialise(self, controller_parameters, plant_parameters) -> None:
-        from fmpy.fmi1 import FMICallException
+        def enter(fmu: FMUInstance) -> None:
+            fmu.slave.setupExperiment(startTime=self.t0)
+            fmu.slave.enterInitializationMode()
 
         with deferred_sigint():
-            for fmu, params in ((self.ctrl, controller_parameters),
-                                (self.plant, plant_parameters)):
-                seen = len(fmu.messages)
-                fmu.initialised = False
-                try:
-                    fmu.slave.setupExperiment(startTime=self.t0)
-                    fmu.slave.enterInitializationMode()
-                    if params:
-                        fmu.set(dict(params))
-                    fmu.slave.exitInitializationMode()
-                    fmu.initialised = True
-                except FMICallException as exc:
-                    why = "; ".join(m for st, m in fmu.messages[seen:] if st >= 1) or str(exc)
-                    raise CosimError(f"{fmu.name} refused its initialisation: {why}") from None
-        self.k = 0
+            self._initialise_each(controller_parameters, plant_parameters, enter)
 
     def reset(self, controller_parameters: Mapping | None = None,
               plant_parameters: Mapping | None = None) -> None:

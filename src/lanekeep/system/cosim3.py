@@ -230,21 +230,8 @@ class CoSimulation3(CoupledPair):
             raise
 
     def _initialise(self, controller_parameters, plant_parameters) -> None:
-        from fmpy.fmi1 import FMICallException
-
-        for fmu, params in ((self.ctrl, controller_parameters), (self.plant, plant_parameters)):
-            seen = len(fmu.messages)
-            fmu.initialised = False
-            try:
-                fmu.slave.enterInitializationMode(startTime=self.t0)
-                if params:
-                    fmu.set(dict(params))
-                fmu.slave.exitInitializationMode()
-                fmu.initialised = True
-            except FMICallException as exc:
-                why = "; ".join(m for st, m in fmu.messages[seen:] if st >= 1) or str(exc)
-                raise CosimError(f"{fmu.name} refused its initialisation: {why}") from None
-        self.k = 0
+        self._initialise_each(controller_parameters, plant_parameters,
+                              lambda fmu: fmu.slave.enterInitializationMode(startTime=self.t0))
 
     def reset(self, controller_parameters: Mapping | None = None,
               plant_parameters: Mapping | None = None) -> None:
