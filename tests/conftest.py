@@ -65,3 +65,11 @@ def lk_core_path(tmp_path_factory):
     import native_core_build as nb
 
     return nb.compile_core(tmp_path_factory.mktemp("lkcore"))
+
+
+@pytest.fixture(scope="session")
+def fmi3_pair(tmp_path_factory):
+    """The native FMI 3.0 pair (linux64, the system cc), built once per test session."""
+    from lanekeep.fmi.native_build3 import build_fmi3_pair
+
+    return build_fmi3_pair(tmp_path_factory.mktemp("fmi3"))

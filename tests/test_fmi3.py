@@ -22,13 +22,6 @@ NOISY = {"noise_ey": 0.02, "noise_ephi": 0.002, "noise_c": 1e-4, "dropout": 0.05
 
 
 @pytest.fixture(scope="module")
-def fmi3_pair(tmp_path_factory):
-    from lanekeep.fmi.native_build3 import build_fmi3_pair
-
-    return build_fmi3_pair(tmp_path_factory.mktemp("fmi3"))
-
-
-@pytest.fixture(scope="module")
 def fmi2_pair(tmp_path_factory):
     from lanekeep.fmi.flavors import build_native_pair
 

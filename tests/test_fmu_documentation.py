@@ -31,11 +31,9 @@ TOP_DIRS = {"binaries", "sources", "resources", "documentation", "fmu_src", "pla
 
 
 @pytest.fixture(scope="module")
-def fmi3_fmus(tmp_path_factory):
-    """The native FMI 3.0 pair (linux64, the system cc)."""
-    from lanekeep.fmi.native_build3 import build_fmi3_pair
-
-    return build_fmi3_pair(tmp_path_factory.mktemp("fmi3"))
+def fmi3_fmus(fmi3_pair):
+    """The native FMI 3.0 pair (the session's)."""
+    return fmi3_pair
 
 
 @pytest.fixture

@@ -72,15 +72,12 @@ def unpacked(flavor_fmus, tmp_path_factory):
 
 
 @pytest.fixture(scope="module")
-def fmi3(tmp_path_factory):
+def fmi3(fmi3_pair, tmp_path_factory):
     """model -> (the extracted FMI 3.0 native FMU, its model description)."""
     from fmpy import extract, read_model_description
 
-    from lanekeep.fmi.native_build3 import build_fmi3_pair
-
-    pair = build_fmi3_pair(tmp_path_factory.mktemp("fmi3"))
     out = {}
-    for model, path in pair.items():
+    for model, path in fmi3_pair.items():
         folder = extract(str(path), str(tmp_path_factory.mktemp(f"fmi3_{model}")))
         out[model] = (folder, read_model_description(folder))
     return out
