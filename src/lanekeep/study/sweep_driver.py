@@ -245,10 +245,17 @@ def wait_for_workers(client, notice_after: float = NO_WORKER_NOTICE,
     """Return the number of workers once ``client``'s scheduler has one; after
     ``notice_after`` s without any, say on stderr what the sweep waits for (always, a
     ``--quiet`` sweep too), and say again when one has come."""
+    from lanekeep.system.interrupt import deferred_sigint
+
     t0 = time.monotonic()
     told = False
     while True:
-        n = len(client.scheduler_info(n_workers=-1).get("workers", {}))
+        # Ctrl-C is taken between polls, not inside distributed's call to the scheduler
+        # (an interrupt there could leave the client waiting on its event loop)
+        with deferred_sigint() as sig:
+            n = len(client.scheduler_info(n_workers=-1).get("workers", {}))
+        if sig.pending:
+            raise KeyboardInterrupt
         if n:
             break
         if not told and time.monotonic() - t0 >= notice_after:
