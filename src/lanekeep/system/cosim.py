@@ -377,6 +377,20 @@ class CoupledPair:
             if fmu is not None:
                 fmu.close()
 
+    def _resolve_record(self, record: list[str] | None) -> None:
+        """``self.record`` (default: :data:`COLUMNS` but time) and ``self._rec``: each name
+        with the FMU it is read from, a controller output else any plant variable."""
+        self.record = list(record) if record is not None else \
+            [c for c in COLUMNS if c != "time"]
+        self._rec = []
+        for n in self.record:
+            if n in self.ctrl.vars and self.ctrl.vars[n].causality == "output":
+                self._rec.append((self.ctrl, n))
+            elif n in self.plant.vars:
+                self._rec.append((self.plant, n))
+            else:
+                raise CosimError(f"cannot record {n!r}: neither FMU has it")
+
     def _initialise_each(self, controller_parameters, plant_parameters, enter) -> None:
         """Each FMU: ``enter(fmu)`` (the version's way into initialisation), its start
         values, out of initialisation; a refusal is a CosimError with the FMU's reasons.
@@ -492,16 +506,7 @@ class CoSimulation(CoupledPair):
                 other = elements["plant" if end == "controller" else "controller"]
                 self._into[end] = RealTransfer(other, [c[1] for c in links], elements[end],
                                                [c[3] for c in links])
-            self.record = list(record) if record is not None else \
-                [c for c in COLUMNS if c != "time"]
-            self._rec = []
-            for n in self.record:
-                if n in self.ctrl.vars and self.ctrl.vars[n].causality == "output":
-                    self._rec.append((self.ctrl, n))
-                elif n in self.plant.vars:
-                    self._rec.append((self.plant, n))
-                else:
-                    raise CosimError(f"cannot record {n!r}: neither FMU has it")
+            self._resolve_record(record)
             self._rec_names = [(fmu, [n for f, n in self._rec if f is fmu])
                                for fmu in (self.ctrl, self.plant)
                                if any(f is fmu for f, _ in self._rec)]

@@ -26,7 +26,6 @@ from pathlib import Path
 from typing import Any
 
 from lanekeep.errors import ArchiveError, CosimError, check_time, one_line
-from lanekeep.sim.signals import COLUMNS
 from lanekeep.system.archive import safe_extract
 from lanekeep.system.cosim import CoupledPair, _strict
 
@@ -214,16 +213,7 @@ class CoSimulation3(CoupledPair):
                     raise CosimError(f"{fmu.name} has no Float64 {caus} {n!r}")
             self._into_c = Float64Transfer(self.plant, self.ctrl, linked)
             self._into_p = Float64Transfer(self.ctrl, self.plant, ["delta"])
-            self.record = list(record) if record is not None else \
-                [c for c in COLUMNS if c != "time"]
-            self._rec = []
-            for n in self.record:
-                if n in self.ctrl.vars and self.ctrl.vars[n].causality == "output":
-                    self._rec.append((self.ctrl, n))
-                elif n in self.plant.vars:
-                    self._rec.append((self.plant, n))
-                else:
-                    raise CosimError(f"cannot record {n!r}: neither FMU has it")
+            self._resolve_record(record)
             self._initialise(controller_parameters, plant_parameters)
         except BaseException:
             self.close()
