@@ -30,12 +30,12 @@ from lanekeep.control.measurement_safeguard import (
     supervise_measurement,
 )
 from lanekeep.control.modes import SafeguardMode
-from lanekeep.control.robust_safeguard import RobustBarrier, RobustBounds, interval
+from lanekeep.control.robust_safeguard import RobustBarrier, RobustBounds, admissible, interval
 from lanekeep.control.vehicle import VehicleParams
 from lanekeep.errors import ParameterError
 from lanekeep.study.paper import PAPER_TUNING, paper_scenario
 from lanekeep.study.scenarios import SCENARIOS
-from lanekeep.world.camera import CameraParams
+from lanekeep.world.camera import Camera, CameraParams
 
 PAPER_SPEEDS = dict(v_min=16.0, v_max=24.0)
 OPEN_SPEEDS = dict(v_min=7.0, v_max=15.0)
@@ -139,6 +139,83 @@ def test_empty_box_is_the_robust_closed_form(barrier):
 
 
 # ---------------------------------------------------------------- behaviour
+def test_gate_passes_what_the_estimate_certifies(barrier):
+    """(M6): where (R4) on the estimate (share 0 of the box) admits delta*, the command is
+    delta* exactly and not active, also where the whole box would cut it (tier 0); where
+    (R4) on the estimate rejects delta*, the box's path: clipped into the whole box's
+    interval (M3) when that is not empty, else a share of it (M4) or (R5)."""
+    rng = np.random.default_rng(8)
+    args = (0.3, math.radians(15), 4.0, 0.0)
+    counts = {"gated": 0, "box certifies": 0, "m3": 0, "m4 or r5": 0}
+    for _ in range(400):
+        x = np.array([rng.uniform(-0.25, 0.25), rng.uniform(-0.3, 0.3),
+                      rng.uniform(-0.04, 0.04), rng.uniform(-0.1, 0.1)])
+        vx, c = rng.uniform(17, 23), np.full(barrier.H, rng.uniform(-0.01, 0.01))
+        sy, sp = rng.uniform(0.0, 0.08), rng.uniform(0.0, 0.008)
+        d_star = rng.uniform(-0.05, 0.05)
+        d_prev = d_star + rng.uniform(-0.015, 0.015)       # within the rate limit (0.02)
+        lo, hi, d_lim = admissible(d_star, d_prev, 0.5, 0.5, barrier.dt)
+        assert d_lim == d_star
+        b = box_rows(barrier, x, vx, c, *args, sy, sp)
+        ok0, l0, u0 = interval(b.alpha, b.beta, b.kappa0, lo, hi)
+        ok1, l1, u1 = interval(b.alpha, b.beta, kappa_box(b, 1.0), lo, hi)
+        m = supervise_measurement(barrier, d_star, x, vx, c, d_prev, 0.5, 0.5, *args, sy, sp)
+        if ok1 and l1 <= d_star <= u1:
+            counts["box certifies"] += 1
+            assert (m.delta, m.active, m.tier) == (d_star, False, 1)
+        elif ok0 and l0 <= d_star <= u0:
+            counts["gated"] += 1
+            assert (m.delta, m.active, m.tier, m.scale) == (d_star, False, 0, 0.0)
+        elif ok1:
+            counts["m3"] += 1
+            assert (m.delta, m.active, m.tier) == (min(max(d_star, l1), u1), True, 1)
+        else:
+            counts["m4 or r5"] += 1
+            assert m.active and m.tier in (2, 3) and m.delta != d_star
+    assert min(counts.values()) >= 10, counts
+
+
+def test_gate_says_so_and_the_c_core_agrees(lib):
+    """The paper's road, latency not compensated, sample 468 of the 1,000-draw plan (the
+    worst harmful draw before M6): every step of tier 0 passes delta* unchanged with the
+    message "box margin not applied", and the C core equals the library on the same
+    closed loop (every output and message)."""
+    from lanekeep.study.inprocess_sweep import scenario_for
+    from lanekeep.study.sweep import plan
+    spec = next(s for s in plan("paper", 469, seed=2026) if s.sample == 468)
+    sc = scenario_for(spec, "preview_measurement")
+    plant, camera = sc.make_plant(), Camera(sc.camera, sc.setup.dt)
+    ctrl, gated, prev, s = LaneKeepingController(sc.setup, sc.tuning), 0, 0.0, sc.setup
+    for _ in range(250):
+        cmd = ctrl.step(core_tests._measure(plant, camera))
+        said = [m for m in cmd.messages if "box margin not applied" in m]
+        assert len(said) == (ctrl.safeguard.last.tier == 0)
+        if said:                        # delta* as (R2) limits it, unchanged by the box
+            gated += 1
+            d_lim = admissible(cmd.delta_star, prev, s.delta_max, s.delta_rate_max, s.dt)[2]
+            assert not cmd.barrier_active and cmd.delta == d_lim, cmd
+        plant.step(cmd.delta)
+        prev = cmd.delta
+    assert gated > 5, gated
+    core_tests.record_and_compare(lib, sc, 250, perturb=lambda k, m: m, name="gate paper 468")
+
+
+HARMFUL = (468, 713, 524, 726, 475)      # docs/measurement_safeguard.md, 1,000 draws
+
+
+@pytest.mark.slow
+def test_no_harm_on_the_papers_road_uncompensated():
+    """The five draws of the paper's road (latency not compensated) on which preview +
+    measurement was worse than preview alone by 3-33 cm of peak |e_y| before the gate
+    (M6): none is worse by more than 1 cm now."""
+    from lanekeep.study.inprocess_sweep import run
+    from lanekeep.study.sweep import plan
+    specs = {s.sample: s for s in reversed(plan("paper", 1000, seed=2026))}
+    excess = {k: run(specs[k], "preview_measurement")["peak_e_y"]
+              - run(specs[k], "preview")["peak_e_y"] for k in HARMFUL}
+    assert max(excess.values()) <= 0.01, excess
+
+
 def test_mode_selected_by_the_setup_and_refusals():
     ctrl = LaneKeepingController(Setup(safeguard_mode="measurement", **PAPER_SPEEDS),
                                  PAPER_TUNING)

@@ -411,17 +411,19 @@ static double lk_meas_share(lk_robust_rows *t, const lk_robust_step *ws, const l
     return s_ok;
 }
 
-/* The interval on [lo, hi] of the n rows (lk_meas_rows): (M3) for the whole box (tier 1),
- * else (R4) with (M4) the largest share of the box certified (tier 2; tier 1 when the box
- * is a point): 1 and [*lower, *upper] with res->tier and res->scale, or 0. */
+/* The interval on [lo, hi] of the n rows (lk_meas_rows) into which d_lim (delta* after R2)
+ * is clipped: (M3) for the whole box when it holds d_lim (tier 1); else (R4) on the estimate
+ * when it holds d_lim (tier 0, M6: the box margin not applied; tier 1 when the box is a
+ * point); else (M3) for the whole box (tier 1); else (R4) with (M4) the largest share of
+ * the box certified (tier 2): 1 and [*lower, *upper] with res->tier and res->scale, or 0. */
 static int lk_meas_interval(lk_robust_rows *t, const lk_robust_step *ws, const lk_meas_step *ms,
                             const lk_robust_terms *q, double epsilon, const double *rho, int n,
-                            double lo, double hi, double *lower, double *upper,
+                            double lo, double hi, double d_lim, double *lower, double *upper,
                             lk_meas_result *res)
 {
-    double sh[LK_ROBUST_H_MAX * LK_ROBUST_HYP_MAX];
+    double sh[LK_ROBUST_H_MAX * LK_ROBUST_HYP_MAX], low1 = lo, up1 = hi;
     unsigned char flags[LK_ROBUST_Q_MAX / 8 + 1];     /* rows restricting for the whole box */
-    int H = t->H, n_x = ws->n_x, M = t->n_models, ok = 0;
+    int H = t->H, n_x = ws->n_x, M = t->n_models, ok, ok1 = 0;
     int exact = ms->sig[0] == 0.0 && ms->sig[1] == 0.0;
     memset(sh, 0, sizeof sh);
     res->tier = 1;
@@ -429,11 +431,26 @@ static int lk_meas_interval(lk_robust_rows *t, const lk_robust_step *ws, const l
     if (!exact) {                        /* (M3) for the whole box; flags: restricting rows */
         memset(flags, 0, (size_t)(n / 8 + 1));
         lk_sh_table(ws, H, ms->sig[0], ms->sig[1], q->wy, q->wp, q->lamj, epsilon, sh);
-        ok = lk_box_interval(t, n, NULL, n_x, H, M, 1.0, rho, sh, lo, hi, flags, lower, upper);
+        ok1 = lk_box_interval(t, n, NULL, n_x, H, M, 1.0, rho, sh, lo, hi, flags, &low1, &up1);
+        if (ok1 && low1 <= d_lim && d_lim <= up1) {
+            *lower = low1;
+            *upper = up1;
+            return 1;
+        }
     }
-    if (ok) return 1;
     ok = lk_box_interval(t, n, NULL, n_x, H, M, 0.0, rho, sh, lo, hi, NULL, lower, upper);
-    if (ok && !exact) {                  /* (M4): the largest share of the box certified */
+    if (ok && exact) return 1;
+    if (ok && *lower <= d_lim && d_lim <= *upper) {      /* (M6): the estimate certifies it */
+        res->tier = 0;
+        res->scale = 0.0;
+        return 1;
+    }
+    if (ok1) {                           /* (M3): d_lim clipped into the whole box's */
+        *lower = low1;
+        *upper = up1;
+        return 1;
+    }
+    if (ok) {                            /* (M4): the largest share of the box certified */
         res->scale = lk_meas_share(t, ws, ms, q, epsilon, rho, lk_compact(t, n, flags), lo, hi,
                                    sh, lower, upper);
         res->tier = 2;
@@ -466,7 +483,8 @@ int lk_meas_supervise(lk_robust_rows *t, const lk_robust_step *ws, const lk_meas
     res->h = q.h0;
     res->violation = 0.0;
     res->feasible = 1;
-    if (lk_meas_interval(t, ws, ms, &q, epsilon, rho, n, lo, hi, &lower, &upper, res)) {
+    if (lk_meas_interval(t, ws, ms, &q, epsilon, rho, n, lo, hi, d_lim, &lower, &upper,
+                         res)) {
         double d = d_lim > upper ? upper : (d_lim < lower ? lower : d_lim);
         res->delta = d;
         res->lower = lower;
@@ -487,6 +505,13 @@ int lk_meas_message(const lk_meas_result *r, const lk_meas_step *ms, char *buf, 
 {
     char t1[LK_MEAS_NUM], t2[LK_MEAS_NUM], t3[LK_MEAS_NUM], t4[LK_MEAS_NUM];
     if (!r || !ms || !buf || n == 0) return 0;
+    if (r->tier == 0) {
+        snprintf(buf, n, "measurement safeguard: box margin not applied: the estimate certifies "
+                 "%s rad, the whole error box (sigma_y=%s m, sigma_phi=%s rad) does not",
+                 lk_fmt_f(t1, sizeof t1, 5, r->delta), lk_fmt_f(t2, sizeof t2, 3, ms->sig[0]),
+                 lk_fmt_f(t3, sizeof t3, 4, ms->sig[1]));
+        return 1;
+    }
     if (r->tier == 2 && r->active) {
         snprintf(buf, n, "measurement safeguard: no command certified for the whole error box "
                  "(sigma_y=%s m, sigma_phi=%s rad); %s rad certified for %s %% of it",

@@ -10,6 +10,7 @@
  *        prediction; the error box k_sigma sqrt(P);
  *   (M2)-(M3) the margin: each row of (R4) tightened by the box's radius rho_r in the
  *        ellipse's norm, and its right-hand side taken where h is largest in the box;
+ *   (M6) the do-no-harm gate: delta* passes unchanged when (R4) on the estimate admits it;
  *   (M4) no command certified for the whole box: the largest share of it (bisection);
  *        (R4) empty: the least-violating command (R5);
  *   (M5) latency hypotheses (R6) kept while the camera's heading history agrees.
@@ -62,7 +63,8 @@ typedef struct {
     double delta, h, lower, upper;     /* lower, upper NaN when infeasible */
     int feasible, active;
     double violation;
-    int tier;                          /* 1 the whole box, 2 a share of it, 3 (R5) */
+    int tier;                          /* 0 the estimate (M6), 1 the whole box, 2 a share
+                                          of it, 3 (R5) */
     double scale;                      /* the share certified */
 } lk_meas_result;
 
@@ -95,13 +97,13 @@ int lk_meas_observe(lk_meas_memory *m, lk_robust_memory *rmem, const lk_meas_bou
                     int n_samples, double lost_time, double c_now, lk_robust_step *ws,
                     lk_meas_step *ms);
 
-/** supervise_measurement: (R2), (M3), (M4), (R5) on ws's hypotheses with ms's box. */
+/** supervise_measurement: (R2), (M3), (M6), (M4), (R5) on ws's hypotheses with ms's box. */
 int lk_meas_supervise(lk_robust_rows *t, const lk_robust_step *ws, const lk_meas_step *ms,
                       double delta_star, double vx, double delta_prev, double delta_max,
                       double rate_max, double e_ym, double e_phim, double gamma,
                       double epsilon, lk_meas_result *res);
 
-/** The step's message of MeasurementSafeguard.__call__ (tier 2 when active, tier 3) into
+/** The step's message of MeasurementSafeguard.__call__ (tier 0, tier 2 when active, tier 3) into
  *  buf: 1, or 0 with none. */
 int lk_meas_message(const lk_meas_result *r, const lk_meas_step *ms, char *buf, size_t n);
 

@@ -96,9 +96,24 @@ when
 (:math:`\alpha, \beta` those of R4; a negative :math:`\bar r_r` makes the row infeasible,
 continuously). With :math:`\sigma = 0` this is (R4) itself, computed as (R4), bit for bit.
 
-4. When it must choose (M4)
+4. Do no harm (M6)
+------------------
+The box's margin may tighten a command only where the estimate itself asks for a
+correction. If (M3) for the whole box does not hold :math:`\delta^*` (after R2) but (R4) on
+the estimate's kept hypotheses :math:`\tilde x_k` (share :math:`s = 0` of the box) does,
+:math:`\delta^*` passes unchanged (not active) and the step says so: ``measurement
+safeguard: box margin not applied: the estimate certifies ... rad, the whole error box
+(sigma_y=..., sigma_phi=...) does not``. Otherwise (M3), (M4) and (R5) apply. The gate can
+only act where the robust safeguard on the same estimate would, so the box never starts a
+correction: it only adds to one. (Why: the box models noise, not an uncompensated latency;
+on the paper's road with 0.19 s of latency the controller is not told, corrections the box
+alone asked for came 0.1-0.3 s late and drove a growing oscillation, up to 33 cm worse than
+the law alone; ``docs/measurement_safeguard.md``.)
+
+5. When it must choose (M4)
 ---------------------------
-If no admissible command satisfies (M3) for the whole box, the measurement cannot
+If (R4) on the estimate rejects :math:`\delta^*` and no admissible command satisfies (M3)
+for the whole box, the measurement cannot
 certify a command for every consistent state. The rows (M3) of the box scaled by
 :math:`s \in [0, 1]` shrink as :math:`s` grows (:math:`\bar h` grows and :math:`s\rho_r`
 grows, so every :math:`\kappa^+_r` does), and at :math:`s = 0` they are (R4) on the
@@ -114,7 +129,7 @@ estimate's error is carried through a loss of the markers (M0), the safeguard ke
 supervising the dead-reckoned estimate after ``lost_timeout`` (the law drops its feedback
 there; the host must still take over).
 
-5. Latency the measurements refute (M5)
+6. Latency the measurements refute (M5)
 ---------------------------------------
 (R6) imposes the condition for the markers being :math:`d = 0..\bar n` samples older than
 the estimator assumes. The camera's heading history tells them apart when the heading
@@ -264,7 +279,8 @@ class MeasurementStep(NamedTuple):
 
 
 class MeasurementResult(NamedTuple):
-    """Outcome of one supervision step: the robust result's fields, the tier used (1:
+    """Outcome of one supervision step: the robust result's fields, the tier used (0: the
+    estimate certifies the nominal command, which the whole error box does not, M6; 1:
     certified for the whole error box, M3; 2: for the largest share ``scale`` of it, M4;
     3: the least-violating command of R4's rows, R5) and that share."""
 
@@ -349,7 +365,7 @@ def kappa_box(b: BoxRows, s: float) -> np.ndarray:
 # ---------------------------------------------------------------------- safeguard
 class MeasurementSafeguard(RobustSafeguard):
     """The measurement-robust safeguard as a :class:`~lanekeep.control.stages.Safeguard`:
-    (M0)-(M5) of the module docstring on the robust safeguard's prediction rows
+    (M0)-(M6) of the module docstring on the robust safeguard's prediction rows
     (``Setup.robust``), with the sensor model ``Setup.measurement``.
 
     Attributes
@@ -539,7 +555,11 @@ class MeasurementSafeguard(RobustSafeguard):
                                     s.delta_max, s.delta_rate_max, t.e_ym, t.e_phim, t.gamma,
                                     t.epsilon, sy, sp)
         self.last = res                                  # type: ignore[assignment]
-        if res.tier == 2 and res.active:
+        if res.tier == 0:
+            ctx.messages.append(f"measurement safeguard: box margin not applied: the estimate "
+                                f"certifies {res.delta:.5f} rad, the whole error box "
+                                f"(sigma_y={sy:.3f} m, sigma_phi={sp:.4f} rad) does not")
+        elif res.tier == 2 and res.active:
             ctx.messages.append(f"measurement safeguard: no command certified for the whole "
                                 f"error box (sigma_y={sy:.3f} m, sigma_phi={sp:.4f} rad); "
                                 f"{res.delta:.5f} rad certified for {100 * res.scale:.0f} % "
@@ -556,7 +576,7 @@ def supervise_measurement(barrier: RobustBarrier, delta_star: float, xs, vx: flo
                           delta_prev: float, delta_max: float, rate_max: float, e_ym: float,
                           e_phim: float, gamma: float, epsilon: float, sig_y: float,
                           sig_phi: float) -> MeasurementResult:
-    """(R2), (M3), (M4) and (R5) on the hypotheses ``xs`` with the error box
+    """(R2), (M3), (M6), (M4) and (R5) on the hypotheses ``xs`` with the error box
     ``(sig_y, sig_phi)``."""
     b = box_rows(barrier, xs, vx, c_future, e_ym, e_phim, gamma, epsilon, sig_y, sig_phi)
     lo, hi, d_lim = admissible(delta_star, delta_prev, delta_max, rate_max, barrier.dt)
@@ -566,13 +586,17 @@ def supervise_measurement(barrier: RobustBarrier, delta_star: float, xs, vx: flo
         return MeasurementResult(d, b.h, lower, upper, True, d != d_lim, 0.0, tier, scale)
 
     exact = sig_y == 0.0 and sig_phi == 0.0
-    if not exact:
-        ok, lower, upper = interval(b.alpha, b.beta, kappa_box(b, 1.0), lo, hi)
-        if ok:
-            return result(ok, lower, upper, 1, 1.0)
-    ok, lower, upper = interval(b.alpha, b.beta, b.kappa0, lo, hi)
+    ok1, low1, up1 = (False, lo, hi) if exact else interval(b.alpha, b.beta, kappa_box(b, 1.0),
+                                                            lo, hi)
+    if ok1 and low1 <= d_lim <= up1:             # (M3): the whole box certifies delta*
+        return result(ok1, low1, up1, 1, 1.0)
+    ok, lower, upper = interval(b.alpha, b.beta, b.kappa0, lo, hi)     # (R4) on the estimate
     if ok and exact:
         return result(ok, lower, upper, 1, 1.0)
+    if ok and lower <= d_lim <= upper:           # (M6): the estimate certifies delta*
+        return result(ok, lower, upper, 0, 0.0)
+    if ok1:                                      # (M3): delta* clipped into the whole box's
+        return result(ok1, low1, up1, 1, 1.0)
     if ok:                       # (M4): the largest share of the box still certified
         idx = restrictive(b, lo, hi)
         al, be = b.alpha[idx], b.beta[idx]
