@@ -31,6 +31,8 @@ SOURCES = ("lk_linalg.c", "lk_util.c", "lk_design.c", "lk_tracking.c", "lk_contr
 CFLAGS = ("-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", "-O2", "-fPIC")
 N_MAX, GRID_MAX, LAG_MAX = 100, 256, 256
 ROBUST_LAT_MAX = 64          # LK_ROBUST_LAT_MAX (lk_robust.h)
+MEAS_WINDOW_MAX = 32         # LK_MEAS_WINDOW_MAX (MeasurementBounds.window's range)
+MEAS_HIST_MAX = 128          # LK_MEAS_HIST_MAX (lk_measurement.h)
 
 D = C.c_double
 PD = C.POINTER(C.c_double)
@@ -74,11 +76,21 @@ class Outputs(C.Structure):
                 ("x", D * 4), ("n_messages", C.c_int)]
 
 
+class MeasMemory(C.Structure):
+    """lk_meas_memory (lk_measurement.h)."""
+    _fields_ = [("n_lat", C.c_int), ("n_s", C.c_int), ("n_keep", C.c_int), ("has_f", C.c_int),
+                ("f", D * 4), ("rate_prev", D * 3), ("nu", D * 3), ("s_phi", D),
+                ("n_heads", C.c_int), ("head_h", C.c_int),
+                ("head_valid", C.c_int * (MEAS_WINDOW_MAX + 1)),
+                ("heads", D * (MEAS_WINDOW_MAX + 1)), ("n_rates", C.c_int), ("head_r", C.c_int),
+                ("rates", D * MEAS_HIST_MAX), ("J", D * (ROBUST_LAT_MAX + 1))]
+
+
 class State(C.Structure):
     _fields_ = [("magic", C.c_uint), ("tuning", TuningC), ("delta_prev", D), ("x", D * 4),
                 ("c_last", D), ("lost_time", D), ("width", D), ("n_rates", C.c_int),
                 ("rates", (D * 3) * LAG_MAX), ("n_hist", C.c_int),
-                ("hist", (D * 3) * ROBUST_LAT_MAX)]
+                ("hist", (D * 3) * ROBUST_LAT_MAX), ("meas", MeasMemory)]
 
 
 class Gains(C.Structure):
@@ -136,6 +148,7 @@ def load(path: Path) -> C.CDLL:
         assert lib.lk_struct_size(which) == C.sizeof(cls), cls.__name__
     assert lib.lk_struct_size(6) == C.sizeof(GainTableC)
     assert lib.lk_struct_size(7) == C.sizeof(Gains)
+    assert lib.lk_meas_struct_size(0) == C.sizeof(MeasMemory)
     return lib
 
 
@@ -143,6 +156,7 @@ def _declare(lib: C.CDLL) -> None:
     err = (C.c_char_p, C.c_size_t)
     sig = {
         "lk_struct_size": (C.c_size_t, [C.c_int]),
+        "lk_meas_struct_size": (C.c_size_t, [C.c_int]),
         "lk_expm": (C.c_int, [C.c_int, PD, PD]),
         "lk_spectral_radius4": (C.c_int, [PD, PD]),
         "lk_discrete_model": (C.c_int, [C.POINTER(Vehicle), D, D, PD, PD, PD, *err]),

@@ -287,6 +287,53 @@ def test_c_core_open_road_faded_latency_force(lib):
     assert "measurement safe" in kinds | kinds2, kinds | kinds2
 
 
+def test_c_state_carries_the_measurement_memory(lib):
+    """get/set state in measurement mode (PD on the noisy paper road: the safeguard acts
+    most steps, on the filtered estimate and the kept hypotheses): a state taken at step
+    100 and restored after step 130 continues bit for bit as the first run from step 100
+    (the filter, the disagreement levels, the heading history and the latency evidence
+    included). A state whose measurement memory is damaged (a negative variance or
+    evidence, a non-finite value, a ring index out of range) is refused with the reason,
+    the instance unchanged; the library refuses the same damage in its state."""
+    sc = _meas(replace(paper_scenario(8.0), camera=core_tests.NOISY, ey0=0.2,
+                       lateral_force=1000.0, setup=Setup(**PAPER_SPEEDS)))
+    sc = sc.with_tuning(preview_enabled=False, e_ym=0.15)
+    plant, camera = sc.make_plant(), Camera(sc.camera, sc.setup.dt)
+    core, inputs, first = nb.Core(lib, sc.setup, sc.tuning), [], []
+    for k in range(130):
+        if k == 100:
+            st = core.get_state()
+        inputs.append(core_tests._measure(plant, camera))
+        cmd = core.step(inputs[-1])
+        first += [cmd] if k >= 100 else []
+        plant.step(cmd.delta)
+    assert sum(c.barrier_active for c in first) > 5
+    assert core.set_state(st) == 0
+    assert [core.step(m) for m in inputs[100:]] == first              # bit for bit
+    before = bytes(core.buf)
+    for field, index, value in (("f", 2, -1e-4), ("f", 0, math.nan), ("J", 1, -1.0),
+                                ("head_valid", 0, 2), ("rates", 3, math.inf)):
+        bad = nb.State.from_buffer_copy(st)
+        getattr(bad.meas, field)[index] = value
+        assert core.set_state(bad) == -5, field
+        assert bytes(core.buf) == before and "measurement safeguard memory" in core.err.value.decode()
+    bad = nb.State.from_buffer_copy(st)
+    bad.meas.head_h = 99
+    assert core.set_state(bad) == -5 and bytes(core.buf) == before
+    # the library (the pythonfmu flavor's state) refuses the same damage
+    py = LaneKeepingController(sc.setup, sc.tuning)
+    for m in inputs[:100]:
+        py.step(m)
+    good = py.get_state()
+    for key, index, value in (("filt", 2, -1e-4), ("filt", 0, math.nan), ("J", 1, -1.0),
+                              ("rates_m", 3, math.inf)):
+        bad_py = {**good, "safeguard": {**good["safeguard"]}}
+        bad_py["safeguard"][key] = list(good["safeguard"][key])
+        bad_py["safeguard"][key][index] = value
+        with pytest.raises(ParameterError, match="measurement safeguard state"):
+            LaneKeepingController(sc.setup, sc.tuning).set_state(bad_py)
+
+
 def test_c_core_refuses_like_the_library(lib):
     with pytest.raises(ParameterError) as exc:
         Setup(safeguard_mode=3)

@@ -161,6 +161,58 @@ def test_a_state_with_an_edited_gain_table_is_refused(controller):
     fmu.free()
 
 
+def test_measurement_memory_in_the_state(controller):
+    """safeguard_mode 2: an FMU state holds the measurement safeguard's memory (filter,
+    disagreement levels, heading and rate rings, latency evidence): a run from a restored
+    state repeats the first bit for bit. A state whose measurement memory was edited and
+    resealed (a negative variance of the filter) is refused, the reason logged."""
+    import struct
+
+    from native_fmu_helpers import ERROR, HEADER, reseal
+
+    from lanekeep.control.controller import Setup
+
+    fmu = Instance(controller)
+    fmu.init({"safeguard_mode": 2, "preview_enabled": False})
+
+    def run(k0, n):
+        out = []
+        for k in range(k0, k0 + n):
+            u = _inputs(k + 45)
+            u["right_ephi"] += 0.003 * math.sin(1.7 * k)      # the markers disagree
+            u["right_quality"] = min(u["right_quality"], 0.6)
+            for name, x in u.items():
+                fmu.set(name, x)
+            fmu.step(k * 0.04, 0.04)
+            out.append((fmu.get("delta"), fmu.get("barrier_active")))
+        return out
+
+    run(0, 60)
+    data = fmu.serialize(fmu.slave.getFMUstate())
+    first = run(60, 40)
+    st, restored = fmu.deserialize(data)
+    assert st == OK
+    fmu.slave.setFMUstate(restored)
+    assert run(60, 40) == first
+    # lk_meas_memory: n_lat, n_s, n_keep, has_f, then the filter's e_y, e_phi, P_y, P_phi
+    s = Setup()
+    n_lat = s.robust.latency_steps(s.dt)
+    head = struct.pack("<4i", n_lat, 0, s.measurement.window + n_lat, 1)
+    at = data.find(head, HEADER.size)
+    assert at > 0 and data.find(head, at + 1) < 0
+    (p_y,) = struct.unpack_from("<d", data, at + 16 + 16)
+    assert p_y > 0.0                                          # a box: the markers disagree
+    edited = bytearray(data)
+    struct.pack_into("<d", edited, at + 16 + 16, -p_y)
+    fmu.clear()
+    st, _ = fmu.deserialize(reseal(bytes(edited)))
+    assert st == ERROR
+    assert any("inconsistent measurement safeguard memory" in m
+               for m in fmu.messages(ERROR)), fmu.log
+    assert fmu.deserialize(data)[0] == OK                     # the genuine one restores
+    fmu.free()
+
+
 # ---------------------------------------------------------------- plant
 
 from lanekeep.fmi.native_build import build_native_plant

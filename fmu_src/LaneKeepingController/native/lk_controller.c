@@ -319,6 +319,7 @@ int lk_controller_get_state(const lk_controller *c, lk_state *st)
     for (k = 0; k < c->mem.robust.n_hist; ++k)
         memcpy(st->hist[k], c->mem.robust.hist[(c->mem.robust.head + k) % c->mem.robust.n_lat],
                sizeof st->hist[k]);
+    st->meas = c->mem.meas;
     return LK_OK;
 }
 
@@ -355,7 +356,14 @@ int lk_controller_set_state(lk_controller *c, const lk_state *st, lk_gain_table 
         lk_copy_text(err, errlen, "the state holds non-finite values");
         return LK_ESTATE;
     }
+    if (!lk_meas_memory_check(&st->meas, lk_robust_latency_steps(&c->setup.robust, c->setup.dt),
+                              c->lag, c->setup.measurement.window)) {
+        lk_copy_text(err, errlen, "the state holds an inconsistent measurement safeguard "
+                                  "memory");
+        return LK_ESTATE;
+    }
     if ((rc = lk_controller_retune(c, &st->tuning, work, err, errlen))) return rc;
+    c->mem.meas = st->meas;
     c->mem.delta_prev = st->delta_prev;
     memcpy(c->mem.x, st->x, sizeof c->mem.x);
     c->mem.c_last = st->c_last;

@@ -40,7 +40,7 @@
 
 /** Tags telling a valid instance / state from foreign bytes (bump on layout change). */
 #define LK_CONTROLLER_MAGIC 0x4C4B4334u   /* "LKC4": the measurement safeguard's setup, memory */
-#define LK_STATE_MAGIC 0x4C4B5332u        /* "LKS2" */
+#define LK_STATE_MAGIC 0x4C4B5333u        /* "LKS3": the measurement memory */
 
 /* lk_fusion_params (lanekeep.control.lane.FusionParams), lk_setup
  * (lanekeep.control.controller.Setup, fixed before initialisation) and lk_tuning
@@ -76,7 +76,9 @@ typedef struct {
 /**
  * The memory of an instance (what LaneKeepingController.get_state returns): tuning,
  * previous command, estimate, last curvature, time lost, lane width and the rates
- * (vy, vx, de_phi) of the last min(k, lag) samples, oldest first.
+ * (vy, vx, de_phi) of the last min(k, lag) samples, oldest first; the robust safeguard's
+ * history and the measurement safeguard's memory (filter, disagreement levels, heading
+ * and rate rings, latency evidence).
  */
 typedef struct {
     unsigned magic;
@@ -88,6 +90,7 @@ typedef struct {
     double rates[LK_LAG_MAX][3];
     int n_hist;                   /* the robust safeguard's history (R6), oldest first */
     double hist[LK_ROBUST_LAT_MAX][3];
+    lk_meas_memory meas;          /* the measurement safeguard's memory, as the controller's */
 } lk_state;
 
 /** The interpolated gains at the last speed (GainTable.at's cache). */
@@ -190,7 +193,8 @@ void lk_step_restore(lk_controller *c, const lk_step_memory *m);
 
 /** get_state: the memory, rates oldest first. */
 int lk_controller_get_state(const lk_controller *c, lk_state *st);
-/** set_state: checks the state (tag, tuning, finite values, rates <= lag), retunes
+/** set_state: checks the state (tag, tuning, finite values, rates <= lag, a consistent
+ *  measurement memory: lk_meas_memory_check), retunes
  *  (redesign into *work if needed) and restores; on any error nothing changes. */
 int lk_controller_set_state(lk_controller *c, const lk_state *st, lk_gain_table *work,
                             char *err, size_t errlen);

@@ -413,21 +413,36 @@ class MeasurementSafeguard(RobustSafeguard):
         return st
 
     def set_state(self, state: dict) -> None:
-        super().set_state(state)
+        """Restore :meth:`get_state`; an inconsistent memory (wrong lengths, non-finite
+        values, a negative variance, level or evidence) raises ParameterError and changes
+        nothing of it (what ``lk_meas_memory_check`` refuses in C)."""
         J = [float(v) for v in state.get("J", [0.0] * (self._n_lat + 1))]
         nu = [float(v) for v in state.get("nu", [0.0, 0.0, 0.0])]
-        if len(J) != self._n_lat + 1 or len(nu) != 3:
-            raise ParameterError("measurement safeguard state: J or nu of the wrong length")
-        self._heads.clear()
-        self._heads.extend(None if m is None else float(m) for m in state.get("heads", []))
-        self._rates_m.clear()
-        self._rates_m.extend(float(v) for v in state.get("rates_m", []))
-        self._J, self._nu = J, nu
+        heads = [None if m is None else float(m) for m in state.get("heads", [])]
+        rates = [float(v) for v in state.get("rates_m", [])]
         filt = state.get("filt")
-        self._f = None if filt is None else tuple(float(v) for v in filt)  # type: ignore
-        vy, vx, dphi = (float(v) for v in state.get("rate_prev", (0.0, 0.0, 0.0)))
-        self._rate_prev = (vy, vx, dphi)
-        self._s_phi = float(state.get("s_phi", 0.0))
+        f = None if filt is None else tuple(float(v) for v in filt)
+        rate_prev = tuple(float(v) for v in state.get("rate_prev", (0.0, 0.0, 0.0)))
+        s_phi = float(state.get("s_phi", 0.0))
+        values = [*J, *nu, *(m for m in heads if m is not None), *rates, *(f or ()),
+                  *rate_prev, s_phi]
+        if (len(J) != self._n_lat + 1 or len(nu) != 3 or len(rate_prev) != 3
+                or len(heads) > self.bounds_m.window + 1 or len(rates) > self._n_keep
+                or (f is not None and len(f) != 4)):
+            raise ParameterError("measurement safeguard state: a part of the wrong length")
+        if not all(math.isfinite(v) for v in values) or min(*J, nu[0], nu[1], s_phi) < 0.0 \
+                or (f is not None and min(f[2], f[3]) < 0.0):
+            raise ParameterError("measurement safeguard state: non-finite values or a "
+                                 "negative variance, level or evidence")
+        super().set_state(state)
+        self._heads.clear()
+        self._heads.extend(heads)
+        self._rates_m.clear()
+        self._rates_m.extend(rates)
+        self._J, self._nu = J, nu
+        self._f = f
+        self._rate_prev = rate_prev
+        self._s_phi = s_phi
 
     # ------------------------------------------------------------------ (M1)
     def _usable(self, m) -> bool:
