@@ -1,7 +1,7 @@
 /*
  * lk_measurement.h - the measurement-robust safeguard in C (safeguard_mode 2), mirroring
  * lanekeep.control.measurement_safeguard (MeasurementBounds, MeasurementSafeguard,
- * supervise_measurement); the derivation (M0)-(M5) is that module's docstring.
+ * supervise_measurement); the derivation (M0)-(M6) is that module's docstring.
  *
  *   (M1) the std of the step's measured offset and heading from the markers' quality and
  *        range, the disagreement of the two markers (running means) and the declared

@@ -87,7 +87,7 @@ typedef struct {
 
 /** The modes' Safeguard.__call__ (lk_safeguard.c): ClosedFormBarrier (Eq. 33-35),
  *  RobustSafeguard ((R1)-(R6) of lk_robust.c on what observe made of the step) and
- *  MeasurementSafeguard ((M0)-(M5) of lk_measurement.c, the same). */
+ *  MeasurementSafeguard ((M0)-(M6) of lk_measurement.c, the same). */
 void lk_safeguard_paper(double delta_star, const lk_step_ctx *ctx, lk_safeguard_result *res);
 int lk_safeguard_robust(lk_robust_rows *rows, const lk_robust_step *ws, double delta_star,
                         const lk_step_ctx *ctx, lk_safeguard_result *res);
