@@ -191,6 +191,33 @@ def test_refusals_are_logged(fmi3_pair, tmp_path):
     s.freeInstance()
 
 
+def test_an_input_outside_its_range_is_said_at_the_step(fmi3_pair, tmp_path):
+    """A Float64 input (a scalar or an element of the preview array) set outside its declared
+    range is taken as invalid at the next step, which warns once; its end is said too."""
+    h = _Host(fmi3_pair["controller"], tmp_path / "c")
+    s, vr = h.s, h.vr
+    s.enterInitializationMode(startTime=0.0)
+    s.exitInitializationMode()
+    t = 0.0
+    preview = [0.0] * 101
+    for values, said in ((preview, None), (preview[:100] + [3.0], "c_preview[100] = 3.0"),
+                         (None, "back inside"), (preview, None)):
+        if values is not None:
+            s.setFloat64([vr["c_preview"]], values)
+        del h.messages[:]
+        s.doStep(t, 0.04)
+        t += 0.04
+        warned = [m for st, m in h.messages if st == 1]
+        assert (said is None and not warned) or any(said in m for _, m in h.messages), \
+            h.messages
+    s.setFloat64([vr["vx"], vr["left_ey"]], [20.0, 50.0])
+    del h.messages[:]
+    s.doStep(t, 0.04)
+    assert any(st == 1 and "left_ey = 50.0" in m for st, m in h.messages), h.messages
+    s.terminate()
+    s.freeInstance()
+
+
 def test_state_roundtrip_and_tampering(fmi3_pair, tmp_path):
     """Serialize, step on, deserialize and restore: the same outputs again; a damaged
     buffer is refused and logged."""

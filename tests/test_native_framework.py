@@ -24,6 +24,7 @@ from native_fmu_helpers import (
     HEADER,
     OK,
     PLUS_VARIABLES,
+    TRIVIAL_FILES,
     WARNING,
     Instance,
     Unpacked,
@@ -34,12 +35,14 @@ from native_fmu_helpers import (
 
 from lanekeep.fmi.build import fmi_headers
 from lanekeep.fmi.native_build import (
+    TRIVIAL_VARIABLES,
+    build_native_fmu,
     build_trivial,
     c_identifier,
     generate_variable_table,
     project_root,
 )
-from lanekeep.fmi.variables import CONTROLLER_VARIABLES, PLANT_VARIABLES
+from lanekeep.fmi.variables import CONTROLLER_VARIABLES, PLANT_VARIABLES, VarSpec
 
 ROOT = project_root()
 HOST_SRC = ROOT / "tests" / "native" / "fmi_host.c"
@@ -699,7 +702,6 @@ print("done")
 def test_address_and_undefined_sanitizers(plus, tmp_path):
     """The trivial FMU built with -fsanitize=address,undefined, driven by the C host (also
     instrumented) and by FMPy (libasan preloaded into Python): no report."""
-    from native_fmu_helpers import PLUS_VARIABLES, TRIVIAL_FILES
 
     from lanekeep.fmi.native_build import compile_linux64, stage_sources
 
@@ -740,3 +742,72 @@ def test_address_and_undefined_sanitizers(plus, tmp_path):
                          text=True, timeout=300)
     assert res.returncode == 0 and res.stdout.strip().endswith("done"), res.stderr[-3000:]
     assert "runtime error" not in res.stderr and "AddressSanitizer" not in res.stderr
+
+
+# ---------------------------------------------------------------- inputs outside their range
+
+RUN_VARIABLES = TRIVIAL_VARIABLES + tuple(
+    VarSpec(f"w[{j}]", "Real", "input", 0.0, f"array input {j}", "1", -1.0, 1.0)
+    for j in range(5)) + (VarSpec("gain", "Real", "tunable", 1.0, "a tunable", "1", 0.0, 10.0),)
+
+
+@pytest.fixture(scope="module")
+def run5(tmp_path_factory):
+    out = tmp_path_factory.mktemp("run5")
+    return Unpacked(build_native_fmu(TRIVIAL_FILES, RUN_VARIABLES, "TrivialRun", out), out / "x")
+
+
+def test_an_input_outside_its_range_is_caught_however_it_came(run5):
+    """The step checks the inputs only when a set call, a restored state or a reset may have
+    brought one outside its declared range (the set call checks the values it copies): a
+    value from any of these is taken as invalid at the next step, the episode said once and
+    its end too (the value held is NaN then)."""
+    i = Instance(run5, logging_on=True)
+    i.init()
+    vr = [run5.vr[f"w[{j}]"] for j in range(5)]
+    t = [0.0]
+
+    def step(expect: int, said: str | None = None) -> None:
+        i.clear()
+        assert i.step(t[0], DT) == expect, i.log
+        t[0] += DT
+        if said is not None:
+            assert any(said in m for m in i.messages()), i.log
+
+    def set_reals(refs, values) -> None:
+        assert status_of(lambda: i.slave.setReal(refs, values)) == OK
+
+    try:
+        step(OK)
+        set_reals(vr, [0.5] * 5)                            # the run, in range
+        step(OK)
+        assert not i.messages(WARNING)
+        set_reals(vr, [0.5, 0.5, 2.0, 0.5, 0.5])            # the run, w[2] outside
+        step(WARNING, "w[2] = 2.0")
+        assert math.isnan(i.get("w[2]"))
+        step(OK, "back inside their declared range")
+        set_reals(vr[1:4], [0.0, 0.0, -3.0])                # part of the run
+        step(WARNING, "w[3] = -3.0")
+        step(OK, "back inside")
+        set_reals(vr[::-1], [0.0, 0.0, 0.0, 7.0, 0.0])      # out of order: one by one
+        step(WARNING, "w[1] = 7.0")
+        step(OK, "back inside")
+        set_reals([run5.vr["gain"], vr[0]], [2.0, 1.5])     # with a tunable: checked, stored
+        step(WARNING, "w[0] = 1.5")
+        step(OK, "back inside")
+        set_reals(vr, [0.0, 0.0, 0.0, 0.0, math.inf])       # an infinity: the model's
+        step(OK)
+        assert not i.messages(WARNING) and i.get("w[4]") == math.inf
+        set_reals(vr, [0.0, 0.0, 0.0, 0.0, 0.9])
+        step(OK)
+        set_reals([vr[4]], [4.0])
+        saved = i.slave.getFMUstate()                       # holds w[4] = 4 before a step
+        step(WARNING, "w[4] = 4.0")
+        step(OK, "back inside")
+        step(OK)
+        i.slave.setFMUstate(saved)
+        t[0] -= 3 * DT
+        step(WARNING, "w[4] = 4.0")                         # restored: checked again
+        i.slave.freeFMUstate(saved)
+    finally:
+        i.free()

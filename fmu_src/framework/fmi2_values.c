@@ -40,19 +40,6 @@ static FwStatus check_write(const FwInstance *inst, fmi2ValueReference vr, FwTyp
     return fw_check_write(inst, vr, value, why, n);
 }
 
-/* 1 if every value reference names a Real input. Such a write cannot be refused: an
- * input's range is the model's to apply at the step (check_range and the model.h contract:
- * model_check_write is not asked about inputs), so the values are copied as they come. A
- * host sets the controller's 116 inputs in one call every step: this is its cost. */
-static int real_inputs_only(const FwVar *t, const fmi2ValueReference vr[], size_t nvr)
-{
-    size_t i;
-    for (i = 0; i < nvr; i++)
-        if (vr[i] >= FW_NVARS || t[vr[i]].type != FW_REAL || t[vr[i]].kind != FW_INPUT)
-            return 0;
-    return 1;
-}
-
 /* Value i of a set call's array, as the store holds it (a Boolean as 1 or 0, in *bnorm). */
 static const void *element(FwType type, const void *values, size_t i, fmi2Boolean *bnorm)
 {
@@ -72,7 +59,6 @@ static fmi2Status set_values(fmi2Component c, const char *fname, FwType type,
     FwInstance *inst = fw_enter(c, fname, SET_MODES);
     FwStatus worst = FW_OK;
     fmi2Boolean bnorm;
-    const FwVar *table = fw_var_table();
     size_t i;
     if (inst == NULL)
         return fmi2Error;
@@ -82,11 +68,10 @@ static fmi2Status set_values(fmi2Component c, const char *fname, FwType type,
         fw_set_refused(inst, 1);
         return fmi2Error;
     }
-    if (type == FW_REAL && real_inputs_only(table, vr, nvr)) {
-        for (i = 0; i < nvr; i++)
-            inst->v.r[table[vr[i]].slot] = ((const fmi2Real *)values)[i];
+    /* Real inputs only: copied as they come (a host sets the controller's 116 inputs in one
+     * call every step: this is its cost) */
+    if (type == FW_REAL && fw_set_real_inputs(inst, vr, nvr, (const fmi2Real *)values))
         return fmi2OK;
-    }
     for (i = 0; i < nvr; i++) {             /* validate everything first */
         char why[FW_MSG_MAX];
         FwStatus st = check_write(inst, vr[i], type, element(type, values, i, &bnorm), why,

@@ -233,11 +233,18 @@ static fmi3Status set_any(fmi3Instance instance, const char *fname, Fw3Type want
         return fmi3Error;
     }
     if (want == FW3_FLOAT64 && inputs_only(vr, nvr)) {
+        int out = 0;                        /* one outside its range: the step checks */
         for (i = 0, at = 0; i < nvr; i++) {
             unsigned e;
-            for (e = 0; e < t3[vr[i]].n; e++, at++)
-                inst->v.r[t[vr[i] + e].slot] = ((const fmi3Float64 *)values)[at];
+            for (e = 0; e < t3[vr[i]].n; e++, at++) {
+                unsigned s = t[vr[i] + e].slot;
+                double x = ((const fmi3Float64 *)values)[at];
+                inst->v.r[s] = x;
+                out |= (x < inst->in.lo[s]) | (x > inst->in.hi[s]);
+            }
         }
+        if (out)
+            inst->in.in_range = 0;
         return fmi3OK;
     }
     worst = each_element(inst, fname, want, vr, nvr, values, 0);   /* every one first */

@@ -141,6 +141,7 @@ void fw_to_start(FwInstance *inst)
     memset(&inst->clock, 0, sizeof inst->clock);
     inst->clock.mode = FW_MODE_INSTANTIATED;
     inst->range_bad_n = 0;
+    inst->in.in_range = 0;                  /* the first step checks the start values */
     model_reset(inst);                      /* the model zeroes its state (model.h) */
 }
 
@@ -155,6 +156,7 @@ void fw_init_instance(FwInstance *inst, const char *name, const char *resources,
     memcpy(inst->resources, resources, strlen(resources) + 1);
     inst->logging_on = on ? 1 : 0;
     inst->log_mask = (1u << FW_N_CATEGORIES) - 1u;
+    fw_input_path_init(&inst->in);
     fw_to_start(inst);
     fw_logmsg(inst, FW_OK, "instantiated %s (%lu bytes), resources in %s", FW_MODEL_IDENTIFIER,
               (unsigned long)sizeof(FwInstance), inst->resources);

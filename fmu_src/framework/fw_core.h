@@ -130,6 +130,19 @@ typedef struct {
                              * the current time is t0 + k dt + phase, never a sum of steps) */
 } FwClock;
 
+/* The Real inputs as the set path sees them (fw_values.c), from the table at instantiate:
+ * each value reference's slot (-1: not a Real input), each slot's declared range (-inf /
+ * +inf without a bound), the longest run of Real inputs whose value references and slots both
+ * follow each other (run_n of them from run_vr, in slots from run_slot); and whether every
+ * finite Real input in the store is known to lie within its range (in_range 0: the step
+ * checks them all, fw_step.c). */
+typedef struct {
+    int slot[FW_DIM(FW_NVARS)];
+    double lo[FW_DIM(FW_NR)], hi[FW_DIM(FW_NR)];
+    unsigned run_vr, run_n, run_slot;
+    int in_range;
+} FwInputPath;
+
 typedef struct FwInstance {
     unsigned magic;                         /* FW_INSTANCE_MAGIC while alive */
     FW_HOST_FIELDS                          /* the host's logger (the version's) */
@@ -142,6 +155,7 @@ typedef struct FwInstance {
     /* the inputs outside their declared range at the last step (count, first value
      * references): the warning is logged when this changes, not at every step */
     unsigned range_bad_n, range_bad_vr[5];
+    FwInputPath in;                         /* not in FMU states */
     ModelState state;                       /* the model's own state */
 #ifdef MODEL_HAS_SCRATCH
     ModelScratch scratch;                   /* the model's work space, not in FMU states */

@@ -48,6 +48,8 @@ enum { FW_CAT_WARNING = 0, FW_CAT_DISCARD, FW_CAT_ERROR, FW_CAT_FATAL, FW_CAT_AL
 #define fw_check_range FW_NAME(fw_check_range)
 #define fw_check_write FW_NAME(fw_check_write)
 #define fw_store FW_NAME(fw_store)
+#define fw_input_path_init FW_NAME(fw_input_path_init)
+#define fw_set_real_inputs FW_NAME(fw_set_real_inputs)
 #define fw_state_get FW_NAME(fw_state_get)
 #define fw_state_set FW_NAME(fw_state_set)
 #define fw_state_free FW_NAME(fw_state_free)
@@ -123,8 +125,19 @@ int fw_check_range(const FwVar *var, const void *value, char *why, size_t n);
 FwStatus fw_check_write(const FwInstance *inst, unsigned row, const void *p, char *why,
                         size_t n);
 
-/* Store the checked value p into the row (a tunable in step mode marks the tuning dirty). */
+/* Store the checked value p into the row (a tunable in step mode marks the tuning dirty; a
+ * Real input outside its range, that the step checks the inputs). */
 void fw_store(FwInstance *inst, unsigned row, const void *p);
+
+/* The set path's view of the Real inputs (FwInputPath), from the table; in_range 0. */
+void fw_input_path_init(FwInputPath *p);
+
+/* A set call of Real values: if every value reference names a Real input, the values are
+ * stored as they come and 1 is returned (such a write cannot be refused: an input's range is
+ * the model's to apply at the step, fw_do_step, and model_check_write is not asked about
+ * inputs); a value outside its input's range leaves the inputs for the step to check.
+ * Otherwise 0, nothing stored (the call goes through fw_check_write and fw_store). */
+int fw_set_real_inputs(FwInstance *inst, const unsigned vr[], size_t nvr, const FwReal x[]);
 
 /* The last_set_refused flag of a model that has one (set calls, doStep). */
 static inline void fw_set_refused(FwInstance *inst, int flag)

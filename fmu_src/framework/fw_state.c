@@ -180,6 +180,7 @@ static void restore_snapshot(FwInstance *inst, const FwSnapshot *s)
     inst->clock = s->clock;
     memcpy(&inst->v, &s->v, sizeof inst->v);
     memcpy(&inst->state, &s->state, sizeof inst->state);
+    inst->in.in_range = 0;                  /* the next step checks the restored inputs */
 }
 
 /* ------------------------------------------------------------------ the state functions */

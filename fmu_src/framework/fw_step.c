@@ -32,6 +32,8 @@ static int check_inputs(FwInstance *inst)
     unsigned bad = 0, vr, first[5] = {0, 0, 0, 0, 0};
     double value[5] = {0.0, 0.0, 0.0, 0.0, 0.0};
     int changed;
+    if (inst->in.in_range && inst->range_bad_n == 0)
+        return 0;       /* every input known in range since the last step: nothing to say */
     for (vr = 0; vr < FW_NVARS; vr++) {
         const FwVar *var = &table[vr];
         FwReal *x;
@@ -73,6 +75,7 @@ static int check_inputs(FwInstance *inst)
     }
     inst->range_bad_n = bad;
     memcpy(inst->range_bad_vr, first, (bad < 5 ? bad : 5) * sizeof first[0]);
+    inst->in.in_range = 1;  /* each finite input is in range now (changed if it was not) */
     return bad != 0;
 }
 

@@ -9,6 +9,9 @@
 #include <math.h>
 #include <stdio.h>
 #include <string.h>
+#if defined(__SSE2__)
+#include <emmintrin.h>
+#endif
 
 size_t fw_bounded_len(const char *s, size_t max)
 {
@@ -116,4 +119,113 @@ void fw_store(FwInstance *inst, unsigned row, const void *p)
     }
     if (var->kind == FW_TUNABLE && inst->clock.mode == FW_MODE_STEP_COMPLETE)
         inst->clock.tuning_dirty = 1;
+    if (var->kind == FW_INPUT && var->type == FW_REAL) {
+        double x = inst->v.r[var->slot];
+        if (x < inst->in.lo[var->slot] || x > inst->in.hi[var->slot])
+            inst->in.in_range = 0;
+    }
+}
+
+void fw_input_path_init(FwInputPath *p)
+{
+    const FwVar *t = fw_var_table();
+    unsigned vr, cur_vr = 0, cur_slot = 0, cur_n = 0;
+    memset(p, 0, sizeof *p);
+    for (vr = 0; vr < FW_NVARS; vr++) {
+        const FwVar *var = &t[vr];
+        p->slot[vr] = -1;
+        if (var->type != FW_REAL || var->kind != FW_INPUT) {
+            cur_n = 0;                      /* a run is of consecutive value references */
+            continue;
+        }
+        p->slot[vr] = (int)var->slot;
+        p->lo[var->slot] = var->has_min ? var->min : -HUGE_VAL;
+        p->hi[var->slot] = var->has_max ? var->max : HUGE_VAL;
+        if (cur_n > 0 && var->slot == cur_slot + cur_n) {
+            cur_n++;
+        } else {
+            cur_vr = vr;
+            cur_slot = var->slot;
+            cur_n = 1;
+        }
+        if (cur_n > p->run_n) {             /* the longest run, the first of equal ones */
+            p->run_vr = cur_vr;
+            p->run_slot = cur_slot;
+            p->run_n = cur_n;
+        }
+    }
+}
+
+/* A set call's run of Real inputs from slot s: the values copied as they come, 1 if every
+ * one lies within its range, else 0. NaN does (it is not checked, as at the step); an
+ * infinity beyond a finite bound does not (the step then checks, and lets it pass). Two
+ * values at a time with SSE2 (x86-64), the same test. */
+static int store_run(FwInstance *inst, unsigned s, size_t nvr, const FwReal x[])
+{
+    const double *lo = inst->in.lo + s, *hi = inst->in.hi + s;
+    double *r = &inst->v.r[s];
+    size_t i = 0;
+    int out = 0;
+#if defined(__SSE2__)
+    __m128d bad = _mm_setzero_pd();
+    for (; i + 2 <= nvr; i += 2) {
+        __m128d v = _mm_loadu_pd(x + i);
+        _mm_storeu_pd(r + i, v);
+        bad = _mm_or_pd(bad, _mm_or_pd(_mm_cmplt_pd(v, _mm_loadu_pd(lo + i)),
+                                       _mm_cmpgt_pd(v, _mm_loadu_pd(hi + i))));
+    }
+    out = _mm_movemask_pd(bad) != 0;
+#endif
+    for (; i < nvr; i++) {
+        r[i] = x[i];
+        out |= (x[i] < lo[i]) | (x[i] > hi[i]);
+    }
+    return !out;
+}
+
+/* 1 if vr[0..nvr) are vr[0], vr[0] + 1, ... (four at a time with SSE2) */
+static int consecutive(const unsigned vr[], size_t nvr)
+{
+    unsigned d = 0;
+    size_t i = 0;
+#if defined(__SSE2__)
+    __m128i want = _mm_setr_epi32((int)vr[0], (int)(vr[0] + 1u), (int)(vr[0] + 2u),
+                                  (int)(vr[0] + 3u));
+    __m128i diff = _mm_setzero_si128(), four = _mm_set1_epi32(4);
+    for (; i + 4 <= nvr; i += 4) {
+        diff = _mm_or_si128(diff, _mm_xor_si128(
+            _mm_loadu_si128((const __m128i *)(const void *)(vr + i)), want));
+        want = _mm_add_epi32(want, four);
+    }
+    d = _mm_movemask_epi8(_mm_cmpeq_epi32(diff, _mm_setzero_si128())) != 0xFFFF;
+#endif
+    for (; i < nvr; i++)
+        d |= vr[i] ^ (vr[0] + (unsigned)i);
+    return d == 0;
+}
+
+int fw_set_real_inputs(FwInstance *inst, const unsigned vr[], size_t nvr, const FwReal x[])
+{
+    const FwInputPath *p = &inst->in;
+    size_t i;
+    int out = 0;
+    if (nvr == 0)
+        return 1;
+    if (vr[0] >= p->run_vr && vr[0] - p->run_vr < p->run_n
+        && nvr <= p->run_n - (vr[0] - p->run_vr) && consecutive(vr, nvr)) {
+        if (!store_run(inst, p->run_slot + (vr[0] - p->run_vr), nvr, x))
+            inst->in.in_range = 0;          /* consecutive inputs in consecutive slots */
+        return 1;
+    }
+    for (i = 0; i < nvr; i++)               /* every reference first: a Real input? */
+        if (vr[i] >= FW_NVARS || p->slot[vr[i]] < 0)
+            return 0;
+    for (i = 0; i < nvr; i++) {
+        unsigned s = (unsigned)p->slot[vr[i]];
+        inst->v.r[s] = x[i];
+        out |= (x[i] < p->lo[s]) | (x[i] > p->hi[s]);
+    }
+    if (out)
+        inst->in.in_range = 0;
+    return 1;
 }

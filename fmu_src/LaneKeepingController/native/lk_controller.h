@@ -100,7 +100,9 @@ typedef struct {
  * What a step changes, all of it but the rate ring's storage (lk_controller.rates): the
  * previous command, the estimate, the last curvature, the time lost, the lane width, the
  * ring's indices, the gain cache and every safeguard's memory. A new piece of step memory
- * belongs here, so that lk_step_save / lk_step_restore (plain struct assignment) keep it.
+ * belongs before `gains` (or, a safeguard's, after it with the others), so that
+ * lk_step_save / lk_step_restore keep it: they copy the fields before `gains` and, in a
+ * mode other than the paper's (whose barrier is memoryless), those from `robust` to the end.
  */
 typedef struct {
     double delta_prev, x[4], c_last, lost_time, width;
@@ -121,10 +123,13 @@ typedef struct {
     lk_gain_table table;
 } lk_controller;
 
-/** A step's memory as lk_step_save took it: mem whole, of the ring the lag entries. */
+/** A step's memory as lk_step_save took it: of mem what the step may change (not the gain
+ *  cache, a function of the table and the speed that a step run again finds the same), of
+ *  the ring the one entry the step writes (slot, -1 without a ring). */
 typedef struct {
     lk_memory mem;
-    double rates[LK_LAG_MAX][3];
+    int slot;
+    double rate[3];
 } lk_step_memory;
 
 /** Setup's checks (the generated ranges of vehicle, fusion, robust, then of its own
@@ -184,7 +189,9 @@ int lk_controller_step_rows(lk_controller *c, lk_robust_rows *rows, const lk_inp
                             lk_outputs *out, lk_log_fn log, void *env);
 
 /** Saves what the next step changes (its memory) / puts it back, so that a step can be run
- *  again from the same memory (the FMU does, to format a step's messages). */
+ *  again from the same memory (the FMU does, to format a step's messages): the step run
+ *  again gives the same outputs and leaves the same memory, bit for bit. A few hundred
+ *  bytes in the paper's mode, the safeguard's memory too in the others. */
 void lk_step_save(const lk_controller *c, lk_step_memory *m);
 void lk_step_restore(lk_controller *c, const lk_step_memory *m);
 

@@ -6,6 +6,7 @@
 #include "lk_stages.h"
 
 #include <math.h>
+#include <stddef.h>
 #include <string.h>
 
 /* A stage's "go on": any other value ends the step with that return code. */
@@ -399,16 +400,39 @@ int lk_controller_step_rows(lk_controller *c, lk_robust_rows *rows, const lk_inp
     return rc;
 }
 
+/* the parts of lk_memory that lk_step_save copies, in this order (lk_controller.h) */
+typedef char lk_memory_layout[(offsetof(lk_memory, gains) < offsetof(lk_memory, robust)
+                               && offsetof(lk_memory, robust) == offsetof(lk_memory, gains)
+                                  + sizeof(lk_gain_cache)
+                               && offsetof(lk_memory, robust) < offsetof(lk_memory, meas))
+                              ? 1 : -1];
+
+/* The ring entry the next push_rates writes, -1 without a ring. */
+static int next_rate_slot(const lk_controller *c)
+{
+    const lk_memory *mem = &c->mem;
+    if (c->lag <= 0 || c->lag > LK_LAG_MAX) return -1;
+    return mem->n_rates < c->lag ? (mem->rate_head + mem->n_rates) % c->lag : mem->rate_head;
+}
+
+/* Copy what a step of c may change of lk_memory from `from` to `to`. */
+static void copy_step_memory(const lk_controller *c, lk_memory *to, const lk_memory *from)
+{
+    const size_t sg = offsetof(lk_memory, robust);
+    memcpy(to, from, offsetof(lk_memory, gains));
+    if (c->setup.safeguard_mode != LK_SAFEGUARD_PAPER)
+        memcpy((char *)to + sg, (const char *)from + sg, sizeof *to - sg);
+}
+
 void lk_step_save(const lk_controller *c, lk_step_memory *m)
 {
-    int lag = c->lag < 0 ? 0 : c->lag > LK_LAG_MAX ? LK_LAG_MAX : c->lag;
-    m->mem = c->mem;
-    memcpy(m->rates, c->rates, (size_t)lag * sizeof c->rates[0]);
+    copy_step_memory(c, &m->mem, &c->mem);
+    m->slot = next_rate_slot(c);
+    if (m->slot >= 0) memcpy(m->rate, c->rates[m->slot], sizeof m->rate);
 }
 
 void lk_step_restore(lk_controller *c, const lk_step_memory *m)
 {
-    int lag = c->lag < 0 ? 0 : c->lag > LK_LAG_MAX ? LK_LAG_MAX : c->lag;
-    c->mem = m->mem;
-    memcpy(c->rates, m->rates, (size_t)lag * sizeof c->rates[0]);
+    copy_step_memory(c, &c->mem, &m->mem);
+    if (m->slot >= 0) memcpy(c->rates[m->slot], m->rate, sizeof m->rate);
 }
