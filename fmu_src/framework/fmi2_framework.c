@@ -55,25 +55,6 @@ void fw_emit(const FwInstance *inst, FwStatus st, const char *category, const ch
         emit(&inst->cb, inst->name, (fmi2Status)st, category, text);
 }
 
-/* The FwMode names of this version's messages (fw_mode_name). */
-static const char *const MODE_NAMES[7] = {
-    "instantiated", "initializationMode", "stepComplete", "stepFailed",
-    "terminated", "error", "unknown"
-};
-
-/* fmi2_internal.h */
-FwInstance *fw_enter(fmi2Component c, const char *fname, int allowed)
-{
-    FwInstance *inst = fw_alive(c);
-    char list[256];
-    if (inst == NULL || (inst->clock.mode & allowed))
-        return inst;
-    fw_mode_list(allowed, MODE_NAMES, list, sizeof list);
-    fw_logmsg(inst, FW_ERROR, "%s refused: not allowed in state %s (allowed: %s)", fname,
-              fw_mode_name(inst->clock.mode, MODE_NAMES), list);
-    return NULL;
-}
-
 /* ------------------------------------------------------------------ resource URI */
 
 static int hexval(char ch)
@@ -171,11 +152,9 @@ FMI2_Export
 fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean loggingOn, size_t nCategories,
                                const fmi2String categories[])
 {
-    FwInstance *inst = fw_enter(c, "fmi2SetDebugLogging", ALL_MODES);
-    if (inst == NULL)
-        return fmi2Error;
-    return (fmi2Status)fw_set_debug_logging(inst, "fmi2SetDebugLogging", loggingOn,
-                                            nCategories, categories);
+    FW_OPEN_AND(c, "fmi2SetDebugLogging", ALL_MODES,
+                fw_set_debug_logging(inst, "fmi2SetDebugLogging", loggingOn, nCategories,
+                                     categories));
 }
 
 FMI2_Export
@@ -228,125 +207,101 @@ fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefined,
                                fmi2Real tolerance, fmi2Real startTime,
                                fmi2Boolean stopTimeDefined, fmi2Real stopTime)
 {
-    FwInstance *inst = fw_enter(c, "fmi2SetupExperiment", FW_MODE_INSTANTIATED);
-    if (inst == NULL)
-        return fmi2Error;
-    return (fmi2Status)fw_check_experiment(inst, "fmi2SetupExperiment", toleranceDefined,
-                                           tolerance, startTime, stopTimeDefined, stopTime);
+    FW_OPEN_AND(c, "fmi2SetupExperiment", FW_MODE_INSTANTIATED,
+                fw_check_experiment(inst, "fmi2SetupExperiment", toleranceDefined, tolerance,
+                                    startTime, stopTimeDefined, stopTime));
 }
 
 FMI2_Export
 fmi2Status fmi2EnterInitializationMode(fmi2Component c)
 {
-    FwInstance *inst = fw_enter(c, "fmi2EnterInitializationMode", FW_MODE_INSTANTIATED);
-    if (inst == NULL)
-        return fmi2Error;
-    inst->clock.mode = FW_MODE_INIT;
-    return fmi2OK;
+    FW_OPEN_AND(c, "fmi2EnterInitializationMode", FW_MODE_INSTANTIATED,
+                fw_set_mode(inst, FW_MODE_INIT));
 }
 
 FMI2_Export
 fmi2Status fmi2ExitInitializationMode(fmi2Component c)
 {
-    FwInstance *inst = fw_enter(c, "fmi2ExitInitializationMode", FW_MODE_INIT);
-    if (inst == NULL)
-        return fmi2Error;
-    return (fmi2Status)fw_exit_init(inst, "fmi2ExitInitializationMode");
+    FW_OPEN_AND(c, "fmi2ExitInitializationMode", FW_MODE_INIT,
+                fw_exit_init(inst, "fmi2ExitInitializationMode"));
 }
 
 FMI2_Export
 fmi2Status fmi2Terminate(fmi2Component c)
 {
-    FwInstance *inst = fw_enter(c, "fmi2Terminate", FW_MODE_STEP_COMPLETE | FW_MODE_STEP_FAILED);
-    if (inst == NULL)
-        return fmi2Error;
-    inst->clock.mode = FW_MODE_TERMINATED;
-    return fmi2OK;
+    FW_OPEN_AND(c, "fmi2Terminate", FW_MODE_STEP_COMPLETE | FW_MODE_STEP_FAILED,
+                fw_set_mode(inst, FW_MODE_TERMINATED));
 }
 
 FMI2_Export
 fmi2Status fmi2Reset(fmi2Component c)
 {
-    FwInstance *inst = fw_enter(c, "fmi2Reset", ALL_MODES);
-    if (inst == NULL)
-        return fmi2Error;
-    fw_to_start(inst);
-    return fmi2OK;
+    FW_OPEN_AND(c, "fmi2Reset", ALL_MODES, fw_to_start(inst));
 }
 
 #define STATUS_MODES (FW_MODE_STEP_COMPLETE | FW_MODE_STEP_FAILED | FW_MODE_TERMINATED)
 
-/* A status call's instance, or NULL (refused and logged: wrong state, NULL value pointer). */
-static FwInstance *status_enter(fmi2Component c, const char *fname, const void *value)
+/* A status call's instance, or NULL (refused and logged: wrong state, a NULL value pointer
+ * when need_value). */
+static FwInstance *status_enter(fmi2Component c, const char *fname, const void *value,
+                                int need_value)
 {
-    FwInstance *inst = fw_enter(c, fname, STATUS_MODES);
-    if (inst != NULL && value == NULL) {
+    FwInstance *inst = fw_open(c, fname, STATUS_MODES);
+    if (inst != NULL && need_value && value == NULL) {
         fw_logmsg(inst, FW_ERROR, "%s refused: NULL value pointer", fname);
         return NULL;
     }
     return inst;
 }
 
-FMI2_Export
-fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind s, fmi2Status *value)
+/* A status kind this FMU has no value for: fmi2Discard, "fname(s): why" logged (fmi2Error
+ * when the call is refused, status_enter). */
+static fmi2Status no_status(fmi2Component c, const char *fname, const void *value,
+                            int need_value, fmi2StatusKind s, const char *why)
 {
-    FwInstance *inst = status_enter(c, "fmi2GetStatus", value);
+    FwInstance *inst = status_enter(c, fname, value, need_value);
     if (inst == NULL)
         return fmi2Error;
-    fw_logmsg(inst, FW_DISCARD, "fmi2GetStatus(%d): no status available (fmi2DoStep never "
-              "returns fmi2Pending)", (int)s);
+    fw_logmsg(inst, FW_DISCARD, "%s(%d): %s", fname, (int)s, why);
     return fmi2Discard;
 }
 
-FMI2_Export
-fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind s, fmi2Real *value)
+/* A status kind this FMU has a value for, `only` (fmi2LastSuccessfulTime, a Real; or
+ * fmi2Terminated, a Boolean): fmi2OK with the value; another kind is no_status(why). */
+static fmi2Status known_status(fmi2Component c, const char *fname, void *value,
+                               fmi2StatusKind s, fmi2StatusKind only, const char *why)
 {
-    FwInstance *inst = status_enter(c, "fmi2GetRealStatus", value);
+    FwInstance *inst;
+    if (s != only)
+        return no_status(c, fname, value, 1, s, why);
+    inst = status_enter(c, fname, value, 1);
     if (inst == NULL)
         return fmi2Error;
-    if (s != fmi2LastSuccessfulTime) {
-        fw_logmsg(inst, FW_DISCARD, "fmi2GetRealStatus(%d): only fmi2LastSuccessfulTime is "
-                  "available", (int)s);
-        return fmi2Discard;
-    }
-    *value = fw_time(inst);
+    if (only == fmi2LastSuccessfulTime)
+        *(fmi2Real *)value = fw_time(inst);
+    else
+        *(fmi2Boolean *)value = fmi2False;  /* fmi2Terminated: the model never asks to stop */
     return fmi2OK;
 }
 
-FMI2_Export
-fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind s, fmi2Integer *value)
-{
-    FwInstance *inst = fw_enter(c, "fmi2GetIntegerStatus", STATUS_MODES);
-    (void)value;
-    if (inst == NULL)
-        return fmi2Error;
-    fw_logmsg(inst, FW_DISCARD, "fmi2GetIntegerStatus(%d): no integer status is defined", (int)s);
-    return fmi2Discard;
-}
-
-FMI2_Export
-fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind s, fmi2Boolean *value)
-{
-    FwInstance *inst = status_enter(c, "fmi2GetBooleanStatus", value);
-    if (inst == NULL)
-        return fmi2Error;
-    if (s != fmi2Terminated) {
-        fw_logmsg(inst, FW_DISCARD, "fmi2GetBooleanStatus(%d): only fmi2Terminated is "
-                  "available", (int)s);
-        return fmi2Discard;
+/* fmi2Get<Name>(c, s, value) of a value of type Ctype: `call` (no_status, known_status). */
+#define FW2_STATUS(Name, Ctype, call)                                                        \
+    FMI2_Export                                                                              \
+    fmi2Status fmi2Get##Name(fmi2Component c, const fmi2StatusKind s, Ctype *value)          \
+    {                                                                                        \
+        return call;                                                                         \
     }
-    *value = fmi2False;                     /* the model never asks to stop */
-    return fmi2OK;
-}
 
-FMI2_Export
-fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind s, fmi2String *value)
-{
-    FwInstance *inst = fw_enter(c, "fmi2GetStringStatus", STATUS_MODES);
-    (void)value;
-    if (inst == NULL)
-        return fmi2Error;
-    fw_logmsg(inst, FW_DISCARD, "fmi2GetStringStatus(%d): no string status (fmi2DoStep never "
-              "returns fmi2Pending)", (int)s);
-    return fmi2Discard;
-}
+FW2_STATUS(Status, fmi2Status, no_status(c, "fmi2GetStatus", value, 1, s, "no status "
+                                         "available (fmi2DoStep never returns fmi2Pending)"))
+FW2_STATUS(RealStatus, fmi2Real, known_status(c, "fmi2GetRealStatus", value, s,
+                                              fmi2LastSuccessfulTime,
+                                              "only fmi2LastSuccessfulTime is available"))
+FW2_STATUS(IntegerStatus, fmi2Integer, no_status(c, "fmi2GetIntegerStatus", value, 0, s,
+                                                 "no integer status is defined"))
+FW2_STATUS(BooleanStatus, fmi2Boolean, known_status(c, "fmi2GetBooleanStatus", value, s,
+                                                    fmi2Terminated,
+                                                    "only fmi2Terminated is available"))
+FW2_STATUS(StringStatus, fmi2String, no_status(c, "fmi2GetStringStatus", value, 0, s,
+                                               "no string status (fmi2DoStep never returns "
+                                               "fmi2Pending)"))

@@ -34,6 +34,9 @@
 #define FW_INSTANCE_MAGIC 0x4C4B4657u               /* "LKFW" */
 #define FW_API_PREFIX "fmi2"
 #define FW_API_STEP_MODE "step mode"
+#define FW_API_MODE_NAMES "instantiated", "initializationMode", "stepComplete", "stepFailed", \
+    "terminated", "error", "unknown"
+#define FW_API_NOT_ALLOWED "%s refused: not allowed in state %s (allowed: %s)"
 #define FW_API_STATE "FMUstate"
 #define FW_STATE_MAGIC 0x4C4B5354u                  /* "LKST" */
 #define FW_STATE_FREED 0x46524545u                  /* "FREE" */

@@ -18,10 +18,7 @@
 
 #include "fw_internal.h"
 
-#define fw_enter FW_NAME(fw_enter)
-
-/* The instance behind c if it is alive and in one of the allowed modes, else NULL (the
- * refusal is logged when the instance is alive). fmi2_framework.c */
-FwInstance *fw_enter(fmi2Component c, const char *fname, int allowed);
+/* The status of the layer's functions (FW_OPEN_AND). */
+#define FW_LAYER_STATUS fmi2Status
 
 #endif

@@ -7,58 +7,46 @@
 FMI2_Export
 fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *FMUstate)
 {
-    FwInstance *inst = fw_enter(c, "fmi2GetFMUstate", ALL_MODES);
-    if (inst == NULL)
-        return fmi2Error;
-    return (fmi2Status)fw_state_get(inst, "fmi2GetFMUstate", FMUstate);
+    FW_OPEN_AND(c, "fmi2GetFMUstate", ALL_MODES,
+                fw_state_get(inst, "fmi2GetFMUstate", FMUstate));
 }
 
 FMI2_Export
 fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate FMUstate)
 {
-    FwInstance *inst = fw_enter(c, "fmi2SetFMUstate", ALL_MODES);
-    if (inst == NULL)
-        return fmi2Error;
-    return (fmi2Status)fw_state_set(inst, "fmi2SetFMUstate", FMUstate);
+    FW_OPEN_AND(c, "fmi2SetFMUstate", ALL_MODES,
+                fw_state_set(inst, "fmi2SetFMUstate", FMUstate));
 }
 
 FMI2_Export
 fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *FMUstate)
 {
-    FwInstance *inst = fw_enter(c, "fmi2FreeFMUstate", ALL_MODES);
-    if (inst == NULL)
-        return fmi2Error;
-    return (fmi2Status)fw_state_free(inst, "fmi2FreeFMUstate", FMUstate);
+    FW_OPEN_AND(c, "fmi2FreeFMUstate", ALL_MODES,
+                fw_state_free(inst, "fmi2FreeFMUstate", FMUstate));
 }
 
 FMI2_Export
 fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate FMUstate, size_t *size)
 {
-    FwInstance *inst = fw_enter(c, "fmi2SerializedFMUstateSize", ALL_MODES);
-    if (inst == NULL)
-        return fmi2Error;
-    return (fmi2Status)fw_state_size(inst, "fmi2SerializedFMUstateSize", FMUstate, size);
+    FW_OPEN_AND(c, "fmi2SerializedFMUstateSize", ALL_MODES,
+                fw_state_size(inst, "fmi2SerializedFMUstateSize", FMUstate, size));
 }
 
 FMI2_Export
 fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate FMUstate,
                                  fmi2Byte serializedState[], size_t size)
 {
-    FwInstance *inst = fw_enter(c, "fmi2SerializeFMUstate", ALL_MODES);
-    if (inst == NULL)
-        return fmi2Error;
-    return (fmi2Status)fw_state_serialize(inst, "fmi2SerializeFMUstate", FMUstate,
-                                          (unsigned char *)serializedState, size);
+    FW_OPEN_AND(c, "fmi2SerializeFMUstate", ALL_MODES,
+                fw_state_serialize(inst, "fmi2SerializeFMUstate", FMUstate,
+                                   (unsigned char *)serializedState, size));
 }
 
 FMI2_Export
 fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte serializedState[],
                                    size_t size, fmi2FMUstate *FMUstate)
 {
-    FwInstance *inst = fw_enter(c, "fmi2DeSerializeFMUstate", ALL_MODES);
-    if (inst == NULL)
-        return fmi2Error;
-    return (fmi2Status)fw_state_deserialize(inst, "fmi2DeSerializeFMUstate",
-                                            (const unsigned char *)serializedState, size,
-                                            FMUstate);
+    FW_OPEN_AND(c, "fmi2DeSerializeFMUstate", ALL_MODES,
+                fw_state_deserialize(inst, "fmi2DeSerializeFMUstate",
+                                     (const unsigned char *)serializedState, size,
+                                     FMUstate));
 }

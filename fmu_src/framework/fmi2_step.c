@@ -13,12 +13,9 @@ fmi2Status fmi2SetRealInputDerivatives(fmi2Component c, const fmi2ValueReference
                                        size_t nvr, const fmi2Integer order[],
                                        const fmi2Real value[])
 {
-    FwInstance *inst = fw_enter(c, "fmi2SetRealInputDerivatives", SET_MODES);
     (void)vr; (void)nvr; (void)order; (void)value;
-    if (inst != NULL)
-        fw_logmsg(inst, FW_ERROR, "fmi2SetRealInputDerivatives refused: this FMU does not "
-                  "interpolate inputs (canInterpolateInputs=false)");
-    return fmi2Error;
+    return (fmi2Status)fw_refuse(c, "fmi2SetRealInputDerivatives", SET_MODES, "this FMU does "
+                                 "not interpolate inputs (canInterpolateInputs=false)");
 }
 
 FMI2_Export
@@ -26,35 +23,27 @@ fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReferenc
                                         size_t nvr, const fmi2Integer order[],
                                         fmi2Real value[])
 {
-    FwInstance *inst = fw_enter(c, "fmi2GetRealOutputDerivatives", GET_MODES);
     (void)vr; (void)nvr; (void)order; (void)value;
-    if (inst != NULL)
-        fw_logmsg(inst, FW_ERROR, "fmi2GetRealOutputDerivatives refused: this FMU provides no "
-                  "output derivatives (maxOutputDerivativeOrder=0)");
-    return fmi2Error;
+    return (fmi2Status)fw_refuse(c, "fmi2GetRealOutputDerivatives", GET_MODES, "this FMU "
+                                 "provides no output derivatives (maxOutputDerivativeOrder=0)");
 }
 
 FMI2_Export
 fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
                       fmi2Real communicationStepSize, fmi2Boolean noSetFMUStatePriorToCurrentPoint)
 {
-    FwInstance *inst = fw_enter(c, "fmi2DoStep", FW_MODE_STEP_COMPLETE);
     int model_failed;
     (void)noSetFMUStatePriorToCurrentPoint;
-    if (inst == NULL)
-        return fmi2Error;
-    return (fmi2Status)fw_do_step(inst, "fmi2DoStep", currentCommunicationPoint,
-                                  communicationStepSize, &model_failed);
+    FW_OPEN_AND(c, "fmi2DoStep", FW_MODE_STEP_COMPLETE,
+                fw_do_step(inst, "fmi2DoStep", currentCommunicationPoint,
+                           communicationStepSize, &model_failed));
 }
 
 FMI2_Export
 fmi2Status fmi2CancelStep(fmi2Component c)
 {
-    FwInstance *inst = fw_enter(c, "fmi2CancelStep", ALL_MODES);
-    if (inst != NULL)
-        fw_logmsg(inst, FW_ERROR, "fmi2CancelStep refused: no step is in progress (fmi2DoStep "
-                  "is synchronous)");
-    return fmi2Error;
+    return (fmi2Status)fw_refuse(c, "fmi2CancelStep", ALL_MODES, "no step is in progress "
+                                 "(fmi2DoStep is synchronous)");
 }
 
 FMI2_Export
@@ -63,11 +52,9 @@ fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReferenc
                                         size_t nKnown, const fmi2Real dvKnown[],
                                         fmi2Real dvUnknown[])
 {
-    FwInstance *inst = fw_enter(c, "fmi2GetDirectionalDerivative", GET_MODES);
     (void)vUnknown_ref; (void)nUnknown; (void)vKnown_ref; (void)nKnown; (void)dvKnown;
     (void)dvUnknown;
-    if (inst != NULL)
-        fw_logmsg(inst, FW_ERROR, "fmi2GetDirectionalDerivative refused: this FMU does not "
-                  "provide directional derivatives (providesDirectionalDerivative=false)");
-    return fmi2Error;
+    return (fmi2Status)fw_refuse(c, "fmi2GetDirectionalDerivative", GET_MODES, "this FMU does "
+                                 "not provide directional derivatives "
+                                 "(providesDirectionalDerivative=false)");
 }

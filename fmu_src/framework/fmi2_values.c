@@ -69,19 +69,13 @@ static const void *element(FwType type, const void *values, size_t i, fmi2Boolea
 static fmi2Status set_values(fmi2Component c, const char *fname, FwType type,
                              const fmi2ValueReference vr[], size_t nvr, const void *values)
 {
-    FwInstance *inst = fw_enter(c, fname, SET_MODES);
+    FwInstance *inst = fw_open_values(c, fname, 1, nvr, vr, values);
     FwStatus worst = FW_OK;
     fmi2Boolean bnorm;
     const FwVar *table = fw_var_table();
     size_t i;
     if (inst == NULL)
         return fmi2Error;
-    fw_set_refused(inst, 0);
-    if (nvr > 0 && (vr == NULL || values == NULL)) {
-        fw_logmsg(inst, FW_ERROR, "%s refused: NULL value reference or value array", fname);
-        fw_set_refused(inst, 1);
-        return fmi2Error;
-    }
     if (type == FW_REAL && real_inputs_only(table, vr, nvr)) {
         for (i = 0; i < nvr; i++)
             inst->v.r[table[vr[i]].slot] = ((const fmi2Real *)values)[i];
@@ -97,13 +91,8 @@ static fmi2Status set_values(fmi2Component c, const char *fname, FwType type,
                 worst = st;
         }
     }
-    if (worst != FW_OK) {
-        if (nvr > 1)
-            fw_logmsg(inst, worst, "%s: the call is refused as a whole, no value was changed",
-                      fname);
-        fw_set_refused(inst, 1);
-        return (fmi2Status)worst;
-    }
+    if (worst != FW_OK)
+        return (fmi2Status)fw_refused_whole(inst, fname, worst, nvr);
     for (i = 0; i < nvr; i++)               /* then apply */
         fw_store(inst, vr[i], element(type, values, i, &bnorm));
     return fmi2OK;
@@ -112,15 +101,11 @@ static fmi2Status set_values(fmi2Component c, const char *fname, FwType type,
 static fmi2Status get_values(fmi2Component c, const char *fname, FwType type,
                              const fmi2ValueReference vr[], size_t nvr, void *values)
 {
-    FwInstance *inst = fw_enter(c, fname, GET_MODES);
+    FwInstance *inst = fw_open_values(c, fname, 0, nvr, vr, values);
     const FwVar *t = fw_var_table();        /* once: it is in another compilation unit */
     size_t i;
     if (inst == NULL)
         return fmi2Error;
-    if (nvr > 0 && (vr == NULL || values == NULL)) {
-        fw_logmsg(inst, FW_ERROR, "%s refused: NULL value reference or value array", fname);
-        return fmi2Error;
-    }
     for (i = 0; i < nvr; i++) {             /* validate first: nothing written if refused */
         if (vr[i] >= FW_NVARS) {
             fw_logmsg(inst, FW_ERROR, "%s: value reference %u refused: this FMU has value "
@@ -146,58 +131,22 @@ static fmi2Status get_values(fmi2Component c, const char *fname, FwType type,
     return fmi2OK;
 }
 
-FMI2_Export
-fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
-                       fmi2Real value[])
-{
-    return get_values(c, "fmi2GetReal", FW_REAL, vr, nvr, value);
-}
+/* fmi2Get<Name> and fmi2Set<Name>, the accessors of the type Code (get_values, set_values). */
+#define FW2_ACCESS(Name, Ctype, Code)                                                      \
+    FMI2_Export                                                                            \
+    fmi2Status fmi2Get##Name(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,   \
+                             Ctype value[])                                                \
+    {                                                                                      \
+        return get_values(c, "fmi2Get" #Name, Code, vr, nvr, (void *)value);               \
+    }                                                                                      \
+    FMI2_Export                                                                            \
+    fmi2Status fmi2Set##Name(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,   \
+                             const Ctype value[])                                          \
+    {                                                                                      \
+        return set_values(c, "fmi2Set" #Name, Code, vr, nvr, (const void *)value);         \
+    }
 
-FMI2_Export
-fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
-                          fmi2Integer value[])
-{
-    return get_values(c, "fmi2GetInteger", FW_INTEGER, vr, nvr, value);
-}
-
-FMI2_Export
-fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
-                          fmi2Boolean value[])
-{
-    return get_values(c, "fmi2GetBoolean", FW_BOOLEAN, vr, nvr, value);
-}
-
-FMI2_Export
-fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
-                         fmi2String value[])
-{
-    return get_values(c, "fmi2GetString", FW_STRING, vr, nvr, (void *)value);
-}
-
-FMI2_Export
-fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
-                       const fmi2Real value[])
-{
-    return set_values(c, "fmi2SetReal", FW_REAL, vr, nvr, value);
-}
-
-FMI2_Export
-fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
-                          const fmi2Integer value[])
-{
-    return set_values(c, "fmi2SetInteger", FW_INTEGER, vr, nvr, value);
-}
-
-FMI2_Export
-fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
-                          const fmi2Boolean value[])
-{
-    return set_values(c, "fmi2SetBoolean", FW_BOOLEAN, vr, nvr, value);
-}
-
-FMI2_Export
-fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
-                         const fmi2String value[])
-{
-    return set_values(c, "fmi2SetString", FW_STRING, vr, nvr, (const void *)value);
-}
+FW2_ACCESS(Real, fmi2Real, FW_REAL)
+FW2_ACCESS(Integer, fmi2Integer, FW_INTEGER)
+FW2_ACCESS(Boolean, fmi2Boolean, FW_BOOLEAN)
+FW2_ACCESS(String, fmi2String, FW_STRING)

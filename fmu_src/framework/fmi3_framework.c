@@ -37,34 +37,6 @@ void fw_emit(const FwInstance *inst, FwStatus st, const char *category, const ch
         inst->log_message(inst->env, (fmi3Status)st, category, text);
 }
 
-/* The FwMode names of this version's messages (fw_mode_name). */
-static const char *const STATE_NAMES[7] = {
-    "Instantiated", "Initialization Mode", "Step Mode",
-    "Step Mode after a discarded step", "Terminated", "the error state", "an unknown state"
-};
-
-/* fmi3_internal.h */
-FwInstance *fw3_open(fmi3Instance instance, const char *fname, int allowed)
-{
-    FwInstance *inst = fw_alive(instance);
-    char list[256];
-    if (inst == NULL || (inst->clock.mode & allowed))
-        return inst;
-    fw_mode_list(allowed, STATE_NAMES, list, sizeof list);
-    fw_logmsg(inst, FW_ERROR, "%s refused: not allowed in %s (allowed in: %s)", fname,
-              fw_mode_name(inst->clock.mode, STATE_NAMES), list);
-    return NULL;
-}
-
-/* fmi3_internal.h */
-fmi3Status fw3_unsupported(fmi3Instance instance, const char *fname, const char *why)
-{
-    FwInstance *inst = fw3_open(instance, fname, ALL_MODES);
-    if (inst != NULL)
-        fw_logmsg(inst, FW_ERROR, "%s refused: %s", fname, why);
-    return fmi3Error;
-}
-
 /* ================================================================== resource folder */
 
 /* FMI 3.0 passes the resources folder as a native path ending in a separator (section
@@ -111,11 +83,9 @@ FMI3_Export const char *fmi3GetVersion(void)
 FMI3_Export fmi3Status fmi3SetDebugLogging(fmi3Instance instance, fmi3Boolean loggingOn,
                                            size_t nCategories, const fmi3String categories[])
 {
-    FwInstance *inst = fw3_open(instance, "fmi3SetDebugLogging", ALL_MODES);
-    if (inst == NULL)
-        return fmi3Error;
-    return (fmi3Status)fw_set_debug_logging(inst, "fmi3SetDebugLogging", loggingOn,
-                                            nCategories, categories);
+    FW_OPEN_AND(instance, "fmi3SetDebugLogging", ALL_MODES,
+                fw_set_debug_logging(inst, "fmi3SetDebugLogging", loggingOn, nCategories,
+                                     categories));
 }
 
 /* The refusal of an instantiation, told to the host's logger when there is one. */
@@ -132,6 +102,15 @@ static void refuse_new(fmi3InstanceEnvironment env, fmi3LogMessageCallback log_m
     log_message(env, fmi3Error, fw_category_name(FW_CAT_ERROR), text);
 }
 
+/* An instantiation of an interface other than co-simulation: refused (NULL). */
+static fmi3Instance co_simulation_only(fmi3InstanceEnvironment env,
+                                       fmi3LogMessageCallback log_message, const char *fname)
+{
+    refuse_new(env, log_message, "%s refused: %s implements co-simulation only", fname,
+               FW_MODEL_IDENTIFIER);
+    return NULL;
+}
+
 FMI3_Export fmi3Instance fmi3InstantiateModelExchange(
     fmi3String instanceName, fmi3String instantiationToken, fmi3String resourcePath,
     fmi3Boolean visible, fmi3Boolean loggingOn, fmi3InstanceEnvironment instanceEnvironment,
@@ -139,9 +118,7 @@ FMI3_Export fmi3Instance fmi3InstantiateModelExchange(
 {
     (void)instanceName; (void)instantiationToken; (void)resourcePath; (void)visible;
     (void)loggingOn;
-    refuse_new(instanceEnvironment, logMessage, "fmi3InstantiateModelExchange refused: %s "
-               "implements co-simulation only", FW_MODEL_IDENTIFIER);
-    return NULL;
+    return co_simulation_only(instanceEnvironment, logMessage, "fmi3InstantiateModelExchange");
 }
 
 FMI3_Export fmi3Instance fmi3InstantiateScheduledExecution(
@@ -152,9 +129,8 @@ FMI3_Export fmi3Instance fmi3InstantiateScheduledExecution(
 {
     (void)instanceName; (void)instantiationToken; (void)resourcePath; (void)visible;
     (void)loggingOn; (void)clockUpdate; (void)lockPreemption; (void)unlockPreemption;
-    refuse_new(instanceEnvironment, logMessage, "fmi3InstantiateScheduledExecution refused: "
-               "%s implements co-simulation only", FW_MODEL_IDENTIFIER);
-    return NULL;
+    return co_simulation_only(instanceEnvironment, logMessage,
+                              "fmi3InstantiateScheduledExecution");
 }
 
 FMI3_Export fmi3Instance fmi3InstantiateCoSimulation(
@@ -222,7 +198,7 @@ FMI3_Export fmi3Status fmi3EnterInitializationMode(fmi3Instance instance,
                                                    fmi3Float64 stopTime)
 {
     static const char fname[] = "fmi3EnterInitializationMode";
-    FwInstance *inst = fw3_open(instance, fname, FW_MODE_INSTANTIATED);
+    FwInstance *inst = fw_open(instance, fname, FW_MODE_INSTANTIATED);
     if (inst == NULL)
         return fmi3Error;
     if (fw_check_experiment(inst, fname, toleranceDefined, tolerance, startTime,
@@ -234,11 +210,9 @@ FMI3_Export fmi3Status fmi3EnterInitializationMode(fmi3Instance instance,
 
 FMI3_Export fmi3Status fmi3ExitInitializationMode(fmi3Instance instance)
 {
-    FwInstance *inst = fw3_open(instance, "fmi3ExitInitializationMode", FW_MODE_INIT);
-    if (inst == NULL)
-        return fmi3Error;
     /* co-simulation without event mode: Step Mode */
-    return (fmi3Status)fw_exit_init(inst, "fmi3ExitInitializationMode");
+    FW_OPEN_AND(instance, "fmi3ExitInitializationMode", FW_MODE_INIT,
+                fw_exit_init(inst, "fmi3ExitInitializationMode"));
 }
 
 FMI3_Export fmi3Status fmi3EnterEventMode(fmi3Instance instance)
@@ -249,19 +223,11 @@ FMI3_Export fmi3Status fmi3EnterEventMode(fmi3Instance instance)
 
 FMI3_Export fmi3Status fmi3Terminate(fmi3Instance instance)
 {
-    FwInstance *inst = fw3_open(instance, "fmi3Terminate",
-                                FW_MODE_STEP_COMPLETE | FW_MODE_STEP_FAILED);
-    if (inst == NULL)
-        return fmi3Error;
-    inst->clock.mode = FW_MODE_TERMINATED;
-    return fmi3OK;
+    FW_OPEN_AND(instance, "fmi3Terminate", FW_MODE_STEP_COMPLETE | FW_MODE_STEP_FAILED,
+                fw_set_mode(inst, FW_MODE_TERMINATED));
 }
 
 FMI3_Export fmi3Status fmi3Reset(fmi3Instance instance)
 {
-    FwInstance *inst = fw3_open(instance, "fmi3Reset", ALL_MODES);
-    if (inst == NULL)
-        return fmi3Error;
-    fw_to_start(inst);
-    return fmi3OK;
+    FW_OPEN_AND(instance, "fmi3Reset", ALL_MODES, fw_to_start(inst));
 }

@@ -42,6 +42,9 @@
 #define FW_INSTANCE_MAGIC 0x4C4B4633u       /* "LKF3" */
 #define FW_API_PREFIX "fmi3"
 #define FW_API_STEP_MODE "Step Mode"
+#define FW_API_MODE_NAMES "Instantiated", "Initialization Mode", "Step Mode",             \
+    "Step Mode after a discarded step", "Terminated", "the error state", "an unknown state"
+#define FW_API_NOT_ALLOWED "%s refused: not allowed in %s (allowed in: %s)"
 #define FW_API_STATE "FMUState"
 #define FW_STATE_MAGIC 0x4C4B3353u          /* "LK3S" */
 #define FW_STATE_FREED 0x44454144u          /* "DEAD" */

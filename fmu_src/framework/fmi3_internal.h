@@ -19,15 +19,12 @@
 
 #include "fw_internal.h"
 
-#define fw3_open FW_NAME(fw3_open)
-#define fw3_unsupported FW_NAME(fw3_unsupported)
+/* The status of the layer's functions (FW_OPEN_AND). */
+#define FW_LAYER_STATUS fmi3Status
 
-/* The live instance behind `instance` when its state is one of `allowed`, else NULL (the
- * refusal logged, naming the states that would do). fmi3_framework.c */
-FwInstance *fw3_open(fmi3Instance instance, const char *fname, int allowed);
-
-/* A function of an interface this FMU does not implement: refused, with the reason.
- * fmi3_framework.c */
-fmi3Status fw3_unsupported(fmi3Instance instance, const char *fname, const char *why);
+/* A function of an interface this FMU does not implement: refused, with the reason, in
+ * every state (fw_refuse). */
+#define fw3_unsupported(instance, fname, why) \
+    ((fmi3Status)fw_refuse(instance, fname, ALL_MODES, why))
 
 #endif

@@ -32,7 +32,7 @@ FMI3_Export fmi3Status fmi3DoStep(fmi3Instance instance, fmi3Float64 currentComm
                                   fmi3Boolean *terminateSimulation, fmi3Boolean *earlyReturn,
                                   fmi3Float64 *lastSuccessfulTime)
 {
-    FwInstance *inst = fw3_open(instance, "fmi3DoStep", FW_MODE_STEP_COMPLETE);
+    FwInstance *inst = fw_open(instance, "fmi3DoStep", FW_MODE_STEP_COMPLETE);
     FwStatus st;
     int model_failed;
     (void)noSetFMUStatePriorToCurrentPoint;

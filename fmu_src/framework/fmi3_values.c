@@ -85,16 +85,12 @@ static fmi3Status get_any(fmi3Instance instance, const char *fname, Fw3Type want
                           const fmi3ValueReference vr[], size_t nvr, void *values,
                           size_t nValues)
 {
-    FwInstance *inst = fw3_open(instance, fname, GET_MODES);
+    FwInstance *inst = fw_open_values(instance, fname, 0, nvr, vr, values);
     const FwVar *t = fw_var_table();
     const Fw3Var *t3 = fw3_var_table();
     size_t i, at = 0;
     if (inst == NULL)
         return fmi3Error;
-    if (nvr > 0 && (vr == NULL || values == NULL)) {
-        fw_logmsg(inst, FW_ERROR, "%s refused: NULL value reference or value array", fname);
-        return fmi3Error;
-    }
     if (!check_refs(inst, fname, want, vr, nvr, nValues))
         return fmi3Error;
     for (i = 0; i < nvr; i++) {
@@ -215,19 +211,13 @@ static fmi3Status set_any(fmi3Instance instance, const char *fname, Fw3Type want
                           const fmi3ValueReference vr[], size_t nvr, const void *values,
                           size_t nValues)
 {
-    FwInstance *inst = fw3_open(instance, fname, SET_MODES);
+    FwInstance *inst = fw_open_values(instance, fname, 1, nvr, vr, values);
     const FwVar *t = fw_var_table();
     const Fw3Var *t3 = fw3_var_table();
     FwStatus worst;
     size_t i, at;
     if (inst == NULL)
         return fmi3Error;
-    fw_set_refused(inst, 0);
-    if (nvr > 0 && (vr == NULL || values == NULL)) {
-        fw_logmsg(inst, FW_ERROR, "%s refused: NULL value reference or value array", fname);
-        fw_set_refused(inst, 1);
-        return fmi3Error;
-    }
     if (!settable_refs(inst, fname, want, vr, nvr, nValues)) {
         fw_set_refused(inst, 1);
         return fmi3Error;
@@ -241,13 +231,8 @@ static fmi3Status set_any(fmi3Instance instance, const char *fname, Fw3Type want
         return fmi3OK;
     }
     worst = each_element(inst, fname, want, vr, nvr, values, 0);   /* every one first */
-    if (worst != FW_OK) {
-        if (nValues > 1)
-            fw_logmsg(inst, worst, "%s: the call is refused as a whole, no value was changed",
-                      fname);
-        fw_set_refused(inst, 1);
-        return (fmi3Status)worst;
-    }
+    if (worst != FW_OK)
+        return (fmi3Status)fw_refused_whole(inst, fname, worst, nValues);
     each_element(inst, fname, want, vr, nvr, values, 1);          /* then written */
     return fmi3OK;
 }

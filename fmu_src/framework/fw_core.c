@@ -111,37 +111,93 @@ FwInstance *fw_alive(void *c)
     return inst != NULL && inst->magic == FW_INSTANCE_MAGIC ? inst : NULL;
 }
 
-const char *fw_mode_name(int mode, const char *const names[7])
+/* The name of a mode in the version's words (FW_API_MODE_NAMES: one per FwMode, in their
+ * order, and the name of an unknown mode last). */
+static const char *const MODE_NAMES[7] = { FW_API_MODE_NAMES };
+
+static const char *mode_name(int mode)
 {
     int i;
     for (i = 0; i < 6; i++)
         if (mode == 1 << i)
-            return names[i];
-    return names[6];
+            return MODE_NAMES[i];
+    return MODE_NAMES[6];
 }
 
-void fw_mode_list(int allowed, const char *const names[7], char *buf, size_t n)
+/* The names of the modes in `allowed`, ", " between them, into buf. */
+static void mode_list(int allowed, char *buf, size_t n)
 {
     size_t used = 0;
     int m;
     buf[0] = '\0';
     for (m = FW_MODE_INSTANTIATED; m <= FW_MODE_ERROR; m <<= 1) {
         if ((allowed & m) && used < n) {
-            int k = snprintf(buf + used, n - used, "%s%s", used ? ", " : "",
-                             fw_mode_name(m, names));
+            int k = snprintf(buf + used, n - used, "%s%s", used ? ", " : "", mode_name(m));
             if (k > 0)
                 used += (size_t)k;
         }
     }
 }
 
-void fw_to_start(FwInstance *inst)
+FwInstance *fw_open(void *c, const char *fname, int allowed)
+{
+    FwInstance *inst = fw_alive(c);
+    char list[256];
+    if (inst == NULL || (inst->clock.mode & allowed))
+        return inst;
+    mode_list(allowed, list, sizeof list);
+    fw_logmsg(inst, FW_ERROR, FW_API_NOT_ALLOWED, fname, mode_name(inst->clock.mode), list);
+    return NULL;
+}
+
+FwStatus fw_refuse(void *c, const char *fname, int allowed, const char *why)
+{
+    FwInstance *inst = fw_open(c, fname, allowed);
+    if (inst != NULL)
+        fw_logmsg(inst, FW_ERROR, "%s refused: %s", fname, why);
+    return FW_ERROR;
+}
+
+FwInstance *fw_open_values(void *c, const char *fname, int set, size_t nvr, const void *vr,
+                           const void *values)
+{
+    FwInstance *inst = fw_open(c, fname, set ? SET_MODES : GET_MODES);
+    if (inst == NULL)
+        return NULL;
+    if (set)
+        fw_set_refused(inst, 0);
+    if (nvr > 0 && (vr == NULL || values == NULL)) {
+        fw_logmsg(inst, FW_ERROR, "%s refused: NULL value reference or value array", fname);
+        if (set)
+            fw_set_refused(inst, 1);
+        return NULL;
+    }
+    return inst;
+}
+
+FwStatus fw_refused_whole(FwInstance *inst, const char *fname, FwStatus worst, size_t n)
+{
+    if (n > 1)
+        fw_logmsg(inst, worst, "%s: the call is refused as a whole, no value was changed",
+                  fname);
+    fw_set_refused(inst, 1);
+    return worst;
+}
+
+FwStatus fw_to_start(FwInstance *inst)
 {
     fw_values_to_start(&inst->v);
     memset(&inst->clock, 0, sizeof inst->clock);
     inst->clock.mode = FW_MODE_INSTANTIATED;
     inst->range_bad_n = 0;
     model_reset(inst);                      /* the model zeroes its state (model.h) */
+    return FW_OK;
+}
+
+FwStatus fw_set_mode(FwInstance *inst, int mode)
+{
+    inst->clock.mode = mode;
+    return FW_OK;
 }
 
 void fw_init_instance(FwInstance *inst, const char *name, const char *resources, int on)

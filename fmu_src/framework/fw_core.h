@@ -8,6 +8,10 @@
  *   FW_INSTANCE_MAGIC   the live instance's tag;
  *   FW_API_PREFIX       "fmi2" or "fmi3": the functions the core's messages name;
  *   FW_API_STEP_MODE    the name of step mode in its messages;
+ *   FW_API_MODE_NAMES   the names of the FwModes in its messages, in their order, and that of
+ *                       an unknown mode last;
+ *   FW_API_NOT_ALLOWED  the message of a call refused in the wrong mode (fname, the mode,
+ *                       the allowed modes);
  *   FW_API_STATE        the FMU-state word of the version's function names (FMUstate);
  *   FW_STATE_MAGIC, FW_STATE_FREED, FW_STATE_VERSION, FW_STATE_OWNER, FW_TOKEN_NAME
  *                       an FMU state's tags, format version and the words of its checks;

@@ -35,11 +35,14 @@ enum { FW_CAT_WARNING = 0, FW_CAT_DISCARD, FW_CAT_ERROR, FW_CAT_FATAL, FW_CAT_AL
 #define fw_category_name FW_NAME(fw_category_name)
 #define fw_logmsg FW_NAME(fw_logmsg)
 #define fw_alive FW_NAME(fw_alive)
-#define fw_mode_name FW_NAME(fw_mode_name)
-#define fw_mode_list FW_NAME(fw_mode_list)
+#define fw_open FW_NAME(fw_open)
+#define fw_refuse FW_NAME(fw_refuse)
+#define fw_open_values FW_NAME(fw_open_values)
+#define fw_refused_whole FW_NAME(fw_refused_whole)
 #define fw_set_debug_logging FW_NAME(fw_set_debug_logging)
 #define fw_init_instance FW_NAME(fw_init_instance)
 #define fw_to_start FW_NAME(fw_to_start)
+#define fw_set_mode FW_NAME(fw_set_mode)
 #define fw_free_instance FW_NAME(fw_free_instance)
 #define fw_check_experiment FW_NAME(fw_check_experiment)
 #define fw_exit_init FW_NAME(fw_exit_init)
@@ -74,12 +77,34 @@ void fw_logmsg(FwInstance *inst, FwStatus st, const char *fmt, ...);
 /* The instance behind c if it is alive, else NULL. */
 FwInstance *fw_alive(void *c);
 
-/* The name of a mode in a version's words: names[] has one per FwMode, in their order, and
- * the name of an unknown mode last. */
-const char *fw_mode_name(int mode, const char *const names[7]);
+/* The instance behind c if it is alive and in one of the allowed modes, else NULL (the
+ * refusal is logged, naming the modes that would do in the version's words: FW_API_MODE_NAMES,
+ * FW_API_NOT_ALLOWED of its header). Every FMI function of both layers starts with it. */
+FwInstance *fw_open(void *c, const char *fname, int allowed);
 
-/* The names of the modes in `allowed`, ", " between them, into buf. */
-void fw_mode_list(int allowed, const char *const names[7], char *buf, size_t n);
+/* A function this FMU does not provide, called on c: refused ("fname refused: why", logged
+ * when c is alive and in one of the allowed modes, as fw_open). Always FW_ERROR. */
+FwStatus fw_refuse(void *c, const char *fname, int allowed, const char *why);
+
+/* The instance of a get (set 0: GET_MODES) or set call (set 1: SET_MODES, its
+ * last_set_refused flag cleared) of nvr values, or NULL (refused and logged: fw_open, a NULL
+ * value reference or value array; a set call's flag then set). */
+FwInstance *fw_open_values(void *c, const char *fname, int set, size_t nvr, const void *vr,
+                           const void *values);
+
+/* A set call of n values some of which were refused (the worst status `worst`, each value's
+ * reason logged): nothing written, "refused as a whole" logged when n > 1, the
+ * last_set_refused flag set; returns worst. */
+FwStatus fw_refused_whole(FwInstance *inst, const char *fname, FwStatus worst, size_t n);
+
+/* The whole body of a layer's function that opens the instance (fw_open) and returns what
+ * `expr`, a core call on it (`inst`), returns, as the version's status (FW_LAYER_STATUS of
+ * the layer's internal header); a refused open is FW_ERROR. */
+#define FW_OPEN_AND(c, fname, allowed, expr)                                             \
+    FwInstance *inst = fw_open(c, fname, allowed);                                       \
+    if (inst == NULL)                                                                     \
+        return (FW_LAYER_STATUS)FW_ERROR;                                                 \
+    return (FW_LAYER_STATUS)(expr)
 
 /* The debug logging setting of fname (SetDebugLogging): FW_OK, or FW_ERROR (logged). */
 FwStatus fw_set_debug_logging(FwInstance *inst, const char *fname, int on, size_t ncat,
@@ -89,8 +114,12 @@ FwStatus fw_set_debug_logging(FwInstance *inst, const char *fname, int on, size_
  * start; logs that it is instantiated. */
 void fw_init_instance(FwInstance *inst, const char *name, const char *resources, int on);
 
-/* Every value at its start, the clock at zero in the instantiated state, the model at rest. */
-void fw_to_start(FwInstance *inst);
+/* Every value at its start, the clock at zero in the instantiated state, the model at rest;
+ * FW_OK. */
+FwStatus fw_to_start(FwInstance *inst);
+
+/* The instance in the FwMode `mode` (a transition the layer has checked); FW_OK. */
+FwStatus fw_set_mode(FwInstance *inst, int mode);
 
 /* The instance's end (a dead or NULL one is left alone). */
 void fw_free_instance(void *c);
