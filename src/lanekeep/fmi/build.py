@@ -143,16 +143,20 @@ def unit_definitions(root: ET.Element, used) -> None:
             ET.SubElement(u, "DisplayUnit", {"name": shown, "factor": _fmt(factor)})
 
 
-def _type_definitions(root: ET.Element, variables) -> None:
-    """<TypeDefinitions>: one Enumeration per EnumType the variables use, in their order."""
+def type_definitions(root: ET.Element, variables, *, fmi3: bool = False) -> None:
+    """<TypeDefinitions>: one enumeration per EnumType the variables use, in their order; as
+    FMI 2.0 writes it (SimpleType with an Enumeration) or, with ``fmi3``, as FMI 3.0 does
+    (EnumerationType), the same items."""
     enums = list(dict.fromkeys(v.enum for v in variables if v.enum is not None))
     if not enums:
         return
     types = ET.SubElement(root, "TypeDefinitions")
     for enum in enums:
-        st = ET.SubElement(types, "SimpleType", {"name": enum.name,
-                                                 "description": enum.description})
-        e = ET.SubElement(st, "Enumeration")
+        attrs = {"name": enum.name, "description": enum.description}
+        if fmi3:
+            e = ET.SubElement(types, "EnumerationType", attrs)
+        else:
+            e = ET.SubElement(ET.SubElement(types, "SimpleType", attrs), "Enumeration")
         for name, value, text in enum.items:
             ET.SubElement(e, "Item", {"name": name, "value": str(value), "description": text})
 
@@ -190,7 +194,7 @@ def model_description(model_name: str, guid: str, description: str, variables, *
         "canNotUseMemoryManagementFunctions": "true", "canGetAndSetFMUstate": "true",
         "canSerializeFMUstate": "true", "providesDirectionalDerivative": "false"})
     unit_definitions(root, {v.unit for v in variables if v.unit})
-    _type_definitions(root, variables)
+    type_definitions(root, variables)
     cats = ET.SubElement(root, "LogCategories")
     for name, text in LOG_CATEGORIES.items():
         ET.SubElement(cats, "Category", {"name": name, "description": text})

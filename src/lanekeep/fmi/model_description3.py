@@ -30,6 +30,7 @@ from lanekeep.fmi.build import (
     LICENSE,
     _fmt,
     generation_date,
+    type_definitions,
     unit_and_range,
     unit_definitions,
 )
@@ -116,18 +117,6 @@ def time_value_reference(variables) -> int:
     return len(tuple(variables))
 
 
-def _type_definitions(root: ET.Element, variables) -> None:
-    enums = list(dict.fromkeys(v.enum for v in variables if v.enum is not None))
-    if not enums:
-        return
-    types = ET.SubElement(root, "TypeDefinitions")
-    for enum in enums:
-        e = ET.SubElement(types, "EnumerationType", {"name": enum.name,
-                                                     "description": enum.description})
-        for name, value, text in enum.items:
-            ET.SubElement(e, "Item", {"name": name, "value": str(value), "description": text})
-
-
 def _variable(mv: ET.Element, var: Var3, continuous_outputs: bool) -> None:
     spec = var.spec
     attrs = {"name": var.name, "valueReference": str(var.value_reference),
@@ -185,7 +174,7 @@ def model_description3(model_name: str, token: str, description: str, variables,
         "canReturnEarlyAfterIntermediateUpdate": "false", "hasEventMode": "false",
         "providesEvaluateDiscreteStates": "false"})
     unit_definitions(root, {v.unit for v in variables if v.unit} | {"s"})
-    _type_definitions(root, variables)
+    type_definitions(root, variables, fmi3=True)
     cats = ET.SubElement(root, "LogCategories")
     for name, text in LOG_CATEGORIES.items():
         ET.SubElement(cats, "Category", {"name": name,

@@ -291,6 +291,18 @@ def default_guid(model_identifier: str, variables, model_files, description: str
     return "{" + str(uuid.uuid5(GUID_NAMESPACE, h.hexdigest())) + "}"
 
 
+def add_resources(entries: dict[str, bytes], resources: dict[str, bytes] | None,
+                  model_identifier: str) -> None:
+    """The FMU's resources/ files into the archive's ``entries``, and a README there when it
+    has none: the framework refuses a resource location that is not a folder (both FMI
+    versions)."""
+    for name, data in (resources or {}).items():
+        entries[f"resources/{name}"] = data
+    if not any(n.startswith("resources/") for n in entries):
+        entries["resources/README.txt"] = (f"Resources of the native FMU {model_identifier} "
+                                           "(none needed).\n").encode()
+
+
 def build_native_fmu(model_files, variables, model_identifier: str, out_dir: Path, *,
                      guid: str | None = None, description: str = "",
                      continuous_outputs: bool = False, stop_time: float = 20.0,
@@ -337,12 +349,7 @@ def build_native_fmu(model_files, variables, model_identifier: str, out_dir: Pat
         else:
             so = compile_linux64(sources, tmp / f"{model_identifier}.so", cc=cc)
             entries[f"binaries/linux64/{model_identifier}.so"] = so.read_bytes()
-    for name, data in (resources or {}).items():
-        entries[f"resources/{name}"] = data
-    if not any(n.startswith("resources/") for n in entries):
-        # the framework refuses a resource location that is not a folder: ship one
-        entries["resources/README.txt"] = (f"Resources of the native FMU {model_identifier} "
-                                           "(none needed).\n").encode()
+    add_resources(entries, resources, model_identifier)
     for name, data in (documentation or {}).items():
         entries[f"documentation/{name}"] = data
     entries["model.png"] = model_icon(model_identifier)

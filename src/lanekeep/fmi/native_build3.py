@@ -40,6 +40,7 @@ from lanekeep.fmi.native_build import (
     FRAMEWORK_DIR,
     FRAMEWORK_FILES,
     NativeBuildError,
+    add_resources,
     c_files,
     c_string,
     compile_linux64,
@@ -181,11 +182,7 @@ def build_native_fmu3(model_files, variables, model_identifier: str, out_dir: Pa
             so = compile_linux64(sources, Path(tmp) / f"{model_identifier}.so", cc=cc,
                                  extra_flags=extra_flags)
             entries[f"binaries/{LINUX64}/{model_identifier}.so"] = so.read_bytes()
-    for name, data in (resources or {}).items():
-        entries[f"resources/{name}"] = data
-    if not any(n.startswith("resources/") for n in entries):
-        entries["resources/README.txt"] = (f"Resources of the native FMU {model_identifier} "
-                                           "(none needed).\n").encode()
+    add_resources(entries, resources, model_identifier)
     entries["terminalsAndIcons/icon.png"] = model_icon(model_identifier)
     term = terminals(variables)
     if term is not None:
