@@ -108,6 +108,15 @@ int bp_params_set(bp_params *p, const char *name, double value, char *why, size_
     return set_integer(p, info, value, why, nwhy);
 }
 
+/* n values of a table's column into dst (src may be NULL when n is 0). */
+static void copy_rows(double *dst, const double *src, int n)
+{
+    int i;
+    for (i = 0; i < n; i++) {
+        dst[i] = src[i];
+    }
+}
+
 int bp_params_set_table(bp_params *p, int which, const double *c0, const double *c1,
                         const double *c2, int n, int over_distance, char *why, size_t nwhy)
 {
@@ -136,26 +145,20 @@ int bp_params_set_table(bp_params *p, int which, const double *c0, const double 
     switch (which) {
     case BP_TABLE_ROAD:
         p->road_n = n;
-        for (i = 0; i < n; i++) {
-            p->road_s[i] = c0[i];
-            p->road_kappa[i] = c1[i];
-        }
+        copy_rows(p->road_s, c0, n);
+        copy_rows(p->road_kappa, c1, n);
         return BP_OK;
     case BP_TABLE_SPEED:
         p->speed_n = n;
         p->speed_over_distance = over_distance ? 1 : 0;
-        for (i = 0; i < n; i++) {
-            p->speed_x[i] = c0[i];
-            p->speed_v[i] = c1[i];
-        }
+        copy_rows(p->speed_x, c0, n);
+        copy_rows(p->speed_v, c1, n);
         return BP_OK;
     case BP_TABLE_OUTAGES:
         p->outage_n = n;
-        for (i = 0; i < n; i++) {
-            p->outage_start[i] = c0[i];
-            p->outage_end[i] = c1[i];
-            p->outage_quality[i] = c2[i];
-        }
+        copy_rows(p->outage_start, c0, n);
+        copy_rows(p->outage_end, c1, n);
+        copy_rows(p->outage_quality, c2, n);
         return BP_OK;
     default:
         if (why != NULL && nwhy > 0) {

@@ -370,18 +370,30 @@ static int arc_curvature(int direction, double radius, double *kap, char *why, s
     return BP_OK;
 }
 
-int bp_road_straight_then_arc(bp_road *road, double s0, double radius, int direction,
-                              double length, char *why, size_t nwhy)
+/* The checks of an arc of radius `radius` turning `direction` that starts at s0 (a clothoid:
+ * after a transition of *transition m, when not NULL) on a road `length` m long, in this
+ * order; BP_OK and its curvature in *kap, else the first failure (the reason in why). */
+static int arc_start(double s0, const double *transition, double radius, int direction,
+                     double length, double *kap, char *why, size_t nwhy)
 {
-    double s[3], k[3], kap;
     int rc = bp_check_range("road_s0", s0, 0.0, length, 0, 0, why, nwhy);
+    if (rc == BP_OK && transition != NULL) {
+        rc = bp_check_range("transition", *transition, 0.0, length, 1, 0, why, nwhy);
+    }
     if (rc == BP_OK) {
         rc = bp_check_range("road_radius", radius, 1.0, INFINITY, 0, 0, why, nwhy);
     }
     if (rc) {
         return rc;
     }
-    rc = arc_curvature(direction, radius, &kap, why, nwhy);
+    return arc_curvature(direction, radius, kap, why, nwhy);
+}
+
+int bp_road_straight_then_arc(bp_road *road, double s0, double radius, int direction,
+                              double length, char *why, size_t nwhy)
+{
+    double s[3], k[3], kap;
+    int rc = arc_start(s0, NULL, radius, direction, length, &kap, why, nwhy);
     if (rc) {
         return rc;
     }
@@ -397,17 +409,7 @@ int bp_road_clothoid(bp_road *road, double s0, double transition, double radius,
                      double length, char *why, size_t nwhy)
 {
     double s[3], k[3], kap;
-    int rc = bp_check_range("road_s0", s0, 0.0, length, 0, 0, why, nwhy);
-    if (rc == BP_OK) {
-        rc = bp_check_range("transition", transition, 0.0, length, 1, 0, why, nwhy);
-    }
-    if (rc == BP_OK) {
-        rc = bp_check_range("road_radius", radius, 1.0, INFINITY, 0, 0, why, nwhy);
-    }
-    if (rc) {
-        return rc;
-    }
-    rc = arc_curvature(direction, radius, &kap, why, nwhy);
+    int rc = arc_start(s0, &transition, radius, direction, length, &kap, why, nwhy);
     if (rc) {
         return rc;
     }
