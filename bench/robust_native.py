@@ -25,6 +25,7 @@ import numpy as np
 
 from lanekeep.control.controller import LaneKeepingController, Measurement
 from lanekeep.fmi.native_build import COMMON_DIR, common_c_files
+from lanekeep.fmi.native_codegen import write_core_sources
 from lanekeep.study.paper import paper_scenario
 from lanekeep.world.camera import Camera, CameraParams
 
@@ -82,9 +83,11 @@ def main() -> None:
         raise SystemExit("no C compiler (cc) on PATH")
     with tempfile.TemporaryDirectory() as tmp:
         exe = Path(tmp) / "robust_native"
+        generated = write_core_sources("LaneKeepingController", Path(tmp) / "generated")
         subprocess.run(["nice", "-n", "10", cc, "-O2", "-std=c99", "-D_POSIX_C_SOURCE=199309L",
-                        f"-I{NATIVE}", f"-I{COMMON_DIR}", str(ROOT / "bench" / "robust_native.c"),
-                        *sorted(str(p) for p in NATIVE.glob("lk_*.c")),
+                        f"-I{NATIVE}", f"-I{COMMON_DIR}", f"-I{Path(tmp) / 'generated'}",
+                        str(ROOT / "bench" / "robust_native.c"),
+                        *sorted(str(p) for p in NATIVE.glob("lk_*.c")), *map(str, generated),
                         *map(str, common_c_files()), "-lm", "-o", str(exe)],
                        check=True)
         for preview in (False, True):
