@@ -1,7 +1,7 @@
 /*
  * Trivial native FMU: y = u every dt (one Real input, one Real output), the floor of what a
  * native fmi2DoStep costs, built by the same pipeline as the product FMUs
- * (lanekeep.native_build). Variables: lanekeep.native_build.TRIVIAL_VARIABLES.
+ * (lanekeep.fmi.native_build). Variables: lanekeep.fmi.native_build.TRIVIAL_VARIABLES.
  */
 #include "model.h"
 

@@ -11,7 +11,7 @@
  *                                 barrier_enabled and the lane is not lost beyond
  *                                 lost_timeout (the measurement mode: after it too); a
  *                                 switch on safeguard_mode with one case a mode (paper
- *                                 Eq. 33-35, robust R1-R6, measurement M0-M5);
+ *                                 Eq. 33-35, robust R1-R6, measurement M0-M6);
  *   6. limit     (lk_step.c)      saturation at delta_max, then the rate limit.
  *
  * A stage reads the step's context (StepContext) and says its messages through one

@@ -83,7 +83,7 @@ STATUS = EnumType("Status", "the controller's operating status: the highest that
 SAFEGUARD_MODE = EnumType("SafeguardMode", "which safeguard supervises the command", (
     ("paper", 0, "the paper's closed-form barrier, Eq. (33)-(35)"),
     ("robust", 1, "the robust safeguard, (R1)-(R6)"),
-    ("measurement", 2, "the measurement-robust safeguard, (M0)-(M5) on (R1)-(R6)"),
+    ("measurement", 2, "the measurement-robust safeguard, (M0)-(M6) on (R1)-(R6)"),
 ))
 PREVIEW_SOURCE = EnumType("PreviewSource", "where the feedforward takes the road curvature "
                           "from", (
@@ -355,7 +355,7 @@ def _motion(kind: str, what: str) -> list[VarSpec]:
 
 def _measurement() -> list[VarSpec]:
     """The measurement-robust safeguard's sensor model (``Setup.measurement``,
-    lanekeep.control.measurement_safeguard.MeasurementBounds; derivation M0-M5 there).
+    lanekeep.control.measurement_safeguard.MeasurementBounds; derivation M0-M6 there).
     Ranges: MeasurementBounds' fields."""
     return [
         _F("setup.measurement.noise_ey", "measurement_noise_ey", "Real", "parameter",
@@ -391,7 +391,7 @@ def _robust() -> list[VarSpec]:
            "safeguard while barrier_enabled: 0 the paper's barrier (Eq. 33-35), 1 the robust "
            "safeguard (R1-R6: prediction over robust_horizon, rate-limit aware, every model of "
            "the stiffness x mass box, force +-robust_lateral_force, latency hypotheses), 2 the "
-           "measurement-robust safeguard (M0-M5: R1-R6 on a quality-weighted estimate, "
+           "measurement-robust safeguard (M0-M6: R1-R6 on a quality-weighted estimate, "
            "tightened by its error bound from the markers; measurement_* parameters)",
            enum=SAFEGUARD_MODE),
         _F("setup.robust.latency", "robust_latency", "Real", "parameter",
