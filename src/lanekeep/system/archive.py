@@ -126,45 +126,57 @@ def safe_extract(archive: Path, dest: Path,
                  keep: Callable[[str], bool] | None = None) -> Path:
     """Extract ``archive`` into the new folder ``dest`` after :func:`check_members`
     (every member is checked; only those whose name ``keep`` accepts are written)."""
-    archive, dest = Path(archive), Path(dest)
-    what = archive.name
+    archive = Path(archive)
     zf = open_zip(archive, "zip archive")
     with zf:
-        infos = check_members(zf, what)
+        infos = check_members(zf, archive.name)
         if keep is not None:
             infos = [i for i in infos if keep(i.filename)]
-        dest.mkdir(parents=True, exist_ok=False)
-        root = dest.resolve()
-        try:
-            for info in infos:
-                target = (root / info.filename).resolve()
-                if root not in target.parents and target != root:
-                    raise ArchiveError(f"{what}: entry {info.filename!r} resolves outside")
-                if info.is_dir():
-                    target.mkdir(parents=True, exist_ok=True)
-                    continue
-                target.parent.mkdir(parents=True, exist_ok=True)
-                with zf.open(info) as src, open(target, "wb") as out:
-                    remaining = info.file_size
-                    while True:             # bounded by the declared size
-                        chunk = src.read(1 << 20)
-                        if not chunk:
-                            break
-                        remaining -= len(chunk)
-                        if remaining < 0:
-                            raise ArchiveError(f"{what}: entry {info.filename!r} is larger "
-                                               "than declared")
-                        out.write(chunk)
-        except ArchiveError:
-            shutil.rmtree(dest, ignore_errors=True)
-            raise
-        except ZIP_READ_ERRORS as exc:
-            shutil.rmtree(dest, ignore_errors=True)
-            raise ArchiveError(f"{what}: entry {info.filename!r} cannot be read "
-                               f"({type(exc).__name__}: {exc})") from None
-        except BaseException:
-            shutil.rmtree(dest, ignore_errors=True)
-            raise
+        return extract_members(zf, infos, dest, archive.name)
+
+
+def extract_members(zf: zipfile.ZipFile, infos: list[zipfile.ZipInfo], dest: Path,
+                    what: str) -> Path:
+    """Write ``infos`` of the open ``zf`` into the new folder ``dest``; they must come from
+    :func:`check_members` of that same ``zf`` (so one opened archive is checked and
+    extracted: nothing is read twice, nothing can change between the check and the
+    extraction). Each target must resolve inside ``dest``, each entry must hold no more
+    than its declared size; on a refusal ``dest`` is removed again."""
+    dest = Path(dest)
+    dest.mkdir(parents=True, exist_ok=False)
+    root = dest.resolve()
+    info = None
+    try:
+        for info in infos:
+            target = (root / info.filename).resolve()
+            if root not in target.parents and target != root:
+                raise ArchiveError(f"{what}: entry {info.filename!r} resolves outside")
+            if info.is_dir():
+                target.mkdir(parents=True, exist_ok=True)
+                continue
+            target.parent.mkdir(parents=True, exist_ok=True)
+            with zf.open(info) as src, open(target, "wb") as out:
+                remaining = info.file_size
+                while True:             # bounded by the declared size
+                    chunk = src.read(1 << 20)
+                    if not chunk:
+                        break
+                    remaining -= len(chunk)
+                    if remaining < 0:
+                        raise ArchiveError(f"{what}: entry {info.filename!r} is larger "
+                                           "than declared")
+                    out.write(chunk)
+    except ArchiveError:
+        shutil.rmtree(dest, ignore_errors=True)
+        raise
+    except ZIP_READ_ERRORS as exc:
+        shutil.rmtree(dest, ignore_errors=True)
+        name = info.filename if info is not None else "?"
+        raise ArchiveError(f"{what}: entry {name!r} cannot be read "
+                           f"({type(exc).__name__}: {exc})") from None
+    except BaseException:
+        shutil.rmtree(dest, ignore_errors=True)
+        raise
     return dest
 
 
@@ -199,11 +211,38 @@ def parse_xml(data: bytes, what: str) -> etree._Element:
     return tree
 
 
-def check_fmu(path: Path) -> etree._Element:
-    """Check an FMU archive's members and its modelDescription.xml; return the XML root."""
+class CheckedFMU:
+    """An FMU archive opened once and checked (:func:`open_fmu`): its zip (open until
+    :meth:`close`, or the end of a ``with``), its checked members, the parsed
+    modelDescription and its co-simulation modelIdentifier."""
+
+    def __init__(self, path: Path, zf: zipfile.ZipFile, infos: list[zipfile.ZipInfo],
+                 root: etree._Element, model_identifier: str) -> None:
+        self.path, self.zf, self.infos = path, zf, infos
+        self.root, self.model_identifier = root, model_identifier
+
+    def extract(self, dest: Path, keep: Callable[[str], bool] | None = None) -> Path:
+        """The checked members (those ``keep`` accepts) written into the new folder
+        ``dest`` from this same opened archive (:func:`extract_members`)."""
+        infos = self.infos if keep is None else [i for i in self.infos if keep(i.filename)]
+        return extract_members(self.zf, infos, dest, self.path.name)
+
+    def close(self) -> None:
+        self.zf.close()
+
+    def __enter__(self) -> CheckedFMU:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+def open_fmu(path: Path) -> CheckedFMU:
+    """Open an FMU archive and check its members, its modelDescription.xml and its
+    binary (:func:`check_fmu`), keeping it open for the extraction."""
     path = Path(path)
     zf = open_zip(path, "FMU")
-    with zf:
+    try:
         infos = check_members(zf, path.name)
         names = {i.filename: i for i in infos}
         if "modelDescription.xml" not in names:
@@ -218,4 +257,13 @@ def check_fmu(path: Path) -> etree._Element:
         ident = check_model_description(root, names, path.name)
         check_binary_header(zf, ident, path.name)
         check_content_guid(zf, root, path.name)
-    return root
+    except BaseException:
+        zf.close()
+        raise
+    return CheckedFMU(path, zf, infos, root, ident)
+
+
+def check_fmu(path: Path) -> etree._Element:
+    """Check an FMU archive's members and its modelDescription.xml; return the XML root."""
+    with open_fmu(path) as fmu:
+        return fmu.root

@@ -40,7 +40,7 @@ import fmpy.fmi2  # noqa: F401 - the orchestrator's FMI layer, loaded with it (n
 from lanekeep.errors import ArchiveError, CosimError, Interrupted, check_time, one_line
 from lanekeep.fmi._pythonfmu_compat import unescape_log
 from lanekeep.sim.signals import COLUMNS, check_record_fits
-from lanekeep.system.archive import check_fmu, safe_extract
+from lanekeep.system.archive import open_fmu
 from lanekeep.system.fmu_checks import check_extracted_binary
 from lanekeep.system.interrupt import deferred_sigint
 from lanekeep.system.syspath import forget_resources
@@ -93,17 +93,23 @@ class FMUInstance:
         from fmpy.fmi2 import FMU2Slave
 
         self.path = Path(self.path)
-        root = check_fmu(self.path)    # hostile archives, XML, identifiers refused here
-        if root.find("CoSimulation") is None:
-            raise CosimError(f"{self.path.name} has no co-simulation interface")
-        self._tmp = tempfile.mkdtemp(prefix=f"lanekeep_{self.name}_", dir=self.workdir)
-        # removed by close(); the finalizer is the backstop when close() is never called
-        # (garbage collection, interpreter exit)
-        self._cleanup = weakref.finalize(self, shutil.rmtree, self._tmp, ignore_errors=True)
-        self.slave: Any = None      # FMPy's FMU2Slave once instantiated (FMPy is untyped)
+        # hostile archives, XML, identifiers refused here; the archive, opened and checked
+        # once, is extracted from the same open zip (its members as checked)
+        with open_fmu(self.path) as fmu:
+            if fmu.root.find("CoSimulation") is None:
+                raise CosimError(f"{self.path.name} has no co-simulation interface")
+            self._tmp = tempfile.mkdtemp(prefix=f"lanekeep_{self.name}_", dir=self.workdir)
+            # removed by close(); the finalizer is the backstop when close() is never
+            # called (garbage collection, interpreter exit)
+            self._cleanup = weakref.finalize(self, shutil.rmtree, self._tmp,
+                                             ignore_errors=True)
+            self.slave: Any = None   # FMPy's FMU2Slave once instantiated (FMPy is untyped)
+            try:
+                self._dir = str(fmu.extract(Path(self._tmp) / "fmu", keep=_runtime_member))
+            except BaseException:
+                self._abandon()
+                raise
         try:
-            self._dir = str(safe_extract(self.path, Path(self._tmp) / "fmu",
-                                         keep=_runtime_member))
             try:
                 self.md = read_model_description(self._dir, validate=False)
             except Exception as exc:   # noqa: BLE001 - FMPy's AttributeError/KeyError/...
@@ -130,11 +136,15 @@ class FMUInstance:
                 self.slave = None
                 raise CosimError(f"{self.path.name}: fmi2Instantiate failed: {why}") from None
         except BaseException:
-            if self._clog is not None:         # no instance logs into it
-                self._clog.free()
-            forget_resources(Path(self._tmp) / "fmu")
-            self._cleanup()
+            self._abandon()
             raise
+
+    def _abandon(self) -> None:
+        """Undo a construction that failed: the message buffer, the extraction."""
+        if self._clog is not None:         # no instance logs into it
+            self._clog.free()
+        forget_resources(Path(self._tmp) / "fmu")
+        self._cleanup()
 
     def _callbacks(self):
         """A callback struct of this instance's own.
