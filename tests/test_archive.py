@@ -103,3 +103,25 @@ def test_xml_parser_refuses_dtds_and_bad_syntax():
     with pytest.raises(ArchiveError, match="malformed"):
         parse_xml(b"<a><b></a>", "x.xml")
     assert parse_xml(b"<a x='1'/>", "x.xml").get("x") == "1"
+
+
+def test_orchestrator_opens_each_fmu_archive_once(fmus, monkeypatch, tmpdir_watch):
+    """Each FMU is opened, checked and extracted from one open zip: not reopened (and its
+    members checked again) for the extraction."""
+    from pathlib import Path
+
+    from lanekeep.system import archive
+    from lanekeep.system.cosim import CoSimulation
+
+    opened = []
+    real = archive.open_zip
+
+    def counting(path, kind):
+        opened.append(Path(path).name)
+        return real(path, kind)
+
+    monkeypatch.setattr(archive, "open_zip", counting)
+    with CoSimulation(fmus["controller"], fmus["plant"]) as sim:
+        assert sim.ctrl.vars and sim.plant.vars
+    assert sorted(opened) == sorted(Path(fmus[k]).name for k in ("controller", "plant"))
+    assert list(tmpdir_watch.iterdir()) == []
