@@ -9,7 +9,12 @@ call alone (timed inside the child, after its imports). Ratios are per round, th
 median. The case is the package's default (``SystemStructure.ssd``: the preview
 controller on the paper's road), 60 s, the native FMUs of ``dist/``.
 
+With ``--baseline SRC`` the ``simulate_system`` row is run a second time, interleaved,
+with ``SRC`` (another checkout's ``src/``) first on ``PYTHONPATH``: the before and after of
+a change in the same rounds. ``--only`` keeps the rows named (comma-separated).
+
 Usage: python bench/cold_start.py [--dist dist] [--rounds 7] [--stop-time 60]
+       [--baseline SRC] [--only simulate_system,libcosim_from_ssp]
 """
 
 from __future__ import annotations
@@ -44,6 +49,9 @@ LIBRARY_CALLS = {
 }
 
 
+BASE = "simulate_system (baseline)"
+
+
 def child_code(name: str, dist: str, stop: float) -> str:
     setup, call = LIBRARY_CALLS[name]
     return (f"import time\nD, STOP = {dist!r}, {stop!r}\n{setup}"
@@ -51,10 +59,11 @@ def child_code(name: str, dist: str, stop: float) -> str:
             "print(f'CALL {time.perf_counter() - t!r}')\n")
 
 
-def run(argv: list[str], cwd: str) -> tuple[float, float, float | None]:
+def run(argv: list[str], cwd: str, env: dict | None = None) -> tuple[float, float, float | None]:
     """(wall s, peak MiB, the call's s or None) of one fresh process."""
     t = time.perf_counter()
-    p = subprocess.Popen(argv, cwd=cwd, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL)
+    p = subprocess.Popen(argv, cwd=cwd, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL,
+                         env=env)
     out = p.stdout.read().decode() if p.stdout else ""
     _, status, usage = os.wait4(p.pid, 0)
     wall = time.perf_counter() - t
@@ -69,6 +78,9 @@ def main() -> None:
     ap.add_argument("--dist", default="dist")
     ap.add_argument("--rounds", type=int, default=7)
     ap.add_argument("--stop-time", type=float, default=60.0)
+    ap.add_argument("--baseline", default=None,
+                    help="another checkout's src/: its simulate_system in the same rounds")
+    ap.add_argument("--only", default=None, help="comma-separated rows to run")
     a = ap.parse_args()
     dist = str(Path(a.dist).resolve())
     if not (Path(dist) / "LaneKeeping.ssp").is_file():
@@ -82,10 +94,19 @@ def main() -> None:
                 "--stop-time", str(a.stop_time), "--out", f"{tmp}/sim", "--quiet"],
             **{n: [py, "-c", child_code(n, dist, a.stop_time)] for n in LIBRARY_CALLS},
         }
+        envs: dict[str, dict | None] = {n: None for n in rows}
+        if a.baseline:
+            rows[BASE] = rows["simulate_system"]
+            envs[BASE] = dict(os.environ, PYTHONPATH=os.pathsep.join(
+                [str(Path(a.baseline).resolve())] + [p for p in [os.environ.get(
+                    "PYTHONPATH")] if p]))
+        if a.only:
+            keep = set(a.only.split(",")) | ({BASE} if a.baseline else set())
+            rows = {n: v for n, v in rows.items() if n in keep}
         got: dict[str, list] = {n: [] for n in rows}
         for _ in range(a.rounds):
             for name, argv in rows.items():
-                got[name].append(run(argv, tmp))
+                got[name].append(run(argv, tmp, envs[name]))
     med = {n: [statistics.median(x[i] for x in v) if v[0][i] is not None else None
                for i in range(3)] for n, v in got.items()}
     print(f"{a.rounds} interleaved rounds, {a.stop_time:g} s of the default case, "
@@ -98,14 +119,21 @@ def main() -> None:
         return statistics.median(b[i] / a_[i] for a_, b in zip(got[x], got[y]))
 
     print("ratios (median of per-round ratios; > 1: lanekeep faster)")
-    print(f"  simulate_system call vs libcosim from the SSP, call:    "
-          f"{ratio('simulate_system', 'libcosim_from_ssp', 2):.2f}x")
-    print(f"  run_ssp call vs FMPy simulate_ssp, call:                "
-          f"{ratio('run_ssp', 'fmpy_simulate_ssp', 2):.2f}x")
-    print(f"  lanekeep simulate process vs libcosim process:          "
-          f"{ratio('lanekeep simulate (CSV written)', 'libcosim_from_ssp', 0):.2f}x")
-    print(f"  lanekeep simulate process vs FMPy simulate_ssp process: "
-          f"{ratio('lanekeep simulate (CSV written)', 'fmpy_simulate_ssp', 0):.2f}x")
+    for text, x, y, i in (
+            ("simulate_system call vs libcosim from the SSP, call:   ", "simulate_system",
+             "libcosim_from_ssp", 2),
+            ("baseline's simulate_system vs libcosim, call:          ", BASE,
+             "libcosim_from_ssp", 2),
+            ("simulate_system call vs the baseline's, call:          ", "simulate_system",
+             BASE, 2),
+            ("run_ssp call vs FMPy simulate_ssp, call:               ", "run_ssp",
+             "fmpy_simulate_ssp", 2),
+            ("lanekeep simulate process vs libcosim process:         ",
+             "lanekeep simulate (CSV written)", "libcosim_from_ssp", 0),
+            ("lanekeep simulate process vs FMPy simulate_ssp process:",
+             "lanekeep simulate (CSV written)", "fmpy_simulate_ssp", 0)):
+        if x in got and y in got:
+            print(f"  {text} {ratio(x, y, i):.2f}x")
 
 
 if __name__ == "__main__":
