@@ -73,3 +73,14 @@ def fmi3_pair(tmp_path_factory):
     from lanekeep.fmi.native_build3 import build_fmi3_pair
 
     return build_fmi3_pair(tmp_path_factory.mktemp("fmi3"))
+
+
+@pytest.fixture(scope="session")
+def host(tmp_path_factory):
+    """The plain C host (tests/native/fmi_host.c), compiled once per session (c_host.py)."""
+    from c_host import compile_host
+
+    try:
+        return compile_host(tmp_path_factory.mktemp("host"))
+    except RuntimeError as exc:
+        pytest.fail(str(exc))

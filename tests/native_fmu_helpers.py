@@ -61,6 +61,7 @@ class Unpacked:
         self.md = read_model_description(str(fmu))
         self.guid = self.md.guid
         self.identifier = self.md.coSimulation.modelIdentifier
+        self.var = {v.name: v for v in self.md.modelVariables}
         self.vr = {v.name: v.valueReference for v in self.md.modelVariables}
 
 

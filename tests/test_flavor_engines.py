@@ -1,20 +1,21 @@
 """The native pair in other engines (libcosim from the SSP, FMPy's simulate_fmu and
-simulate_ssp, the plain C host), one SSP per flavor, and fmpy validate on all four FMUs."""
+simulate_ssp (test_ssp.test_fmpy_simulate_ssp_runs_the_package[flavor_ssp]), the plain C
+host), one SSP per flavor, and fmpy validate on all four FMUs."""
 
 from __future__ import annotations
 
 import shutil
-import subprocess
 import zipfile
 
 import numpy as np
 import pandas as pd
 import pytest
-from fmpy import extract, read_model_description, simulate_fmu
+from c_host import fmu_line, host_output, run_host, write_config
+from fmpy import read_model_description, simulate_fmu
 from fmpy.validation import validate_fmu
 from fmu_helpers import ROOT
+from native_fmu_helpers import Unpacked
 
-from lanekeep.fmi.build import fmi_headers
 from lanekeep.fmi.flavors import FLAVOR_DIRS, FLAVORS, flavor_package
 from lanekeep.study.cases import pack_flavors
 from lanekeep.system import ssp
@@ -110,32 +111,6 @@ def test_fmpy_simulate_fmu_on_each_native_fmu(flavor_fmus, comp):
         assert np.abs(res["true_e_y"]).max() > 0.0
 
 
-def test_fmpy_simulate_ssp_runs_the_native_package(flavor_ssp):
-    from fmpy.ssp.simulation import simulate_ssp
-    r = simulate_ssp(str(flavor_ssp), stop_time=8.0, step_size=0.04)
-    jac = ssp.run_ssp(flavor_ssp, None, 8.0, algorithm="jacobi",
-                      plant_parameter_set="paper_road")
-    ey = r["plant.true_e_y"]
-    # as test_ssp.test_fmpy_simulate_ssp_runs_the_package: FMPy records after the step,
-    # starts every connector at 0 and applies no parameter set (FMU defaults); after the
-    # first sample it is the Jacobi run. Same binary, same calls: 1e-12 is FMPy's own
-    # float formatting of the time grid, not the model
-    np.testing.assert_allclose(ey[1:], jac["true_e_y"].to_numpy()[2:len(ey) + 1], atol=1e-12)
-    assert np.abs(ey).max() > 0.05
-
-
-@pytest.fixture(scope="module")
-def host(tmp_path_factory):
-    cc = shutil.which("cc") or shutil.which("gcc")
-    if cc is None:
-        pytest.fail("no C compiler: the C host needs cc (the native build needs it too)")
-    exe = tmp_path_factory.mktemp("host") / "fmi_host"
-    subprocess.run([cc, "-std=c11", "-O2", "-Wall", "-Werror", "-I", str(fmi_headers()), "-o",
-                    str(exe), str(ROOT / "tests" / "native" / "fmi_host.c"), "-ldl"],
-                   check=True)
-    return exe
-
-
 @pytest.mark.parametrize("comp,slot,records", [
     ("controller", 0, ["delta", "status", "h"]),
     ("plant", 1, ["true_e_y", "left_ey", "vx"])])
@@ -143,19 +118,10 @@ def test_each_native_fmu_alone_in_the_c_host(flavor_fmus, host, tmp_path, comp, 
                                              records):
     """Alone (no inputs connected), dlopen(RTLD_LOCAL), a clean environment: 250 steps,
     then fmi2Terminate and fmi2FreeInstance, and a clean exit (no abort at _dl_fini)."""
-    fmu = flavor_fmus["native"][comp]
-    md = read_model_description(str(fmu))
-    d = extract(str(fmu), str(tmp_path / comp))
-    vr = {v.name: v.valueReference for v in md.modelVariables}
-    lines = [f"fmu {slot} {d} {md.coSimulation.modelIdentifier} {md.guid}"]
-    lines += [f"record {slot} {vr[n]} {n}" for n in records if
-              next(v for v in md.modelVariables if v.name == n).type == "Real"]
-    cfg = tmp_path / "host.cfg"
-    cfg.write_text("\n".join(lines) + "\n")
-    res = subprocess.run([str(host), str(cfg), "250", "0.04"], env={"PATH": "/usr/bin:/bin"},
-                         capture_output=True, text=True, timeout=120)
-    assert res.returncode == 0, res.stderr[-2000:]
-    out = pd.read_csv(pd.io.common.StringIO(res.stdout))
+    u = Unpacked(flavor_fmus["native"][comp], tmp_path / comp)
+    lines = [fmu_line(slot, u)] + [f"record {slot} {u.vr[n]} {n}" for n in records
+                                   if u.var[n].type == "Real"]
+    out = host_output(run_host(host, write_config(lines, tmp_path), 250))
     assert len(out) == 251 and np.isfinite(out.to_numpy(float)).all()
 
 

@@ -25,12 +25,12 @@ numbers there too.
 from __future__ import annotations
 
 import math
-import subprocess
 
 import numpy as np
 import pytest
+from c_host import host_output, run_host
 from native_fmu_helpers import OK, Instance, Unpacked
-from test_native_host import host, host_config  # noqa: F401 - the C host fixture
+from test_native_host import host_config
 
 from lanekeep.fmi.flavors import FLAVORS
 from lanekeep.study import cases
@@ -256,8 +256,7 @@ def test_a_state_inside_a_sample_interval_continues_there(unpacked, serialise):
 
 
 # ---------------------------------------------------------------- the C host
-def _host_run(host, fmus, tmp_path, h: float, model: int = 0,  # noqa: F811
-              stop: float = 8.0):
+def _host_run(host, fmus, tmp_path, h: float, model: int = 0, stop: float = 8.0):
     from fmpy import read_model_description
 
     tmp_path.mkdir(parents=True, exist_ok=True)
@@ -268,19 +267,12 @@ def _host_run(host, fmus, tmp_path, h: float, model: int = 0,  # noqa: F811
     with cfg.open("a") as out:
         for name in ("model", "road_type"):
             out.write(f"param 1 {vr[name]} I {params[name]}\n")
-    res = subprocess.run([str(host), str(cfg), str(round(stop / h)), repr(h)],
-                         env={"PATH": "/usr/bin:/bin"}, capture_output=True, text=True,
-                         timeout=600)
-    assert res.returncode == 0, res.stderr[-2000:]
-    import io
-
-    import pandas as pd
-    return pd.read_csv(io.StringIO(res.stdout))
+    return host_output(run_host(host, cfg, round(stop / h), h, timeout=600))
 
 
 @pytest.mark.parametrize("model", [0, 1])
 @pytest.mark.parametrize("h", [0.001, 0.01, 0.025, 0.1])
-def test_the_c_host_at_other_steps(flavor_fmus, host, tmp_path, h, model):  # noqa: F811
+def test_the_c_host_at_other_steps(flavor_fmus, host, tmp_path, h, model):
     """The native pair in the plain C host (tests/native/fmi_host.c, its step argument):
     at the sample instants the 1 ms and 10 ms loops are the 40 ms loop (model 0 1e-9,
     model 1 1e-8); the 25 ms and 0.1 s loops run, within the sampling delay of their grid."""

@@ -10,6 +10,7 @@ import zipfile
 
 import pytest
 import ziglang  # noqa: F401  (pinned in requirements.lock: a missing package fails, not skips)
+from c_host import fmu_line, run_host, write_config
 from fmpy.validation import validate_fmu
 from native_fmu_helpers import Instance, Unpacked
 
@@ -153,26 +154,20 @@ def _unpack_with(cross_fmu, tmp, so_bytes=None):
     return u
 
 
-def _host_run(u, tmp):
-    host = tmp / "fmi_host"
-    subprocess.run(["cc", "-std=c11", "-O2", "-Wall", "-Werror", "-I", str(fmi_headers()),
-                    "-o", str(host), str(ROOT / "tests" / "native" / "fmi_host.c"), "-ldl"],
-                   check=True)
-    cfg = tmp / "host.cfg"
-    cfg.write_text("\n".join([f"fmu {s} {u.dir} Trivial {u.guid}" for s in (0, 1)]
-                             + [f"link 0 {u.vr['y']} 1 {u.vr['u']}",
-                                f"record 1 {u.vr['y']} y"]) + "\n")
-    return subprocess.run([str(host), str(cfg), "50", "0.04"], env={"PATH": "/usr/bin:/bin"},
-                          capture_output=True, text=True, timeout=60)
+def _host_run(host, u, tmp):
+    """Two instances of the trivial FMU ``u`` chained in the C host, 50 steps."""
+    lines = [fmu_line(s, u) for s in (0, 1)] + [f"link 0 {u.vr['y']} 1 {u.vr['u']}",
+                                               f"record 1 {u.vr['y']} y"]
+    return run_host(host, write_config(lines, tmp), 50, timeout=60)
 
 
-def test_zig_linux64_runs_under_the_c_host(cross_fmu, tmp_path):
-    res = _host_run(_unpack_with(cross_fmu, tmp_path / "u"), tmp_path)
+def test_zig_linux64_runs_under_the_c_host(cross_fmu, host, tmp_path):
+    res = _host_run(host, _unpack_with(cross_fmu, tmp_path / "u"), tmp_path)
     assert res.returncode == 0, res.stderr
     assert len(res.stdout.splitlines()) == 52
 
 
-def test_sources_rebuild_the_fmu_with_the_system_cc(cross_fmu, tmp_path):
+def test_sources_rebuild_the_fmu_with_the_system_cc(cross_fmu, host, tmp_path):
     """sources/ alone (as a tool would compile it) gives the binary native_build makes with
     cc, byte for byte, and it behaves as the zig one (same host output, same FMPy run)."""
     u = Unpacked(cross_fmu, tmp_path / "u")
@@ -184,8 +179,8 @@ def test_sources_rebuild_the_fmu_with_the_system_cc(cross_fmu, tmp_path):
     reference = build_trivial(tmp_path / "ref")           # the non-cross build: system cc
     with zipfile.ZipFile(reference) as z:
         assert out.read_bytes() == z.read("binaries/linux64/Trivial.so")
-    zig_run = _host_run(u, tmp_path)
-    cc_run = _host_run(_unpack_with(cross_fmu, tmp_path / "v", out.read_bytes()), tmp_path)
+    zig_run = _host_run(host, u, tmp_path)
+    cc_run = _host_run(host, _unpack_with(cross_fmu, tmp_path / "v", out.read_bytes()), tmp_path)
     assert cc_run.returncode == zig_run.returncode == 0
     assert cc_run.stdout == zig_run.stdout
     i = Instance(_unpack_with(cross_fmu, tmp_path / "w", out.read_bytes()))

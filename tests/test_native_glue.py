@@ -285,38 +285,18 @@ def test_plant_refuses_paths_outside_its_resources(plant):
 
 # ---------------------------------------------------------------- the pair in the C host
 
-def test_native_pair_in_the_c_host_equals_the_library(controller, plant, tmp_path):
+def test_native_pair_in_the_c_host_equals_the_library(controller, plant, host, tmp_path):
     """Both native FMUs coupled by the plain C host (Gauss-Seidel as lanekeep.system.cosim), a clean
     environment, against the library's closed loop on the paper's road (model 0)."""
-    import subprocess
+    from c_host import PAIR_RECORDS, host_output, pair_lines, run_host, write_config
 
-    import pandas as pd
-
-    from lanekeep.fmi.build import fmi_headers
     from lanekeep.sim.loop import Scenario, simulate
 
-    host = tmp_path / "fmi_host"
-    subprocess.run(["cc", "-std=c11", "-O2", "-Wall", "-Werror", "-I", str(fmi_headers()),
-                    "-o", str(host), str(ROOT / "tests" / "native" / "fmi_host.c"), "-ldl"],
-                   check=True)
-    c, p = controller.vr, plant.vr
-    lines = [f"fmu 0 {controller.dir} LaneKeepingController {controller.guid}",
-             f"fmu 1 {plant.dir} BicyclePlant {plant.guid}"]
-    lines += [f"link 1 {p[n]} 0 {c[n]}" for n in c if n in p and
-              next(v for v in controller.md.modelVariables if v.name == n).causality == "input"]
-    lines.append(f"link 0 {c['delta']} 1 {p['delta']}")
-    rec = [("true_e_y", 1, p), ("true_e_phi", 1, p), ("delta", 0, c), ("h", 0, c),
-           ("delta_star", 0, c)]
-    lines += [f"record {slot} {vs[n]} {n}" for n, slot, vs in rec]
-    cfg = tmp_path / "host.cfg"
-    cfg.write_text("\n".join(lines) + "\n")
-    res = subprocess.run([str(host), str(cfg), "300", "0.04"], env={"PATH": "/usr/bin:/bin"},
-                         capture_output=True, text=True, timeout=120)
-    assert res.returncode == 0, res.stderr[-2000:]
-    out = pd.read_csv(pd.io.common.StringIO(res.stdout))
+    out = host_output(run_host(host, write_config(pair_lines(controller, plant), tmp_path), 300))
     lib = simulate(Scenario(stop_time=12.0))
     assert len(out) == len(lib) == 301
-    worst = max(float(np.abs(out[n].to_numpy() - lib[n].to_numpy()).max()) for n, _, _ in rec)
+    worst = max(float(np.abs(out[n].to_numpy() - lib[n].to_numpy()).max())
+                for n, _ in PAIR_RECORDS)
     print(f"C host, native pair vs library, 12 s: worst {worst:.3g}")
     # the cores mirror their branches' library (DARE polished by a Newton step, model 0's ZOH
     # by Taylor scaling and squaring): differences of 1e-13..1e-11 per step, well inside 1e-9

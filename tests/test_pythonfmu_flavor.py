@@ -13,15 +13,15 @@ import subprocess
 import sys
 from pathlib import Path
 
+import c_host
 import fmi_fuzz as FZ
 import pytest
 from fmpy import read_model_description
 from test_fmi_fuzz import extracted  # noqa: F401 - the FMUs extracted (fixture)
-from test_native_host import host  # noqa: F401 - the C host, compiled (fixture)
 
 from lanekeep.errors import CosimError
 
-CLEAN = {"PATH": "/usr/bin:/bin"}          # no PYTHONPATH, PYTHONHOME or LD_PRELOAD
+CLEAN = c_host.CLEAN          # no PYTHONPATH, PYTHONHOME or LD_PRELOAD
 
 
 def controller_alone(fmus, extracted, work: Path) -> Path:
@@ -32,9 +32,8 @@ def controller_alone(fmus, extracted, work: Path) -> Path:
     return cfg
 
 
-def run_host(host, cfg, env, steps="5"):
-    return subprocess.run([str(host), str(cfg), steps, "0.04"], env=env, capture_output=True,
-                          text=True, timeout=300)
+def run_host(host, cfg, env, steps=5):
+    return c_host.run_host(host, cfg, steps, env=env, timeout=300)
 
 
 @pytest.mark.slow                       # a C host starting its own Python

@@ -174,17 +174,19 @@ def test_libcosim_matches_orchestrator(fmus, tmp_path, case):
         assert diff < 0.03
 
 
-@pytest.mark.slow                      # test_flavor_engines runs simulate_ssp fast
-def test_fmpy_simulate_ssp_runs_the_package(ssp_package):
+@pytest.mark.parametrize("package", ["flavor_ssp",            # the native pair: fast
+                                     pytest.param("ssp_package", marks=pytest.mark.slow)])
+def test_fmpy_simulate_ssp_runs_the_package(package, request):
     from fmpy.ssp.simulation import simulate_ssp
-    r = simulate_ssp(str(ssp_package), stop_time=8.0, step_size=0.04)
-    jac = ssp.run_ssp(ssp_package, None, 8.0, algorithm="jacobi",
-                      plant_parameter_set="paper_road")
+    pkg = request.getfixturevalue(package)
+    r = simulate_ssp(str(pkg), stop_time=8.0, step_size=0.04)
+    jac = ssp.run_ssp(pkg, None, 8.0, algorithm="jacobi", plant_parameter_set="paper_road")
     ey = r["plant.true_e_y"]
     # FMPy steps first and records after (values at t_{k+1}), Jacobi, with every
     # connector 0.0 before the first step (vx = 0: the controller holds, status 3) and
     # the SSD's parameter bindings not applied (FMU defaults: preview + barrier, which is
-    # silent here). After the first sample it is the Jacobi run.
+    # silent here). After the first sample it is the Jacobi run. Same binary, same calls:
+    # 1e-12 is FMPy's own float formatting of the time grid, not the model
     np.testing.assert_allclose(ey[1:], jac["true_e_y"].to_numpy()[2:len(ey) + 1], atol=1e-12)
     assert np.abs(ey).max() > 0.05
 
