@@ -19,6 +19,7 @@ import sys
 from ctypes import byref, c_double, c_int, c_size_t, c_uint
 from pathlib import Path
 
+from fuzz_edits import REFUSED, damage
 from native_fmu_helpers import Instance, Unpacked, status_of
 
 VALUES = [0.0, 1.0, -1.0, math.nan, math.inf, -math.inf, 1e308, -1e308, 5e-324, 0.04, 0.02,
@@ -132,21 +133,13 @@ def fuzz(fmu: Path, unpacked: Path, seed: int, count: int) -> dict:
                     st = status_of(lambda: s.fmi2SerializeFMUstate(c, state, buf,
                                                                   n.value + 64))
                     data = bytearray(buf.raw[:n.value])
-                    edit = rng.randrange(5)
-                    if edit == 1:
-                        data = data[:rng.randrange(len(data))]
-                    elif edit == 2:
-                        data[rng.randrange(len(data))] ^= 1 << rng.randrange(8)
-                    elif edit == 3:
-                        data = bytearray(rng.randbytes(len(data)))
-                    elif edit == 4:
-                        data += b"\0"
+                    edit, data = damage(rng, data)
                     new = ctypes.c_void_p()
                     raw = ctypes.create_string_buffer(bytes(data), max(len(data), 1))
                     st = status_of(lambda: s.fmi2DeSerializeFMUstate(c, raw, len(data),
                                                                     byref(new)))
                     if st == 0:
-                        if edit in (1, 3, 4):
+                        if edit in REFUSED:
                             breaks.append(f"seed {seed} seq {seq}: edit {edit} accepted")
                         states.append(new)
             elif op == 12:

@@ -24,6 +24,7 @@ import sys
 from pathlib import Path
 
 from fmpy import platform_tuple, read_model_description, sharedLibraryExtension
+from fuzz_edits import REFUSED, damage
 
 LOG = C.CFUNCTYPE(None, C.c_void_p, C.c_int, C.c_char_p, C.c_char_p)
 VALUES = [0.0, 1.0, -1.0, math.nan, math.inf, -math.inf, 1e308, -1e308, 5e-324, 0.04, 2.0,
@@ -197,22 +198,14 @@ def fuzz(folder: Path, seed: int, count: int) -> dict:
                     st = lib.fmi3SerializeFMUState(c, state, buf, rng.choice([n.value + 8,
                                                                               n.value, 16]))
                     data = bytearray(buf.raw[:n.value])
-                    edit = rng.randrange(5)
-                    if edit == 1:
-                        data = data[:rng.randrange(len(data))]
-                    elif edit == 2:
-                        data[rng.randrange(len(data))] ^= 1 << rng.randrange(8)
-                    elif edit == 3:
-                        data = bytearray(rng.randbytes(len(data)))
-                    elif edit == 4:
-                        data += b"\0"
+                    edit, data = damage(rng, data)
                     check(where, st, before)
                     before = len(messages)
                     new = C.c_void_p()
                     raw = C.create_string_buffer(bytes(data), max(len(data), 1))
                     st = lib.fmi3DeserializeFMUState(c, raw, len(data), C.byref(new))
                     if st == 0:
-                        if edit in (1, 3, 4):
+                        if edit in REFUSED:
                             breaks.append(f"{where}: state edit {edit} accepted")
                         states.append(new)
             elif op == 9:

@@ -37,6 +37,27 @@ def _children(argv_of, seeds, env=None, timeout=300):
     return results
 
 
+#: the sanitized builds of the trivial model (the child preloads libasan: ``_asan_env``)
+SANITIZE = ("-fsanitize=address,undefined", "-fno-sanitize-recover=all", "-fno-omit-frame-pointer",
+            "-g")
+
+
+def _asan_env() -> dict:
+    libasan = subprocess.run(["cc", "-print-file-name=libasan.so"], capture_output=True,
+                             text=True, check=True).stdout.strip()
+    return {"LD_PRELOAD": libasan, "ASAN_OPTIONS": "detect_leaks=0"}
+
+
+def _assert_every_status_seen(res, sequences: int) -> None:
+    """All the sequences ran; only fmi2/fmi3 OK..Error came back, OK and Error among them."""
+    assert sum(r["sequences"] for r in res) == sequences
+    seen: dict[int, int] = {}
+    for r in res:
+        for k, v in r["statuses"].items():
+            seen[int(k)] = seen.get(int(k), 0) + v
+    assert set(seen) <= {0, 1, 2, 3} and seen.get(3, 0) > 0 and seen.get(0, 0) > 0
+
+
 def _run(fmu, unpacked_dir, seeds, count, env=None, timeout=300):
     return _children(lambda seed: (SCRIPT, fmu, unpacked_dir, seed, count), seeds, env, timeout)
 
@@ -47,18 +68,8 @@ def test_fuzz_trivial_under_sanitizers(tmp_path):
     u = Unpacked(fmus["TrivialPlus"], tmp_path / "plus")
     sources = stage_sources(TRIVIAL_FILES, PLUS_VARIABLES, "TrivialPlus", u.guid)
     compile_linux64(sources, u.dir / "binaries" / "linux64" / "TrivialPlus.so",
-                    extra_flags=("-fsanitize=address,undefined", "-fno-sanitize-recover=all",
-                                 "-fno-omit-frame-pointer", "-g"))
-    libasan = subprocess.run(["cc", "-print-file-name=libasan.so"], capture_output=True,
-                             text=True, check=True).stdout.strip()
-    res = _run(u.fmu, u.dir, range(4), 250, env={"LD_PRELOAD": libasan,
-                                                  "ASAN_OPTIONS": "detect_leaks=0"})
-    assert sum(r["sequences"] for r in res) == 1000
-    seen = {}
-    for r in res:
-        for k, v in r["statuses"].items():
-            seen[int(k)] = seen.get(int(k), 0) + v
-    assert set(seen) <= {0, 1, 2, 3} and seen.get(3, 0) > 0 and seen.get(0, 0) > 0
+                    extra_flags=SANITIZE)
+    _assert_every_status_seen(_run(u.fmu, u.dir, range(4), 250, env=_asan_env()), 1000)
 
 
 @pytest.mark.slow
@@ -96,20 +107,9 @@ def test_fuzz_fmi3_trivial_under_sanitizers(tmp_path):
 
     fmu = build_native_fmu3(TRIVIAL_FILES, PLUS_VARIABLES, "TrivialPlus", tmp_path,
                             description="trivial model, every variable type",
-                            extra_flags=("-fsanitize=address,undefined",
-                                         "-fno-sanitize-recover=all",
-                                         "-fno-omit-frame-pointer", "-g"))
+                            extra_flags=SANITIZE)
     folder = extract(str(fmu), str(tmp_path / "x"))
-    libasan = subprocess.run(["cc", "-print-file-name=libasan.so"], capture_output=True,
-                             text=True, check=True).stdout.strip()
-    res = _run3(folder, range(4), 250, env={"LD_PRELOAD": libasan,
-                                             "ASAN_OPTIONS": "detect_leaks=0"})
-    assert sum(r["sequences"] for r in res) == 1000
-    seen: dict[int, int] = {}
-    for r in res:
-        for k, v in r["statuses"].items():
-            seen[int(k)] = seen.get(int(k), 0) + v
-    assert set(seen) <= {0, 1, 2, 3} and seen.get(3, 0) > 0 and seen.get(0, 0) > 0
+    _assert_every_status_seen(_run3(folder, range(4), 250, env=_asan_env()), 1000)
 
 
 @pytest.mark.slow
