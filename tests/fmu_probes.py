@@ -25,6 +25,64 @@ def _status(call) -> str:
     return NAMES[status_of(call)]
 
 
+def shared_probes(instance, names) -> dict:
+    """The probes whose calls read alike in FMI 2.0 and FMI 3.0, for an ``instance`` class
+    (native_fmu_helpers.Instance, fmu_probes3.Instance3: init, enter, exit_init, set, step)
+    answering by ``names``."""
+    def fresh(u):
+        inst = instance(u)
+        inst.init()
+        return inst
+
+    def out_of_range(u):
+        inst = fresh(u)
+        return names[inst.set("dt", 5.0)], inst        # both models: dt in [0.001, 1] s
+
+    def fixed_after_init(u):
+        inst = fresh(u)
+        return names[inst.set("m", 1500.0)], inst
+
+    def multiple_step(u):
+        inst = fresh(u)
+        return names[inst.step(0.0, 0.12)], inst
+
+    def step_time_mismatch(u):
+        inst = fresh(u)
+        return names[inst.step(1.0, 0.04)], inst
+
+    def input_out_of_range(u):
+        inst = fresh(u)
+        name = "vx" if "vx" in u.var and u.var["vx"].causality == "input" else "delta"
+        inst.set(name, 1e3)                              # above its declared max
+        return names[inst.step(0.0, 0.04)], inst
+
+    def no_stabilising_design(u):
+        """Tunables that give no stabilising design (every q_* zero): refused at the next
+        step, which runs on the last valid tuning."""
+        inst = fresh(u)
+        for name in ("q_ey", "q_dey", "q_ephi", "q_dephi"):
+            inst.set(name, 0.0)
+        return names[inst.step(0.0, 0.04)], inst
+
+    def bad_combination(u):
+        """A combination refused when initialisation ends: the controller's speed range
+        v_min > v_max, the plant's road_type 2 without a road_table."""
+        inst = instance(u)
+        inst.enter()
+        if "v_min" in u.vr:
+            inst.set("v_min", 30.0)
+            inst.set("v_max", 10.0)
+        else:
+            inst.set("road_type", 2)
+        return names[inst.exit_init()], inst
+
+    return {"out_of_range": out_of_range, "fixed_after_init": fixed_after_init,
+            "multiple_step": multiple_step, "step_time_mismatch": step_time_mismatch,
+            "input_out_of_range": input_out_of_range,
+            "no_stabilising_design": no_stabilising_design,
+            "bad_combination": bad_combination}
+
+
 def _wrong_state(u):
     inst = _fresh(u, init=False)
     return _status(lambda: inst.slave.fmi2DoStep(inst.c, 0.0, 0.04, 1)), inst
@@ -47,21 +105,10 @@ def _write_output(u):
     return NAMES[inst.set(out, 0.0)], inst
 
 
-def _out_of_range(u):
-    inst = _fresh(u)
-    return NAMES[inst.set("dt", 5.0)], inst        # both models: dt in [0.001, 1] s
-
-
 def _not_finite(u):
     inst = _fresh(u, init=False)
-    inst.slave.setupExperiment(startTime=0.0)
-    inst.slave.enterInitializationMode()
+    inst.enter()
     return NAMES[inst.set("dt", math.nan)], inst
-
-
-def _fixed_after_init(u):
-    inst = _fresh(u)
-    return NAMES[inst.set("m", 1500.0)], inst
 
 
 def _off_grid_step(u):
@@ -69,36 +116,9 @@ def _off_grid_step(u):
     return NAMES[inst.step(0.0, 0.05)], inst       # dt = 0.04 s
 
 
-def _multiple_step(u):
-    inst = _fresh(u)
-    return NAMES[inst.step(0.0, 0.12)], inst
-
-
 def _non_positive_step(u):
     inst = _fresh(u)
     return NAMES[inst.step(0.0, 0.0)], inst
-
-
-def _step_time_mismatch(u):
-    inst = _fresh(u)
-    return NAMES[inst.step(1.0, 0.04)], inst
-
-
-def _input_out_of_range(u):
-    inst = _fresh(u)
-    name = "vx" if "vx" in inst.u.vr and inst.u.md.modelVariables[inst.u.vr["vx"]].causality \
-        == "input" else "delta"
-    inst.set(name, 1e3)                              # above its declared max
-    return NAMES[inst.step(0.0, 0.04)], inst
-
-
-def _no_stabilising_design(u):
-    """Tunables that give no stabilising design (every q_* zero): refused at the next step,
-    which runs on the last valid tuning."""
-    inst = _fresh(u)
-    for name in ("q_ey", "q_dey", "q_ephi", "q_dephi"):
-        inst.set(name, 0.0)
-    return NAMES[inst.step(0.0, 0.04)], inst
 
 
 def _get_status(u):
@@ -128,39 +148,19 @@ def _model_exchange(u):
     return ("NULL" if not c else "instance"), inst
 
 
-def _bad_combination(u):
-    """A combination refused at fmi2ExitInitializationMode: the controller's speed range
-    v_min > v_max, the plant's road_type 2 without a road_table."""
-    inst = Instance(u)
-    inst.slave.setupExperiment(startTime=0.0)
-    inst.slave.enterInitializationMode()
-    if "v_min" in inst.u.vr:
-        inst.set("v_min", 30.0)
-        inst.set("v_max", 10.0)
-    else:
-        inst.set("road_type", 2)
-    return _status(lambda: inst.slave.exitInitializationMode()), inst
-
-
 PROBES = {
     "wrong_state": _wrong_state,
     "unknown_vr": _unknown_vr,
     "wrong_type": _wrong_type,
     "write_output": _write_output,
-    "out_of_range": _out_of_range,
     "not_finite": _not_finite,
-    "fixed_after_init": _fixed_after_init,
     "off_grid_step": _off_grid_step,
-    "multiple_step": _multiple_step,
     "non_positive_step": _non_positive_step,
-    "step_time_mismatch": _step_time_mismatch,
-    "input_out_of_range": _input_out_of_range,
-    "no_stabilising_design": _no_stabilising_design,
     "get_status": _get_status,
     "last_successful_time": _last_successful_time,
     "foreign_guid": _foreign_guid,
     "model_exchange": _model_exchange,
-    "bad_combination": _bad_combination,
+    **shared_probes(Instance, NAMES),
 }
 
 

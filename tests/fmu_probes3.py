@@ -12,6 +12,7 @@ import math
 from pathlib import Path
 
 from fmpy import extract, platform_tuple, read_model_description, sharedLibraryExtension
+from fmu_probes import shared_probes
 
 NAMES = ("fmi3OK", "fmi3Warning", "fmi3Discard", "fmi3Error", "fmi3Fatal")
 LOG = C.CFUNCTYPE(None, C.c_void_p, C.c_int, C.c_char_p, C.c_char_p)
@@ -92,6 +93,9 @@ class Instance3:
 
     def enter(self) -> None:
         assert self.lib.fmi3EnterInitializationMode(self.c, False, 0.0, 0.0, False, 0.0) == 0
+
+    def exit_init(self) -> int:
+        return self.lib.fmi3ExitInitializationMode(self.c)
 
     def set(self, name: str, value, vr: int | None = None, n: int | None = None) -> int:
         """fmi3Set<type> of the variable ``name`` (a list for an array), at ``vr`` and with
@@ -184,36 +188,10 @@ def _array_size(u):
                 NAMES[inst.get_float64(inst.u.vr["c_preview"], size + 1)[0]]), inst
 
 
-def _out_of_range(u):
-    inst = _fresh(u)
-    return NAMES[inst.set("dt", 5.0)], inst        # both models: dt in [0.001, 1] s
-
-
 def _not_finite(u):
     inst = _fresh(u, init=False)
     inst.enter()
     return _one(NAMES[inst.set("dt", math.nan)], NAMES[inst.set("dt", math.inf)]), inst
-
-
-def _fixed_after_init(u):
-    inst = _fresh(u)
-    return NAMES[inst.set("m", 1500.0)], inst
-
-
-def _bad_combination(u):
-    inst = _fresh(u, init=False)
-    inst.enter()
-    if "v_min" in inst.u.vr:
-        inst.set("v_min", 30.0)
-        inst.set("v_max", 10.0)
-    else:
-        inst.set("road_type", 2)
-    return NAMES[inst.lib.fmi3ExitInitializationMode(inst.c)], inst
-
-
-def _multiple_step(u):
-    inst = _fresh(u)
-    return NAMES[inst.step(0.0, 0.12)], inst
 
 
 def _off_grid_step(u):
@@ -225,25 +203,6 @@ def _off_grid_step(u):
 def _non_positive_step(u):
     inst = _fresh(u)
     return _one(*(NAMES[inst.step(0.0, h)] for h in (0.0, -0.04, math.nan, math.inf))), inst
-
-
-def _step_time_mismatch(u):
-    inst = _fresh(u)
-    return NAMES[inst.step(1.0, 0.04)], inst
-
-
-def _input_out_of_range(u):
-    inst = _fresh(u)
-    name = "vx" if inst.u.var["vx"].causality == "input" else "delta"
-    inst.set(name, 1e3)                              # above its declared max
-    return NAMES[inst.step(0.0, 0.04)], inst
-
-
-def _no_stabilising_design(u):
-    inst = _fresh(u)
-    for name in ("q_ey", "q_dey", "q_ephi", "q_dephi"):
-        inst.set(name, 0.0)
-    return NAMES[inst.step(0.0, 0.04)], inst
 
 
 def _step_flags(u):
@@ -299,22 +258,16 @@ PROBES = {
     "write_output": _write_output,
     "inside_array": _inside_array,
     "array_size": _array_size,
-    "out_of_range": _out_of_range,
     "not_finite": _not_finite,
-    "fixed_after_init": _fixed_after_init,
-    "bad_combination": _bad_combination,
-    "multiple_step": _multiple_step,
     "off_grid_step": _off_grid_step,
     "non_positive_step": _non_positive_step,
-    "step_time_mismatch": _step_time_mismatch,
-    "input_out_of_range": _input_out_of_range,
-    "no_stabilising_design": _no_stabilising_design,
     "step_flags": _step_flags,
     "last_successful_time": _last_successful_time,
     "foreign_guid": _foreign_guid,
     "model_exchange": _model_exchange,
     "event_mode": _event_mode,
     "unsupported": _unsupported,
+    **shared_probes(Instance3, NAMES),
 }
 
 

@@ -135,9 +135,17 @@ class Instance:
         return self.slave.fmi2Instantiate(name, kind, guid, uri, byref(self.callbacks), 0,
                                           int(logging_on))
 
-    def init(self, params: dict | None = None, start: float = 0.0) -> None:
+    def enter(self, start: float = 0.0) -> None:
+        """fmi2SetupExperiment at ``start``, fmi2EnterInitializationMode."""
         self.slave.setupExperiment(startTime=start)
         self.slave.enterInitializationMode()
+
+    def exit_init(self) -> int:
+        """The status of fmi2ExitInitializationMode."""
+        return status_of(lambda: self.slave.fmi2ExitInitializationMode(self.c))
+
+    def init(self, params: dict | None = None, start: float = 0.0) -> None:
+        self.enter(start)
         for name, value in (params or {}).items():
             self.set(name, value)
         self.slave.exitInitializationMode()

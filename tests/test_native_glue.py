@@ -19,24 +19,35 @@ from native_fmu_helpers import OK, WARNING, Instance, Unpacked
 from lanekeep.control.controller import LaneKeepingController, Measurement
 from lanekeep.control.lane import MarkerObservation
 from lanekeep.fmi.controller_slave import BOUND_REPORT, ControllerSlave
-from lanekeep.fmi.native_build import build_native_controller, project_root
+from lanekeep.fmi.native_build import build_native_controller, build_native_plant, project_root
 from lanekeep.fmi.slave import SpecSlave
-from lanekeep.fmi.variables import CONTROLLER_VARIABLES, N_MAX
+from lanekeep.fmi.variables import CONTROLLER_VARIABLES, N_MAX, PLANT_VARIABLES
 
 ROOT = project_root()
 CTRL_CORE = Path(os.environ.get("LANEKEEP_CTRL_CORE",
                                 ROOT / "fmu_src" / "LaneKeepingController" / "native"))
+PLANT_CORE = Path(os.environ.get("LANEKEEP_PLANT_CORE",
+                                 ROOT / "plant_models" / "BicyclePlant" / "native"))
+
+
+def _product_fmu(comp: str, tmp_path_factory, flavor_fmus) -> Unpacked:
+    """The native ``comp`` FMU extracted: the session's build of it, or a build of the core
+    its environment variable names (LANEKEEP_CTRL_CORE, LANEKEEP_PLANT_CORE)."""
+    variable, core, pattern, build = {
+        "controller": ("LANEKEEP_CTRL_CORE", CTRL_CORE, "lk_*.c", build_native_controller),
+        "plant": ("LANEKEEP_PLANT_CORE", PLANT_CORE, "bp_*.c", build_native_plant)}[comp]
+    if not list(core.glob(pattern)):
+        pytest.fail(f"no {comp} core ({pattern}) in {core}")
+    if variable in os.environ:                      # another core: build it
+        fmu = build(tmp_path_factory.mktemp(comp), core_dir=core)
+    else:                                           # the session's native build of it
+        fmu = flavor_fmus["native"][comp]
+    return Unpacked(fmu, tmp_path_factory.mktemp(f"{comp}_x"))
 
 
 @pytest.fixture(scope="module")
 def controller(tmp_path_factory, flavor_fmus):
-    if not list(CTRL_CORE.glob("lk_*.c")):
-        pytest.fail(f"no controller core (lk_*.c) in {CTRL_CORE}")
-    if "LANEKEEP_CTRL_CORE" in os.environ:          # another core: build it
-        fmu = build_native_controller(tmp_path_factory.mktemp("ctrl"), core_dir=CTRL_CORE)
-    else:                                           # the session's native build of it
-        fmu = flavor_fmus["native"]["controller"]
-    return Unpacked(fmu, tmp_path_factory.mktemp("ctrl_x"))
+    return _product_fmu("controller", tmp_path_factory, flavor_fmus)
 
 
 def test_controller_fmu_validates(controller):
@@ -163,11 +174,6 @@ def test_a_state_with_an_edited_gain_table_is_refused(controller):
 
 # ---------------------------------------------------------------- plant
 
-from lanekeep.fmi.native_build import build_native_plant
-from lanekeep.fmi.variables import PLANT_VARIABLES
-
-PLANT_CORE = Path(os.environ.get("LANEKEEP_PLANT_CORE",
-                                 ROOT / "plant_models" / "BicyclePlant" / "native"))
 PLANT_OUTPUTS = [v.name for v in PLANT_VARIABLES if v.kind == "output"]
 CASES = {
     "model0_arc": {},
@@ -183,13 +189,7 @@ CASES = {
 
 @pytest.fixture(scope="module")
 def plant(tmp_path_factory, flavor_fmus):
-    if not list(PLANT_CORE.glob("bp_*.c")):
-        pytest.fail(f"no plant core (bp_*.c) in {PLANT_CORE}")
-    if "LANEKEEP_PLANT_CORE" in os.environ:         # another core: build it
-        fmu = build_native_plant(tmp_path_factory.mktemp("plant"), core_dir=PLANT_CORE)
-    else:                                           # the session's native build of it
-        fmu = flavor_fmus["native"]["plant"]
-    return Unpacked(fmu, tmp_path_factory.mktemp("plant_x"))
+    return _product_fmu("plant", tmp_path_factory, flavor_fmus)
 
 
 def test_plant_fmu_validates(plant):
