@@ -14,6 +14,19 @@ def rng():
     return np.random.default_rng(12345)
 
 
+@pytest.fixture
+def watch_tmp(tmp_path, monkeypatch):
+    """Route every temporary folder (tempfile's) into tmp_path/tmp: the test may look at what
+    is left there; at teardown it must be empty."""
+    import tempfile
+
+    t = tmp_path / "tmp"
+    t.mkdir()
+    monkeypatch.setattr(tempfile, "tempdir", str(t))
+    yield t
+    assert sorted(p.name for p in t.iterdir()) == [], "temporary files left behind"
+
+
 @pytest.fixture(scope="session")
 def fmus(tmp_path_factory):
     """Both FMUs, built once per test session into a temporary folder."""

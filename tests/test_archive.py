@@ -2,7 +2,6 @@
 
 import os
 import stat
-import tempfile
 import zipfile
 
 import pytest
@@ -14,15 +13,6 @@ LAUGHS = (b'<?xml version="1.0"?>\n<!DOCTYPE lolz [<!ENTITY lol "lol">'
           b'<!ENTITY lol2 "&lol;&lol;&lol;&lol;&lol;&lol;&lol;&lol;&lol;&lol;">'
           b'<!ENTITY lol3 "&lol2;&lol2;&lol2;&lol2;&lol2;&lol2;&lol2;&lol2;&lol2;&lol2;">]>\n')
 EXTERNAL = (b'<?xml version="1.0"?>\n<!DOCTYPE x [<!ENTITY ext SYSTEM "file:///etc/passwd">]>\n')
-
-
-@pytest.fixture
-def tmpdir_watch(tmp_path, monkeypatch):
-    """Route every temporary folder into tmp/ so the test can see what is left."""
-    t = tmp_path / "tmp"
-    t.mkdir()
-    monkeypatch.setattr(tempfile, "tempdir", str(t))
-    return t
 
 
 def _zip(path, entries, links=()):
@@ -57,7 +47,7 @@ HOSTILE = {
 
 
 @pytest.mark.parametrize("kind", sorted(HOSTILE))
-def test_hostile_ssp_refused_and_clean(ssp_package, tmp_path, tmpdir_watch, kind):
+def test_hostile_ssp_refused_and_clean(ssp_package, tmp_path, watch_tmp, kind):
     bad = _variant(ssp_package, tmp_path / f"{kind}.ssp", **HOSTILE[kind])
     problems = ssp.check_package(bad)
     assert len(problems) == 1
@@ -65,14 +55,14 @@ def test_hostile_ssp_refused_and_clean(ssp_package, tmp_path, tmpdir_watch, kind
         problems
     with pytest.raises((ArchiveError, ssp.SSPError)):
         ssp.run_ssp(bad, "pd", 0.2)
-    assert list(tmpdir_watch.iterdir()) == []           # temporary folders removed
+    assert list(watch_tmp.iterdir()) == []           # temporary folders removed
     assert not (tmp_path.parent / "evil.txt").exists()
     assert not (tmp_path / "evil.txt").exists()
     assert not os.path.exists("/tmp/lanekeep_evil_abs.txt")      # the absolute entry
 
 
 @pytest.mark.parametrize("kind", ["dotdot", "symlink", "bomb", "dtd"])
-def test_hostile_fmu_refused_by_the_orchestrator(fmus, tmp_path, tmpdir_watch, kind):
+def test_hostile_fmu_refused_by_the_orchestrator(fmus, tmp_path, watch_tmp, kind):
     from lanekeep.system.cosim import CoSimulation
     spec = dict(HOSTILE.get(kind, {}))
     if kind == "dtd":
@@ -80,7 +70,7 @@ def test_hostile_fmu_refused_by_the_orchestrator(fmus, tmp_path, tmpdir_watch, k
     bad = _variant(fmus["controller"], tmp_path / "bad.fmu", **spec)
     with pytest.raises(ArchiveError):
         CoSimulation(bad, fmus["plant"])
-    assert list(tmpdir_watch.iterdir()) == []
+    assert list(watch_tmp.iterdir()) == []
 
 
 def test_extract_refuses_before_writing(tmp_path):

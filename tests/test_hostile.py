@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import math
 import os
-import tempfile
 import zipfile
 from pathlib import Path
 
@@ -42,16 +41,6 @@ def world(tmp_path_factory, fmus, ssp_package):
     return dict(base=base, ssp=ssp_package, fmus=fmus, secret=secret, canary=canary, lib=lib)
 
 
-@pytest.fixture
-def watch_tmp(tmp_path, monkeypatch):
-    """Route temporary folders into one folder; the test checks it is left empty."""
-    t = tmp_path / "tmp"
-    t.mkdir()
-    monkeypatch.setattr(tempfile, "tempdir", str(t))
-    yield t
-    assert sorted(p.name for p in t.iterdir()) == [], "temporary files left behind"
-
-
 def _ssv_edit(name, old: bytes, new: bytes):
     def fn(data: bytes) -> bytes:
         assert old in data, (name, old)
@@ -66,6 +55,16 @@ def _ssd_edit(old: bytes, new: bytes, name="SystemStructure.ssd"):
     return {name: fn}
 
 
+def _ssv(*edit):
+    """A case's builder: the good package with one edit of a parameter set (_ssv_edit)."""
+    return lambda w, d: H.variant(w["ssp"], d, replace=_ssv_edit(*edit))
+
+
+def _ssd(*edit, **where):
+    """A case's builder: the good package with one edit of an SSD (_ssd_edit)."""
+    return lambda w, d: H.variant(w["ssp"], d, replace=_ssd_edit(*edit, **where))
+
+
 LAUGHS = (b'<?xml version="1.0"?>\n<!DOCTYPE lolz [<!ENTITY lol "lol">'
           b'<!ENTITY lol2 "&lol;&lol;&lol;&lol;&lol;&lol;&lol;&lol;&lol;&lol;">]>\n')
 EXTERNAL = b'<?xml version="1.0"?>\n<!DOCTYPE x [<!ENTITY e SYSTEM "file:///etc/passwd">]>\n'
@@ -77,6 +76,18 @@ CONN_VX = (b'<ssd:Connection startElement="plant" startConnector="vx" endElement
 # name -> (builder(world, dst) -> .ssp, layer): layer "archive" (refused while unpacking),
 # "ssd" (refused by read_ssd / parse_ssv), "fmu" (refused against the FMUs' descriptions),
 # "package" (refused for the SSDs taken together: ssp.package_problems)
+#: one value of pd.ssv replaced: case -> (the value's text, its replacement, the stage that refuses it)
+PD_SSV_VALUES = {
+    "ssv_real_nan": (b'<ssv:Real value="4.0"', b'<ssv:Real value="NaN"', "ssd"),
+    "ssv_real_inf": (b'<ssv:Real value="4.0"', b'<ssv:Real value="INF"', "ssd"),
+    "ssv_real_out_of_range": (b'<ssv:Real value="4.0"', b'<ssv:Real value="-4.0e12"', "fmu"),
+    "ssv_duplicated_parameter": (b'<ssv:Parameter name="q_dey">', b'<ssv:Parameter name="q_ey">', "ssd"),
+    "ssv_boolean_yes": (b'<ssv:Boolean value="false"', b'<ssv:Boolean value="no"', "ssd"),
+    "ssv_real_for_integer": (b'<ssv:Integer value="50"/>', b'<ssv:Real value="50.7"/>', "fmu"),
+    "ssv_string_for_real": (b'<ssv:Real value="1000.0" unit="1/rad2"/>', b'<ssv:String value="big"/>', "fmu"),
+    "ssv_integer_overflow": (b'<ssv:Integer value="50"/>', b'<ssv:Integer value="99999999999"/>', "ssd"),
+}
+
 SSP_KINDS = {
     # archive attacks
     "dotdot_entry": (lambda w, d: H.variant(w["ssp"], d, extra={"../../evil.txt": b"x"}),
@@ -117,82 +128,66 @@ SSP_KINDS = {
         "resources/pd.ssv": lambda x: EXTERNAL + x.split(b"?>", 1)[1]}), "ssd"),
     "malformed_ssd": (lambda w, d: H.variant(w["ssp"], d, replace={
         "SystemStructure.ssd": lambda x: x[: len(x) // 2]}), "ssd"),
-    "schema_violation": (lambda w, d: H.variant(w["ssp"], d, replace=_ssd_edit(
-        b'kind="input"', b'kind="sideways"')), "ssd"),
+    "schema_violation": (_ssd(
+        b'kind="input"', b'kind="sideways"'), "ssd"),
     "no_ssd": (lambda w, d: H.variant(w["ssp"], d, drop=["SystemStructure.ssd"]), "ssd"),
     # SSV values
-    "ssv_real_nan": (lambda w, d: H.variant(w["ssp"], d, replace=_ssv_edit(
-        "pd.ssv", b'<ssv:Real value="4.0"', b'<ssv:Real value="NaN"')), "ssd"),
-    "ssv_real_inf": (lambda w, d: H.variant(w["ssp"], d, replace=_ssv_edit(
-        "pd.ssv", b'<ssv:Real value="4.0"', b'<ssv:Real value="INF"')), "ssd"),
-    "ssv_real_out_of_range": (lambda w, d: H.variant(w["ssp"], d, replace=_ssv_edit(
-        "pd.ssv", b'<ssv:Real value="4.0"', b'<ssv:Real value="-4.0e12"')), "fmu"),
-    "ssv_duplicated_parameter": (lambda w, d: H.variant(w["ssp"], d, replace=_ssv_edit(
-        "pd.ssv", b'<ssv:Parameter name="q_dey">', b'<ssv:Parameter name="q_ey">')), "ssd"),
-    "ssv_boolean_yes": (lambda w, d: H.variant(w["ssp"], d, replace=_ssv_edit(
-        "pd.ssv", b'<ssv:Boolean value="false"', b'<ssv:Boolean value="no"')), "ssd"),
-    "ssv_real_for_integer": (lambda w, d: H.variant(w["ssp"], d, replace=_ssv_edit(
-        "pd.ssv", b'<ssv:Integer value="50"/>', b'<ssv:Real value="50.7"/>')), "fmu"),
-    "ssv_string_for_real": (lambda w, d: H.variant(w["ssp"], d, replace=_ssv_edit(
-        "pd.ssv", b'<ssv:Real value="1000.0" unit="1/rad2"/>', b'<ssv:String value="big"/>')),
-        "fmu"),
-    "ssv_integer_overflow": (lambda w, d: H.variant(w["ssp"], d, replace=_ssv_edit(
-        "pd.ssv", b'<ssv:Integer value="50"/>', b'<ssv:Integer value="99999999999"/>')), "ssd"),
-    "ssv_unknown_parameter": (lambda w, d: H.variant(w["ssp"], d, replace=_ssv_edit(
-        "pd.ssv", b'name="gamma"', b'name="gama"')), "fmu"),
-    "ssv_sets_an_input": (lambda w, d: H.variant(w["ssp"], d, replace=_ssv_edit(
+    **{case: (_ssv("pd.ssv", old, new), stage) for case, (old, new, stage) in PD_SSV_VALUES.items()},
+    "ssv_unknown_parameter": (_ssv(
+        "pd.ssv", b'name="gamma"', b'name="gama"'), "fmu"),
+    "ssv_sets_an_input": (_ssv(
         "pd.ssv", b'<ssv:Parameter name="gamma">\n      <ssv:Real value="4.0" unit="1/s"/>',
-        b'<ssv:Parameter name="vx">\n      <ssv:Real value="4.0"/>')), "fmu"),
+        b'<ssv:Parameter name="vx">\n      <ssv:Real value="4.0"/>'), "fmu"),
     # run_ssp checks the SSDs of the case it runs: these run the open road's plant set
     "ssv_absolute_file": (lambda w, d: H.variant(w["ssp"], d, replace=_ssv_edit(
         "open_road.ssv", b'value="scenarios/open_road_road.csv"',
         f'value="{w["secret"]}"'.encode())), "fmu", "open_road"),
-    "ssv_dotdot_file": (lambda w, d: H.variant(w["ssp"], d, replace=_ssv_edit(
+    "ssv_dotdot_file": (_ssv(
         "open_road.ssv", b'value="scenarios/open_road_road.csv"',
-        b'value="../../../../../../etc/passwd"')), "fmu", "open_road"),
+        b'value="../../../../../../etc/passwd"'), "fmu", "open_road"),
     # SSD structure
-    "input_fed_twice": (lambda w, d: H.variant(w["ssp"], d, replace=_ssd_edit(
+    "input_fed_twice": (_ssd(
         CONN_VX, CONN_VX + b'<ssd:Connection startElement="plant" startConnector="yaw_rate" '
-        b'endElement="controller" endConnector="vx"/>')), "ssd"),
-    "duplicate_component": (lambda w, d: H.variant(w["ssp"], d, replace=_ssd_edit(
-        b'<ssd:Component name="plant"', b'<ssd:Component name="controller"')), "ssd"),
-    "duplicate_parameter_set": (lambda w, d: H.variant(w["ssp"], d, replace=_ssd_edit(
+        b'endElement="controller" endConnector="vx"/>'), "ssd"),
+    "duplicate_component": (_ssd(
+        b'<ssd:Component name="plant"', b'<ssd:Component name="controller"'), "ssd"),
+    "duplicate_parameter_set": (_ssd(
         b'source="resources/preview.ssv"/>', b'source="resources/preview.ssv"/>'
         b'<ssd:ParameterBinding type="application/x-ssp-parameter-set" '
-        b'source="resources/preview.ssv"/>')), "ssd"),
-    "type_mismatch_connection": (lambda w, d: H.variant(w["ssp"], d, replace=_ssd_edit(
+        b'source="resources/preview.ssv"/>'), "ssd"),
+    "type_mismatch_connection": (_ssd(
         b'startElement="controller" startConnector="delta"',
-        b'startElement="controller" startConnector="status"')), "ssd"),
-    "direction_mismatch_connection": (lambda w, d: H.variant(w["ssp"], d, replace=_ssd_edit(
+        b'startElement="controller" startConnector="status"'), "ssd"),
+    "direction_mismatch_connection": (_ssd(
         CONN_VX, b'<ssd:Connection startElement="controller" startConnector="yaw_rate" '
-        b'endElement="plant" endConnector="delta"/>')), "ssd"),
-    "connection_to_nothing": (lambda w, d: H.variant(w["ssp"], d, replace=_ssd_edit(
-        CONN_VX, CONN_VX.replace(b'endConnector="vx"', b'endConnector="vxx"'))), "ssd"),
-    "base_step_text": (lambda w, d: H.variant(w["ssp"], d, replace=_ssd_edit(
-        b'baseStepSize="0.04"', b'baseStepSize="fast"')), "ssd"),
-    "base_step_nan": (lambda w, d: H.variant(w["ssp"], d, replace=_ssd_edit(
-        b'baseStepSize="0.04"', b'baseStepSize="NaN"')), "ssd"),
-    "stop_time_negative": (lambda w, d: H.variant(w["ssp"], d, replace=_ssd_edit(
-        b'stopTime="20.0"', b'stopTime="-1.0"')), "ssd"),
-    "binding_outside": (lambda w, d: H.variant(w["ssp"], d, replace=_ssd_edit(
-        b'source="resources/preview.ssv"', b'source="../../preview.ssv"')), "ssd"),
+        b'endElement="plant" endConnector="delta"/>'), "ssd"),
+    "connection_to_nothing": (_ssd(
+        CONN_VX, CONN_VX.replace(b'endConnector="vx"', b'endConnector="vxx"')), "ssd"),
+    "base_step_text": (_ssd(
+        b'baseStepSize="0.04"', b'baseStepSize="fast"'), "ssd"),
+    "base_step_nan": (_ssd(
+        b'baseStepSize="0.04"', b'baseStepSize="NaN"'), "ssd"),
+    "stop_time_negative": (_ssd(
+        b'stopTime="20.0"', b'stopTime="-1.0"'), "ssd"),
+    "binding_outside": (_ssd(
+        b'source="resources/preview.ssv"', b'source="../../preview.ssv"'), "ssd"),
     "binding_absolute": (lambda w, d: H.variant(w["ssp"], d, replace=_ssd_edit(
         b'source="resources/preview.ssv"', f'source="{w["secret"]}"'.encode())), "ssd"),
     "binding_missing": (lambda w, d: H.variant(w["ssp"], d, drop=["resources/preview.ssv"]),
                         "ssd"),
     "component_source_missing": (lambda w, d: H.variant(w["ssp"], d, drop=[H.PLANT]), "fmu"),
-    "bad_second_ssd": (lambda w, d: H.variant(w["ssp"], d, replace=_ssd_edit(
-        b'kind="input"', b'kind="sideways"', name="pd.ssd")), "ssd"),
+    "bad_second_ssd": (_ssd(
+        b'kind="input"', b'kind="sideways"', name="pd.ssd"), "ssd"),
     # the SSDs together: each one is valid alone
-    "parameter_set_name_clash": (lambda w, d: H.variant(w["ssp"], d, replace=_ssv_edit(
-        "pd_barrier.ssv", b'version="1.0" name="pd_barrier"', b'version="1.0" name="pd"')),
+    "parameter_set_name_clash": (_ssv(
+        "pd_barrier.ssv", b'version="1.0" name="pd_barrier"', b'version="1.0" name="pd"'),
         "package"),
-    "third_component": (lambda w, d: H.variant(w["ssp"], d, replace=_ssd_edit(
+    "third_component": (_ssd(
         b'<ssd:Elements>', b'<ssd:Elements><ssd:Component name="spare" '
-        b'source="resources/BicyclePlant.fmu"/>')), "package"),
-    "third_component_in_a_case": (lambda w, d: H.variant(w["ssp"], d, replace=_ssd_edit(
+        b'source="resources/BicyclePlant.fmu"/>'), "package"),
+    "third_component_in_a_case": (_ssd(
         b'<ssd:Elements>', b'<ssd:Elements><ssd:Component name="spare" '
-        b'source="resources/BicyclePlant.fmu"/>', name="pd.ssd")), "package"),
+        b'source="resources/BicyclePlant.fmu"/>', name="pd.ssd"), "package"),
 }
 
 
