@@ -1,7 +1,45 @@
+import os
+import shutil
+import sys
+import tempfile
+from pathlib import Path
+
 import numpy as np
 import pytest
 
 from lanekeep.control.vehicle import VehicleParams
+
+
+def pytest_configure(config):
+    """The session's C compiles through tests/cc_cache.py (a content-keyed cache in a folder
+    of this user's below the temporary folder): a ``cc`` first on PATH for this process and
+    its children. LANEKEEP_CC_CACHE names the folder, or ``off``."""
+    import cc_cache
+
+    real = shutil.which("cc")
+    if real is None or os.environ.get(cc_cache.FOLDER) == "off" or cc_cache.REAL in os.environ:
+        return
+    folder = Path(os.environ.get(cc_cache.FOLDER)
+                  or Path(tempfile.gettempdir()) / f"lanekeep-cc-cache-{os.getuid()}")
+    if not cc_cache.safe_folder(folder) or not cc_cache.safe_folder(folder / "bin"):
+        return
+    shim = folder / "bin" / "cc"
+    text = f'#!/bin/sh\nexec "{sys.executable}" -E -S "{Path(cc_cache.__file__).resolve()}" "$@"\n'
+    if not shim.is_file() or shim.read_text() != text:
+        tmp = shim.with_name(f"cc.{os.getpid()}")
+        tmp.write_text(text)
+        tmp.chmod(0o700)
+        os.replace(tmp, shim)
+    os.environ.update({cc_cache.REAL: real, cc_cache.FOLDER: str(folder),
+                       "PATH": f"{shim.parent}{os.pathsep}{os.environ.get('PATH', '')}"})
+
+
+@pytest.fixture
+def real_cc(monkeypatch):
+    """This test's compiles by the compiler itself, not from the session's cache."""
+    import cc_cache
+
+    monkeypatch.setenv(cc_cache.FOLDER, "off")
 
 
 @pytest.fixture

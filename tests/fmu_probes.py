@@ -27,8 +27,8 @@ def _status(call) -> str:
 
 def shared_probes(instance, names) -> dict:
     """The probes whose calls read alike in FMI 2.0 and FMI 3.0, for an ``instance`` class
-    (native_fmu_helpers.Instance, fmu_probes3.Instance3: init, enter, exit_init, set, step)
-    answering by ``names``."""
+    (native_fmu_helpers.Instance, fmu_probes3.Instance3: init, enter, exit_init, set, step,
+    raw_instantiate) answering by ``names``."""
     def fresh(u):
         inst = instance(u)
         inst.init()
@@ -64,6 +64,11 @@ def shared_probes(instance, names) -> dict:
             inst.set(name, 0.0)
         return names[inst.step(0.0, 0.04)], inst
 
+    def foreign_guid(u):
+        inst = instance(u, instantiate=False)
+        c = inst.raw_instantiate(guid=b"{00000000-0000-0000-0000-000000000000}")
+        return ("NULL" if not c else "instance"), inst
+
     def bad_combination(u):
         """A combination refused when initialisation ends: the controller's speed range
         v_min > v_max, the plant's road_type 2 without a road_table."""
@@ -80,7 +85,7 @@ def shared_probes(instance, names) -> dict:
             "multiple_step": multiple_step, "step_time_mismatch": step_time_mismatch,
             "input_out_of_range": input_out_of_range,
             "no_stabilising_design": no_stabilising_design,
-            "bad_combination": bad_combination}
+            "foreign_guid": foreign_guid, "bad_combination": bad_combination}
 
 
 def _wrong_state(u):
@@ -136,12 +141,6 @@ def _last_successful_time(u):
     return st, inst
 
 
-def _foreign_guid(u):
-    inst = Instance(u, instantiate=False)
-    c = inst.raw_instantiate(guid=b"{00000000-0000-0000-0000-000000000000}")
-    return ("NULL" if not c else "instance"), inst
-
-
 def _model_exchange(u):
     inst = Instance(u, instantiate=False)
     c = inst.raw_instantiate(kind=fmi2ModelExchange)
@@ -158,7 +157,6 @@ PROBES = {
     "non_positive_step": _non_positive_step,
     "get_status": _get_status,
     "last_successful_time": _last_successful_time,
-    "foreign_guid": _foreign_guid,
     "model_exchange": _model_exchange,
     **shared_probes(Instance, NAMES),
 }

@@ -85,6 +85,10 @@ class Instance3:
             (str(self.u.dir / "resources") + "/").encode(), False, False, event_mode, False,
             vrs if required else None, required, None, self._logger, None)
 
+    def raw_instantiate(self, guid: bytes):
+        """An instantiation with another instantiation token (the FMI 2.0 GUID)."""
+        return self.instantiate(token=guid)
+
     def init(self, params: dict | None = None) -> None:
         self.enter()
         for name, value in (params or {}).items():
@@ -220,12 +224,6 @@ def _last_successful_time(u):
     return NAMES[st], inst
 
 
-def _foreign_guid(u):
-    inst = Instance3(u, instantiate=False)
-    c = inst.instantiate(token=b"{00000000-0000-0000-0000-000000000000}")
-    return ("NULL" if not c else "instance"), inst
-
-
 def _model_exchange(u):
     inst = Instance3(u, instantiate=False)
     res = (str(inst.u.dir / "resources") + "/").encode()
@@ -263,7 +261,6 @@ PROBES = {
     "non_positive_step": _non_positive_step,
     "step_flags": _step_flags,
     "last_successful_time": _last_successful_time,
-    "foreign_guid": _foreign_guid,
     "model_exchange": _model_exchange,
     "event_mode": _event_mode,
     "unsupported": _unsupported,

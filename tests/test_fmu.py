@@ -47,7 +47,7 @@ def test_model_description_is_complete(fmus, which):
     assert len(root.find("LogCategories")) >= 4
 
 
-def test_build_is_reproducible(fmus, tmp_path):
+def test_build_is_reproducible(fmus, tmp_path, real_cc):
     from lanekeep.fmi.build import build_fmu
     again = build_fmu(CONTROLLER_DIR, tmp_path, ControllerSlave)
     assert again.read_bytes() == fmus["controller"].read_bytes()

@@ -190,22 +190,12 @@ def test_c_core_open_road_faded_latency_force(lib):
     beyond it), 120 ms of latency of which 40 ms known, plant mismatch, a side force and
     noise: the filter, the margin, the share of the box (M4) and its message, the latency
     evidence (M5); preview and PD with a tight ellipse."""
-    spec = SCENARIOS["open_road"]
     cam = CameraParams(outages=((30.0, 60.0, 0.35), (90.0, 110.0, 0.0)), noise_ey=0.03,
                        noise_ephi=0.003, noise_c=5e-5, dropout=0.1, latency=0.12, seed=5)
-    v = VehicleParams()
-    sc = spec.library_scenario(stop_time=16.0, camera=cam, lateral_force=1200.0,
-                               plant_vehicle=replace(v, Caf=0.75 * v.Caf, Car=0.75 * v.Car,
-                                                     m=1.15 * v.m, Iz=1.15 * v.Iz),
-                               setup=Setup(sensor_latency=0.04, lost_timeout=0.3,
-                                           **OPEN_SPEEDS))
-    sc = _meas(sc)
-    none = lambda k, m: m                                          # noqa: E731
-    _, n_active, _, kinds = core_tests.record_and_compare(lib, sc, 400, perturb=none,
-                                                          name="measurement preview open")
-    tight = sc.with_tuning(preview_enabled=False, e_ym=0.1, preview_source=0)
-    _, n2, _, kinds2 = core_tests.record_and_compare(lib, tight, 400, perturb=none,
-                                                     name="measurement pd tight open")
+    sc = _meas(core_tests.mismatched_open_road(cam, Setup(sensor_latency=0.04, lost_timeout=0.3,
+                                                          **OPEN_SPEEDS)))
+    (_, n_active, _, kinds), (_, n2, _, kinds2) = core_tests.preview_and_tight_pd(
+        lib, sc, 400, "measurement open")
     assert n_active + n2 > 0
     assert "measurement safe" in kinds | kinds2, kinds | kinds2
 

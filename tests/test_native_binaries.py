@@ -167,7 +167,7 @@ def test_zig_linux64_runs_under_the_c_host(cross_fmu, host, tmp_path):
     assert len(res.stdout.splitlines()) == 52
 
 
-def test_sources_rebuild_the_fmu_with_the_system_cc(cross_fmu, host, tmp_path):
+def test_sources_rebuild_the_fmu_with_the_system_cc(cross_fmu, host, tmp_path, real_cc):
     """sources/ alone (as a tool would compile it) gives the binary native_build makes with
     cc, byte for byte, and it behaves as the zig one (same host output, same FMPy run)."""
     u = Unpacked(cross_fmu, tmp_path / "u")

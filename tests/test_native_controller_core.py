@@ -465,6 +465,26 @@ def record_and_compare(lib, scenario: Scenario, n_steps: int, perturb=default_pe
     return statuses, n_active, n_sat, kinds
 
 
+def mismatched_open_road(camera: CameraParams, setup: Setup) -> Scenario:
+    """The open road (model 1), 16 s, a 1.2 kN side force, the plant off the design
+    (cornering stiffness -25 %, mass and yaw inertia +15 %)."""
+    from lanekeep.study.scenarios import SCENARIOS
+
+    v = VehicleParams()
+    return SCENARIOS["open_road"].library_scenario(
+        stop_time=16.0, camera=camera, lateral_force=1200.0, setup=setup,
+        plant_vehicle=replace(v, Caf=0.75 * v.Caf, Car=0.75 * v.Car, m=1.15 * v.m,
+                              Iz=1.15 * v.Iz))
+
+
+def preview_and_tight_pd(lib, scenario: Scenario, n_steps: int, name: str):
+    """record_and_compare on ``scenario`` with its measurements as they come, and again with
+    PD and a tight ellipse (no preview, e_ym = 0.1): both results."""
+    tight = scenario.with_tuning(preview_enabled=False, e_ym=0.1, preview_source=0)
+    return tuple(record_and_compare(lib, sc, n_steps, perturb=lambda k, m: m, name=f"{name} {law}")
+                 for sc, law in ((scenario, "preview"), (tight, "pd tight")))
+
+
 NOISY = CameraParams(noise_ey=0.02, noise_ephi=0.002, noise_c=1e-4, dropout=0.1,
                      outages=((150.0, 200.0, 0.0), (250.0, 262.0, 0.5)), seed=7)
 

@@ -162,21 +162,11 @@ def test_open_road_latency_mismatch_force(lib):
     -25 %, mass +15 %, a 1.2 kN side force, noise: the latency hypotheses (R6), the heading
     shifts and the camera-polynomial curvature all in play; preview + robust and PD +
     robust with a tight ellipse (the least-violating branch (R5) and its message)."""
-    spec = SCENARIOS["open_road"]
-    cam = CameraParams(outages=spec.outages, noise_ey=0.02, noise_ephi=0.002, noise_c=5e-5,
-                       dropout=0.1, latency=0.12, seed=5)
-    v = VehicleParams()
-    sc = spec.library_scenario(stop_time=16.0, camera=cam, lateral_force=1200.0,
-                               plant_vehicle=replace(v, Caf=0.75 * v.Caf, Car=0.75 * v.Car,
-                                                     m=1.15 * v.m, Iz=1.15 * v.Iz),
-                               setup=Setup(sensor_latency=0.04, **OPEN_SPEEDS))
-    sc = _robust(sc, heading_error=0.004)
-    none = lambda k, m: m                                          # noqa: E731
-    _, n_active, _, _ = core_tests.record_and_compare(lib, sc, 250, perturb=none,
-                                                      name="robust preview open road")
-    tight = sc.with_tuning(preview_enabled=False, e_ym=0.1, preview_source=0)
-    _, n_active, _, kinds = core_tests.record_and_compare(lib, tight, 250, perturb=none,
-                                                          name="robust pd tight open road")
+    cam = CameraParams(outages=SCENARIOS["open_road"].outages, noise_ey=0.02, noise_ephi=0.002,
+                       noise_c=5e-5, dropout=0.1, latency=0.12, seed=5)
+    sc = _robust(core_tests.mismatched_open_road(cam, Setup(sensor_latency=0.04, **OPEN_SPEEDS)),
+                 heading_error=0.004)
+    _, (_, n_active, _, kinds) = core_tests.preview_and_tight_pd(lib, sc, 250, "robust open road")
     assert n_active > 0 and "robust safeguard" in kinds, kinds      # (R5) was reached
 
 
