@@ -4,7 +4,18 @@ import sys
 import tempfile
 from pathlib import Path
 
-import numpy as np
+# One OpenBLAS thread for the session and its children (set before numpy loads OpenBLAS):
+# the tests' matrices are small (4x4 to about 100x100), and the extra thread only spins
+# waiting for work (on a loaded 2-core machine it tripled the CPU time of the gain-table
+# tests); every check is the same. An explicit setting is kept.
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+if "numpy" in sys.modules:           # too late for this process (a plugin imported numpy)
+    import warnings
+
+    warnings.warn("numpy was imported before tests/conftest.py: OPENBLAS_NUM_THREADS=1 "
+                  "applies to the child processes only", stacklevel=1)
+
+import numpy as np  # noqa: E402
 import pytest
 
 from lanekeep.control.vehicle import VehicleParams
