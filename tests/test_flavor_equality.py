@@ -41,6 +41,22 @@ def _worst(fmu: pd.DataFrame, lib: pd.DataFrame) -> tuple[float, str]:
     return diffs[name], name
 
 
+CAMERA_KEYS = ("noise_ey", "noise_ephi", "noise_c", "dropout", "latency", "seed")
+
+
+def pair_and_library_scenario(pair, spec, stop: float, controller_parameters: dict,
+                              plant: dict):
+    """The FMU ``pair`` run ``stop`` s on the scenario ``spec`` with ``plant`` over its plant
+    parameters, and the library's scenario of the same road, camera and side force."""
+    fmu = simulate_system(pair["controller"], pair["plant"], stop,
+                          controller_parameters=controller_parameters,
+                          plant_parameters={**spec.plant_parameters(), **plant})
+    cam = CameraParams(outages=spec.outages, **{k: v for k, v in plant.items()
+                                                if k in CAMERA_KEYS})
+    return fmu, spec.library_scenario(stop_time=stop, camera=cam,
+                                      lateral_force=plant.get("lateral_force", 0.0))
+
+
 #: The cases the fast suite runs here (every other one is in the slow suite).
 FAST_CASES = ("preview", "pd_barrier", "preview_barrier", "preview_robust", "tracking",
               "pd_measurement")

@@ -17,7 +17,7 @@ import native_core_build as nb
 import numpy as np
 import pytest
 import test_native_controller_core as core_tests
-from test_flavor_equality import _worst
+from test_flavor_equality import _worst, pair_and_library_scenario
 
 from lanekeep.control.controller import LaneKeepingController, Setup
 from lanekeep.control.measurement_safeguard import (
@@ -234,7 +234,6 @@ def test_both_flavors_equal_library(flavor_fmus, flavor):
     inputs equals the library to 1e-15 throughout (the c_core tests)."""
     from lanekeep.sim.loop import simulate
     from lanekeep.study import cases
-    from lanekeep.system.cosim import simulate_system
 
     spec = SCENARIOS["open_road"]
     stop = 12.0
@@ -242,15 +241,8 @@ def test_both_flavors_equal_library(flavor_fmus, flavor):
                  seed=3, lateral_force=900.0)
     ctrl_params = {**cases.CONTROLLER_SETS["pd_measurement"], "sensor_latency": 0.04,
                    "measurement_sigmas": 2.5}
-    pair = flavor_fmus[flavor]
-    fmu = simulate_system(pair["controller"], pair["plant"], stop,
-                          controller_parameters=ctrl_params,
-                          plant_parameters={**spec.plant_parameters(), **plant})
-    cam_keys = ("noise_ey", "noise_ephi", "noise_c", "dropout", "latency", "seed")
-    cam = CameraParams(outages=spec.outages, **{k: v for k, v in plant.items() if k in cam_keys})
-    sc = cases.case_scenario(spec.library_scenario(stop_time=stop, camera=cam,
-                                                   lateral_force=plant["lateral_force"]),
-                             "pd_measurement")
+    fmu, sc = pair_and_library_scenario(flavor_fmus[flavor], spec, stop, ctrl_params, plant)
+    sc = cases.case_scenario(sc, "pd_measurement")
     sc = replace(sc, setup=replace(sc.setup, sensor_latency=0.04,
                                    measurement=MeasurementBounds(sigmas=2.5)))
     worst, name = _worst(fmu, simulate(sc)[fmu.columns])   # delta_bar clipped as the FMUs

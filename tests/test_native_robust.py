@@ -25,6 +25,7 @@ import native_core_build as nb
 import numpy as np
 import pytest
 import test_native_controller_core as core_tests
+from test_flavor_equality import pair_and_library_scenario
 
 from lanekeep.control.controller import LaneKeepingController, Setup
 from lanekeep.control.robust_barrier import RobustBounds, _prediction_rows
@@ -309,7 +310,6 @@ def test_both_flavors_robust_equal_library(flavor_fmus, flavor, case):
     closed loop with Setup(safeguard_mode="robust") (1e-9 absolute, every output)."""
     from lanekeep.sim.loop import simulate
     from lanekeep.study import cases
-    from lanekeep.system.cosim import simulate_system
 
     name, tuning, setup, plant = FLAVOR_CASES[case]
     spec = SCENARIOS[name]
@@ -318,14 +318,7 @@ def test_both_flavors_robust_equal_library(flavor_fmus, flavor, case):
     tun = replace(base, **tuning)
     ctrl_params = {**cases.CONTROLLER_SETS["preview_barrier"], **setup, "safeguard_mode": 1,
                    "preview_enabled": tun.preview_enabled}
-    pair = flavor_fmus[flavor]
-    fmu = simulate_system(pair["controller"], pair["plant"], stop,
-                          controller_parameters=ctrl_params,
-                          plant_parameters={**spec.plant_parameters(), **plant})
-    cam_keys = ("noise_ey", "noise_ephi", "noise_c", "dropout", "latency", "seed")
-    cam = CameraParams(outages=spec.outages, **{k: v for k, v in plant.items() if k in cam_keys})
-    sc = spec.library_scenario(stop_time=stop, camera=cam,
-                               lateral_force=plant.get("lateral_force", 0.0))
+    fmu, sc = pair_and_library_scenario(flavor_fmus[flavor], spec, stop, ctrl_params, plant)
     sc = replace(sc, setup=replace(sc.setup, safeguard_mode="robust", **setup))
     sc = sc.with_tuning(**{f: getattr(tun, f) for f in (
         "q", "R", "N", "e_ym", "e_phim", "gamma", "epsilon", "preview_enabled",

@@ -4,6 +4,7 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
+from test_preview import Q1, Q2  # the weights of the preview design's checks
 
 from lanekeep.control.tracking import (
     TrackingController,
@@ -18,9 +19,6 @@ from lanekeep.study.paper import PAPER_TUNING
 from lanekeep.study.scenarios import get
 from lanekeep.world.road import straight_then_arc
 from lanekeep.world.speed import SpeedProfile
-
-Q1 = np.diag([1.0, 0.0, 1.0, 0.0])
-Q2 = np.diag([5.0, 0.1, 2.0, 0.05])
 
 
 @pytest.mark.parametrize("vx", [5.0, 20.0, 35.0])
