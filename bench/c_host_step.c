@@ -17,6 +17,8 @@
 #include <string.h>
 #include <time.h>
 
+#include "bench_clock.h"
+
 #include "fmi2Functions.h"
 
 static void logger(fmi2ComponentEnvironment env, fmi2String name, fmi2Status st,
@@ -25,12 +27,6 @@ static void logger(fmi2ComponentEnvironment env, fmi2String name, fmi2Status st,
     (void)env; (void)name; (void)cat;
     if (st > fmi2Warning)
         fprintf(stderr, "FMU: %s\n", msg);
-}
-
-static int cmp(const void *a, const void *b)
-{
-    double x = *(const double *)a, y = *(const double *)b;
-    return (x > y) - (x < y);
 }
 
 #define SYM(T, name) T name = (T)dlsym(lib, #name); if (!name) { fprintf(stderr, "no %s\n", #name); return 2; }
@@ -74,8 +70,7 @@ int main(int argc, char **argv)
             || fmi2ExitInitializationMode(c) > fmi2Warning
             || (nin && fmi2GetReal(c, vin, nin, in) > fmi2Warning)) return 4;
         for (r = 0; r < rounds; r++) {
-            struct timespec t0, t1;
-            clock_gettime(CLOCK_MONOTONIC, &t0);
+            double t0 = now();
             for (k = 0; set_only && k < steps; k++)
                 if (fmi2SetReal(c, vin, nin, in) > fmi2Warning) return 5;
             for (k = 0; !set_only && k < steps; k++) {
@@ -84,13 +79,10 @@ int main(int argc, char **argv)
                     || fmi2GetReal(c, vout, nout, out) > fmi2Warning) return 5;
                 t += dt;
             }
-            clock_gettime(CLOCK_MONOTONIC, &t1);
-            rt[r] = ((double)(t1.tv_sec - t0.tv_sec) * 1e9 + (double)(t1.tv_nsec - t0.tv_nsec))
-                    / 1e3 / (double)steps;
+            rt[r] = (now() - t0) * 1e6 / (double)steps;     /* us a step */
         }
         fmi2FreeInstance(c);
     }
-    qsort(rt, (size_t)rounds, sizeof *rt, cmp);
-    printf("%.4f %.4f\n", rt[rounds / 2], rt[0]);
+    print_median_and_best(rt, rounds);
     return 0;
 }

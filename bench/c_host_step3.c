@@ -17,6 +17,8 @@
 #include <string.h>
 #include <time.h>
 
+#include "bench_clock.h"
+
 #include "fmi3Functions.h"
 
 static void logger(fmi3InstanceEnvironment env, fmi3Status st, fmi3String cat, fmi3String msg)
@@ -24,12 +26,6 @@ static void logger(fmi3InstanceEnvironment env, fmi3Status st, fmi3String cat, f
     (void)env; (void)cat;
     if (st > fmi3Warning)
         fprintf(stderr, "FMU: %s\n", msg);
-}
-
-static int cmp(const void *a, const void *b)
-{
-    double x = *(const double *)a, y = *(const double *)b;
-    return (x > y) - (x < y);
 }
 
 static fmi3ValueReference *read_vrs(char **argv, int *a, size_t *nvr, size_t *nval)
@@ -81,8 +77,7 @@ int main(int argc, char **argv)
             || fmi3ExitInitializationMode(c) > fmi3Warning
             || (nvr_in && fmi3GetFloat64(c, vin, nvr_in, in, nin) > fmi3Warning)) return 4;
         for (r = 0; r < rounds; r++) {
-            struct timespec t0, t1;
-            clock_gettime(CLOCK_MONOTONIC, &t0);
+            double t0 = now();
             for (k = 0; set_only && k < steps; k++)
                 if (fmi3SetFloat64(c, vin, nvr_in, in, nin) > fmi3Warning) return 5;
             for (k = 0; !set_only && k < steps; k++) {
@@ -92,13 +87,10 @@ int main(int argc, char **argv)
                     || fmi3GetFloat64(c, vout, nvr_out, out, nout) > fmi3Warning) return 5;
                 t += dt;
             }
-            clock_gettime(CLOCK_MONOTONIC, &t1);
-            rt[r] = ((double)(t1.tv_sec - t0.tv_sec) * 1e9 + (double)(t1.tv_nsec - t0.tv_nsec))
-                    / 1e3 / (double)steps;
+            rt[r] = (now() - t0) * 1e6 / (double)steps;     /* us a step */
         }
         fmi3FreeInstance(c);
     }
-    qsort(rt, (size_t)rounds, sizeof *rt, cmp);
-    printf("%.4f %.4f\n", rt[rounds / 2], rt[0]);
+    print_median_and_best(rt, rounds);
     return 0;
 }

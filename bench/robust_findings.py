@@ -193,22 +193,21 @@ def main() -> None:
     t0 = time.process_time()
     if 0 in parts:
         part0()
-    if 1 in parts:
-        print(f"## 1. Paper's road, {a.paper} draws, all factors, latency compensated\n")
-        df = campaign("paper", a.paper, a.comp_variants.split(","), True)
+    sections = [  # part, title, road, draws, variants, latency compensated, worst of
+        (1, f"Paper's road, {a.paper} draws, all factors, latency compensated", "paper",
+         a.paper, a.comp_variants, True, "pd_robust"),
+        (2, f"Paper's road, the same {a.paper} draws, latency not compensated", "paper",
+         a.paper, a.uncomp_variants, False, "pd_robust"),
+        (3, f"Open road, {a.open_road} draws, latency not compensated", "open_road",
+         a.open_road, a.open_road_variants, False, None)]
+    for part, title, road, draws, variants, compensated, worst_of in sections:
+        if part not in parts or (part == 3 and not draws):     # --open-road 0: no part 3
+            continue
+        print(f"## {part}. {title}\n")
+        df = campaign(road, draws, variants.split(","), compensated)
         table(df)
-        worst(df, "pd_robust")
-        frames.append(df)
-    if 2 in parts:
-        print(f"## 2. Paper's road, the same {a.paper} draws, latency not compensated\n")
-        df = campaign("paper", a.paper, a.uncomp_variants.split(","), False)
-        table(df)
-        worst(df, "pd_robust")
-        frames.append(df)
-    if 3 in parts and a.open_road:
-        print(f"## 3. Open road, {a.open_road} draws, latency not compensated\n")
-        df = campaign("open_road", a.open_road, a.open_road_variants.split(","), False)
-        table(df)
+        if worst_of:
+            worst(df, worst_of)
         frames.append(df)
     if 4 in parts:
         frames.append(part4(a.track))
