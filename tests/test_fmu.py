@@ -10,7 +10,6 @@ import pytest
 from fmpy import simulate_fmu
 from fmpy.fmi1 import FMICallException
 from fmpy.util import read_csv
-from fmpy.validation import validate_fmu
 from fmu_helpers import CONTROLLER_DIR, PLANT_DIR, open_instance
 
 from lanekeep.control.preview import design_preview
@@ -20,10 +19,8 @@ from lanekeep.fmi.controller_slave import ControllerSlave
 from lanekeep.fmi.plant_slave import PlantSlave
 from lanekeep.fmi.variables import readme_with_table
 
-
-@pytest.mark.parametrize("which", ["controller", "plant"])
-def test_validate_zero_problems(fmus, which):
-    assert validate_fmu(str(fmus[which])) == []
+# validate_fmu on both (the session's pythonfmu pair, flavor_fmus["python"]):
+# test_flavor_engines.test_fmpy_validate_finds_nothing
 
 
 @pytest.mark.parametrize("which", ["controller", "plant"])

@@ -12,7 +12,6 @@ import zipfile
 from xml.etree import ElementTree as ET
 
 import pytest
-from fmpy.validation import validate_fmu
 from fmu_helpers import ROOT
 from native_fmu_helpers import Instance, Unpacked
 
@@ -157,6 +156,4 @@ def test_the_two_icons_differ():
     assert model_icon("LaneKeepingController") != model_icon("BicyclePlant")
 
 
-@pytest.mark.parametrize("flavor,model", FLAVOR_MODEL)
-def test_fmpy_validates(flavor_fmus, flavor, model):
-    assert validate_fmu(str(flavor_fmus[flavor][COMPONENT[model]])) == []
+# fmpy's validate_fmu on each of the four: test_flavor_engines.test_fmpy_validate_finds_nothing

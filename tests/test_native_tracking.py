@@ -269,10 +269,8 @@ TRACK_SET = {**cases.CONTROLLER_SETS["preview"], "tracking": True}
 @pytest.mark.parametrize("flavor", ["native", "python"])
 def test_tracking_variable_in_model_description(flavor_fmus, flavor):
     from fmpy import read_model_description
-    from fmpy.validation import validate_fmu
 
-    path = flavor_fmus[flavor]["controller"]
-    assert validate_fmu(str(path)) == []
+    path = flavor_fmus[flavor]["controller"]       # it validates: test_flavor_engines
     md = read_model_description(str(path))
     v = next(x for x in md.modelVariables if x.name == "tracking")
     assert (v.type, v.causality, v.variability, v.start) == \
