@@ -17,7 +17,7 @@ import native_core_build as nb
 import numpy as np
 import pytest
 import test_native_controller_core as core_tests
-from test_flavor_equality import _worst
+from test_flavor_equality import _worst, pair_and_library_scenario
 
 from lanekeep.control.controller import LaneKeepingController, Setup
 from lanekeep.control.measurement_safeguard import (
@@ -267,22 +267,12 @@ def test_c_core_open_road_faded_latency_force(lib):
     beyond it), 120 ms of latency of which 40 ms known, plant mismatch, a side force and
     noise: the filter, the margin, the share of the box (M4) and its message, the latency
     evidence (M5); preview and PD with a tight ellipse."""
-    spec = SCENARIOS["open_road"]
     cam = CameraParams(outages=((30.0, 60.0, 0.35), (90.0, 110.0, 0.0)), noise_ey=0.03,
                        noise_ephi=0.003, noise_c=5e-5, dropout=0.1, latency=0.12, seed=5)
-    v = VehicleParams()
-    sc = spec.library_scenario(stop_time=16.0, camera=cam, lateral_force=1200.0,
-                               plant_vehicle=replace(v, Caf=0.75 * v.Caf, Car=0.75 * v.Car,
-                                                     m=1.15 * v.m, Iz=1.15 * v.Iz),
-                               setup=Setup(sensor_latency=0.04, lost_timeout=0.3,
-                                           **OPEN_SPEEDS))
-    sc = _meas(sc)
-    none = lambda k, m: m                                          # noqa: E731
-    _, n_active, _, kinds = core_tests.record_and_compare(lib, sc, 400, perturb=none,
-                                                          name="measurement preview open")
-    tight = sc.with_tuning(preview_enabled=False, e_ym=0.1, preview_source=0)
-    _, n2, _, kinds2 = core_tests.record_and_compare(lib, tight, 400, perturb=none,
-                                                     name="measurement pd tight open")
+    sc = _meas(core_tests.mismatched_open_road(cam, Setup(sensor_latency=0.04, lost_timeout=0.3,
+                                                          **OPEN_SPEEDS)))
+    (_, n_active, _, kinds), (_, n2, _, kinds2) = core_tests.preview_and_tight_pd(
+        lib, sc, 400, "measurement open")
     assert n_active + n2 > 0
     assert "measurement safe" in kinds | kinds2, kinds | kinds2
 
@@ -368,7 +358,6 @@ def test_both_flavors_equal_library(flavor_fmus, flavor):
     inputs equals the library to 1e-15 throughout (the c_core tests)."""
     from lanekeep.sim.loop import simulate
     from lanekeep.study import cases
-    from lanekeep.system.cosim import simulate_system
 
     spec = SCENARIOS["open_road"]
     stop = 12.0
@@ -376,15 +365,8 @@ def test_both_flavors_equal_library(flavor_fmus, flavor):
                  seed=3, lateral_force=900.0)
     ctrl_params = {**cases.CONTROLLER_SETS["pd_measurement"], "sensor_latency": 0.04,
                    "measurement_sigmas": 2.5}
-    pair = flavor_fmus[flavor]
-    fmu = simulate_system(pair["controller"], pair["plant"], stop,
-                          controller_parameters=ctrl_params,
-                          plant_parameters={**spec.plant_parameters(), **plant})
-    cam_keys = ("noise_ey", "noise_ephi", "noise_c", "dropout", "latency", "seed")
-    cam = CameraParams(outages=spec.outages, **{k: v for k, v in plant.items() if k in cam_keys})
-    sc = cases.case_scenario(spec.library_scenario(stop_time=stop, camera=cam,
-                                                   lateral_force=plant["lateral_force"]),
-                             "pd_measurement")
+    fmu, sc = pair_and_library_scenario(flavor_fmus[flavor], spec, stop, ctrl_params, plant)
+    sc = cases.case_scenario(sc, "pd_measurement")
     sc = replace(sc, setup=replace(sc.setup, sensor_latency=0.04,
                                    measurement=MeasurementBounds(sigmas=2.5)))
     worst, name = _worst(fmu, simulate(sc)[fmu.columns])   # delta_bar clipped as the FMUs

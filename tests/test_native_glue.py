@@ -19,24 +19,35 @@ from native_fmu_helpers import OK, WARNING, Instance, Unpacked
 from lanekeep.control.controller import LaneKeepingController, Measurement
 from lanekeep.control.lane import MarkerObservation
 from lanekeep.fmi.controller_slave import BOUND_REPORT, ControllerSlave
-from lanekeep.fmi.native_build import build_native_controller, project_root
+from lanekeep.fmi.native_build import build_native_controller, build_native_plant, project_root
 from lanekeep.fmi.slave import SpecSlave
-from lanekeep.fmi.variables import CONTROLLER_VARIABLES, N_MAX
+from lanekeep.fmi.variables import CONTROLLER_VARIABLES, N_MAX, PLANT_VARIABLES
 
 ROOT = project_root()
 CTRL_CORE = Path(os.environ.get("LANEKEEP_CTRL_CORE",
                                 ROOT / "fmu_src" / "LaneKeepingController" / "native"))
+PLANT_CORE = Path(os.environ.get("LANEKEEP_PLANT_CORE",
+                                 ROOT / "plant_models" / "BicyclePlant" / "native"))
+
+
+def _product_fmu(comp: str, tmp_path_factory, flavor_fmus) -> Unpacked:
+    """The native ``comp`` FMU extracted: the session's build of it, or a build of the core
+    its environment variable names (LANEKEEP_CTRL_CORE, LANEKEEP_PLANT_CORE)."""
+    variable, core, pattern, build = {
+        "controller": ("LANEKEEP_CTRL_CORE", CTRL_CORE, "lk_*.c", build_native_controller),
+        "plant": ("LANEKEEP_PLANT_CORE", PLANT_CORE, "bp_*.c", build_native_plant)}[comp]
+    if not list(core.glob(pattern)):
+        pytest.fail(f"no {comp} core ({pattern}) in {core}")
+    if variable in os.environ:                      # another core: build it
+        fmu = build(tmp_path_factory.mktemp(comp), core_dir=core)
+    else:                                           # the session's native build of it
+        fmu = flavor_fmus["native"][comp]
+    return Unpacked(fmu, tmp_path_factory.mktemp(f"{comp}_x"))
 
 
 @pytest.fixture(scope="module")
 def controller(tmp_path_factory, flavor_fmus):
-    if not list(CTRL_CORE.glob("lk_*.c")):
-        pytest.fail(f"no controller core (lk_*.c) in {CTRL_CORE}")
-    if "LANEKEEP_CTRL_CORE" in os.environ:          # another core: build it
-        fmu = build_native_controller(tmp_path_factory.mktemp("ctrl"), core_dir=CTRL_CORE)
-    else:                                           # the session's native build of it
-        fmu = flavor_fmus["native"]["controller"]
-    return Unpacked(fmu, tmp_path_factory.mktemp("ctrl_x"))
+    return _product_fmu("controller", tmp_path_factory, flavor_fmus)
 
 
 def test_controller_fmu_validates(controller):
@@ -215,11 +226,6 @@ def test_measurement_memory_in_the_state(controller):
 
 # ---------------------------------------------------------------- plant
 
-from lanekeep.fmi.native_build import build_native_plant
-from lanekeep.fmi.variables import PLANT_VARIABLES
-
-PLANT_CORE = Path(os.environ.get("LANEKEEP_PLANT_CORE",
-                                 ROOT / "plant_models" / "BicyclePlant" / "native"))
 PLANT_OUTPUTS = [v.name for v in PLANT_VARIABLES if v.kind == "output"]
 CASES = {
     "model0_arc": {},
@@ -235,13 +241,7 @@ CASES = {
 
 @pytest.fixture(scope="module")
 def plant(tmp_path_factory, flavor_fmus):
-    if not list(PLANT_CORE.glob("bp_*.c")):
-        pytest.fail(f"no plant core (bp_*.c) in {PLANT_CORE}")
-    if "LANEKEEP_PLANT_CORE" in os.environ:         # another core: build it
-        fmu = build_native_plant(tmp_path_factory.mktemp("plant"), core_dir=PLANT_CORE)
-    else:                                           # the session's native build of it
-        fmu = flavor_fmus["native"]["plant"]
-    return Unpacked(fmu, tmp_path_factory.mktemp("plant_x"))
+    return _product_fmu("plant", tmp_path_factory, flavor_fmus)
 
 
 def test_plant_fmu_validates(plant):
@@ -337,38 +337,18 @@ def test_plant_refuses_paths_outside_its_resources(plant):
 
 # ---------------------------------------------------------------- the pair in the C host
 
-def test_native_pair_in_the_c_host_equals_the_library(controller, plant, tmp_path):
+def test_native_pair_in_the_c_host_equals_the_library(controller, plant, host, tmp_path):
     """Both native FMUs coupled by the plain C host (Gauss-Seidel as lanekeep.system.cosim), a clean
     environment, against the library's closed loop on the paper's road (model 0)."""
-    import subprocess
+    from c_host import PAIR_RECORDS, host_output, pair_lines, run_host, write_config
 
-    import pandas as pd
-
-    from lanekeep.fmi.build import fmi_headers
     from lanekeep.sim.loop import Scenario, simulate
 
-    host = tmp_path / "fmi_host"
-    subprocess.run(["cc", "-std=c11", "-O2", "-Wall", "-Werror", "-I", str(fmi_headers()),
-                    "-o", str(host), str(ROOT / "tests" / "native" / "fmi_host.c"), "-ldl"],
-                   check=True)
-    c, p = controller.vr, plant.vr
-    lines = [f"fmu 0 {controller.dir} LaneKeepingController {controller.guid}",
-             f"fmu 1 {plant.dir} BicyclePlant {plant.guid}"]
-    lines += [f"link 1 {p[n]} 0 {c[n]}" for n in c if n in p and
-              next(v for v in controller.md.modelVariables if v.name == n).causality == "input"]
-    lines.append(f"link 0 {c['delta']} 1 {p['delta']}")
-    rec = [("true_e_y", 1, p), ("true_e_phi", 1, p), ("delta", 0, c), ("h", 0, c),
-           ("delta_star", 0, c)]
-    lines += [f"record {slot} {vs[n]} {n}" for n, slot, vs in rec]
-    cfg = tmp_path / "host.cfg"
-    cfg.write_text("\n".join(lines) + "\n")
-    res = subprocess.run([str(host), str(cfg), "300", "0.04"], env={"PATH": "/usr/bin:/bin"},
-                         capture_output=True, text=True, timeout=120)
-    assert res.returncode == 0, res.stderr[-2000:]
-    out = pd.read_csv(pd.io.common.StringIO(res.stdout))
+    out = host_output(run_host(host, write_config(pair_lines(controller, plant), tmp_path), 300))
     lib = simulate(Scenario(stop_time=12.0))
     assert len(out) == len(lib) == 301
-    worst = max(float(np.abs(out[n].to_numpy() - lib[n].to_numpy()).max()) for n, _, _ in rec)
+    worst = max(float(np.abs(out[n].to_numpy() - lib[n].to_numpy()).max())
+                for n, _ in PAIR_RECORDS)
     print(f"C host, native pair vs library, 12 s: worst {worst:.3g}")
     # the cores mirror their branches' library (DARE polished by a Newton step, model 0's ZOH
     # by Taylor scaling and squaring): differences of 1e-13..1e-11 per step, well inside 1e-9

@@ -25,6 +25,7 @@ import native_core_build as nb
 import numpy as np
 import pytest
 import test_native_controller_core as core_tests
+from test_flavor_equality import pair_and_library_scenario
 
 from lanekeep.control.controller import LaneKeepingController, Setup
 from lanekeep.control.robust_barrier import RobustBounds, _prediction_rows
@@ -162,21 +163,11 @@ def test_open_road_latency_mismatch_force(lib):
     -25 %, mass +15 %, a 1.2 kN side force, noise: the latency hypotheses (R6), the heading
     shifts and the camera-polynomial curvature all in play; preview + robust and PD +
     robust with a tight ellipse (the least-violating branch (R5) and its message)."""
-    spec = SCENARIOS["open_road"]
-    cam = CameraParams(outages=spec.outages, noise_ey=0.02, noise_ephi=0.002, noise_c=5e-5,
-                       dropout=0.1, latency=0.12, seed=5)
-    v = VehicleParams()
-    sc = spec.library_scenario(stop_time=16.0, camera=cam, lateral_force=1200.0,
-                               plant_vehicle=replace(v, Caf=0.75 * v.Caf, Car=0.75 * v.Car,
-                                                     m=1.15 * v.m, Iz=1.15 * v.Iz),
-                               setup=Setup(sensor_latency=0.04, **OPEN_SPEEDS))
-    sc = _robust(sc, heading_error=0.004)
-    none = lambda k, m: m                                          # noqa: E731
-    _, n_active, _, _ = core_tests.record_and_compare(lib, sc, 250, perturb=none,
-                                                      name="robust preview open road")
-    tight = sc.with_tuning(preview_enabled=False, e_ym=0.1, preview_source=0)
-    _, n_active, _, kinds = core_tests.record_and_compare(lib, tight, 250, perturb=none,
-                                                          name="robust pd tight open road")
+    cam = CameraParams(outages=SCENARIOS["open_road"].outages, noise_ey=0.02, noise_ephi=0.002,
+                       noise_c=5e-5, dropout=0.1, latency=0.12, seed=5)
+    sc = _robust(core_tests.mismatched_open_road(cam, Setup(sensor_latency=0.04, **OPEN_SPEEDS)),
+                 heading_error=0.004)
+    _, (_, n_active, _, kinds) = core_tests.preview_and_tight_pd(lib, sc, 250, "robust open road")
     assert n_active > 0 and "robust safeguard" in kinds, kinds      # (R5) was reached
 
 
@@ -319,7 +310,6 @@ def test_both_flavors_robust_equal_library(flavor_fmus, flavor, case):
     closed loop with Setup(safeguard_mode="robust") (1e-9 absolute, every output)."""
     from lanekeep.sim.loop import simulate
     from lanekeep.study import cases
-    from lanekeep.system.cosim import simulate_system
 
     name, tuning, setup, plant = FLAVOR_CASES[case]
     spec = SCENARIOS[name]
@@ -328,14 +318,7 @@ def test_both_flavors_robust_equal_library(flavor_fmus, flavor, case):
     tun = replace(base, **tuning)
     ctrl_params = {**cases.CONTROLLER_SETS["preview_barrier"], **setup, "safeguard_mode": 1,
                    "preview_enabled": tun.preview_enabled}
-    pair = flavor_fmus[flavor]
-    fmu = simulate_system(pair["controller"], pair["plant"], stop,
-                          controller_parameters=ctrl_params,
-                          plant_parameters={**spec.plant_parameters(), **plant})
-    cam_keys = ("noise_ey", "noise_ephi", "noise_c", "dropout", "latency", "seed")
-    cam = CameraParams(outages=spec.outages, **{k: v for k, v in plant.items() if k in cam_keys})
-    sc = spec.library_scenario(stop_time=stop, camera=cam,
-                               lateral_force=plant.get("lateral_force", 0.0))
+    fmu, sc = pair_and_library_scenario(flavor_fmus[flavor], spec, stop, ctrl_params, plant)
     sc = replace(sc, setup=replace(sc.setup, safeguard_mode="robust", **setup))
     sc = sc.with_tuning(**{f: getattr(tun, f) for f in (
         "q", "R", "N", "e_ym", "e_phim", "gamma", "epsilon", "preview_enabled",
