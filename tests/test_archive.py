@@ -95,7 +95,7 @@ def test_xml_parser_refuses_dtds_and_bad_syntax():
     assert parse_xml(b"<a x='1'/>", "x.xml").get("x") == "1"
 
 
-def test_orchestrator_opens_each_fmu_archive_once(fmus, monkeypatch, tmpdir_watch):
+def test_orchestrator_opens_each_fmu_archive_once(fmus, monkeypatch, watch_tmp):
     """Each FMU is opened, checked and extracted from one open zip: not reopened (and its
     members checked again) for the extraction."""
     from pathlib import Path
@@ -114,4 +114,4 @@ def test_orchestrator_opens_each_fmu_archive_once(fmus, monkeypatch, tmpdir_watc
     with CoSimulation(fmus["controller"], fmus["plant"]) as sim:
         assert sim.ctrl.vars and sim.plant.vars
     assert sorted(opened) == sorted(Path(fmus[k]).name for k in ("controller", "plant"))
-    assert list(tmpdir_watch.iterdir()) == []
+    assert list(watch_tmp.iterdir()) == []
