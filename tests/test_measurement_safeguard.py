@@ -140,18 +140,20 @@ def test_empty_box_is_the_robust_closed_form(barrier):
 
 # ---------------------------------------------------------------- behaviour
 def test_gate_passes_what_the_estimate_certifies(barrier):
-    """(M6): where (R4) on the estimate (share 0 of the box) admits delta*, the command is
-    delta* exactly and not active, also where the whole box would cut it (tier 0); where
+    """(M6): where (R4) on the estimate (share 0 of the box) admits delta* and the box's
+    farthest present point is inside the ellipse (h_far >= 0), the command is delta* exactly
+    and not active, also where the whole box would cut it (tier 0); where h_far < 0 or
     (R4) on the estimate rejects delta*, the box's path: clipped into the whole box's
     interval (M3) when that is not empty, else a share of it (M4) or (R5)."""
     rng = np.random.default_rng(8)
     args = (0.3, math.radians(15), 4.0, 0.0)
-    counts = {"gated": 0, "box certifies": 0, "m3": 0, "m4 or r5": 0}
-    for _ in range(400):
-        x = np.array([rng.uniform(-0.25, 0.25), rng.uniform(-0.3, 0.3),
+    counts = {"gated": 0, "box certifies": 0, "box far point outside": 0, "m3": 0,
+              "m4 or r5": 0}
+    for _ in range(600):
+        x = np.array([rng.uniform(-0.3, 0.3), rng.uniform(-0.3, 0.3),
                       rng.uniform(-0.04, 0.04), rng.uniform(-0.1, 0.1)])
         vx, c = rng.uniform(17, 23), np.full(barrier.H, rng.uniform(-0.01, 0.01))
-        sy, sp = rng.uniform(0.0, 0.08), rng.uniform(0.0, 0.008)
+        sy, sp = rng.uniform(0.0, 0.12), rng.uniform(0.0, 0.008)
         d_star = rng.uniform(-0.05, 0.05)
         d_prev = d_star + rng.uniform(-0.015, 0.015)       # within the rate limit (0.02)
         lo, hi, d_lim = admissible(d_star, d_prev, 0.5, 0.5, barrier.dt)
@@ -160,12 +162,19 @@ def test_gate_passes_what_the_estimate_certifies(barrier):
         ok0, l0, u0 = interval(b.alpha, b.beta, b.kappa0, lo, hi)
         ok1, l1, u1 = interval(b.alpha, b.beta, kappa_box(b, 1.0), lo, hi)
         m = supervise_measurement(barrier, d_star, x, vx, c, d_prev, 0.5, 0.5, *args, sy, sp)
+        far = 1.0 - ((abs(x[0]) + sy) / args[0]) ** 2 - ((abs(x[2]) + sp) / args[1]) ** 2
         if ok1 and l1 <= d_star <= u1:
             counts["box certifies"] += 1
             assert (m.delta, m.active, m.tier) == (d_star, False, 1)
-        elif ok0 and l0 <= d_star <= u0:
+        elif ok0 and l0 <= d_star <= u0 and far >= 0.0:
             counts["gated"] += 1
             assert (m.delta, m.active, m.tier, m.scale) == (d_star, False, 0, 0.0)
+        elif ok0 and l0 <= d_star <= u0:      # the box's far point is outside: no gate
+            counts["box far point outside"] += 1
+            if ok1:
+                assert (m.delta, m.active, m.tier) == (min(max(d_star, l1), u1), True, 1)
+            else:
+                assert m.tier == 2 and 0.0 <= m.scale < 1.0
         elif ok1:
             counts["m3"] += 1
             assert (m.delta, m.active, m.tier) == (min(max(d_star, l1), u1), True, 1)
@@ -200,6 +209,35 @@ def test_gate_says_so_and_the_c_core_agrees(lib):
     core_tests.record_and_compare(lib, sc, 250, perturb=lambda k, m: m, name="gate paper 468")
 
 
+def test_gate_refused_where_the_box_reaches_out_and_the_c_core_agrees(lib, monkeypatch):
+    """The open road, latency not compensated, preview, sample 60 (left outside the
+    ellipse by the gate without its h_far condition): in its first 300 steps the estimate
+    certifies delta* while the whole box does not and the box's far point is outside
+    (h_far < 0) on steps 233-236, where the box's margin applies; the C core equals the
+    library on this closed loop (every output and message)."""
+    import lanekeep.control.measurement_safeguard as meas
+    from lanekeep.study.inprocess_sweep import scenario_for
+    from lanekeep.study.sweep import plan
+    spec = next(s for s in plan("open_road", 61, seed=2026, compensate_latency=False)
+                if s.sample == 60)
+    sc = scenario_for(spec, "preview_measurement")
+    far: list[float] = []
+    monkeypatch.setattr(meas, "h_far", lambda b, f=meas.h_far: far.append(f(b)) or far[-1])
+    plant, camera = sc.make_plant(), Camera(sc.camera, sc.setup.dt)
+    ctrl, refused = LaneKeepingController(sc.setup, sc.tuning), 0
+    for _ in range(300):
+        n = len(far)
+        cmd = ctrl.step(core_tests._measure(plant, camera))
+        if len(far) > n and far[-1] < 0.0:          # gate refused: the box's path
+            refused += 1
+            assert ctrl.safeguard.last.tier in (1, 2)
+            assert not any("box margin not applied" in m for m in cmd.messages)
+        plant.step(cmd.delta)
+    assert refused >= 3, refused
+    monkeypatch.undo()
+    core_tests.record_and_compare(lib, sc, 300, perturb=lambda k, m: m, name="gate open 60")
+
+
 HARMFUL = (468, 713, 524, 726, 475)      # docs/measurement_safeguard.md, 1,000 draws
 
 
@@ -214,6 +252,27 @@ def test_no_harm_on_the_papers_road_uncompensated():
     excess = {k: run(specs[k], "preview_measurement")["peak_e_y"]
               - run(specs[k], "preview")["peak_e_y"] for k in HARMFUL}
     assert max(excess.values()) <= 0.01, excess
+
+
+#: Open road, latency not compensated, seed 2026: draws that the gate without its h_far
+#: condition left outside the ellipse (2 cm tolerance), peak |e_y| 0.33-0.42 m.
+OPEN_ROAD_OUTSIDE = (("preview_measurement", 60), ("preview_measurement", 139),
+                     ("pd_measurement", 15))
+
+
+@pytest.mark.slow
+def test_gate_keeps_noisy_open_road_draws_inside():
+    """(M6)'s h_far condition: on noise-dominated open-road draws the estimate certifies
+    delta* while the box's far point is outside the ellipse; the box's margin then applies
+    and the truth stays inside (2 cm tolerance, peak |e_y| <= 0.32 m)."""
+    from lanekeep.study.inprocess_sweep import run
+    from lanekeep.study.sweep import plan
+    specs = {s.sample: s for s in reversed(plan("open_road", 1000, seed=2026,
+                                                compensate_latency=False))}
+    rows = {(c, k): run(specs[k], c) for c, k in OPEN_ROAD_OUTSIDE}
+    bad = {key: r["peak_e_y"] for key, r in rows.items()
+           if r["violated_2cm"] or r["peak_e_y"] > 0.32}
+    assert not bad, bad
 
 
 def test_mode_selected_by_the_setup_and_refusals():

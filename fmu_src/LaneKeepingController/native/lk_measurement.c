@@ -411,10 +411,19 @@ static double lk_meas_share(lk_robust_rows *t, const lk_robust_step *ws, const l
     return s_ok;
 }
 
+/* h_far of (M6): h at the present point of the whole error box around the estimate (the
+ * first hypothesis) farthest from the centre. */
+static double lk_meas_h_far(const lk_robust_step *ws, const lk_meas_step *ms,
+                            const lk_robust_terms *q)
+{
+    double fy = fabs(ws->x[0][0]) + ms->sig[0], fp = fabs(ws->x[0][2]) + ms->sig[1];
+    return 1.0 - q->wy * fy * fy - q->wp * fp * fp;
+}
+
 /* The interval on [lo, hi] of the n rows (lk_meas_rows) into which d_lim (delta* after R2)
  * is clipped: (M3) for the whole box when it holds d_lim (tier 1); else (R4) on the estimate
- * when it holds d_lim (tier 0, M6: the box margin not applied; tier 1 when the box is a
- * point); else (M3) for the whole box (tier 1); else (R4) with (M4) the largest share of
+ * when it holds d_lim and h_far >= 0 (tier 0, M6: the box margin not applied; tier 1 when
+ * the box is a point); else (M3) for the whole box (tier 1); else (R4) with (M4) the largest share of
  * the box certified (tier 2): 1 and [*lower, *upper] with res->tier and res->scale, or 0. */
 static int lk_meas_interval(lk_robust_rows *t, const lk_robust_step *ws, const lk_meas_step *ms,
                             const lk_robust_terms *q, double epsilon, const double *rho, int n,
@@ -440,7 +449,8 @@ static int lk_meas_interval(lk_robust_rows *t, const lk_robust_step *ws, const l
     }
     ok = lk_box_interval(t, n, NULL, n_x, H, M, 0.0, rho, sh, lo, hi, NULL, lower, upper);
     if (ok && exact) return 1;
-    if (ok && *lower <= d_lim && d_lim <= *upper) {      /* (M6): the estimate certifies it */
+    if (ok && *lower <= d_lim && d_lim <= *upper        /* (M6): the estimate certifies it */
+        && lk_meas_h_far(ws, ms, q) >= 0.0) {           /* and the whole box is inside */
         res->tier = 0;
         res->scale = 0.0;
         return 1;

@@ -98,17 +98,31 @@ continuously). With :math:`\sigma = 0` this is (R4) itself, computed as (R4), bi
 
 4. Do no harm (M6)
 ------------------
-The box's margin may tighten a command only where the estimate itself asks for a
-correction. If (M3) for the whole box does not hold :math:`\delta^*` (after R2) but (R4) on
-the estimate's kept hypotheses :math:`\tilde x_k` (share :math:`s = 0` of the box) does,
-:math:`\delta^*` passes unchanged (not active) and the step says so: ``measurement
-safeguard: box margin not applied: the estimate certifies ... rad, the whole error box
-(sigma_y=..., sigma_phi=...) does not``. Otherwise (M3), (M4) and (R5) apply. The gate can
-only act where the robust safeguard on the same estimate would, so the box never starts a
-correction: it only adds to one. (Why: the box models noise, not an uncompensated latency;
-on the paper's road with 0.19 s of latency the controller is not told, corrections the box
-alone asked for came 0.1-0.3 s late and drove a growing oscillation, up to 33 cm worse than
-the law alone; ``docs/measurement_safeguard.md``.)
+The box's margin may start a correction the estimate itself does not ask for only where
+the noise could already put the truth outside the ellipse. With the box's present point
+farthest from the centre (around the estimate, the first hypothesis)
+
+.. math::
+    h_{far} = 1 - w_y(|\tilde e_y| + \sigma_y)^2
+              - w_\varphi(|\tilde e_\varphi| + \sigma_\varphi)^2,                 \qquad (M6)
+
+if (M3) for the whole box does not hold :math:`\delta^*` (after R2) but (R4) on the
+estimate's kept hypotheses :math:`\tilde x_k` (share :math:`s = 0` of the box) does, and
+:math:`h_{far} \ge 0`, :math:`\delta^*` passes unchanged (not active) and the step says so:
+``measurement safeguard: box margin not applied: the estimate certifies ... rad, the whole
+error box (sigma_y=..., sigma_phi=...) does not``. Otherwise (M3), (M4) and (R5) apply.
+Where :math:`h_{far} \ge 0` every state of the box is inside the ellipse now, and the
+box's margin only guards a future that the estimate's own prediction, which (R4) checks,
+already certifies: there the box never starts a correction, it only adds to one. Where
+:math:`h_{far} < 0` the noise alone could put the truth outside now, and the box's
+margin applies as (M3)-(M4) derive it. (Why the gate: the box models noise, not an
+uncompensated latency; on the paper's road with 0.19 s of latency the controller is not
+told, a small box (:math:`\sigma_y \approx` 2.5 cm) and the estimate well inside
+(:math:`h \approx 0.7`), corrections the box alone asked for came 0.1-0.3 s late and
+drove a growing oscillation, up to 33 cm worse than the law alone. Why :math:`h_{far}`:
+with the open road's noisy cameras the box reaches past the bound while the estimate is
+still inside; the gate without this condition let the truth out on 2 % of those draws.
+``docs/measurement_safeguard.md``.)
 
 5. When it must choose (M4)
 ---------------------------
@@ -280,7 +294,8 @@ class MeasurementStep(NamedTuple):
 
 class MeasurementResult(NamedTuple):
     """Outcome of one supervision step: the robust result's fields, the tier used (0: the
-    estimate certifies the nominal command, which the whole error box does not, M6; 1:
+    estimate certifies the nominal command, which the whole error box does not, its far
+    point inside the ellipse, M6; 1:
     certified for the whole error box, M3; 2: for the largest share ``scale`` of it, M4;
     3: the least-violating command of R4's rows, R5) and that share."""
 
@@ -332,6 +347,14 @@ def box_rows(barrier: RobustBarrier, xs, vx: float, c_future, e_ym: float, e_phi
     rho = box_radius(X[0::2, :4], X[1::2, :4], vx, sig_y, sig_phi, wy, wp)
     return BoxRows(alpha, beta, kappa0, q0, rho, xs, lamj, float(h[0]),
                    (sig_y, sig_phi, wy, wp, epsilon, H))
+
+
+def h_far(b: BoxRows) -> float:
+    """:math:`h_{far}` of (M6): h at the present point of the whole error box around the
+    estimate (the first hypothesis) farthest from the centre."""
+    sig_y, sig_phi, wy, wp, _, _ = b.consts
+    fy, fp = abs(float(b.xs[0, 0])) + sig_y, abs(float(b.xs[0, 2])) + sig_phi
+    return 1.0 - wy * fy * fy - wp * fp * fp
 
 
 def restrictive(b: BoxRows, lo: float, hi: float) -> np.ndarray:
@@ -608,8 +631,9 @@ def supervise_measurement(barrier: RobustBarrier, delta_star: float, xs, vx: flo
     ok, lower, upper = interval(b.alpha, b.beta, b.kappa0, lo, hi)     # (R4) on the estimate
     if ok and exact:
         return result(ok, lower, upper, 1, 1.0)
-    if ok and lower <= d_lim <= upper:           # (M6): the estimate certifies delta*
-        return result(ok, lower, upper, 0, 0.0)
+    if ok and lower <= d_lim <= upper and h_far(b) >= 0.0:
+        return result(ok, lower, upper, 0, 0.0)  # (M6): the estimate certifies delta*, and
+        #                                          the whole present box is in the ellipse
     if ok1:                                      # (M3): delta* clipped into the whole box's
         return result(ok1, low1, up1, 1, 1.0)
     if ok:                       # (M4): the largest share of the box still certified
