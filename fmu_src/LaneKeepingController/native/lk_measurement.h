@@ -10,7 +10,8 @@
  *        prediction; the error box k_sigma sqrt(P);
  *   (M2)-(M3) the margin: each row of (R4) tightened by the box's radius rho_r in the
  *        ellipse's norm, and its right-hand side taken where h is largest in the box;
- *   (M6) the do-no-harm gate: delta* passes unchanged when (R4) on the estimate admits it;
+ *   (M6) the do-no-harm gate: delta* passes unchanged when (R4) on the estimate admits it
+ *        and the box's farthest present point is inside the ellipse (h_far >= 0);
  *   (M4) no command certified for the whole box: the largest share of it (bisection);
  *        (R4) empty: the least-violating command (R5);
  *   (M5) latency hypotheses (R6) kept while the camera's heading history agrees.
