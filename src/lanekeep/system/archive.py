@@ -129,19 +129,20 @@ def safe_extract(archive: Path, dest: Path,
     archive = Path(archive)
     zf = open_zip(archive, "zip archive")
     with zf:
-        infos = check_members(zf, archive.name)
-        if keep is not None:
-            infos = [i for i in infos if keep(i.filename)]
-        return extract_members(zf, infos, dest, archive.name)
+        return extract_members(zf, check_members(zf, archive.name), dest, archive.name,
+                               keep)
 
 
 def extract_members(zf: zipfile.ZipFile, infos: list[zipfile.ZipInfo], dest: Path,
-                    what: str) -> Path:
-    """Write ``infos`` of the open ``zf`` into the new folder ``dest``; they must come from
+                    what: str, keep: Callable[[str], bool] | None = None) -> Path:
+    """Write ``infos`` (those whose name ``keep`` accepts) of the open ``zf`` into the new
+    folder ``dest``; they must come from
     :func:`check_members` of that same ``zf`` (so one opened archive is checked and
     extracted: nothing is read twice, nothing can change between the check and the
     extraction). Each target must resolve inside ``dest``, each entry must hold no more
     than its declared size; on a refusal ``dest`` is removed again."""
+    if keep is not None:
+        infos = [i for i in infos if keep(i.filename)]
     dest = Path(dest)
     dest.mkdir(parents=True, exist_ok=False)
     root = dest.resolve()
@@ -224,8 +225,7 @@ class CheckedFMU:
     def extract(self, dest: Path, keep: Callable[[str], bool] | None = None) -> Path:
         """The checked members (those ``keep`` accepts) written into the new folder
         ``dest`` from this same opened archive (:func:`extract_members`)."""
-        infos = self.infos if keep is None else [i for i in self.infos if keep(i.filename)]
-        return extract_members(self.zf, infos, dest, self.path.name)
+        return extract_members(self.zf, self.infos, dest, self.path.name, keep)
 
     def close(self) -> None:
         self.zf.close()
