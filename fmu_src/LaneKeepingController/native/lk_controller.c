@@ -138,19 +138,19 @@ static int lk_design_for(const lk_setup *s, const lk_tuning *t, lk_gain_table *t
 int lk_controller_reset(lk_controller *c)
 {
     if (!c || c->magic != LK_CONTROLLER_MAGIC) return LK_EARG;
-    c->mem.width = c->setup.fusion.lane_width;
-    c->mem.delta_prev = 0.0;
-    c->mem.x[0] = c->mem.x[1] = c->mem.x[2] = c->mem.x[3] = 0.0;
-    c->mem.c_last = 0.0;
-    c->mem.lost_time = 0.0;
+    c->mem.step.width = c->setup.fusion.lane_width;
+    c->mem.step.delta_prev = 0.0;
+    c->mem.step.x[0] = c->mem.step.x[1] = c->mem.step.x[2] = c->mem.step.x[3] = 0.0;
+    c->mem.step.c_last = 0.0;
+    c->mem.step.lost_time = 0.0;
     c->lag = lk_latency_steps(&c->setup);
-    c->mem.n_rates = 0;
-    c->mem.rate_head = 0;
+    c->mem.step.n_rates = 0;
+    c->mem.step.rate_head = 0;
     memset(c->rates, 0, sizeof c->rates);
     c->mem.gains.valid = 0;
-    lk_robust_memory_reset(&c->mem.robust, c->setup.safeguard_mode != LK_SAFEGUARD_PAPER
+    lk_robust_memory_reset(&c->mem.sg.robust, c->setup.safeguard_mode != LK_SAFEGUARD_PAPER
                            ? lk_robust_latency_steps(&c->setup.robust, c->setup.dt) : 0);
-    lk_meas_memory_reset(&c->mem.meas, lk_robust_latency_steps(&c->setup.robust, c->setup.dt),
+    lk_meas_memory_reset(&c->mem.sg.meas, lk_robust_latency_steps(&c->setup.robust, c->setup.dt),
                          c->lag, c->setup.measurement.window);
     return LK_OK;
 }
@@ -221,15 +221,16 @@ int lk_controller_validate(const lk_controller *c, char *err, size_t errlen)
     }
     if ((rc = lk_setup_check(&c->setup, err, errlen))) return rc;
     if ((rc = lk_tuning_check(&c->tuning, c->setup.N_max, err, errlen))) return rc;
-    if (c->lag != lk_latency_steps(&c->setup) || c->mem.n_rates < 0 || c->mem.n_rates > c->lag
-        || c->mem.rate_head < 0 || (c->lag > 0 && c->mem.rate_head >= c->lag)
-        || (c->lag == 0 && c->mem.rate_head != 0) || c->table.N != c->tuning.N
+    if (c->lag != lk_latency_steps(&c->setup) || c->mem.step.n_rates < 0
+        || c->mem.step.n_rates > c->lag
+        || c->mem.step.rate_head < 0 || (c->lag > 0 && c->mem.step.rate_head >= c->lag)
+        || (c->lag == 0 && c->mem.step.rate_head != 0) || c->table.N != c->tuning.N
         || c->table.n_speeds < 2 || c->table.n_speeds > LK_GRID_MAX) {
         lk_copy_text(err, errlen, "controller instance with inconsistent sizes");
         return LK_ESTATE;
     }
     {
-        const lk_robust_memory *m = &c->mem.robust;
+        const lk_robust_memory *m = &c->mem.sg.robust;
         int n_lat = c->setup.safeguard_mode != LK_SAFEGUARD_PAPER
                     ? lk_robust_latency_steps(&c->setup.robust, c->setup.dt) : 0;
         if (m->n_lat != n_lat || m->n_hist < 0 || m->n_hist > n_lat || m->head < 0
@@ -240,15 +241,16 @@ int lk_controller_validate(const lk_controller *c, char *err, size_t errlen)
             return LK_ESTATE;
         }
     }
-    if (!lk_meas_memory_check(&c->mem.meas,
+    if (!lk_meas_memory_check(&c->mem.sg.meas,
                               lk_robust_latency_steps(&c->setup.robust, c->setup.dt), c->lag,
                               c->setup.measurement.window)) {
         lk_copy_text(err, errlen, "controller instance with an inconsistent measurement "
                                   "safeguard memory");
         return LK_ESTATE;
     }
-    if (!isfinite(c->mem.delta_prev) || !lk_finite_n(c->mem.x, 4) || !isfinite(c->mem.c_last)
-        || !isfinite(c->mem.lost_time) || !isfinite(c->mem.width)
+    if (!isfinite(c->mem.step.delta_prev) || !lk_finite_n(c->mem.step.x, 4)
+        || !isfinite(c->mem.step.c_last)
+        || !isfinite(c->mem.step.lost_time) || !isfinite(c->mem.step.width)
         || !lk_finite_n(&c->rates[0][0], 3 * LK_LAG_MAX)) {
         lk_copy_text(err, errlen, "controller instance with non-finite memory");
         return LK_ESTATE;
@@ -307,19 +309,20 @@ int lk_controller_get_state(const lk_controller *c, lk_state *st)
     memset(st, 0, sizeof *st);
     st->magic = LK_STATE_MAGIC;
     st->tuning = c->tuning;
-    st->delta_prev = c->mem.delta_prev;
-    memcpy(st->x, c->mem.x, sizeof st->x);
-    st->c_last = c->mem.c_last;
-    st->lost_time = c->mem.lost_time;
-    st->width = c->mem.width;
-    st->n_rates = c->mem.n_rates;
-    for (k = 0; k < c->mem.n_rates; ++k)
-        memcpy(st->rates[k], c->rates[(c->mem.rate_head + k) % c->lag], sizeof st->rates[k]);
-    st->n_hist = c->mem.robust.n_hist;
-    for (k = 0; k < c->mem.robust.n_hist; ++k)
-        memcpy(st->hist[k], c->mem.robust.hist[(c->mem.robust.head + k) % c->mem.robust.n_lat],
+    st->delta_prev = c->mem.step.delta_prev;
+    memcpy(st->x, c->mem.step.x, sizeof st->x);
+    st->c_last = c->mem.step.c_last;
+    st->lost_time = c->mem.step.lost_time;
+    st->width = c->mem.step.width;
+    st->n_rates = c->mem.step.n_rates;
+    for (k = 0; k < c->mem.step.n_rates; ++k)
+        memcpy(st->rates[k], c->rates[(c->mem.step.rate_head + k) % c->lag], sizeof st->rates[k]);
+    st->n_hist = c->mem.sg.robust.n_hist;
+    for (k = 0; k < c->mem.sg.robust.n_hist; ++k)
+        memcpy(st->hist[k],
+               c->mem.sg.robust.hist[(c->mem.sg.robust.head + k) % c->mem.sg.robust.n_lat],
                sizeof st->hist[k]);
-    st->meas = c->mem.meas;
+    st->meas = c->mem.sg.meas;
     return LK_OK;
 }
 
@@ -339,10 +342,10 @@ int lk_controller_set_state(lk_controller *c, const lk_state *st, lk_gain_table 
         lk_copy_text(err, errlen, msg);
         return LK_ESTATE;
     }
-    if (st->n_hist < 0 || st->n_hist > c->mem.robust.n_lat) {
+    if (st->n_hist < 0 || st->n_hist > c->mem.sg.robust.n_lat) {
         char msg[160];
         snprintf(msg, sizeof msg, "the state holds %d robust safeguard history entries, the "
-                 "safeguard at most %d", st->n_hist, c->mem.robust.n_lat);
+                 "safeguard at most %d", st->n_hist, c->mem.sg.robust.n_lat);
         lk_copy_text(err, errlen, msg);
         return LK_ESTATE;
     }
@@ -363,21 +366,21 @@ int lk_controller_set_state(lk_controller *c, const lk_state *st, lk_gain_table 
         return LK_ESTATE;
     }
     if ((rc = lk_controller_retune(c, &st->tuning, work, err, errlen))) return rc;
-    c->mem.meas = st->meas;
-    c->mem.delta_prev = st->delta_prev;
-    memcpy(c->mem.x, st->x, sizeof c->mem.x);
-    c->mem.c_last = st->c_last;
-    c->mem.lost_time = st->lost_time;
-    c->mem.width = st->width;
+    c->mem.sg.meas = st->meas;
+    c->mem.step.delta_prev = st->delta_prev;
+    memcpy(c->mem.step.x, st->x, sizeof c->mem.step.x);
+    c->mem.step.c_last = st->c_last;
+    c->mem.step.lost_time = st->lost_time;
+    c->mem.step.width = st->width;
     memset(c->rates, 0, sizeof c->rates);
     for (k = 0; k < st->n_rates; ++k) memcpy(c->rates[k], st->rates[k], sizeof c->rates[k]);
-    c->mem.n_rates = st->n_rates;
-    c->mem.rate_head = 0;
-    memset(c->mem.robust.hist, 0, sizeof c->mem.robust.hist);
+    c->mem.step.n_rates = st->n_rates;
+    c->mem.step.rate_head = 0;
+    memset(c->mem.sg.robust.hist, 0, sizeof c->mem.sg.robust.hist);
     for (k = 0; k < st->n_hist; ++k)
-        memcpy(c->mem.robust.hist[k], st->hist[k], sizeof c->mem.robust.hist[k]);
-    c->mem.robust.n_hist = st->n_hist;
-    c->mem.robust.head = 0;
+        memcpy(c->mem.sg.robust.hist[k], st->hist[k], sizeof c->mem.sg.robust.hist[k]);
+    c->mem.sg.robust.n_hist = st->n_hist;
+    c->mem.sg.robust.head = 0;
     return LK_OK;
 }
 

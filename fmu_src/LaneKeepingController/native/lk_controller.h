@@ -99,20 +99,30 @@ typedef struct {
     double vx, Kb[4], Kf[LK_N_MAX + 1], Kc, Kcd;
 } lk_gain_cache;
 
-/**
- * What a step changes, all of it but the rate ring's storage (lk_controller.rates): the
- * previous command, the estimate, the last curvature, the time lost, the lane width, the
- * ring's indices, the gain cache and every safeguard's memory. A new piece of step memory
- * belongs before `gains` (or, a safeguard's, after it with the others), so that
- * lk_step_save / lk_step_restore keep it: they copy the fields before `gains` and, in a
- * mode other than the paper's (whose barrier is memoryless), those from `robust` to the end.
- */
+/** What a step changes besides the gain cache and the safeguards' memories: the previous
+ *  command, the estimate, the last curvature, the time lost, the lane width and the rate
+ *  ring's indices (its storage is lk_controller.rates). */
 typedef struct {
     double delta_prev, x[4], c_last, lost_time, width;
     int n_rates, rate_head;       /* ring of rates: n_rates entries, oldest at rate_head */
-    lk_gain_cache gains;
+} lk_step_vars;
+
+/** Every safeguard's memory (the paper's barrier has none). */
+typedef struct {
     lk_robust_memory robust;      /* the robust safeguard's history (robust, measurement mode) */
     lk_meas_memory meas;          /* the measurement safeguard's (measurement mode) */
+} lk_safeguard_memory;
+
+/**
+ * What a step changes, all of it but the rate ring's storage. lk_step_save / lk_step_restore
+ * keep `step` whole and, in a mode other than the paper's, `sg` whole; `gains` is a
+ * function of the table and the speed that a step run again finds the same. A new piece
+ * of step memory belongs in `step`, a safeguard's in `sg`.
+ */
+typedef struct {
+    lk_step_vars step;
+    lk_gain_cache gains;
+    lk_safeguard_memory sg;
 } lk_memory;
 
 /** A whole controller instance. Treat as opaque; plain data. */

@@ -92,9 +92,9 @@ void lk_safeguard_measurement_observe(lk_controller *c, const lk_robust_rows *ro
     lk_meas_marker ml, mr;
     if (left) { ml.ephi = left->ephi; ml.quality = left->quality; ml.range = left->range; }
     if (right) { mr.ephi = right->ephi; mr.quality = right->quality; mr.range = right->range; }
-    lk_meas_observe(&c->mem.meas, &c->mem.robust, &s->measurement, &s->robust, rows->H, s->dt,
-                    s->fusion.d_s, s->fusion.quality_min, s->fusion.range_min,
-                    left ? &ml : NULL, right ? &mr : NULL, c->mem.width, ctx->width_prev,
+    lk_meas_observe(&c->mem.sg.meas, &c->mem.sg.robust, &s->measurement, &s->robust, rows->H,
+                    s->dt, s->fusion.d_s, s->fusion.quality_min, s->fusion.range_min,
+                    left ? &ml : NULL, right ? &mr : NULL, c->mem.step.width, ctx->width_prev,
                     ctx->sides ? ctx->path : NULL, ctx->x, ctx->vx, ctx->samples,
                     ctx->samples ? ctx->tuning->N + 1 : 0, ctx->lost_time, ctx->c_now,
                     &w->robust, &w->meas);

@@ -122,7 +122,7 @@ static inline void lk_safeguard_observe(lk_controller *c, const lk_robust_rows *
     const lk_setup *s = ctx->setup;
     switch (s->safeguard_mode) {
     case LK_SAFEGUARD_ROBUST:                /* RobustSafeguard.observe */
-        lk_robust_observe(&c->mem.robust, &s->robust, rows->H, s->dt, s->fusion.d_s, ctx->x,
+        lk_robust_observe(&c->mem.sg.robust, &s->robust, rows->H, s->dt, s->fusion.d_s, ctx->x,
                           ctx->vx, ctx->samples, ctx->samples ? ctx->tuning->N + 1 : 0,
                           ctx->sides ? &ctx->path[2] : NULL, ctx->lost_time,
                           (double)c->lag * s->dt, ctx->c_now, &w->robust);

@@ -6,7 +6,6 @@
 #include "lk_stages.h"
 
 #include <math.h>
-#include <stddef.h>
 #include <string.h>
 
 /* A stage's "go on": any other value ends the step with that return code. */
@@ -36,17 +35,17 @@ static double lk_marker_sum(const lk_marker *mk)
 /* LaneKeepingController._hold: the last command, held, with the status. */
 static void lk_hold(const lk_controller *c, int status, lk_outputs *out)
 {
-    double d = c->mem.delta_prev;
+    double d = c->mem.step.delta_prev;
     out->delta = d;
     out->delta_star = d;
     out->delta_feedback = 0.0;
     out->delta_feedforward = 0.0;
     out->delta_bar = INFINITY;
-    out->h = lk_barrier_h(&c->tuning, c->mem.x);
+    out->h = lk_barrier_h(&c->tuning, c->mem.step.x);
     out->barrier_active = 0;
     out->saturated = 0;
     out->status = status;
-    memcpy(out->x, c->mem.x, sizeof out->x);
+    memcpy(out->x, c->mem.step.x, sizeof out->x);
 }
 
 /* ------------------------------------------------------------------ 1. checks */
@@ -164,9 +163,9 @@ static int lk_fuse(lk_controller *c, const lk_marker *left, const lk_marker *rig
     int sides;
     if (use_l && use_r) {
         double width = left->ey - right->ey;
-        if (1.0 <= width && width <= 10.0) c->mem.width = width;
+        if (1.0 <= width && width <= 10.0) c->mem.step.width = width;
     }
-    half = 0.5 * c->mem.width;
+    half = 0.5 * c->mem.step.width;
     if (use_l && use_r) {
         double q_sum = left->quality + right->quality;
         double mu = q_sum > 0.0 ? left->quality / q_sum : 0.5;  /* both 0 (quality_min = 0) */
@@ -200,13 +199,13 @@ static int lk_fuse(lk_controller *c, const lk_marker *left, const lk_marker *rig
 static void stage_fusion(lk_controller *c, lk_step_ctx *ctx)
 {
     const double *samples = ctx->samples;
-    ctx->width_prev = c->mem.width;
+    ctx->width_prev = c->mem.step.width;
     ctx->sides = lk_fuse(c, ctx->left, ctx->right, ctx->path);
     if (ctx->tuning->preview_source == LK_PREVIEW_SAMPLES && samples) ctx->c_now = samples[0];
     else if (ctx->sides) ctx->c_now = ctx->path[2];
     else if (samples) ctx->c_now = samples[0];
-    else ctx->c_now = c->mem.c_last;
-    c->mem.c_last = ctx->c_now;
+    else ctx->c_now = c->mem.step.c_last;
+    c->mem.step.c_last = ctx->c_now;
 }
 
 /* ------------------------------------------------------------------ 3. estimate */
@@ -217,12 +216,12 @@ static void push_rates(lk_controller *c, double vy, double vx, double de_phi)
     lk_memory *mem = &c->mem;
     double *slot;
     if (!c->lag) return;
-    if (mem->n_rates < c->lag) {
-        slot = c->rates[(mem->rate_head + mem->n_rates) % c->lag];
-        ++mem->n_rates;
+    if (mem->step.n_rates < c->lag) {
+        slot = c->rates[(mem->step.rate_head + mem->step.n_rates) % c->lag];
+        ++mem->step.n_rates;
     } else {
-        slot = c->rates[mem->rate_head];
-        mem->rate_head = (mem->rate_head + 1) % c->lag;
+        slot = c->rates[mem->step.rate_head];
+        mem->step.rate_head = (mem->step.rate_head + 1) % c->lag;
     }
     slot[0] = vy;
     slot[1] = vx;
@@ -239,34 +238,34 @@ static void stage_estimate(lk_controller *c, lk_step_ctx *ctx)
     if (ctx->sides) {
         e_y = -ctx->path[0];
         e_phi = -ctx->path[1];
-        for (k = 0; c->lag && k < mem->n_rates; ++k) {   /* the markers are lag samples old */
-            const double *rt = c->rates[(mem->rate_head + k) % c->lag];
+        for (k = 0; c->lag && k < mem->step.n_rates; ++k) {   /* the markers are lag samples old */
+            const double *rt = c->rates[(mem->step.rate_head + k) % c->lag];
             e_y += dt * (rt[0] + rt[1] * e_phi);
             e_phi += dt * rt[2];
         }
-        mem->lost_time = 0.0;
+        mem->step.lost_time = 0.0;
         if (ctx->sides == 1) {
             if (ctx->status < LK_STATUS_ONE_SIDE) ctx->status = LK_STATUS_ONE_SIDE;
             LK_SAY(ctx->msgs, 1, "one marker side usable: reference from Eq. (4)");
         }
     } else {
         if (ctx->status < LK_STATUS_LANE_LOST) ctx->status = LK_STATUS_LANE_LOST;
-        e_phi = mem->x[2] + dt * mem->x[3];     /* dead reckoning from the last rates */
-        e_y = mem->x[0] + dt * mem->x[1];
-        mem->lost_time += dt;
+        e_phi = mem->step.x[2] + dt * mem->step.x[3];     /* dead reckoning from the last rates */
+        e_y = mem->step.x[0] + dt * mem->step.x[1];
+        mem->step.lost_time += dt;
         LK_SAY(ctx->msgs, 1, "no usable lane marker for %s s: dead reckoning",
-               lk_fmt_f(LK_NUM(ctx->msgs, 0), 2, mem->lost_time));
+               lk_fmt_f(LK_NUM(ctx->msgs, 0), 2, mem->step.lost_time));
     }
     de_y = ctx->vy + vx * e_phi;
     de_phi = ctx->r - vx * ctx->c_now;
-    mem->x[0] = e_y;
-    mem->x[1] = de_y;
-    mem->x[2] = e_phi;
-    mem->x[3] = de_phi;
+    mem->step.x[0] = e_y;
+    mem->step.x[1] = de_y;
+    mem->step.x[2] = e_phi;
+    mem->step.x[3] = de_phi;
     push_rates(c, ctx->vy, vx, de_phi);
-    ctx->x = mem->x;
-    ctx->lost_time = mem->lost_time;
-    ctx->lost_long = !ctx->sides && mem->lost_time > ctx->setup->lost_timeout;
+    ctx->x = mem->step.x;
+    ctx->lost_time = mem->step.lost_time;
+    ctx->lost_long = !ctx->sides && mem->step.lost_time > ctx->setup->lost_timeout;
 }
 
 /* ------------------------------------------------------------------ 4. law */
@@ -300,7 +299,7 @@ static double stage_limit(lk_controller *c, lk_step_ctx *ctx, double d_sup, int 
     const lk_setup *s = ctx->setup;
     lk_msgs *m = ctx->msgs;
     double d_max = s->delta_max, step_max = s->delta_rate_max * s->dt;
-    double d_prev = c->mem.delta_prev, d_cmd, move, d;
+    double d_prev = c->mem.step.delta_prev, d_cmd, move, d;
     d_cmd = d_sup > d_max ? d_max : (d_sup < -d_max ? -d_max : d_sup);
     move = d_cmd - d_prev;
     if (move > step_max) d = d_prev + step_max;
@@ -317,7 +316,7 @@ static double stage_limit(lk_controller *c, lk_step_ctx *ctx, double d_sup, int 
     if (*saturated)
         LK_SAY(m, 0, "steering limited: requested %s rad, commanded %s rad",
                lk_fmt_f(LK_NUM(m, 0), 5, d_sup), lk_fmt_f(LK_NUM(m, 1), 5, d));
-    c->mem.delta_prev = d;
+    c->mem.step.delta_prev = d;
     return d;
 }
 
@@ -372,7 +371,7 @@ int lk_controller_step_rows(lk_controller *c, lk_robust_rows *rows, const lk_inp
     ctx.samples = NULL;                      /* the rest is set by the stage that owns it */
     ctx.ff_samples = 0.0;
     ctx.msgs = &msgs;
-    ctx.delta_prev = c->mem.delta_prev;
+    ctx.delta_prev = c->mem.step.delta_prev;
     memset(out, 0, sizeof *out);
     rc = stage_checks(c, in, &ctx, out);                         /* 1. checks */
     if (rc == LK_GO) {
@@ -393,35 +392,28 @@ int lk_controller_step_rows(lk_controller *c, lk_robust_rows *rows, const lk_inp
             out->h = sg.h;
             out->barrier_active = sg.active;
             out->status = ctx.status;
-            memcpy(out->x, c->mem.x, sizeof out->x);
+            memcpy(out->x, c->mem.step.x, sizeof out->x);
         }
     }
     out->n_messages = msgs.count;
     return rc;
 }
 
-/* the parts of lk_memory that lk_step_save copies, in this order (lk_controller.h) */
-typedef char lk_memory_layout[(offsetof(lk_memory, gains) < offsetof(lk_memory, robust)
-                               && offsetof(lk_memory, robust) == offsetof(lk_memory, gains)
-                                  + sizeof(lk_gain_cache)
-                               && offsetof(lk_memory, robust) < offsetof(lk_memory, meas))
-                              ? 1 : -1];
-
 /* The ring entry the next push_rates writes, -1 without a ring. */
 static int next_rate_slot(const lk_controller *c)
 {
     const lk_memory *mem = &c->mem;
     if (c->lag <= 0 || c->lag > LK_LAG_MAX) return -1;
-    return mem->n_rates < c->lag ? (mem->rate_head + mem->n_rates) % c->lag : mem->rate_head;
+    return mem->step.n_rates < c->lag ? (mem->step.rate_head + mem->step.n_rates) % c->lag
+                                      : mem->step.rate_head;
 }
 
 /* Copy what a step of c may change of lk_memory from `from` to `to`. */
 static void copy_step_memory(const lk_controller *c, lk_memory *to, const lk_memory *from)
 {
-    const size_t sg = offsetof(lk_memory, robust);
-    memcpy(to, from, offsetof(lk_memory, gains));
+    to->step = from->step;
     if (c->setup.safeguard_mode != LK_SAFEGUARD_PAPER)
-        memcpy((char *)to + sg, (const char *)from + sg, sizeof *to - sg);
+        to->sg = from->sg;
 }
 
 void lk_step_save(const lk_controller *c, lk_step_memory *m)
