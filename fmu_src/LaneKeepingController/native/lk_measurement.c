@@ -293,64 +293,92 @@ static void lk_sh_table(const lk_robust_step *ws, int H, double sy, double sp, d
     }
 }
 
-/* kappa+ of (M3) of step row r (q0 its w_y a_y^2 + w_phi a_phi^2) for the box scaled by s. */
-static double lk_kappa_box(double q0, int r, int n_x, int H, int n_models, double s,
-                           const double *rho, const double *sh)
+/* kappa+ of (M3) of a row whose q0 (w_y a_y^2 + w_phi a_phi^2) is q0, rr being
+ * sqrt((1 - t_j)_+) - s rho of its step, hypothesis and model. */
+static double lk_kappa_box(double q0, double rr)
 {
-    int k = r % n_x, j = (r / n_x) % H, m = (r / (n_x * H)) % n_models;
-    double rr = sh[j * n_x + k] - s * rho[m * H + j];
     return q0 - (rr > 0.0 ? 1.0 : (rr < 0.0 ? -1.0 : 0.0)) * rr * rr;
 }
 
-/* One row's interval: 0 empty, else 1 and [*a, *b] (a u-independent row that holds: an
- * unbounded interval, -inf..inf). */
-static int lk_row(double al, double be, double ka, double *a, double *b)
+/* One row al u^2 + 2 be u + ka <= 0 met into the running [*lmax, *umin] of (R4): -1 when
+ * its interval is empty, else 1 when the interval does not contain [lo, hi] (the row
+ * restricts), 0 when it does (a u-independent row that holds: an unbounded interval). */
+static int lk_take_row(double al, double be, double ka, double lo, double hi, double *lmax,
+                       double *umin)
 {
-    double disc, sq;
-    if (!(al > 1e-18)) {
-        *a = -INFINITY;
-        *b = INFINITY;
-        return ka <= 0.0;
-    }
+    double disc, sq, a, b;
+    if (!(al > 1e-18)) return ka <= 0.0 ? 0 : -1;
     disc = be * be - al * ka;
-    if (disc < 0.0) return 0;
+    if (disc < 0.0) return -1;
     sq = sqrt(disc);
-    *a = (-be - sq) / al;
-    *b = (-be + sq) / al;
-    return 1;
+    a = (-be - sq) / al;
+    b = (-be + sq) / al;
+    if (a > *lmax) *lmax = a;
+    if (b < *umin) *umin = b;
+    return a > lo || b < hi;
 }
 
-/* (R4)'s interval on [lo, hi] of n rows: 1 and [*lower, *upper], or 0. s = 0: the rows of
- * t->kappa (R4 itself); s > 0: (M3) for the box scaled by s, row i being step row rows[i]
- * (rows NULL: i) with q0 in t->hinge[i]. flags (not NULL, with rows NULL): every row is
- * visited and the rows whose interval does not contain [lo, hi] are marked there. */
-static int lk_box_interval(const lk_robust_rows *t, int n, const double *rows, int n_x, int H,
-                           int n_models, double s, const double *rho, const double *sh,
-                           double lo, double hi, unsigned char *flags, double *lower,
-                           double *upper)
+/* [lo, hi] clipped to the rows' [lmax, umin]: 1 and [*lower, *upper] when not empty. */
+static int lk_clip(double lo, double hi, double lmax, double umin, double *lower,
+                   double *upper)
 {
-    double lmax = -INFINITY, umin = INFINITY;
-    int i, ok = 1;
-    for (i = 0; i < n; ++i) {
-        double ka, a, b;
-        int row_ok;
-        ka = s == 0.0 ? t->kappa[i]
-                      : lk_kappa_box(t->hinge[i], rows ? (int)rows[i] : i, n_x, H, n_models, s,
-                                     rho, sh);
-        row_ok = lk_row(t->alpha[i], t->beta[i], ka, &a, &b);
-        if (flags && (!row_ok || a > lo || b < hi)) flags[i >> 3] |= (unsigned char)(1u << (i & 7));
-        if (!row_ok) {
-            ok = 0;
-            if (!flags) return 0;
-            continue;
-        }
-        if (a > lmax) lmax = a;
-        if (b < umin) umin = b;
-    }
-    if (!ok) return 0;
     *lower = lo > lmax ? lo : lmax;
     *upper = hi < umin ? hi : umin;
     return *lower <= *upper;
+}
+
+/* (M3)'s interval on [lo, hi] for the whole box scaled by s over all n = 2 M H n_x rows
+ * (row ((sign M + m) H + j) n_x + k: step j, model m, hypothesis k, q0 in t->hinge): 1 and
+ * [*lower, *upper], or 0. Every row is visited and the rows whose interval does not
+ * contain [lo, hi] are marked in flags. */
+static int lk_box_interval(const lk_robust_rows *t, int n_x, int H, int n_models, double s,
+                           const double *rho, const double *sh, double lo, double hi,
+                           unsigned char *flags, double *lower, double *upper)
+{
+    double lmax = -INFINITY, umin = INFINITY;
+    int sign, m, j, k, i = 0, ok = 1;
+    for (sign = 0; sign < 2; ++sign) {
+        for (m = 0; m < n_models; ++m) {
+            for (j = 0; j < H; ++j) {
+                const double *sh_j = sh + j * n_x;
+                double s_rho = s * rho[m * H + j];
+                for (k = 0; k < n_x; ++k, ++i) {
+                    double ka = lk_kappa_box(t->hinge[i], sh_j[k] - s_rho);
+                    int r = lk_take_row(t->alpha[i], t->beta[i], ka, lo, hi, &lmax, &umin);
+                    if (r) flags[i >> 3] |= (unsigned char)(1u << (i & 7));
+                    if (r < 0) ok = 0;
+                }
+            }
+        }
+    }
+    return ok && lk_clip(lo, hi, lmax, umin, lower, upper);
+}
+
+/* (M3)'s interval as lk_box_interval over the n rows lk_compact kept (row i being step row
+ * rows[i]), without flags: 1 and [*lower, *upper], or 0. */
+static int lk_kept_interval(const lk_robust_rows *t, int n, const double *rows, int n_x, int H,
+                            int n_models, double s, const double *rho, const double *sh,
+                            double lo, double hi, double *lower, double *upper)
+{
+    double lmax = -INFINITY, umin = INFINITY;
+    int i;
+    for (i = 0; i < n; ++i) {
+        int r = (int)rows[i], k = r % n_x, j = (r / n_x) % H, m = (r / (n_x * H)) % n_models;
+        double ka = lk_kappa_box(t->hinge[i], sh[j * n_x + k] - s * rho[m * H + j]);
+        if (lk_take_row(t->alpha[i], t->beta[i], ka, lo, hi, &lmax, &umin) < 0) return 0;
+    }
+    return lk_clip(lo, hi, lmax, umin, lower, upper);
+}
+
+/* (R4)'s interval on [lo, hi] of the n rows of t->kappa: 1 and [*lower, *upper], or 0. */
+static int lk_estimate_interval(const lk_robust_rows *t, int n, double lo, double hi,
+                                double *lower, double *upper)
+{
+    double lmax = -INFINITY, umin = INFINITY;
+    int i;
+    for (i = 0; i < n; ++i)
+        if (lk_take_row(t->alpha[i], t->beta[i], t->kappa[i], lo, hi, &lmax, &umin) < 0) return 0;
+    return lk_clip(lo, hi, lmax, umin, lower, upper);
 }
 
 /* Moves the flagged rows to the front of t->alpha, beta, hinge (q0), their step row numbers
@@ -399,8 +427,8 @@ static double lk_meas_share(lk_robust_rows *t, const lk_robust_step *ws, const l
         double mid = 0.5 * (s_ok + s_bad), l_m, u_m;
         lk_sh_table(ws, H, mid * ms->sig[0], mid * ms->sig[1], q->wy, q->wp, q->lamj, epsilon,
                     sh);
-        if (lk_box_interval(t, n_sub, t->kappa, ws->n_x, H, t->n_models, mid, rho, sh, lo, hi,
-                            NULL, &l_m, &u_m)) {
+        if (lk_kept_interval(t, n_sub, t->kappa, ws->n_x, H, t->n_models, mid, rho, sh, lo, hi,
+                             &l_m, &u_m)) {
             s_ok = mid;
             *lower = l_m;
             *upper = u_m;
@@ -434,20 +462,19 @@ static int lk_meas_interval(lk_robust_rows *t, const lk_robust_step *ws, const l
     unsigned char flags[LK_ROBUST_Q_MAX / 8 + 1];     /* rows restricting for the whole box */
     int H = t->H, n_x = ws->n_x, M = t->n_models, ok, ok1 = 0;
     int exact = ms->sig[0] == 0.0 && ms->sig[1] == 0.0;
-    memset(sh, 0, sizeof sh);
     res->tier = 1;
     res->scale = 1.0;
     if (!exact) {                        /* (M3) for the whole box; flags: restricting rows */
         memset(flags, 0, (size_t)(n / 8 + 1));
         lk_sh_table(ws, H, ms->sig[0], ms->sig[1], q->wy, q->wp, q->lamj, epsilon, sh);
-        ok1 = lk_box_interval(t, n, NULL, n_x, H, M, 1.0, rho, sh, lo, hi, flags, &low1, &up1);
+        ok1 = lk_box_interval(t, n_x, H, M, 1.0, rho, sh, lo, hi, flags, &low1, &up1);
         if (ok1 && low1 <= d_lim && d_lim <= up1) {
             *lower = low1;
             *upper = up1;
             return 1;
         }
     }
-    ok = lk_box_interval(t, n, NULL, n_x, H, M, 0.0, rho, sh, lo, hi, NULL, lower, upper);
+    ok = lk_estimate_interval(t, n, lo, hi, lower, upper);
     if (ok && exact) return 1;
     if (ok && *lower <= d_lim && d_lim <= *upper        /* (M6): the estimate certifies it */
         && lk_meas_h_far(ws, ms, q) >= 0.0) {           /* and the whole box is inside */
