@@ -25,8 +25,10 @@ demo: $(STAMP)
 		--stop-time 20 --out out/simulate --plot --quiet
 	@echo "demo: see out/paper/summary.md, out/paper/*.png, out/simulate/ and dist/"
 
+# -n auto: one pytest-xdist worker per core; --dist loadfile: a module's tests (and its
+# module-scoped builds) stay on one worker
 test: $(STAMP)
-	$(PY) -m pytest -q -m "not slow"
+	$(PY) -m pytest -q -m "not slow" -n auto --dist loadfile
 
 test-slow: $(STAMP)
 	$(PY) -m pytest -q -m slow
