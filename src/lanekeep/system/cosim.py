@@ -43,6 +43,7 @@ from lanekeep.sim.signals import COLUMNS, check_record_fits
 from lanekeep.system.archive import open_fmu
 from lanekeep.system.fmu_checks import check_extracted_binary
 from lanekeep.system.interrupt import deferred_sigint
+from lanekeep.system.model_facts import read_facts
 from lanekeep.system.syspath import forget_resources
 
 log = logging.getLogger(__name__)
@@ -89,7 +90,6 @@ class FMUInstance:
                     out.log(level, text)
 
     def __post_init__(self) -> None:
-        from fmpy import read_model_description
         from fmpy.fmi2 import FMU2Slave
 
         self.path = Path(self.path)
@@ -98,6 +98,7 @@ class FMUInstance:
         with open_fmu(self.path) as fmu:
             if fmu.root.find("CoSimulation") is None:
                 raise CosimError(f"{self.path.name} has no co-simulation interface")
+            self.md = read_facts(fmu.root, self.path.name)
             self._tmp = tempfile.mkdtemp(prefix=f"lanekeep_{self.name}_", dir=self.workdir)
             # removed by close(); the finalizer is the backstop when close() is never
             # called (garbage collection, interpreter exit)
@@ -110,13 +111,6 @@ class FMUInstance:
                 self._abandon()
                 raise
         try:
-            try:
-                self.md = read_model_description(self._dir, validate=False)
-            except Exception as exc:   # noqa: BLE001 - FMPy's AttributeError/KeyError/...
-                raise ArchiveError(f"{self.path.name}/modelDescription.xml cannot be read: "
-                                   f"{type(exc).__name__}: {one_line(exc)[:200]}") from None
-            if self.md.coSimulation is None:
-                raise CosimError(f"{self.path.name} has no co-simulation interface")
             ident = self.md.coSimulation.modelIdentifier
             check_extracted_binary(Path(self._dir), ident)
             self.vars = {v.name: v for v in self.md.modelVariables}

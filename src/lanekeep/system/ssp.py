@@ -525,19 +525,13 @@ def _integer_pair(connector: str, variable: str) -> bool:
 
 
 def _fmu_variables(fmu: Path, source: str, seen: dict) -> dict:
-    """The variables of a checked FMU by name, read once per path into ``seen``."""
-    from fmpy import read_model_description
-
+    """The variables of a checked FMU by name (:mod:`lanekeep.system.model_facts`), read
+    once per path into ``seen``."""
     from lanekeep.system.archive import check_fmu
+    from lanekeep.system.model_facts import read_facts
 
     if fmu not in seen:
-        check_fmu(fmu)
-        try:
-            md = read_model_description(str(fmu), validate=False)
-        except Exception as exc:       # noqa: BLE001 - FMPy's own errors on a broken FMU
-            raise SSPError(f"{source}: the modelDescription cannot be read "
-                           f"({type(exc).__name__})") from None
-        seen[fmu] = {v.name: v for v in md.modelVariables}
+        seen[fmu] = {v.name: v for v in read_facts(check_fmu(fmu), fmu.name).modelVariables}
     return seen[fmu]
 
 
@@ -572,7 +566,7 @@ def check_against_fmus(spec: SystemSpec, folder: Path, seen: dict | None = None)
 
 def parameter_problem(v, value, declared: str | None, fmu_name: str) -> str | None:
     """Why ``value`` (declared as an SSV ``declared`` type, or None) cannot be a start
-    value of the FMU variable ``v`` (FMPy's; None: no such variable), as a clause to
+    value of the FMU variable ``v`` (a model_facts Variable; None: no such variable), as a clause to
     append to "sets NAME"; None when it can: a parameter, of its type, within its
     range, a valid enumeration value, a file-valued String inside the resources."""
     if v is None:
