@@ -3,13 +3,13 @@ archive check (:func:`lanekeep.system.archive.open_fmu`) has already parsed and 
 
 FMPy's ``read_model_description`` reads the file a second time and builds an object for
 every unit, type, variable and unknown: several milliseconds an FMU in a cold
-``simulate_system`` or ``run_ssp``, after the archive check has parsed it. This reader keeps what the
-orchestrator (:mod:`lanekeep.system.cosim`) and the SSP checks (:mod:`lanekeep.system.ssp`)
-use: the guid, the co-simulation modelIdentifier and each variable's name, value
-reference, type, causality, variability, initial (its default derived as FMPy derives
-it), declared type (with its enumeration items), unit, min and max, under FMPy's
-attribute names. It refuses what FMPy's reader refuses in an FMI 2.0 description that
-:func:`lanekeep.system.fmu_checks.check_model_description` has passed:
+``simulate_system`` or ``run_ssp``, after the archive check has parsed it. This reader
+keeps what the orchestrator (:mod:`lanekeep.system.cosim`) and the SSP checks
+(:mod:`lanekeep.system.ssp`) use: the guid, the co-simulation modelIdentifier and each
+variable's name, value reference, type, causality, variability, initial (its default
+derived as FMPy derives it), declared type (with its enumeration items), unit, min and
+max, under FMPy's attribute names. It refuses what FMPy's reader refuses in an FMI 2.0
+description that :func:`lanekeep.system.fmu_checks.check_model_description` has passed:
 
 * a ``declaredType`` that no ``SimpleType`` of ``TypeDefinitions`` defines;
 * a variable without ``initial`` whose causality and variability FMI 2.0 does not
