@@ -104,10 +104,15 @@ static fmi2Status get_values(fmi2Component c, const char *fname, FwType type,
             return fmi2Error;
         }
     }
+    if (type == FW_REAL) {                  /* the common case, without a switch a value */
+        const double *r = inst->v.r;
+        for (i = 0; i < nvr; i++)
+            ((fmi2Real *)values)[i] = r[t[vr[i]].slot];
+        return fmi2OK;
+    }
     for (i = 0; i < nvr; i++) {
         unsigned slot = t[vr[i]].slot;
         switch (type) {
-        case FW_REAL: ((fmi2Real *)values)[i] = inst->v.r[slot]; break;
         case FW_INTEGER: ((fmi2Integer *)values)[i] = inst->v.i[slot]; break;
         case FW_BOOLEAN: ((fmi2Boolean *)values)[i] = inst->v.b[slot]; break;
         default: ((fmi2String *)values)[i] = inst->v.s[slot]; break;
