@@ -370,17 +370,6 @@ static int lk_kept_interval(const lk_robust_rows *t, int n, const double *rows, 
     return lk_clip(lo, hi, lmax, umin, lower, upper);
 }
 
-/* (R4)'s interval on [lo, hi] of the n rows of t->kappa: 1 and [*lower, *upper], or 0. */
-static int lk_estimate_interval(const lk_robust_rows *t, int n, double lo, double hi,
-                                double *lower, double *upper)
-{
-    double lmax = -INFINITY, umin = INFINITY;
-    int i;
-    for (i = 0; i < n; ++i)
-        if (lk_take_row(t->alpha[i], t->beta[i], t->kappa[i], lo, hi, &lmax, &umin) < 0) return 0;
-    return lk_clip(lo, hi, lmax, umin, lower, upper);
-}
-
 /* Moves the flagged rows to the front of t->alpha, beta, hinge (q0), their step row numbers
  * (exact as doubles) into t->kappa (R4's rows are not needed once R4 is known feasible);
  * returns their count. */
@@ -474,7 +463,7 @@ static int lk_meas_interval(lk_robust_rows *t, const lk_robust_step *ws, const l
             return 1;
         }
     }
-    ok = lk_estimate_interval(t, n, lo, hi, lower, upper);
+    ok = lk_robust_interval(t, n, lo, hi, lower, upper);   /* (R4) on the estimate */
     if (ok && exact) return 1;
     if (ok && *lower <= d_lim && d_lim <= *upper        /* (M6): the estimate certifies it */
         && lk_meas_h_far(ws, ms, q) >= 0.0) {           /* and the whole box is inside */

@@ -548,10 +548,8 @@ void lk_robust_admissible(double delta_star, double delta_prev, double delta_max
     *d_lim = delta_star > *hi ? *hi : (delta_star < *lo ? *lo : delta_star);
 }
 
-/* (R4) on [lo, hi] of the n rows: 1 and [*lower, *upper], or 0 (a u-independent row that
- * does not hold, a row with no real interval, or an empty intersection). */
-static int lk_rows_interval(const lk_robust_rows *t, int n, double lo, double hi,
-                            double *lower, double *upper)
+int lk_robust_interval(const lk_robust_rows *t, int n, double lo, double hi, double *lower,
+                       double *upper)
 {
     double lmax = -INFINITY, umin = INFINITY;
     int k, ok = 1, dep_any = 0;
@@ -598,7 +596,7 @@ int lk_robust_supervise(lk_robust_rows *t, const lk_robust_step *ws, double delt
                          &d_lim);
     res->h = q.h0;
     /* (R4) */
-    if (lk_rows_interval(t, n, lo, hi, &lower, &upper)) {
+    if (lk_robust_interval(t, n, lo, hi, &lower, &upper)) {
         double d = d_lim > upper ? upper : (d_lim < lower ? lower : d_lim);
         res->delta = d;
         res->lower = lower;

@@ -168,6 +168,11 @@ void lk_robust_admissible(double delta_star, double delta_prev, double delta_max
 /** The rows (X, g, f of one model, RobustBarrier.rows) at vx, interpolated as
  *  lk_robust_supervise does (valid until the next call); NULL on bad arguments. */
 const double *lk_robust_rows_at(lk_robust_rows *t, double vx, int model);
+/** (R4) on [lo, hi] of the n rows of t->alpha, beta, kappa: 1 and [*lower, *upper], or 0
+ *  (a u-independent row that does not hold, a row with no real interval, or an empty
+ *  intersection). */
+int lk_robust_interval(const lk_robust_rows *t, int n, double lo, double hi, double *lower,
+                       double *upper);
 /** (R5) over the n quadratics in t->alpha, beta, kappa (uses t->hinge). */
 void lk_robust_least_violating(lk_robust_rows *t, int n, double lo, double hi, double d_lim,
                                double *u, double *v);

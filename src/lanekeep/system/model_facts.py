@@ -34,6 +34,7 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 from lanekeep.errors import ArchiveError
+from lanekeep.system.fmu_checks import TYPES
 
 if TYPE_CHECKING:
     from lxml import etree
@@ -49,7 +50,6 @@ _INITIAL_DEFAULTS: dict[str, dict[str, str | None]] = {
     "continuous": {"input": "exact", "output": "calculated", "local": "calculated",
                    "independent": None},
 }
-_TYPES = frozenset({"Real", "Integer", "Boolean", "String", "Enumeration"})
 
 
 @dataclass(frozen=True)
@@ -142,7 +142,7 @@ def read_facts(root: etree._Element, what: str) -> ModelFacts:
     derivatives = []
     for sv in svs:
         name = sv.get("name")
-        typed = next(e for e in sv if isinstance(e.tag, str) and e.tag in _TYPES)
+        typed = next(e for e in sv if isinstance(e.tag, str) and e.tag in TYPES)
         dt = typed.get("declaredType")
         if dt is not None and dt not in declared:
             raise ArchiveError(f"{md}: variable {name[:80]!r} has declaredType {dt[:80]!r}, "

@@ -524,7 +524,7 @@ def _integer_pair(connector: str, variable: str) -> bool:
     return {connector, variable} == {"Integer", "Enumeration"}
 
 
-def _fmu_variables(fmu: Path, source: str, seen: dict) -> dict:
+def _fmu_variables(fmu: Path, seen: dict) -> dict:
     """The variables of a checked FMU by name (:mod:`lanekeep.system.model_facts`), read
     once per path into ``seen``."""
     from lanekeep.system.archive import check_fmu
@@ -543,7 +543,7 @@ def check_against_fmus(spec: SystemSpec, folder: Path, seen: dict | None = None)
     problems = []
     seen = {} if seen is None else seen
     for name, comp in spec.components.items():
-        vars_ = _fmu_variables(_inside(folder, comp.source), comp.source, seen)
+        vars_ = _fmu_variables(_inside(folder, comp.source), seen)
         for cname, (kind, typ, unit) in comp.connectors.items():
             v = vars_.get(cname)
             if v is None:
@@ -606,7 +606,7 @@ def start_values(comp: str, raw: dict, fmu: Path, source: str, seen: dict | None
     """
     import difflib
 
-    vars_ = _fmu_variables(fmu, source, {} if seen is None else seen)
+    vars_ = _fmu_variables(fmu, {} if seen is None else seen)
     out = {}
     for name, value in raw.items():
         where = f"{comp}.{name}"
@@ -869,7 +869,7 @@ def run_ssp(path: Path, parameter_set: str | None = None, stop_time: float | Non
                            "\n  ".join(dict.fromkeys(problems)))
         src = {c: _inside(folder, spec.components[c].source) for c in ("controller", "plant")}
         if record is not None:
-            check_record(record, *(_fmu_variables(src[c], spec.components[c].source, seen)
+            check_record(record, *(_fmu_variables(src[c], seen)
                                    for c in ("controller", "plant")))
         for comp, values in (start or {}).items():
             if comp not in src:
