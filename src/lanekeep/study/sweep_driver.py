@@ -16,6 +16,14 @@ task counted as *retried*); after that the run is *lost*: no row, the sweep ends
 :class:`~lanekeep.errors.SweepError` naming the first reasons, and a resumed sweep
 reruns it. A task whose worker died once is rerun by the scheduler under the same key,
 invisibly to the client; the progress line counts the workers that left instead.
+
+The scheduler lost: distributed cancels every future of a client that lost its
+connection and tries to reconnect. Those runs are held (no retry counted) and submitted
+again, under new keys, once the client is back; nothing is submitted meanwhile. A client
+that gave up (it closed itself) resolves no future any more, pending ones included, so
+the driver looks at the client's status between its looks at the finished tasks and
+raises ``ClosedClientError`` (:func:`lanekeep.study.sweep.scheduler_lost` makes it a
+:class:`~lanekeep.errors.SchedulerLost`) instead of waiting for ever.
 """
 
 from __future__ import annotations
@@ -270,6 +278,9 @@ def wait_for_workers(client, notice_after: float = NO_WORKER_NOTICE,
     return n
 
 
+#: Longest pause (s) between two looks at the finished tasks and the client's status.
+POLL = 0.05
+
 #: Most runs in one Dask task.
 MAX_BATCH = 32
 
@@ -287,6 +298,20 @@ def batch_size(runs: int, threads: int, cap: int = MAX_BATCH) -> int:
     return max(1, min(cap, math.ceil(runs / (4 * max(1, threads)))))
 
 
+def _connection_lost(fut) -> bool:
+    """Whether the cancelled ``fut`` was cancelled because its client lost the scheduler
+    (distributed's reason ``scheduler-connection-lost``); called while the client runs."""
+    from distributed.client import FutureCancelledError
+
+    try:
+        fut.result()
+    except FutureCancelledError as exc:
+        return getattr(exc, "reason", None) == "scheduler-connection-lost"
+    except Exception:                             # noqa: BLE001 - another outcome
+        return False
+    return False
+
+
 def drive(client, tasks: list[dict], bundle, sink: Sink, progress: Progress, *,
           retries: int = 2, window: int | None = None, key_prefix: str = "lanekeep",
           max_lost: int = 20, batch: int | None = None,
@@ -302,6 +327,7 @@ def drive(client, tasks: list[dict], bundle, sink: Sink, progress: Progress, *,
     for, and said so after ``notice_after`` s (:func:`wait_for_workers`).
     """
     from distributed import as_completed
+    from distributed.client import ClosedClientError
 
     from lanekeep.study.sweep_worker import run_batch
 
@@ -312,26 +338,39 @@ def drive(client, tasks: list[dict], bundle, sink: Sink, progress: Progress, *,
     limit = [window or 16]
     todo = collections.deque(tasks)
     inflight: dict = {}
+    parked: list = []            # (group, attempt) cancelled while the client was away
     reasons: list[str] = []
     ac = as_completed()
     seen_workers: set = set()
     last_info = [0.0]
     threads = [1]
+    returns = [0]                # times the client came back to its scheduler
+
+    def status() -> str:
+        return getattr(client, "status", "running")
 
     def submit(group: list[dict], attempt: int) -> None:
         rid = group[0]["row"]["run_id"]
         key = f"{key_prefix}-{rid}" + (f"+{len(group) - 1}" if len(group) > 1 else "") \
-            + (f"-retry{attempt}" if attempt else "")
+            + (f"-retry{attempt}" if attempt else "") \
+            + (f"-back{returns[0]}" if returns[0] else "")
         fut = client.submit(run_batch, group, bundle.name, key=key, pure=False)
         inflight[fut.key] = (fut, group, attempt)
         ac.add(fut)
 
     def refill() -> None:
+        if status() != "running":                 # submitted later, not buffered
+            return
+        if parked:                                # back on the scheduler (or another)
+            returns[0] += 1
+            register(client, bundle)
+            while parked:
+                submit(*parked.pop())
         while todo and len(inflight) < limit[0]:
             submit([todo.popleft() for _ in range(min(size, len(todo)))], 0)
 
     def workers() -> None:
-        if time.monotonic() - last_info[0] < 5.0:
+        if time.monotonic() - last_info[0] < 5.0 or status() != "running":
             return
         last_info[0] = time.monotonic()
         info = client.scheduler_info(n_workers=-1).get("workers", {})
@@ -344,35 +383,55 @@ def drive(client, tasks: list[dict], bundle, sink: Sink, progress: Progress, *,
         seen_workers.update(now)
         progress.workers = len(now)
 
+    def finished() -> list:
+        """The futures done since the last call, waiting for one; ClosedClientError once
+        the client closed (it resolves none of its futures from then on)."""
+        pause = 0.001
+        while True:
+            done = ac.next_batch(block=False)
+            if done or (status() == "running" and (parked or not inflight)):
+                return done                       # (the caller submits what waits)
+            if status() not in ("running", "connecting", "newly-created"):
+                raise ClosedClientError(f"the client is {status()} with "
+                                        f"{len(inflight) + len(parked)} tasks unfinished")
+            time.sleep(pause)
+            pause = min(2 * pause, POLL)
+
+    def handle(fut) -> None:
+        _, group, attempt = inflight.pop(fut.key)
+        if fut.status == "finished":
+            for row in fut.result():
+                sink.add(row)
+                progress.row(row)
+        elif fut.status == "cancelled" and (status() != "running" or _connection_lost(fut)):
+            parked.append((group, attempt))       # the connection went: not the run's fault
+        else:
+            try:
+                exc = fut.exception() if fut.status == "error" else None
+                why = f"{type(exc).__name__}: {exc}" if exc is not None else fut.status
+            except Exception as e:                    # noqa: BLE001 - cancelled
+                why = f"{type(e).__name__}: {e}"
+            for task in group:                        # each run alone from here
+                if attempt < retries:
+                    progress.retry()
+                    submit([task], attempt + 1)
+                    continue
+                progress.lose()
+                reasons.append(f"run {task['row']['run_id']}: {why}")
+                if len(reasons) >= max_lost:
+                    raise SweepError(f"{len(reasons)} runs failed on the cluster after "
+                                     f"{retries} retries each (first: {reasons[0]}); the "
+                                     "sweep stops")
+        fut.release()
+
     try:
         sink.start()
         workers()
         size = batch or batch_size(len(tasks), threads[0])
         refill()
-        for fut in ac:
-            _, group, attempt = inflight.pop(fut.key)
-            if fut.status == "finished":
-                for row in fut.result():
-                    sink.add(row)
-                    progress.row(row)
-            else:
-                try:
-                    exc = fut.exception() if fut.status == "error" else None
-                    why = f"{type(exc).__name__}: {exc}" if exc is not None else fut.status
-                except Exception as e:                    # noqa: BLE001 - cancelled
-                    why = f"{type(e).__name__}: {e}"
-                for task in group:                        # each run alone from here
-                    if attempt < retries:
-                        progress.retry()
-                        submit([task], attempt + 1)
-                        continue
-                    progress.lose()
-                    reasons.append(f"run {task['row']['run_id']}: {why}")
-                    if len(reasons) >= max_lost:
-                        raise SweepError(f"{len(reasons)} runs failed on the cluster after "
-                                         f"{retries} retries each (first: {reasons[0]}); the "
-                                         "sweep stops")
-            fut.release()
+        while inflight or parked or todo:
+            for fut in finished():
+                handle(fut)
             workers()
             refill()
             progress.tick()
