@@ -23,7 +23,7 @@ from lanekeep.study.sweep_worker import FMUBundle
 #: Set by the test to let the runs return; set by a run once it started.
 GATE, STARTED = threading.Event(), threading.Event()
 #: Seconds within which the driver must notice a closed client: it looks every
-#: sweep_driver.POLL (0.05 s) at most; the rest is margin for a loaded machine.
+#: sweep_driver.POLL (0.1 s) at most; the rest is margin for a loaded machine.
 NOTICE = 10.0
 
 

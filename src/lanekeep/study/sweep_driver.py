@@ -278,8 +278,8 @@ def wait_for_workers(client, notice_after: float = NO_WORKER_NOTICE,
     return n
 
 
-#: Longest pause (s) between two looks at the finished tasks and the client's status.
-POLL = 0.05
+#: Longest wait (s) for a finished task before the client's status is looked at again.
+POLL = 0.1
 
 #: Most runs in one Dask task.
 MAX_BATCH = 32
@@ -386,7 +386,9 @@ def drive(client, tasks: list[dict], bundle, sink: Sink, progress: Progress, *,
     def finished() -> list:
         """The futures done since the last call, waiting for one; ClosedClientError once
         the client closed (it resolves none of its futures from then on)."""
-        pause = 0.001
+        # as_completed notifies this condition as each future finishes (its own
+        # iterator waits on it the same way); a plain pause where it has none
+        cond = getattr(ac, "thread_condition", None)
         while True:
             done = ac.next_batch(block=False)
             if done or (status() == "running" and (parked or not inflight)):
@@ -394,8 +396,12 @@ def drive(client, tasks: list[dict], bundle, sink: Sink, progress: Progress, *,
             if status() not in ("running", "connecting", "newly-created"):
                 raise ClosedClientError(f"the client is {status()} with "
                                         f"{len(inflight) + len(parked)} tasks unfinished")
-            time.sleep(pause)
-            pause = min(2 * pause, POLL)
+            if cond is None:
+                time.sleep(POLL / 10)
+                continue
+            with cond:
+                if not ac.has_ready():
+                    cond.wait(POLL)
 
     def handle(fut) -> None:
         _, group, attempt = inflight.pop(fut.key)
