@@ -25,16 +25,22 @@ demo: $(STAMP)
 		--stop-time 20 --out out/simulate --plot --quiet
 	@echo "demo: see out/paper/summary.md, out/paper/*.png, out/simulate/ and dist/"
 
+# The suites write Python's bytecode caches (__pycache__, ignored by git) even where
+# PYTHONDONTWRITEBYTECODE is set: without them every process a test starts compiles the
+# package's sources again, and pytest rewrites every test module again (make test
+# 50 s -> 33 s on a 2-core machine).
+PYTEST := PYTHONDONTWRITEBYTECODE= $(PY) -m pytest
+
 # -n auto: one pytest-xdist worker per core; --dist loadfile: a module's tests (and its
 # module-scoped builds) stay on one worker
 test: $(STAMP)
-	$(PY) -m pytest -q -m "not slow" -n auto --dist loadfile
+	$(PYTEST) -q -m "not slow" -n auto --dist loadfile
 
 test-slow: $(STAMP)
-	$(PY) -m pytest -q -m slow
+	$(PYTEST) -q -m slow
 
 test-all: $(STAMP)
-	$(PY) -m pytest -q
+	$(PYTEST) -q
 
 lint: $(STAMP)
 	$(PY) -m ruff check

@@ -9,6 +9,11 @@ call alone (timed inside the child, after its imports). Ratios are per round, th
 median. The case is the package's default (``SystemStructure.ssd``: the preview
 controller on the paper's road), 60 s, the native FMUs of ``dist/``.
 
+lanekeep's modules (and the baseline's) are byte-compiled first, as ``pip install`` does
+for an installed package: a checkout imported with ``PYTHONDONTWRITEBYTECODE=1`` in the
+environment has no ``.pyc`` files for them, and every round would pay for compiling its
+sources (about 80 ms on this machine), which no installed package pays.
+
 With ``--baseline SRC`` the ``simulate_system`` row is run a second time, interleaved,
 with ``SRC`` (another checkout's ``src/``) first on ``PYTHONPATH``: the before and after of
 a change in the same rounds. ``--only`` keeps the rows named (comma-separated).
@@ -20,6 +25,7 @@ Usage: python bench/cold_start.py [--dist dist] [--rounds 7] [--stop-time 60]
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import os
 import statistics
 import subprocess
@@ -73,6 +79,14 @@ def run(argv: list[str], cwd: str, env: dict | None = None) -> tuple[float, floa
     return wall, usage.ru_maxrss / 1024.0, call
 
 
+def byte_compile(packages: list[Path]) -> None:
+    """``python -m compileall -q`` of each package folder (writes ``__pycache__`` beside the
+    sources, as importing them would without ``PYTHONDONTWRITEBYTECODE``)."""
+    for folder in packages:
+        subprocess.run([sys.executable, "-m", "compileall", "-q", str(folder)], check=True,
+                       stdout=subprocess.DEVNULL)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--dist", default="dist")
@@ -86,12 +100,22 @@ def main() -> None:
     if not (Path(dist) / "LaneKeeping.ssp").is_file():
         raise SystemExit(f"no {dist}/LaneKeeping.ssp: run `python build_fmu.py` first")
     py = sys.executable
+    spec = importlib.util.find_spec("lanekeep")
+    if spec is None or not spec.submodule_search_locations:
+        raise SystemExit("lanekeep is not importable: `make venv`, or PYTHONPATH=src")
+    byte_compile([Path(p) for p in spec.submodule_search_locations]
+                 + ([Path(a.baseline) / "lanekeep"] if a.baseline else []))
     with tempfile.TemporaryDirectory() as tmp:
         rows = {
             "lanekeep --help": [py, "-m", "lanekeep.cli", "--help"],
             "lanekeep simulate (CSV written)": [
                 py, "-m", "lanekeep.cli", "simulate", f"{dist}/LaneKeeping.ssp",
                 "--stop-time", str(a.stop_time), "--out", f"{tmp}/sim", "--quiet"],
+            # the same case named: every SSD is read to resolve the name
+            "... --parameter-set preview": [
+                py, "-m", "lanekeep.cli", "simulate", f"{dist}/LaneKeeping.ssp",
+                "--parameter-set", "preview", "--stop-time", str(a.stop_time), "--out",
+                f"{tmp}/sim_named", "--quiet"],
             **{n: [py, "-c", child_code(n, dist, a.stop_time)] for n in LIBRARY_CALLS},
         }
         envs: dict[str, dict | None] = {n: None for n in rows}
