@@ -191,6 +191,30 @@ def test_fmpy_simulate_ssp_runs_the_package(package, request):
     assert np.abs(ey).max() > 0.05
 
 
+def test_a_named_run_checks_only_the_ssds_it_takes_from(flavor_ssp, tmp_path):
+    """A name is looked up in every SSD's bindings, but only the SSDs the run takes
+    something from are checked (schema, connections, against the FMUs): a connection to
+    no connector in pd.ssd stops the runs of pd.ssd's sets and check_package, not the run
+    of another case."""
+    import zipfile
+
+    from lanekeep.errors import LanekeepError
+    from lanekeep.system.ssp import check_package, run_ssp
+
+    damaged = tmp_path / "damaged.ssp"
+    with zipfile.ZipFile(flavor_ssp) as src, zipfile.ZipFile(damaged, "w") as dst:
+        for item in src.infolist():
+            data = src.read(item.filename)
+            if item.filename == "pd.ssd":
+                data = data.replace(b'endConnector="vx"', b'endConnector="no_such_input"', 1)
+                assert b"no_such_input" in data
+            dst.writestr(item, data)
+    assert len(run_ssp(damaged, "preview_barrier", 0.2)) == 6
+    with pytest.raises(LanekeepError, match="pd.ssd.*no_such_input"):
+        run_ssp(damaged, "pd", 0.2)
+    assert any("pd.ssd" in p and "no_such_input" in p for p in check_package(damaged))
+
+
 def test_a_run_that_names_no_set_reads_only_the_default_ssd(flavor_ssp, tmp_path):
     """run_ssp without a set name reads SystemStructure.ssd alone (the cold start of
     ``lanekeep simulate``); a name is looked up across every SSD, and check_package

@@ -335,7 +335,8 @@ def ssd_names(folder: Path) -> list[str]:
     return ([SSD] if (Path(folder) / SSD).is_file() else []) + others
 
 
-def read_ssd(folder: Path, name: str = SSD, strict: bool = True) -> SystemSpec:
+def read_ssd(folder: Path, name: str = SSD, strict: bool = True,
+             bindings_only: bool = False) -> SystemSpec:
     """Parse and validate one SSD of an extracted SSP folder (and the SSVs it binds).
 
     The structure is checked as well as the schema: component names and each
@@ -343,17 +344,24 @@ def read_ssd(folder: Path, name: str = SSD, strict: bool = True) -> SystemSpec:
     output (or parameter) to an input of the same type, one source per input. Problems
     of the connections raise SSPError, or with ``strict=False`` are listed in
     ``problems``.
+
+    With ``bindings_only``, what looking a name up needs and no more: the components,
+    their sources and the parameter sets they bind (each SSV parsed and checked, its path
+    kept inside the package), and the default experiment; no schema, connectors or
+    connections (a spec to choose a case by, not to run).
     """
     folder = Path(folder)
     ssd_path = folder / name
     if not ssd_path.is_file():
         raise SSPError(f"the package has no {name}")
     root = parse_xml(ssd_path.read_bytes(), name)
-    errs = schema_errors(root, "SystemStructureDescription.xsd")
+    errs = [] if bindings_only else schema_errors(root, "SystemStructureDescription.xsd")
     if errs:
         raise SSPError(f"{name} does not validate against the SSP 1.0 schema:\n  "
                        + "\n  ".join(errs))
     system = root.find("ssd:System", NS)
+    if system is None:
+        raise SSPError(f"{name} has no System")
     comps: dict[str, Component] = {}
     for c in system.findall("ssd:Elements/ssd:Component", NS):
         cname = c.get("name")
@@ -362,7 +370,7 @@ def read_ssd(folder: Path, name: str = SSD, strict: bool = True) -> SystemSpec:
         if not c.get("source"):
             raise SSPError(f"{name}: component {cname[:80]!r} has no source")
         comp = Component(cname, c.get("source"))
-        for k in c.findall("ssd:Connectors/ssd:Connector", NS):
+        for k in () if bindings_only else c.findall("ssd:Connectors/ssd:Connector", NS):
             kname = k.get("name")
             if kname in comp.connectors:
                 raise SSPError(f"{name}: {cname}.{kname[:80]} is declared twice")
@@ -395,10 +403,10 @@ def read_ssd(folder: Path, name: str = SSD, strict: bool = True) -> SystemSpec:
             raise SSPError(f"{name}: component {cname!r} binds two parameter sets named "
                            f"{dup[0][:80]!r}")
         comps[cname] = comp
-    conns = [(x.get("startElement"), x.get("startConnector"), x.get("endElement"),
-              x.get("endConnector")) for x in system.findall("ssd:Connections/ssd:Connection",
-                                                              NS)]
-    problems = structure_problems(comps, conns)
+    conns = [] if bindings_only else [
+        (x.get("startElement"), x.get("startConnector"), x.get("endElement"),
+         x.get("endConnector")) for x in system.findall("ssd:Connections/ssd:Connection", NS)]
+    problems = [] if bindings_only else structure_problems(comps, conns)
     if problems and strict:
         raise SSPError(f"{name}: " + "; ".join(problems))
     de = root.find("ssd:DefaultExperiment", NS)
@@ -460,10 +468,11 @@ def structure_problems(comps: dict[str, Component], conns) -> list[str]:
     return problems
 
 
-def read_package(folder: Path, strict: bool = True,
-                 default_only: bool = False) -> dict[str, SystemSpec]:
+def read_package(folder: Path, strict: bool = True, default_only: bool = False,
+                 bindings_only: bool = False) -> dict[str, SystemSpec]:
     """Every SSD of an extracted SSP folder, ``SystemStructure.ssd`` first (with
-    ``default_only``, that one alone: a run that names no set needs no other)."""
+    ``default_only``, that one alone: a run that names no set needs no other; with
+    ``bindings_only``, the others read for their bindings alone, see :func:`read_ssd`)."""
     names = ssd_names(folder)
     if SSD not in names:
         if (Path(folder) / "modelDescription.xml").is_file():
@@ -471,7 +480,8 @@ def read_package(folder: Path, strict: bool = True,
                            "it with its partner (e.g. dist/LaneKeeping.ssp), or run the two "
                            "FMUs with lanekeep.system.cosim.simulate_system(controller, plant)")
         raise SSPError("the package has no SystemStructure.ssd")
-    return {n: read_ssd(folder, n, strict) for n in (names[:1] if default_only else names)}
+    return {n: read_ssd(folder, n, strict, bindings_only=bindings_only and n != SSD)
+            for n in (names[:1] if default_only else names)}
 
 
 def _inside(folder: Path, rel: str) -> Path:
@@ -834,10 +844,11 @@ def run_ssp(path: Path, parameter_set: str | None = None, stop_time: float | Non
     check_time("stop_time", stop_time, allow_none=True)
     path = package_for(Path(path), flavor)
     with extracted(path, "lanekeep_ssp_") as folder:
-        # a run that names nothing is SystemStructure.ssd's: the other SSDs are not read
-        # (check_package checks them all, and a name is looked up across all of them)
+        # a run that names nothing is SystemStructure.ssd's: the other SSDs are not read;
+        # a name is looked up in the bindings of all of them, and the SSDs the run takes
+        # something from are checked whole below (check_package checks every SSD)
         named = case is not None or parameter_set is not None or plant_parameter_set is not None
-        specs = read_package(folder, default_only=not named)
+        specs = read_package(folder, default_only=not named, bindings_only=True)
         spec = specs[SSD]
         problems = package_problems(specs)
         stop_from = None
@@ -861,7 +872,8 @@ def run_ssp(path: Path, parameter_set: str | None = None, stop_time: float | Non
                 stop = origin.stop_time
         if stop_from is not None:
             stop = specs[stop_from].stop_time or stop
-        # against the FMUs: only what this run uses (check_package checks every SSD)
+        # read whole (schema, connections) and against the FMUs: only what this run uses
+        used = {n: s if n == SSD else read_ssd(folder, n) for n, s in used.items()}
         seen: dict = {}
         problems += [p for s in used.values() for p in check_against_fmus(s, folder, seen)]
         if problems:
