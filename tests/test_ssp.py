@@ -214,6 +214,18 @@ def test_a_named_run_checks_only_the_ssds_it_takes_from(flavor_ssp, tmp_path):
         run_ssp(damaged, "pd", 0.2)
     assert any("pd.ssd" in p and "no_such_input" in p for p in check_package(damaged))
 
+    # an SSD named as the case, whose sets other SSDs bind too: checked as well
+    copy = tmp_path / "copy.ssp"
+    with zipfile.ZipFile(flavor_ssp) as src, zipfile.ZipFile(copy, "w") as dst:
+        for item in src.infolist():
+            dst.writestr(item, src.read(item.filename))
+        bad = src.read("pd.ssd").replace(b'endConnector="vx"', b'endConnector="no_such_input"',
+                                         1)
+        dst.writestr("pd_copy.ssd", bad)
+    assert len(run_ssp(copy, "pd", 0.2)) == 6                 # pd.ssd itself is whole
+    with pytest.raises(LanekeepError, match="pd_copy.ssd.*no_such_input"):
+        run_ssp(copy, None, 0.2, case="pd_copy")
+
 
 def test_a_run_that_names_no_set_reads_only_the_default_ssd(flavor_ssp, tmp_path):
     """run_ssp without a set name reads SystemStructure.ssd alone (the cold start of

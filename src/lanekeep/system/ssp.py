@@ -872,6 +872,7 @@ def run_ssp(path: Path, parameter_set: str | None = None, stop_time: float | Non
                 stop = origin.stop_time
         if stop_from is not None:
             stop = specs[stop_from].stop_time or stop
+            used[stop_from] = specs[stop_from]   # the SSD named: checked as the run's
         # read whole (schema, connections) and against the FMUs: only what this run uses
         used = {n: s if n == SSD else read_ssd(folder, n) for n, s in used.items()}
         seen: dict = {}
