@@ -28,7 +28,7 @@ demo: $(STAMP)
 # The suites write Python's bytecode caches (__pycache__, ignored by git) even where
 # PYTHONDONTWRITEBYTECODE is set: without them every process a test starts compiles the
 # package's sources again, and pytest rewrites every test module again (make test
-# 50 s -> 33 s on a 2-core machine).
+# 50-52 s -> 36-40 s on a 2-core machine).
 PYTEST := PYTHONDONTWRITEBYTECODE= $(PY) -m pytest
 
 # -n auto: one pytest-xdist worker per core; --dist loadfile: a module's tests (and its

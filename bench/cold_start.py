@@ -111,7 +111,7 @@ def main() -> None:
             "lanekeep simulate (CSV written)": [
                 py, "-m", "lanekeep.cli", "simulate", f"{dist}/LaneKeeping.ssp",
                 "--stop-time", str(a.stop_time), "--out", f"{tmp}/sim", "--quiet"],
-            # the same case named: every SSD is read to resolve the name
+            # the same case named: the name is looked up in every SSD's bindings
             "... --parameter-set preview": [
                 py, "-m", "lanekeep.cli", "simulate", f"{dist}/LaneKeeping.ssp",
                 "--parameter-set", "preview", "--stop-time", str(a.stop_time), "--out",

@@ -451,7 +451,7 @@ def drive(client, tasks: list[dict], bundle, sink: Sink, progress: Progress, *,
         finally:
             try:
                 pending = [f for f, _, _ in inflight.values()]
-                if pending and getattr(client, "status", "running") == "running":
+                if pending and status() == "running":
                     client.cancel(pending)      # (a client without its scheduler cannot)
             except Exception as exc:          # noqa: BLE001 - the scheduler may be gone
                 log.warning("the unfinished runs could not be cancelled: %s", exc)
